@@ -1,0 +1,128 @@
+"""The ``invopt`` command line: thin glue over ``invopt``, ``controllers`` and ``reports``.
+
+Nothing heavy is imported at start-up (``invopt --help`` must answer in well
+under a second): each command imports what it needs when it runs. Errors the
+user can cause (:class:`invopt.errors.InvoptError`) are printed as one message
+with exit status 2, never as a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Callable, Sequence
+
+__all__ = ["build_parser", "main"]
+
+ROBOT_HELP = "robot: go2 (default), go1, a1"
+Runner = Callable[[argparse.Namespace], int]
+
+
+def _add_simulate(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "simulate",
+        help="run a controller in closed loop in MuJoCo and write its log",
+        description="Run a controller in closed loop in MuJoCo (physics 1 kHz, controller at "
+        "its own rate) and write every control tick to a Parquet log.",
+    )
+    p.add_argument("--controller", default="position", help="controller name (see `invopt config list`)")
+    p.add_argument("--robot", default="go2", help=ROBOT_HELP)
+    p.add_argument("--duration", type=float, default=None, help="seconds (default: the scenario's)")
+    p.add_argument("--seed", type=int, default=0, help="seed of all randomness (default 0)")
+    p.add_argument("--config", default=None, metavar="FILE.toml", help="controller config overrides")
+    p.add_argument("--gait", default=None, help="gait name for locomotion controllers")
+    p.add_argument("--vx", type=float, default=None, help="forward velocity command, m/s")
+    p.add_argument("--vy", type=float, default=None, help="lateral velocity command, m/s")
+    p.add_argument("--yaw-rate", type=float, default=None, help="yaw-rate command, rad/s")
+    p.add_argument("--out", required=True, metavar="LOG.parquet", help="where to write the log")
+    p.set_defaults(run=_run_simulate)
+
+
+def _run_simulate(args: argparse.Namespace) -> int:
+    from controllers.scenario import simulate_command
+
+    result = simulate_command(
+        controller=args.controller,
+        robot=args.robot,
+        duration=args.duration,
+        seed=args.seed,
+        config_path=args.config,
+        gait=args.gait,
+        vx=args.vx,
+        vy=args.vy,
+        yaw_rate=args.yaw_rate,
+    )
+    path = result.log.write(args.out)
+    print(result.summary())
+    print(f"log written to {path.resolve()}")
+    return 0
+
+
+def _add_config(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("config", help="show controllers' default configurations as TOML")
+    csub = p.add_subparsers(dest="config_command", required=True, metavar="{show,list}")
+    show = csub.add_parser("show", help="print a controller's default config as TOML")
+    show.add_argument("name", help="controller name")
+    show.add_argument("--robot", default="go2", help=ROBOT_HELP)
+    show.set_defaults(run=_run_config_show)
+    lst = csub.add_parser("list", help="list the controller names")
+    lst.set_defaults(run=_run_config_list)
+
+
+def _run_config_show(args: argparse.Namespace) -> int:
+    from controllers.registry import default_config
+    from invopt.config import to_toml
+
+    print(to_toml(default_config(args.name, robot=args.robot)), end="")
+    return 0
+
+
+def _run_config_list(args: argparse.Namespace) -> int:
+    from controllers.registry import CONTROLLERS
+
+    for name, entry in CONTROLLERS.items():
+        print(f"{name:12s} {entry.summary}")
+    return 0
+
+
+COMMANDS: tuple[Callable[[argparse._SubParsersAction], None], ...] = (
+    _add_simulate,
+    _add_config,
+)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of the ``invopt`` command."""
+    from invopt import __version__
+
+    parser = argparse.ArgumentParser(
+        prog="invopt",
+        description="What is this legged-robot controller optimising, and how well? "
+        "Simulate Cheetah-style controllers, fit the reward and Q function they optimise, "
+        "and score them.",
+    )
+    parser.add_argument("--version", action="version", version=f"invopt {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for add in COMMANDS:
+        add(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``invopt`` console command; returns the exit status."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    from invopt.errors import InvoptError
+
+    try:
+        return int(args.run(args) or 0)
+    except InvoptError as exc:
+        print(f"invopt {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"invopt {args.command}: interrupted; no output was written", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,3 @@
+"""MIT-Cheetah-style controllers, robot descriptions and the MuJoCo harness."""
+
+__all__: list[str] = []

@@ -1,0 +1,194 @@
+"""Frozen configuration dataclasses <-> TOML, with typed validation.
+
+Controllers and estimators take frozen dataclasses. This module turns them into
+TOML (``invopt config show NAME``) and reads TOML back into a dataclass
+(``--config FILE.toml``), checking every key and value against the dataclass's
+field types, so that a typo or a wrong value is reported with the key, what was
+expected and what was found.
+
+Supported field types: ``bool``, ``int``, ``float``, ``str``, ``tuple[float, ...]``
+(and of ``int``/``str``), fixed-length tuples such as ``tuple[float, float, float]``,
+``Literal[...]`` choices, ``X | None`` and nested frozen dataclasses (TOML tables).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+import types
+import typing
+from pathlib import Path
+from typing import Any, Literal, TypeVar, get_args, get_origin, get_type_hints
+
+from invopt.errors import ConfigError
+
+__all__ = ["from_dict", "load_toml", "to_dict", "to_toml"]
+
+T = TypeVar("T")
+
+
+def to_dict(config: Any) -> dict[str, Any]:
+    """Return a plain, TOML-ready dictionary of a (nested) config dataclass.
+
+    ``None`` values are left out (TOML has no null); tuples become lists.
+    """
+    out: dict[str, Any] = {}
+    for f in dataclasses.fields(config):
+        value = getattr(config, f.name)
+        if value is None:
+            continue
+        if dataclasses.is_dataclass(value):
+            out[f.name] = to_dict(value)
+        elif isinstance(value, tuple):
+            out[f.name] = [to_dict(v) if dataclasses.is_dataclass(v) else v for v in value]
+        else:
+            out[f.name] = value
+    return out
+
+
+def to_toml(config: Any) -> str:
+    """TOML text of a config dataclass (the keys ``--config`` accepts)."""
+    import tomli_w
+
+    return tomli_w.dumps(to_dict(config))
+
+
+def load_toml(path: str | Path, cls: type[T], base: T | None = None) -> T:
+    """Read ``path`` into ``cls``; keys absent from the file keep ``base``'s values.
+
+    Raises
+    ------
+    ConfigError
+        If the file is missing or not TOML, or a key or value is invalid.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise ConfigError(
+            f"cannot read config file {path}: {exc.strerror}; pass an existing TOML file"
+        ) from exc
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"config file {path} is not valid TOML: {exc}") from exc
+    return from_dict(data, cls, base=base)
+
+
+def from_dict(data: dict[str, Any], cls: type[T], base: T | None = None, prefix: str = "") -> T:
+    """Build ``cls`` from ``data``, validating keys and values.
+
+    Parameters
+    ----------
+    data : dict
+        Parsed TOML.
+    cls : type
+        A dataclass type.
+    base : cls, optional
+        Values for keys absent from ``data`` (default: ``cls()``).
+    prefix : str
+        Dotted key prefix used in error messages.
+    """
+    if not isinstance(data, dict):
+        raise ConfigError(
+            f"{prefix or 'config'}: expected a table, found {type(data).__name__}", key=prefix
+        )
+    base = cls() if base is None else base
+    hints = get_type_hints(cls)
+    names = [f.name for f in dataclasses.fields(cls)]
+    unknown = [k for k in data if k not in names]
+    if unknown:
+        key = prefix + unknown[0]
+        raise ConfigError(
+            f"unknown config key {key!r} for {cls.__name__}; valid keys: {', '.join(names)}",
+            key=key,
+        )
+    changes = {}
+    for name, value in data.items():
+        key = prefix + name
+        current = getattr(base, name)
+        changes[name] = _coerce(value, hints[name], key, current)
+    return dataclasses.replace(base, **changes)
+
+
+def _describe(tp: Any) -> str:
+    if tp is float:
+        return "a number"
+    if tp is int:
+        return "an integer"
+    if tp is bool:
+        return "true or false"
+    if tp is str:
+        return "a string"
+    origin = get_origin(tp)
+    if origin is Literal:
+        return "one of " + ", ".join(repr(a) for a in get_args(tp))
+    if origin is tuple:
+        args = get_args(tp)
+        if len(args) == 2 and args[1] is Ellipsis:
+            return f"a list of {_describe(args[0])}s"
+        return f"a list of {len(args)} values ({', '.join(_describe(a) for a in args)})"
+    if dataclasses.is_dataclass(tp):
+        return f"a table of {tp.__name__} keys"
+    return str(tp)
+
+
+def _fail(key: str, tp: Any, value: Any) -> ConfigError:
+    return ConfigError(
+        f"config key {key!r}: expected {_describe(tp)}, found {value!r}", key=key
+    )
+
+
+def _coerce(value: Any, tp: Any, key: str, current: Any) -> Any:
+    origin = get_origin(tp)
+    if origin in (typing.Union, types.UnionType):
+        args = [a for a in get_args(tp) if a is not type(None)]
+        if len(args) == 1:
+            return _coerce(value, args[0], key, current)
+        for a in args:
+            try:
+                return _coerce(value, a, key, current)
+            except ConfigError:
+                continue
+        raise _fail(key, tp, value)
+    if dataclasses.is_dataclass(tp):
+        if not isinstance(value, dict):
+            raise _fail(key, tp, value)
+        return from_dict(value, tp, base=current if dataclasses.is_dataclass(current) else None,
+                         prefix=key + ".")
+    if origin is Literal:
+        if value not in get_args(tp):
+            raise _fail(key, tp, value)
+        return value
+    if origin is tuple:
+        if not isinstance(value, list | tuple):
+            raise _fail(key, tp, value)
+        args = get_args(tp)
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(_coerce(v, args[0], f"{key}[{i}]", None) for i, v in enumerate(value))
+        if len(value) != len(args):
+            raise ConfigError(
+                f"config key {key!r}: expected {len(args)} values, found {len(value)}", key=key
+            )
+        return tuple(_coerce(v, a, f"{key}[{i}]", None) for i, (v, a) in enumerate(zip(value, args, strict=True)))
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise _fail(key, tp, value)
+        return value
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise _fail(key, tp, value)
+        return value
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise _fail(key, tp, value)
+        if not math.isfinite(value):
+            raise ConfigError(f"config key {key!r}: expected a finite number, found {value!r}",
+                              key=key)
+        return float(value)
+    if tp is str:
+        if not isinstance(value, str):
+            raise _fail(key, tp, value)
+        return value
+    raise ConfigError(f"config key {key!r}: unsupported field type {tp}", key=key)

@@ -1,0 +1,3 @@
+"""HTML and Rerun reports and console tables."""
+
+__all__: list[str] = []
