@@ -25,11 +25,15 @@ def _add_simulate(sub: argparse._SubParsersAction) -> None:
         description="Run a controller in closed loop in MuJoCo (physics 1 kHz, controller at "
         "its own rate) and write every control tick to a Parquet log.",
     )
-    p.add_argument("--controller", default="position", help="controller name (see `invopt config list`)")
+    p.add_argument(
+        "--controller", default="position", help="controller name (see `invopt config list`)"
+    )
     p.add_argument("--robot", default="go2", help=ROBOT_HELP)
     p.add_argument("--duration", type=float, default=None, help="seconds (default: the scenario's)")
     p.add_argument("--seed", type=int, default=0, help="seed of all randomness (default 0)")
-    p.add_argument("--config", default=None, metavar="FILE.toml", help="controller config overrides")
+    p.add_argument(
+        "--config", default=None, metavar="FILE.toml", help="controller config overrides"
+    )
     p.add_argument("--gait", default=None, help="gait name for locomotion controllers")
     p.add_argument("--vx", type=float, default=None, help="forward velocity command, m/s")
     p.add_argument("--vy", type=float, default=None, help="lateral velocity command, m/s")
@@ -71,6 +75,7 @@ def _add_config(sub: argparse._SubParsersAction) -> None:
 
 def _run_config_show(args: argparse.Namespace) -> int:
     from controllers.registry import default_config
+
     from invopt.config import to_toml
 
     print(to_toml(default_config(args.name, robot=args.robot)), end="")

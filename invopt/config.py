@@ -112,6 +112,9 @@ def from_dict(data: dict[str, Any], cls: type[T], base: T | None = None, prefix:
     return dataclasses.replace(base, **changes)
 
 
+_PLURAL = {float: "numbers", int: "integers", bool: "booleans", str: "strings"}
+
+
 def _describe(tp: Any) -> str:
     if tp is float:
         return "a number"
@@ -127,7 +130,7 @@ def _describe(tp: Any) -> str:
     if origin is tuple:
         args = get_args(tp)
         if len(args) == 2 and args[1] is Ellipsis:
-            return f"a list of {_describe(args[0])}s"
+            return "a list of " + _PLURAL.get(args[0], _describe(args[0]))
         return f"a list of {len(args)} values ({', '.join(_describe(a) for a in args)})"
     if dataclasses.is_dataclass(tp):
         return f"a table of {tp.__name__} keys"
@@ -135,9 +138,7 @@ def _describe(tp: Any) -> str:
 
 
 def _fail(key: str, tp: Any, value: Any) -> ConfigError:
-    return ConfigError(
-        f"config key {key!r}: expected {_describe(tp)}, found {value!r}", key=key
-    )
+    return ConfigError(f"config key {key!r}: expected {_describe(tp)}, found {value!r}", key=key)
 
 
 def _coerce(value: Any, tp: Any, key: str, current: Any) -> Any:
@@ -155,8 +156,9 @@ def _coerce(value: Any, tp: Any, key: str, current: Any) -> Any:
     if dataclasses.is_dataclass(tp):
         if not isinstance(value, dict):
             raise _fail(key, tp, value)
-        return from_dict(value, tp, base=current if dataclasses.is_dataclass(current) else None,
-                         prefix=key + ".")
+        return from_dict(
+            value, tp, base=current if dataclasses.is_dataclass(current) else None, prefix=key + "."
+        )
     if origin is Literal:
         if value not in get_args(tp):
             raise _fail(key, tp, value)
@@ -171,7 +173,10 @@ def _coerce(value: Any, tp: Any, key: str, current: Any) -> Any:
             raise ConfigError(
                 f"config key {key!r}: expected {len(args)} values, found {len(value)}", key=key
             )
-        return tuple(_coerce(v, a, f"{key}[{i}]", None) for i, (v, a) in enumerate(zip(value, args, strict=True)))
+        return tuple(
+            _coerce(v, a, f"{key}[{i}]", None)
+            for i, (v, a) in enumerate(zip(value, args, strict=True))
+        )
     if tp is bool:
         if not isinstance(value, bool):
             raise _fail(key, tp, value)
@@ -184,8 +189,9 @@ def _coerce(value: Any, tp: Any, key: str, current: Any) -> Any:
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise _fail(key, tp, value)
         if not math.isfinite(value):
-            raise ConfigError(f"config key {key!r}: expected a finite number, found {value!r}",
-                              key=key)
+            raise ConfigError(
+                f"config key {key!r}: expected a finite number, found {value!r}", key=key
+            )
         return float(value)
     if tp is str:
         if not isinstance(value, str):

@@ -350,7 +350,7 @@ class Log:
             )
         arr = self.frame[cols].to_numpy()
         shape = _field_shape(name, self.meta)
-        return arr.reshape((len(self),) + shape) if shape else arr[:, 0]
+        return arr.reshape((len(self), *shape)) if shape else arr[:, 0]
 
     def extra(self, prefix: str) -> pd.DataFrame:
         """The extra columns whose names start with ``prefix`` (e.g. ``ctrl.mpc.``)."""
@@ -358,9 +358,11 @@ class Log:
 
     def equals(self, other: Log) -> bool:
         """Bit-exact equality of columns, dtypes, values and metadata."""
-        return self.meta == other.meta and self.frame.equals(other.frame) and list(
-            self.frame.dtypes
-        ) == list(other.frame.dtypes)
+        return (
+            self.meta == other.meta
+            and self.frame.equals(other.frame)
+            and list(self.frame.dtypes) == list(other.frame.dtypes)
+        )
 
     # -- validation -----------------------------------------------------------------
     def validate(self) -> Log:

@@ -1,0 +1,80 @@
+"""Frozen config dataclasses <-> TOML, with validation that names the key."""
+
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+from pathlib import Path
+from typing import Literal
+
+import pytest
+
+from invopt.config import from_dict, load_toml, to_dict, to_toml
+from invopt.errors import ConfigError
+
+
+@dataclasses.dataclass(frozen=True)
+class Inner:
+    period: float = 0.26
+    name: Literal["trot", "bound"] = "trot"
+
+
+@dataclasses.dataclass(frozen=True)
+class Outer:
+    weights: tuple[float, ...] = (0.25, 0.25, 10.0)
+    xyz: tuple[float, float, float] = (0.0, 0.0, 0.3)
+    horizon: int = 10
+    verbose: bool = False
+    limit: float | None = None
+    inner: Inner = Inner()
+
+
+def test_toml_round_trip_gives_the_same_config():
+    cfg = Outer(weights=(1.0, 2.0), limit=3.5, inner=Inner(period=0.3, name="bound"))
+    text = to_toml(cfg)
+    assert from_dict(tomllib.loads(text), Outer) == cfg
+    assert "limit" not in to_dict(Outer())  # None has no TOML form and is left out
+
+
+def test_partial_file_keeps_base_values(tmp_path: Path):
+    path = tmp_path / "c.toml"
+    path.write_text("horizon = 12\n[inner]\nperiod = 0.5\n")
+    base = Outer(verbose=True)
+    cfg = load_toml(path, Outer, base=base)
+    assert cfg == dataclasses.replace(base, horizon=12, inner=Inner(period=0.5))
+
+
+def test_ints_are_accepted_where_floats_are_expected():
+    cfg = from_dict({"weights": [1, 2, 3], "inner": {"period": 1}}, Outer)
+    assert cfg.weights == (1.0, 2.0, 3.0) and isinstance(cfg.inner.period, float)
+
+
+@pytest.mark.parametrize(
+    ("data", "pattern"),
+    [
+        ({"horizn": 3}, r"unknown config key 'horizn' for Outer; valid keys: weights, xyz"),
+        ({"horizon": 2.5}, r"'horizon': expected an integer, found 2\.5"),
+        ({"horizon": True}, r"'horizon': expected an integer, found True"),
+        ({"verbose": 1}, r"'verbose': expected true or false, found 1"),
+        ({"weights": "big"}, r"'weights': expected a list of numbers, found 'big'"),
+        ({"weights": [1.0, "x"]}, r"'weights\[1\]': expected a number, found 'x'"),
+        ({"xyz": [1.0, 2.0]}, r"'xyz': expected 3 values, found 2"),
+        ({"inner": {"name": "gallop"}}, r"'inner\.name': expected one of 'trot', 'bound'"),
+        ({"inner": {"bogus": 1}}, r"unknown config key 'inner\.bogus' for Inner"),
+        ({"inner": 3}, r"'inner': expected a table of Inner keys, found 3"),
+        ({"limit": "none"}, r"'limit': expected a number, found 'none'"),
+        ({"weights": [float("nan")]}, r"expected a finite number, found nan"),
+    ],
+)
+def test_bad_keys_and_values_name_key_expected_and_found(data, pattern):
+    with pytest.raises(ConfigError, match=pattern):
+        from_dict(data, Outer)
+
+
+def test_unreadable_and_invalid_files(tmp_path: Path):
+    with pytest.raises(ConfigError, match="cannot read config file"):
+        load_toml(tmp_path / "missing.toml", Outer)
+    bad = tmp_path / "bad.toml"
+    bad.write_text("horizon = = 3\n")
+    with pytest.raises(ConfigError, match="is not valid TOML"):
+        load_toml(bad, Outer)
