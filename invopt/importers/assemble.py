@@ -1,0 +1,155 @@
+"""Turn what a reader decoded (:class:`Raw`) into a validated :class:`invopt.log.Log`.
+
+Every reader produces SI arrays on one time base, quaternions scalar first, with
+joint fields in the source's joint order. :func:`build_log` then
+
+1. maps joints to the robot by name (:func:`invopt.importers.robots.match_joints`);
+2. rotates body-frame velocities to the world frame, :math:`v_w = R(q_b) v_b`;
+3. fills what the source lacks: ``grf`` zeros (``meta.commands_grf = False``),
+   ``contact`` from the vertical force (:math:`f_z > f_{min}`, the mapping's
+   ``contact_threshold``), ``foot_pos`` by forward kinematics of the robot's URDF;
+4. validates the log, turning any schema fault into an
+   :class:`~invopt.errors.ImportFormatError` that names the file.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from invopt.errors import ImportFormatError, LogSchemaError
+from invopt.importers.mapping import ImportMapping
+from invopt.importers.robots import FEET, canonical_joints, foot_positions, match_joints
+from invopt.importers.robots import quat_to_matrix as _rot
+from invopt.log import Log, LogMeta
+
+__all__ = ["REQUIRED_SOURCE", "Raw", "build_log"]
+
+REQUIRED_SOURCE = ("base_pos", "base_quat", "base_lin_vel", "base_ang_vel", "q", "dq", "tau")
+_JOINT_FIELDS = ("q", "dq", "tau")
+
+
+@dataclasses.dataclass
+class Raw:
+    """Decoded source data, before joint matching and defaults.
+
+    Attributes
+    ----------
+    file : Path
+        The imported file (named in every error).
+    fmt : str
+        Format name (``csv``, ``parquet``, ``rosbag``, ``lcm``, ``hdf5``).
+    t : (N,) array
+        Time, s.
+    fields : dict
+        Log field -> array ``(N,) + shape``, SI, quaternion (w, x, y, z).
+    joint_names : tuple of str
+        Source joint names, in the column order of the joint fields.
+    body_frame : set of str
+        Fields whose vectors are in the base frame (rotated to world).
+    commands_grf : bool
+        Whether ``fields["grf"]`` holds commanded forces.
+    extra : dict
+        Provenance stored in ``meta.extra["import"]``.
+    """
+
+    file: Path
+    fmt: str
+    t: np.ndarray
+    fields: dict[str, np.ndarray]
+    joint_names: tuple[str, ...]
+    body_frame: set[str] = dataclasses.field(default_factory=set)
+    commands_grf: bool = False
+    extra: dict[str, Any] = dataclasses.field(default_factory=dict)
+
+
+def build_log(raw: Raw, mapping: ImportMapping, robot: str | None = None) -> Log:
+    """Build and validate the Log of ``raw`` (see the module docstring).
+
+    Parameters
+    ----------
+    raw : Raw
+        Decoded data.
+    mapping : ImportMapping
+        The mapping (joint renames, contact threshold, alignment method).
+    robot : str, optional
+        Target robot (overrides ``mapping.robot``); without one, joint names are kept.
+
+    Raises
+    ------
+    ImportFormatError
+        On missing fields, unmatched joint names or a schema fault.
+    """
+    robot = robot or mapping.robot
+    fields = dict(raw.fields)
+    missing = [f for f in REQUIRED_SOURCE if f not in fields]
+    if missing:
+        raise ImportFormatError(
+            f"{raw.file}: the {raw.fmt} source has no {', '.join(missing)}; map "
+            f"{'them' if len(missing) > 1 else 'it'} in the mapping file "
+            "(see datasets/README.md, 'Importing other formats')"
+        )
+    if len(raw.t) == 0:
+        raise ImportFormatError(f"{raw.file}: the {raw.fmt} source holds no samples")
+    target = canonical_joints(robot) if robot else tuple(
+        mapping.rename.get(n, n) for n in raw.joint_names
+    )
+    idx = match_joints(raw.joint_names, target, raw.file, mapping.rename)
+    for name in _JOINT_FIELDS:
+        fields[name] = fields[name][:, idx]
+    quat = np.asarray(fields["base_quat"], dtype=np.float64)
+    norm = np.linalg.norm(quat, axis=1, keepdims=True)
+    if np.any(np.abs(norm - 1.0) > 1e-9):
+        with np.errstate(invalid="ignore", divide="ignore"):
+            quat = quat / norm
+    fields["base_quat"] = quat
+    _finite(raw, fields)
+    rot = _rot(quat)
+    for name in raw.body_frame:
+        fields[name] = np.einsum("nij,nj->ni", rot, fields[name])
+    commands_grf = raw.commands_grf and "grf" in fields
+    n = len(raw.t)
+    fields.setdefault("grf", np.zeros((n, len(FEET), 3)))
+    if "contact" not in fields:
+        force = fields.get("contact_force", fields["grf"])
+        fields["contact"] = force[:, :, 2] > mapping.contact_threshold
+    if "foot_pos" not in fields:
+        if not robot:
+            raise ImportFormatError(
+                f"{raw.file}: the source has no foot positions and no robot is known to "
+                "compute them; pass --robot go2|go1|a1 (or map foot_pos)"
+            )
+        fields["foot_pos"] = foot_positions(robot, fields["base_pos"], quat, fields["q"])
+    fields["t"] = raw.t
+    meta = LogMeta(
+        robot=robot or "unknown",
+        joint_names=tuple(target),
+        controller=mapping.controller,
+        control_hz=mapping.control_hz or _rate(raw.t),
+        source_format=raw.fmt,
+        commands_grf=commands_grf,
+        extra={"import": {"file": raw.file.name, "align": mapping.align, **raw.extra}},
+    )
+    try:
+        return Log.from_arrays(meta, fields).validate()
+    except LogSchemaError as exc:
+        raise ImportFormatError(f"{raw.file}: the imported data break the log schema: {exc}") from exc
+
+
+def _finite(raw: Raw, fields: dict[str, np.ndarray]) -> None:
+    for name, values in [("t", raw.t), *fields.items()]:
+        arr = np.asarray(values)
+        if arr.dtype.kind == "f" and not np.isfinite(arr).all():
+            row = int(np.argmax(~np.isfinite(arr.reshape(len(arr), -1)).all(axis=1)))
+            raise ImportFormatError(
+                f"{raw.file}: field {name!r} has a non-finite value at sample {row} (a corrupt "
+                "or zero quaternion, a NaN or an overflow); repair the file or drop those samples"
+            )
+
+
+def _rate(t: np.ndarray) -> float | None:
+    step = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
+    return 1.0 / step if step > 0 else None

@@ -1,0 +1,229 @@
+"""The mapping file (TOML): which source column, topic or dataset is which Log field.
+
+Example (a CSV with its own column names, degrees and an x-y-z-w quaternion)::
+
+    robot = "go2"
+    align = "previous"              # or "linear" (see invopt.importers.align)
+    contact_threshold = 1.0         # N: contact = vertical force above this
+
+    [joints]
+    names = ["FR_0", "FR_1", ...]   # source joint names, source order
+    [joints.rename]                 # source name = robot joint name
+    FR_0 = "FR_hip_joint"
+
+    [fields.t]
+    columns = ["time_ms"]
+    unit = "ms"
+    [fields.q]
+    template = "pos_{joint}"        # placeholders {joint}, {foot}, {axis}
+    unit = "deg"
+    [fields.base_quat]
+    columns = ["qx", "qy", "qz", "qw"]
+    order = "xyzw"
+    [fields.base_lin_vel]
+    template = "v{axis}"
+    frame = "body"                  # converted to world: v_w = R v_b
+
+Values are converted to SI as :math:`x_{SI} = s_{unit} \\cdot scale \\cdot x`
+with :math:`s_{unit}` from :data:`UNITS`. Sections ``[ros]``, ``[lcm]`` and
+``[hdf5]`` configure those formats (see datasets/README.md).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from pathlib import Path
+from typing import Literal
+
+from invopt.errors import ConfigError, ImportFormatError
+
+__all__ = [
+    "UNITS",
+    "FieldSpec",
+    "Fields",
+    "Hdf5Layout",
+    "ImportMapping",
+    "Joints",
+    "LcmChannels",
+    "RosTopics",
+    "load_mapping",
+]
+
+UNITS: dict[str, float] = {
+    "si": 1.0, "rad": 1.0, "deg": math.pi / 180, "m": 1.0, "cm": 1e-2, "mm": 1e-3,
+    "s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9, "N": 1.0, "kN": 1e3, "Nm": 1.0,
+    "rad/s": 1.0, "deg/s": math.pi / 180, "m/s": 1.0, "mm/s": 1e-3,
+}  # fmt: skip
+
+
+@dataclasses.dataclass(frozen=True)
+class FieldSpec:
+    """Where one Log field comes from.
+
+    Attributes
+    ----------
+    columns : tuple of str
+        Tabular: the column names in component order (x, y, z; joints; feet x axes).
+    template : str or None
+        Tabular: a name pattern with ``{joint}``, ``{foot}``, ``{axis}`` placeholders.
+    dataset : str or None
+        HDF5: dataset path (e.g. ``observations``), read from column ``start`` on.
+    start : int
+        HDF5: first column of the field in ``dataset``.
+    unit : str
+        Source unit, a key of :data:`UNITS`.
+    scale : float
+        Extra factor (e.g. sensor counts to newtons).
+    order : {"wxyz", "xyzw"}
+        Quaternion component order of the source.
+    frame : {"world", "body"}
+        Frame of a velocity in the source; body velocities are rotated to world.
+    """
+
+    columns: tuple[str, ...] = ()
+    template: str | None = None
+    dataset: str | None = None
+    start: int = 0
+    unit: str = "si"
+    scale: float = 1.0
+    order: Literal["wxyz", "xyzw"] = "wxyz"
+    frame: Literal["world", "body"] = "world"
+
+    @property
+    def factor(self) -> float:
+        """SI conversion factor :math:`s_{unit} \\cdot scale`."""
+        return UNITS[self.unit] * self.scale
+
+
+@dataclasses.dataclass(frozen=True)
+class Fields:
+    """One optional :class:`FieldSpec` per Log field (see :mod:`invopt.log`)."""
+
+    t: FieldSpec | None = None
+    base_pos: FieldSpec | None = None
+    base_quat: FieldSpec | None = None
+    base_lin_vel: FieldSpec | None = None
+    base_ang_vel: FieldSpec | None = None
+    q: FieldSpec | None = None
+    dq: FieldSpec | None = None
+    tau: FieldSpec | None = None
+    foot_pos: FieldSpec | None = None
+    contact: FieldSpec | None = None
+    grf: FieldSpec | None = None
+    contact_force: FieldSpec | None = None
+    cmd_vel: FieldSpec | None = None
+    com_pos: FieldSpec | None = None
+    com_vel: FieldSpec | None = None
+
+
+@dataclasses.dataclass(frozen=True)
+class Joints:
+    """Source joint names (source order), source foot labels, and renames to the robot's names."""
+
+    names: tuple[str, ...] = ()
+    feet: tuple[str, ...] = ("FR", "FL", "RR", "RL")
+    rename: tuple[tuple[str, str], ...] = ()
+
+
+@dataclasses.dataclass(frozen=True)
+class RosTopics:
+    """Topics and conventions of a ROS 1 / ROS 2 bag.
+
+    ``twist_frame`` is the frame of ``nav_msgs/Odometry`` twist (REP 105: the
+    child, i.e. body, frame). ``wrench`` lists one ``geometry_msgs/WrenchStamped``
+    topic per foot in the order FR, FL, RR, RL (empty: no forces). With
+    ``low_state`` set, joints, IMU and foot forces come from
+    ``unitree_go/msg/LowState`` (motor order FR, FL, RR, RL; hip, thigh, calf) and
+    ``foot_force_scale`` converts its counts to newtons.
+    """
+
+    joint_states: str = "/joint_states"
+    odometry: str = "/odom"
+    imu: str | None = None
+    low_state: str | None = None
+    wrench: tuple[str, ...] = ()
+    time_base: str | None = None
+    stamp: Literal["header", "log"] = "header"
+    twist_frame: Literal["body", "world"] = "body"
+    grf_is_command: bool = False
+    foot_force_scale: float = 1.0
+
+
+@dataclasses.dataclass(frozen=True)
+class LcmChannels:
+    """Channels of a Cheetah-Software LCM event log (``wbc`` optional: contact forces)."""
+
+    leg_control_data: str = "leg_control_data"
+    state_estimator: str = "state_estimator"
+    wbc: str | None = "wbc_lcm_data"
+
+
+@dataclasses.dataclass(frozen=True)
+class Hdf5Layout:
+    """HDF5 layout (``auto`` detects Minari, D4RL or Isaac Lab), episode and time step."""
+
+    layout: Literal["auto", "minari", "d4rl", "isaaclab"] = "auto"
+    episode: str | None = None
+    dt: float | None = None
+
+
+@dataclasses.dataclass(frozen=True)
+class ImportMapping:
+    """The whole mapping file."""
+
+    robot: str | None = None
+    align: Literal["previous", "linear"] = "previous"
+    contact_threshold: float = 1.0
+    controller: str = "unknown"
+    control_hz: float | None = None
+    joints: Joints = dataclasses.field(default_factory=Joints)
+    fields: Fields = dataclasses.field(default_factory=Fields)
+    ros: RosTopics = dataclasses.field(default_factory=RosTopics)
+    lcm: LcmChannels = dataclasses.field(default_factory=LcmChannels)
+    hdf5: Hdf5Layout = dataclasses.field(default_factory=Hdf5Layout)
+
+    @property
+    def rename(self) -> dict[str, str]:
+        """Source joint name -> robot joint name."""
+        return dict(self.joints.rename)
+
+
+def load_mapping(path: str | Path | None) -> ImportMapping:
+    """Read a mapping file (``None``: the defaults).
+
+    Raises
+    ------
+    ImportFormatError
+        If the file is missing, not TOML, or has an unknown key or a bad value
+        (the message names the key).
+    """
+    from invopt.config import from_dict
+
+    if path is None:
+        return ImportMapping()
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except OSError as exc:
+        raise ImportFormatError(
+            f"cannot read mapping file {path}: {exc.strerror}; pass an existing TOML file"
+        ) from exc
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise ImportFormatError(f"mapping file {path} is not valid TOML: {exc}") from exc
+    joints = data.get("joints")
+    if isinstance(joints, dict) and isinstance(joints.get("rename"), dict):
+        joints["rename"] = [[k, v] for k, v in joints["rename"].items()]
+    try:
+        mapping = from_dict(data, ImportMapping)
+    except ConfigError as exc:
+        raise ImportFormatError(f"mapping file {path}: {exc}") from exc
+    for name in (f.name for f in dataclasses.fields(Fields)):
+        spec = getattr(mapping.fields, name)
+        if spec is not None and spec.unit not in UNITS:
+            raise ImportFormatError(
+                f"mapping file {path}: fields.{name}.unit {spec.unit!r} is unknown; "
+                f"units: {', '.join(UNITS)}"
+            )
+    return mapping

@@ -1,0 +1,214 @@
+"""CSV and Parquet logs with a column mapping (reader and writer).
+
+Without a mapping file the columns must carry the Log's own names
+(``t``, ``base_pos.x``, ``q.FR_hip_joint``, ``grf.FR.z`` ...; see
+:mod:`invopt.log`), and the joint names are read from the ``q.`` columns. With
+one, each field's ``columns`` or ``template`` names the source columns, and
+``unit``, ``scale``, ``order`` and ``frame`` state the conversion to the Log
+(:mod:`invopt.importers.mapping`). The writer applies the inverse conversion,
+so ``write_tabular`` then ``read_tabular`` with the same mapping is the identity
+(bit-exact: CSV floats are written with 17 significant digits).
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from invopt.errors import ImportFormatError
+from invopt.importers.assemble import Raw, build_log
+from invopt.importers.mapping import FieldSpec, ImportMapping
+from invopt.importers.robots import FEET, quat_to_matrix
+from invopt.log import FIELDS, Log, _atomic_write
+
+__all__ = ["column_names", "read_tabular", "write_tabular"]
+
+
+def _default_spec(field: str) -> FieldSpec:
+    kind, axes = FIELDS[field]
+    if kind == "scalar":
+        return FieldSpec(columns=(field,))
+    if kind == "base":
+        return FieldSpec(template=f"{field}.{{axis}}")
+    if kind == "joint":
+        return FieldSpec(template=f"{field}.{{joint}}")
+    return FieldSpec(template=f"{field}.{{foot}}.{{axis}}" if axes else f"{field}.{{foot}}")
+
+
+def column_names(
+    field: str, spec: FieldSpec, joints: Sequence[str], feet: Sequence[str]
+) -> list[str]:
+    """Source column names of ``field`` in component order (quaternion: the spec's order)."""
+    if spec.columns:
+        return list(spec.columns)
+    if spec.template is None:
+        raise ImportFormatError(f"mapping: fields.{field} needs 'columns' or 'template'")
+    kind, axes = FIELDS[field]
+    if field == "base_quat":
+        axes = tuple(spec.order)
+    if kind == "scalar":
+        return [spec.template]
+    if kind == "base":
+        return [spec.template.format(axis=a) for a in axes]
+    if kind == "joint":
+        return [spec.template.format(joint=j) for j in joints]
+    if axes:
+        return [spec.template.format(foot=f, axis=a) for f in feet for a in axes]
+    return [spec.template.format(foot=f) for f in feet]
+
+
+def _specs(mapping: ImportMapping) -> dict[str, tuple[FieldSpec, bool, tuple[str, ...]]]:
+    """Field -> (spec, given explicitly, foot labels)."""
+    out = {}
+    for field in FIELDS:
+        spec = getattr(mapping.fields, field, None)
+        if spec is None:
+            out[field] = (_default_spec(field), False, FEET)
+        else:
+            out[field] = (spec, True, mapping.joints.feet)
+    return out
+
+
+def _infer_joints(columns: Sequence[str], spec: FieldSpec, file: Path) -> tuple[str, ...]:
+    if spec.template is None or "{joint}" not in spec.template:
+        raise ImportFormatError(
+            f"{file}: cannot tell the joint names; list them in the mapping as [joints] names"
+        )
+    head, _, tail = spec.template.partition("{joint}")
+    pattern = re.compile(re.escape(head) + "(.+)" + re.escape(tail) + "$")
+    names = tuple(m.group(1) for c in columns if (m := pattern.match(c)))
+    if not names:
+        raise ImportFormatError(
+            f"{file}: no column matches the joint-position pattern {spec.template!r}; "
+            "name the columns like the Log (q.<joint>) or give a mapping file with fields.q"
+        )
+    return names
+
+
+def _read_frame(path: Path, fmt: str):
+    import pandas as pd
+
+    try:
+        if fmt == "csv":
+            return pd.read_csv(path, engine="c", low_memory=False)
+        import pyarrow.parquet as pq
+
+        return pq.read_table(path).to_pandas()
+    except Exception as exc:  # pandas/pyarrow raise many types on corrupt files
+        raise ImportFormatError(
+            f"{path}: cannot read as {fmt.upper()} ({type(exc).__name__}: {exc}); check that "
+            f"the file is a complete {fmt.upper()} file"
+        ) from exc
+
+
+def read_tabular(
+    path: str | Path, fmt: str, mapping: ImportMapping, robot: str | None = None
+) -> Log:
+    """Import a CSV (``fmt="csv"``) or Parquet (``fmt="parquet"``) file as a Log.
+
+    Raises
+    ------
+    ImportFormatError
+        On an unreadable file, missing or non-numeric columns, or unmatched joints.
+    """
+    path = Path(path)
+    frame = _read_frame(path, fmt)
+    if len(frame) == 0:
+        raise ImportFormatError(f"{path}: the {fmt} file has no rows; export a non-empty log")
+    specs = _specs(mapping)
+    joints = mapping.joints.names or _infer_joints(list(frame.columns), specs["q"][0], path)
+    present = set(frame.columns)
+    fields: dict[str, np.ndarray] = {}
+    body: set[str] = set()
+    for field, (spec, explicit, feet) in specs.items():
+        cols = column_names(field, spec, joints, feet)
+        absent = [c for c in cols if c not in present]
+        if absent and (explicit or field in ("t", "q")) or (0 < len(absent) < len(cols)):
+            raise ImportFormatError(
+                f"{path}: field {field!r} needs columns {absent[:6]} which the {fmt} file lacks; "
+                "rename the columns or fix the mapping file"
+            )
+        if absent:
+            continue
+        fields[field] = _values(frame, cols, field, spec, path)
+        if spec.frame == "body":
+            body.add(field)
+    t = fields.pop("t")
+    return build_log(
+        Raw(path, fmt, t, fields, tuple(joints), body, commands_grf="grf" in fields,
+            extra={"columns": len(frame.columns)}),
+        mapping,
+        robot,
+    )
+
+
+def _values(frame, cols: list[str], field: str, spec: FieldSpec, path: Path) -> np.ndarray:
+    kind, axes = FIELDS[field]
+    block = frame[cols]
+    if field == "contact":
+        arr = block.to_numpy()
+        if arr.dtype != bool:
+            if arr.dtype.kind not in "iuf":
+                raise ImportFormatError(f"{path}: contact columns must be boolean or 0/1")
+            arr = arr != 0
+        return arr
+    bad = [c for c, d in zip(cols, block.dtypes, strict=True) if d.kind not in "iuf"]
+    if bad:
+        raise ImportFormatError(
+            f"{path}: column {bad[0]!r} of field {field!r} is not numeric (dtype "
+            f"{block[bad[0]].dtype}); fix the file or map another column"
+        )
+    arr = block.to_numpy(dtype=np.float64)
+    if spec.factor != 1.0:
+        arr = arr * spec.factor
+    if field == "base_quat" and spec.order == "xyzw":
+        arr = arr[:, [3, 0, 1, 2]]
+    if kind == "scalar":
+        return arr[:, 0]
+    if kind == "foot" and axes:
+        return arr.reshape(len(arr), -1, len(axes))
+    return arr
+
+
+def write_tabular(
+    log: Log, path: str | Path, fmt: str, mapping: ImportMapping | None = None
+) -> Path:
+    """Export ``log`` to CSV or Parquet with the inverse of ``mapping``'s conversions.
+
+    The file is written atomically. Joint columns use the source names
+    (the inverse of ``[joints.rename]``); velocities with ``frame = "body"`` are
+    rotated :math:`v_b = R^T v_w`.
+    """
+    import pandas as pd
+
+    path, mapping = Path(path), mapping or ImportMapping()
+    inverse = {v: k for k, v in mapping.rename.items()}
+    joints = [inverse.get(j, j) for j in log.meta.joint_names]
+    rot = quat_to_matrix(log.field("base_quat"))
+    data: dict[str, np.ndarray] = {}
+    for field, (spec, _, feet) in _specs(mapping).items():
+        if not log.has(field):
+            continue
+        arr = log.field(field)
+        if spec.frame == "body":
+            arr = np.einsum("nji,nj->ni", rot, arr)
+        if field == "base_quat" and spec.order == "xyzw":
+            arr = arr[:, [1, 2, 3, 0]]
+        if field != "contact" and spec.factor != 1.0:
+            arr = arr / spec.factor
+        flat = arr.reshape(len(arr), -1)
+        for i, col in enumerate(column_names(field, spec, joints, feet)):
+            data[col] = flat[:, i]
+    frame = pd.DataFrame(data)
+    if fmt == "csv":
+        _atomic_write(path, lambda tmp: frame.to_csv(tmp, index=False, float_format="%.17g"))
+    else:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        table = pa.Table.from_pandas(frame, preserve_index=False)
+        _atomic_write(path, lambda tmp: pq.write_table(table, tmp, compression="zstd"))
+    return path
