@@ -1,0 +1,82 @@
+"""Leg kinematics of a :class:`~controllers.robots.robot.Robot` with Pinocchio.
+
+For foot :math:`i` with frame Jacobian :math:`J_i(q) \\in \\mathbb{R}^{3 \\times 18}`
+(translational, ``LOCAL_WORLD_ALIGNED``: world-frame velocity of the frame origin)
+
+.. math::
+
+    \\dot p_i = J_i(q)\\, v , \\qquad J_{leg,i} = J_i[:, \\text{leg } i \\text{ joints}]
+
+so a force :math:`f` at the foot (world frame) maps to the leg's joint torques
+:math:`\\tau_{leg,i} = J_{leg,i}^T f`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from controllers.base import RobotState
+
+if TYPE_CHECKING:
+    from controllers.robots.robot import Robot
+
+__all__ = ["Kinematics", "PinocchioKinematics"]
+
+
+@dataclasses.dataclass(frozen=True)
+class Kinematics:
+    """Kinematic quantities of one state (world frame, canonical leg order).
+
+    Attributes
+    ----------
+    foot_pos_w, foot_vel_w : ndarray (4, 3)
+        Foot frame positions (m) and linear velocities (m/s).
+    J_leg_w : ndarray (4, 3, 3)
+        ``d foot_pos_w[i] / d q_leg[i]``.
+    J_foot_w : ndarray (4, 3, 18)
+        Full translational foot Jacobians in Pinocchio's ``v`` (base-frame twist, then
+        joints in Pinocchio order).
+    com_pos_w, com_vel_w : ndarray (3,)
+        Centre of mass position (m) and velocity (m/s).
+    """
+
+    foot_pos_w: np.ndarray
+    foot_vel_w: np.ndarray
+    J_leg_w: np.ndarray
+    J_foot_w: np.ndarray
+    com_pos_w: np.ndarray
+    com_vel_w: np.ndarray
+
+
+class PinocchioKinematics:
+    """Callable ``state -> Kinematics`` bound to a robot's Pinocchio model."""
+
+    def __init__(self, robot: Robot) -> None:
+        import pinocchio as pin
+
+        self._pin = pin
+        self._robot = robot
+        self._model = robot.pin_model
+        self._data = self._model.createData()
+        self._frames = [self._model.getFrameId(f) for f in robot.spec.foot_frames]
+        self._leg_v = robot.pin_v_idx.reshape(4, 3)
+        self._lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
+    def __call__(self, state: RobotState) -> Kinematics:
+        """Evaluate all quantities at ``state``."""
+        pin, model, data = self._pin, self._model, self._data
+        q, v = self._robot.pin_q_v(state)
+        pin.computeJointJacobians(model, data, q)
+        pin.updateFramePlacements(model, data)
+        pos = np.empty((4, 3))
+        J_full = np.empty((4, 3, model.nv))
+        for i, fid in enumerate(self._frames):
+            pos[i] = data.oMf[fid].translation
+            J_full[i] = pin.getFrameJacobian(model, data, fid, self._lwa)[:3]
+        vel = J_full @ v
+        J_leg = np.stack([J_full[i][:, self._leg_v[i]] for i in range(4)])
+        com = pin.centerOfMass(model, data, q, v, False)
+        return Kinematics(pos, vel, J_leg, J_full, np.array(com), np.array(data.vcom[0]))
