@@ -1,0 +1,300 @@
+"""MIT's convex MPC on the single rigid body (Di Carlo et al., IROS 2018).
+
+Every ``iterations_between_mpc`` control ticks the MPC solves, over a horizon of
+:math:`N` steps of :math:`\\Delta t` (default 10 x 26 ms),
+
+.. math::
+
+    \\min_{U} \\sum_{k=1}^{N} (x_k - x_{ref,k})^T Q (x_k - x_{ref,k})
+    + \\alpha \\sum_{k=0}^{N-1} \\lVert f_k \\rVert^2
+    \\quad\\text{s.t.}\\quad x_{k+1} = A_d x_k + B_d f_k ,\\;
+    |f_{x}|, |f_{y}| \\le \\mu f_{z} ,\\; 0 \\le f_{z} \\le f_{max} \\text{ (stance)},\\;
+    f = 0 \\text{ (swing)}
+
+with the SRB model of :mod:`controllers.mpc.srb` (mass and inertia from the
+robot's Pinocchio model at the nominal stance) in the condensed, stance-reduced
+form of :mod:`controllers.mpc.qp`, solved by DAQP (chosen by measurement:
+``bench/mpc.py``). A failed or late solve keeps the previous plan shifted by
+the steps elapsed; it is counted and logged.
+
+Logged per tick (value of the latest solve), columns ``ctrl.mpc.*``:
+``ref.<k>.<s>`` and ``pred.<k>.<s>`` (k = 0..N-1 for steps 1..N, s in
+:data:`STATE_NAMES`), ``force.<k>.<leg>.<x|y|z>``, ``contact.<k>.<leg>``,
+``x0.<s>`` (13 with ``g``), ``r.<leg>.<x|y|z>`` (foot minus CoM, world),
+``inertia_w.<ij>``, ``yaw`` (linearisation yaw), ``dt``, ``mass``, ``mu``,
+``f_max``, ``solve_time`` (s), ``status`` (1 solved, 0 no stance foot, < 0
+solver failure), ``fallback``, ``fallback_count``, ``solve_index``,
+``new_solve``. :func:`rebuild_qp` rebuilds the exact QP of a logged solve.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Mapping
+from typing import Literal
+
+import numpy as np
+
+from invopt.errors import ConfigError
+
+__all__ = [
+    "LEGS",
+    "STATE_NAMES",
+    "ConvexMPC",
+    "MPCConfig",
+    "MPCPlan",
+    "plan_columns",
+    "rebuild_qp",
+]
+
+STATE_NAMES = ("roll", "pitch", "yaw", "x", "y", "z", "wx", "wy", "wz", "vx", "vy", "vz")
+LEGS = ("FR", "FL", "HR", "HL")
+# MIT Cheetah-Software ConvexMPCLocomotion defaults (cheetah_reference.md).
+MIT_STATE_WEIGHTS = (0.25, 0.25, 10.0, 2.0, 2.0, 50.0, 0.0, 0.0, 0.3, 0.2, 0.2, 0.1)
+MIT_FORCE_WEIGHT = 4e-5
+
+
+@dataclasses.dataclass(frozen=True)
+class MPCConfig:
+    """Convex MPC parameters.
+
+    Attributes
+    ----------
+    horizon : int
+        Steps :math:`N` (MIT: 10).
+    iterations_between_mpc : int
+        Control ticks per MPC step (MIT Mini Cheetah: 13 at 500 Hz, dtMPC 26 ms).
+    state_weights : tuple of 12 floats
+        Diagonal :math:`Q` in the order of :data:`STATE_NAMES` (default MIT's).
+    force_weight : float
+        :math:`\\alpha` on :math:`\\lVert f \\rVert^2` (MIT: 4e-5).
+    mu : float
+        Friction coefficient of the pyramid (MIT: 0.4).
+    f_max : float
+        Normal-force limit per stance foot, N. MIT's 120 N is for the 9 kg Mini
+        Cheetah (1.36 m g); scaled to the 16.1 kg Go2 by the mass ratio: 215 N.
+    solver : {"daqp", "osqp", "clarabel"}
+        QP solver (DAQP measured fastest, ``bench/mpc.py``).
+    tol : float
+        Solver primal tolerance (tight, so logged plans satisfy the KKT conditions).
+    max_solve_time : float
+        Wall time after which a solve counts as late and falls back, s.
+    """
+
+    horizon: int = 10
+    iterations_between_mpc: int = 13
+    state_weights: tuple[float, ...] = MIT_STATE_WEIGHTS
+    force_weight: float = MIT_FORCE_WEIGHT
+    mu: float = 0.4
+    f_max: float = 215.0
+    solver: Literal["daqp", "osqp", "clarabel"] = "daqp"
+    tol: float = 1e-10
+    max_solve_time: float = 0.026
+
+    def validate(self) -> MPCConfig:
+        """Check values; return ``self``. Raises :class:`ConfigError` naming the key."""
+        if len(self.state_weights) != 12 or any(w < 0 for w in self.state_weights):
+            raise ConfigError(
+                f"state_weights: expected 12 non-negative numbers in the order "
+                f"{', '.join(STATE_NAMES)}, found {list(self.state_weights)}",
+                key="state_weights",
+            )
+        checks = (("force_weight", self.force_weight), ("mu", self.mu), ("f_max", self.f_max),
+                  ("horizon", self.horizon), ("iterations_between_mpc",
+                                              self.iterations_between_mpc))
+        for key, value in checks:
+            if not value > 0:
+                raise ConfigError(f"{key}: expected a positive number, found {value}", key=key)
+        return self
+
+
+@dataclasses.dataclass
+class MPCPlan:
+    """One MPC solve (or its fallback), everything needed to rebuild the QP.
+
+    Attributes
+    ----------
+    forces : ndarray (N, 4, 3)
+        Planned forces on the robot, world, N.
+    states : ndarray (N, 13)
+        Predicted states of steps 1..N.
+    X_ref : ndarray (N, 12)
+    contacts : ndarray (N, 4) of bool
+    x0 : ndarray (13,)
+    r : ndarray (4, 3)
+        Foot minus CoM, world, m.
+    inertia_w : ndarray (3, 3)
+    yaw : float
+    solve_time : float
+        Wall time of build + solve, s.
+    status : int
+        1 solved, 0 no stance foot, < 0 solver failure.
+    fallback : bool
+        True when this plan is a shifted previous plan.
+    """
+
+    forces: np.ndarray
+    states: np.ndarray
+    X_ref: np.ndarray
+    contacts: np.ndarray
+    x0: np.ndarray
+    r: np.ndarray
+    inertia_w: np.ndarray
+    yaw: float
+    solve_time: float
+    status: int
+    fallback: bool = False
+
+    def shifted(self, steps: int) -> MPCPlan:
+        """This plan advanced by ``steps`` (last step repeated), marked as a fallback."""
+        def shift(a: np.ndarray) -> np.ndarray:
+            idx = np.minimum(np.arange(a.shape[0]) + steps, a.shape[0] - 1)
+            return a[idx]
+
+        return dataclasses.replace(
+            self, forces=shift(self.forces), states=shift(self.states),
+            X_ref=shift(self.X_ref), contacts=shift(self.contacts), fallback=True,
+        )
+
+
+def plan_columns(horizon: int) -> list[str]:
+    """Names of the per-solve ``ctrl.mpc.`` columns (order of :meth:`ConvexMPC.plan_values`)."""
+    p = "ctrl.mpc."
+    cols = [f"{p}ref.{k}.{s}" for k in range(horizon) for s in STATE_NAMES]
+    cols += [f"{p}pred.{k}.{s}" for k in range(horizon) for s in STATE_NAMES]
+    cols += [f"{p}force.{k}.{leg}.{a}" for k in range(horizon) for leg in LEGS for a in "xyz"]
+    cols += [f"{p}contact.{k}.{leg}" for k in range(horizon) for leg in LEGS]
+    cols += [f"{p}x0.{s}" for s in (*STATE_NAMES, "g")]
+    cols += [f"{p}r.{leg}.{a}" for leg in LEGS for a in "xyz"]
+    cols += [f"{p}inertia_w.{i}{j}" for i in range(3) for j in range(3)]
+    cols += [f"{p}{s}" for s in ("yaw", "dt", "mass", "mu", "f_max", "solve_time", "status",
+                                 "fallback", "fallback_count", "solve_index")]
+    return cols
+
+
+class ConvexMPC:
+    """The MPC solver: model pieces in, plan out.
+
+    Parameters
+    ----------
+    config : MPCConfig
+    mass : float
+        Total mass, kg.
+    inertia_body : ndarray (3, 3)
+        Inertia about the CoM, body frame, nominal stance, kg m^2.
+    dt : float
+        MPC step, s (``iterations_between_mpc / control_hz``).
+    """
+
+    def __init__(self, config: MPCConfig, mass: float, inertia_body: np.ndarray,
+                 dt: float) -> None:
+        self.config = config.validate()
+        self.mass = float(mass)
+        self.inertia_body = np.asarray(inertia_body, float)
+        self.dt = float(dt)
+        self.weights = np.asarray(config.state_weights, float)
+        self.columns = plan_columns(config.horizon)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the previous plan and the counters."""
+        self.plan: MPCPlan | None = None
+        self.solve_index = 0
+        self.fallback_count = 0
+
+    def solve(self, x0: np.ndarray, X_ref: np.ndarray, contacts: np.ndarray, r: np.ndarray,
+              yaw: float, steps_since_last: int = 1) -> MPCPlan:
+        """Solve one MPC problem; fall back to the shifted previous plan on failure or lateness.
+
+        Parameters
+        ----------
+        x0 : ndarray (13,)
+        X_ref : ndarray (N, 12)
+        contacts : ndarray (N, 4) of bool
+        r : ndarray (4, 3)
+            Foot minus CoM, world, m.
+        yaw : float
+            Linearisation yaw, rad.
+        steps_since_last : int
+            MPC steps since the previous plan was made (for the fallback shift).
+        """
+        from controllers.mpc.qp import build_qp, solve_qp
+        from controllers.mpc.srb import world_inertia
+
+        c = self.config
+        t0 = time.perf_counter()
+        inertia_w = world_inertia(self.inertia_body, yaw)
+        qp = build_qp(x0, X_ref, contacts, self.mass, inertia_w, r, yaw, self.dt, self.weights,
+                      c.force_weight, c.mu, c.f_max)
+        sol = solve_qp(qp, c.solver, c.tol)
+        elapsed = time.perf_counter() - t0
+        status = 0 if qp.n == 0 else sol.status
+        self.solve_index += 1
+        ok = status >= 0 and elapsed <= c.max_solve_time and np.all(np.isfinite(sol.u))
+        if ok or self.plan is None:
+            u = sol.u if ok else np.zeros(qp.n)
+            self.plan = MPCPlan(qp.expand(u), qp.predict(u), np.array(X_ref, float),
+                                np.array(contacts, bool), np.array(x0, float),
+                                np.array(r, float), inertia_w, float(yaw), elapsed, status,
+                                fallback=not ok)
+        else:
+            self.plan = dataclasses.replace(self.plan.shifted(steps_since_last),
+                                            solve_time=elapsed, status=status)
+        if not ok:
+            self.fallback_count += 1
+        return self.plan
+
+    def plan_values(self) -> list[float]:
+        """Values of :func:`plan_columns` for the current plan (float64 as Python floats)."""
+        p, c = self.plan, self.config
+        if p is None:
+            raise ConfigError("ConvexMPC.plan_values called before the first solve")
+        head = np.concatenate([
+            p.X_ref.reshape(-1), p.states[:, :12].reshape(-1), p.forces.reshape(-1),
+            p.contacts.reshape(-1).astype(float), p.x0, p.r.reshape(-1),
+            p.inertia_w.reshape(-1),
+            [p.yaw, self.dt, self.mass, c.mu, c.f_max, p.solve_time, float(p.status),
+             float(p.fallback), float(self.fallback_count), float(self.solve_index)],
+        ])
+        return head.tolist()
+
+
+def rebuild_qp(row: Mapping[str, float], state_weights: np.ndarray, force_weight: float,
+               horizon: int = 10):
+    """The exact :class:`~controllers.mpc.qp.StanceQP` of a logged solve.
+
+    Parameters
+    ----------
+    row : mapping
+        One log row (e.g. ``log.frame.iloc[i]``) with the ``ctrl.mpc.`` columns.
+    state_weights, force_weight
+        Weights to build the cost with (the logged config's, or candidates).
+    horizon : int
+        The MPC horizon of the log.
+
+    Raises
+    ------
+    ConfigError
+        If a ``ctrl.mpc.`` column is missing.
+    """
+    from controllers.mpc.qp import build_qp
+
+    def get(names: list[str]) -> np.ndarray:
+        missing = [n for n in names if n not in row]
+        if missing:
+            raise ConfigError(
+                f"log row lacks MPC column {missing[0]!r}; rebuild_qp needs a log written by "
+                "the mpc or leg-utility controller (ctrl.mpc.* columns)", key=missing[0])
+        return np.array([row[n] for n in names], float)
+
+    p = "ctrl.mpc."
+    X_ref = get([f"{p}ref.{k}.{s}" for k in range(horizon) for s in STATE_NAMES])
+    contacts = get([f"{p}contact.{k}.{leg}" for k in range(horizon) for leg in LEGS]) > 0.5
+    x0 = get([f"{p}x0.{s}" for s in (*STATE_NAMES, "g")])
+    r = get([f"{p}r.{leg}.{a}" for leg in LEGS for a in "xyz"]).reshape(4, 3)
+    inertia_w = get([f"{p}inertia_w.{i}{j}" for i in range(3) for j in range(3)]).reshape(3, 3)
+    yaw, dt, mass, mu, f_max = get([p + s for s in ("yaw", "dt", "mass", "mu", "f_max")])
+    return build_qp(x0, X_ref.reshape(horizon, 12), contacts.reshape(horizon, 4), mass,
+                    inertia_w, r, yaw, dt, np.asarray(state_weights, float), force_weight, mu,
+                    f_max)

@@ -1,0 +1,114 @@
+"""Raibert-style footholds with MIT's velocity-error and centripetal terms.
+
+For leg :math:`i` with hip position :math:`h_i` in the body frame (plus a
+lateral offset :math:`\\pm 0.065` m outward, scaled to the robot), yaw rate
+command :math:`\\dot\\psi_d`, stance time :math:`T_s` and remaining swing time
+:math:`T_{sw}`, the foothold in the world frame is
+
+.. math::
+
+    p_i = p_{base} + R\\,(R_z(\\dot\\psi_d T_s / 2)\\, h_i + v_d^b\\, T_{sw})
+          + \\mathrm{clip}(\\Delta, -\\Delta_{max}, \\Delta_{max}) ,
+
+    \\Delta_x = \\tfrac12 v_x T_s + k_v (v_x - v_{d,x})
+                + \\tfrac{z}{2 g}\\, v_y \\dot\\psi_d ,\\qquad
+    \\Delta_y = \\tfrac12 v_y T_s + k_v (v_y - v_{d,y})
+                - \\tfrac{z}{2 g}\\, v_x \\dot\\psi_d ,
+
+with the measured world velocity :math:`v`, commanded world velocity
+:math:`v_d`, base height :math:`z`, :math:`k_v = 0.03` s and
+:math:`\\Delta_{max} = 0.3` m (MIT's numbers; MIT multiplies the lateral
+stance term by an extra dtMPC factor, which this implementation does not copy).
+The foothold height is the ground height (0 on flat ground).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+__all__ = ["FootstepConfig", "raibert_footholds", "rot_z"]
+
+G = 9.81
+
+
+@dataclasses.dataclass(frozen=True)
+class FootstepConfig:
+    """Foothold heuristic parameters.
+
+    Attributes
+    ----------
+    lateral_offset : float
+        Outward shift of the hip point, m (MIT: 0.065 on the Mini Cheetah).
+    k_vel : float
+        Velocity-error gain :math:`k_v`, s (MIT: 0.03).
+    max_offset : float
+        Clip :math:`\\Delta_{max}` of the Raibert correction, m (MIT: 0.3).
+    ground_height : float
+        Foothold height, m.
+    """
+
+    lateral_offset: float = 0.065
+    k_vel: float = 0.03
+    max_offset: float = 0.3
+    ground_height: float = 0.0
+
+
+def rot_z(angle: float) -> np.ndarray:
+    """Rotation about z by ``angle`` (rad), shape (3, 3)."""
+    c, s = np.cos(angle), np.sin(angle)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def raibert_footholds(
+    base_pos_w: np.ndarray,
+    R_wb: np.ndarray,
+    hips_b: np.ndarray,
+    v_w: np.ndarray,
+    v_des_w: np.ndarray,
+    yaw_rate_des: float,
+    stance_time: float,
+    swing_remaining: np.ndarray,
+    config: FootstepConfig | None = None,
+) -> np.ndarray:
+    """Footholds of the four legs, world frame, shape (4, 3), m.
+
+    Parameters
+    ----------
+    base_pos_w : ndarray (3,)
+        Base position, world, m.
+    R_wb : ndarray (3, 3)
+        Base orientation (body to world).
+    hips_b : ndarray (4, 3)
+        Hip positions in the body frame, m (legs FR, FL, HR, HL; y > 0 is left).
+    v_w, v_des_w : ndarray (3,)
+        Measured and commanded base velocity, world, m/s.
+    yaw_rate_des : float
+        Commanded yaw rate, rad/s.
+    stance_time : float
+        Stance duration :math:`T_s`, s.
+    swing_remaining : ndarray (4,)
+        Remaining swing time per leg, s.
+    config : FootstepConfig, optional
+        Gains and clip (default :class:`FootstepConfig`).
+    """
+    config = FootstepConfig() if config is None else config
+    hips = np.array(hips_b, dtype=float)
+    side = np.sign(hips[:, 1])
+    hips[:, 1] += side * config.lateral_offset
+    hips = hips @ rot_z(0.5 * yaw_rate_des * stance_time).T
+    v_des_b = R_wb.T @ np.asarray(v_des_w, float)
+    v_des_b[2] = 0.0
+    local = hips + np.asarray(swing_remaining, float)[:, None] * v_des_b
+    p = np.asarray(base_pos_w, float) + local @ R_wb.T
+    z = float(base_pos_w[2])
+    k = 0.5 * z / G
+    kv, w = config.k_vel, yaw_rate_des
+    dx = 0.5 * v_w[0] * stance_time + kv * (v_w[0] - v_des_w[0]) + k * v_w[1] * w
+    dy = 0.5 * v_w[1] * stance_time + kv * (v_w[1] - v_des_w[1]) - k * v_w[0] * w
+    m = config.max_offset
+    p[:, 0] += np.clip(dx, -m, m)
+    p[:, 1] += np.clip(dy, -m, m)
+    p[:, 2] = config.ground_height
+    return p
