@@ -1,0 +1,420 @@
+"""Inverse KKT: the weights of a condensed MPC QP from its logged solutions.
+
+An MPC of MIT's form solves at every call :math:`i`
+
+.. math::
+
+    \\min_U \\; \\sum_{k=1}^{N} \\lVert x_k - x_{ref,k} \\rVert^2_{\\mathrm{diag}(w)}
+    + \\alpha \\lVert U \\rVert^2
+    \\quad \\text{s.t.} \\quad X = A_{qp} x_0 + B_{qp} U ,\\; G U \\le h ,
+
+with :math:`w \\in \\mathbb{R}^{12}_{\\ge 0}` on the 12 physical states (the
+gravity state carries no weight). Its KKT conditions at the logged solution
+:math:`U^\\star`,
+
+.. math::
+
+    2 B_{qp}^T S(w) \\, e + 2 \\alpha U^\\star + G_a^T \\lambda_a = 0 ,\\quad
+    \\lambda_a \\ge 0 ,\\quad e = A_{qp} x_0 + B_{qp} U^\\star - X_{ref} ,
+
+(:math:`G_a` the rows active at :math:`U^\\star`, inactive rows have zero
+multipliers) are *linear* in :math:`\\theta = (w, \\alpha)` and :math:`\\lambda`:
+:math:`D_i \\theta + G_a^T \\lambda_a = 0` with
+:math:`D_i = [\\,2 B_{qp}^T \\mathrm{diag}(e) T ,\\; 2 U^\\star]`, where
+:math:`T` repeats each weight over the horizon. Minimising over :math:`\\lambda_a`
+projects the residual onto the complement of the active normals,
+:math:`P_i = I - G_a^T (G_a^T)^+`, so the whole fit needs only the sufficient
+statistic
+
+.. math::
+
+    \\Sigma = \\sum_i D_i^T P_i D_i \\in \\mathbb{R}^{13 \\times 13},
+
+and the weights solve the small QP :math:`\\min_\\theta \\theta^T \\Sigma \\theta`
+subject to :math:`\\theta \\ge 0` and the normalisation :math:`\\sum_j w_j = 1`.
+Multipliers are recovered per solve afterwards and their signs checked.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Iterable, Sequence
+from typing import Any, Protocol
+
+import numpy as np
+
+from invopt.errors import InfeasibleFitError, NotFittedError, ShapeError
+
+__all__ = [
+    "KKT_TERMS",
+    "InverseKKT",
+    "KKTPlan",
+    "KKTStatistics",
+    "kkt_matrix",
+]
+
+#: Term names of the MPC weights, in MIT's state order, then the force weight.
+KKT_TERMS = (
+    "roll", "pitch", "yaw", "x", "y", "z", "wx", "wy", "wz", "vx", "vy", "vz", "force",
+)  # fmt: skip
+N_W = 12
+N_STATE = 13
+
+
+class KKTPlan(Protocol):
+    """What one logged MPC solve must provide (e.g. a rebuilt ``StanceQP``).
+
+    ``A_qp`` (13 N, 13), ``B_qp`` (13 N, 12 N), ``x0`` (13,), ``X_ref`` (N, 12),
+    ``columns`` (n,) indices of the decision variables in the full force
+    vector, ``C`` (r, n) inequality rows :math:`C U \\le 0`, ``lb``, ``ub`` (n,)
+    bounds (infinite or :math:`\\pm 10^{30}` where there is none), ``horizon``.
+    """
+
+    A_qp: np.ndarray
+    B_qp: np.ndarray
+    x0: np.ndarray
+    X_ref: np.ndarray
+    columns: np.ndarray
+    C: np.ndarray
+    lb: np.ndarray
+    ub: np.ndarray
+    horizon: int
+
+
+_BIG = 1e20
+
+
+def kkt_matrix(plan: KKTPlan, u: np.ndarray, active_tol: float) -> tuple[np.ndarray, np.ndarray]:
+    """The linear map :math:`D_i` and the active constraint normals :math:`G_a`.
+
+    Parameters
+    ----------
+    plan : KKTPlan
+        The QP data of one solve.
+    u : ndarray (n,)
+        The logged solution (stance-reduced variables).
+    active_tol : float
+        A row is active when its slack is at most ``active_tol`` (in the units
+        of the constraint, N).
+
+    Returns
+    -------
+    D : ndarray (n, 13)
+        Gradient of the Lagrangian's cost part with respect to :math:`\\theta`.
+    Ga : ndarray (a, n)
+        Outward normals of the active rows (multipliers :math:`\\ge 0`).
+    """
+    u = np.asarray(u, float)
+    n = plan.columns.size
+    if u.shape != (n,):
+        raise ShapeError(f"expected ({n},) for the plan's forces U, found {u.shape}")
+    N = plan.horizon
+    B = plan.B_qp[:, plan.columns]
+    X = plan.A_qp @ plan.x0 + B @ u
+    ref = np.hstack([plan.X_ref, np.zeros((N, 1))]).reshape(-1)
+    e = (X - ref).reshape(N, N_STATE)[:, :N_W]  # (N, 12)
+    Bw = B.reshape(N, N_STATE, n)[:, :N_W, :]  # (N, 12, n)
+    D = np.empty((n, N_W + 1))
+    D[:, :N_W] = 2.0 * np.einsum("kjn,kj->nj", Bw, e)
+    D[:, N_W] = 2.0 * u
+    rows = []
+    if plan.C.size:
+        slack = -(plan.C @ u)
+        rows.append(plan.C[slack <= active_tol])
+    eye = np.eye(n)
+    up = (plan.ub < _BIG) & (plan.ub - u <= active_tol)
+    lo = (plan.lb > -_BIG) & (u - plan.lb <= active_tol)
+    rows += [eye[up], -eye[lo]]
+    return D, np.vstack(rows) if rows else np.zeros((0, n))
+
+
+def _project_out(D: np.ndarray, Ga: np.ndarray) -> np.ndarray:
+    """:math:`P D` with :math:`P` the projector onto the complement of ``range(Ga.T)``."""
+    if Ga.shape[0] == 0:
+        return D
+    Q, s, _ = np.linalg.svd(Ga.T, full_matrices=False)
+    Q = Q[:, s > 1e-12 * max(s.max(), 1.0)]
+    return D - Q @ (Q.T @ D)
+
+
+@dataclasses.dataclass
+class KKTStatistics:
+    """Additive sufficient statistics of the inverse KKT fit.
+
+    Attributes
+    ----------
+    sigma : ndarray (13, 13)
+        :math:`\\sum_i D_i^T P_i D_i`.
+    gram : ndarray (13, 13)
+        :math:`\\sum_i D_i^T D_i` (scale of the residual, for relative figures).
+    n_solves : int
+        Number of solves accumulated.
+    n_active : int
+        Number of active rows found.
+    """
+
+    sigma: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((13, 13)))
+    gram: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((13, 13)))
+    n_solves: int = 0
+    n_active: int = 0
+
+    def add(self, D: np.ndarray, Ga: np.ndarray) -> None:
+        """Accumulate one solve."""
+        PD = _project_out(D, Ga)
+        self.sigma += PD.T @ PD
+        self.gram += D.T @ D
+        self.n_solves += 1
+        self.n_active += Ga.shape[0]
+
+    def __add__(self, other: KKTStatistics) -> KKTStatistics:
+        return KKTStatistics(
+            self.sigma + other.sigma,
+            self.gram + other.gram,
+            self.n_solves + other.n_solves,
+            self.n_active + other.n_active,
+        )
+
+
+class InverseKKT:
+    """Recover an MPC's ``state_weights`` and ``force_weight`` from its plans.
+
+    Parameters
+    ----------
+    active_tol : float
+        Slack (N) below which a constraint counts as active at the logged plan.
+        Raise it to the noise level when the plans are noisy.
+    interval_tol : float
+        Relative tolerance :math:`\\epsilon` of the identifiability intervals:
+        each weight is minimised and maximised over
+        :math:`\\theta^T \\Sigma \\theta \\le (1 + \\epsilon) f^\\star + f_0`.
+    residual_floor : float
+        :math:`f_0 = \\rho^2 \\, \\theta^{\\star T} (\\sum_i D_i^T D_i) \\theta^\\star`: residuals
+        below a relative KKT residual :math:`\\rho` count as exact.
+    identified_width : float
+        A weight is reported as identified when its interval is narrower than
+        this fraction of the largest normalised weight.
+    residual_tol : float
+        Median relative KKT residual above which the log is reported as not
+        explained by this class of QP.
+
+    Attributes
+    ----------
+    weights_ : dict
+        Term -> normalised weight (state weights sum to one; the force weight
+        on the same scale).
+    intervals_ : dict
+        Term -> ``[low, high]``.
+    identified_ : dict
+        Term -> bool.
+    residual_ : ndarray (n_solves,)
+        Relative KKT residual :math:`\\lVert P_i D_i \\theta \\rVert / \\lVert D_i \\theta \\rVert`
+        per solve (available after :meth:`fit`).
+    explained_ : bool
+        Whether the median residual is at most ``residual_tol``.
+    multipliers_min_ : float
+        Smallest recovered multiplier (negative values mean a constraint was
+        wrongly taken as active).
+    """
+
+    normalisation = "state weights sum to 1; force weight on the same scale"
+
+    def __init__(
+        self,
+        active_tol: float = 1e-6,
+        interval_tol: float = 1e-3,
+        residual_floor: float = 1e-6,
+        identified_width: float = 1e-3,
+        residual_tol: float = 1e-3,
+    ) -> None:
+        self.active_tol = active_tol
+        self.interval_tol = interval_tol
+        self.residual_floor = residual_floor
+        self.identified_width = identified_width
+        self.residual_tol = residual_tol
+
+    # -- fitting ---------------------------------------------------------------------
+    def fit_plans(self, plans: Sequence[KKTPlan], forces: Sequence[np.ndarray]) -> InverseKKT:
+        """Fit from QP data and logged solutions (stance-reduced variables)."""
+        plans, forces = list(plans), [np.asarray(u, float) for u in forces]
+        if len(plans) != len(forces):
+            raise ShapeError(
+                f"expected one force vector per plan, found {len(forces)} for {len(plans)} plans"
+            )
+        if not plans:
+            raise InfeasibleFitError("no MPC solves to fit: the log carries no plans")
+        stats = KKTStatistics()
+        blocks = []
+        for plan, u in zip(plans, forces, strict=True):
+            D, Ga = kkt_matrix(plan, u, self.active_tol)
+            stats.add(D, Ga)
+            blocks.append((D, Ga))
+        self.fit_stats(stats)
+        self._residuals(blocks)
+        return self
+
+    def fit_stats(self, stats: KKTStatistics) -> InverseKKT:
+        """Fit from accumulated :class:`KKTStatistics` (no per-solve residuals).
+
+        Terms whose column of :math:`D` vanishes on every solve (a state that
+        never deviates from its reference, or a plan with zero forces) are not
+        excited: they are left out of the normalisation, their interval is
+        :math:`[0, \\infty)` and :attr:`unexcited_` names them.
+        """
+        g = np.diag(stats.gram)
+        excited = g > 1e-20 * max(g.max(), 1e-300)
+        if not excited[:N_W].any():
+            raise InfeasibleFitError(
+                "no state deviates from its reference in any logged plan, so no state weight "
+                "can be identified; log a run with tracking error (a push, a velocity change)"
+            )
+        idx = np.flatnonzero(excited)
+        is_w = idx < N_W
+        sub = stats.sigma[np.ix_(idx, idx)]
+        th_sub, fstar = _min_quadratic(sub, is_w)
+        theta = np.zeros(N_W + 1)
+        theta[idx] = th_sub
+        self.stats_ = stats
+        self.theta_ = theta
+        self.objective_ = fstar
+        floor = self.residual_floor**2 * float(theta @ stats.gram @ theta)
+        lo_sub, hi_sub = _intervals(sub, fstar, self.interval_tol, floor, is_w)
+        low, high = np.zeros(N_W + 1), np.full(N_W + 1, np.inf)
+        low[idx], high[idx] = lo_sub, hi_sub
+        scale = max(theta[:N_W].max(), 1e-300)
+        self.unexcited_ = [KKT_TERMS[j] for j in np.flatnonzero(~excited)]
+        self.weights_ = {k: float(v) for k, v in zip(KKT_TERMS, theta, strict=True)}
+        self.intervals_ = {
+            k: [float(a), float(b)] for k, a, b in zip(KKT_TERMS, low, high, strict=True)
+        }
+        self.identified_ = {
+            k: bool(b - a <= self.identified_width * scale)
+            for k, a, b in zip(KKT_TERMS, low, high, strict=True)
+        }
+        d = _scaling(sub)
+        ev = np.linalg.eigvalsh(sub / np.outer(d, d))
+        # Directions (in scaled coordinates) as flat as the best one, less the scale.
+        flat = int(np.sum(ev <= ev[0] + 1e-9 * ev[-1])) - 1
+        self.family_dimension_ = max(flat, 0) + len(self.unexcited_)
+        self.residual_ = None
+        self.explained_ = None
+        self.multipliers_min_ = None
+        return self
+
+    def _residuals(self, blocks: Iterable[tuple[np.ndarray, np.ndarray]]) -> None:
+        theta = self.theta_
+        res, lam_min = [], np.inf
+        for D, Ga in blocks:
+            r = D @ theta
+            pr = _project_out(r[:, None], Ga)[:, 0]
+            res.append(np.linalg.norm(pr) / max(np.linalg.norm(r), 1e-300))
+            if Ga.shape[0]:
+                lam = np.linalg.lstsq(Ga.T, -(r - pr), rcond=None)[0]
+                lam_min = min(lam_min, float(lam.min()))
+        self.residual_ = np.asarray(res)
+        self.explained_ = bool(np.median(self.residual_) <= self.residual_tol)
+        self.multipliers_min_ = None if not np.isfinite(lam_min) else lam_min
+
+    # -- results ---------------------------------------------------------------------
+    def _check(self) -> None:
+        if not hasattr(self, "theta_"):
+            raise NotFittedError("this InverseKKT is not fitted yet; call fit_plans() first")
+
+    def state_weights(self) -> np.ndarray:
+        """Normalised state weights (12,), MIT order."""
+        self._check()
+        return self.theta_[:N_W].copy()
+
+    def summary(self) -> dict[str, Any]:
+        """FIT.json-ready results."""
+        self._check()
+        res = self.residual_
+        return {
+            "model": "mpc",
+            "structure": "diagonal",
+            "weights": self.weights_,
+            "intervals": self.intervals_,
+            "identified": self.identified_,
+            "normalisation": self.normalisation,
+            "family_dimension": self.family_dimension_,
+            "kkt_residual_median": None if res is None else float(np.median(res)),
+            "kkt_residual_max": None if res is None else float(np.max(res)),
+            "explained": self.explained_,
+            "n_solves": self.stats_.n_solves,
+        }
+
+
+def _scaling(sigma: np.ndarray) -> np.ndarray:
+    """Column scales :math:`d_j = \\sqrt{\\Sigma_{jj}}` (1 for unexcited terms)."""
+    d = np.sqrt(np.maximum(np.diag(sigma), 0.0))
+    d[d <= 1e-300] = 1.0
+    return d
+
+
+def _min_quadratic(sigma: np.ndarray, is_w: np.ndarray) -> tuple[np.ndarray, float]:
+    """Minimise :math:`\\theta^T \\Sigma \\theta`, :math:`\\theta \\ge 0`, state weights sum 1.
+
+    Solved in the scaled variable :math:`\\phi = d \\odot \\theta` (unit diagonal).
+    When the smallest eigenvector of the scaled matrix is sign-definite it is the
+    exact minimiser (the noise-free case); otherwise a QP (cvxpy + Clarabel).
+    """
+    d = _scaling(sigma)
+    S = sigma / np.outer(d, d)
+    _, vecs = np.linalg.eigh(0.5 * (S + S.T))
+    v = vecs[:, 0] / d
+    v = v * np.sign(v[np.argmax(np.abs(v))])
+    if v[is_w].sum() > 0 and v.min() >= -1e-9 * np.abs(v).max():
+        th = np.maximum(v, 0.0) / np.maximum(v, 0.0)[is_w].sum()
+        return th, float(th @ sigma @ th)
+    import cvxpy as cp
+
+    L = _factor(S)
+    phi = cp.Variable(sigma.shape[0], nonneg=True)
+    norm = (is_w / d) @ phi == 1
+    prob = cp.Problem(cp.Minimize(cp.sum_squares(L @ phi)), [norm])
+    prob.solve(solver=cp.CLARABEL)
+    if prob.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or phi.value is None:
+        raise InfeasibleFitError(
+            f"the inverse KKT QP ended with status {prob.status}; check the logged plans "
+            "(are there solves with stance feet and nonzero tracking error?)"
+        )
+    th = np.maximum(phi.value, 0.0) / d
+    th /= th[is_w].sum()
+    return th, float(th @ sigma @ th)
+
+
+def _factor(sigma: np.ndarray) -> np.ndarray:
+    """A square root :math:`L` with :math:`L^T L = \\Sigma` (eigen-decomposition)."""
+    vals, vecs = np.linalg.eigh(0.5 * (sigma + sigma.T))
+    return (vecs * np.sqrt(np.maximum(vals, 0.0))).T
+
+
+def _intervals(
+    sigma: np.ndarray, fstar: float, tol: float, floor: float, is_w: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Min and max of each normalised weight over the near-optimal set (2 x 13 SOCPs).
+
+    The set is :math:`\\{\\theta \\ge 0 : \\sum_{j<12} \\theta_j = 1,\\;
+    \\theta^T \\Sigma \\theta \\le (1 + \\epsilon) f^\\star + f_0\\}`, built once
+    with a cvxpy parameter for the objective and re-solved, in scaled variables.
+    """
+    import cvxpy as cp
+
+    d = _scaling(sigma)
+    S = sigma / np.outer(d, d)
+    L = _factor(S)
+    bound = np.sqrt((1.0 + tol) * fstar + floor)
+    n = sigma.shape[0]
+    phi = cp.Variable(n, nonneg=True)
+    c = cp.Parameter(n)
+    prob = cp.Problem(cp.Maximize(c @ phi), [(is_w / d) @ phi == 1, cp.norm(L @ phi) <= bound])
+    low, high = np.empty(n), np.empty(n)
+    for j in range(n):
+        for sign, out in ((1.0, high), (-1.0, low)):
+            c.value = sign * np.eye(n)[j]
+            prob.solve(solver=cp.CLARABEL)
+            if phi.value is None:
+                raise InfeasibleFitError(
+                    f"interval problem for term {j} ended with status {prob.status}"
+                )
+            out[j] = phi.value[j] / d[j]
+    return np.maximum(low, 0.0), high
