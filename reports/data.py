@@ -1,0 +1,374 @@
+"""What a report shows: the plain-data contract between the scorer and the renderers.
+
+Every renderer (:mod:`reports.html`, :mod:`reports.console`, :mod:`reports.rerun`)
+takes a :class:`ReportData` and nothing else from the analysis, so the
+presentation does not depend on how the numbers were computed. All text in it is
+treated as *untrusted*: renderers escape it (a controller named
+``<script>alert(1)</script>`` is shown as those characters).
+
+The verdict wording is not made here: :mod:`invopt.score` writes the sentences,
+this layer only renders them.
+
+A weight is reported relative to the normalisation (reward weights are only
+defined up to a common scale, see ``theory.md`` sec. 4): with the reward
+
+.. math::
+
+    r(x, F) = -(x - x_d)^T H_X (x - x_d) - F^T H_F F ,
+
+``Weight(term="height", value=2.0, low=1.5, high=2.6)`` says the height entry of
+``diag H_X`` is 2.0 times the normalising quantity, and every weight in
+``[1.5, 2.6]`` explains the data within the fit tolerance.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime
+import math
+from collections.abc import Mapping, Sequence
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from invopt.errors import InvoptError
+
+if TYPE_CHECKING:
+    from invopt.log import Log
+
+__all__ = [
+    "MODELS",
+    "PACKAGES",
+    "Provenance",
+    "ReportData",
+    "ReportDataError",
+    "ScoreEntry",
+    "Trace",
+    "Weight",
+    "package_versions",
+    "provenance_from_log",
+]
+
+#: The reduced models a verdict can be relative to (``theory.md`` sec. 1).
+MODELS = ("single rigid body", "joint space")
+
+#: Distributions whose versions go into the provenance section.
+PACKAGES = (
+    "invopt",
+    "numpy",
+    "scipy",
+    "mujoco",
+    "pin",
+    "cvxpy",
+    "clarabel",
+    "pandas",
+    "pyarrow",
+    "rerun-sdk",
+)
+
+
+class ReportDataError(InvoptError, ValueError):
+    """The data given to a report is inconsistent (names the field and the fix)."""
+
+
+def _finite(name: str, value: float | None, allow_none: bool = True) -> None:
+    if value is None and allow_none:
+        return
+    if not isinstance(value, int | float) or isinstance(value, bool) or not math.isfinite(value):
+        raise ReportDataError(f"{name}: expected a finite number, found {value!r}")
+
+
+@dataclasses.dataclass(frozen=True)
+class Weight:
+    """One normalised reward weight and its identifiability interval.
+
+    Attributes
+    ----------
+    term : str
+        Name of the state or force term ("height", "yaw rate", "force").
+    value : float
+        Point estimate, >= 0, relative to the normalisation of :class:`ReportData`.
+    low, high : float or None
+        Interval of weights that explain the data within tolerance
+        (``low <= value <= high``; ``high`` may be ``inf``); ``None`` when not computed.
+    identified : bool
+        Whether the data identify the weight (a narrow interval).
+    group : str
+        ``"state"`` (an entry of ``H_X``) or ``"force"`` (an entry of ``H_F``).
+    """
+
+    term: str
+    value: float
+    low: float | None = None
+    high: float | None = None
+    identified: bool = True
+    group: str = "state"
+
+    def __post_init__(self) -> None:
+        _finite(f"weight {self.term!r} value", self.value, allow_none=False)
+        if self.value < 0:
+            raise ReportDataError(
+                f"weight {self.term!r}: expected a value >= 0 (weights of a PSD diagonal), "
+                f"found {self.value}"
+            )
+        if (self.low is None) != (self.high is None):
+            raise ReportDataError(
+                f"weight {self.term!r}: give both low and high of the interval, or neither"
+            )
+        if self.low is not None and self.high is not None:
+            if math.isnan(self.low) or math.isnan(self.high) or self.low < 0:
+                raise ReportDataError(
+                    f"weight {self.term!r}: expected 0 <= low <= high, found "
+                    f"[{self.low}, {self.high}]"
+                )
+            tol = 1e-9 * max(1.0, abs(self.value))
+            if not (self.low - tol <= self.value <= self.high + tol):
+                raise ReportDataError(
+                    f"weight {self.term!r}: expected low <= value <= high, found "
+                    f"{self.low} <= {self.value} <= {self.high}; the interval must contain "
+                    "the point estimate"
+                )
+        if self.group not in ("state", "force"):
+            raise ReportDataError(
+                f"weight {self.term!r}: group must be 'state' or 'force', found {self.group!r}"
+            )
+
+
+@dataclasses.dataclass(frozen=True)
+class ScoreEntry:
+    """One line of the scorecard (``theory.md`` sec. 7).
+
+    Attributes
+    ----------
+    criterion : str
+        The criterion ("stability", "long-term evaluation", ...).
+    value : float, int, str or None
+        The measured number (or a short text such as ``"3 of 12"``); ``None`` when not
+        measured (then ``method`` says why).
+    unit : str
+        Unit of ``value`` (``""`` when dimensionless).
+    method : str
+        How it was measured, in plain words.
+    passed : bool or None
+        Pass/fail against the criterion's threshold, ``None`` when there is none.
+    """
+
+    criterion: str
+    value: float | int | str | None
+    unit: str
+    method: str
+    passed: bool | None = None
+
+    def __post_init__(self) -> None:
+        if isinstance(self.value, float) and not math.isfinite(self.value):
+            raise ReportDataError(
+                f"scorecard {self.criterion!r}: expected a finite value, found {self.value}; "
+                "use None for 'not measured' and say why in method"
+            )
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Trace:
+    """Several signals of one quantity on a common time base (one small plot).
+
+    Attributes
+    ----------
+    name : str
+        Quantity ("FR f_z", "forward velocity").
+    unit : str
+        Unit of every line ("N", "m/s").
+    t : numpy.ndarray
+        Time, s, shape ``(N,)``, strictly increasing.
+    lines : tuple of (label, numpy.ndarray)
+        Each a label ("logged", "reproduced", "commanded") and values of shape
+        ``(N,)``; NaN marks a gap. The first line is the reference.
+    """
+
+    name: str
+    unit: str
+    t: np.ndarray
+    lines: tuple[tuple[str, np.ndarray], ...]
+
+    def __post_init__(self) -> None:
+        t = np.array(self.t, dtype=np.float64)
+        if t.ndim != 1 or t.size < 2:
+            raise ReportDataError(
+                f"trace {self.name!r}: expected t of shape (N,) with N >= 2, found {t.shape}"
+            )
+        if not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
+            raise ReportDataError(
+                f"trace {self.name!r}: t must be finite and strictly increasing"
+            )
+        if not self.lines:
+            raise ReportDataError(f"trace {self.name!r}: give at least one line")
+        lines = []
+        for label, values in self.lines:
+            y = np.array(values, dtype=np.float64)
+            if y.shape != t.shape:
+                raise ReportDataError(
+                    f"trace {self.name!r}, line {label!r}: expected shape {t.shape} like t, "
+                    f"found {y.shape}"
+                )
+            y.flags.writeable = False
+            lines.append((str(label), y))
+        t.flags.writeable = False
+        object.__setattr__(self, "t", t)
+        object.__setattr__(self, "lines", tuple(lines))
+
+    @classmethod
+    def pair(
+        cls,
+        name: str,
+        unit: str,
+        t: np.ndarray,
+        reference: np.ndarray,
+        other: np.ndarray,
+        labels: tuple[str, str] = ("logged", "reproduced"),
+    ) -> Trace:
+        """A trace of two lines, e.g. logged vs reproduced force."""
+        return cls(name, unit, t, ((labels[0], reference), (labels[1], other)))
+
+
+@dataclasses.dataclass(frozen=True)
+class Provenance:
+    """Where the numbers come from.
+
+    Attributes
+    ----------
+    metadata : mapping
+        The log's metadata (:class:`invopt.log.LogMeta` as a dict), JSON-like.
+    versions : mapping
+        Distribution name -> version (see :func:`package_versions`).
+    generated : str
+        UTC time the report was generated, ISO 8601.
+    """
+
+    metadata: Mapping[str, Any]
+    versions: Mapping[str, str]
+    generated: str = dataclasses.field(
+        default_factory=lambda: datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds")
+    )
+
+
+@dataclasses.dataclass(frozen=True)
+class ReportData:
+    """Everything a report shows.
+
+    Attributes
+    ----------
+    title : str
+        Page title.
+    controller : str
+        Controller name (user text: always escaped).
+    model : str
+        Reduced model the verdict is relative to, one of :data:`MODELS`.
+    reward_class : str
+        Class of rewards searched ("diagonal H_X, H_F; tau fitted").
+    verdict : tuple of str
+        Plain-words verdict sentences, written by :mod:`invopt.score`.
+    weights : tuple of Weight
+        Normalised weights with intervals.
+    normalisation : str
+        How the weights are normalised ("trace H_F = 1").
+    tau : float or None
+        Fitted discount time constant, s.
+    r2 : float or None
+        Share of the stance-force variance the fitted policy explains.
+    scorecard : tuple of ScoreEntry
+        One entry per criterion.
+    forces : tuple of Trace
+        Logged vs reproduced forces (per foot or per joint).
+    tracking : tuple of Trace
+        Commanded vs measured velocity / height.
+    provenance : Provenance or None
+        Log metadata and package versions.
+    """
+
+    title: str
+    controller: str
+    model: str
+    reward_class: str
+    verdict: tuple[str, ...]
+    weights: tuple[Weight, ...]
+    normalisation: str
+    tau: float | None
+    r2: float | None
+    scorecard: tuple[ScoreEntry, ...] = ()
+    forces: tuple[Trace, ...] = ()
+    tracking: tuple[Trace, ...] = ()
+    provenance: Provenance | None = None
+
+    def __post_init__(self) -> None:
+        if self.model not in MODELS:
+            raise ReportDataError(
+                f"model: expected one of {', '.join(map(repr, MODELS))}, found {self.model!r}"
+            )
+        if isinstance(self.verdict, str):
+            raise ReportDataError("verdict: expected a tuple of sentences, found a single str")
+        for name in ("verdict", "weights", "scorecard", "forces", "tracking"):
+            object.__setattr__(self, name, tuple(getattr(self, name)))
+        _finite("tau", self.tau)
+        if self.tau is not None and self.tau <= 0:
+            raise ReportDataError(f"tau: expected a time constant > 0 s, found {self.tau}")
+        _finite("r2", self.r2)
+        if self.r2 is not None and self.r2 > 1:
+            raise ReportDataError(f"r2: expected a value <= 1, found {self.r2}")
+        terms = [w.term for w in self.weights]
+        dup = sorted({x for x in terms if terms.count(x) > 1})
+        if dup:
+            raise ReportDataError(f"weights: duplicate terms {dup}; name each term once")
+        _check_types("weights", self.weights, Weight)
+        _check_types("scorecard", self.scorecard, ScoreEntry)
+        _check_types("forces", self.forces, Trace)
+        _check_types("tracking", self.tracking, Trace)
+
+    def summary(self) -> dict[str, Any]:
+        """JSON-ready dict of the verdict, weights, tau, r2 and scorecard (no series)."""
+        return {
+            "title": self.title,
+            "controller": self.controller,
+            "model": self.model,
+            "reward_class": self.reward_class,
+            "verdict": list(self.verdict),
+            "normalisation": self.normalisation,
+            "tau": self.tau,
+            "r2": self.r2,
+            "weights": [_jsonable(dataclasses.asdict(w)) for w in self.weights],
+            "scorecard": [dataclasses.asdict(s) for s in self.scorecard],
+        }
+
+
+def _jsonable(d: dict[str, Any]) -> dict[str, Any]:
+    return {k: (None if isinstance(v, float) and math.isinf(v) else v) for k, v in d.items()}
+
+
+def _check_types(name: str, items: Sequence[Any], cls: type) -> None:
+    for i, item in enumerate(items):
+        if not isinstance(item, cls):
+            raise ReportDataError(
+                f"{name}[{i}]: expected a {cls.__name__}, found {type(item).__name__}"
+            )
+
+
+def package_versions(names: Sequence[str] = PACKAGES) -> dict[str, str]:
+    """Installed versions of ``names`` (``"not installed"`` for a missing one)."""
+    from importlib import metadata
+
+    out = {}
+    for name in names:
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = "not installed"
+    return out
+
+
+def provenance_from_log(log: Log, versions: Mapping[str, str] | None = None) -> Provenance:
+    """Provenance of a report on ``log``: its metadata and the installed versions."""
+    import json
+
+    meta = json.loads(log.meta.to_json())
+    meta["samples"] = len(log)
+    if len(log):
+        meta["duration_s"] = float(log.t[-1] - log.t[0])
+    return Provenance(metadata=meta, versions=dict(versions or package_versions()))

@@ -1,0 +1,186 @@
+"""Inline SVG figures of a report (matplotlib, SVG backend, imported lazily).
+
+Every function returns the text of one ``<svg>`` element, ready to be placed in
+an HTML page: no XML prolog, no external references, text kept as text
+(``svg.fonttype = none``) so it stays searchable and small. Long series are
+decimated with a min/max envelope (:func:`decimate`), so a 10 s log at 500 Hz
+draws as fast as a short one and no peak is lost.
+"""
+
+from __future__ import annotations
+
+import io
+import math
+import re
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from reports.data import Trace, Weight
+
+__all__ = ["MAX_POINTS", "decimate", "traces_svg", "weights_svg"]
+
+#: Points per plotted line after decimation.
+MAX_POINTS = 600
+
+_COLORS = ("#1f4e79", "#d1495b", "#2e8b57", "#edae49", "#6a4c93")
+_RC = {
+    "svg.fonttype": "none",
+    "font.family": "sans-serif",
+    "font.size": 8.0,
+    "axes.spines.top": False,
+    "axes.spines.right": False,
+    "axes.grid": True,
+    "grid.color": "#dddddd",
+    "grid.linewidth": 0.5,
+    "lines.linewidth": 1.0,
+    "path.simplify": True,
+    "axes.formatter.useoffset": False,
+}
+
+
+def _plain(text: str) -> str:
+    """User text shown as typed: escape ``$`` so matplotlib does not parse mathtext."""
+    return str(text).replace("$", r"\$")
+
+
+def decimate(t: np.ndarray, y: np.ndarray, max_points: int = MAX_POINTS) -> tuple[np.ndarray, ...]:
+    """Reduce a line to at most ``max_points`` points, keeping each bin's min and max.
+
+    The samples are cut into ``max_points // 2`` bins of equal count; each bin
+    keeps the samples of its minimum and its maximum, in time order, so the
+    envelope (and every peak) survives. A line with NaN gaps is strided instead.
+
+    Parameters
+    ----------
+    t, y : numpy.ndarray
+        Time and values, shape ``(N,)``.
+    max_points : int
+        Upper bound on the points returned (>= 2).
+
+    Returns
+    -------
+    t, y : numpy.ndarray
+        The kept samples (a subset of the input, in order).
+    """
+    n = len(t)
+    if n <= max_points:
+        return t, y
+    if np.isnan(y).any():
+        idx = np.unique(np.r_[np.arange(0, n, math.ceil(n / max_points)), n - 1])
+        return t[idx], y[idx]
+    bins = max(1, max_points // 2)
+    m = math.ceil(n / bins)
+    padded = np.full(bins * m, np.nan)
+    padded[:n] = y
+    rows = padded.reshape(bins, m)
+    valid = ~np.all(np.isnan(rows), axis=1)
+    base = np.arange(bins)[valid] * m
+    lo = base + np.nanargmin(rows[valid], axis=1)
+    hi = base + np.nanargmax(rows[valid], axis=1)
+    idx = np.unique(np.concatenate([lo, hi]))
+    return t[idx], y[idx]
+
+
+def _figure(width: float, height: float) -> Any:
+    from matplotlib.backends.backend_svg import FigureCanvasSVG
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(width, height), layout="constrained")
+    FigureCanvasSVG(fig)
+    return fig
+
+
+def _to_svg(fig: Any, label: str, salt: str) -> str:
+    import matplotlib
+
+    buf = io.StringIO()
+    with matplotlib.rc_context({"svg.hashsalt": salt, "svg.fonttype": "none"}):
+        fig.savefig(buf, format="svg", metadata={"Date": None, "Creator": None})
+    text = buf.getvalue()
+    text = text[text.index("<svg") :]
+    # drop fixed pt sizes so CSS can scale it; keep the viewBox for the aspect ratio
+    text = re.sub(r'<svg([^>]*?) width="[^"]*" height="[^"]*"', r"<svg\1", text, count=1)
+    label = label.replace("&", "&amp;").replace('"', "&quot;").replace("<", "&lt;")
+    return text.replace("<svg", f'<svg role="img" aria-label="{label}"', 1)
+
+
+def weights_svg(weights: Sequence[Weight], salt: str = "weights") -> str:
+    """Horizontal bar chart of normalised weights with interval whiskers, log scale.
+
+    Bars are the point estimates; whiskers span ``[low, high]``; an unbounded
+    ``high`` is drawn as an arrow to the right edge; unidentified weights are grey
+    and hatched. A zero weight is drawn at the floor of the axis (marked "0").
+    """
+    import matplotlib
+
+    if not weights:
+        raise ValueError("weights_svg needs at least one weight")
+    with matplotlib.rc_context(_RC):
+        fig = _figure(6.4, 0.9 + 0.28 * len(weights))
+        ax = fig.add_subplot()
+        positive = [v for w in weights for v in (w.value, w.low, w.high) if v and math.isfinite(v)]
+        lo_axis = min(positive) / 3 if positive else 1e-3
+        hi_axis = max(positive) * 3 if positive else 1.0
+        y = np.arange(len(weights))[::-1]
+        for yi, w in zip(y, weights, strict=True):
+            color = _COLORS[0] if w.group == "state" else _COLORS[1]
+            kwargs = {"color": color} if w.identified else {
+                "color": "#bbbbbb", "hatch": "///", "edgecolor": "#777777"}
+            value = max(w.value, lo_axis)
+            ax.barh(yi, value - lo_axis, left=lo_axis, height=0.6, **kwargs)
+            if w.value == 0:
+                ax.annotate("0", (lo_axis, yi), xytext=(3, -3), textcoords="offset points")
+            if w.low is not None and w.high is not None:
+                low = max(w.low, lo_axis)
+                high = w.high if math.isfinite(w.high) else hi_axis
+                ax.plot([low, high], [yi, yi], color="#222222", linewidth=1.2)
+                ax.plot([low], [yi], marker="|", color="#222222", markersize=8)
+                marker = "|" if math.isfinite(w.high) else ">"
+                ax.plot([high], [yi], marker=marker, color="#222222", markersize=8)
+        ax.set_xscale("log")
+        ax.set_xlim(lo_axis, hi_axis)
+        ax.set_yticks(y, [_plain(w.term) for w in weights])
+        ax.set_xlabel("normalised weight (log scale); whiskers: identifiability interval")
+        ax.grid(axis="y", visible=False)
+        return _to_svg(fig, "bar chart of the normalised weights with intervals", salt)
+
+
+def traces_svg(
+    traces: Sequence[Trace], title: str = "", ncols: int = 2, salt: str = "traces"
+) -> str:
+    """Small multiples: one panel per :class:`Trace`, its lines overlaid.
+
+    The first line of each trace (the reference) is drawn solid and dark, the
+    others dashed in colour; every line is decimated to :data:`MAX_POINTS`.
+    """
+    import matplotlib
+
+    if not traces:
+        raise ValueError("traces_svg needs at least one trace")
+    ncols = max(1, min(ncols, len(traces)))
+    nrows = math.ceil(len(traces) / ncols)
+    with matplotlib.rc_context(_RC):
+        fig = _figure(3.4 * ncols, 0.4 + 1.9 * nrows)
+        axes = fig.subplots(nrows, ncols, squeeze=False, sharex=True)
+        for k, ax in enumerate(axes.flat):
+            if k >= len(traces):
+                ax.set_visible(False)
+                continue
+            trace = traces[k]
+            for i, (label, values) in enumerate(trace.lines):
+                td, yd = decimate(trace.t, values)
+                style = {"color": "#222222"} if i == 0 else {
+                    "color": _COLORS[i % len(_COLORS)], "linestyle": "--"}
+                ax.plot(td, yd, label=_plain(label), **style)
+            name = f"{trace.name} [{trace.unit}]" if trace.unit else trace.name
+            ax.set_title(_plain(name),
+                         fontsize=8.5, loc="left")
+            if k // ncols == nrows - 1 or k + ncols >= len(traces):
+                ax.set_xlabel("time [s]")
+        handles, labels = axes.flat[0].get_legend_handles_labels()
+        fig.legend(handles, labels, loc="outside upper right", ncols=len(labels), frameon=False)
+        if title:
+            fig.suptitle(_plain(title), fontsize=9)
+        return _to_svg(fig, title or "time series", salt)

@@ -1,0 +1,116 @@
+"""The HTML report: one self-contained file (no network), Jinja2 with autoescape.
+
+The page has six sections (verdict, weights with intervals, logged vs
+reproduced forces, tracking, scorecard, provenance). Figures are inline SVG
+from :mod:`reports.figures`; there is no JavaScript, and a Content-Security-Policy
+of ``default-src 'none'`` forbids the browser to fetch anything. All text of
+:class:`~reports.data.ReportData` is escaped by the template engine.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+from reports.data import ReportData, Weight
+
+__all__ = ["TEMPLATE", "render_html", "write_html"]
+
+#: Template file, in ``reports/templates``.
+TEMPLATE = "report.html.j2"
+_TEMPLATES = Path(__file__).parent / "templates"
+
+
+def _num(value: Any, digits: int = 3, suffix: str = "") -> str:
+    """Format a number with ``digits`` significant digits (text passes through)."""
+    if value is None:
+        return "not measured"
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        return f"{value}{suffix}"
+    if isinstance(value, int):
+        return f"{value}{suffix}"
+    if math.isinf(value):
+        return "∞" if value > 0 else "-∞"
+    return f"{value:.{digits}g}{suffix}"
+
+
+def _interval(w: Weight) -> str:
+    if w.low is None or w.high is None:
+        return "not computed"
+    return f"[{_num(w.low)}, {_num(w.high)}]"
+
+
+@functools.lru_cache(maxsize=1)
+def _environment() -> Any:
+    import jinja2
+
+    env = jinja2.Environment(
+        loader=jinja2.FileSystemLoader(_TEMPLATES),
+        autoescape=True,
+        undefined=jinja2.StrictUndefined,
+        trim_blocks=True,
+        lstrip_blocks=True,
+    )
+    env.filters["num"] = _num
+    env.filters["interval"] = _interval
+    return env
+
+
+def render_html(data: ReportData) -> str:
+    """Return the report page as HTML text.
+
+    Parameters
+    ----------
+    data : ReportData
+        What to show; every string in it is escaped.
+
+    Returns
+    -------
+    str
+        A complete, self-contained HTML document.
+    """
+    from markupsafe import Markup
+
+    from reports.figures import traces_svg, weights_svg
+
+    weights = Markup(weights_svg(data.weights)) if data.weights else ""
+    forces = (
+        Markup(traces_svg(data.forces, ncols=2, salt="forces")) if data.forces else ""
+    )
+    tracking = (
+        Markup(traces_svg(data.tracking, ncols=2, salt="tracking")) if data.tracking else ""
+    )
+    metadata = (
+        json.dumps(data.provenance.metadata, indent=2, sort_keys=True, default=str)
+        if data.provenance
+        else ""
+    )
+    versions = dict(data.provenance.versions) if data.provenance else {}
+    return _environment().get_template(TEMPLATE).render(
+        data=data,
+        weights_svg=weights,
+        forces_svg=forces,
+        tracking_svg=tracking,
+        metadata_json=metadata,
+        versions=versions,
+        n_identified=sum(w.identified for w in data.weights),
+    )
+
+
+def write_html(path: str | Path, data: ReportData) -> Path:
+    """Render ``data`` and write it to ``path`` atomically (temp file + rename).
+
+    Returns
+    -------
+    pathlib.Path
+        The path written.
+    """
+    from invopt.log import _atomic_write
+
+    path = Path(path)
+    text = render_html(data)
+    _atomic_write(path, lambda tmp: Path(tmp).write_text(text, encoding="utf-8"))
+    return path
