@@ -127,7 +127,7 @@ def _writer(fmt: str):
 
         return lambda log, path, **kw: write_tabular(log, path, fmt, **kw)
     if fmt == "rosbag":
-        from invopt.importers.rosbag import write_rosbag
+        from invopt.importers.rosbag_writer import write_rosbag
 
         return write_rosbag
     if fmt == "lcm":
