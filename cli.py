@@ -90,9 +90,41 @@ def _run_config_list(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_import(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "import",
+        help="convert a foreign log (CSV, Parquet, ROS bag, MCAP, LCM, HDF5) to an invopt log",
+        description="Read a log recorded elsewhere and write it as an invopt Parquet log. The "
+        "format is detected from the content; a TOML mapping file says which column, topic or "
+        "dataset is which field (see datasets/README.md, 'Importing other formats').",
+    )
+    p.add_argument("path", metavar="PATH", help="the file (or ROS 2 bag folder) to import")
+    p.add_argument(
+        "--format",
+        default="auto",
+        choices=("auto", "csv", "parquet", "rosbag", "lcm", "hdf5"),
+        help="source format (default: detect from the content)",
+    )
+    p.add_argument("--mapping", default=None, metavar="MAP.toml", help="column/topic mapping")
+    p.add_argument("--robot", default=None, help="robot the joints map to: go2, go1, a1")
+    p.add_argument("--out", required=True, metavar="LOG.parquet", help="where to write the log")
+    p.set_defaults(run=_run_import)
+
+
+def _run_import(args: argparse.Namespace) -> int:
+    from invopt.importers import import_log
+
+    log = import_log(args.path, format=args.format, mapping=args.mapping, robot=args.robot)
+    path = log.write(args.out)
+    print(f"{log!r} imported from {args.path} ({log.meta.source_format})")
+    print(f"log written to {path.resolve()}")
+    return 0
+
+
 COMMANDS: tuple[Callable[[argparse._SubParsersAction], None], ...] = (
     _add_simulate,
     _add_config,
+    _add_import,
 )
 
 
