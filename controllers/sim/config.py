@@ -1,0 +1,133 @@
+"""Settings of a closed-loop simulation: :class:`SimConfig`, :class:`Push`, :class:`SensorNoise`."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Literal
+
+from invopt.errors import ConfigError
+
+__all__ = ["Push", "SensorNoise", "SimConfig"]
+
+
+@dataclasses.dataclass(frozen=True)
+class Push:
+    """A constant external force on the base (at its centre of mass) over a time window.
+
+    Attributes
+    ----------
+    t : float
+        Start time, s.
+    duration : float
+        Length of the window, s. The force acts during every control tick whose start
+        time lies in ``[t, t + duration)`` (pushes are quantised to control ticks).
+    force_w : tuple of 3 float
+        Force, world frame, N.
+    """
+
+    t: float = 5.0
+    duration: float = 0.2
+    force_w: tuple[float, float, float] = (0.0, 30.0, 0.0)
+
+
+@dataclasses.dataclass(frozen=True)
+class SensorNoise:
+    """Standard deviations of white Gaussian noise on what the controller sees.
+
+    The log records the true state; only the controller's input is noisy.
+    Units: m, rad, m/s, rad/s.
+    """
+
+    base_pos: float = 0.0
+    base_rot: float = 0.0
+    base_lin_vel: float = 0.0
+    base_ang_vel: float = 0.0
+    q: float = 0.0
+    dq: float = 0.0
+
+    @property
+    def any(self) -> bool:
+        """Whether any noise is on."""
+        return any(getattr(self, f.name) > 0 for f in dataclasses.fields(self))
+
+
+@dataclasses.dataclass(frozen=True)
+class SimConfig:
+    """A closed-loop run in MuJoCo.
+
+    Attributes
+    ----------
+    duration : float
+        Simulated time, s.
+    physics_hz : float
+        Physics rate, Hz (1 kHz; must be an integer multiple of the controller's rate).
+    seed : int
+        Seed of all randomness (sensor noise), through ``numpy.random.default_rng``.
+    initial : {"crouch", "stand"}
+        Initial joint pose, the base level and the feet resting on the floor.
+    pushes : tuple of Push
+        External forces on the base.
+    noise : SensorNoise
+        Sensor noise on the controller's input.
+    fall_height_min : float
+        A fall: base height below this, m.
+    fall_tilt_max : float
+        A fall: angle between the base z axis and the world z axis above this, rad.
+    collision_meshes : bool
+        Add the URDF collision geometry (robot-floor contacts) besides the foot spheres.
+    """
+
+    duration: float = 10.0
+    physics_hz: float = 1000.0
+    seed: int = 0
+    initial: Literal["crouch", "stand"] = "crouch"
+    pushes: tuple[Push, ...] = ()
+    noise: SensorNoise = dataclasses.field(default_factory=SensorNoise)
+    fall_height_min: float = 0.07
+    fall_tilt_max: float = 1.0
+    collision_meshes: bool = False
+
+    def check(self, control_hz: float) -> int:
+        """Validate against a controller rate; return physics steps per control tick.
+
+        Raises
+        ------
+        ConfigError
+            Naming the key, on a non-positive duration or rate, a physics rate that is not
+            an integer multiple of the control rate, or a negative noise level.
+        """
+        if not self.duration > 0:
+            raise ConfigError(
+                f"config key 'duration': expected a positive number of seconds, found "
+                f"{self.duration!r}",
+                key="duration",
+            )
+        if not (self.physics_hz > 0 and control_hz > 0):
+            raise ConfigError(
+                f"config key 'physics_hz': expected positive rates, found physics "
+                f"{self.physics_hz!r} Hz and control {control_hz!r} Hz",
+                key="physics_hz",
+            )
+        ratio = self.physics_hz / control_hz
+        if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+            raise ConfigError(
+                f"config key 'physics_hz': expected an integer multiple of the controller's "
+                f"{control_hz:g} Hz, found {self.physics_hz:g} Hz (ratio {ratio:.4g}); use e.g. "
+                f"{control_hz * max(1, math.ceil(ratio)):g}",
+                key="physics_hz",
+            )
+        for f in dataclasses.fields(self.noise):
+            if getattr(self.noise, f.name) < 0:
+                raise ConfigError(
+                    f"config key 'noise.{f.name}': expected a standard deviation >= 0, found "
+                    f"{getattr(self.noise, f.name)!r}",
+                    key=f"noise.{f.name}",
+                )
+        for i, push in enumerate(self.pushes):
+            if push.duration <= 0:
+                raise ConfigError(
+                    f"config key 'pushes[{i}].duration': expected > 0 s, found {push.duration!r}",
+                    key=f"pushes[{i}].duration",
+                )
+        return round(ratio)

@@ -1,0 +1,112 @@
+"""Preallocated per-tick buffers of a run, turned into an :class:`invopt.log.Log`."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from controllers.base import JointCommand, RobotState
+from invopt.errors import InvoptError
+from invopt.log import Log, LogMeta
+
+__all__ = ["Recorder"]
+
+_SHAPES = {
+    "t": (),
+    "base_pos": (3,),
+    "base_quat": (4,),
+    "base_lin_vel": (3,),
+    "base_ang_vel": (3,),
+    "q": (12,),
+    "dq": (12,),
+    "tau": (12,),
+    "foot_pos": (4, 3),
+    "contact": (4,),
+    "grf": (4, 3),
+    "com_pos": (3,),
+    "com_vel": (3,),
+    "contact_force": (4, 3),
+}
+
+
+class Recorder:
+    """Buffers for ``n`` control ticks; :meth:`row` views are filled in place.
+
+    Parameters
+    ----------
+    n : int
+        Maximum number of ticks.
+    """
+
+    def __init__(self, n: int) -> None:
+        self.n = n
+        self.count = 0
+        self.fields = {
+            k: np.zeros((n, *s), dtype=bool if k == "contact" else np.float64)
+            for k, s in _SHAPES.items()
+        }
+        self.push = np.zeros((n, 3))
+        self.compute_time = np.zeros(n)
+        self.ctrl: dict[str, np.ndarray] = {}
+        self.commands_grf = False
+
+    def record_state(self, k: int, state: RobotState, kin: Any) -> None:
+        """Store the true state of tick ``k`` and its kinematics (Pinocchio)."""
+        f = self.fields
+        f["t"][k] = state.t
+        f["base_pos"][k] = state.base_pos
+        f["base_quat"][k] = state.base_quat
+        f["base_lin_vel"][k] = state.base_lin_vel
+        f["base_ang_vel"][k] = state.base_ang_vel
+        f["q"][k] = state.q
+        f["dq"][k] = state.dq
+        f["foot_pos"][k] = kin.foot_pos_w
+        f["com_pos"][k] = kin.com_pos_w
+        f["com_vel"][k] = kin.com_vel_w
+        self.count = k + 1
+
+    def record_command(self, k: int, cmd: JointCommand) -> None:
+        """Store the commanded ground forces and the controller's ``ctrl.`` extras."""
+        if cmd.grf is not None:
+            self.fields["grf"][k] = cmd.grf
+            self.commands_grf = True
+        if cmd.log is None:
+            if self.ctrl:
+                raise InvoptError(
+                    f"controller returned no log extras at tick {k} but did before "
+                    f"({', '.join(self.ctrl)}); return the same keys every tick"
+                )
+            return
+        if not self.ctrl and k == 0:
+            for name in cmd.log:
+                if not name.startswith("ctrl."):
+                    raise InvoptError(
+                        f"controller log key {name!r} must start with 'ctrl.'; rename it"
+                    )
+                self.ctrl[name] = np.zeros(self.n)
+        if cmd.log.keys() != self.ctrl.keys():
+            raise InvoptError(
+                f"controller log keys changed at tick {k}: expected {sorted(self.ctrl)}, "
+                f"found {sorted(cmd.log)}; return the same keys every tick"
+            )
+        for name, value in cmd.log.items():
+            self.ctrl[name][k] = value
+
+    def to_log(self, meta: LogMeta) -> Log:
+        """The :class:`Log` of the recorded ticks (arrays trimmed to the tick count)."""
+        n = self.count
+        fields = {k: v[:n] for k, v in self.fields.items()}
+        extra: dict[str, np.ndarray] = {
+            "sim.push.x": self.push[:n, 0],
+            "sim.push.y": self.push[:n, 1],
+            "sim.push.z": self.push[:n, 2],
+            "sim.compute_time": self.compute_time[:n],
+        }
+        extra.update({name: values[:n] for name, values in self.ctrl.items()})
+        return Log.from_arrays(meta, fields, extra)
+
+    def meta_fields(self) -> Mapping[str, Any]:
+        """Metadata derived from the run (``commands_grf``)."""
+        return {"commands_grf": self.commands_grf}

@@ -1,0 +1,239 @@
+"""Closed-loop runs in MuJoCo: :class:`Simulator`, :func:`run`, :class:`SimResult`.
+
+Timing. Physics runs at ``physics_hz`` (1 kHz), the controller at its own
+``control_hz`` (500 Hz by default). At control tick :math:`k` (time
+:math:`t_k = k / f_c`) the harness reads the true state, logs it, gives the
+controller a (possibly noisy) copy, loads the returned :class:`JointCommand`
+into the motor model and advances ``physics_hz / control_hz`` physics steps
+with one ``mj_step`` call. The motor model (MuJoCo actuators, see
+:mod:`controllers.robots.mjcf`) evaluates at every physics step
+
+.. math::
+
+    \\tau = \\mathrm{clip}(\\tau_{ff} + K_p (q_{des} - q) + K_d (\\dot q_{des} - \\dot q),
+    -\\tau_{max}, \\tau_{max}).
+
+Logged ``tau`` is this torque **at the first physics step of the tick** (the
+logged state's torque); ``contact`` and ``contact_force`` are measured at the
+tick's state. A fall (base height below ``fall_height_min`` or tilt above
+``fall_tilt_max``) is logged at the tick where it is detected, recorded in
+``meta.fall`` and ends the run (that tick's command is logged, not applied).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from typing import Any
+
+import numpy as np
+
+from controllers.base import Controller, JointCommand, RobotState
+from controllers.robots import Robot
+from controllers.sim.config import SensorNoise, SimConfig
+from controllers.sim.contacts import FootContacts
+from controllers.sim.recorder import Recorder
+from invopt.config import to_dict
+from invopt.errors import InvoptError, ShapeError
+from invopt.log import Log, LogMeta
+
+__all__ = ["SimResult", "Simulator", "run"]
+
+TAU_SAMPLE = "first physics step of each control tick"
+
+
+@dataclasses.dataclass(frozen=True)
+class SimResult:
+    """Outcome of a closed-loop run.
+
+    Attributes
+    ----------
+    log : Log
+        Every control tick (see :mod:`invopt.log`).
+    fell : bool
+        Whether a fall was detected (``log.meta.fall`` holds time and reason).
+    real_time_factor : float
+        Simulated time over wall time of the loop (controller included).
+    wall_time : float
+        Wall time of the loop, s.
+    """
+
+    log: Log
+    fell: bool
+    real_time_factor: float
+    wall_time: float
+
+    def summary(self) -> str:
+        """A few lines for the console."""
+        log = self.log
+        z = log.field("base_pos")[:, 2]
+        tail = z[log.t >= log.t[-1] - min(5.0, log.t[-1] / 2)]
+        sim_time = log.t[-1] + 1 / log.meta.control_hz
+        lines = [
+            f"{log.meta.controller} on {log.meta.robot}: {sim_time:.3f} s simulated"
+            f" in {self.wall_time:.2f} s (real-time factor {self.real_time_factor:.1f})",
+            f"base height: final {z[-1]:.4f} m, last {tail.size} ticks mean {tail.mean():.4f} m, "
+            f"range {np.ptp(tail) * 1000:.2f} mm",
+        ]
+        if self.fell:
+            lines.append(f"FELL at t = {log.meta.fall['t']:.3f} s: {log.meta.fall['reason']}")
+        return "\n".join(lines)
+
+
+class Simulator:
+    """A robot's MuJoCo world, ready to run controllers in closed loop.
+
+    Parameters
+    ----------
+    robot : Robot
+        The robot.
+    config : SimConfig
+        Run settings.
+    terrain : callable, optional
+        Passed to :meth:`Robot.mj_model`.
+    """
+
+    def __init__(self, robot: Robot, config: SimConfig | None = None, terrain: Any = None):
+        import mujoco
+
+        self._mujoco = mujoco
+        self.robot = robot
+        self.config = SimConfig() if config is None else config
+        self.model = robot.mj_model(terrain, self.config.collision_meshes)
+        self.model.opt.timestep = 1.0 / self.config.physics_hz
+        self.data = mujoco.MjData(self.model)
+        self.contacts = FootContacts(self.model, robot.feet)
+        self.base_body = self.model.body(robot.spec.base_link).id
+
+    def reset(self) -> RobotState:
+        """Put the robot in its initial pose, at rest on the floor; return the state."""
+        robot = self.robot
+        q0 = robot.crouch_q if self.config.initial == "crouch" else robot.nominal_q
+        self._mujoco.mj_resetData(self.model, self.data)
+        self.data.qpos[:], self.data.qvel[:] = robot.mujoco_qpos_qvel(robot.standing_state(q0))
+        self._mujoco.mj_forward(self.model, self.data)
+        return robot.state_from_mujoco(self.data, t=0.0)
+
+    def run(self, controller: Controller) -> SimResult:
+        """Run ``controller`` for ``config.duration`` seconds (or until a fall)."""
+        cfg, robot = self.config, self.robot
+        nstep = cfg.check(controller.control_hz)
+        n = round(cfg.duration * controller.control_hz)
+        rec = Recorder(n)
+        rng = np.random.default_rng(cfg.seed)
+        state = self.reset()
+        controller.reset(_noisy(state, cfg.noise, rng))
+        fall = None
+        start = time.perf_counter()
+        for k in range(n):
+            state = robot.state_from_mujoco(self.data, t=k / controller.control_hz)
+            rec.record_state(k, state, robot.kinematics(state))
+            self.contacts.measure(
+                self.model, self.data, rec.fields["contact"][k], rec.fields["contact_force"][k]
+            )
+            seen = _noisy(state, cfg.noise, rng)
+            t0 = time.perf_counter()
+            cmd = controller.step(seen)
+            rec.compute_time[k] = time.perf_counter() - t0
+            if k == 0:
+                _check_command(cmd)
+            rec.record_command(k, cmd)
+            rec.fields["tau"][k] = self._load_motors(cmd, state, k)
+            rec.push[k] = self._load_push(state.t)
+            fall = self._fall(state)
+            if fall is not None:
+                break
+            self._mujoco.mj_step(self.model, self.data, nstep)
+        wall = time.perf_counter() - start
+        sim_time = rec.count / controller.control_hz
+        log = rec.to_log(self._meta(controller, rec, fall))
+        return SimResult(log, fall is not None, sim_time / max(wall, 1e-12), wall)
+
+    def _load_motors(self, cmd: JointCommand, state: RobotState, k: int) -> np.ndarray:
+        kp, kd = cmd.kp, cmd.kd
+        ctrl = cmd.tau_ff + kp * cmd.q_des + kd * cmd.dq_des
+        if not np.isfinite(ctrl).all():
+            raise InvoptError(
+                f"controller command at tick {k} (t = {state.t:.4f} s) is not finite; "
+                "check the controller for a division by zero or a failed solve"
+            )
+        self.data.ctrl[:] = ctrl
+        self.model.actuator_biasprm[:, 1] = -kp
+        self.model.actuator_biasprm[:, 2] = -kd
+        tau = cmd.tau_ff + kp * (cmd.q_des - state.q) + kd * (cmd.dq_des - state.dq)
+        return np.clip(tau, -self.robot.torque_limits, self.robot.torque_limits)
+
+    def _load_push(self, t: float) -> np.ndarray:
+        force = np.zeros(3)
+        for push in self.config.pushes:
+            if push.t <= t < push.t + push.duration:
+                force += push.force_w
+        self.data.xfrc_applied[self.base_body, :3] = force
+        return force
+
+    def _fall(self, state: RobotState) -> dict[str, Any] | None:
+        cfg = self.config
+        _, x, y, _ = state.base_quat
+        tilt = float(np.arccos(np.clip(1.0 - 2.0 * (x * x + y * y), -1.0, 1.0)))
+        if state.base_pos[2] < cfg.fall_height_min:
+            return {"t": state.t, "reason": f"base height {state.base_pos[2]:.4f} m below "
+                    f"{cfg.fall_height_min} m"}
+        if tilt > cfg.fall_tilt_max:
+            return {"t": state.t, "reason": f"base tilt {tilt:.3f} rad above "
+                    f"{cfg.fall_tilt_max} rad"}
+        return None
+
+    def _meta(self, controller: Controller, rec: Recorder, fall: Any) -> LogMeta:
+        robot, cfg = self.robot, self.config
+        return LogMeta(
+            robot=robot.name,
+            joint_names=robot.joint_names,
+            feet=robot.feet,
+            controller=controller.name,
+            controller_config=to_dict(controller.config),
+            control_hz=float(controller.control_hz),
+            physics_hz=float(cfg.physics_hz),
+            seed=cfg.seed,
+            source_format="simulation",
+            mass=robot.mass,
+            inertia_body=tuple(robot.inertia_body.ravel().tolist()),
+            com_offset_body=tuple(robot.com_offset_body.tolist()),
+            commands_grf=rec.commands_grf,
+            fall=fall,
+            extra={"sim": to_dict(cfg), "tau_sample": TAU_SAMPLE,
+                   "state": "true state; the controller saw it with config sim.noise added"},
+        )
+
+
+def run(controller: Controller, robot: Robot, config: SimConfig | None = None,
+        terrain: Any = None) -> SimResult:
+    """Run ``controller`` on ``robot`` in a fresh :class:`Simulator`."""
+    return Simulator(robot, config, terrain).run(controller)
+
+
+def _check_command(cmd: JointCommand) -> None:
+    for name in ("tau_ff", "q_des", "dq_des", "kp", "kd"):
+        shape = np.shape(getattr(cmd, name))
+        if shape != (12,):
+            raise ShapeError(f"JointCommand.{name}: expected (12,), found {shape}")
+    if cmd.grf is not None and np.shape(cmd.grf) != (4, 3):
+        raise ShapeError(f"JointCommand.grf: expected (4, 3), found {np.shape(cmd.grf)}")
+
+
+def _noisy(state: RobotState, noise: SensorNoise, rng: np.random.Generator) -> RobotState:
+    """A copy of ``state`` with sensor noise (the same object when there is none)."""
+    if not noise.any:
+        return state
+    s = state.copy()
+    s.base_pos = s.base_pos + noise.base_pos * rng.standard_normal(3)
+    s.base_lin_vel = s.base_lin_vel + noise.base_lin_vel * rng.standard_normal(3)
+    s.base_ang_vel = s.base_ang_vel + noise.base_ang_vel * rng.standard_normal(3)
+    s.q = s.q + noise.q * rng.standard_normal(12)
+    s.dq = s.dq + noise.dq * rng.standard_normal(12)
+    if noise.base_rot > 0:
+        half = 0.5 * noise.base_rot * rng.standard_normal(3)
+        dq = np.array([1.0, *half]) / np.sqrt(1.0 + half @ half)
+        w1, v1 = s.base_quat[0], s.base_quat[1:]
+        w2, v2 = dq[0], dq[1:]
+        s.base_quat = np.array([w1 * w2 - v1 @ v2, *(w1 * v2 + w2 * v1 + np.cross(v1, v2))])
+    return s
