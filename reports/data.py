@@ -323,7 +323,10 @@ class ReportData:
         _check_types("tracking", self.tracking, Trace)
 
     def summary(self) -> dict[str, Any]:
-        """JSON-ready dict of the verdict, weights, tau, r2 and scorecard (no series)."""
+        """JSON-ready dict of the verdict, weights, tau, r2 and scorecard (no series).
+
+        An unbounded interval end is the string ``"inf"``.
+        """
         return {
             "title": self.title,
             "controller": self.controller,
@@ -339,7 +342,8 @@ class ReportData:
 
 
 def _jsonable(d: dict[str, Any]) -> dict[str, Any]:
-    return {k: (None if isinstance(v, float) and math.isinf(v) else v) for k, v in d.items()}
+    """Infinite interval ends become the strings ``"inf"``/``"-inf"`` (JSON has no inf)."""
+    return {k: (str(v) if isinstance(v, float) and math.isinf(v) else v) for k, v in d.items()}
 
 
 def _check_types(name: str, items: Sequence[Any], cls: type) -> None:

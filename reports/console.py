@@ -1,0 +1,129 @@
+"""The verdict as a plain-text console table (what ``invopt score`` prints last).
+
+Plain text, no dependency: the verdict sentences wrapped to the terminal
+width, the weights with their intervals, and the scorecard. Control characters
+in user text (a controller name carrying a terminal escape sequence) are shown
+escaped, never sent to the terminal.
+"""
+
+from __future__ import annotations
+
+import math
+import shutil
+import textwrap
+from collections.abc import Sequence
+
+from reports.data import ReportData, ScoreEntry, Weight
+
+__all__ = ["render_console"]
+
+
+def _clean(text: str) -> str:
+    """Printable text: control characters become ``\\x..`` escapes."""
+    return "".join(
+        ch if ch.isprintable() else ch.encode("unicode_escape").decode("ascii")
+        for ch in str(text)
+    )
+
+
+def _fmt(value: float | int | str | None, digits: int = 3) -> str:
+    if value is None:
+        return "-"
+    if isinstance(value, bool) or isinstance(value, str):
+        return _clean(str(value))
+    if isinstance(value, int):
+        return str(value)
+    if math.isinf(value):
+        return "inf" if value > 0 else "-inf"
+    return f"{value:.{digits}g}"
+
+
+def _table(
+    header: Sequence[str], rows: Sequence[Sequence[str]], width: int, wrap: int = -1
+) -> list[str]:
+    """Columns padded to their widest cell; column ``wrap`` wraps so lines fit ``width``."""
+    ncol = len(header)
+    wrap %= ncol
+    widths = [max([len(h)] + [len(r[i]) for r in rows]) for i, h in enumerate(header)]
+    fixed = sum(w for i, w in enumerate(widths) if i != wrap) + 2 * (ncol - 1)
+    widths[wrap] = max(8, min(widths[wrap], width - fixed))
+
+    def line(cells: Sequence[str]) -> str:
+        return "  ".join(c.ljust(w) for c, w in zip(cells, widths, strict=True)).rstrip()
+
+    out = [line(header), "  ".join("-" * w for w in widths)]
+    for row in rows:
+        parts = textwrap.wrap(row[wrap], widths[wrap]) or [""]
+        for k, part in enumerate(parts):
+            cells = [c if k == 0 else "" for c in row]
+            cells[wrap] = part
+            out.append(line(cells))
+    return out
+
+
+def _weight_rows(weights: Sequence[Weight]) -> list[list[str]]:
+    rows = []
+    for w in weights:
+        interval = (
+            "not computed" if w.low is None else f"[{_fmt(w.low)}, {_fmt(w.high)}]"
+        )
+        rows.append([_clean(w.term), "H_X" if w.group == "state" else "H_F", _fmt(w.value),
+                     interval, "yes" if w.identified else "no"])
+    return rows
+
+
+def _score_rows(entries: Sequence[ScoreEntry]) -> list[list[str]]:
+    rows = []
+    for s in entries:
+        value = _fmt(s.value, 4)
+        if s.value is not None and s.unit:
+            value = f"{value} {_clean(s.unit)}"
+        result = {True: "pass", False: "FAIL", None: "-"}[s.passed]
+        rows.append([_clean(s.criterion), value, result, _clean(s.method)])
+    return rows
+
+
+def render_console(data: ReportData, width: int | None = None) -> str:
+    """The verdict, weights and scorecard of ``data`` as plain text.
+
+    Parameters
+    ----------
+    data : ReportData
+        What to show.
+    width : int, optional
+        Line width (default: the terminal's, at least 60 columns).
+
+    Returns
+    -------
+    str
+        Lines joined by newlines, ending with a newline.
+    """
+    if width is None:
+        width = shutil.get_terminal_size((100, 24)).columns
+    width = max(60, width)
+    lines = [_clean(data.title), "=" * min(width, max(len(_clean(data.title)), 20))]
+    lines.append(f"controller: {_clean(data.controller)}")
+    lines.extend(textwrap.wrap(
+        f"relative to: {data.model} model; reward class {_clean(data.reward_class)}", width))
+    lines.append("")
+    lines.append("Verdict")
+    for sentence in data.verdict or ("no verdict was given",):
+        lines.extend(textwrap.wrap(_clean(sentence), width, initial_indent="  ",
+                                   subsequent_indent="  "))
+    facts = [f"tau = {_fmt(data.tau)} s" if data.tau is not None else "tau: not fitted",
+             f"r2 = {_fmt(data.r2)}" if data.r2 is not None else "r2: not computed",
+             f"{sum(w.identified for w in data.weights)} of {len(data.weights)} "
+             "weights identified"]
+    lines.append("  " + "; ".join(facts))
+    if data.weights:
+        lines.append("")
+        lines.extend(textwrap.wrap(f"Weights (normalisation: {_clean(data.normalisation)})",
+                                   width))
+        lines.extend(_table(["term", "matrix", "weight", "interval", "identified"],
+                            _weight_rows(data.weights), width, wrap=0))
+    if data.scorecard:
+        lines.append("")
+        lines.append("Scorecard")
+        lines.extend(_table(["criterion", "value", "result", "how it was measured"],
+                            _score_rows(data.scorecard), width))
+    return "\n".join(lines) + "\n"

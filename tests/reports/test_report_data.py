@@ -1,0 +1,136 @@
+"""ReportData: the input contract of every renderer validates what it is given."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from importlib import metadata
+
+import numpy as np
+import pytest
+from conftest import make_trot_log
+
+from reports.data import (
+    PACKAGES,
+    Provenance,
+    ReportData,
+    ReportDataError,
+    ScoreEntry,
+    Trace,
+    Weight,
+    package_versions,
+    provenance_from_log,
+)
+
+
+def _data(**kw) -> ReportData:
+    base = dict(title="t", controller="c", model="joint space", reward_class="diagonal",
+                verdict=("v",), weights=(Weight("a", 1.0),), normalisation="a = 1",
+                tau=0.5, r2=0.9)
+    base.update(kw)
+    return ReportData(**base)
+
+
+def test_weight_accepts_an_interval_containing_the_estimate_and_an_open_upper_end():
+    w = Weight("height", 2.0, 1.0, math.inf, identified=False)
+    assert w.high == math.inf and not w.identified
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"value": -1.0}, "expected a value >= 0"),
+        ({"value": math.nan}, "expected a finite number"),
+        ({"value": 1.0, "low": 0.5}, "give both low and high"),
+        ({"value": 1.0, "low": 1.5, "high": 2.0}, "interval must contain"),
+        ({"value": 1.0, "low": -0.5, "high": 2.0}, "expected 0 <= low <= high"),
+        ({"value": 1.0, "group": "cost"}, "group must be 'state' or 'force'"),
+    ],
+)
+def test_weight_rejects_inconsistent_values(kwargs, match):
+    with pytest.raises(ReportDataError, match=match):
+        Weight("height", **kwargs)
+
+
+def test_score_entry_rejects_a_non_finite_value_and_names_the_alternative():
+    with pytest.raises(ReportDataError, match="use None for 'not measured'"):
+        ScoreEntry("stability", math.inf, "", "pushes")
+
+
+def test_trace_copies_and_freezes_its_arrays():
+    t = np.arange(5.0)
+    y = np.ones(5)
+    tr = Trace.pair("f", "N", t, y, 2 * y)
+    y[0] = 99.0
+    assert tr.lines[0][1][0] == 1.0 and [label for label, _ in tr.lines] == [
+        "logged", "reproduced"]
+    with pytest.raises(ValueError, match="read-only"):
+        tr.t[0] = 3.0
+
+
+@pytest.mark.parametrize(
+    ("t", "lines", "match"),
+    [
+        (np.arange(1.0), (("a", np.ones(1)),), "N >= 2"),
+        (np.array([0.0, 1.0, 1.0]), (("a", np.ones(3)),), "strictly increasing"),
+        (np.arange(3.0), (), "at least one line"),
+        (np.arange(3.0), (("a", np.ones(4)),), r"expected shape \(3,\) like t, found \(4,\)"),
+    ],
+)
+def test_trace_rejects_bad_arrays(t, lines, match):
+    with pytest.raises(ReportDataError, match=match):
+        Trace("f", "N", t, lines)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"model": "srb"}, "model: expected one of 'single rigid body', 'joint space'"),
+        ({"verdict": "one sentence"}, "tuple of sentences"),
+        ({"tau": 0.0}, "time constant > 0"),
+        ({"tau": math.nan}, "tau: expected a finite number"),
+        ({"r2": 1.5}, "r2: expected a value <= 1"),
+        ({"weights": (Weight("a", 1.0), Weight("a", 2.0))}, r"duplicate terms \['a'\]"),
+        ({"scorecard": ("stability",)}, r"scorecard\[0\]: expected a ScoreEntry, found str"),
+        ({"forces": (np.ones(3),)}, r"forces\[0\]: expected a Trace"),
+    ],
+)
+def test_report_data_rejects_inconsistent_fields(kwargs, match):
+    with pytest.raises(ReportDataError, match=match):
+        _data(**kwargs)
+
+
+def test_report_data_is_frozen_and_turns_lists_into_tuples():
+    d = _data(verdict=["a", "b"], weights=[Weight("x", 1.0)])
+    assert d.verdict == ("a", "b") and isinstance(d.weights, tuple)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        d.title = "other"
+
+
+def test_summary_is_json_and_keeps_the_numbers(example_report_data):
+    summary = json.loads(json.dumps(example_report_data.summary(), allow_nan=False))
+    assert summary["tau"] == 0.42 and summary["r2"] == 0.91
+    assert [w["term"] for w in summary["weights"]][:2] == ["height", "forward velocity"]
+    roll = next(w for w in summary["weights"] if w["term"] == "roll")
+    assert roll["high"] == "inf" and roll["identified"] is False
+    assert len(summary["scorecard"]) == 6 and summary["scorecard"][2]["value"] is None
+
+
+def test_package_versions_match_importlib_metadata():
+    versions = package_versions()
+    assert list(versions) == list(PACKAGES)
+    assert versions["numpy"] == metadata.version("numpy") == np.__version__
+    assert versions["rerun-sdk"] == metadata.version("rerun-sdk")
+    assert package_versions(("no-such-distribution-xyz",)) == {
+        "no-such-distribution-xyz": "not installed"}
+
+
+def test_provenance_from_log_carries_the_metadata_and_the_duration():
+    log = make_trot_log(duration=1.0, hz=100.0)
+    prov = provenance_from_log(log, versions={"numpy": "1"})
+    assert isinstance(prov, Provenance)
+    assert prov.metadata["robot"] == "go2" and prov.metadata["control_hz"] == 100.0
+    assert prov.metadata["samples"] == 100
+    assert prov.metadata["duration_s"] == pytest.approx(0.99)
+    assert prov.versions == {"numpy": "1"} and prov.generated.endswith("+00:00")
