@@ -43,12 +43,18 @@ __all__ = [
     "MINI_CHEETAH_MASS",
     "JointPDConfig",
     "JointPositionController",
+    "scaled",
     "smoothstep",
 ]
 
 MINI_CHEETAH_MASS = 9.0  # kg (Katz, Di Carlo, Kim, ICRA 2019)
 MINI_CHEETAH_KP = 80.0  # N m/rad, JointPD state (cheetah_reference.md)
 MINI_CHEETAH_KD = 1.0  # N m s/rad
+
+
+def scaled(gain: float, ratio: float) -> float:
+    """``gain * ratio`` rounded to 4 significant digits (readable configs)."""
+    return float(f"{gain * ratio:.4g}")
 
 
 def smoothstep(tau: float) -> tuple[float, float]:
@@ -88,7 +94,7 @@ class JointPDConfig:
     def for_robot(cls, robot: Robot, **changes: object) -> JointPDConfig:
         """Defaults with gains scaled by ``robot.mass / MINI_CHEETAH_MASS``."""
         r = robot.mass / MINI_CHEETAH_MASS
-        base = cls(kp=(MINI_CHEETAH_KP * r,) * 3, kd=(MINI_CHEETAH_KD * r,) * 3)
+        base = cls(kp=(scaled(MINI_CHEETAH_KP, r),) * 3, kd=(scaled(MINI_CHEETAH_KD, r),) * 3)
         return dataclasses.replace(base, **changes)
 
     def check(self) -> None:

@@ -22,7 +22,7 @@ import dataclasses
 import numpy as np
 
 from controllers.base import JointCommand, RobotState
-from controllers.joint_pd import MINI_CHEETAH_MASS, smoothstep
+from controllers.joint_pd import MINI_CHEETAH_MASS, scaled, smoothstep
 from controllers.robots import Robot, quat_to_rot
 from invopt.errors import ConfigError, ShapeError
 
@@ -168,7 +168,7 @@ class ImpedanceConfig:
         """Defaults with every gain scaled by ``robot.mass / MINI_CHEETAH_MASS``."""
         r = robot.mass / MINI_CHEETAH_MASS
         d = cls()
-        base = cls(**{k: tuple(r * g for g in getattr(d, k))
+        base = cls(**{k: tuple(scaled(g, r) for g in getattr(d, k))
                       for k in ("kp_cart", "kd_cart", "kp_joint", "kd_joint")})
         return dataclasses.replace(base, **changes)
 

@@ -1,0 +1,84 @@
+"""Standard scenarios: what ``invopt simulate`` runs.
+
+position / impedance: start crouched (feet on the floor), stand up, hold; 10 s.
+Controllers registered with a ``command`` hook (locomotion) receive
+``gait, vx, vy, yaw_rate``; the others refuse them.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from controllers.registry import get_entry
+from controllers.sim import SimConfig, SimResult, Simulator
+from invopt.config import load_toml
+from invopt.errors import ConfigError
+
+__all__ = ["scenario_config", "simulate_command"]
+
+
+def scenario_config(controller: str, duration: float | None = None, seed: int = 0) -> SimConfig:
+    """The :class:`SimConfig` of a controller's standard scenario."""
+    entry = get_entry(controller)
+    return SimConfig(
+        duration=entry.duration if duration is None else float(duration),
+        seed=int(seed),
+        initial=entry.initial,
+    )
+
+
+def simulate_command(
+    controller: str = "position",
+    robot: str = "go2",
+    duration: float | None = None,
+    seed: int = 0,
+    config_path: str | Path | None = None,
+    gait: str | None = None,
+    vx: float | None = None,
+    vy: float | None = None,
+    yaw_rate: float | None = None,
+) -> SimResult:
+    """Run a controller's standard scenario (the ``invopt simulate`` command).
+
+    Parameters
+    ----------
+    controller, robot : str
+        Registry names.
+    duration : float, optional
+        Seconds (default: the scenario's).
+    seed : int
+        Seed of all randomness.
+    config_path : path, optional
+        TOML overrides of the controller's default config (keys of ``invopt config show``).
+    gait, vx, vy, yaw_rate : optional
+        Locomotion command, for controllers that take one.
+
+    Raises
+    ------
+    UnknownNameError
+        On an unknown controller or robot.
+    ConfigError
+        On a bad config file, key or value, or a command given to a controller without one.
+    """
+    from controllers.robots import load_robot
+
+    entry = get_entry(controller)
+    bot = load_robot(robot)
+    command = {"gait": gait, "vx": vx, "vy": vy, "yaw_rate": yaw_rate}
+    given = [k for k, v in command.items() if v is not None]
+    config: Any = entry.default_config(bot)
+    if config_path is not None:
+        config = load_toml(config_path, entry.config_class, base=config)
+    if entry.command is None:
+        if given:
+            flags = ", ".join("--" + k.replace("_", "-") for k in given)
+            raise ConfigError(
+                f"controller {controller!r} takes no locomotion command, found {flags}; "
+                "drop them, or use a locomotion controller (see `invopt config list`)",
+                key=given[0],
+            )
+    else:
+        config = entry.apply_command(config, **command)
+    sim = scenario_config(controller, duration, seed)
+    return Simulator(bot, sim).run(entry.make(bot, config))
