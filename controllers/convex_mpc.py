@@ -53,6 +53,8 @@ LEGS = ("FR", "FL", "HR", "HL")
 # MIT Cheetah-Software ConvexMPCLocomotion defaults (cheetah_reference.md).
 MIT_STATE_WEIGHTS = (0.25, 0.25, 10.0, 2.0, 2.0, 50.0, 0.0, 0.0, 0.3, 0.2, 0.2, 0.1)
 MIT_FORCE_WEIGHT = 4e-5
+MINI_CHEETAH_MASS = 9.0  # kg, the robot MIT's numbers were tuned for
+GO2_MASS = 16.085  # kg, Pinocchio model of example-robot-data's go2.urdf (robot.mass)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -68,7 +70,11 @@ class MPCConfig:
     state_weights : tuple of 12 floats
         Diagonal :math:`Q` in the order of :data:`STATE_NAMES` (default MIT's).
     force_weight : float
-        :math:`\\alpha` on :math:`\\lVert f \\rVert^2` (MIT: 4e-5).
+        :math:`\\alpha` on :math:`\\lVert f \\rVert^2`. MIT's 4e-5 is for the 9 kg Mini
+        Cheetah; forces scale with the mass, so the default keeps MIT's balance of force
+        and state costs on the 16.1 kg Go2: :math:`4 \\cdot 10^{-5} (9 / 16.085)^2 =
+        1.25 \\cdot 10^{-5}` (with 4e-5 unscaled the Go2 drifts unstably in pitch and x
+        while standing: the receding horizon under-uses force).
     mu : float
         Friction coefficient of the pyramid (MIT: 0.4).
     f_max : float
@@ -85,9 +91,9 @@ class MPCConfig:
     horizon: int = 10
     iterations_between_mpc: int = 13
     state_weights: tuple[float, ...] = MIT_STATE_WEIGHTS
-    force_weight: float = MIT_FORCE_WEIGHT
+    force_weight: float = 1.25e-5  # MIT_FORCE_WEIGHT * (MINI_CHEETAH_MASS / GO2_MASS) ** 2
     mu: float = 0.4
-    f_max: float = 215.0
+    f_max: float = 215.0  # 120 N * GO2_MASS / MINI_CHEETAH_MASS
     solver: Literal["daqp", "osqp", "clarabel"] = "daqp"
     tol: float = 1e-10
     max_solve_time: float = 0.026
@@ -196,6 +202,18 @@ class ConvexMPC:
         self.weights = np.asarray(config.state_weights, float)
         self.columns = plan_columns(config.horizon)
         self.reset()
+        self._warm_up()
+        self.reset()
+
+    def _warm_up(self) -> None:
+        """One throw-away solve: imports and first-call costs must not make the first real
+        solve late."""
+        N = self.config.horizon
+        r = np.array([[0.2, -0.15, -0.3], [0.2, 0.15, -0.3], [-0.2, -0.15, -0.3],
+                      [-0.2, 0.15, -0.3]])
+        x0 = np.zeros(13)
+        x0[12] = -9.81
+        self.solve(x0, np.zeros((N, 12)), np.ones((N, 4), bool), r, 0.0)
 
     def reset(self) -> None:
         """Forget the previous plan and the counters."""

@@ -1,0 +1,258 @@
+"""The locomotion controller: gait (or leg utility) -> footsteps -> swing -> convex MPC -> legs.
+
+Per control tick (500 Hz by default):
+
+1. contact schedule: the gait table on a fixed clock (``stepping = "gait"``) or
+   leg-utility lift-offs (``stepping = "leg_utility"``, events on MPC ticks);
+2. every ``iterations_between_mpc`` ticks, one MPC solve from the SRB state
+   :math:`x_0` (CoM = base + :math:`R c_b`, the nominal-stance CoM offset) with
+   the reference of MIT: roll = pitch = 0, yaw and x, y integrated from the
+   (rate-limited) command, z the nominal CoM height, velocities the command;
+3. stance legs: :math:`\\tau = J^T(-f + K_{d,st}(0 - \\dot p))` (the MPC force
+   :math:`f` acts on the robot, the leg pushes the ground with :math:`-f`);
+   swing legs: :math:`\\tau = J^T(K_p (p_d - p) + K_d (\\dot p_d - \\dot p))` along
+   the smoothstep swing to the Raibert foothold, gains given in the body frame
+   (:math:`K_w = R K_b R^T`); torques clipped to the motor limits.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, Literal
+
+import numpy as np
+
+from controllers.base import JointCommand, RobotState
+from controllers.commands import CommandConfig, CommandFilter
+from controllers.convex_mpc import LEGS, ConvexMPC, MPCConfig
+from controllers.footstep import FootstepConfig, raibert_footholds, rot_z
+from controllers.gait import GaitConfig, make_gait
+from controllers.leg_utility import LegUtilityConfig, UtilityScheduler, leg_utility
+from controllers.swing import SwingConfig, swing_trajectory
+
+__all__ = ["LocomotionConfig", "LocomotionController", "mpc_config"]
+
+
+@dataclasses.dataclass(frozen=True)
+class LocomotionConfig(MPCConfig):
+    """Configuration of the locomotion stack (the MPC keys are top-level).
+
+    Attributes
+    ----------
+    control_hz : float
+        Control rate, Hz (MIT: 500).
+    stepping : {"gait", "leg_utility"}
+        Contact scheduling.
+    body_height : float
+        Base height reference, m (0: the robot's nominal stance height).
+    max_position_error : float
+        Integrated x, y reference kept within this distance of the CoM, m (MIT: 0.1).
+    max_yaw_error : float
+        Integrated yaw reference kept within this angle of the yaw, rad.
+    gait, footstep, swing, leg_utility, command
+        Sub-configurations (TOML tables).
+    """
+
+    control_hz: float = 500.0
+    stepping: Literal["gait", "leg_utility"] = "gait"
+    body_height: float = 0.0
+    max_position_error: float = 0.1
+    max_yaw_error: float = 0.2
+    gait: GaitConfig = dataclasses.field(default_factory=GaitConfig)
+    footstep: FootstepConfig = dataclasses.field(default_factory=FootstepConfig)
+    swing: SwingConfig = dataclasses.field(default_factory=SwingConfig)
+    leg_utility: LegUtilityConfig = dataclasses.field(default_factory=LegUtilityConfig)
+    command: CommandConfig = dataclasses.field(default_factory=CommandConfig)
+
+
+def mpc_config(config: LocomotionConfig) -> MPCConfig:
+    """The :class:`MPCConfig` part of a :class:`LocomotionConfig`."""
+    return MPCConfig(**{f.name: getattr(config, f.name) for f in dataclasses.fields(MPCConfig)})
+
+
+class LocomotionController:
+    """MIT-style convex-MPC locomotion (the ``mpc`` and ``leg-utility`` controllers).
+
+    Parameters
+    ----------
+    robot : controllers.robots.Robot
+        Mass, inertia, CoM offset, kinematics and limits come from it.
+    config : LocomotionConfig, optional
+    """
+
+    def __init__(self, robot: Any, config: LocomotionConfig | None = None) -> None:
+        from controllers.robots import quat_to_rot
+
+        c = LocomotionConfig() if config is None else config
+        self.robot, self.config = robot, c
+        self.name = "leg-utility" if c.stepping == "leg_utility" else "mpc"
+        self.control_hz = float(c.control_hz)
+        self.dt = 1.0 / self.control_hz
+        self.iters = int(c.iterations_between_mpc)
+        self.dt_mpc = self.iters * self.dt
+        self.mpc = ConvexMPC(mpc_config(c), robot.mass, robot.inertia_body, self.dt_mpc)
+        self.gait = make_gait(c.gait)
+        self.utility = UtilityScheduler(c.leg_utility)
+        rest = robot.standing_state()
+        self.hips_b = robot.foot_positions(rest) - rest.base_pos
+        self.hips_b[:, 2] = 0.0
+        self.com_b = np.asarray(robot.com_offset_body, float)
+        self.z_base_ref = c.body_height if c.body_height > 0 else float(robot.nominal_height)
+        self.z_com_ref = self.z_base_ref + self.com_b[2]
+        self.footstep = dataclasses.replace(c.footstep,
+                                            ground_height=c.footstep.ground_height
+                                            + robot.foot_radius)
+        self.kp, self.kd = np.diag(c.swing.kp), np.diag(c.swing.kd)
+        self.kd_stance = np.diag(c.swing.stance_kd)
+        self.tau_max = np.asarray(robot.torque_limits, float)
+        self._quat_to_rot = quat_to_rot
+        import pinocchio
+
+        self._pin, self._pin_data = pinocchio, robot.pin_model.createData()
+        self._leg_v = np.asarray(robot.pin_v_idx)
+        self.cmd_filter = CommandFilter(c.command, self.dt)
+        self.reset(rest)
+
+    # -- protocol --------------------------------------------------------------------
+    def reset(self, state: RobotState) -> None:
+        """Clear all internal state; the gait clock starts at ``state``."""
+        from controllers.mpc.srb import rpy_from_quat
+
+        self.tick = 0
+        self.mpc.reset()
+        self.cmd_filter.reset()
+        self.utility.reset(0.0)
+        R = self._quat_to_rot(state.base_quat)
+        self.yaw = self.yaw_des = float(rpy_from_quat(state.base_quat)[2])
+        self.pos_des = (state.base_pos + R @ self.com_b)[:2].copy()
+        self.p0 = self.robot.foot_positions(state).copy()
+        self.prev_contact = np.ones(4, bool)
+        self.liftoff = np.zeros(4, bool)
+        self._plan_log: dict[str, float] = {}
+
+    def step(self, state: RobotState) -> JointCommand:
+        """One control tick (see the module docstring)."""
+        k, t = self.tick, self.tick * self.dt
+        self.tick += 1
+        s = state
+        R = self._quat_to_rot(s.base_quat)
+        kin = self.robot.kinematics(s)
+        cmd = self.cmd_filter(t)
+        x0 = self._srb_state(s, kin)
+        v_des_w = rot_z(self.yaw) @ np.array([cmd[0], cmd[1], 0.0])
+        self._integrate_reference(x0, v_des_w, cmd[2])
+        new_solve = k % self.iters == 0
+        contact, swing_phase, swing_time, stance_time = self._schedule(t, s, R, kin, v_des_w,
+                                                                       new_solve)
+        started = ~contact & self.prev_contact
+        self.p0[started] = kin.foot_pos_w[started]
+        self.prev_contact = contact
+        if new_solve:
+            self._solve(t, x0, kin.foot_pos_w, v_des_w, cmd[2], contact)
+        forces = self.mpc.plan.forces[0] * contact[:, None]
+        f_leg = self._leg_forces(s, R, kin, contact, swing_phase, swing_time, stance_time,
+                                 v_des_w, cmd[2], forces)
+        tau = np.einsum("lij,li->lj", kin.J_leg_w, f_leg).reshape(-1) + self._leg_gravity(s)
+        tau = np.clip(tau, -self.tau_max, self.tau_max)
+        log = dict(self._plan_log)
+        log["ctrl.mpc.new_solve"] = float(new_solve)
+        log.update(self._tick_log(cmd, contact))
+        return JointCommand.torque(tau, grf=forces, log=log)
+
+    # -- pieces ----------------------------------------------------------------------
+    def _srb_state(self, s: RobotState, kin: Any) -> np.ndarray:
+        """MIT's 13-state :math:`x_0` (whole-body CoM, continuous yaw)."""
+        from controllers.mpc.srb import GRAVITY, rpy_from_quat
+
+        rpy = rpy_from_quat(s.base_quat)
+        self.yaw += (rpy[2] - self.yaw + np.pi) % (2 * np.pi) - np.pi
+        rpy[2] = self.yaw
+        return np.concatenate([rpy, kin.com_pos_w, s.base_ang_vel, kin.com_vel_w, [GRAVITY]])
+
+    def _integrate_reference(self, x0: np.ndarray, v_des_w: np.ndarray, yaw_rate: float) -> None:
+        c = self.config
+        self.pos_des = self.pos_des + v_des_w[:2] * self.dt
+        e = c.max_position_error
+        self.pos_des = np.clip(self.pos_des, x0[3:5] - e, x0[3:5] + e)
+        self.yaw_des = float(np.clip(self.yaw_des + yaw_rate * self.dt,
+                                     self.yaw - c.max_yaw_error, self.yaw + c.max_yaw_error))
+
+    def _reference(self, v_des_w: np.ndarray, yaw_rate: float) -> np.ndarray:
+        """:math:`X_{ref}` (N, 12) of steps 1..N."""
+        N = self.config.horizon
+        steps = (np.arange(N) + 1.0) * self.dt_mpc
+        X = np.zeros((N, 12))
+        X[:, 2] = self.yaw_des + yaw_rate * steps
+        X[:, 3:5] = self.pos_des + steps[:, None] * v_des_w[:2]
+        X[:, 5] = self.z_com_ref
+        X[:, 8] = yaw_rate
+        X[:, 9:11] = v_des_w[:2]
+        return X
+
+    def _schedule(self, t: float, s: RobotState, R: np.ndarray, kin: Any, v_des_w: np.ndarray,
+                  mpc_tick: bool) -> tuple[np.ndarray, np.ndarray, float, float]:
+        """Contacts, swing phases, swing and stance durations of this tick."""
+        if self.config.stepping == "gait":
+            ph = self.gait.phase(t + 0.5 * self.dt)
+            self.liftoff = np.zeros(4, bool)
+            return ph.contact, ph.swing_phase, self.gait.swing_time, self.gait.stance_time
+        lu = self.config.leg_utility
+        self.util = self._utilities(s, R, kin, v_des_w)
+        if mpc_tick:
+            self.liftoff = self.utility.update(t, self.util)
+        else:
+            self.liftoff = np.zeros(4, bool)
+        return (self.utility.contact.copy(), self.utility.swing_phase(t), lu.swing_time,
+                lu.swing_time)
+
+    def _utilities(self, s: RobotState, R: np.ndarray, kin: Any, v_des_w: np.ndarray):
+        ref = s.base_pos + self.hips_b @ R.T
+        d = v_des_w[:2] if np.linalg.norm(v_des_w[:2]) > 0.05 else R[:2, 0]
+        lu = self.config.leg_utility
+        return leg_utility(kin.foot_pos_w[:, :2], ref[:, :2], d, lu.l_par, lu.l_perp)
+
+    def _solve(self, t: float, x0: np.ndarray, feet_w: np.ndarray, v_des_w: np.ndarray,
+               yaw_rate: float, contact: np.ndarray) -> None:
+        N = self.config.horizon
+        if self.config.stepping == "gait":
+            contacts = self.gait.horizon(t, self.dt_mpc, N)
+        else:
+            contacts = self.utility.horizon(t, self.dt_mpc, N)
+        contacts[0] = contact
+        X_ref = self._reference(v_des_w, yaw_rate)
+        self.mpc.solve(x0, X_ref, contacts, feet_w - x0[3:6], x0[2])
+        self._plan_log = dict(zip(self.mpc.columns, self.mpc.plan_values(), strict=True))
+
+    def _leg_forces(self, s, R, kin, contact, swing_phase, swing_time, stance_time, v_des_w,
+                    yaw_rate, forces) -> np.ndarray:
+        """Per-leg Cartesian force at the foot (world), shape (4, 3)."""
+        p, v = kin.foot_pos_w, kin.foot_vel_w
+        Kds = R @ self.kd_stance @ R.T
+        f_stance = -forces - v @ Kds.T
+        if contact.all():
+            return f_stance
+        remaining = (1.0 - swing_phase) * swing_time
+        pf = raibert_footholds(s.base_pos, R, self.hips_b, s.base_lin_vel, v_des_w, yaw_rate,
+                               stance_time, remaining, self.footstep)
+        p_des, v_des = swing_trajectory(self.p0, pf, swing_phase, swing_time,
+                                        self.config.swing.height)
+        Kp, Kd = R @ self.kp @ R.T, R @ self.kd @ R.T
+        f_swing = (p_des - p) @ Kp.T + (v_des - v) @ Kd.T
+        return np.where(contact[:, None], f_stance, f_swing)
+
+    def _leg_gravity(self, s: RobotState) -> np.ndarray:
+        """Gravity torques of the leg joints, :math:`g(q)` at the leg rows (canonical order)."""
+        q, _ = self.robot.pin_q_v(s)
+        g = self._pin.computeGeneralizedGravity(self.robot.pin_model, self._pin_data, q)
+        return g[self._leg_v]
+
+    def _tick_log(self, cmd: np.ndarray, contact: np.ndarray) -> dict[str, float]:
+        out = {"ctrl.cmd.vx": float(cmd[0]), "ctrl.cmd.vy": float(cmd[1]),
+               "ctrl.cmd.yaw_rate": float(cmd[2]), "ctrl.ref.base_z": self.z_base_ref}
+        for i, leg in enumerate(LEGS):
+            out[f"ctrl.contact_plan.{leg}"] = float(contact[i])
+        if self.config.stepping == "leg_utility":
+            for i, leg in enumerate(LEGS):
+                out[f"ctrl.lu.utility.{leg}"] = float(self.util[i])
+                out[f"ctrl.lu.liftoff.{leg}"] = float(self.liftoff[i])
+        return out
