@@ -84,6 +84,14 @@ CONTROLLERS: dict[str, ControllerEntry] = {
     "impedance": ControllerEntry(
         "leg impedance J^T(f_ff + Kp dp + Kd dv) + joint PD, stand-up of the feet",
         "controllers.leg:ImpedanceStandController", "controllers.leg:ImpedanceConfig"),
+    "mpc": ControllerEntry(
+        "convex MPC locomotion (MIT): gait table, Raibert footholds, smoothstep swing, SRB MPC",
+        "controllers.stack:LocomotionController", "controllers.stack:LocomotionConfig",
+        command="controllers.stack:apply_command", initial="stand"),
+    "leg-utility": ControllerEntry(
+        "gait-free stepping by kinematic leg utility, driven by the same convex MPC",
+        "controllers.stack:LocomotionController", "controllers.stack:LegUtilityLocomotionConfig",
+        command="controllers.stack:apply_command", initial="stand"),
 }
 
 

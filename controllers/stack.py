@@ -24,13 +24,25 @@ import numpy as np
 
 from controllers.base import JointCommand, RobotState
 from controllers.commands import CommandConfig, CommandFilter
-from controllers.convex_mpc import LEGS, ConvexMPC, MPCConfig
+from controllers.convex_mpc import (
+    LEGS,
+    MINI_CHEETAH_MASS,
+    MIT_FORCE_WEIGHT,
+    ConvexMPC,
+    MPCConfig,
+)
 from controllers.footstep import FootstepConfig, raibert_footholds, rot_z
 from controllers.gait import GaitConfig, make_gait
 from controllers.leg_utility import LegUtilityConfig, UtilityScheduler, leg_utility
 from controllers.swing import SwingConfig, swing_trajectory
 
-__all__ = ["LocomotionConfig", "LocomotionController", "mpc_config"]
+__all__ = [
+    "LegUtilityLocomotionConfig",
+    "LocomotionConfig",
+    "LocomotionController",
+    "apply_command",
+    "mpc_config",
+]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -63,6 +75,44 @@ class LocomotionConfig(MPCConfig):
     swing: SwingConfig = dataclasses.field(default_factory=SwingConfig)
     leg_utility: LegUtilityConfig = dataclasses.field(default_factory=LegUtilityConfig)
     command: CommandConfig = dataclasses.field(default_factory=CommandConfig)
+
+    @classmethod
+    def for_robot(cls, robot: Any) -> LocomotionConfig:
+        """Defaults scaled to ``robot``: MIT's Mini Cheetah (9 kg) ``f_max`` = 120 N scaled by
+        :math:`m / 9`, ``force_weight`` = 4e-5 scaled by :math:`(9 / m)^2`."""
+        ratio = robot.mass / MINI_CHEETAH_MASS
+        return cls(f_max=round(120.0 * ratio, 1),
+                   force_weight=float(f"{MIT_FORCE_WEIGHT / ratio**2:.3g}"))
+
+
+@dataclasses.dataclass(frozen=True)
+class LegUtilityLocomotionConfig(LocomotionConfig):
+    """:class:`LocomotionConfig` with leg-utility stepping (the ``leg-utility`` controller)."""
+
+    stepping: Literal["gait", "leg_utility"] = "leg_utility"
+
+
+def apply_command(config: LocomotionConfig, gait: str | None = None, vx: float | None = None,
+                  vy: float | None = None, yaw_rate: float | None = None) -> LocomotionConfig:
+    """Fold a CLI command (``--gait``, ``--vx``, ``--vy``, ``--yaw-rate``) into ``config``.
+
+    Raises
+    ------
+    UnknownNameError
+        If ``gait`` is not a gait of the table.
+    """
+    from controllers.gait import GAITS
+
+    if gait is not None and gait.replace("-", "_") not in GAITS:
+        from invopt.errors import UnknownNameError
+
+        raise UnknownNameError("gait", gait, list(GAITS))
+    cmd = {k: float(v) for k, v in (("vx", vx), ("vy", vy), ("yaw_rate", yaw_rate))
+           if v is not None}
+    changes: dict[str, Any] = {"command": dataclasses.replace(config.command, **cmd)}
+    if gait is not None:
+        changes["gait"] = dataclasses.replace(config.gait, name=gait.replace("-", "_"))
+    return dataclasses.replace(config, **changes)
 
 
 def mpc_config(config: LocomotionConfig) -> MPCConfig:
