@@ -129,3 +129,30 @@ def evil_report_data(trot_log: Log) -> ReportData:
 
     data = make_report_data(trot_log, controller=EVIL)
     return dataclasses.replace(data, weights=(*data.weights, Weight(EVIL, 0.2, 0.1, 0.3)))
+
+
+CHROMIUM = "/usr/bin/chromium"
+INSTALL_HINT = (
+    "install it with `apt-get update && apt-get install -y chromium` (Debian package) and "
+    "`pip install playwright` (never `playwright install`: it downloads), or deselect the "
+    "browser tests explicitly with `-m 'not browser'`"
+)
+
+
+def chromium_or_fail(path: str | None = None) -> str:
+    """Path of the headless Chromium, or fail the test saying how to install it.
+
+    The path is ``$INVOPT_CHROMIUM`` or ``/usr/bin/chromium``. Missing Chromium or
+    Playwright is a failure, never a skip: the browser tests are part of the suite.
+    """
+    import os
+    import shutil
+
+    path = path or os.environ.get("INVOPT_CHROMIUM", CHROMIUM)
+    if not (os.path.isfile(path) and os.access(path, os.X_OK)) and not shutil.which(path):
+        pytest.fail(f"headless Chromium not found at {path}; {INSTALL_HINT}", pytrace=False)
+    try:
+        import playwright.sync_api  # noqa: F401
+    except ImportError:
+        pytest.fail(f"Playwright for Python is not installed; {INSTALL_HINT}", pytrace=False)
+    return path

@@ -8,7 +8,7 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import EVIL, make_report_data, make_trot_log
+from conftest import EVIL, chromium_or_fail, make_report_data, make_trot_log
 
 from reports.html import render_html, write_html
 
@@ -113,3 +113,8 @@ def test_ten_seconds_at_500_hz_render_in_under_two_seconds():
     elapsed = time.perf_counter() - start
     assert elapsed < 2.0, f"render took {elapsed:.2f} s"
     assert len(text) < 1_000_000  # decimated figures, not 5000 points per line
+
+
+def test_browser_tests_fail_with_the_install_command_when_chromium_is_missing(tmp_path):
+    with pytest.raises(pytest.fail.Exception, match=r"apt-get install -y chromium.*not browser"):
+        chromium_or_fail(str(tmp_path / "no-chromium"))
