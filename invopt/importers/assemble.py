@@ -136,7 +136,9 @@ def build_log(raw: Raw, mapping: ImportMapping, robot: str | None = None) -> Log
     try:
         return Log.from_arrays(meta, fields).validate()
     except LogSchemaError as exc:
-        raise ImportFormatError(f"{raw.file}: the imported data break the log schema: {exc}") from exc
+        raise ImportFormatError(
+            f"{raw.file}: the imported data break the log schema: {exc}"
+        ) from exc
 
 
 def _finite(raw: Raw, fields: dict[str, np.ndarray]) -> None:

@@ -25,6 +25,7 @@ the robot's canonical names.
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import re
 from pathlib import Path
 
@@ -104,10 +105,13 @@ def _episode(path: Path, h5, layout: str, episode: str | None):
                 ends = flags if ends.size == 0 else ends[: len(flags)] | flags[: len(ends)]
         stops = np.flatnonzero(ends) + 1 if ends.size else np.zeros(0, dtype=int)
         bounds = np.concatenate([[0], stops, [len(h5["observations"])]])
-        runs = [(a, b) for a, b in zip(bounds[:-1], bounds[1:], strict=True) if b > a]
+        runs = [(a, b) for a, b in itertools.pairwise(bounds) if b > a]
         k = int(episode or 0)
         if not runs or not 0 <= k < len(runs):
-            raise ImportFormatError(f"{path}: D4RL file has {len(runs)} episodes; episode {k} asked")
+            raise ImportFormatError(
+                f"{path}: the D4RL file has {len(runs)} episodes, episode {k} was asked; "
+                "set [hdf5] episode to one of them"
+            )
         return h5, slice(int(runs[k][0]), int(runs[k][1]))
     root = h5["data"] if layout == "isaaclab" else h5
     prefix = "demo_" if layout == "isaaclab" else "episode_"
@@ -183,8 +187,8 @@ def _read(path: Path, h5, mapping: ImportMapping, robot: str | None) -> Raw:
             f"{path}: no time dataset ({specs['t'].dataset!r}) in {group.name}; set [hdf5] dt "
             "(the control period, s) or map fields.t"
         )
-    return Raw(path, "hdf5", t, fields, tuple(names), body,
-               commands_grf="grf" in fields, extra={"layout": layout, "group": group.name})  # fmt: skip
+    extra = {"layout": layout, "group": group.name}
+    return Raw(path, "hdf5", t, fields, tuple(names), body, "grf" in fields, extra)
 
 
 def _column_block(path, ds, rows, field, spec: FieldSpec, n_joints: int) -> np.ndarray:

@@ -36,7 +36,7 @@ from invopt.errors import ImportFormatError
 from invopt.importers.align import align, common_span
 from invopt.importers.assemble import Raw, build_log
 from invopt.importers.mapping import ImportMapping
-from invopt.importers.robots import ROBOT_JOINTS, canonical_joints, quat_to_matrix
+from invopt.importers.robots import canonical_joints, quat_to_matrix
 from invopt.log import Log, _atomic_write
 
 __all__ = [
@@ -167,7 +167,9 @@ def read_events(path: Path) -> dict[str, tuple[np.ndarray, list[bytes]]]:
         try:
             chan = buf[start : start + nchan].decode()
         except UnicodeDecodeError:
-            raise ImportFormatError(f"{path}: event at byte {pos} has a corrupt channel name") from None
+            raise ImportFormatError(
+                f"{path}: the event at byte {pos} has a corrupt channel name; re-export the log"
+            ) from None
         times, payloads = out.setdefault(chan, ([], []))
         times.append(utime)
         payloads.append(buf[start + nchan : end])
@@ -249,8 +251,11 @@ def write_lcm(log: Log, path: str | Path, wbc: bool = True, t0_us: int = 0) -> P
     the foot position relative to the base in the base frame (not the hip frame).
     """
     path, n = Path(path), len(log)
-    if tuple(log.meta.joint_names) not in ROBOT_JOINTS.values() and len(log.meta.joint_names) != 12:
-        raise ImportFormatError(f"LCM export needs 12 joints, the log has {len(log.meta.joint_names)}")
+    if len(log.meta.joint_names) != 12:
+        raise ImportFormatError(
+            f"LCM export needs 12 joints (leg_control_data_lcmt), the log has "
+            f"{len(log.meta.joint_names)}; export another format"
+        )
     rot = quat_to_matrix(log.field("base_quat"))
     body = lambda v: np.einsum("nji,nj->ni", rot, v)  # noqa: E731  R^T v
     rel = log.field("foot_pos") - log.field("base_pos")[:, None, :]

@@ -2,7 +2,7 @@
 
 Topics (configurable in the mapping's ``[ros]`` section, :class:`RosTopics`):
 
-=====================================  =======================================================
+=====================================  =========================================================
 ``sensor_msgs/JointState``             ``q``, ``dq``, ``tau`` (position, velocity, effort) by name
 ``nav_msgs/Odometry``                  ``base_pos``, ``base_quat`` (ROS order x-y-z-w), twist
                                        (REP 105: child/body frame, rotated to world)
@@ -11,8 +11,8 @@ Topics (configurable in the mapping's ``[ros]`` section, :class:`RosTopics`):
                                        ``contact_force`` (measured) or ``grf`` (``grf_is_command``)
 ``unitree_go/msg/LowState``            motors 0-11 (FR, FL, RR, RL x hip, thigh, calf): ``q``,
                                        ``dq``, ``tau_est``; IMU quaternion (w-x-y-z) and gyroscope;
-                                       ``foot_force`` x ``foot_force_scale`` as vertical contact force
-=====================================  =======================================================
+                                       ``foot_force`` x ``foot_force_scale``: vertical contact force
+=====================================  =========================================================
 
 The time base is the stamps of ``time_base`` (default: the joint topic), header
 stamps or, with ``stamp = "log"`` (and always for ``LowState``), the bag's
@@ -143,7 +143,7 @@ def _collect(path: Path, reader, mapping: ImportMapping) -> dict[str, tuple[np.n
             f"mapping: [ros] wrench lists {len(mapping.ros.wrench)} topics; give 4 (FR, FL, RR, RL)"
         )
     found = {c.topic: c.msgtype for c in reader.connections}
-    for role, (topic, msgtype) in roles.items():
+    for topic, msgtype in roles.values():
         if topic not in found:
             raise ImportFormatError(
                 f"{path}: the bag has no topic {topic!r} ({msgtype}); topics: "

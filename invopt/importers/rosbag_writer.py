@@ -156,7 +156,8 @@ class _Messages:
                         temperature=0, lost=0, reserve=np.zeros(2, np.uint32))
                   if k < 12 else _zero_motor(motor) for k in range(20)]  # fmt: skip
         imu = t["unitree_go/msg/IMUState"](
-            quaternion=f["base_quat"][i].astype(np.float32), gyroscope=self.w_b[i].astype(np.float32),
+            quaternion=f["base_quat"][i].astype(np.float32),
+            gyroscope=self.w_b[i].astype(np.float32),
             accelerometer=np.zeros(3, np.float32), rpy=np.zeros(3, np.float32), temperature=0,
         )  # fmt: skip
         bms = t["unitree_go/msg/BmsState"](

@@ -126,7 +126,7 @@ def read_tabular(
     for field, (spec, explicit, feet) in specs.items():
         cols = column_names(field, spec, joints, feet)
         absent = [c for c in cols if c not in present]
-        if absent and (explicit or field in ("t", "q")) or (0 < len(absent) < len(cols)):
+        if (absent and (explicit or field in ("t", "q"))) or 0 < len(absent) < len(cols):
             raise ImportFormatError(
                 f"{path}: field {field!r} needs columns {absent[:6]} which the {fmt} file lacks; "
                 "rename the columns or fix the mapping file"

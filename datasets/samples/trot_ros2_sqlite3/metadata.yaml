@@ -1,0 +1,70 @@
+rosbag2_bagfile_information:
+  compression_format: ''
+  compression_mode: ''
+  custom_data: null
+  duration:
+    nanoseconds: 98000000
+  files:
+  - duration:
+      nanoseconds: 98000000
+    message_count: 300
+    path: bag.db3
+    starting_time:
+      nanoseconds_since_epoch: 0
+  message_count: 300
+  relative_file_paths:
+  - bag.db3
+  ros_distro: rosbags
+  starting_time:
+    nanoseconds_since_epoch: 0
+  storage_identifier: sqlite3
+  topics_with_message_count:
+  - message_count: 50
+    topic_metadata:
+      name: /joint_states
+      offered_qos_profiles: []
+      serialization_format: cdr
+      type: sensor_msgs/msg/JointState
+      type_description_hash: 
+        RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
+  - message_count: 50
+    topic_metadata:
+      name: /odom
+      offered_qos_profiles: []
+      serialization_format: cdr
+      type: nav_msgs/msg/Odometry
+      type_description_hash: 
+        RIHS01_3cc97dc7fb7502f8714462c526d369e35b603cfc34d946e3f2eda2766dfec6e0
+  - message_count: 50
+    topic_metadata:
+      name: /FR_foot/wrench
+      offered_qos_profiles: []
+      serialization_format: cdr
+      type: geometry_msgs/msg/WrenchStamped
+      type_description_hash: 
+        RIHS01_8dc3deaf06b2ab281f9f9a742a8961c328ca7cec16e3fd6586d3a5c83fa78f77
+  - message_count: 50
+    topic_metadata:
+      name: /FL_foot/wrench
+      offered_qos_profiles: []
+      serialization_format: cdr
+      type: geometry_msgs/msg/WrenchStamped
+      type_description_hash: 
+        RIHS01_8dc3deaf06b2ab281f9f9a742a8961c328ca7cec16e3fd6586d3a5c83fa78f77
+  - message_count: 50
+    topic_metadata:
+      name: /RR_foot/wrench
+      offered_qos_profiles: []
+      serialization_format: cdr
+      type: geometry_msgs/msg/WrenchStamped
+      type_description_hash: 
+        RIHS01_8dc3deaf06b2ab281f9f9a742a8961c328ca7cec16e3fd6586d3a5c83fa78f77
+  - message_count: 50
+    topic_metadata:
+      name: /RL_foot/wrench
+      offered_qos_profiles: []
+      serialization_format: cdr
+      type: geometry_msgs/msg/WrenchStamped
+      type_description_hash: 
+        RIHS01_8dc3deaf06b2ab281f9f9a742a8961c328ca7cec16e3fd6586d3a5c83fa78f77
+  version: 9
