@@ -40,6 +40,7 @@ from invopt.log import Log, LogMeta
 __all__ = ["SimResult", "Simulator", "run"]
 
 TAU_SAMPLE = "first physics step of each control tick"
+_EPS = 1e-9  # s, tolerance of push windows against tick times (k / control_hz)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -166,7 +167,7 @@ class Simulator:
     def _load_push(self, t: float) -> np.ndarray:
         force = np.zeros(3)
         for push in self.config.pushes:
-            if push.t <= t < push.t + push.duration:
+            if push.t - _EPS <= t < push.t + push.duration - _EPS:
                 force += push.force_w
         self.data.xfrc_applied[self.base_body, :3] = force
         return force
