@@ -121,7 +121,12 @@ def static_foot_forces(
     A = np.vstack([np.ones(idx.size), d.T]) if idx.size >= 3 else np.ones((1, idx.size))
     b = np.zeros(A.shape[0])
     b[0] = mass * GRAVITY
-    out[idx, 2] = A.T @ np.linalg.lstsq(A @ A.T, b, rcond=None)[0]
+    G = A @ A.T
+    try:
+        y = np.linalg.solve(G, b)
+    except np.linalg.LinAlgError:  # feet collinear with the CoM projection
+        y = np.linalg.lstsq(G, b, rcond=None)[0]
+    out[idx, 2] = A.T @ y
     return out
 
 

@@ -52,7 +52,11 @@ class Kinematics:
 
 
 class PinocchioKinematics:
-    """Callable ``state -> Kinematics`` bound to a robot's Pinocchio model."""
+    """Callable ``state -> Kinematics`` bound to a robot's Pinocchio model.
+
+    The last result is cached on the state's values (the harness and the
+    controller evaluate the same tick's state): treat its arrays as read-only.
+    """
 
     def __init__(self, robot: Robot) -> None:
         import pinocchio as pin
@@ -64,9 +68,20 @@ class PinocchioKinematics:
         self._frames = [self._model.getFrameId(f) for f in robot.spec.foot_frames]
         self._leg_v = robot.pin_v_idx.reshape(4, 3)
         self._lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        self._key = np.full(38, np.nan)
+        self._last: Kinematics | None = None
 
     def __call__(self, state: RobotState) -> Kinematics:
-        """Evaluate all quantities at ``state``."""
+        """Evaluate all quantities at ``state`` (cached when the state repeats)."""
+        key = np.concatenate([state.base_pos, state.base_quat, state.base_lin_vel,
+                              state.base_ang_vel, state.q, state.dq])
+        if self._last is not None and np.array_equal(key, self._key):
+            return self._last
+        self._last = self._evaluate(state)
+        self._key = key
+        return self._last
+
+    def _evaluate(self, state: RobotState) -> Kinematics:
         pin, model, data = self._pin, self._model, self._data
         q, v = self._robot.pin_q_v(state)
         pin.computeJointJacobians(model, data, q)
