@@ -45,7 +45,9 @@ def _plain(text: str) -> str:
     return str(text).replace("$", r"\$")
 
 
-def decimate(t: np.ndarray, y: np.ndarray, max_points: int = MAX_POINTS) -> tuple[np.ndarray, ...]:
+def decimate(
+    t: np.ndarray, y: np.ndarray, max_points: int | None = None
+) -> tuple[np.ndarray, ...]:
     """Reduce a line to at most ``max_points`` points, keeping each bin's min and max.
 
     The samples are cut into ``max_points // 2`` bins of equal count; each bin
@@ -56,14 +58,15 @@ def decimate(t: np.ndarray, y: np.ndarray, max_points: int = MAX_POINTS) -> tupl
     ----------
     t, y : numpy.ndarray
         Time and values, shape ``(N,)``.
-    max_points : int
-        Upper bound on the points returned (>= 2).
+    max_points : int, optional
+        Upper bound on the points returned (>= 2); default :data:`MAX_POINTS`.
 
     Returns
     -------
     t, y : numpy.ndarray
         The kept samples (a subset of the input, in order).
     """
+    max_points = MAX_POINTS if max_points is None else max_points
     n = len(t)
     if n <= max_points:
         return t, y

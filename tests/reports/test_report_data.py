@@ -134,3 +134,14 @@ def test_provenance_from_log_carries_the_metadata_and_the_duration():
     assert prov.metadata["samples"] == 100
     assert prov.metadata["duration_s"] == pytest.approx(0.99)
     assert prov.versions == {"numpy": "1"} and prov.generated.endswith("+00:00")
+
+
+def test_importing_the_renderers_imports_nothing_heavy():
+    import subprocess
+    import sys
+
+    code = ("import sys, reports.data, reports.html, reports.console, reports.figures, "
+            "reports.rerun; heavy = [m for m in ('matplotlib', 'rerun', 'pinocchio', 'jinja2', "
+            "'mujoco', 'cvxpy') if m in sys.modules]; print(heavy); sys.exit(bool(heavy))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.returncode == 0, out.stdout + out.stderr
