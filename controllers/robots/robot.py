@@ -191,6 +191,21 @@ class Robot:
         v[self.pin_v_idx] = state.dq
         return q, v
 
+    def state_from_pin(self, q: np.ndarray, v: np.ndarray, t: float = 0.0) -> RobotState:
+        """The :class:`RobotState` of Pinocchio ``(q, v)`` (inverse of :meth:`pin_q_v`)."""
+        q, v = np.asarray(q, float), np.asarray(v, float)
+        quat = np.array([q[6], q[3], q[4], q[5]])
+        R = quat_to_rot(quat)
+        return RobotState(
+            t=float(t),
+            base_pos=q[0:3].copy(),
+            base_quat=quat,
+            base_lin_vel=R @ v[0:3],
+            base_ang_vel=R @ v[3:6],
+            q=q[self.pin_q_idx],
+            dq=v[self.pin_v_idx],
+        )
+
     def standing_state(self, q: np.ndarray | None = None, t: float = 0.0) -> RobotState:
         """A resting state at joint angles ``q`` (default nominal), feet on flat ground."""
         q = self.nominal_q if q is None else np.asarray(q, float)

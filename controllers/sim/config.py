@@ -95,7 +95,8 @@ class SimConfig:
         ------
         ConfigError
             Naming the key, on a non-positive duration or rate, a physics rate that is not
-            an integer multiple of the control rate, or a negative noise level.
+            an integer multiple of the control rate, an unknown initial pose, fall limits
+            out of range, a negative noise level or an empty push window.
         """
         if not self.duration > 0:
             raise ConfigError(
@@ -116,6 +117,17 @@ class SimConfig:
                 f"{control_hz:g} Hz, found {self.physics_hz:g} Hz (ratio {ratio:.4g}); use e.g. "
                 f"{control_hz * max(1, math.ceil(ratio)):g}",
                 key="physics_hz",
+            )
+        if self.initial not in ("crouch", "stand"):
+            raise ConfigError(
+                f"config key 'initial': expected 'crouch' or 'stand', found {self.initial!r}",
+                key="initial",
+            )
+        if self.fall_height_min < 0 or not 0 < self.fall_tilt_max <= math.pi:
+            raise ConfigError(
+                f"config keys 'fall_height_min', 'fall_tilt_max': expected a height >= 0 m and "
+                f"a tilt in (0, pi] rad, found {self.fall_height_min!r}, {self.fall_tilt_max!r}",
+                key="fall_tilt_max",
             )
         for f in dataclasses.fields(self.noise):
             if getattr(self.noise, f.name) < 0:

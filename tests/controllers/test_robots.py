@@ -141,6 +141,9 @@ def test_state_round_trips_through_mujoco_and_pinocchio(robot):
     np.testing.assert_allclose(q[3:7], [*state.base_quat[1:], state.base_quat[0]])
     R = quat_to_rot(state.base_quat)
     np.testing.assert_allclose(R @ v[0:3], state.base_lin_vel, atol=1e-12)
+    back = robot.state_from_pin(q, v)
+    for name in ("base_pos", "base_quat", "base_lin_vel", "base_ang_vel", "q", "dq"):
+        np.testing.assert_allclose(getattr(back, name), getattr(state, name), atol=1e-12)
     # joint order is mapped by name, not by position
     for k, jname in enumerate(robot.joint_names):
         jid = robot.pin_model.getJointId(jname)

@@ -12,7 +12,7 @@ from controllers.base import Controller, JointCommand, RobotState
 from controllers.joint_pd import JointPDConfig, JointPositionController
 from controllers.leg import GRAVITY
 from controllers.sim import Push, SensorNoise, SimConfig, Simulator, run
-from invopt.config import to_dict
+from invopt.config import load_toml, to_dict, to_toml
 from invopt.errors import ConfigError, InvoptError, ShapeError
 
 
@@ -167,6 +167,8 @@ def test_real_time_factor_and_summary(go2):
         (SimConfig(duration=0.0), "'duration': expected a positive number of seconds"),
         (SimConfig(noise=SensorNoise(q=-1.0)), r"'noise.q': expected a standard deviation >= 0"),
         (SimConfig(pushes=(Push(duration=0.0),)), r"'pushes\[0\].duration': expected > 0 s"),
+        (SimConfig(initial="lying"), r"'initial': expected 'crouch' or 'stand', found 'lying'"),
+        (SimConfig(fall_tilt_max=0.0), r"'fall_tilt_max': expected .* tilt in \(0, pi\]"),
     ],
 )
 def test_bad_sim_config_is_rejected(go2, cfg, match):
@@ -184,6 +186,14 @@ def test_bad_commands_are_rejected(go2):
         run(Hold(log=lambda s: {"phase": 1.0}), go2, cfg)
     with pytest.raises(InvoptError, match="log keys changed at tick 1"):
         run(Hold(log=lambda s: {"ctrl.a": 1.0} if s.t == 0 else {"ctrl.b": 1.0}), go2, cfg)
+
+
+def test_sim_config_round_trips_through_toml(tmp_path):
+    cfg = SimConfig(duration=3.0, pushes=(Push(1.0, 0.1, (5.0, 0.0, 0.0)), Push()),
+                    noise=SensorNoise(q=0.01))
+    path = tmp_path / "sim.toml"
+    path.write_text(to_toml(cfg))
+    assert load_toml(path, SimConfig) == cfg
 
 
 def test_model_options(go2):
