@@ -136,8 +136,9 @@ MIT_SWING_KP = (700.0, 700.0, 150.0)
 MIT_SWING_KD = (7.0, 7.0, 7.0)
 # Standing on four legs, the feet's vertical stiffness k_z is also the base's roll and pitch
 # stiffness (4 k_z l_y^2): MIT's swing value 150 N/m lets a 30 N push roll the Go2 by 0.16 rad.
-# Measured here (bench of a 30 N, 0.2 s lateral push): k_z = 1000 N/m and more damping
-# (10, 10, 20) N s/m cut the roll to 0.07 rad; x, y keep MIT's 700 N/m.
+# Measured in closed loop (Go2, 30 N for 0.2 s lateral push, gains mass-scaled): k_z = 1000 N/m
+# and more damping (10, 10, 20) N s/m cut the roll to 0.07 rad (test_leg.py guards < 0.1 rad);
+# x, y keep MIT's 700 N/m.
 STAND_KP = (700.0, 700.0, 1000.0)
 STAND_KD = (10.0, 10.0, 20.0)
 
@@ -162,6 +163,8 @@ class ImpedanceConfig:
 
     kp_cart: tuple[float, float, float] = STAND_KP
     kd_cart: tuple[float, float, float] = STAND_KD
+    # A light posture term chosen here (about 4 % of JointPD's Kp 80, 20 % of its Kd 1): the
+    # Cartesian law does the work; the joint PD keeps the knees on their side of the singularity.
     kp_joint: tuple[float, float, float] = (3.0, 3.0, 3.0)
     kd_joint: tuple[float, float, float] = (0.2, 0.2, 0.2)
     stand_up_time: float = 3.0

@@ -114,6 +114,10 @@ def test_impedance_stands_up_and_rejects_a_30n_lateral_push(pushed, go2):
     y = log.field("base_pos")[:, 1]
     assert np.ptp(y[log.t < 6.0]) < 1e-4 < np.ptp(y)  # the push moved the robot
     assert log.field("contact")[last].all()  # all feet stayed down
+    quat = log.field("base_quat")
+    roll = np.arctan2(2 * (quat[:, 0] * quat[:, 1] + quat[:, 2] * quat[:, 3]),
+                      1 - 2 * (quat[:, 1] ** 2 + quat[:, 2] ** 2))
+    assert 0.01 < np.abs(roll).max() < 0.1
 
 
 def test_impedance_log_validates_and_round_trips(pushed, tmp_path):
