@@ -88,5 +88,6 @@ class CommandFilter:
     def __call__(self, t: float) -> np.ndarray:
         """Filtered command at time ``t`` (call once per tick)."""
         target = command_at(self.config, t)
-        self.value = self.value + np.clip(target - self.value, -self.step_max, self.step_max)
+        step = np.minimum(np.maximum(target - self.value, -self.step_max), self.step_max)
+        self.value = self.value + step
         return self.value.copy()

@@ -108,7 +108,7 @@ def raibert_footholds(
     dx = 0.5 * v_w[0] * stance_time + kv * (v_w[0] - v_des_w[0]) + k * v_w[1] * w
     dy = 0.5 * v_w[1] * stance_time + kv * (v_w[1] - v_des_w[1]) - k * v_w[0] * w
     m = config.max_offset
-    p[:, 0] += np.clip(dx, -m, m)
-    p[:, 1] += np.clip(dy, -m, m)
+    p[:, 0] += min(max(dx, -m), m)
+    p[:, 1] += min(max(dy, -m), m)
     p[:, 2] = config.ground_height
     return p

@@ -160,6 +160,8 @@ class LocomotionController:
 
         self._pin, self._pin_data = pinocchio, robot.pin_model.createData()
         self._leg_v = np.asarray(robot.pin_v_idx)
+        self._leg_q = np.asarray(robot.pin_q_idx)
+        self._pin_q = np.zeros(robot.pin_model.nq)
         self.cmd_filter = CommandFilter(c.command, self.dt)
         self.reset(rest)
 
@@ -203,7 +205,7 @@ class LocomotionController:
         f_leg = self._leg_forces(s, R, kin, contact, swing_phase, swing_time, stance_time,
                                  v_des_w, cmd[2], forces)
         tau = np.einsum("lij,li->lj", kin.J_leg_w, f_leg).reshape(-1) + self._leg_gravity(s)
-        tau = np.clip(tau, -self.tau_max, self.tau_max)
+        tau = np.minimum(np.maximum(tau, -self.tau_max), self.tau_max)
         log = dict(self._plan_log)
         log["ctrl.mpc.new_solve"] = float(new_solve)
         log.update(self._tick_log(cmd, contact))
@@ -223,9 +225,9 @@ class LocomotionController:
         c = self.config
         self.pos_des = self.pos_des + v_des_w[:2] * self.dt
         e = c.max_position_error
-        self.pos_des = np.clip(self.pos_des, x0[3:5] - e, x0[3:5] + e)
-        self.yaw_des = float(np.clip(self.yaw_des + yaw_rate * self.dt,
-                                     self.yaw - c.max_yaw_error, self.yaw + c.max_yaw_error))
+        self.pos_des = np.minimum(np.maximum(self.pos_des, x0[3:5] - e), x0[3:5] + e)
+        yaw_des = self.yaw_des + yaw_rate * self.dt
+        self.yaw_des = min(max(yaw_des, self.yaw - c.max_yaw_error), self.yaw + c.max_yaw_error)
 
     def _reference(self, v_des_w: np.ndarray, yaw_rate: float) -> np.ndarray:
         """:math:`X_{ref}` (N, 12) of steps 1..N."""
@@ -292,7 +294,9 @@ class LocomotionController:
 
     def _leg_gravity(self, s: RobotState) -> np.ndarray:
         """Gravity torques of the leg joints, :math:`g(q)` at the leg rows (canonical order)."""
-        q, _ = self.robot.pin_q_v(s)
+        q = self._pin_q
+        q[3:6], q[6] = s.base_quat[1:4], s.base_quat[0]  # Pinocchio: xyzw
+        q[self._leg_q] = s.q
         g = self._pin.computeGeneralizedGravity(self.robot.pin_model, self._pin_data, q)
         return g[self._leg_v]
 

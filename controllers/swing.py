@@ -56,7 +56,7 @@ class SwingConfig:
 
 def smoothstep(phi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """:math:`s(\\phi) = 3\\phi^2 - 2\\phi^3` and :math:`s'(\\phi)` (``phi`` clipped to [0, 1])."""
-    phi = np.clip(phi, 0.0, 1.0)
+    phi = np.minimum(np.maximum(phi, 0.0), 1.0)
     return phi * phi * (3.0 - 2.0 * phi), 6.0 * phi * (1.0 - phi)
 
 
@@ -88,7 +88,7 @@ def swing_trajectory(
         If a duration is not positive.
     """
     duration = np.asarray(duration, dtype=float)
-    if np.any(duration <= 0):
+    if (duration <= 0).any():
         raise ConfigError(
             f"swing duration must be positive (s), found {duration}; check the gait's "
             "stance duration (a stance of 10 segments has no swing)",
@@ -96,17 +96,16 @@ def swing_trajectory(
         )
     p0 = np.asarray(p0, float)
     pf = np.asarray(pf, float)
-    phase = np.clip(np.asarray(phase, float), 0.0, 1.0)
+    phase = np.asarray(phase, float)
     s, ds = smoothstep(phase)
-    p = p0 + s[..., None] * (pf - p0)
-    v = (ds / duration)[..., None] * (pf - p0)
+    d = pf - p0
+    p = p0 + s[..., None] * d
+    v = (ds / duration)[..., None] * d
+    # z: first half rises by h from p0_z, second half falls from p0_z + h to pf_z.
     first = phase < 0.5
-    s1, ds1 = smoothstep(2.0 * phase)
-    s2, ds2 = smoothstep(2.0 * phase - 1.0)
-    z_up = p0[..., 2] + s1 * height
-    z_down = p0[..., 2] + height + s2 * (pf[..., 2] - p0[..., 2] - height)
-    p[..., 2] = np.where(first, z_up, z_down)
-    v[..., 2] = np.where(
-        first, 2.0 * ds1 * height, 2.0 * ds2 * (pf[..., 2] - p0[..., 2] - height)
-    ) / duration
+    sz, dsz = smoothstep(np.where(first, 2.0 * phase, 2.0 * phase - 1.0))
+    base = np.where(first, p0[..., 2], p0[..., 2] + height)
+    span = np.where(first, height, d[..., 2] - height)
+    p[..., 2] = base + sz * span
+    v[..., 2] = 2.0 * dsz * span / duration
     return p, v

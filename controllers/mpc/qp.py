@@ -211,7 +211,7 @@ def _solve_osqp(qp: StanceQP, tol: float) -> QPSolution:
     prob = osqp.OSQP()
     prob.setup(sp.csc_matrix(np.triu(qp.H)), qp.g, sp.csc_matrix(A), lo, hi, verbose=False,
                eps_abs=tol, eps_rel=tol, polishing=True, max_iter=20000)
-    res = prob.solve()
+    res = prob.solve(raise_error=False)  # status mapped below
     ok = res.info.status_val in (1, 2)
     return QPSolution(np.asarray(res.x, float), 1 if ok else -abs(int(res.info.status_val)),
                       f"osqp {res.info.status}", None)

@@ -29,6 +29,8 @@ equal to :math:`A_d^{k-j} B_d`.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 __all__ = [
@@ -53,10 +55,10 @@ def skew(r: np.ndarray) -> np.ndarray:
 
 def rpy_from_quat(quat_wxyz: np.ndarray) -> np.ndarray:
     """Roll, pitch, yaw (ZYX Euler angles, rad) of a unit quaternion (w, x, y, z)."""
-    w, x, y, z = quat_wxyz
-    roll = np.arctan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
-    pitch = np.arcsin(np.clip(2.0 * (w * y - z * x), -1.0, 1.0))
-    yaw = np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    w, x, y, z = (float(c) for c in quat_wxyz)
+    roll = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
+    pitch = math.asin(min(max(2.0 * (w * y - z * x), -1.0), 1.0))
+    yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
     return np.array([roll, pitch, yaw])
 
 
