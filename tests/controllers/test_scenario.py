@@ -6,6 +6,7 @@ import dataclasses
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 from controllers.base import Controller
@@ -94,3 +95,16 @@ def test_registry_and_scenario_import_no_heavy_module():
             "print(sorted(m for m in ('mujoco', 'pinocchio', 'cvxpy') if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
+
+
+@pytest.mark.parametrize("robot", ["go1", "a1"])
+@pytest.mark.parametrize("controller", ["position", "impedance"])
+def test_every_robot_stands_with_every_stand_controller(robot, controller):
+    from controllers.robots import load_robot
+
+    result = simulate_command(controller, robot, duration=5.0)
+    log = result.log
+    z = log.field("base_pos")[:, 2]
+    assert not result.fell
+    last = log.t >= 4.0
+    assert np.abs(z[last] - load_robot(robot).nominal_height).max() < 0.01
