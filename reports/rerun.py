@@ -8,7 +8,8 @@
                                 Pinocchio forward kinematics of the logged base
                                 pose and joint angles (``Transform3D``), ~50 Hz
 ``/world/grf/<foot>``           logged ground-reaction force as an arrow at the
-                                foot, ``1 / (m g)`` of body length per newton
+                                foot, 0.3 m per ``m g`` newtons
+``/world/grf_reproduced/<f>``   the fitted policy's force, grey (when given)
 ``/world/feet``                 foot positions, coloured by contact
 ``/world/footholds``            touchdown points (static)
 ``/world/base_path``            base trajectory (static)
@@ -36,12 +37,14 @@ from typing import Any
 
 import numpy as np
 
-from invopt.errors import InvoptError, UnknownNameError
+from invopt.errors import InvoptError
 from invopt.log import Log
 from reports.data import ReportData, Trace
+from reports.poses import ROBOT_URDFS, PoseError, Poses, link_poses, robot_urdf
 
 __all__ = [
     "ROBOT_URDFS",
+    "PoseError",
     "RecordingError",
     "RecordingSummary",
     "recording_summary",
@@ -50,12 +53,6 @@ __all__ = [
     "write_recording",
 ]
 
-#: Robot name -> URDF path inside example-robot-data's ``robots`` folder.
-ROBOT_URDFS = {
-    "go2": "go2_description/urdf/go2.urdf",
-    "go1": "go1_description/urdf/go1.urdf",
-    "a1": "a1_description/urdf/a1.urdf",
-}
 TIMELINE = "time"
 _FOOT_COLORS = np.array([[230, 57, 70], [69, 123, 157], [244, 162, 97], [42, 157, 143]])
 
@@ -86,83 +83,6 @@ def _unique_slugs(names: Sequence[str]) -> list[str]:
     return out
 
 
-def _robots_dir() -> Path:
-    from importlib import metadata
-
-    for f in metadata.files("example-robot-data") or ():
-        if str(f).endswith("robots/go2_description/urdf/go2.urdf"):
-            return Path(f.locate()).parents[2]
-    raise RecordingError(
-        "example-robot-data has no robots folder; reinstall it with `pip install "
-        "example-robot-data`"
-    )
-
-
-def robot_urdf(robot: str) -> Path:
-    """URDF of a known robot (see :data:`ROBOT_URDFS`) in example-robot-data."""
-    if robot not in ROBOT_URDFS:
-        raise UnknownNameError("robot (for the recording; pass urdf=PATH)", robot, ROBOT_URDFS)
-    return _robots_dir() / ROBOT_URDFS[robot]
-
-
-@dataclasses.dataclass(frozen=True)
-class _Poses:
-    names: list[str]
-    meshes: list[Path]
-    scales: list[np.ndarray]
-    translations: np.ndarray  # (G, F, 3)
-    quaternions: np.ndarray  # (G, F, 4), xyzw
-
-
-def _link_poses(log: Log, rows: np.ndarray, urdf: Path) -> _Poses:
-    """World poses of every collision geometry at ``rows`` of the log (Pinocchio FK).
-
-    The configuration is ``q = (base_pos, base_quat as xyzw, joint angles)`` with
-    a free-flyer root; each geometry's pose is ``oMg = oMi(parent) * iMg``.
-    """
-    import pinocchio as pin
-
-    share = urdf.parents[4] if urdf.parents[2].name == "robots" else urdf.parent
-    model, cmodel, _ = pin.buildModelsFromUrdf(
-        str(urdf), package_dirs=[str(share)], root_joint=pin.JointModelFreeFlyer()
-    )
-    idx = []
-    missing = []
-    for name in log.meta.joint_names:
-        if not model.existJointName(name):
-            missing.append(name)
-            continue
-        idx.append(model.joints[model.getJointId(name)].idx_q)
-    if missing:
-        raise RecordingError(
-            f"log joints {missing[:4]} are not joints of {urdf.name} (which has "
-            f"{list(model.names)[2:6]}...); pass the robot's own URDF with urdf=PATH"
-        )
-    data, gdata = model.createData(), pin.GeometryData(cmodel)
-    pos, quat, qj = log.field("base_pos"), log.field("base_quat"), log.field("q")
-    geoms = list(cmodel.geometryObjects)
-    trans = np.empty((len(geoms), len(rows), 3))
-    quats = np.empty((len(geoms), len(rows), 4))
-    q = pin.neutral(model)
-    for k, r in enumerate(rows):
-        q[:3] = pos[r]
-        w, x, y, z = quat[r] / np.linalg.norm(quat[r])
-        q[3:7] = (x, y, z, w)
-        q[idx] = qj[r]
-        pin.forwardKinematics(model, data, q)
-        pin.updateGeometryPlacements(model, data, cmodel, gdata)
-        for g, placement in enumerate(gdata.oMg):
-            trans[g, k] = placement.translation
-            quats[g, k] = pin.Quaternion(placement.rotation).coeffs()  # x, y, z, w
-    return _Poses(
-        names=[g.name for g in geoms],
-        meshes=[Path(g.meshPath) for g in geoms],
-        scales=[np.asarray(g.meshScale, dtype=float) for g in geoms],
-        translations=trans,
-        quaternions=quats,
-    )
-
-
 def _frame_rows(t: np.ndarray, hz: float) -> np.ndarray:
     """Log rows closest to a grid of rate ``hz`` (every row when the log is slower)."""
     dt = float(np.median(np.diff(t))) if len(t) > 1 else 1.0
@@ -170,11 +90,10 @@ def _frame_rows(t: np.ndarray, hz: float) -> np.ndarray:
     return np.arange(0, len(t), stride)
 
 
-def _log_robot(rec: Any, log: Log, rows: np.ndarray, urdf: Path) -> None:
+def _log_robot(rec: Any, t: np.ndarray, poses: Poses) -> None:
     import rerun as rr
 
-    poses = _link_poses(log, rows, urdf)
-    times = [rr.TimeColumn(TIMELINE, duration=log.t[rows])]
+    times = [rr.TimeColumn(TIMELINE, duration=t)]
     for g, name in enumerate(poses.names):
         entity = f"/world/robot/{slug(name)}"
         rec.log(entity, rr.Asset3D(path=poses.meshes[g], albedo_factor=[0.75, 0.77, 0.8, 1.0]),
@@ -186,22 +105,28 @@ def _log_robot(rec: Any, log: Log, rows: np.ndarray, urdf: Path) -> None:
             translation=poses.translations[g], quaternion=poses.quaternions[g]))
 
 
-def _log_contacts(rec: Any, log: Log, rows: np.ndarray) -> None:
+def _log_contacts(
+    rec: Any, log: Log, rows: np.ndarray, reproduced: np.ndarray | None = None
+) -> None:
     import rerun as rr
 
     feet = log.field("foot_pos")
     contact = log.field("contact")
-    grf = log.field("grf")
     mass = log.meta.mass or 15.0
     scale = 0.3 / (mass * 9.81)  # m g  ->  0.3 m arrow
     times = [rr.TimeColumn(TIMELINE, duration=log.t[rows])]
     n = len(rows)
+    forces = [("grf", log.field("grf"), None)]
+    if reproduced is not None:
+        forces.append(("grf_reproduced", reproduced, np.array([120, 120, 120])))
     for i, foot in enumerate(log.meta.feet):
         color = _FOOT_COLORS[i % len(_FOOT_COLORS)]
-        rec.send_columns(
-            f"/world/grf/{slug(foot)}", indexes=times,
-            columns=rr.Arrows3D.columns(origins=feet[rows, i], vectors=grf[rows, i] * scale,
-                                        colors=np.tile(color, (n, 1))).partition([1] * n))
+        for group, grf, arrow_color in forces:
+            c = color if arrow_color is None else arrow_color
+            rec.send_columns(
+                f"/world/{group}/{slug(foot)}", indexes=times,
+                columns=rr.Arrows3D.columns(origins=feet[rows, i], vectors=grf[rows, i] * scale,
+                                            colors=np.tile(c, (n, 1))).partition([1] * n))
         touch = np.flatnonzero(contact[1:, i] & ~contact[:-1, i]) + 1
         if contact[0, i]:
             touch = np.r_[0, touch]
@@ -217,13 +142,16 @@ def _log_contacts(rec: Any, log: Log, rows: np.ndarray) -> None:
                                                 colors=[[31, 78, 121]]), static=True)
 
 
-def _log_traces(rec: Any, group: str, traces: Sequence[Trace]) -> list[str]:
+def _trace_paths(group: str, traces: Sequence[Trace]) -> list[str]:
+    """Entity path of each trace: ``/plots/<group>/<unique slug of its name>``."""
+    return [f"/plots/{group}/{name}" for name in _unique_slugs([tr.name for tr in traces])]
+
+
+def _log_traces(rec: Any, group: str, traces: Sequence[Trace]) -> None:
     import rerun as rr
 
     colors = ([20, 20, 20], [209, 73, 91], [46, 139, 87], [237, 174, 73], [106, 76, 147])
-    paths = []
-    for trace, name in zip(traces, _unique_slugs([tr.name for tr in traces]), strict=True):
-        base = f"/plots/{group}/{name}"
+    for trace, base in zip(traces, _trace_paths(group, traces), strict=True):
         times = [rr.TimeColumn(TIMELINE, duration=trace.t)]
         labels = [label for label, _ in trace.lines]
         for k, ((label, y), leaf) in enumerate(zip(trace.lines, _unique_slugs(labels),
@@ -232,12 +160,13 @@ def _log_traces(rec: Any, group: str, traces: Sequence[Trace]) -> list[str]:
             rec.log(entity, rr.SeriesLines(names=label, colors=colors[k % len(colors)]),
                     static=True)
             rec.send_columns(entity, indexes=times, columns=rr.Scalars.columns(scalars=y))
-        paths.append(base)
-    return paths
 
 
-def _blueprint(data: ReportData, forces: list[str], tracking: list[str]) -> Any:
+def _blueprint(data: ReportData) -> Any:
     import rerun.blueprint as rrb
+
+    forces = _trace_paths("forces", data.forces)
+    tracking = _trace_paths("tracking", data.tracking)
 
     def tabs(paths: list[str], traces: Sequence[Trace], name: str) -> Any:
         views = [rrb.TimeSeriesView(origin=p, name=tr.name) for p, tr in
@@ -262,6 +191,7 @@ def write_recording(
     *,
     urdf: str | Path | None = None,
     hz: float = 50.0,
+    reproduced_grf: np.ndarray | None = None,
 ) -> Path:
     """Write the offline Rerun recording of a report (atomically).
 
@@ -277,6 +207,9 @@ def write_recording(
         The robot's URDF (default: the example-robot-data URDF of ``log.meta.robot``).
     hz : float
         Rate of the 3D animation (the log is subsampled to it; plots keep full rate).
+    reproduced_grf : numpy.ndarray, optional
+        Forces the fitted policy reproduces, shape ``(N, n_feet, 3)``, N; drawn as grey
+        arrows ``/world/grf_reproduced/<foot>`` next to the logged ones.
 
     Returns
     -------
@@ -286,7 +219,10 @@ def write_recording(
     Raises
     ------
     RecordingError
-        If ``hz`` is not positive, the log is empty, or its joints are not the URDF's.
+        If ``hz`` is not positive, the log is empty, the URDF file is missing, or
+        ``reproduced_grf`` has the wrong shape.
+    PoseError
+        If the log's joints are not joints of the URDF.
     UnknownNameError
         If no URDF is given and the robot is not one of :data:`ROBOT_URDFS`.
     """
@@ -296,36 +232,44 @@ def write_recording(
         raise RecordingError(f"hz: expected an animation rate > 0 Hz, found {hz!r}")
     if len(log) == 0:
         raise RecordingError("the log has no rows; record a run of at least one tick")
+    if reproduced_grf is not None:
+        reproduced_grf = np.asarray(reproduced_grf, dtype=float)
+        expected = (len(log), len(log.meta.feet), 3)
+        if reproduced_grf.shape != expected:
+            raise RecordingError(
+                f"reproduced_grf: expected shape {expected} like the log's grf, found "
+                f"{reproduced_grf.shape}"
+            )
     urdf_path = Path(urdf) if urdf is not None else robot_urdf(log.meta.robot)
     if not urdf_path.is_file():
         raise RecordingError(f"URDF {urdf_path} does not exist; pass an existing file")
     rows = _frame_rows(log.t, hz)
+    poses = link_poses(log, rows, urdf_path)  # fails before anything is written
     path = Path(path)
-
-    def write(tmp: str) -> None:
-        import rerun as rr
-
-        rec = rr.RecordingStream(f"invopt_{slug(data.controller)}")
-        forces_paths = [f"/plots/forces/{s}" for s in _unique_slugs([t.name for t in data.forces])]
-        tracking_paths = [
-            f"/plots/tracking/{s}" for s in _unique_slugs([t.name for t in data.tracking])
-        ]
-        rec.save(tmp, default_blueprint=_blueprint(data, forces_paths, tracking_paths))
-        rec.log("/world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-        _log_robot(rec, log, rows, urdf_path)
-        _log_contacts(rec, log, rows)
-        _log_traces(rec, "forces", data.forces)
-        _log_traces(rec, "tracking", data.tracking)
-        text = "\n".join([data.title, f"controller: {data.controller}",
-                          f"model: {data.model}; reward class: {data.reward_class}", "",
-                          *data.verdict])
-        rec.log("/report/verdict", rr.TextDocument(text, media_type=rr.MediaType.TEXT),
-                static=True)
-        rec.flush()
-        rec.disconnect()
-
-    _atomic_write(path, write)
+    _atomic_write(path, lambda tmp: _record(tmp, data, log, rows, poses, reproduced_grf))
     return path
+
+
+def _record(
+    tmp: str, data: ReportData, log: Log, rows: np.ndarray, poses: Poses,
+    reproduced_grf: np.ndarray | None,
+) -> None:
+    """Stream everything to the file ``tmp`` and close it."""
+    import rerun as rr
+
+    rec = rr.RecordingStream(f"invopt_{slug(data.controller)}")
+    rec.save(tmp, default_blueprint=_blueprint(data))
+    rec.log("/world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+    _log_robot(rec, log.t[rows], poses)
+    _log_contacts(rec, log, rows, reproduced_grf)
+    _log_traces(rec, "forces", data.forces)
+    _log_traces(rec, "tracking", data.tracking)
+    text = "\n".join([data.title, f"controller: {data.controller}",
+                      f"model: {data.model}; reward class: {data.reward_class}", "",
+                      *data.verdict])
+    rec.log("/report/verdict", rr.TextDocument(text, media_type=rr.MediaType.TEXT), static=True)
+    rec.flush()
+    rec.disconnect()
 
 
 @dataclasses.dataclass(frozen=True)

@@ -13,6 +13,7 @@ from scipy.spatial.transform import Rotation
 from invopt.errors import UnknownNameError
 from invopt.log import Log
 from reports.rerun import (
+    PoseError,
     RecordingError,
     recording_summary,
     robot_urdf,
@@ -154,7 +155,7 @@ def test_joints_not_in_the_urdf_are_named(tmp_path, trot_log, example_report_dat
     names = tuple(j.replace("_joint", "") for j in trot_log.meta.joint_names)
     frame = trot_log.frame.rename(columns=lambda c: c.replace("_joint", ""))
     log = Log(frame, dataclasses.replace(trot_log.meta, joint_names=names))
-    with pytest.raises(RecordingError, match=r"log joints \['FR_hip', .* pass the robot's own"):
+    with pytest.raises(PoseError, match=r"log joints \['FR_hip', .* pass the robot's own"):
         write_recording(tmp_path / "r.rrd", example_report_data, log)
     assert not list(tmp_path.iterdir())  # nothing half-written
 
@@ -172,3 +173,17 @@ def test_reading_a_missing_or_foreign_file_fails_clearly(tmp_path):
     bad.write_bytes(b"not a recording")
     with pytest.raises(RecordingError, match="cannot read .* as a Rerun recording"):
         recording_summary(bad)
+
+
+def test_reproduced_forces_are_drawn_next_to_the_logged_ones(tmp_path, example_report_data):
+    log = make_trot_log(duration=0.4, hz=500.0)
+    reproduced = 0.5 * log.field("grf")
+    data = dataclasses.replace(example_report_data, forces=(), tracking=())
+    path = write_recording(tmp_path / "r.rrd", data, log, reproduced_grf=reproduced)
+    assert recording_summary(path).entities["/world/grf_reproduced/HL"] == 20
+    batches = _chunks(path, "/world/grf_reproduced/HL")
+    vectors = np.array([r[0] for b in batches for r in
+                        b.column(b.schema.names.index("Arrows3D:vectors")).to_pylist()])
+    np.testing.assert_allclose(vectors, reproduced[::10, 3] * 0.3 / (15.0 * 9.81), atol=1e-6)
+    with pytest.raises(RecordingError, match=r"expected shape \(200, 4, 3\) like the log's grf"):
+        write_recording(tmp_path / "s.rrd", data, log, reproduced_grf=reproduced[:, :2])
