@@ -14,8 +14,10 @@ with one ``mj_step`` call. The motor model (MuJoCo actuators, see
     -\\tau_{max}, \\tau_{max}).
 
 Logged ``tau`` is this torque **at the first physics step of the tick** (the
-logged state's torque); ``contact`` and ``contact_force`` are measured at the
-tick's state. A fall (base height below ``fall_height_min`` or tilt above
+logged state's torque). ``contact`` and ``contact_force`` are MuJoCo's contacts
+and constraint forces of the last physics step before the tick (the step from
+:math:`t_k - 1` ms to :math:`t_k`; at :math:`t_0`, of the initial state), which
+saves a second ``mj_forward`` per tick. A fall (base height below ``fall_height_min`` or tilt above
 ``fall_tilt_max``) is logged at the tick where it is detected, recorded in
 ``meta.fall`` and ends the run (that tick's command is logged, not applied).
 """
