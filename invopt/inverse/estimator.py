@@ -1,0 +1,355 @@
+"""``InverseLQR``: the reward weights, horizon and Q function a controller optimises.
+
+Pipeline (theory.md sec. 4; never a per-sample HJB fit with measured forces,
+which is biased under force noise):
+
+1. **Policy regression** from sufficient statistics, forces as the dependent
+   variable: the affine policy :math:`F = -K x + k` (constant :math:`B`: joint
+   space, linear models) or the SRB Q-gradient policy
+   :math:`F_i = H_F^{-1} B_i^T (g - G e_i)` on stance feet, :math:`G` the
+   momentum rows of :math:`P` (:mod:`invopt.inverse.policy`).
+2. **Weight SDP** on the regressed gain of the linearised model (nominal
+   stance, average contact; :math:`\\bar K = H_F^{-1} \\bar B^T P`, whose
+   stationarity block is :math:`G`), with a 1-D search over tau
+   (:mod:`invopt.inverse.sdp`).
+3. **Output-error refinement** (Levenberg-Marquardt) of the weights and tau
+   with :math:`K(H)` from the CARE (:mod:`invopt.inverse.refine`).
+4. **Identifiability**: family dimension and an interval per normalised weight.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from invopt.errors import InfeasibleFitError, NotFittedError, ShapeError
+from invopt.inverse import sdp as _sdp
+from invopt.inverse.policy import regress_srb
+from invopt.inverse.refine import AffineResidual, GainMap, SRBResidual, levenberg_marquardt
+from invopt.lqr import care, check_shape
+from invopt.models import MPC_STATE_NAMES, LinearModel, SRBModel
+from invopt.rewards import STRUCTURES, RewardStructure, make_structure
+from invopt.stats import AffineStats, SRBStats, excitation_check
+
+__all__ = ["InverseLQR"]
+
+
+@dataclasses.dataclass
+class _Result:
+    theta: np.ndarray
+    tau: float | None
+    P: np.ndarray
+    K: np.ndarray
+    extra: np.ndarray
+
+
+class InverseLQR:
+    """Inverse discounted LQR (scikit-learn style estimator).
+
+    Parameters
+    ----------
+    structure : {"diagonal", "block", "full"}
+        Reward structure (:mod:`invopt.rewards`).
+    tau : "auto" or float
+        Discount time constant, s, or ``"auto"`` for a 1-D search then joint refinement.
+    model : {"srb", "joint"}
+        Reduction used by :meth:`fit` on a log.
+    pin_model : pinocchio.Model, optional
+        Needed for ``model="joint"``.
+    tau_bounds : (float, float)
+        Search range of tau, s.
+    interval_rtol, interval_atol : float
+        Interval sublevel set: residual <= best (1 + rtol) + atol ||L diag(|theta|)||.
+    refine : bool
+        Run the output-error refinement.
+    batch_size : int
+        Rows per Parquet batch when streaming.
+
+    Attributes
+    ----------
+    weights_ : dict
+        Term -> normalised weight (reported coordinates).
+    H_X_, H_F_ : ndarray
+        Normalised weight matrices (reported coordinates).
+    P_, K_ : ndarray
+        Value matrix (:math:`Q(x) = -x^T P x`) and gain of the linear model (model coordinates).
+    tau_ : float or None
+    intervals_ : dict
+        Term -> (low, high).
+    family_dimension_ : int
+    r2_ : float
+        Share of force variance the fitted policy explains.
+    residual_ : float
+        Relative policy misfit of the best reward of the structure.
+    explained_ : bool
+        Whether the misfit is within noise (a reward of the structure explains the gain).
+    model_ : LinearModel
+    structure_ : RewardStructure
+    """
+
+    def __init__(
+        self,
+        structure: str = "diagonal",
+        tau: str | float = "auto",
+        model: str = "srb",
+        pin_model: Any = None,
+        tau_bounds: tuple[float, float] = (0.01, 100.0),
+        interval_rtol: float = 0.25,
+        interval_atol: float = 1e-9,
+        refine: bool = True,
+        batch_size: int = 65536,
+    ) -> None:
+        self.structure = structure
+        self.tau = tau
+        self.model = model
+        self.pin_model = pin_model
+        self.tau_bounds = tau_bounds
+        self.interval_rtol = interval_rtol
+        self.interval_atol = interval_atol
+        self.refine = refine
+        self.batch_size = batch_size
+
+    # -- entry points ------------------------------------------------------------------
+    def fit(self, log) -> InverseLQR:
+        """Fit to a :class:`~invopt.log.Log` or a Parquet path (streamed)."""
+        self._reset()
+        stats, red = self._stats(log)
+        return self.fit_stats(stats, red)
+
+    def fit_stats(self, stats: SRBStats | AffineStats, model: SRBModel | LinearModel) -> InverseLQR:
+        """Fit from sufficient statistics (sums of several logs add up)."""
+        self._check_params()
+        for name in ("k_", "g_"):
+            self.__dict__.pop(name, None)
+        if isinstance(stats, SRBStats):
+            if not isinstance(model, SRBModel):
+                raise ShapeError("SRB statistics need an SRBModel")
+            return self._fit_srb(stats, model)
+        if not isinstance(model, LinearModel):
+            raise ShapeError("affine statistics need a LinearModel (e.g. JointModel.linearise())")
+        if (stats.n, stats.m) != (model.n, model.m):
+            raise ShapeError(
+                f"expected statistics of (n, m) = ({model.n}, {model.m}) for the model, "
+                f"found ({stats.n}, {stats.m})"
+            )
+        excitation_check(stats.zz, stats.count, model.state_names)
+        K_ls, k, ssr_ls = stats.regress()
+        res = self._solve(model, K_ls, AffineResidual(stats))
+        self.k_ = stats.S[model.n, model.n + 1 :] / stats.count + res.K @ (
+            stats.S[: model.n, model.n] / stats.count)
+        ssr = stats.ssr(res.K)
+        return self._finish(model, res, K_ls, ssr, ssr_ls, stats.sst(), stats.count * model.m)
+
+    def fit_gain(self, K: np.ndarray, A: np.ndarray, B: np.ndarray,
+                 T: np.ndarray | None = None) -> InverseLQR:
+        """Fit weights to a known gain ``K`` of :math:`\\dot x = A x + B F`, :math:`F = -K x`."""
+        self._reset()
+        self._check_params()
+        A = np.asarray(A, dtype=float)
+        n = A.shape[0] if A.ndim == 2 else -1
+        A = check_shape("A", A, (n, n))
+        m = np.shape(B)[1] if np.ndim(B) == 2 else -1
+        B = check_shape("B", B, (n, m))
+        K = check_shape("K", K, (m, n))
+        T = np.eye(n) if T is None else check_shape("T", T, (n, n))
+        model = LinearModel(A, B, T, tuple(f"x{i}" for i in range(n)), tuple(f"u{i}" for i in range(m)))
+        res_fun = AffineResidual.__new__(AffineResidual)
+        res_fun.K_ls, res_fun.Lc, res_fun.ssr_ls, res_fun.n_extra = K, np.eye(n), 0.0, 0
+        res = self._solve(model, K, res_fun)
+        mis = float(np.linalg.norm(res.K - K) ** 2)
+        return self._finish(model, res, K, mis, 0.0, float(np.linalg.norm(K) ** 2), 0)
+
+    def score(self, log) -> float:
+        """:math:`R^2` of the fitted policy's forces on ``log`` (higher is better)."""
+        self._check_fitted()
+        stats, _ = self._stats(log, fitted=True)
+        if isinstance(stats, SRBStats):
+            D = np.linalg.inv(self.H_F_[:3, :3])
+            ssr = SRBResidual(stats, self.g_).ssr(self.P_[6:], self.g_, D)
+        else:
+            C = np.hstack([self.K_, -self.k_[:, None], np.eye(self.K_.shape[0])])
+            ssr = float(np.trace(C @ stats.S @ C.T))
+        return 1.0 - ssr / max(stats.sst(), 1e-300)
+
+    # -- internals ------------------------------------------------------------------
+    def _reset(self) -> None:
+        for name in [k for k in vars(self) if k.endswith("_") and not k.startswith("_")]:
+            delattr(self, name)
+
+    def _check_params(self) -> None:
+        if self.structure not in STRUCTURES:
+            from invopt.errors import UnknownNameError
+
+            raise UnknownNameError("reward structure", str(self.structure), STRUCTURES)
+        if self.tau != "auto" and not (isinstance(self.tau, int | float) and self.tau > 0):
+            raise ShapeError(f"tau must be 'auto' or a positive number of seconds, found {self.tau!r}")
+
+    def _check_fitted(self) -> None:
+        if not hasattr(self, "weights_"):
+            raise NotFittedError("this InverseLQR is not fitted yet; call fit(log) first")
+
+    def _stats(self, log, fitted: bool = False):
+        from invopt.log import Log, read_meta
+        from invopt.stats import stream
+
+        if isinstance(log, Log):
+            meta, source = log.meta, log.frame
+        elif isinstance(log, str | Path):
+            meta, source = read_meta(log), log
+        else:
+            raise ShapeError(f"expected a Log or a Parquet path, found {type(log).__name__}")
+        if self.model == "srb":
+            red = self.reduced_ if fitted else SRBModel.from_meta(meta)
+        elif self.model == "joint":
+            red = self.reduced_ if fitted else self._joint_model(meta, source)
+        else:
+            from invopt.errors import UnknownNameError
+
+            raise UnknownNameError("model", str(self.model), ("srb", "joint"))
+        self.reduced_ = red
+        stats = stream(source, red, self.batch_size)
+        return stats, (red if self.model == "srb" else red.linearise())
+
+    def _joint_model(self, meta, source):
+        from invopt.log import iter_batches
+        from invopt.models import JointModel
+
+        if self.pin_model is None:
+            raise ShapeError("model='joint' needs pin_model (a pinocchio.Model of the robot)")
+        cols = [f"q.{j}" for j in meta.joint_names]
+        first = source.head(self.batch_size) if hasattr(source, "head") else next(
+            iter_batches(source, columns=cols, batch_size=self.batch_size))
+        q0 = first[cols].to_numpy(float).mean(0)
+        return JointModel.from_pinocchio(self.pin_model, q0, meta.joint_names)
+
+    def _fit_srb(self, stats: SRBStats, srb: SRBModel) -> InverseLQR:
+        excitation_check(stats.zz, stats.count, MPC_STATE_NAMES)
+        r_bar, c_bar, yaw = stats.nominal()
+        lm = srb.linearise(r_bar, c_bar, yaw)
+        res_fun = SRBResidual(stats, np.zeros(6))
+        G, g, h, ssr_ls = regress_srb(res_fun, search_h=self.structure == "diagonal")
+        res_fun.g0 = g
+        D = np.kron(np.eye(len(srb.feet)), np.diag(1.0 / h))
+        K_bar = D @ lm.B[6:].T @ G
+        res = self._solve(lm, K_bar, res_fun)
+        self.g_ = res.extra
+        H3 = self._struct.H_F(res.theta)[:3, :3]
+        ssr = res_fun.ssr(res.P[6:], res.extra, np.linalg.inv(H3))
+        n_obs = float(stats.n_stance.sum() * 3)
+        return self._finish(lm, res, K_bar, ssr, ssr_ls, stats.sst(), n_obs)
+
+    def _tau_search(self, model, K, sdp) -> tuple[float | None, np.ndarray, float]:
+        from scipy.optimize import minimize_scalar
+
+        s = self._struct
+        if self.tau != "auto":
+            theta, r = sdp.solve(_sdp.stationarity_matrix(model, s, K, float(self.tau)))
+            return float(self.tau), theta, r
+
+        def resid(log_tau: float) -> float:
+            L = _sdp.stationarity_matrix(model, s, K, float(np.exp(log_tau)))
+            return sdp.solve(L)[1]
+
+        lo, hi = np.log(self.tau_bounds)
+        grid = np.linspace(lo, hi, 13)
+        vals = [resid(v) for v in grid]
+        i = int(np.argmin(vals))
+        a, b = grid[max(i - 1, 0)], grid[min(i + 1, len(grid) - 1)]
+        opt = minimize_scalar(resid, bounds=(a, b), method="bounded", options={"xatol": 1e-5})
+        tau = float(np.exp(opt.x if opt.fun <= vals[i] else grid[i]))
+        theta, r = sdp.solve(_sdp.stationarity_matrix(model, s, K, tau))
+        return tau, theta, r
+
+    def _solve(self, model: LinearModel, K: np.ndarray, res_fun) -> _Result:
+        sg = model.state_groups or None
+        fg = model.force_groups or None
+        s = make_structure(self.structure, model.state_names, model.force_names, sg, fg)
+        self._struct = s
+        sdp = _sdp.WeightSDP(s, model.m * model.n)
+        self._sdp = sdp
+        tau, theta, _ = self._tau_search(model, K, sdp)
+        if s.nonnegative:
+            theta = np.maximum(theta, 1e-9 * theta.max())
+        extra = res_fun.initial_extra()
+        if self.refine:
+            theta, tau, extra = self._refine(model, s, theta, tau, extra, res_fun)
+        theta = s.normalise(theta)
+        T = model.T
+        P, Kf = care(model.A, model.B, T.T @ s.H_X(theta) @ T, s.H_F(theta), tau)
+        return _Result(theta, tau, P, Kf, extra)
+
+    def _refine(self, model, s: RewardStructure, theta, tau, extra, res_fun):
+        gm = GainMap(model, s)
+        p = s.n_params
+        auto = self.tau == "auto"
+        log_par = s.nonnegative
+        tied = not isinstance(res_fun, SRBResidual) or _tied(s, model)
+        if not tied:
+            return theta, tau, extra
+
+        def unpack(x):
+            th = np.exp(x[:p]) if log_par else x[:p]
+            t = float(np.exp(x[p])) if auto else tau
+            return th, t, x[p + int(auto):]
+
+        def fun(x):
+            th, t, ex = unpack(x)
+            P, K, dK, dKk, dP, dPk = gm.gain(th, t)
+            chain = th if log_par else np.ones(p)
+            if isinstance(res_fun, SRBResidual):
+                H3 = s.H_F(th)[:3, :3]
+                D = np.linalg.inv(H3)
+                pX = len(s.state_terms)
+                dD = [np.zeros((3, 3))] * pX + [-D @ E[:3, :3] @ D for E in s.force_basis]
+                r, J, Jx = res_fun(P[6:], dP[:, 6:], ex, D, dD)
+                Jt = res_fun(P[6:], dPk[None, 6:], ex, D, [np.zeros((3, 3))])[1]
+            else:
+                r, J, Jx = res_fun(K, dK, ex)
+                Jt = res_fun(K, dKk[None], ex)[1]
+            cols = [J * chain]
+            if auto:
+                cols.append(Jt * (-1.0 / t))
+            cols.append(Jx)
+            return r, np.hstack(cols)
+
+        x0 = np.concatenate([np.log(theta) if log_par else theta,
+                             [np.log(tau)] if auto else [], extra])
+        x, _ = levenberg_marquardt(fun, x0)
+        th, t, ex = unpack(x)
+        return th, t, ex
+
+    def _finish(self, model, res: _Result, K_data, ssr, ssr_ls, sst, n_obs) -> InverseLQR:
+        s = self._struct
+        theta = res.theta
+        self.model_, self.structure_ = model, s
+        self.tau_, self.P_, self.K_ = res.tau, res.P, res.K
+        self.H_X_, self.H_F_ = s.H_X(theta), s.H_F(theta)
+        self.weights_ = s.as_dict(theta)
+        self.normalisation_ = s.normalisation
+        self.family_dimension_ = _sdp.family_dimension(
+            _sdp.stationarity_matrix(model, s, res.K, res.tau))
+        L = _sdp.stationarity_matrix(model, s, K_data, res.tau)
+        scale = np.maximum(np.abs(theta), 1e-3 * np.abs(theta).max())
+        _, best = self._sdp.solve(L, scale)
+        best = min(best, float(np.linalg.norm(L @ theta)))
+        eps = best * (1 + self.interval_rtol) + self.interval_atol * np.linalg.norm(L * scale)
+        iv = self._sdp.intervals(L, eps, scale)
+        self.intervals_ = {t: (float(lo), float(hi)) for t, (lo, hi) in zip(s.terms, iv, strict=True)}
+        excess = max(ssr - ssr_ls, 0.0)
+        self.residual_ = float(np.sqrt(excess / max(sst - ssr_ls, 1e-300)))
+        self.r2_ = float(1.0 - ssr / max(sst, 1e-300))
+        dof = max(K_data.size - s.n_params, 1)
+        sigma2 = ssr_ls / max(n_obs - K_data.size, 1.0) if n_obs else 0.0
+        self.explained_ = bool(
+            excess <= sigma2 * (dof + 5 * np.sqrt(2 * dof)) + 1e-12 * max(sst - ssr_ls, 1e-300))
+        return self
+
+
+def _tied(s: RewardStructure, model: LinearModel) -> bool:
+    """Whether :math:`H_F = I \\otimes H_3` for every basis term (SRB refinement valid)."""
+    k = model.m // 3
+    return all(np.allclose(E, np.kron(np.eye(k), E[:3, :3])) for E in s.force_basis)
+

@@ -1,0 +1,172 @@
+"""Output-error refinement: Levenberg-Marquardt on the weights with K(H) from the CARE.
+
+The SDP fits weights to a *regressed* gain; the statistically right criterion
+is the output error of the policy the weights imply,
+
+.. math::
+
+    J(\\theta, \\tau) = \\sum_i \\| F_i - \\hat F_i(K(\\theta, \\tau)) \\|^2 ,
+
+with :math:`K(\\theta, \\tau) = H_F^{-1} B^T P` from the discounted CARE. It is
+evaluated from sufficient statistics as :math:`J = J_0 + \\|r(\\theta)\\|^2`,
+:math:`r` linear in the gain. Its derivatives come from the CARE's: for a weight
+:math:`\\theta_j`,
+
+.. math::
+
+    A_{cl}^T \\partial_j P + \\partial_j P A_{cl} + T^T E^X_j T + K^T E^F_j K = 0 ,
+    \\qquad \\partial_j K = H_F^{-1} (B^T \\partial_j P - E^F_j K) ,
+
+(the Lyapunov solutions of :func:`invopt.inverse.sdp.lyapunov_terms`) and for
+:math:`\\kappa = 1/\\tau`: :math:`A_{cl}^T \\partial_\\kappa P + \\partial_\\kappa P A_{cl} - P = 0`.
+Diagonal weights and tau are optimised in logarithms (positivity).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from invopt.errors import InfeasibleFitError
+from invopt.inverse.sdp import lyapunov_terms
+from invopt.lqr import care, lyap_batch
+from invopt.models import LinearModel, SRBModel
+from invopt.rewards import RewardStructure
+from invopt.stats import AffineStats, SRBStats
+
+__all__ = ["AffineResidual", "GainMap", "SRBResidual", "levenberg_marquardt"]
+
+
+class GainMap:
+    """:math:`(\\theta, \\tau) \\mapsto (P, K)` and its Jacobian, for a linear model."""
+
+    def __init__(self, model: LinearModel, structure: RewardStructure) -> None:
+        self.model, self.structure = model, structure
+
+    def matrices(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:math:`H_X` (model coordinates) and :math:`H_F`."""
+        T = self.model.T
+        return T.T @ self.structure.H_X(theta) @ T, self.structure.H_F(theta)
+
+    def gain(self, theta: np.ndarray, tau: float | None):
+        """P, K and the derivatives dK/dtheta (p, m, n), dK/dkappa (m, n), dP/dtheta."""
+        H_X, H_F = self.matrices(theta)
+        P, K = care(self.model.A, self.model.B, H_X, H_F, tau)
+        dP = lyapunov_terms(self.model, self.structure, K, tau)
+        pX = len(self.structure.state_terms)
+        BdP = np.einsum("ai,kaj->kij", self.model.B, dP, optimize=True)
+        BdP[pX:] -= np.einsum("kab,bj->kaj", self.structure.force_basis, K, optimize=True)
+        dK = np.linalg.solve(H_F[None], BdP)
+        Acl = self.model.A - self.model.B @ K - (0 if tau is None else np.eye(len(P)) / (2 * tau))
+        dP_kappa = lyap_batch(Acl, -P)
+        dK_kappa = np.linalg.solve(H_F, self.model.B.T @ dP_kappa)
+        return P, K, dK, dK_kappa, dP, dP_kappa
+
+
+class AffineResidual:
+    """:math:`r = \\mathrm{vec}(L_c^T (K - K_{ls})^T)` with :math:`L_c L_c^T` the centred
+    state scatter, so :math:`J(K) = J_{ls} + \\|r\\|^2` (the intercept profiled out)."""
+
+    def __init__(self, stats: AffineStats) -> None:
+        self.K_ls, _, self.ssr_ls = stats.regress()
+        Sxx, _ = stats.centred()
+        lam, V = np.linalg.eigh(0.5 * (Sxx + Sxx.T))
+        self.Lc = V * np.sqrt(np.clip(lam, 0, None))
+        self.n_extra = 0
+
+    def __call__(self, K, dK, extra):
+        r = (self.Lc.T @ (K - self.K_ls).T).ravel()
+        J = np.einsum("ai,kja->kij", self.Lc, dK, optimize=True).reshape(len(dK), -1).T
+        return r, J, np.zeros((len(r), 0))
+
+    def initial_extra(self) -> np.ndarray:
+        return np.zeros(0)
+
+
+class SRBResidual:
+    """Output error of the SRB Q-gradient policy :math:`F_f = D B_f^T [-G, g] z` with
+    :math:`G` the momentum rows of :math:`P`, :math:`D = H_3^{-1}` the shared per-foot
+    force weight, from :class:`~invopt.stats.SRBStats`: with :math:`R = L_R L_R^T`,
+    :math:`Y_{:,b} = L_R^T (I \\otimes J_b)^T \\mathrm{vec} M` and
+    :math:`\\Omega_{:,a} = L_R^+ w_a`, :math:`J = \\|Y D^T - \\Omega\\|_F^2 + \\sum F^2 - \\|\\Omega\\|^2`.
+    """
+
+    def __init__(self, stats: SRBStats, g0: np.ndarray) -> None:
+        R = stats.R()
+        lam, V = np.linalg.eigh(0.5 * (R + R.T))
+        keep = lam > 1e-12 * lam.max()
+        self.LR = V[:, keep] * np.sqrt(lam[keep])
+        pinv = (V[:, keep] / np.sqrt(lam[keep])).T
+        k = stats.n + 1
+        J = SRBModel.J_axes()
+        self.IJ = np.array([np.kron(np.eye(k), J[b]) for b in range(3)])  # (3, 6k, 4k)
+        W = stats.W.reshape(4 * k, 3)
+        self.Omega = pinv @ W
+        self.const = float(stats.FF.sum() - np.sum(self.Omega**2))
+        self.k, self.n_extra, self.g0 = k, 6, np.asarray(g0, dtype=float)
+
+    def Y(self, m: np.ndarray) -> np.ndarray:
+        return np.einsum("ri,bij,j->rb", self.LR.T, np.swapaxes(self.IJ, 1, 2), m, optimize=True)
+
+    def ssr(self, G: np.ndarray, g: np.ndarray, D: np.ndarray) -> float:
+        m = np.concatenate([(-G).ravel(order="F"), g])
+        return float(np.sum((self.Y(m) @ D.T - self.Omega) ** 2) + self.const)
+
+    def __call__(self, G, dG, g, D, dD):
+        m = np.concatenate([(-G).ravel(order="F"), g])
+        Y = self.Y(m)
+        r = (Y @ D.T - self.Omega).ravel()
+        cols = []
+        for dGj, dDj in zip(dG, dD, strict=True):
+            dm = np.concatenate([(-dGj).ravel(order="F"), np.zeros(6)])
+            cols.append((self.Y(dm) @ D.T + Y @ dDj.T).ravel())
+        extra = []
+        for i in range(6):
+            dm = np.zeros(len(m))
+            dm[-6 + i] = 1.0
+            extra.append((self.Y(dm) @ D.T).ravel())
+        return r, np.array(cols).T, np.array(extra).T
+
+    def initial_extra(self) -> np.ndarray:
+        return self.g0.copy()
+
+
+def levenberg_marquardt(
+    fun: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]],
+    x0: np.ndarray,
+    max_iter: int = 100,
+    tol: float = 1e-15,
+) -> tuple[np.ndarray, float]:
+    """Minimise :math:`\\|r(x)\\|^2` by Levenberg-Marquardt (Marquardt's diagonal scaling).
+
+    ``fun`` returns the residual and the Jacobian, or raises
+    :class:`InfeasibleFitError` where the model is undefined (the step is then
+    rejected). Returns the minimiser and :math:`\\|r\\|^2`.
+    """
+    x = np.asarray(x0, dtype=float)
+    r, J = fun(x)
+    cost, lam = float(r @ r), 1e-3
+    for _ in range(max_iter):
+        g = J.T @ r
+        H = J.T @ J
+        d = np.maximum(np.diag(H), 1e-12 * max(np.diag(H).max(), 1e-300))
+        improved = False
+        for _ in range(30):
+            try:
+                step = np.linalg.solve(H + lam * np.diag(d), -g)
+                r_new, J_new = fun(x + step)
+            except (InfeasibleFitError, np.linalg.LinAlgError):
+                lam *= 10.0
+                continue
+            c_new = float(r_new @ r_new)
+            if c_new < cost:
+                improved = True
+                rel = (cost - c_new) / max(cost, 1e-300)
+                x, r, J, cost = x + step, r_new, J_new, c_new
+                lam = max(lam / 5.0, 1e-12)
+                break
+            lam *= 10.0
+        if not improved or rel < tol or cost == 0.0:
+            break
+    return x, cost

@@ -1,0 +1,257 @@
+"""The weight SDP of theory.md sec. 4 for a given gain, its tau search and intervals.
+
+Given a gain :math:`K` of the linear model :math:`(A, B)` (in model coordinates),
+the optimality conditions
+
+.. math::
+
+    H_F K = B^T P , \\qquad
+    A^T P + P A - P/\\tau - K^T H_F K + H_X = 0
+
+are linear in :math:`(P, H_X, H_F)`. Substituting the first into the second
+(:math:`K^T H_F K = P B K`) gives the closed-loop (policy-evaluation) form
+:math:`A_{cl}^T P + P A_{cl} + H_X + K^T H_F K = 0` with
+:math:`A_{cl} = A - I/(2\\tau) - B K`, which has the same exact solutions and
+determines :math:`P` uniquely and linearly from the weights:
+:math:`P(\\theta) = \\sum_j \\theta_j P_j`, :math:`P_j` the Lyapunov solution of
+basis term :math:`j` (state terms :math:`T^T E_j T`, force terms
+:math:`K^T E_j K`). What remains is the stationarity residual, linear in the
+weights :math:`\\theta`,
+
+.. math::
+
+    \\mathcal{L}(K, \\tau)\\, \\theta = \\mathrm{vec}\\big(H_F(\\theta) K - B^T P(\\theta)\\big) ,
+
+and the SDP
+
+.. math::
+
+    \\min_\\theta \\|\\mathcal{L}\\theta\\|_2^2 \\quad \\text{s.t.} \\quad
+    H_X(\\theta) \\succeq 0 ,\\; H_F(\\theta) \\succeq 0 ,\\;
+    \\mathrm{trace}\\, H_F(\\theta) = m .
+
+It is built once in cvxpy with :math:`\\mathcal{L}` a ``cp.Parameter`` (DPP) and
+re-solved with Clarabel for every tau of the 1-D search and for the two
+SDPs per weight of the identifiability intervals
+(:math:`\\min / \\max\\, \\theta_j` s.t. :math:`\\|\\mathcal{L}\\theta\\| \\le \\epsilon`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from invopt.errors import InfeasibleFitError
+from invopt.lqr import lyap_batch
+from invopt.models import LinearModel
+from invopt.rewards import RewardStructure
+
+__all__ = ["WeightSDP", "family_dimension", "model_basis", "stationarity_matrix"]
+
+
+def model_basis(model: LinearModel, structure: RewardStructure) -> tuple[np.ndarray, np.ndarray]:
+    """State basis :math:`T^T E_j T` (model coordinates) and force basis."""
+    T = model.T
+    EX = np.einsum("ai,kab,bj->kij", T, structure.state_basis, T, optimize=True)
+    return EX, structure.force_basis
+
+
+def lyapunov_terms(
+    model: LinearModel, structure: RewardStructure, K: np.ndarray, tau: float | None
+) -> np.ndarray:
+    """:math:`P_j` (p, n, n) of every basis term for the closed loop of ``K``."""
+    EX, EF = model_basis(model, structure)
+    n = model.n
+    Acl = model.A - model.B @ K
+    if tau is not None:
+        Acl = Acl - np.eye(n) / (2.0 * tau)
+    C = np.concatenate([EX, np.einsum("ai,kab,bj->kij", K, EF, K, optimize=True)])
+    return lyap_batch(Acl, C)
+
+
+def stationarity_matrix(
+    model: LinearModel, structure: RewardStructure, K: np.ndarray, tau: float | None
+) -> np.ndarray:
+    """:math:`\\mathcal{L}(K, \\tau)`, shape (m n, p): column j is
+    :math:`\\mathrm{vec}(E^F_j K - B^T P_j)` (:math:`E^F_j = 0` for state terms)."""
+    P = lyapunov_terms(model, structure, K, tau)
+    pX = len(structure.state_terms)
+    cols = -np.einsum("ai,kaj->kij", model.B, P, optimize=True)
+    cols[pX:] += np.einsum("kab,bj->kaj", structure.force_basis, K, optimize=True)
+    return cols.reshape(len(cols), -1).T
+
+
+def family_dimension(L: np.ndarray, rtol: float = 1e-7) -> int:
+    """Dimension of the exact-solution family :math:`\\{\\theta: \\mathcal{L}\\theta = 0\\}`
+    (scale included), from the singular values of the column-scaled matrix."""
+    norms = np.linalg.norm(L, axis=0)
+    Ls = L / np.where(norms > 0, norms, 1.0)
+    s = np.linalg.svd(Ls, compute_uv=False)
+    full = np.zeros(L.shape[1])
+    full[: len(s)] = s
+    return int((full <= rtol * max(s.max(), 1e-300)).sum())
+
+
+_OK = ("optimal", "optimal_inaccurate")
+
+
+class WeightSDP:
+    """The weight SDP and the interval SDPs, built once and re-solved.
+
+    The variable is :math:`u` with :math:`\\theta = s \\odot u` for a per-weight
+    scale :math:`s` (a parameter: ones for the fit, the estimate for the
+    intervals), which keeps Clarabel's tolerances relative to each weight.
+
+    Parameters
+    ----------
+    structure : RewardStructure
+        Weight parameterisation (reported coordinates).
+    n_rows : int
+        Rows of :math:`\\mathcal{L}` (m n).
+    """
+
+    def __init__(self, structure: RewardStructure, n_rows: int) -> None:
+        import cvxpy as cp
+
+        self.structure = structure
+        p = structure.n_params
+        self.L = cp.Parameter((n_rows, p), name="L")
+        self.u = cp.Variable(p, name="u")
+        self._scaled: list = []
+        cons = self._cones(cp)
+        self.fit = cp.Problem(cp.Minimize(cp.norm(self.L @ self.u, 2)), cons)
+        self.box = self._box(cp, p)
+        if not (self.fit.is_dcp(dpp=True) and self.box.is_dcp(dpp=True)):  # pragma: no cover
+            raise InfeasibleFitError("internal: the weight SDP is not DPP")
+
+    def _box(self, cp, p: int):
+        """Interval SDP in the coordinates :math:`\\theta = Z v` that map the sublevel
+        set :math:`\\|\\mathcal{L}\\theta\\| \\le \\epsilon` to
+        :math:`\\|\\mathrm{mask} \\odot v\\| \\le 1` (SVD of :math:`\\mathcal{L}`; exact-family
+        directions free), which stays well conditioned however small epsilon is."""
+        s = self.structure
+        pX = len(s.state_terms)
+        v = cp.Variable(p, name="v")
+        self.Z = cp.Parameter((p, p), name="Z")
+        self.mask = cp.Parameter(p, nonneg=True, name="mask")
+        self.cZ = cp.Parameter(p, name="cZ")
+        trace = np.array([0.0] * pX + [np.trace(E) for E in s.force_basis])
+        self.trZ = cp.Parameter(p, name="trZ")
+        self._trace_full = trace
+        cons = [self.trZ @ v == s.m, cp.norm(cp.multiply(self.mask, v), 2) <= 1.0]
+        self._flatZ = []
+        if s.nonnegative:
+            cons.append(self.Z @ v >= 0)
+        else:
+            for sl, basis in ((slice(0, pX), s.state_basis), (slice(pX, None), s.force_basis)):
+                k = basis.shape[1]
+                H = cp.Variable((k, k), symmetric=True)
+                par = cp.Parameter((k * k, p))
+                full = np.zeros((k * k, p))
+                full[:, sl] = basis.reshape(len(basis), -1).T
+                self._flatZ.append((par, full))
+                cons += [cp.vec(H, order="C") == par @ v, H >> 0]
+        self.v = v
+        return cp.Problem(cp.Minimize(self.cZ @ v), cons)
+
+    def _param(self, cp, base: np.ndarray, cols: slice) -> cp.Parameter:
+        par = cp.Parameter(base.shape, name=f"scaled{len(self._scaled)}")
+        self._scaled.append((par, base, cols))
+        return par
+
+    def _cones(self, cp) -> list:
+        s = self.structure
+        pX = len(s.state_terms)
+        u = self.u
+        trace = np.array([np.trace(E) for E in s.force_basis])[None, :]
+        cons = [self._param(cp, trace, slice(pX, None)) @ u[pX:] == s.m]
+        if s.nonnegative:
+            return [*cons, u >= 0]
+        for sl, basis in ((slice(0, pX), s.state_basis), (slice(pX, None), s.force_basis)):
+            k = basis.shape[1]
+            H = cp.Variable((k, k), symmetric=True)
+            flat = basis.reshape(len(basis), -1).T  # column-major == row-major (symmetric)
+            cons += [cp.vec(H, order="C") == self._param(cp, flat, sl) @ u[sl], H >> 0]
+        return cons
+
+    def _set(self, L: np.ndarray, scale: np.ndarray) -> float:
+        Ls = L * scale[None, :]
+        norm = max(np.linalg.norm(Ls), 1e-300)
+        self.L.value = Ls / norm
+        for par, base, cols in self._scaled:
+            par.value = base * scale[cols][None, :]
+        return norm
+
+    def _solve(self, problem, what: str) -> bool:
+        """Solve with tight tolerances, then Clarabel's defaults; False when unbounded."""
+        import cvxpy as cp
+
+        tight = {"tol_gap_abs": 1e-11, "tol_gap_rel": 1e-11, "tol_feas": 1e-11,
+                 "tol_ktratio": 1e-9}
+        error = None
+        for opts in (tight, {}):
+            try:
+                problem.solve(solver=cp.CLARABEL, **opts)
+            except cp.error.SolverError as exc:
+                error = exc
+                continue
+            if problem.status in _OK:
+                return True
+            if problem.status in ("unbounded", "unbounded_inaccurate"):
+                return False
+            error = None
+        if error is not None:
+            raise InfeasibleFitError(
+                f"Clarabel failed on the {what} ({error}); the gain may be far from any reward "
+                "of this structure or badly scaled: check the model's units and dimensions"
+            ) from error
+        hint = (
+            "no weights of this structure satisfy the cones and the normalisation"
+            if "infeasible" in str(problem.status)
+            else "the problem is ill-posed"
+        )
+        raise InfeasibleFitError(
+            f"the {what} ended with status {problem.status!r}: {hint}; try another "
+            "structure (block or full) or check that the gain stabilises the model"
+        )
+
+    def solve(self, L: np.ndarray, scale: np.ndarray | None = None) -> tuple[np.ndarray, float]:
+        """Best normalised weights and the residual :math:`\\|\\mathcal{L}\\theta\\|`."""
+        scale = np.ones(L.shape[1]) if scale is None else scale
+        self._set(L, scale)
+        if not self._solve(self.fit, "weight SDP"):  # pragma: no cover (a norm is bounded below)
+            raise InfeasibleFitError("the weight SDP is unbounded; check the structure")
+        theta = np.asarray(self.u.value, dtype=float) * scale
+        return theta, float(np.linalg.norm(L @ theta))
+
+    def intervals(self, L: np.ndarray, eps: float, scale: np.ndarray) -> np.ndarray:
+        """(p, 2) min and max of each normalised weight s.t. :math:`\\|\\mathcal{L}\\theta\\| \\le \\epsilon`.
+
+        ``scale`` (p,): a positive typical magnitude of each weight. Unbounded
+        directions give infinite ends.
+        """
+        Ls = L * scale[None, :]
+        _, sig, Vt = np.linalg.svd(Ls, full_matrices=False)
+        p = self.structure.n_params
+        sv = np.zeros(p)
+        sv[: len(sig)] = sig
+        V = np.zeros((p, p))
+        V[:, : len(Vt)] = Vt.T
+        if len(Vt) < p:  # complete the basis of the null space
+            V[:, len(Vt):] = np.linalg.svd(Vt, full_matrices=True)[2][len(Vt):].T
+        free = sv <= 1e-13 * max(sv.max(), 1e-300)
+        width = np.where(free, 10.0 * np.sqrt(p), eps / np.where(free, 1.0, sv))
+        Z = scale[:, None] * V * width[None, :]
+        self.Z.value = Z
+        self.mask.value = (~free).astype(float)
+        self.trZ.value = self._trace_full @ Z
+        for par, full in self._flatZ:
+            par.value = full @ Z
+        out = np.zeros((p, 2))
+        for j in range(p):
+            for col, sign in ((0, 1.0), (1, -1.0)):
+                self.cZ.value = sign * Z[j]
+                if self._solve(self.box, f"interval SDP of weight {self.structure.terms[j]!r}"):
+                    out[j, col] = float(Z[j] @ self.v.value)
+                else:  # the sublevel set is unbounded in this direction
+                    out[j, col] = -np.inf if sign > 0 else np.inf
+        return out

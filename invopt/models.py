@@ -1,0 +1,436 @@
+"""Reduced models: the single rigid body (SRB) and the joint-space reduction.
+
+Both have the mechanical form of theory.md sec. 1, state :math:`x = (q, p)`,
+
+.. math::
+
+    \\dot q = A(q)\\, p , \\qquad \\dot p = B(q)\\, F + F_{ext} ,
+
+and linearise about a nominal state to :math:`\\dot x = \\bar A x + \\bar B F + d`.
+
+**SRB.** :math:`q = (\\Theta, r)` (roll, pitch, yaw (ZYX); CoM position),
+:math:`p = (L, P)` (angular and linear momentum, world frame),
+:math:`A(q) = \\mathrm{blkdiag}(E(\\Theta)^{-1} I_w(q)^{-1}, I/m)` with
+:math:`\\omega = E(\\Theta)\\dot\\Theta`, :math:`I_w = R I_b R^T`;
+:math:`B(q) = [[r_1]_\\times \\dots [r_4]_\\times ; I \\dots I]` with
+:math:`r_i` = foot - CoM (world), a swing foot's columns zero;
+:math:`F_{ext} = (0, m g)`. The column of foot :math:`f`, axis :math:`a`, is
+:math:`b_{fa} = J_a \\rho_f` with :math:`\\rho_f = (r_f, 1)` and
+:math:`J_a = [[-[e_a]_\\times, 0], [0, e_a]]`, which is what makes the policy
+regression's sufficient statistics small (see :mod:`invopt.stats`). Weights
+are reported in the coordinates of an MPC's ``state_weights``,
+:math:`z = T x = (\\Theta, r, \\omega, v)` with :math:`\\omega = I_w^{-1} L`,
+:math:`v = P/m`, so a reported :math:`W` is :math:`H_X = T^T W T` internally
+(a weight on :math:`v` is a weight on :math:`P` scaled by :math:`1/m^2`).
+:math:`\\bar A = [[0, A_0], [0, 0]]` at zero roll and pitch and the mean yaw
+(the CoM dependence of :math:`r_i` is not linearised, as in MIT's convex MPC).
+
+**Joint space.** From a :class:`pinocchio.Model`: :math:`A = M(q_0)^{-1}`,
+:math:`B = I`, :math:`F = \\tau`, :math:`F_{ext} = -g(q)`, linearised
+:math:`\\bar A = [[0, M^{-1}], [-\\partial g/\\partial q, 0]]`; reported coordinates
+:math:`(q, \\dot q)`. For a floating-base model the actuated-joint block is used
+(fixed-base approximation).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+
+import numpy as np
+import pandas as pd
+
+from invopt.errors import LogSchemaError, ShapeError
+from invopt.log import LogMeta, field_columns
+from invopt.rewards import Group
+
+__all__ = [
+    "GRAVITY",
+    "MPC_STATE_NAMES",
+    "REF_PREFIX",
+    "JointModel",
+    "LinearModel",
+    "SRBModel",
+    "euler_zyx",
+    "quat_to_rot",
+    "skew",
+]
+
+GRAVITY = 9.81
+MPC_STATE_NAMES = ("roll", "pitch", "yaw", "x", "y", "z", "wx", "wy", "wz", "vx", "vy", "vz")
+FORCE_AXES = ("fx", "fy", "fz")
+REF_PREFIX = "ctrl.mpc.ref.0."  # + MPC_STATE_NAMES: the MPC's first-step reference (world, SI)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class LinearModel:
+    """A linear model :math:`\\dot x = A x + B F` with reported coordinates :math:`z = T x`.
+
+    Attributes
+    ----------
+    A, B : ndarray (n, n), (n, m)
+    T : ndarray (n, n)
+        Reported coordinates; a reported weight :math:`W` is :math:`T^T W T` here.
+    state_names, force_names : tuple of str
+        Reported coordinate names.
+    state_groups, force_groups : tuple of Group
+        Default groups for the reward structures.
+    name : str
+        ``srb``, ``joint`` or ``linear``.
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    T: np.ndarray
+    state_names: tuple[str, ...]
+    force_names: tuple[str, ...]
+    state_groups: tuple[Group, ...] = ()
+    force_groups: tuple[Group, ...] = ()
+    name: str = "linear"
+
+    def __post_init__(self) -> None:
+        n, m = len(self.state_names), len(self.force_names)
+        for label, M, shape in (("A", self.A, (n, n)), ("B", self.B, (n, m)), ("T", self.T, (n, n))):
+            if np.shape(M) != shape:
+                raise ShapeError(f"expected {shape}, found {np.shape(M)} for {label}")
+
+    @property
+    def n(self) -> int:
+        """State dimension."""
+        return self.A.shape[0]
+
+    @property
+    def m(self) -> int:
+        """Force dimension."""
+        return self.B.shape[1]
+
+
+def skew(v: np.ndarray) -> np.ndarray:
+    """:math:`[v]_\\times` for ``v`` of shape (..., 3)."""
+    v = np.asarray(v, dtype=float)
+    S = np.zeros(v.shape + (3,))
+    S[..., 0, 1], S[..., 0, 2] = -v[..., 2], v[..., 1]
+    S[..., 1, 0], S[..., 1, 2] = v[..., 2], -v[..., 0]
+    S[..., 2, 0], S[..., 2, 1] = -v[..., 1], v[..., 0]
+    return S
+
+
+def quat_to_rot(quat: np.ndarray) -> np.ndarray:
+    """Rotation matrices (..., 3, 3) of unit quaternions (..., 4), scalar first."""
+    w, x, y, z = np.moveaxis(np.asarray(quat, dtype=float), -1, 0)
+    return np.stack(
+        [
+            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+            np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+            np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
+        ],
+        -2,
+    )
+
+
+def euler_zyx(R: np.ndarray) -> np.ndarray:
+    """Roll, pitch, yaw (..., 3) of rotations :math:`R = R_z(\\psi) R_y(\\theta) R_x(\\phi)`."""
+    roll = np.arctan2(R[..., 2, 1], R[..., 2, 2])
+    pitch = -np.arcsin(np.clip(R[..., 2, 0], -1.0, 1.0))
+    yaw = np.arctan2(R[..., 1, 0], R[..., 0, 0])
+    return np.stack([roll, pitch, yaw], -1)
+
+
+def _rot_z(yaw: float) -> np.ndarray:
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _cols(frame: pd.DataFrame, cols: Sequence[str]) -> np.ndarray:
+    missing = [c for c in cols if c not in frame.columns]
+    if missing:
+        raise LogSchemaError(f"log has no column {missing[0]!r}, needed by the model", column=missing[0])
+    return frame[list(cols)].to_numpy(dtype=float)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class SRBSamples:
+    """Per-sample SRB quantities of a batch.
+
+    Attributes
+    ----------
+    e : ndarray (N, 12)
+        State error :math:`x - x_d` in model coordinates :math:`(\\Theta, r, L, P)`.
+    rho : ndarray (N, 4, 4)
+        :math:`c_f (r_f, 1)`: lever arm foot - CoM and a one, zero for swing feet.
+    F : ndarray (N, 4, 3)
+        Commanded ground-reaction forces, zero for swing feet.
+    contact : ndarray (N, 4) bool
+    """
+
+    e: np.ndarray
+    rho: np.ndarray
+    F: np.ndarray
+    contact: np.ndarray
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class SRBModel:
+    """Single-rigid-body reduction of a legged robot (see the module docstring).
+
+    Attributes
+    ----------
+    mass : float
+        kg.
+    inertia_body : ndarray (3, 3)
+        About the CoM, base frame, kg m^2.
+    com_offset_body : ndarray (3,)
+        CoM in the base frame, m.
+    feet : tuple of str
+        Foot names, in the log's order.
+    """
+
+    mass: float
+    inertia_body: np.ndarray
+    com_offset_body: np.ndarray
+    feet: tuple[str, ...] = ("FR", "FL", "HR", "HL")
+
+    @classmethod
+    def from_meta(cls, meta: LogMeta) -> SRBModel:
+        """Mass, inertia and CoM offset from the log's metadata.
+
+        Raises
+        ------
+        LogSchemaError
+            When ``mass`` or ``inertia_body`` is missing or not physical.
+        """
+        if meta.mass is None or not meta.mass > 0:
+            raise LogSchemaError(
+                f"the SRB model needs meta.mass > 0, found {meta.mass}; add the robot's "
+                "total mass to the log metadata or use --model joint",
+                column="mass",
+            )
+        if meta.inertia_body is None or len(meta.inertia_body) != 9:
+            raise LogSchemaError(
+                "the SRB model needs meta.inertia_body (9 values, row-major 3x3 about the CoM), "
+                f"found {meta.inertia_body}; add it to the log metadata",
+                column="inertia_body",
+            )
+        I_b = np.asarray(meta.inertia_body, dtype=float).reshape(3, 3)
+        if np.linalg.eigvalsh(0.5 * (I_b + I_b.T)).min() <= 0:
+            raise LogSchemaError(
+                "meta.inertia_body is not positive definite; check its units (kg m^2) and order",
+                column="inertia_body",
+            )
+        c = np.zeros(3) if meta.com_offset_body is None else np.asarray(meta.com_offset_body, float)
+        return cls(float(meta.mass), I_b, c, tuple(meta.feet))
+
+    # -- names and groups -----------------------------------------------------------
+    @property
+    def force_names(self) -> tuple[str, ...]:
+        """``f.<foot>.{x,y,z}`` in foot order."""
+        return tuple(f"f.{f}.{a}" for f in self.feet for a in "xyz")
+
+    def groups(self) -> tuple[tuple[Group, ...], tuple[Group, ...]]:
+        """Default state groups (orientation, position, angular and linear velocity)
+        and the force group (x, y, z weights shared by the feet)."""
+        names = ("orientation", "position", "angular_velocity", "linear_velocity")
+        sg = tuple(
+            Group(g, (tuple(range(3 * i, 3 * i + 3)),), MPC_STATE_NAMES[3 * i : 3 * i + 3])
+            for i, g in enumerate(names)
+        )
+        copies = tuple(tuple(range(3 * f, 3 * f + 3)) for f in range(len(self.feet)))
+        return sg, (Group("f", copies, FORCE_AXES),)
+
+    def columns(self, frame_columns: Sequence[str] = ()) -> list[str]:
+        """Log columns the model reads (reference columns when the log has them)."""
+        meta = LogMeta(robot="", joint_names=(), feet=self.feet)
+        cols = ["base_pos", "base_quat", "base_lin_vel", "base_ang_vel", "foot_pos", "contact", "grf"]
+        out = [c for f in cols for c in field_columns(f, meta)]
+        for opt in ("com_pos", "com_vel"):
+            extra = field_columns(opt, meta)
+            if all(c in frame_columns for c in extra):
+                out += extra
+        ref = [REF_PREFIX + s for s in MPC_STATE_NAMES]
+        if all(c in frame_columns for c in ref):
+            out += ref
+        return out
+
+    # -- per-sample quantities ------------------------------------------------------
+    def samples(self, frame: pd.DataFrame) -> SRBSamples:
+        """State errors, lever arms and forces of a batch of log rows.
+
+        The reference is the MPC's (``ctrl.mpc.ref.0.<roll..vz>`` columns, the convex MPC's first-step reference) when the
+        log has it, else zero (the fit's affine term then absorbs the set point).
+        """
+        meta = LogMeta(robot="", joint_names=(), feet=self.feet)
+        nf = len(self.feet)
+        R = quat_to_rot(_cols(frame, field_columns("base_quat", meta)))
+        Theta = euler_zyx(R)
+        off_w = R @ self.com_offset_body
+        w = _cols(frame, field_columns("base_ang_vel", meta))
+        com_cols = field_columns("com_pos", meta)
+        if all(c in frame.columns for c in com_cols):
+            com = _cols(frame, com_cols)
+        else:
+            com = _cols(frame, field_columns("base_pos", meta)) + off_w
+        vcols = field_columns("com_vel", meta)
+        if all(c in frame.columns for c in vcols):
+            v = _cols(frame, vcols)
+        else:
+            v = _cols(frame, field_columns("base_lin_vel", meta)) + np.cross(w, off_w)
+        I_w = R @ self.inertia_body @ np.swapaxes(R, -1, -2)
+        x = np.hstack([Theta, com, np.einsum("nij,nj->ni", I_w, w), self.mass * v])
+        ref_cols = [REF_PREFIX + s for s in MPC_STATE_NAMES]
+        if all(c in frame.columns for c in ref_cols):
+            ref = _cols(frame, ref_cols)
+            x_d = np.hstack([ref[:, :6], np.einsum("nij,nj->ni", I_w, ref[:, 6:9]), self.mass * ref[:, 9:]])
+            e = x - x_d
+            e[:, :3] = (e[:, :3] + np.pi) % (2 * np.pi) - np.pi
+        else:
+            e = x
+        contact = frame[field_columns("contact", meta)].to_numpy().astype(bool)
+        feet = _cols(frame, field_columns("foot_pos", meta)).reshape(-1, nf, 3)
+        rho = np.concatenate([feet - com[:, None, :], np.ones(feet.shape[:2] + (1,))], -1)
+        rho *= contact[..., None]
+        F = _cols(frame, field_columns("grf", meta)).reshape(-1, nf, 3) * contact[..., None]
+        return SRBSamples(e, rho, F, contact)
+
+    # -- linearisation --------------------------------------------------------------
+    @staticmethod
+    def J_axes() -> np.ndarray:
+        """:math:`J_a` (3, 6, 4): :math:`b_{fa} = J_a (r_f, 1)`."""
+        J = np.zeros((3, 6, 4))
+        for a in range(3):
+            e = np.eye(3)[a]
+            J[a, :3, :3] = -skew(e)
+            J[a, 3 + a, 3] = 1.0
+        return J
+
+    def B_momentum(self, r: np.ndarray, contact: np.ndarray | None = None) -> np.ndarray:
+        """:math:`B_0 = [[r_1]_\\times \\dots; I \\dots]` (6, 3 n_feet), columns scaled by
+        ``contact`` (flags or contact fractions)."""
+        r = np.asarray(r, dtype=float)
+        nf = len(self.feet)
+        if r.shape != (nf, 3):
+            raise ShapeError(f"expected ({nf}, 3), found {r.shape} for the lever arms r")
+        c = np.ones(nf) if contact is None else np.asarray(contact, dtype=float)
+        return np.vstack(
+            [np.hstack([skew(ri) * ci for ri, ci in zip(r, c, strict=True)]),
+             np.hstack([np.eye(3) * ci for ci in c])]
+        )
+
+    def linearise(
+        self, r: np.ndarray, contact: np.ndarray | None = None, yaw: float = 0.0
+    ) -> LinearModel:
+        """The SRB linearised at zero roll and pitch and yaw ``yaw``.
+
+        Parameters
+        ----------
+        r : ndarray (n_feet, 3)
+            Nominal lever arms foot - CoM, world frame, m.
+        contact : ndarray (n_feet,), optional
+            Contact flags or average contact fractions (default all in stance).
+        yaw : float
+            Nominal yaw, rad.
+        """
+        Rz = _rot_z(yaw)
+        I_w = Rz @ self.inertia_body @ Rz.T
+        I_w_inv = np.linalg.inv(I_w)
+        A0 = np.zeros((6, 6))
+        A0[:3, :3] = Rz.T @ I_w_inv
+        A0[3:, 3:] = np.eye(3) / self.mass
+        A = np.zeros((12, 12))
+        A[:6, 6:] = A0
+        B = np.zeros((12, 3 * len(self.feet)))
+        B[6:] = self.B_momentum(r, contact)
+        T = np.eye(12)
+        T[6:9, 6:9] = I_w_inv
+        T[9:, 9:] = np.eye(3) / self.mass
+        sg, fg = self.groups()
+        return LinearModel(A, B, T, MPC_STATE_NAMES, self.force_names, sg, fg, name="srb")
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class JointModel:
+    """Joint-space reduction of a :class:`pinocchio.Model` about ``q0``.
+
+    Attributes
+    ----------
+    joint_names : tuple of str
+        Actuated joints, in the log's order.
+    q0 : ndarray (n_j,)
+        Nominal joint angles, rad.
+    M : ndarray (n_j, n_j)
+        Joint-space inertia at ``q0``.
+    dG : ndarray (n_j, n_j)
+        :math:`\\partial g / \\partial q` at ``q0``.
+    """
+
+    joint_names: tuple[str, ...]
+    q0: np.ndarray
+    M: np.ndarray
+    dG: np.ndarray
+
+    @classmethod
+    def from_pinocchio(
+        cls, model, q0: np.ndarray | None = None, joint_names: Sequence[str] | None = None
+    ) -> JointModel:
+        """Mass matrix and gravity derivative from Pinocchio (imported here).
+
+        Parameters
+        ----------
+        model : pinocchio.Model
+            Fixed-base or floating-base (free flyer first) model.
+        q0 : ndarray, optional
+            Nominal actuated joint angles (default zeros), in ``joint_names`` order.
+        joint_names : sequence of str, optional
+            Log joint order (default: the model's order). Every name must be a
+            one-dof joint of the model.
+        """
+        import pinocchio as pin
+
+        names = [model.names[i] for i in range(1, model.njoints)]
+        act = [n for n in names if model.joints[model.getJointId(n)].nv == 1]
+        order = list(joint_names) if joint_names is not None else act
+        unknown = [n for n in order if n not in act]
+        if unknown:
+            raise LogSchemaError(
+                f"joints {unknown} are not one-dof joints of the Pinocchio model "
+                f"(it has {act}); map the log's joint names to the model's",
+                column="joint_names",
+            )
+        q0 = np.zeros(len(order)) if q0 is None else np.asarray(q0, dtype=float)
+        if q0.shape != (len(order),):
+            raise ShapeError(f"expected ({len(order)},), found {q0.shape} for q0")
+        q = pin.neutral(model)
+        idx_v = [model.joints[model.getJointId(n)].idx_v for n in order]
+        idx_q = [model.joints[model.getJointId(n)].idx_q for n in order]
+        q[idx_q] = q0
+        data = model.createData()
+        M = np.array(pin.crba(model, data, q))
+        M = np.triu(M) + np.triu(M, 1).T
+        dG = np.array(pin.computeGeneralizedGravityDerivatives(model, data, q))
+        return cls(tuple(order), q0, M[np.ix_(idx_v, idx_v)], dG[np.ix_(idx_v, idx_v)])
+
+    def linearise(self) -> LinearModel:
+        """:math:`\\bar A = [[0, M^{-1}], [-\\partial g/\\partial q, 0]]`, :math:`\\bar B = [0; I]`."""
+        nj = len(self.joint_names)
+        Minv = np.linalg.inv(self.M)
+        A = np.zeros((2 * nj, 2 * nj))
+        A[:nj, nj:] = Minv
+        A[nj:, :nj] = -self.dG
+        B = np.vstack([np.zeros((nj, nj)), np.eye(nj)])
+        T = np.eye(2 * nj)
+        T[nj:, nj:] = Minv
+        names = tuple(f"q.{j}" for j in self.joint_names) + tuple(f"dq.{j}" for j in self.joint_names)
+        sg = (Group("q", (tuple(range(nj)),), names[:nj]), Group("dq", (tuple(range(nj, 2 * nj)),), names[nj:]))
+        fn = tuple(f"tau.{j}" for j in self.joint_names)
+        return LinearModel(A, B, T, names, fn, sg, (Group("tau", (tuple(range(nj)),), fn),), "joint")
+
+    def columns(self) -> list[str]:
+        """Log columns the model reads."""
+        j = self.joint_names
+        return [f"q.{n}" for n in j] + [f"dq.{n}" for n in j] + [f"tau.{n}" for n in j]
+
+    def samples(self, frame: pd.DataFrame) -> tuple[np.ndarray, np.ndarray]:
+        """State errors :math:`(q - q_0, M \\dot q)` (N, 2 n_j) and torques (N, n_j)."""
+        j = self.joint_names
+        q = _cols(frame, [f"q.{n}" for n in j]) - self.q0
+        p = _cols(frame, [f"dq.{n}" for n in j]) @ self.M.T
+        return np.hstack([q, p]), _cols(frame, [f"tau.{n}" for n in j])

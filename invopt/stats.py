@@ -1,0 +1,346 @@
+"""Streaming sufficient statistics for the policy regressions of :mod:`invopt.inverse`.
+
+Both statistics are sums over samples, so they are accumulated chunk by chunk
+from Parquet (memory independent of the log length) and statistics of several
+logs (or machines) add with ``+``.
+
+**Affine policy, constant B** (joint space, linear systems). With
+:math:`w_i = (x_i, 1, F_i)` the statistic is :math:`S = \\sum_i w_i w_i^T`; the
+least-squares policy :math:`F = -K x + k` and its residual follow from
+:math:`S` alone (theory.md sec. 4).
+
+**Q-gradient policy, configuration-dependent B** (single rigid body). The
+policy :math:`F_i = H_F^{-1} B_i^T (g - G e_i)` on stance feet, with
+:math:`M = [-G, g]` (6, n+1), :math:`z_i = (e_i, 1)` and per-axis force weights
+:math:`H_F = I \\otimes \\mathrm{diag}(h)`, predicts the component (foot f, axis a)
+
+.. math::
+
+    \\hat F_{ifa} = h_a^{-1} b_{ifa}^T M z_i = h_a^{-1} (z_i \\otimes b_{ifa})^T \\mathrm{vec} M ,
+    \\qquad b_{ifa} = J_a \\rho_{if}, \\; \\rho_{if} = c_{if} (r_{if}, 1) .
+
+The normal equations, for any :math:`h`, are
+:math:`\\sum_a h_a^{-2} S_a \\mathrm{vec} M = \\sum_a h_a^{-1} q_a` with
+:math:`S_a = (I \\otimes J_a) R (I \\otimes J_a)^T`, :math:`q_a = (I \\otimes J_a) w_a`,
+where the only sums over samples are
+
+.. math::
+
+    R = \\sum_i z_i z_i^T \\otimes \\sum_f \\rho_{if}\\rho_{if}^T , \\qquad
+    w_a = \\sum_i z_i \\otimes \\sum_f \\rho_{if} F_{ifa} ,
+
+of size :math:`(4(n+1))^2` (stored by their unique entries), plus the force
+sums for the residual and :math:`R^2`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Iterable
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from invopt.errors import InfeasibleFitError, ShapeError
+from invopt.models import JointModel, SRBModel
+
+__all__ = ["AffineStats", "SRBStats", "excitation_check", "stream"]
+
+
+def excitation_check(zz: np.ndarray, count: float, names: tuple[str, ...], rtol: float = 1e-9):
+    """Raise :class:`InfeasibleFitError` naming the states the data do not excite.
+
+    ``zz`` is :math:`\\sum z z^T` with :math:`z = (x, 1)`. The state covariance is
+    scaled to unit diagonal (a correlation matrix); eigenvalues below ``rtol``
+    (or zero variance) are directions the log never moves, so the controller's
+    gain on them cannot be identified from it.
+    """
+    n = len(names)
+    if not np.all(np.isfinite(zz)):
+        raise InfeasibleFitError(
+            "the state statistics are not finite (NaN or Inf in the states); validate the log "
+            "(Log.validate) and drop non-finite rows"
+        )
+    if count < n + 2:
+        raise InfeasibleFitError(
+            f"the log has {int(count)} usable samples, fewer than the {n + 2} needed to "
+            "regress a policy on the state; record a longer log"
+        )
+    mean = zz[:n, n] / count
+    cov = zz[:n, :n] / count - np.outer(mean, mean)
+    var = np.diag(cov).copy()
+    dead = [names[i] for i in range(n) if not var[i] > 1e-24 * max(1.0, np.abs(mean[i]) ** 2)]
+    if dead:
+        raise InfeasibleFitError(
+            f"the log does not excite the states {', '.join(dead)}: they are constant over "
+            "the whole log (zero variance), so the controller's feedback on them cannot be "
+            "identified; record a log with disturbances or commands that move them"
+        )
+    d = 1.0 / np.sqrt(var)
+    lam, V = np.linalg.eigh(cov * d[:, None] * d[None, :])
+    bad = lam < rtol * lam.max()
+    if bad.any():
+        comps = sorted({names[int(np.argmax(np.abs(V[:, k])))] for k in np.flatnonzero(bad)})
+        raise InfeasibleFitError(
+            f"the log does not excite the states {', '.join(comps)} independently: the state "
+            f"covariance has rank {int((~bad).sum())} of {n} (they move only in fixed "
+            "combinations with others), so the feedback on them cannot be separated; add "
+            "independent disturbances or commands"
+        )
+
+
+@dataclasses.dataclass(eq=False)
+class AffineStats:
+    """:math:`S = \\sum_i w_i w_i^T`, :math:`w_i = (x_i, 1, F_i)`.
+
+    Attributes
+    ----------
+    n, m : int
+        State and force dimensions.
+    S : ndarray (n + 1 + m, n + 1 + m)
+    count : float
+        Number of samples.
+    """
+
+    n: int
+    m: int
+    S: np.ndarray
+    count: float = 0.0
+
+    @classmethod
+    def zeros(cls, n: int, m: int) -> AffineStats:
+        """Empty statistics."""
+        return cls(n, m, np.zeros((n + 1 + m, n + 1 + m)))
+
+    @classmethod
+    def from_arrays(cls, x: np.ndarray, F: np.ndarray) -> AffineStats:
+        """Statistics of states ``x`` (N, n) and forces ``F`` (N, m)."""
+        x, F = np.atleast_2d(x), np.atleast_2d(F)
+        if x.shape[0] != F.shape[0]:
+            raise ShapeError(f"expected {x.shape[0]} force rows to match x, found {F.shape} for F")
+        return cls.zeros(x.shape[1], F.shape[1]).update(x, F)
+
+    def update(self, x: np.ndarray, F: np.ndarray) -> AffineStats:
+        """Add a batch in place; return ``self``."""
+        if x.shape[1:] != (self.n,) or F.shape != (x.shape[0], self.m):
+            raise ShapeError(
+                f"expected ({x.shape[0]}, {self.n}) and ({x.shape[0]}, {self.m}), found "
+                f"{x.shape} and {F.shape} for the state and force batch"
+            )
+        w = np.hstack([x, np.ones((x.shape[0], 1)), F])
+        self.S += w.T @ w
+        self.count += x.shape[0]
+        return self
+
+    def __add__(self, other: AffineStats) -> AffineStats:
+        if (self.n, self.m) != (other.n, other.m):
+            raise ShapeError(
+                f"expected statistics of (n, m) = {(self.n, self.m)}, found {(other.n, other.m)}"
+            )
+        return AffineStats(self.n, self.m, self.S + other.S, self.count + other.count)
+
+    @property
+    def zz(self) -> np.ndarray:
+        """:math:`\\sum z z^T`, :math:`z = (x, 1)`."""
+        return self.S[: self.n + 1, : self.n + 1]
+
+    def regress(self) -> tuple[np.ndarray, np.ndarray, float]:
+        """Least-squares :math:`F = -K x + k`; returns ``K`` (m, n), ``k`` (m,), SSR."""
+        n = self.n
+        Szz, SzF = self.zz, self.S[: n + 1, n + 1 :]
+        beta = np.linalg.solve(Szz, SzF)
+        ssr = float(np.trace(self.S[n + 1 :, n + 1 :]) - np.sum(beta * SzF))
+        return -beta[:n].T, beta[n], max(ssr, 0.0)
+
+    def sst(self) -> float:
+        """Total sum of squares of the forces about their mean."""
+        n = self.n
+        sF = self.S[n, n + 1 :]
+        return float(np.trace(self.S[n + 1 :, n + 1 :]) - sF @ sF / self.count)
+
+    def centred(self) -> tuple[np.ndarray, np.ndarray]:
+        """Centred :math:`\\sum (x-\\bar x)(x-\\bar x)^T` and :math:`\\sum (x-\\bar x)(F-\\bar F)^T`."""
+        n = self.n
+        mx, mF = self.S[:n, n] / self.count, self.S[n, n + 1 :] / self.count
+        Sxx = self.S[:n, :n] - self.count * np.outer(mx, mx)
+        SxF = self.S[:n, n + 1 :] - self.count * np.outer(mx, mF)
+        return Sxx, SxF
+
+    def ssr(self, K: np.ndarray) -> float:
+        """Output error :math:`\\min_k \\sum_i \\|F_i + K x_i - k\\|^2` of a gain ``K``."""
+        Sxx, SxF = self.centred()
+        n = self.n
+        mF = self.S[n, n + 1 :] / self.count
+        SFF = self.S[n + 1 :, n + 1 :] - self.count * np.outer(mF, mF)
+        return float(np.trace(SFF) + 2 * np.sum(K.T * SxF) + np.sum(K * (K @ Sxx)))
+
+
+def _triu(k: int) -> tuple[np.ndarray, np.ndarray]:
+    return np.triu_indices(k)
+
+
+@dataclasses.dataclass(eq=False)
+class SRBStats:
+    """Sufficient statistics of the SRB Q-gradient policy (see the module docstring).
+
+    Attributes
+    ----------
+    n, n_feet : int
+        State dimension (12) and number of feet.
+    core : ndarray
+        Unique entries of :math:`R` (pairs of z entries x pairs of rho entries).
+    W : ndarray (n + 1, 4, 3)
+        :math:`\\sum_i z_{ip} \\sum_f \\rho_{ifr} F_{ifa}`.
+    zz : ndarray (n + 1, n + 1)
+        :math:`\\sum_i z_i z_i^T` (state covariance, excitation).
+    FF, SF, n_stance : ndarray (n_feet, 3), (n_feet, 3), (n_feet,)
+        Per foot and axis: sum of squared and of stance forces; stance counts.
+    r_sum : ndarray (n_feet, 3)
+        Sum of stance lever arms (nominal linearisation point).
+    yaw_cs : ndarray (2,)
+        Sums of cos and sin of yaw (nominal yaw).
+    count : float
+    """
+
+    n: int
+    n_feet: int
+    core: np.ndarray
+    W: np.ndarray
+    zz: np.ndarray
+    FF: np.ndarray
+    SF: np.ndarray
+    n_stance: np.ndarray
+    r_sum: np.ndarray
+    yaw_cs: np.ndarray
+    count: float = 0.0
+
+    @classmethod
+    def zeros(cls, n: int = 12, n_feet: int = 4) -> SRBStats:
+        """Empty statistics."""
+        k = n + 1
+        return cls(
+            n, n_feet, np.zeros((k * (k + 1) // 2, 10)), np.zeros((k, 4, 3)), np.zeros((k, k)),
+            np.zeros((n_feet, 3)), np.zeros((n_feet, 3)), np.zeros(n_feet),
+            np.zeros((n_feet, 3)), np.zeros(2),
+        )
+
+    def update_samples(self, e, rho, F, contact, yaw) -> SRBStats:
+        """Add a batch (arrays as :class:`invopt.models.SRBSamples`) in place."""
+        N = e.shape[0]
+        z = np.hstack([e, np.ones((N, 1))])
+        iu, ju = _triu(self.n + 1)
+        ir, jr = _triu(4)
+        Y1 = z[:, iu] * z[:, ju]
+        Y2 = np.einsum("nfr,nfs->nrs", rho, rho, optimize=True)[:, ir, jr]
+        self.core += Y1.T @ Y2
+        V = np.einsum("nfr,nfa->nra", rho, F, optimize=True).reshape(N, 12)
+        self.W += (z.T @ V).reshape(self.n + 1, 4, 3)
+        self.zz += z.T @ z
+        c = contact.astype(float)
+        self.FF += np.einsum("nfa,nfa->fa", F, F)
+        self.SF += F.sum(0)
+        self.n_stance += c.sum(0)
+        self.r_sum += rho[..., :3].sum(0)
+        self.yaw_cs += [np.cos(yaw).sum(), np.sin(yaw).sum()]
+        self.count += N
+        return self
+
+    def update(self, model: SRBModel, frame: pd.DataFrame) -> SRBStats:
+        """Add a batch of log rows in place; return ``self``."""
+        s = model.samples(frame)
+        yaw = s.e[:, 2] if not _has_ref(frame) else _yaw(frame)
+        return self.update_samples(s.e, s.rho, s.F, s.contact, yaw)
+
+    def __add__(self, other: SRBStats) -> SRBStats:
+        if (self.n, self.n_feet) != (other.n, other.n_feet):
+            raise ShapeError("expected SRB statistics of the same robot (state size and feet)")
+        f = [getattr(self, k.name) + getattr(other, k.name) for k in dataclasses.fields(self)[2:]]
+        return SRBStats(self.n, self.n_feet, *f)
+
+    def R(self) -> np.ndarray:
+        """:math:`R` expanded, shape (4(n+1), 4(n+1)), index p*4 + r."""
+        k = self.n + 1
+        pz = np.zeros((k, k), dtype=int)
+        pz[_triu(k)] = np.arange(k * (k + 1) // 2)
+        pz = np.triu(pz) + np.triu(pz, 1).T
+        pr = np.zeros((4, 4), dtype=int)
+        pr[_triu(4)] = np.arange(10)
+        pr = np.triu(pr) + np.triu(pr, 1).T
+        full = self.core[pz[:, None, :, None], pr[None, :, None, :]]
+        return full.reshape(4 * k, 4 * k)
+
+    def axis_normal(self) -> tuple[np.ndarray, np.ndarray]:
+        """Per-axis :math:`S_a` (3, 6(n+1), 6(n+1)) and :math:`q_a` (3, 6(n+1))."""
+        k = self.n + 1
+        R = self.R()
+        J = SRBModel.J_axes()
+        S, q = [], []
+        for a in range(3):
+            IJ = np.kron(np.eye(k), J[a])
+            S.append(IJ @ R @ IJ.T)
+            q.append(IJ @ self.W[:, :, a].reshape(-1))
+        return np.array(S), np.array(q)
+
+    def sst(self) -> float:
+        """Stance force sum of squares about the per-foot, per-axis mean."""
+        cnt = np.maximum(self.n_stance, 1.0)[:, None]
+        return float(np.sum(self.FF - self.SF**2 / cnt))
+
+    def nominal(self) -> tuple[np.ndarray, np.ndarray, float]:
+        """Mean stance lever arms (n_feet, 3), contact fractions (n_feet,), mean yaw."""
+        if not self.n_stance.min() > 0:
+            feet = [int(i) for i in np.flatnonzero(self.n_stance == 0)]
+            raise InfeasibleFitError(
+                f"feet {feet} are never in contact in the log; the SRB force model has no "
+                "columns for them. Check the contact flags"
+            )
+        return (self.r_sum / self.n_stance[:, None], self.n_stance / self.count,
+                float(np.arctan2(self.yaw_cs[1], self.yaw_cs[0])))
+
+
+def _has_ref(frame: pd.DataFrame) -> bool:
+    from invopt.models import REF_PREFIX
+
+    return REF_PREFIX + "yaw" in frame.columns
+
+
+def _yaw(frame: pd.DataFrame) -> np.ndarray:
+    from invopt.models import euler_zyx, quat_to_rot
+
+    q = frame[["base_quat.w", "base_quat.x", "base_quat.y", "base_quat.z"]].to_numpy(float)
+    return euler_zyx(quat_to_rot(q))[:, 2]
+
+
+def stream(
+    source: str | Path | pd.DataFrame | Iterable[pd.DataFrame],
+    model: SRBModel | JointModel,
+    batch_size: int = 65536,
+):
+    """Accumulate the model's statistics from a Parquet file, a frame or frames.
+
+    Returns :class:`SRBStats` for an :class:`SRBModel`, :class:`AffineStats`
+    for a :class:`JointModel`.
+    """
+    from invopt.log import iter_batches
+
+    if isinstance(source, str | Path):
+        import pyarrow.parquet as pq
+
+        names = pq.read_schema(source).names
+        cols = model.columns(names) if isinstance(model, SRBModel) else model.columns()
+        batches: Iterable[pd.DataFrame] = iter_batches(source, columns=cols, batch_size=batch_size)
+    elif isinstance(source, pd.DataFrame):
+        batches = (source.iloc[i : i + batch_size] for i in range(0, len(source), batch_size))
+    else:
+        batches = source
+    if isinstance(model, SRBModel):
+        stats = SRBStats.zeros(12, len(model.feet))
+        for b in batches:
+            stats.update(model, b)
+        return stats
+    nj = len(model.joint_names)
+    stats = AffineStats.zeros(2 * nj, nj)
+    for b in batches:
+        stats.update(*model.samples(b))
+    return stats
