@@ -62,6 +62,8 @@ def import_log(
         raise UnknownNameError("import format", format, ("auto", *FORMATS))
     if not path.exists():
         raise ImportFormatError(f"{path} does not exist; pass the path of a log file")
+    if path.is_file() and path.stat().st_size == 0:
+        raise ImportFormatError(f"{path} is empty; there is nothing to import")
     fmt = detect_format(path) if format == "auto" else format
     spec = load_mapping(mapping)
     try:

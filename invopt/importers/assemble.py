@@ -26,7 +26,11 @@ from invopt.importers.robots import FEET, canonical_joints, foot_positions, matc
 from invopt.importers.robots import quat_to_matrix as _rot
 from invopt.log import Log, LogMeta
 
-__all__ = ["REQUIRED_SOURCE", "Raw", "build_log"]
+__all__ = ["EMBEDDED", "REQUIRED_SOURCE", "Raw", "build_log", "embedded_meta"]
+
+# Metadata that invopt's writers embed and its readers restore (physical and provenance).
+EMBEDDED = ("controller", "controller_config", "control_hz", "physics_hz", "seed", "mass",
+            "inertia_body", "com_offset_body", "fall")  # fmt: skip
 
 REQUIRED_SOURCE = ("base_pos", "base_quat", "base_lin_vel", "base_ang_vel", "q", "dq", "tau")
 _JOINT_FIELDS = ("q", "dq", "tau")
@@ -54,6 +58,8 @@ class Raw:
         Whether ``fields["grf"]`` holds commanded forces.
     extra : dict
         Provenance stored in ``meta.extra["import"]``.
+    meta_json : str or None
+        Metadata embedded by invopt's writers (:data:`EMBEDDED` keys are restored).
     """
 
     file: Path
@@ -64,6 +70,7 @@ class Raw:
     body_frame: set[str] = dataclasses.field(default_factory=set)
     commands_grf: bool = False
     extra: dict[str, Any] = dataclasses.field(default_factory=dict)
+    meta_json: str | None = None
 
 
 def build_log(raw: Raw, mapping: ImportMapping, robot: str | None = None) -> Log:
@@ -124,14 +131,20 @@ def build_log(raw: Raw, mapping: ImportMapping, robot: str | None = None) -> Log
             )
         fields["foot_pos"] = foot_positions(robot, fields["base_pos"], quat, fields["q"])
     fields["t"] = raw.t
+    meta: dict[str, Any] = {"controller": mapping.controller, "control_hz": _rate(raw.t)}
+    meta.update(_restore(raw))  # embedded metadata first, then what the mapping states
+    for key in ("control_hz", "mass", "inertia_body", "com_offset_body"):
+        if getattr(mapping, key) is not None:
+            meta[key] = getattr(mapping, key)
+    if mapping.controller != "unknown":
+        meta["controller"] = mapping.controller
     meta = LogMeta(
         robot=robot or "unknown",
         joint_names=tuple(target),
-        controller=mapping.controller,
-        control_hz=mapping.control_hz or _rate(raw.t),
         source_format=raw.fmt,
         commands_grf=commands_grf,
         extra={"import": {"file": raw.file.name, "align": mapping.align, **raw.extra}},
+        **meta,
     )
     try:
         return Log.from_arrays(meta, fields).validate()
@@ -155,3 +168,47 @@ def _finite(raw: Raw, fields: dict[str, np.ndarray]) -> None:
 def _rate(t: np.ndarray) -> float | None:
     step = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
     return 1.0 / step if step > 0 else None
+
+
+def embedded_meta(log: Log) -> str:
+    """JSON of the :data:`EMBEDDED` metadata of ``log`` (what the writers store)."""
+    import json
+
+    full = json.loads(log.meta.to_json())
+    return json.dumps({k: full[k] for k in EMBEDDED if full.get(k) is not None}, sort_keys=True)
+
+
+def _restore(raw: Raw) -> dict[str, Any]:
+    """The :data:`EMBEDDED` keys of ``raw.meta_json`` (ignored when unreadable)."""
+    import json
+
+    if not raw.meta_json:
+        return {}
+    try:
+        data = json.loads(raw.meta_json)
+    except (ValueError, UnicodeDecodeError):
+        raise ImportFormatError(
+            f"{raw.file}: the embedded invopt metadata are not valid JSON (damaged file?); "
+            "re-export the log"
+        ) from None
+    out = {k: data[k] for k in EMBEDDED if isinstance(data, dict) and data.get(k) is not None}
+    sizes = {"inertia_body": 9, "com_offset_body": 3}
+    for key, value in out.items():
+        if key in sizes:
+            ok = isinstance(value, list) and len(value) == sizes[key] and all(map(_number, value))
+            out[key] = tuple(float(v) for v in value) if ok else None
+        elif key in ("mass", "control_hz", "physics_hz"):
+            out[key] = float(value) if _number(value) else None
+        elif key == "seed":
+            out[key] = value if isinstance(value, int) and not isinstance(value, bool) else None
+        elif key in ("controller_config", "fall"):
+            out[key] = value if isinstance(value, dict) else None
+        else:
+            out[key] = str(value)
+    return {k: v for k, v in out.items() if v is not None}
+
+
+def _number(value: Any) -> bool:
+    import math
+
+    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)

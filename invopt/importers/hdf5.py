@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from invopt.errors import ImportFormatError
-from invopt.importers.assemble import Raw, build_log
+from invopt.importers.assemble import Raw, build_log, embedded_meta
 from invopt.importers.mapping import FieldSpec, ImportMapping
 from invopt.importers.robots import canonical_joints
 from invopt.log import FIELDS, Log, _atomic_write
@@ -188,7 +188,10 @@ def _read(path: Path, h5, mapping: ImportMapping, robot: str | None) -> Raw:
             "(the control period, s) or map fields.t"
         )
     extra = {"layout": layout, "group": group.name}
-    return Raw(path, "hdf5", t, fields, tuple(names), body, "grf" in fields, extra)
+    meta = h5.attrs.get("invopt_meta")
+    meta = meta.decode("utf-8", "replace") if isinstance(meta, bytes) else meta
+    return Raw(path, "hdf5", t, fields, tuple(names), body, "grf" in fields, extra,
+               meta_json=meta if isinstance(meta, str) else None)  # fmt: skip
 
 
 def _column_block(path, ds, rows, field, spec: FieldSpec, n_joints: int) -> np.ndarray:
@@ -236,6 +239,7 @@ def write_hdf5(log: Log, path: str | Path, layout: str = "minari", dtype=None) -
 
     def write(tmp: str) -> None:
         with h5py.File(tmp, "w") as h5:
+            h5.attrs["invopt_meta"] = embedded_meta(log)
             group = h5.require_group(grp_name) if grp_name else h5
             for name, parts in columns.items():
                 data = np.concatenate([a for _, a in sorted(parts, key=lambda p: p[0])], axis=1)

@@ -34,12 +34,13 @@ import numpy as np
 
 from invopt.errors import ImportFormatError
 from invopt.importers.align import align, common_span
-from invopt.importers.assemble import Raw, build_log
+from invopt.importers.assemble import Raw, build_log, embedded_meta
 from invopt.importers.mapping import ImportMapping
 from invopt.importers.robots import canonical_joints, quat_to_matrix
 from invopt.log import Log, _atomic_write
 
 __all__ = [
+    "META_CHANNEL",
     "SYNC",
     "LcmType",
     "fingerprint",
@@ -51,6 +52,7 @@ __all__ = [
 ]
 
 SYNC = 0xEDA1DA01
+META_CHANNEL = "invopt_meta"  # struct invopt_meta_t { string json; }: embedded metadata
 _HEADER = struct.Struct(">Iqqii")
 _PRIMITIVES = {
     "int8_t": ">i1", "int16_t": ">i2", "int32_t": ">i4", "int64_t": ">i8",
@@ -239,7 +241,8 @@ def read_lcm(path: str | Path, mapping: ImportMapping, robot: str | None = None)
         fields["contact"] = get("wbc", "contact_est") > 0.5
     joints = mapping.joints.names or canonical_joints(robot or mapping.robot or "go2")
     raw = Raw(path, "lcm", t, fields, tuple(joints), commands_grf="wbc" in streams,
-              extra={"t0_us": t0, "channels": sorted(events)})  # fmt: skip
+              extra={"t0_us": t0, "channels": sorted(events)},
+              meta_json=_meta_text(events.get(META_CHANNEL)))  # fmt: skip
     return build_log(raw, mapping, robot)
 
 
@@ -285,7 +288,10 @@ def write_lcm(log: Log, path: str | Path, wbc: bool = True, t0_us: int = 0) -> P
             arr[k] = v
         encoded[chan] = arr.tobytes()
     stamps = t0_us + np.round(log.t * 1e6).astype(np.int64)
-    chunks, num = [], 0
+    meta = _meta_message(embedded_meta(log))
+    chunks = [_HEADER.pack(SYNC, 0, int(stamps[0]) if n else t0_us, len(META_CHANNEL), len(meta)),
+              META_CHANNEL.encode(), meta]  # fmt: skip
+    num = 1
     for i in range(n):
         for chan, data in encoded.items():
             size = len(data) // n
@@ -295,6 +301,25 @@ def write_lcm(log: Log, path: str | Path, wbc: bool = True, t0_us: int = 0) -> P
     blob = b"".join(chunks)
     _atomic_write(path, lambda tmp: Path(tmp).write_bytes(blob))
     return path
+
+
+_META_FP = fingerprint([("json", "string", ())])
+
+
+def _meta_text(event) -> str | None:
+    """Text of the first ``invopt_meta_t`` message (None when absent or malformed)."""
+    if event is None:
+        return None
+    data = event[1][0]
+    if len(data) < 13 or int.from_bytes(data[:8], "big") != _META_FP:
+        return None
+    size = int.from_bytes(data[8:12], "big")
+    return data[12 : 12 + size - 1].decode("utf-8", "replace") if size == len(data) - 12 else None
+
+
+def _meta_message(text: str) -> bytes:
+    raw = text.encode() + b"\0"
+    return _META_FP.to_bytes(8, "big") + len(raw).to_bytes(4, "big") + raw
 
 
 def _rpy(quat: np.ndarray) -> np.ndarray:

@@ -171,13 +171,22 @@ class Hdf5Layout:
 
 @dataclasses.dataclass(frozen=True)
 class ImportMapping:
-    """The whole mapping file."""
+    """The whole mapping file.
+
+    ``mass`` (kg), ``inertia_body`` (9 values, kg m^2, about the CoM in the base
+    frame, row-major) and ``com_offset_body`` (m) go to the log metadata (the SRB
+    model of ``invopt fit`` needs them); they override metadata embedded by
+    invopt's own writers.
+    """
 
     robot: str | None = None
     align: Literal["previous", "linear"] = "previous"
     contact_threshold: float = 1.0
     controller: str = "unknown"
     control_hz: float | None = None
+    mass: float | None = None
+    inertia_body: tuple[float, ...] | None = None
+    com_offset_body: tuple[float, ...] | None = None
     joints: Joints = dataclasses.field(default_factory=Joints)
     fields: Fields = dataclasses.field(default_factory=Fields)
     ros: RosTopics = dataclasses.field(default_factory=RosTopics)
@@ -219,6 +228,12 @@ def load_mapping(path: str | Path | None) -> ImportMapping:
         mapping = from_dict(data, ImportMapping)
     except ConfigError as exc:
         raise ImportFormatError(f"mapping file {path}: {exc}") from exc
+    for key, size in (("inertia_body", 9), ("com_offset_body", 3)):
+        value = getattr(mapping, key)
+        if value is not None and len(value) != size:
+            raise ImportFormatError(
+                f"mapping file {path}: {key} needs {size} numbers, found {len(value)}"
+            )
     for name in (f.name for f in dataclasses.fields(Fields)):
         spec = getattr(mapping.fields, name)
         if spec is not None and spec.unit not in UNITS:

@@ -36,7 +36,7 @@ from invopt.importers.mapping import ImportMapping
 from invopt.importers.robots import canonical_joints
 from invopt.log import Log
 
-__all__ = ["MSGTYPES", "read_rosbag", "typestore"]
+__all__ = ["META_TOPIC", "MSGTYPES", "read_rosbag", "typestore"]
 
 MSGTYPES = {
     "joints": "sensor_msgs/msg/JointState",
@@ -45,6 +45,7 @@ MSGTYPES = {
     "wrench": "geometry_msgs/msg/WrenchStamped",
     "low": "unitree_go/msg/LowState",
 }
+META_TOPIC = "/invopt/meta"  # std_msgs/String: metadata embedded by invopt's writer (JSON)
 _SUFFIX = {"ros1": ".bag", "mcap": ".mcap", "sqlite3": ".db3"}
 
 
@@ -112,6 +113,7 @@ def read_rosbag(path: str | Path, mapping: ImportMapping, robot: str | None = No
     try:
         with _reader(path) as reader:
             streams = _collect(path, reader, mapping)
+            meta_json = _meta(reader)
     except ImportFormatError:
         raise
     except Exception as exc:  # rosbags and its storage back-ends raise many types
@@ -119,7 +121,15 @@ def read_rosbag(path: str | Path, mapping: ImportMapping, robot: str | None = No
             f"{path}: cannot read the bag ({type(exc).__name__}: {exc}); the file is corrupt "
             "or truncated: re-record it, or re-index it (rosbag reindex / ros2 bag reindex)"
         ) from exc
-    return _assemble(path, streams, mapping, robot)
+    return _assemble(path, streams, mapping, robot, meta_json)
+
+
+def _meta(reader) -> str | None:
+    conns = [c for c in reader.connections
+             if c.topic == META_TOPIC and c.msgtype == "std_msgs/msg/String"]  # fmt: skip
+    for conn, _, data in reader.messages(connections=conns):
+        return str(reader.deserialize(data, conn.msgtype).data)
+    return None
 
 
 def _roles(mapping: ImportMapping) -> dict[str, tuple[str, str]]:
@@ -206,7 +216,7 @@ def _array(path: Path, rows: list, what: str) -> np.ndarray:
         ) from None
 
 
-def _assemble(path, streams, mapping: ImportMapping, robot: str | None) -> Log:
+def _assemble(path, streams, mapping: ImportMapping, robot: str | None, meta_json) -> Log:
     base_role = "low" if "low" in streams else "joints"
     if mapping.ros.time_base:
         base_role = next((r for r, (t, _) in _roles(mapping).items()
@@ -256,7 +266,7 @@ def _assemble(path, streams, mapping: ImportMapping, robot: str | None) -> Log:
         commands = mapping.ros.grf_is_command
         fields["grf" if commands else "contact_force"] = force
     extra = {"t0_ns": ns0, "topics": {r: tp for r, (tp, _) in _roles(mapping).items()}}
-    raw = Raw(path, "rosbag", t, fields, names, body, commands_grf=commands, extra=extra)
+    raw = Raw(path, "rosbag", t, fields, names, body, commands, extra, meta_json)
     return build_log(raw, mapping, robot)
 
 

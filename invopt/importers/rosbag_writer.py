@@ -4,7 +4,8 @@ Topics written (names from :class:`~invopt.importers.mapping.RosTopics`, the
 wrench topics defaulting to :data:`DEFAULT_WRENCH`): ``sensor_msgs/JointState``
 (or, with ``low_state=True``, ``unitree_go/msg/LowState`` in float32),
 ``nav_msgs/Odometry`` (twist in the body frame, :math:`v_b = R^T v_w`, as REP 105
-states) and one ``geometry_msgs/WrenchStamped`` per foot holding ``grf``. Stamps
+states), one ``geometry_msgs/WrenchStamped`` per foot holding ``grf``, and one
+``std_msgs/String`` on ``/invopt/meta`` with the embedded metadata (JSON). Stamps
 are ``t0_ns + round(t * 1e9)`` in the header and as the receive time.
 """
 
@@ -21,7 +22,8 @@ import numpy as np
 from invopt.errors import ImportFormatError
 from invopt.importers.mapping import RosTopics
 from invopt.importers.robots import URDF_LEGS, quat_to_matrix
-from invopt.importers.rosbag import MSGTYPES, typestore
+from invopt.importers.assemble import embedded_meta
+from invopt.importers.rosbag import META_TOPIC, MSGTYPES, typestore
 from invopt.log import Log
 
 __all__ = ["DEFAULT_WRENCH", "STORAGES", "write_rosbag"]
@@ -98,6 +100,9 @@ def _write(log: Log, target: Path, storage: str, topics: RosTopics, low: bool, t
     with writer:
         conns = [(writer.add_connection(topic, mt, typestore=store), mt, make)
                  for topic, mt, make in plan]  # fmt: skip
+        meta = writer.add_connection(META_TOPIC, "std_msgs/msg/String", typestore=store)
+        text = store.types["std_msgs/msg/String"](data=embedded_meta(log))
+        writer.write(meta, int(stamps[0]), serialize(text, "std_msgs/msg/String"))
         for i, stamp in enumerate(stamps):
             for conn, mt, make in conns:
                 writer.write(conn, int(stamp), serialize(make(i, int(stamp)), mt))

@@ -21,6 +21,8 @@ __all__ = ["synthetic_trot"]
 # Go2 stance posture (hip, thigh, calf), rad: the Unitree "stand" pose.
 _STANCE = np.array([0.0, 0.8, -1.5])
 _MASS = 15.0  # kg, Go2's order of magnitude (controllers/robots holds the sourced value)
+_INERTIA = (0.18, 0.0, -0.017, 0.0, 0.51, 0.0, -0.017, 0.0, 0.56)  # kg m^2, same order
+_COM = (-0.001, 0.0, -0.02)  # m
 
 
 def synthetic_trot(
@@ -79,6 +81,8 @@ def synthetic_trot(
         control_hz=1.0 / dt,
         source_format="simulation",
         mass=_MASS,
+        inertia_body=_INERTIA,
+        com_offset_body=_COM,
         commands_grf=True,
     )
     fields = {

@@ -19,12 +19,14 @@ from pathlib import Path
 import numpy as np
 
 from invopt.errors import ImportFormatError
-from invopt.importers.assemble import Raw, build_log
+from invopt.importers.assemble import Raw, build_log, embedded_meta
 from invopt.importers.mapping import FieldSpec, ImportMapping
 from invopt.importers.robots import FEET, quat_to_matrix
 from invopt.log import FIELDS, Log, _atomic_write
 
 __all__ = ["column_names", "read_tabular", "write_tabular"]
+
+_META_KEY = b"invopt_meta"  # Parquet schema metadata: the embedded metadata (JSON)
 
 
 def _default_spec(field: str) -> FieldSpec:
@@ -89,14 +91,17 @@ def _infer_joints(columns: Sequence[str], spec: FieldSpec, file: Path) -> tuple[
 
 
 def _read_frame(path: Path, fmt: str):
+    """(frame, embedded metadata JSON or None)."""
     import pandas as pd
 
     try:
         if fmt == "csv":
-            return pd.read_csv(path, engine="c", low_memory=False)
+            return pd.read_csv(path, engine="c", low_memory=False), None
         import pyarrow.parquet as pq
 
-        return pq.read_table(path).to_pandas()
+        table = pq.read_table(path)
+        meta = (table.schema.metadata or {}).get(_META_KEY)
+        return table.to_pandas(), meta.decode("utf-8", "replace") if meta else None
     except Exception as exc:  # pandas/pyarrow raise many types on corrupt files
         raise ImportFormatError(
             f"{path}: cannot read as {fmt.upper()} ({type(exc).__name__}: {exc}); check that "
@@ -115,7 +120,7 @@ def read_tabular(
         On an unreadable file, missing or non-numeric columns, or unmatched joints.
     """
     path = Path(path)
-    frame = _read_frame(path, fmt)
+    frame, meta_json = _read_frame(path, fmt)
     if len(frame) == 0:
         raise ImportFormatError(f"{path}: the {fmt} file has no rows; export a non-empty log")
     specs = _specs(mapping)
@@ -139,7 +144,7 @@ def read_tabular(
     t = fields.pop("t")
     return build_log(
         Raw(path, fmt, t, fields, tuple(joints), body, commands_grf="grf" in fields,
-            extra={"columns": len(frame.columns)}),
+            extra={"columns": len(frame.columns)}, meta_json=meta_json),
         mapping,
         robot,
     )
@@ -152,7 +157,10 @@ def _values(frame, cols: list[str], field: str, spec: FieldSpec, path: Path) -> 
         arr = block.to_numpy()
         if arr.dtype != bool:
             if arr.dtype.kind not in "iuf":
-                raise ImportFormatError(f"{path}: contact columns must be boolean or 0/1")
+                raise ImportFormatError(
+                    f"{path}: the contact columns hold missing or non-boolean values (is the "
+                    "file truncated?); they must be true/false or 0/1"
+                )
             arr = arr != 0
         return arr
     bad = [c for c, d in zip(cols, block.dtypes, strict=True) if d.kind not in "iuf"]
@@ -210,5 +218,6 @@ def write_tabular(
         import pyarrow.parquet as pq
 
         table = pa.Table.from_pandas(frame, preserve_index=False)
+        table = table.replace_schema_metadata({_META_KEY: embedded_meta(log).encode()})
         _atomic_write(path, lambda tmp: pq.write_table(table, tmp, compression="zstd"))
     return path

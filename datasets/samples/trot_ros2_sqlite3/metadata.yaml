@@ -7,11 +7,11 @@ rosbag2_bagfile_information:
   files:
   - duration:
       nanoseconds: 98000000
-    message_count: 300
+    message_count: 301
     path: bag.db3
     starting_time:
       nanoseconds_since_epoch: 0
-  message_count: 300
+  message_count: 301
   relative_file_paths:
   - bag.db3
   ros_distro: rosbags
@@ -67,4 +67,12 @@ rosbag2_bagfile_information:
       type: geometry_msgs/msg/WrenchStamped
       type_description_hash: 
         RIHS01_8dc3deaf06b2ab281f9f9a742a8961c328ca7cec16e3fd6586d3a5c83fa78f77
+  - message_count: 1
+    topic_metadata:
+      name: /invopt/meta
+      offered_qos_profiles: []
+      serialization_format: cdr
+      type: std_msgs/msg/String
+      type_description_hash: 
+        RIHS01_df668c740482bbd48fb39d76a70dfd4bd59db1288021743503259e948f6b1a18
   version: 9

@@ -11,8 +11,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from invopt.errors import ImportFormatError
 from invopt.importers import export_log, import_log
 from invopt.importers.mapping import load_mapping
+from invopt.log import Log
 
 FIELDS = ("t", "base_pos", "base_quat", "base_lin_vel", "base_ang_vel", "q", "dq", "tau",
           "foot_pos", "contact", "grf")  # fmt: skip
@@ -75,17 +77,48 @@ def test_lowstate_round_trip_keeps_forces_as_measured_contact_force(trot, tmp_pa
     np.testing.assert_array_equal(back.field("contact"), trot.field("contact"))
 
 
-def test_fitted_weights_equal_the_direct_fit(trot, tmp_path, ros_mapping):
-    """`invopt fit` on imported logs equals the direct fit (1e-6; float32 formats 1e-4)."""
-    inverse = pytest.importorskip("invopt.inverse")
-    if not hasattr(inverse, "InverseLQR"):
-        pytest.skip("invopt.inverse.InverseLQR (issue: inverse engine) is not available yet")
-    direct = inverse.InverseLQR().fit(trot).weights_
+@pytest.fixture(scope="module")
+def mpc_trot():
+    """A simulated 2 s MPC trot, restricted to the schema columns every format carries."""
+    scenario = pytest.importorskip("controllers.scenario")
+    log = scenario.simulate_command(controller="mpc", duration=2.0, seed=0).log
+    core = [c for c in log.frame.columns if not c.startswith(("ctrl.", "sim.", "com_"))]
+    return Log(log.frame[core], log.meta)
+
+
+def _fit(log):
+    """('ok', weights) or ('error', error type) of InverseLQR on ``log``."""
+    from invopt.errors import InvoptError
+    from invopt.inverse import InverseLQR
+
+    try:
+        return "ok", InverseLQR().fit(log).weights_
+    except InvoptError as exc:
+        return "error", type(exc).__name__
+
+
+def test_fitted_weights_equal_the_direct_fit(mpc_trot, tmp_path, ros_mapping):
+    """`invopt fit` on each imported log equals the direct fit (1e-6; float32 formats 1e-4).
+
+    While the direct fit of this trot fails, the imported logs must fail the same way.
+    """
+    direct = _fit(mpc_trot)
+    meta = mpc_trot.meta
+    physical = tmp_path / "physical.toml"  # CSV carries no metadata: the mapping states it
+    physical.write_text(f"mass = {meta.mass!r}\ninertia_body = {list(meta.inertia_body)!r}\n"
+                        f"com_offset_body = {list(meta.com_offset_body)!r}\n")  # fmt: skip
     for case, (fmt, options, name, ros, _, float32) in CASES.items():
-        path = export_log(trot, tmp_path / name, fmt, **options)
-        back = import_log(path, mapping=ros_mapping if ros else None, robot="go2")
-        fitted = inverse.InverseLQR().fit(back).weights_
-        np.testing.assert_allclose(fitted, direct, rtol=1e-4 if float32 else 1e-6, err_msg=case)
+        path = export_log(mpc_trot, tmp_path / name, fmt, **options)
+        mapping = ros_mapping if ros else physical if fmt == "csv" else None
+        back = import_log(path, mapping=mapping, robot="go2")
+        kind, value = _fit(back)
+        assert kind == direct[0], (case, value)
+        if kind == "error":
+            assert value == direct[1], case
+            continue
+        assert value.keys() == direct[1].keys()
+        for term, weight in direct[1].items():
+            assert value[term] == pytest.approx(weight, rel=1e-4 if float32 else 1e-6), (case, term)
 
 
 def test_linear_alignment_of_a_slower_topic(trot, tmp_path, ros_mapping):
@@ -98,3 +131,25 @@ def test_linear_alignment_of_a_slower_topic(trot, tmp_path, ros_mapping):
     out = align(t[: 2 * len(slow) - 1], slow, pos, "linear")
     np.testing.assert_allclose(out, np.stack([1 + 2 * t, -t, 0.3 + 0 * t], 1)[: len(out)],
                                atol=1e-14)  # fmt: skip
+
+
+@pytest.mark.parametrize("case", [c for c in CASES if c != "csv"])
+def test_writers_embed_the_physical_metadata(case, trot, tmp_path, ros_mapping):
+    fmt, options, name, ros, _, _ = CASES[case]
+    path = export_log(trot, tmp_path / name, fmt, **options)
+    back = import_log(path, mapping=ros_mapping if ros else None, robot="go2")
+    for key in ("mass", "inertia_body", "com_offset_body", "controller", "control_hz"):
+        assert getattr(back.meta, key) == getattr(trot.meta, key), key
+
+
+def test_mapping_states_the_physical_metadata(trot, tmp_path):
+    path = export_log(trot, tmp_path / "log.csv", "csv")
+    mapping = tmp_path / "m.toml"
+    mapping.write_text("mass = 12.5\ninertia_body = [1, 0, 0, 0, 2, 0, 0, 0, 3]\n"
+                       'com_offset_body = [0.01, 0, 0]\ncontroller = "theirs"\n')  # fmt: skip
+    back = import_log(path, mapping=mapping)
+    assert back.meta.mass == 12.5 and back.meta.inertia_body[4] == 2.0
+    assert back.meta.com_offset_body == (0.01, 0.0, 0.0) and back.meta.controller == "theirs"
+    mapping.write_text("inertia_body = [1, 2]\n")
+    with pytest.raises(ImportFormatError, match="inertia_body needs 9 numbers, found 2"):
+        import_log(path, mapping=mapping)
