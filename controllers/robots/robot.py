@@ -91,6 +91,10 @@ class Robot:
     def __repr__(self) -> str:
         return f"Robot({self.name!r}, mass={self.mass:.3f} kg)"
 
+    def __reduce__(self) -> tuple[Any, tuple[RobotSpec]]:
+        """Pickle as the spec only (models are rebuilt lazily in the receiving process)."""
+        return (Robot, (self.spec,))
+
     # -- Pinocchio -----------------------------------------------------------------
     @functools.cached_property
     def pin_model(self) -> Any:

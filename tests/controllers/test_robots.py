@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import pickle
+
 import mujoco
 import numpy as np
 import pinocchio as pin
@@ -206,6 +208,14 @@ def test_collision_meshes_build_and_only_touch_the_floor():
     floor = model.geom("floor").id
     assert data.ncon > 0
     assert all(floor in (c.geom1, c.geom2) for c in data.contact)
+
+
+def test_robot_pickles_as_its_spec(go2):
+    go2.foot_positions(go2.standing_state())  # models built
+    clone = pickle.loads(pickle.dumps(go2))
+    assert clone.spec == go2.spec
+    np.testing.assert_array_equal(clone.foot_positions(clone.standing_state()),
+                                  go2.foot_positions(go2.standing_state()))
 
 
 def test_unknown_robot_is_rejected_with_the_valid_names():
