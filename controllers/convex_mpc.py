@@ -32,7 +32,7 @@ from __future__ import annotations
 import dataclasses
 import time
 from collections.abc import Mapping
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
@@ -44,6 +44,7 @@ __all__ = [
     "ConvexMPC",
     "MPCConfig",
     "MPCPlan",
+    "logged_inputs",
     "plan_columns",
     "rebuild_qp",
 ]
@@ -278,6 +279,49 @@ class ConvexMPC:
         return head.tolist()
 
 
+def logged_inputs(row: Mapping[str, float], horizon: int = 10) -> dict[str, Any]:
+    """The model pieces of a logged solve: keyword arguments of
+    :func:`controllers.mpc.qp.build_qp` except ``weights`` and ``alpha``.
+
+    Parameters
+    ----------
+    row : mapping
+        One log row (e.g. ``log.frame.iloc[i]``) with the ``ctrl.mpc.`` columns.
+    horizon : int
+        The MPC horizon of the log.
+
+    Raises
+    ------
+    ConfigError
+        If a ``ctrl.mpc.`` column is missing.
+    """
+    p = "ctrl.mpc."
+    names = plan_columns(horizon)
+    missing = [n for n in names if n not in row]
+    if missing:
+        raise ConfigError(
+            f"log row lacks MPC column {missing[0]!r}; rebuilding the QP needs a log written "
+            "by the mpc or leg-utility controller (ctrl.mpc.* columns)", key=missing[0])
+    values = dict(zip(names, np.array([row[n] for n in names], float).tolist(), strict=True))
+
+    def get(cols: list[str]) -> np.ndarray:
+        return np.array([values[c] for c in cols])
+
+    X_ref = get([f"{p}ref.{k}.{s}" for k in range(horizon) for s in STATE_NAMES])
+    contacts = get([f"{p}contact.{k}.{leg}" for k in range(horizon) for leg in LEGS]) > 0.5
+    yaw, dt, mass, mu, f_max = get([p + s for s in ("yaw", "dt", "mass", "mu", "f_max")])
+    return {
+        "x0": get([f"{p}x0.{s}" for s in (*STATE_NAMES, "g")]),
+        "X_ref": X_ref.reshape(horizon, 12),
+        "contacts": contacts.reshape(horizon, 4),
+        "mass": float(mass),
+        "inertia_w": get([f"{p}inertia_w.{i}{j}" for i in range(3) for j in range(3)]
+                         ).reshape(3, 3),
+        "r": get([f"{p}r.{leg}.{a}" for leg in LEGS for a in "xyz"]).reshape(4, 3),
+        "yaw": float(yaw), "dt": float(dt), "mu": float(mu), "f_max": float(f_max),
+    }
+
+
 def rebuild_qp(row: Mapping[str, float], state_weights: np.ndarray, force_weight: float,
                horizon: int = 10):
     """The exact :class:`~controllers.mpc.qp.StanceQP` of a logged solve.
@@ -285,7 +329,7 @@ def rebuild_qp(row: Mapping[str, float], state_weights: np.ndarray, force_weight
     Parameters
     ----------
     row : mapping
-        One log row (e.g. ``log.frame.iloc[i]``) with the ``ctrl.mpc.`` columns.
+        One log row with the ``ctrl.mpc.`` columns (see :func:`logged_inputs`).
     state_weights, force_weight
         Weights to build the cost with (the logged config's, or candidates).
     horizon : int
@@ -298,21 +342,5 @@ def rebuild_qp(row: Mapping[str, float], state_weights: np.ndarray, force_weight
     """
     from controllers.mpc.qp import build_qp
 
-    def get(names: list[str]) -> np.ndarray:
-        missing = [n for n in names if n not in row]
-        if missing:
-            raise ConfigError(
-                f"log row lacks MPC column {missing[0]!r}; rebuild_qp needs a log written by "
-                "the mpc or leg-utility controller (ctrl.mpc.* columns)", key=missing[0])
-        return np.array([row[n] for n in names], float)
-
-    p = "ctrl.mpc."
-    X_ref = get([f"{p}ref.{k}.{s}" for k in range(horizon) for s in STATE_NAMES])
-    contacts = get([f"{p}contact.{k}.{leg}" for k in range(horizon) for leg in LEGS]) > 0.5
-    x0 = get([f"{p}x0.{s}" for s in (*STATE_NAMES, "g")])
-    r = get([f"{p}r.{leg}.{a}" for leg in LEGS for a in "xyz"]).reshape(4, 3)
-    inertia_w = get([f"{p}inertia_w.{i}{j}" for i in range(3) for j in range(3)]).reshape(3, 3)
-    yaw, dt, mass, mu, f_max = get([p + s for s in ("yaw", "dt", "mass", "mu", "f_max")])
-    return build_qp(x0, X_ref.reshape(horizon, 12), contacts.reshape(horizon, 4), mass,
-                    inertia_w, r, yaw, dt, np.asarray(state_weights, float), force_weight, mu,
-                    f_max)
+    return build_qp(**logged_inputs(row, horizon), weights=np.asarray(state_weights, float),
+                    alpha=float(force_weight))
