@@ -187,3 +187,26 @@ def test_reproduced_forces_are_drawn_next_to_the_logged_ones(tmp_path, example_r
     np.testing.assert_allclose(vectors, reproduced[::10, 3] * 0.3 / (15.0 * 9.81), atol=1e-6)
     with pytest.raises(RecordingError, match=r"expected shape \(200, 4, 3\) like the log's grf"):
         write_recording(tmp_path / "s.rrd", data, log, reproduced_grf=reproduced[:, :2])
+
+
+def test_rerun_own_verifier_accepts_the_recording(recording, tmp_path):
+    """Independent check: ``rerun rrd verify`` loads and interprets every chunk."""
+    import os
+    import subprocess
+    import sys
+
+    cli = Path(sys.executable).with_name("rerun")
+    # a private home with analytics off: the CLI must not phone home from a test
+    env = {**os.environ, "HOME": str(tmp_path), "XDG_CONFIG_HOME": str(tmp_path / "config"),
+           "XDG_DATA_HOME": str(tmp_path / "data")}
+    subprocess.run([cli, "analytics", "disable"], env=env, capture_output=True, check=True,
+                   timeout=60)
+    out = subprocess.run([cli, "rrd", "verify", recording], env=env, capture_output=True,
+                         text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert "1 file verified without error" in out.stdout + out.stderr
+    bad = tmp_path / "bad.rrd"
+    bad.write_bytes(b"\x00" * 64)
+    out = subprocess.run([cli, "rrd", "verify", bad], env=env, capture_output=True, text=True,
+                         timeout=120)
+    assert "1 file verified without error" not in out.stdout + out.stderr
