@@ -287,12 +287,15 @@ class RecordingSummary:
         Whether the file carries a blueprint.
     application_id : str
         Application id of the recording.
+    views : tuple of (str, str)
+        The blueprint's views as (kind, origin), e.g. ``("3D", "/world")``, sorted.
     """
 
     entities: dict[str, int]
     static: frozenset[str]
     has_blueprint: bool
     application_id: str
+    views: tuple[tuple[str, str], ...] = ()
 
 
 def recording_summary(path: str | Path) -> RecordingSummary:
@@ -327,9 +330,25 @@ def recording_summary(path: str | Path) -> RecordingSummary:
             batch = chunk.to_record_batch()
             column = batch.column(batch.schema.get_field_index(TIMELINE))
             seen.update(column.cast("int64").to_numpy(zero_copy_only=False).tolist())
+    blueprints = reader.blueprints()
     return RecordingSummary(
         entities={e: len(v) for e, v in times.items()},
         static=frozenset(static),
-        has_blueprint=bool(reader.blueprints()),
+        has_blueprint=bool(blueprints),
         application_id=recordings[0].application_id,
+        views=_views(reader, blueprints[0]) if blueprints else (),
     )
+
+
+def _views(reader: Any, blueprint: Any) -> tuple[tuple[str, str], ...]:
+    """(kind, origin) of every view of a blueprint store."""
+    kind_col, origin_col = "ViewBlueprint:class_identifier", "ViewBlueprint:space_origin"
+    views = []
+    for chunk in reader.stream(store=blueprint):
+        batch = chunk.to_record_batch()
+        names = batch.schema.names
+        if kind_col in names and origin_col in names:
+            kinds = batch.column(names.index(kind_col)).to_pylist()
+            origins = batch.column(names.index(origin_col)).to_pylist()
+            views.extend((k[0], o[0]) for k, o in zip(kinds, origins, strict=True) if k and o)
+    return tuple(sorted(views))

@@ -49,6 +49,12 @@ def test_recording_reads_back_with_entities_time_points_and_blueprint(recording,
         for label in ("commanded", "measured"):
             assert summary.entities[f"/plots/tracking/{name}/{label}"] == n
     assert {"/report/verdict", "/world/base_path"} <= summary.static
+    # the blueprint: a 3D view of /world, the verdict, one time-series view per trace
+    assert ("3D", "/world") in summary.views
+    assert ("TextDocument", "/report/verdict") in summary.views
+    series = {origin for kind, origin in summary.views if kind == "TimeSeries"}
+    assert series == {f"/plots/forces/{f}_f_z" for f in FEET} | {
+        "/plots/tracking/forward_velocity", "/plots/tracking/height"}
     assert sorted(p.name for p in recording.parent.iterdir()) == ["recording.rrd"]
 
 
