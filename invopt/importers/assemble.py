@@ -108,10 +108,10 @@ def build_log(raw: Raw, mapping: ImportMapping, robot: str | None = None) -> Log
     for name in _JOINT_FIELDS:
         fields[name] = fields[name][:, idx]
     quat = np.asarray(fields["base_quat"], dtype=np.float64)
-    norm = np.linalg.norm(quat, axis=1, keepdims=True)
-    if np.any(np.abs(norm - 1.0) > 1e-9):
-        with np.errstate(invalid="ignore", divide="ignore"):
-            quat = quat / norm
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        norm = np.linalg.norm(quat, axis=1, keepdims=True)
+        if np.any(np.abs(norm - 1.0) > 1e-9):
+            quat = quat / norm  # a zero or overflowing quaternion becomes NaN: caught below
     fields["base_quat"] = quat
     _finite(raw, fields)
     rot = _rot(quat)

@@ -210,7 +210,8 @@ def _column_block(path, ds, rows, field, spec: FieldSpec, n_joints: int) -> np.n
     block = data[:, spec.start : spec.start + width]
     if field == "contact":
         return block > 0.5
-    block = block.astype(np.float64) * spec.factor
+    with np.errstate(invalid="ignore", over="ignore"):  # corrupt values: caught as non-finite
+        block = block.astype(np.float64) * spec.factor
     if field == "base_quat" and spec.order == "xyzw":
         block = block[:, [3, 0, 1, 2]]
     kind, axes = FIELDS[field]

@@ -20,9 +20,9 @@ from typing import Literal
 import numpy as np
 
 from invopt.errors import ImportFormatError
+from invopt.importers.assemble import embedded_meta
 from invopt.importers.mapping import RosTopics
 from invopt.importers.robots import URDF_LEGS, quat_to_matrix
-from invopt.importers.assemble import embedded_meta
 from invopt.importers.rosbag import META_TOPIC, MSGTYPES, typestore
 from invopt.log import Log
 
