@@ -75,12 +75,13 @@ def test_page_references_nothing_outside_itself(example_report_data):
 
 def test_sections_without_series_or_provenance_are_left_out_or_say_so(example_report_data):
     bare = dataclasses.replace(example_report_data, forces=(), tracking=(), provenance=None,
-                               scorecard=(), verdict=(), tau=None, r2=None)
+                               scorecard=(), verdict=(), tau=None, r2=None, weights=())
     page = _parse(render_html(bare))
     assert "forces" not in page.ids and "tracking" not in page.ids
     text = " ".join(page.text)
     assert "No provenance was recorded." in text and "No scorecard entries." in text
     assert "No verdict was given." in text and "not measured" in text
+    assert "No weights were fitted." in text and "0 of 0" in text and "<svg" not in text
 
 
 def test_write_is_atomic_and_leaves_no_temporary_file(tmp_path: Path, example_report_data):
