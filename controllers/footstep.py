@@ -40,7 +40,10 @@ class FootstepConfig:
     Attributes
     ----------
     lateral_offset : float
-        Outward shift of the hip point, m (MIT: 0.065 on the Mini Cheetah).
+        Outward shift of the hip point, m. MIT adds 0.065 m to the ab/ad joint of the
+        Mini Cheetah, which puts the foothold under the thigh (its ab/ad link is 0.062 m).
+        The stack's hip points are the feet at the nominal stance, already under the
+        thigh, so the default is 0.
     k_vel : float
         Velocity-error gain :math:`k_v`, s (MIT: 0.03).
     max_offset : float
@@ -49,7 +52,7 @@ class FootstepConfig:
         Foothold height, m.
     """
 
-    lateral_offset: float = 0.065
+    lateral_offset: float = 0.0
     k_vel: float = 0.03
     max_offset: float = 0.3
     ground_height: float = 0.0

@@ -28,7 +28,7 @@ import numpy as np
 
 from invopt.errors import ConfigError, UnknownNameError
 
-__all__ = ["GAITS", "N_SEGMENTS", "Gait", "GaitConfig", "GaitPhase", "make_gait"]
+__all__ = ["FOOTHOLD_SHIFT", "GAITS", "N_SEGMENTS", "Gait", "GaitConfig", "GaitPhase", "make_gait"]
 
 N_SEGMENTS = 10
 """Segments per gait cycle (MIT's ``nSegment``)."""
@@ -46,6 +46,12 @@ GAITS: dict[str, tuple[tuple[int, int, int, int], int]] = {
     "stand": ((0, 0, 0, 0), 10),
 }
 
+# name -> outward shift of the footholds, m (this project's addition; MIT's table has none).
+# A pace stands on one side's legs at a time; the Go2's feet are 0.28 m apart, so that support
+# line passes 0.14 m beside the CoM and the body rolls by +-0.75 rad every step (measured at
+# 0.5 m/s). Footholds 0.12 m inward put the support lines 0.02 m from the CoM (roll +-0.16).
+FOOTHOLD_SHIFT: dict[str, float] = {"pace": -0.12}
+
 
 @dataclasses.dataclass(frozen=True)
 class GaitConfig:
@@ -58,10 +64,20 @@ class GaitConfig:
         ``pace``, ``gallop``, ``walk``, ``stand``; ``-`` is accepted for ``_``).
     period : float
         Gait cycle period :math:`T`, s (MIT: 10 MPC steps of 26 ms = 0.26 s).
+    foothold_shift : float or None
+        Outward shift of the footholds, m (``None``: the gait's entry of
+        :data:`FOOTHOLD_SHIFT`, else 0).
     """
 
     name: str = "trot"
     period: float = 0.26
+    foothold_shift: float | None = None
+
+    def shift(self) -> float:
+        """The foothold shift in effect, m."""
+        if self.foothold_shift is not None:
+            return float(self.foothold_shift)
+        return FOOTHOLD_SHIFT.get(self.name.replace("-", "_"), 0.0)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -61,6 +61,10 @@ class LocomotionConfig(MPCConfig):
         Integrated x, y reference kept within this distance of the CoM, m (MIT: 0.1).
     max_yaw_error : float
         Integrated yaw reference kept within this angle of the yaw, rad.
+    angular_velocity : {"base", "centroidal"}
+        The MPC's :math:`\\omega` in :math:`x_0`: the base's (MIT) or the whole body's,
+        :math:`I_w^{-1} L_G` (default: the Go2's legs are half its mass, and their motion
+        shakes the base's angular velocity).
     gait, footstep, swing, leg_utility, command
         Sub-configurations (TOML tables).
     """
@@ -70,6 +74,7 @@ class LocomotionConfig(MPCConfig):
     body_height: float = 0.0
     max_position_error: float = 0.1
     max_yaw_error: float = 0.2
+    angular_velocity: Literal["base", "centroidal"] = "centroidal"
     gait: GaitConfig = dataclasses.field(default_factory=GaitConfig)
     footstep: FootstepConfig = dataclasses.field(default_factory=FootstepConfig)
     swing: SwingConfig = dataclasses.field(default_factory=SwingConfig)
@@ -149,9 +154,9 @@ class LocomotionController:
         self.com_b = np.asarray(robot.com_offset_body, float)
         self.z_base_ref = c.body_height if c.body_height > 0 else float(robot.nominal_height)
         self.z_com_ref = self.z_base_ref + self.com_b[2]
-        self.footstep = dataclasses.replace(c.footstep,
-                                            ground_height=c.footstep.ground_height
-                                            + robot.foot_radius)
+        self.footstep = dataclasses.replace(
+            c.footstep, ground_height=c.footstep.ground_height + robot.foot_radius,
+            lateral_offset=c.footstep.lateral_offset + c.gait.shift())
         self.kp, self.kd = np.diag(c.swing.kp), np.diag(c.swing.kd)
         self.kd_stance = np.diag(c.swing.stance_kd)
         self.tau_max = np.asarray(robot.torque_limits, float)
@@ -200,6 +205,8 @@ class LocomotionController:
         self.p0[started] = kin.foot_pos_w[started]
         self.prev_contact = contact
         if new_solve:
+            if self.config.angular_velocity == "centroidal":
+                x0[6:9] = self._centroidal_omega(s, x0[2])
             self._solve(t, x0, kin.foot_pos_w, v_des_w, cmd[2], contact)
         forces = self.mpc.plan.forces[0] * contact[:, None]
         f_leg = self._leg_forces(s, R, kin, contact, swing_phase, swing_time, stance_time,
@@ -220,6 +227,16 @@ class LocomotionController:
         self.yaw += (rpy[2] - self.yaw + np.pi) % (2 * np.pi) - np.pi
         rpy[2] = self.yaw
         return np.concatenate([rpy, kin.com_pos_w, s.base_ang_vel, kin.com_vel_w, [GRAVITY]])
+
+    def _centroidal_omega(self, s: RobotState, yaw: float) -> np.ndarray:
+        """:math:`\\omega_c = I_w^{-1} L_G`: the whole-body angular momentum about the CoM
+        (Pinocchio's centroidal momentum) through the SRB inertia; unlike the base's
+        angular velocity it is not shaken by the legs' motion relative to the base."""
+        from controllers.mpc.srb import world_inertia
+
+        q, v = self.robot.pin_q_v(s)
+        h = self._pin.computeCentroidalMomentum(self.robot.pin_model, self._pin_data, q, v)
+        return np.linalg.solve(world_inertia(self.robot.inertia_body, yaw), h.angular)
 
     def _integrate_reference(self, x0: np.ndarray, v_des_w: np.ndarray, yaw_rate: float) -> None:
         c = self.config

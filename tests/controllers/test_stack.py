@@ -1,0 +1,155 @@
+"""Closed-loop acceptance of the locomotion stack (Go2 in MuJoCo) and its CLI/config plumbing."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from controllers.convex_mpc import LEGS, logged_inputs, plan_columns, rebuild_qp
+from controllers.mpc.qp import build_qp, solve_qp
+from controllers.registry import default_config, get_entry, make_controller
+from controllers.sim import SimConfig, run
+from controllers.stack import LocomotionConfig, apply_command
+from invopt.errors import ConfigError, UnknownNameError
+
+
+def _run(go2, name: str, duration: float, **command):
+    cfg = get_entry(name).apply_command(default_config(name, go2), **command)
+    ctrl = make_controller(name, go2, cfg)
+    return ctrl, run(ctrl, go2, SimConfig(duration=duration, initial="stand"))
+
+
+@pytest.fixture(scope="module")
+def trot(go2):
+    """A 10 s trot at 1.0 m/s (the acceptance run), shared by the tests below."""
+    return _run(go2, "mpc", 10.0, gait="trot", vx=1.0)
+
+
+def _heading_velocity(log):
+    from controllers.mpc.srb import rpy_from_quat
+
+    v = log.field("base_lin_vel")
+    yaw = np.array([rpy_from_quat(q)[2] for q in log.field("base_quat")])
+    return np.cos(yaw) * v[:, 0] + np.sin(yaw) * v[:, 1]
+
+
+def test_trot_one_metre_per_second_for_ten_seconds(trot):
+    ctrl, result = trot
+    log = result.log.validate()
+    assert not result.fell and len(log) == 5000
+    tail = log.t >= 2.0
+    vx = _heading_velocity(log)[tail].mean()
+    assert abs(vx - 1.0) <= 0.10
+    z = log.field("base_pos")[tail, 2]
+    assert np.abs(z - ctrl.z_base_ref).max() <= 0.03
+    assert log.frame["ctrl.mpc.fallback_count"].iloc[-1] == 0
+
+
+def test_plan_logged_every_tick_and_solves_every_13_ticks(trot):
+    _, result = trot
+    frame = result.log.frame
+    for col in [*plan_columns(10), "ctrl.mpc.new_solve"]:
+        assert col in frame.columns and frame[col].dtype == np.float64
+    new = frame["ctrl.mpc.new_solve"].to_numpy()
+    np.testing.assert_array_equal(np.flatnonzero(new), np.arange(0, 5000, 13))
+    idx = frame["ctrl.mpc.solve_index"].to_numpy()
+    np.testing.assert_array_equal(np.diff(idx)[new[1:] == 0], 0)  # held between solves
+    # The commanded GRF is the plan's first step on the scheduled stance legs.
+    grf = result.log.field("grf")
+    k = 500
+    first = np.array([[frame[f"ctrl.mpc.force.0.{leg}.{a}"].iloc[k] for a in "xyz"]
+                      for leg in LEGS])
+    contact = np.array([frame[f"ctrl.contact_plan.{leg}"].iloc[k] for leg in LEGS]) > 0.5
+    np.testing.assert_allclose(grf[k], first * contact[:, None])
+
+
+def test_logged_plans_are_the_optima_of_the_rebuilt_qps(trot, tmp_path):
+    from invopt.log import Log
+
+    ctrl, result = trot
+    path = result.log.write(tmp_path / "trot.parquet")
+    frame = Log.read(path).frame  # float64 survives the Parquet round trip
+    cfg = ctrl.mpc.config
+    solves = frame[frame["ctrl.mpc.new_solve"] > 0.5]
+    for i in np.linspace(5, len(solves) - 1, 8).astype(int):
+        row = solves.iloc[i]
+        qp = rebuild_qp(row, cfg.state_weights, cfg.force_weight)
+        logged = np.array([row[f"ctrl.mpc.force.{k}.{leg}.{a}"] for k in range(10)
+                           for leg in LEGS for a in "xyz"])
+        sol = solve_qp(qp)
+        np.testing.assert_allclose(logged[qp.columns], sol.u, atol=1e-7)
+        # Other weights give another plan: the log identifies what was optimised.
+        other = build_qp(**logged_inputs(row), weights=np.ones(12), alpha=1e-3)
+        assert np.abs(solve_qp(other).u - sol.u).max() > 1.0
+
+
+def test_leg_utility_steps_by_utility(go2):
+    ctrl, result = _run(go2, "leg-utility", 3.0, vx=0.5)
+    assert not result.fell
+    frame = result.log.frame
+    u = frame[[f"ctrl.lu.utility.{leg}" for leg in LEGS]].to_numpy()
+    lift = frame[[f"ctrl.lu.liftoff.{leg}" for leg in LEGS]].to_numpy() > 0.5
+    assert lift.sum() >= 8
+    assert (u[lift] < ctrl.config.leg_utility.threshold).all()
+    assert _heading_velocity(result.log)[result.log.t > 1.5].mean() > 0.3
+
+
+def test_config_file_changes_what_the_mpc_optimises(tmp_path):
+    from controllers.scenario import simulate_command
+
+    path = tmp_path / "mpc.toml"
+    path.write_text("state_weights = [1, 1, 5, 1, 1, 20, 0.1, 0.1, 0.3, 0.5, 0.5, 0.1]\n"
+                    "force_weight = 2e-5\n")
+    result = simulate_command("mpc", duration=0.2, config_path=path, gait="trot", vx=0.3)
+    meta = result.log.meta.controller_config
+    assert meta["force_weight"] == 2e-5 and meta["state_weights"][5] == 20.0
+    row = result.log.frame.iloc[-13 * 3]
+    qp = rebuild_qp(row, meta["state_weights"], meta["force_weight"])
+    logged = np.array([row[f"ctrl.mpc.force.{k}.{leg}.{a}"] for k in range(10)
+                       for leg in LEGS for a in "xyz"])
+    np.testing.assert_allclose(logged[qp.columns], solve_qp(qp).u, atol=1e-7)
+
+
+def test_config_show_lists_the_weights(capsys):
+    from cli import main
+
+    assert main(["config", "show", "mpc"]) == 0
+    out = capsys.readouterr().out
+    assert "state_weights = [" in out and "force_weight = 1.25e-05" in out
+    assert "[gait]" in out and 'name = "trot"' in out
+
+
+def test_robot_scaled_defaults(go2):
+    go1 = default_config("mpc", "go1")
+    assert default_config("mpc", go2).f_max == pytest.approx(120 * go2.mass / 9.0, abs=0.1)
+    assert go1.force_weight > default_config("mpc", go2).force_weight
+
+
+def test_command_and_config_errors(tmp_path, go2):
+    from controllers.scenario import simulate_command
+
+    with pytest.raises(UnknownNameError, match="unknown gait 'hop'"):
+        apply_command(LocomotionConfig(), gait="hop")
+    path = tmp_path / "bad.toml"
+    path.write_text("state_weights = [1, 2, 3]\n")
+    with pytest.raises(ConfigError, match="state_weights: expected 12 non-negative numbers"):
+        simulate_command("mpc", duration=0.1, config_path=path)
+    cfg = dataclasses.replace(LocomotionConfig(), command=dataclasses.replace(
+        LocomotionConfig().command, schedule=((1.0, 0.5, 0, 0), (0.5, 0, 0, 0))))
+    with pytest.raises(ConfigError, match="expected rows sorted by t_start"):
+        make_controller("mpc", go2, cfg)
+
+
+def test_command_schedule_and_rate_limit():
+    from controllers.commands import CommandConfig, CommandFilter, command_at
+
+    cfg = CommandConfig(vx=0.2, schedule=((1.0, 0.5, 0.0, 0.0), (2.0, 0.0, 0.1, 0.5)))
+    np.testing.assert_array_equal(command_at(cfg, 0.5), [0.2, 0.0, 0.0])
+    np.testing.assert_array_equal(command_at(cfg, 1.0), [0.5, 0.0, 0.0])
+    np.testing.assert_array_equal(command_at(cfg, 3.0), [0.0, 0.1, 0.5])
+    f = CommandFilter(CommandConfig(vx=1.0, max_accel=1.0), dt=0.002)
+    values = [f(0.002 * k)[0] for k in range(600)]
+    np.testing.assert_allclose(values[:3], [0.002, 0.004, 0.006])
+    assert values[-1] == 1.0
