@@ -118,8 +118,27 @@ def build_log(raw: Raw, mapping: ImportMapping, robot: str | None = None) -> Log
     for name in raw.body_frame:
         fields[name] = np.einsum("nij,nj->ni", rot, fields[name])
     commands_grf = raw.commands_grf and "grf" in fields
-    n = len(raw.t)
-    fields.setdefault("grf", np.zeros((n, len(FEET), 3)))
+    _fill_defaults(raw, fields, mapping, robot)
+    fields["t"] = raw.t
+    meta = LogMeta(
+        robot=robot or "unknown",
+        joint_names=tuple(target),
+        source_format=raw.fmt,
+        commands_grf=commands_grf,
+        extra={"import": {"file": raw.file.name, "align": mapping.align, **raw.extra}},
+        **_meta_values(raw, mapping),
+    )
+    try:
+        return Log.from_arrays(meta, fields).validate()
+    except LogSchemaError as exc:
+        raise ImportFormatError(
+            f"{raw.file}: the imported data break the log schema: {exc}"
+        ) from exc
+
+
+def _fill_defaults(raw: Raw, fields: dict, mapping: ImportMapping, robot: str | None) -> None:
+    """Zero ``grf``, ``contact`` from the vertical force, ``foot_pos`` by kinematics."""
+    fields.setdefault("grf", np.zeros((len(raw.t), len(FEET), 3)))
     if "contact" not in fields:
         force = fields.get("contact_force", fields["grf"])
         fields["contact"] = force[:, :, 2] > mapping.contact_threshold
@@ -129,29 +148,21 @@ def build_log(raw: Raw, mapping: ImportMapping, robot: str | None = None) -> Log
                 f"{raw.file}: the source has no foot positions and no robot is known to "
                 "compute them; pass --robot go2|go1|a1 (or map foot_pos)"
             )
-        fields["foot_pos"] = foot_positions(robot, fields["base_pos"], quat, fields["q"])
-    fields["t"] = raw.t
+        fields["foot_pos"] = foot_positions(
+            robot, fields["base_pos"], fields["base_quat"], fields["q"]
+        )
+
+
+def _meta_values(raw: Raw, mapping: ImportMapping) -> dict[str, Any]:
+    """Metadata: measured rate, then embedded metadata, then what the mapping states."""
     meta: dict[str, Any] = {"controller": mapping.controller, "control_hz": _rate(raw.t)}
-    meta.update(_restore(raw))  # embedded metadata first, then what the mapping states
+    meta.update(_restore(raw))
     for key in ("control_hz", "mass", "inertia_body", "com_offset_body"):
         if getattr(mapping, key) is not None:
             meta[key] = getattr(mapping, key)
     if mapping.controller != "unknown":
         meta["controller"] = mapping.controller
-    meta = LogMeta(
-        robot=robot or "unknown",
-        joint_names=tuple(target),
-        source_format=raw.fmt,
-        commands_grf=commands_grf,
-        extra={"import": {"file": raw.file.name, "align": mapping.align, **raw.extra}},
-        **meta,
-    )
-    try:
-        return Log.from_arrays(meta, fields).validate()
-    except LogSchemaError as exc:
-        raise ImportFormatError(
-            f"{raw.file}: the imported data break the log schema: {exc}"
-        ) from exc
+    return meta
 
 
 def _finite(raw: Raw, fields: dict[str, np.ndarray]) -> None:

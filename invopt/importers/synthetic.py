@@ -45,25 +45,7 @@ def synthetic_trot(
     """
     t = np.arange(n) * dt
     w = 2 * np.pi / period
-    roll, pitch, yaw = 0.02 * np.sin(w * t), 0.03 * np.sin(w * t + 0.5), 0.1 * t
-    half = 0.5 * np.stack([roll, pitch, yaw])
-    c, s = np.cos(half), np.sin(half)
-    quat = np.stack(
-        [
-            c[0] * c[1] * c[2] + s[0] * s[1] * s[2],
-            s[0] * c[1] * c[2] - c[0] * s[1] * s[2],
-            c[0] * s[1] * c[2] + s[0] * c[1] * s[2],
-            c[0] * c[1] * s[2] - s[0] * s[1] * c[2],
-        ],
-        axis=1,
-    )
-    base_pos = np.stack([vx * t, 0.01 * np.sin(w * t), 0.33 + 0.01 * np.cos(2 * w * t)], 1)
-    base_lin_vel = np.stack(
-        [np.full(n, vx), 0.01 * w * np.cos(w * t), -0.02 * w * np.sin(2 * w * t)], 1
-    )
-    base_ang_vel = np.stack(
-        [0.02 * w * np.cos(w * t), 0.03 * w * np.cos(w * t + 0.5), np.full(n, 0.1)], 1
-    )
+    base_pos, quat, base_lin_vel, base_ang_vel = _base_motion(t, w, vx)
     phase = np.array([0.0, np.pi, np.pi, 0.0])  # FR, FL, HR, HL: FR+HL together
     amp = np.array([0.05, 0.25, 0.35])
     arg = w * t[:, None, None] + phase[None, :, None] + np.array([0.0, 0.0, 0.7])
@@ -99,3 +81,28 @@ def synthetic_trot(
         "grf": grf,
     }
     return Log.from_arrays(meta, fields).validate()
+
+
+def _base_motion(t: np.ndarray, w: float, vx: float) -> tuple[np.ndarray, ...]:
+    """Base position, quaternion (Z-Y-X Euler roll/pitch/yaw), linear and angular velocity."""
+    n = len(t)
+    roll, pitch, yaw = 0.02 * np.sin(w * t), 0.03 * np.sin(w * t + 0.5), 0.1 * t
+    half = 0.5 * np.stack([roll, pitch, yaw])
+    c, s = np.cos(half), np.sin(half)
+    quat = np.stack(
+        [
+            c[0] * c[1] * c[2] + s[0] * s[1] * s[2],
+            s[0] * c[1] * c[2] - c[0] * s[1] * s[2],
+            c[0] * s[1] * c[2] + s[0] * c[1] * s[2],
+            c[0] * c[1] * s[2] - s[0] * s[1] * c[2],
+        ],
+        axis=1,
+    )
+    base_pos = np.stack([vx * t, 0.01 * np.sin(w * t), 0.33 + 0.01 * np.cos(2 * w * t)], 1)
+    base_lin_vel = np.stack(
+        [np.full(n, vx), 0.01 * w * np.cos(w * t), -0.02 * w * np.sin(2 * w * t)], 1
+    )
+    base_ang_vel = np.stack(
+        [0.02 * w * np.cos(w * t), 0.03 * w * np.cos(w * t + 0.5), np.full(n, 0.1)], 1
+    )
+    return base_pos, quat, base_lin_vel, base_ang_vel
