@@ -50,6 +50,7 @@ class Recorder:
         self.push = np.zeros((n, 3))
         self.compute_time = np.zeros(n)
         self.ctrl: dict[str, np.ndarray] = {}
+        self._ctrl_keys: tuple[str, ...] = ()
         self.commands_grf = False
 
     def record_state(self, k: int, state: RobotState, kin: Any) -> None:
@@ -79,13 +80,19 @@ class Recorder:
                     f"({', '.join(self.ctrl)}); return the same keys every tick"
                 )
             return
+        keys = tuple(cmd.log)
         if not self.ctrl and k == 0:
             for name in cmd.log:
                 if not name.startswith("ctrl."):
                     raise InvoptError(
                         f"controller log key {name!r} must start with 'ctrl.'; rename it"
                     )
-                self.ctrl[name] = np.zeros(self.n)
+            # One (n, keys) buffer, filled a row per tick (MPC plans log ~500 values a tick).
+            self._ctrl_keys, self._ctrl_rows = keys, np.zeros((self.n, len(keys)))
+            self.ctrl = {name: self._ctrl_rows[:, j] for j, name in enumerate(keys)}
+        if keys == self._ctrl_keys:
+            self._ctrl_rows[k] = list(cmd.log.values())
+            return
         if cmd.log.keys() != self.ctrl.keys():
             raise InvoptError(
                 f"controller log keys changed at tick {k}: expected {sorted(self.ctrl)}, "
