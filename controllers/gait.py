@@ -162,14 +162,14 @@ class Gait:
 
     def phase(self, t: float) -> GaitPhase:
         """Per-leg stance/swing state at time ``t`` on the gait clock."""
-        phi = self.leg_phase(t)
+        phi = np.mod(t / self.period - self.offsets, 1.0)
         contact = phi < self.duty - 1e-12
-        stance_phase = np.where(contact, phi / self.duty, 0.0)
+        stance_phase = contact * (phi / self.duty)
         if self.duty < 1.0:
-            swing_phase = np.where(contact, 0.0, (phi - self.duty) / (1.0 - self.duty))
+            swing_phase = ~contact * ((phi - self.duty) / (1.0 - self.duty))
         else:
             swing_phase = np.zeros(4)
-        swing_remaining = np.where(contact, 0.0, (1.0 - swing_phase) * self.swing_time)
+        swing_remaining = ~contact * ((1.0 - swing_phase) * self.swing_time)
         return GaitPhase(
             contact, stance_phase, swing_phase, self.stance_time, self.swing_time,
             swing_remaining,

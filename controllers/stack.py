@@ -185,6 +185,8 @@ class LocomotionController:
         self.p0 = self.robot.foot_positions(state).copy()
         self.prev_contact = np.ones(4, bool)
         self.liftoff = np.zeros(4, bool)
+        self.pf = self.p0.copy()
+        self._refresh_footholds = True
         self._plan_log: dict[str, float] = {}
 
     def step(self, state: RobotState) -> JointCommand:
@@ -203,6 +205,7 @@ class LocomotionController:
                                                                        new_solve)
         started = ~contact & self.prev_contact
         self.p0[started] = kin.foot_pos_w[started]
+        self._refresh_footholds = new_solve or bool(started.any())
         self.prev_contact = contact
         if new_solve:
             if self.config.angular_velocity == "centroidal":
@@ -300,10 +303,11 @@ class LocomotionController:
         f_stance = -forces - v @ Kds.T
         if contact.all():
             return f_stance
-        remaining = (1.0 - swing_phase) * swing_time
-        pf = raibert_footholds(s.base_pos, R, self.hips_b, s.base_lin_vel, v_des_w, yaw_rate,
-                               stance_time, remaining, self.footstep)
-        p_des, v_des = swing_trajectory(self.p0, pf, swing_phase, swing_time,
+        if self._refresh_footholds:  # on MPC ticks and lift-offs: the target moves slowly
+            remaining = (1.0 - swing_phase) * swing_time
+            self.pf = raibert_footholds(s.base_pos, R, self.hips_b, s.base_lin_vel, v_des_w,
+                                        yaw_rate, stance_time, remaining, self.footstep)
+        p_des, v_des = swing_trajectory(self.p0, self.pf, swing_phase, swing_time,
                                         self.config.swing.height)
         Kp, Kd = R @ self.kp @ R.T, R @ self.kd @ R.T
         f_swing = (p_des - p) @ Kp.T + (v_des - v) @ Kd.T

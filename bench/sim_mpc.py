@@ -1,0 +1,117 @@
+"""Closed-loop real-time factor of the MPC trot, against raw MuJoCo stepping in the same run.
+
+For each repeat, in one process, on the same Go2 MuJoCo model (physics 1 kHz, control
+500 Hz):
+
+* ``raw``: bare ``mj_step(model, data, 2)`` per tick (``bench/sim.py``'s floor);
+* ``harness``: the harness with a trivial controller (a fixed joint-PD command), i.e.
+  state conversion, Pinocchio kinematics, contacts and logging without a controller;
+* ``mpc``: the 10 s trot at 1.0 m/s of the ``mpc`` controller (gait, footholds, swing,
+  one MPC solve every 13 ticks, leg control, ~500 logged values per tick).
+
+Prints and writes ``bench/results/sim_mpc.json``: median real-time factors, the ratio
+mpc / raw, the median controller step and the median MPC solve time.
+
+Run: ``OPENBLAS_NUM_THREADS=1 .venv/bin/python bench/sim_mpc.py [--repeats 3]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import json
+import os
+import statistics
+from pathlib import Path
+
+import numpy as np
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+RESULT = Path(__file__).parent / "results" / "sim_mpc.json"
+
+
+def _raw_rtf():
+    spec = importlib.util.spec_from_file_location("bench_sim", Path(__file__).with_name("sim.py"))
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module.raw_rtf
+
+
+class HoldController:
+    """Constant joint-PD command at the nominal pose: the harness's cost without a controller."""
+
+    name = "hold"
+    control_hz = 500.0
+
+    def __init__(self, robot) -> None:
+        from controllers.base import JointCommand
+
+        z = np.zeros(12)
+        self.config = None
+        self._cmd = JointCommand(z, robot.nominal_q.copy(), z, np.full(12, 40.0), np.ones(12))
+
+    def reset(self, state) -> None:
+        """Nothing to reset."""
+
+    def step(self, state):
+        """The same command every tick."""
+        return self._cmd
+
+
+def main(argv: list[str] | None = None) -> dict:
+    """Run the benchmark; return (and write) the figures."""
+    from controllers.registry import default_config, get_entry, make_controller
+    from controllers.robots import load_robot
+    from controllers.sim import SimConfig, Simulator
+    from invopt.log import _atomic_write
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--duration", type=float, default=10.0)
+    args = parser.parse_args(argv)
+    raw_rtf = _raw_rtf()
+    robot = load_robot("go2")
+    sim = Simulator(robot, SimConfig(duration=args.duration, initial="stand"))
+    cfg = get_entry("mpc").apply_command(default_config("mpc", robot), gait="trot", vx=1.0)
+    samples: dict[str, list[float]] = {"raw": [], "harness": [], "mpc": []}
+    step, solve, fell = [], [], False
+    for _ in range(args.repeats):
+        samples["raw"].append(raw_rtf(sim, args.duration))
+        hold = HoldController(robot)
+        hold.config = cfg  # any frozen dataclass: the harness logs it
+        samples["harness"].append(sim.run(hold).real_time_factor)
+        result = sim.run(make_controller("mpc", robot, cfg))
+        samples["mpc"].append(result.real_time_factor)
+        frame = result.log.frame
+        step.append(float(np.median(frame["sim.compute_time"])))
+        solve.append(float(np.median(frame.loc[frame["ctrl.mpc.new_solve"] > 0.5,
+                                               "ctrl.mpc.solve_time"])))
+        fell |= result.fell
+    med = {k: statistics.median(v) for k, v in samples.items()}
+    out = {
+        "command": "OPENBLAS_NUM_THREADS=1 .venv/bin/python bench/sim_mpc.py",
+        "scenario": f"mpc trot 1.0 m/s, {args.duration} s, go2, physics 1 kHz, control 500 Hz",
+        "repeats": args.repeats,
+        "rtf_median": med,
+        "rtf_samples": samples,
+        "ratio_mpc_to_raw": med["mpc"] / med["raw"],
+        "ratio_harness_to_raw": med["harness"] / med["raw"],
+        "controller_step_median_s": statistics.median(step),
+        "mpc_solve_median_s": statistics.median(solve),
+        "fell": fell,
+        "target_rtf": 20.0,
+        "load_average": os.getloadavg()[0],
+    }
+    text = json.dumps(out, indent=2)
+    _atomic_write(RESULT, lambda tmp: Path(tmp).write_text(text + "\n"))
+    pct = 100 * out["ratio_mpc_to_raw"]
+    print(f"raw MuJoCo RTF {med['raw']:.1f}; harness + trivial controller RTF "
+          f"{med['harness']:.1f}; MPC trot RTF {med['mpc']:.1f} ({pct:.1f} % of raw); "
+          f"controller step {1e6 * out['controller_step_median_s']:.0f} us, MPC solve "
+          f"{1e6 * out['mpc_solve_median_s']:.0f} us (medians); load {out['load_average']:.1f}")
+    return out
+
+
+if __name__ == "__main__":
+    main()
