@@ -62,7 +62,7 @@ def bench_mcap(tmp: Path, repeat: int, megabytes: float) -> dict:
 
     probe = export_log(synthetic_trot(n=200), tmp / "probe", "rosbag", storage="mcap")
     per_tick = sum(f.stat().st_size for f in probe.glob("*.mcap")) / 200
-    n = int(megabytes * 1e6 / per_tick)
+    n = int(1.04 * megabytes * 1e6 / per_tick)  # the probe underestimates per-tick size
     log = _tile(synthetic_trot(n=2000), n)
     mapping = tmp / "ros.toml"
     feet = ", ".join(f'"/{leg}_foot/wrench"' for leg in ("FR", "FL", "RR", "RL"))

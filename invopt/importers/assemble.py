@@ -105,8 +105,9 @@ def build_log(raw: Raw, mapping: ImportMapping, robot: str | None = None) -> Log
         mapping.rename.get(n, n) for n in raw.joint_names
     )
     idx = match_joints(raw.joint_names, target, raw.file, mapping.rename)
-    for name in _JOINT_FIELDS:
-        fields[name] = fields[name][:, idx]
+    if not np.array_equal(idx, np.arange(len(idx))):
+        for name in _JOINT_FIELDS:
+            fields[name] = fields[name][:, idx]
     quat = np.asarray(fields["base_quat"], dtype=np.float64)
     with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
         norm = np.linalg.norm(quat, axis=1, keepdims=True)
@@ -114,9 +115,10 @@ def build_log(raw: Raw, mapping: ImportMapping, robot: str | None = None) -> Log
             quat = quat / norm  # a zero or overflowing quaternion becomes NaN: caught below
     fields["base_quat"] = quat
     _finite(raw, fields)
-    rot = _rot(quat)
-    for name in raw.body_frame:
-        fields[name] = np.einsum("nij,nj->ni", rot, fields[name])
+    if raw.body_frame:
+        rot = _rot(quat)
+        for name in raw.body_frame:
+            fields[name] = np.einsum("nij,nj->ni", rot, fields[name])
     commands_grf = raw.commands_grf and "grf" in fields
     _fill_defaults(raw, fields, mapping, robot)
     fields["t"] = raw.t
