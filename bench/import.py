@@ -79,7 +79,7 @@ def bench_mcap(tmp: Path, repeat: int, megabytes: float) -> dict:
 
     t_import = _median_time(lambda: import_log(path, mapping=mapping, robot="go2"), repeat)
     t_base = _median_time(raw_iter, repeat)
-    return {"ticks": n, "messages": n * 6, "bytes": size, "write_s": t_write,
+    return {"ticks": n, "messages": n * 6 + 1, "bytes": size, "write_s": t_write,
             "import_s": t_import, "baseline_raw_iteration_s": t_base,
             "ratio_to_baseline": t_import / t_base, "target_s": TARGET_MCAP_S,
             "pass": t_import <= TARGET_MCAP_S}  # fmt: skip

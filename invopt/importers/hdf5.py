@@ -196,6 +196,11 @@ def _read(path: Path, h5, mapping: ImportMapping, robot: str | None) -> Raw:
 
 def _column_block(path, ds, rows, field, spec: FieldSpec, n_joints: int) -> np.ndarray:
     width = _width(field, n_joints)
+    if ds.dtype.kind not in "biuf":
+        raise ImportFormatError(
+            f"{path}: dataset {ds.name} holds {ds.dtype} values; field {field!r} needs numbers; "
+            f"map fields.{field}.dataset to a numeric dataset"
+        )
     if ds.ndim not in (1, 2) or (ds.ndim == 1 and width != 1):
         raise ImportFormatError(
             f"{path}: dataset {ds.name} has shape {ds.shape}; field {field!r} needs 2-D rows"

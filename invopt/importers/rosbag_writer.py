@@ -39,6 +39,7 @@ def write_rosbag(
     topics: RosTopics | None = None,
     low_state: bool = False,
     t0_ns: int = 0,
+    imu: bool = False,
 ) -> Path:
     """Write ``log`` as a bag at ``path`` (a folder for ROS 2, a file for ROS 1), atomically.
 
@@ -58,6 +59,9 @@ def write_rosbag(
         int16 counts of ``topics.foot_force_scale`` newtons).
     t0_ns : int
         Stamp of ``t = 0``, ns.
+    imu : bool
+        Also write ``sensor_msgs/Imu`` (orientation, body angular velocity) on
+        ``topics.imu`` (default ``/imu``).
     """
     if storage not in STORAGES:
         raise ImportFormatError(f"unknown bag storage {storage!r}; use one of {STORAGES}")
@@ -66,7 +70,7 @@ def write_rosbag(
     tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", dir=path.parent))
     target = tmp / ("bag.bag" if storage == "ros1" else "bag")
     try:
-        _write(log, target, storage, topics, low_state, t0_ns)
+        _write(log, target, storage, topics, (low_state, imu), t0_ns)
         if path.is_dir():
             shutil.rmtree(path)
         os.replace(target, path)
@@ -75,7 +79,8 @@ def write_rosbag(
     return path
 
 
-def _write(log: Log, target: Path, storage: str, topics: RosTopics, low: bool, t0: int) -> None:
+def _write(log: Log, target: Path, storage: str, topics: RosTopics, kinds, t0: int) -> None:
+    low, imu = kinds
     ros1 = storage == "ros1"
     store = typestore(ros1)
     if ros1:
@@ -97,6 +102,8 @@ def _write(log: Log, target: Path, storage: str, topics: RosTopics, low: bool, t
             (topics.odometry, MSGTYPES["odom"], build.odometry)]  # fmt: skip
     plan += [(w, MSGTYPES["wrench"], lambda i, s, f=f: build.wrench(i, s, f))
              for f, w in enumerate(wrench)]  # fmt: skip
+    if imu:
+        plan.append((topics.imu or "/imu", MSGTYPES["imu"], build.imu))
     with writer:
         conns = [(writer.add_connection(topic, mt, typestore=store), mt, make)
                  for topic, mt, make in plan]  # fmt: skip
@@ -146,6 +153,16 @@ class _Messages:
             pose=t["geometry_msgs/msg/PoseWithCovariance"](pose=pose, covariance=np.zeros(36)),
             twist=t["geometry_msgs/msg/TwistWithCovariance"](twist=twist, covariance=np.zeros(36)),
         )
+
+    def imu(self, i: int, ns: int):
+        t, w = self.t, self.f["base_quat"][i]
+        return t[MSGTYPES["imu"]](
+            header=self.header(ns, "imu"),
+            orientation=t["geometry_msgs/msg/Quaternion"](x=w[1], y=w[2], z=w[3], w=w[0]),
+            orientation_covariance=np.zeros(9), angular_velocity=self.vec(self.w_b[i]),
+            angular_velocity_covariance=np.zeros(9), linear_acceleration=self.vec(np.zeros(3)),
+            linear_acceleration_covariance=np.zeros(9),
+        )  # fmt: skip
 
     def wrench(self, i: int, ns: int, foot: int):
         t = self.t

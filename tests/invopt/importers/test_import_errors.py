@@ -308,3 +308,15 @@ def test_cli_imports_a_sample(samples, tmp_path, capsys):
                        "--out", str(out)])  # fmt: skip
     assert status == 0 and "lcm" in capsys.readouterr().out
     assert len(Log.read(out)) == 50
+
+
+def test_hdf5_non_numeric_dataset_is_a_wrong_type(trot, tmp_path):
+    import h5py
+
+    path = export_log(trot, tmp_path / "d.h5", "hdf5", layout="minari")
+    with h5py.File(path, "a") as h5:
+        h5["episode_0/names"] = np.array([b"a", b"b"] * len(trot))
+    mapping = tmp_path / "m.toml"
+    mapping.write_text('[fields.tau]\ndataset = "names"\n')
+    with pytest.raises(ImportFormatError, match=r"dataset /episode_0/names holds \|S1 values"):
+        import_log(path, mapping=mapping)

@@ -153,3 +153,45 @@ def test_mapping_states_the_physical_metadata(trot, tmp_path):
     mapping.write_text("inertia_body = [1, 2]\n")
     with pytest.raises(ImportFormatError, match="inertia_body needs 9 numbers, found 2"):
         import_log(path, mapping=mapping)
+
+
+def test_imu_topic_overrides_the_odometry_orientation(trot, tmp_path):
+    path = export_log(trot, tmp_path / "bag", "rosbag", imu=True)
+    mapping = tmp_path / "m.toml"
+    mapping.write_text('[ros]\nimu = "/imu"\n')
+    back = import_log(path, mapping=mapping, robot="go2")
+    np.testing.assert_array_equal(back.field("base_quat"), trot.field("base_quat"))
+    np.testing.assert_allclose(back.field("base_ang_vel"), trot.field("base_ang_vel"), atol=1e-12)
+    assert not back.meta.commands_grf  # no wrench topics mapped: zero grf
+    np.testing.assert_array_equal(back.field("grf"), 0.0)
+
+
+def _thin_channel(path, channel: str, keep_every: int) -> None:
+    """Rewrite an LCM log keeping every ``keep_every``-th event of ``channel``."""
+    from invopt.importers.lcm import _HEADER
+
+    data, out, pos, seen = path.read_bytes(), [], 0, 0
+    while pos < len(data):
+        _, _, _, nchan, ndata = _HEADER.unpack_from(data, pos)
+        end = pos + _HEADER.size + nchan + ndata
+        chan = data[pos + _HEADER.size : pos + _HEADER.size + nchan].decode()
+        if chan != channel or seen % keep_every == 0:
+            out.append(data[pos:end])
+        seen += chan == channel
+        pos = end
+    path.write_bytes(b"".join(out))
+
+
+@pytest.mark.parametrize("method", ["previous", "linear"])
+def test_lcm_state_estimate_at_half_rate_is_aligned(trot, tmp_path, method):
+    path = export_log(trot, tmp_path / "run.lcmlog", "lcm")
+    _thin_channel(path, "state_estimator", 2)
+    mapping = tmp_path / "m.toml"
+    mapping.write_text(f'align = "{method}"\n')
+    back = import_log(path, mapping=mapping, robot="go2")
+    pos, ref = back.field("base_pos"), trot.field("base_pos")[: len(back)].astype(np.float32)
+    np.testing.assert_allclose(pos[::2], ref[::2], rtol=1e-6)  # the kept samples
+    before, after = ref[0:-2:2], ref[2::2]  # kept neighbours of each dropped odd tick
+    expected = before if method == "previous" else 0.5 * (before + after)
+    np.testing.assert_allclose(pos[1::2][: len(expected)], expected, rtol=1e-6, atol=1e-7)
+    assert back.meta.extra["import"]["align"] == method
