@@ -6,6 +6,8 @@
    controller's solver; timed with and without building the QP), OSQP and Clarabel on
    the same QP, and a straightforward cvxpy + Clarabel model (states as variables,
    dynamics as equalities, :class:`controllers.mpc.reference.ReferenceMPC`).
+   DAQP runs three times per QP: the first run's times are the figures asked for; the
+   minimum of the three shows the cost without preemption on a shared machine.
 3. Prints and writes to ``bench/results/mpc.json``: median and p99 times, the ratio
    cvxpy / DAQP, the largest force difference between DAQP and cvxpy, the largest
    relative objective difference, and the largest difference between the logged plan
@@ -17,6 +19,7 @@ Usage: ``OPENBLAS_NUM_THREADS=1 .venv/bin/python bench/mpc.py [N_SOLVES]``
 from __future__ import annotations
 
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -62,18 +65,23 @@ def main(n_solves: int = 1000) -> dict:
     rows = frame[frame["ctrl.mpc.new_solve"] > 0.5].iloc[:n_solves]
     w = np.asarray(cfg.state_weights)
     ref = ReferenceMPC(cfg.horizon, w, cfg.force_weight, cfg.mu)
-    times: dict[str, list[float]] = {k: [] for k in ("daqp_build_solve", "daqp_solve", "osqp",
-                                                     "clarabel", "cvxpy_clarabel")}
+    names = ("daqp_build_solve", "daqp_solve", "daqp_build_solve_min_of_3",
+             "daqp_solve_min_of_3", "osqp", "clarabel", "cvxpy_clarabel")
+    times: dict[str, list[float]] = {k: [] for k in names}
     max_force_diff = max_rel_obj = max_log_diff = 0.0
     for _, row in rows.iterrows():
         inputs = logged_inputs(row, cfg.horizon)
-        t0 = time.perf_counter()
-        qp = build_qp(**inputs, weights=w, alpha=cfg.force_weight)
-        t1 = time.perf_counter()
-        sol = solve_qp(qp, "daqp", cfg.tol)
-        t2 = time.perf_counter()
-        times["daqp_solve"].append(t2 - t1)
-        times["daqp_build_solve"].append(t2 - t0)
+        runs = []
+        for _ in range(3):  # first run: the figure asked for; min of 3: without preemption
+            t0 = time.perf_counter()
+            qp = build_qp(**inputs, weights=w, alpha=cfg.force_weight)
+            t1 = time.perf_counter()
+            sol = solve_qp(qp, "daqp", cfg.tol)
+            runs.append((t1 - t0, time.perf_counter() - t1))
+        times["daqp_solve"].append(runs[0][1])
+        times["daqp_build_solve"].append(sum(runs[0]))
+        times["daqp_solve_min_of_3"].append(min(r[1] for r in runs))
+        times["daqp_build_solve_min_of_3"].append(min(sum(r) for r in runs))
         for name in ("osqp", "clarabel"):
             t = time.perf_counter()
             solve_qp(qp, name, 1e-8)
@@ -104,6 +112,7 @@ def main(n_solves: int = 1000) -> dict:
         "in_loop_solve_time_median_ms": float(np.median(rows["ctrl.mpc.solve_time"]) * 1e3),
         "in_loop_solve_time_p99_ms": float(np.percentile(rows["ctrl.mpc.solve_time"], 99) * 1e3),
         "targets": {"median_ms": 0.3, "p99_ms": 1.0},
+        "load_average_1min": os.getloadavg()[0],
     }
     text = json.dumps(out, indent=2, sort_keys=True)
     _atomic_write(RESULTS, lambda tmp: Path(tmp).write_text(text))

@@ -5,14 +5,25 @@ Per control tick (500 Hz by default):
 1. contact schedule: the gait table on a fixed clock (``stepping = "gait"``) or
    leg-utility lift-offs (``stepping = "leg_utility"``, events on MPC ticks);
 2. every ``iterations_between_mpc`` ticks, one MPC solve from the SRB state
-   :math:`x_0` (CoM = base + :math:`R c_b`, the nominal-stance CoM offset) with
-   the reference of MIT: roll = pitch = 0, yaw and x, y integrated from the
-   (rate-limited) command, z the nominal CoM height, velocities the command;
-3. stance legs: :math:`\\tau = J^T(-f + K_{d,st}(0 - \\dot p))` (the MPC force
-   :math:`f` acts on the robot, the leg pushes the ground with :math:`-f`);
-   swing legs: :math:`\\tau = J^T(K_p (p_d - p) + K_d (\\dot p_d - \\dot p))` along
-   the smoothstep swing to the Raibert foothold, gains given in the body frame
-   (:math:`K_w = R K_b R^T`); torques clipped to the motor limits.
+   :math:`x_0`: base roll-pitch-yaw (yaw unwrapped), the whole-body CoM position and
+   velocity (Pinocchio), and the angular velocity (by default the centroidal one,
+   :math:`I_w^{-1} L_G`, see ``angular_velocity``); reference as MIT's: roll = pitch
+   = 0, yaw and x, y integrated from the rate-limited command (kept within
+   ``max_yaw_error`` / ``max_position_error`` of the state), z the nominal CoM
+   height, velocities the command; foot positions :math:`r_i` relative to the CoM;
+3. stance legs: :math:`\\tau = J^T(-f + K_{d,st}(0 - \\dot p)) + g_{leg}(q)` (the MPC
+   force :math:`f` acts on the robot, the leg pushes the ground with :math:`-f`;
+   :math:`g_{leg}` is the legs' own gravity torque, without which the Go2's 2 kg legs
+   add ~20 N to every stance force); swing legs:
+   :math:`\\tau = J^T(K_p (p_d - p) + K_d (\\dot p_d - \\dot p)) + g_{leg}(q)` along the
+   smoothstep swing to the Raibert foothold (refreshed on MPC ticks and lift-offs),
+   gains given in the body frame (:math:`K_w = R K_b R^T`); torques clipped to the
+   motor limits.
+
+Logged per tick besides the MPC's ``ctrl.mpc.*`` (:mod:`controllers.convex_mpc`):
+``ctrl.cmd.{vx,vy,yaw_rate}`` (tracked command), ``ctrl.ref.base_z``,
+``ctrl.contact_plan.<leg>`` (scheduled stance) and, for leg-utility stepping,
+``ctrl.lu.utility.<leg>`` and ``ctrl.lu.liftoff.<leg>`` (1 on a lift-off tick).
 """
 
 from __future__ import annotations
@@ -179,9 +190,8 @@ class LocomotionController:
         self.mpc.reset()
         self.cmd_filter.reset()
         self.utility.reset(0.0)
-        R = self._quat_to_rot(state.base_quat)
         self.yaw = self.yaw_des = float(rpy_from_quat(state.base_quat)[2])
-        self.pos_des = (state.base_pos + R @ self.com_b)[:2].copy()
+        self.pos_des = np.array(self.robot.com(state)[0][:2])
         self.p0 = self.robot.foot_positions(state).copy()
         self.prev_contact = np.ones(4, bool)
         self.liftoff = np.zeros(4, bool)

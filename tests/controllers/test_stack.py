@@ -153,3 +153,17 @@ def test_command_schedule_and_rate_limit():
     values = [f(0.002 * k)[0] for k in range(600)]
     np.testing.assert_allclose(values[:3], [0.002, 0.004, 0.006])
     assert values[-1] == 1.0
+
+
+def test_configs_round_trip_through_toml(tmp_path):
+    from invopt.config import load_toml, to_toml
+
+    for name in ("mpc", "leg-utility"):
+        cfg = default_config(name, "go1")
+        path = tmp_path / f"{name}.toml"
+        path.write_text(to_toml(cfg))
+        assert load_toml(path, type(cfg), base=default_config(name, "go2")) == cfg
+    path = tmp_path / "schedule.toml"
+    path.write_text("[command]\nschedule = [[0.0, 0.3, 0.0, 0.0], [1.0, 0.6, 0.0, 0.2]]\n")
+    cfg = load_toml(path, LocomotionConfig, base=LocomotionConfig())
+    assert cfg.command.schedule == ((0.0, 0.3, 0.0, 0.0), (1.0, 0.6, 0.0, 0.2))
