@@ -224,6 +224,12 @@ def _assemble(path, streams, mapping: ImportMapping, robot: str | None, meta_jso
     order = {r: np.argsort(s, kind="stable") for r, (s, _) in streams.items()}
     stamps = {r: s[order[r]] for r, (s, _) in streams.items()}
     ns0 = int(stamps[base_role][0])
+    if len(stamps[base_role]) > 1 and not np.all(np.diff(stamps[base_role]) > 0):
+        topic = _roles(mapping)[base_role][0]
+        raise ImportFormatError(
+            f"{path}: topic {topic!r} has repeated stamps (header stamps unset?); use the "
+            'receive times with [ros] stamp = "log", or another time_base topic'
+        )
     sec = {r: (s - ns0) * 1e-9 for r, s in stamps.items()}
     t = sec[base_role]
     mask = common_span(t, [v for r, v in sec.items() if r != base_role], mapping.align, path)

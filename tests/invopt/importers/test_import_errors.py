@@ -320,3 +320,12 @@ def test_hdf5_non_numeric_dataset_is_a_wrong_type(trot, tmp_path):
     mapping.write_text('[fields.tau]\ndataset = "names"\n')
     with pytest.raises(ImportFormatError, match=r"dataset /episode_0/names holds \|S1 values"):
         import_log(path, mapping=mapping)
+
+
+def test_rosbag_unset_header_stamps_suggest_receive_times(trot, tmp_path):
+    from invopt.importers.rosbag_writer import write_rosbag
+
+    frozen = Log(trot.frame.assign(t=0.0), trot.meta)  # every header stamp equal
+    path = write_rosbag(frozen, tmp_path / "bag")
+    with pytest.raises(ImportFormatError, match=r"repeated stamps.*stamp = \"log\""):
+        import_log(path)

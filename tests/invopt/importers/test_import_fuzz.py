@@ -4,7 +4,8 @@ Each case takes a committed sample (for a ROS 2 bag folder, its storage file),
 applies one random corruption (truncation, bit flips, overwritten or deleted or
 duplicated byte ranges) and imports it. The only acceptable outcomes are a valid
 Log or an ImportFormatError naming the file. 200 cases per format by default
-(``INVOPT_FUZZ_EXAMPLES`` overrides).
+(``INVOPT_FUZZ_EXAMPLES`` overrides; ``INVOPT_FUZZ_RANDOM=1`` draws new cases
+instead of the fixed, reproducible ones).
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ settings.register_profile(
     max_examples=int(os.environ.get("INVOPT_FUZZ_EXAMPLES", "200")),
     deadline=None,
     suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture],
-    derandomize=True,
+    derandomize="INVOPT_FUZZ_RANDOM" not in os.environ,  # set it to explore new cases
 )
 FUZZ = settings.get_profile("importers-fuzz")
 SAMPLES = Path(__file__).resolve().parents[3] / "datasets" / "samples"
