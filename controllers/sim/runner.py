@@ -93,7 +93,9 @@ class Simulator:
     config : SimConfig
         Run settings.
     terrain : callable, optional
-        Passed to :meth:`Robot.mj_model`.
+        Passed to :meth:`Robot.mj_model`. A terrain of :mod:`controllers.sim.terrain`
+        (anything with ``place(robot, state)`` and ``height(x, y)``) also places the
+        initial pose on its ground, and falls are then judged by the height above it.
     """
 
     def __init__(self, robot: Robot, config: SimConfig | None = None, terrain: Any = None):
@@ -102,6 +104,7 @@ class Simulator:
         self._mujoco = mujoco
         self.robot = robot
         self.config = SimConfig() if config is None else config
+        self.terrain = terrain
         self.model = robot.mj_model(terrain, self.config.collision_meshes)
         self.model.opt.timestep = 1.0 / self.config.physics_hz
         self.data = mujoco.MjData(self.model)
@@ -113,7 +116,10 @@ class Simulator:
         robot = self.robot
         q0 = robot.crouch_q if self.config.initial == "crouch" else robot.nominal_q
         self._mujoco.mj_resetData(self.model, self.data)
-        self.data.qpos[:], self.data.qvel[:] = robot.mujoco_qpos_qvel(robot.standing_state(q0))
+        state = robot.standing_state(q0)
+        if hasattr(self.terrain, "place"):
+            state = self.terrain.place(robot, state)
+        self.data.qpos[:], self.data.qvel[:] = robot.mujoco_qpos_qvel(state)
         self._mujoco.mj_forward(self.model, self.data)
         return robot.state_from_mujoco(self.data, t=0.0)
 
@@ -178,8 +184,11 @@ class Simulator:
         cfg = self.config
         _, x, y, _ = state.base_quat
         tilt = float(np.arccos(np.clip(1.0 - 2.0 * (x * x + y * y), -1.0, 1.0)))
-        if state.base_pos[2] < cfg.fall_height_min:
-            return {"t": state.t, "reason": f"base height {state.base_pos[2]:.4f} m below "
+        z = state.base_pos[2]
+        if hasattr(self.terrain, "height"):  # height above the local ground
+            z = z - float(self.terrain.height(state.base_pos[0], state.base_pos[1]))
+        if z < cfg.fall_height_min:
+            return {"t": state.t, "reason": f"base height {z:.4f} m below "
                     f"{cfg.fall_height_min} m"}
         if tilt > cfg.fall_tilt_max:
             return {"t": state.t, "reason": f"base tilt {tilt:.3f} rad above "

@@ -1,0 +1,444 @@
+"""Terrains: geometry added to a robot's MuJoCo world, with the ground height under a point.
+
+A terrain is a :class:`Terrain` object built from a frozen config. It is the
+``terrain(mjspec)`` callable of :func:`controllers.robots.mjcf.build_mj_model`
+(it adds static geoms to the world body, with the floor's friction and contact
+classes), and it knows its own ground, so that the harness can place the robot
+on it and measure heights above the local ground:
+
+* :meth:`Terrain.height` -- ground height :math:`h(x, y)` (m), the highest of
+  the floor (:math:`z = 0`) and the terrain's geometry;
+* :meth:`Terrain.normal` -- the upward unit normal of the ground;
+* :meth:`Terrain.place` -- a standing state moved onto the ground (rotated to the
+  local normal, then lifted so that the highest foot sphere just touches).
+
+The robot starts at the origin, heading along :math:`+x`.
+
+=========  ===================================================================
+``flat``   nothing but the floor
+``slope``  an inclined box, :math:`h = \\tan(a)(x - x_0)` for
+           :math:`x_0 \\le x \\le x_0 + L`, uphill along :math:`+x`; the robot starts
+           on it (:math:`x_0 < 0`)
+``stairs`` ``steps`` boxes of ``rise`` x ``run``, :math:`h = r \\lceil (x - x_0) / d \\rceil`,
+           the first edge at :math:`x_0` ahead of the robot, then a landing
+``rough``  a MuJoCo height field of seeded, Gaussian-smoothed white noise, heights
+           in :math:`[0, A]` (:math:`A` the peak-to-peak amplitude), tapered to 0 at
+           its border
+=========  ===================================================================
+
+>>> from controllers.sim.terrain import make_terrain      # doctest: +SKIP
+>>> run(controller, robot, config, make_terrain("slope", angle_deg=10.0))  # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+from typing import Any, ClassVar
+
+import numpy as np
+
+from controllers.base import RobotState
+from controllers.robots.mjcf import FLOOR
+from controllers.robots.robot import quat_to_rot
+from invopt.errors import ConfigError, UnknownNameError
+
+__all__ = ["NOSLIP_ITERATIONS", "TERRAINS", "Flat", "FlatConfig", "Rough", "RoughConfig",
+           "Slope", "SlopeConfig", "Stairs", "StairsConfig", "Terrain", "make_terrain",
+           "terrain_from_config"]
+
+_HFIELD = "terrain_rough"
+NOSLIP_ITERATIONS = 5  # MuJoCo no-slip solver passes every terrain world uses (see Terrain)
+
+
+@dataclasses.dataclass(frozen=True)
+class FlatConfig:
+    """The floor only (no parameters)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class SlopeConfig:
+    """An inclined plane rising along +x.
+
+    Attributes
+    ----------
+    angle_deg : float
+        Inclination :math:`a`, degrees, in (0, 45).
+    start_x, length, width : float
+        Where it leaves the floor (negative: the robot starts on it), its horizontal
+        length and its width (centred on y = 0), m.
+    """
+
+    angle_deg: float = 10.0
+    start_x: float = -1.0
+    length: float = 6.0
+    width: float = 3.0
+
+
+@dataclasses.dataclass(frozen=True)
+class StairsConfig:
+    """A flight of steps up along +x, ending in a landing.
+
+    Attributes
+    ----------
+    rise, run : float
+        Step height and depth, m.
+    steps : int
+        Number of steps.
+    start_x, landing, width : float
+        x of the first edge (ahead of the front feet), depth of the top step and
+        width (centred on y = 0), m.
+    """
+
+    rise: float = 0.08
+    run: float = 0.30
+    steps: int = 3
+    start_x: float = 0.5
+    landing: float = 2.0
+    width: float = 3.0
+
+
+@dataclasses.dataclass(frozen=True)
+class RoughConfig:
+    """A smoothed random height field.
+
+    Attributes
+    ----------
+    amplitude : float
+        Peak-to-peak height of the bumps, m (heights lie in [0, amplitude]).
+    seed : int
+        Seed of the white noise (``numpy.random.default_rng``).
+    size : tuple of 2 float
+        Extent along x and y, m; ``center_x``: x of its centre (y centre 0), m.
+    resolution, smoothing, margin : float
+        Grid spacing, standard deviation of the Gaussian smoothing kernel, and width of
+        the border over which heights taper to the floor, m.
+    """
+
+    amplitude: float = 0.025
+    seed: int = 0
+    size: tuple[float, float] = (6.0, 3.0)
+    center_x: float = 1.5
+    resolution: float = 0.04
+    smoothing: float = 0.08
+    margin: float = 0.3
+
+
+def _positive(config: Any, *keys: str) -> None:
+    for key in keys:
+        value = getattr(config, key)
+        if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
+            raise ConfigError(
+                f"terrain key {key!r}: expected a positive finite number, found {value!r}",
+                key=key,
+            )
+
+
+class Terrain:
+    """Base class: a callable adding geoms to an ``MjSpec``, and its ground height.
+
+    Parameters
+    ----------
+    config : frozen dataclass
+        The terrain's config (:class:`SlopeConfig`...).
+    """
+
+    name: ClassVar[str] = "flat"
+    config_class: ClassVar[type] = FlatConfig
+    tilt_to_ground: ClassVar[bool] = True  # place: rotate the robot to the normal under it
+
+    def __init__(self, config: Any = None) -> None:
+        config = self.config_class() if config is None else config
+        if not isinstance(config, self.config_class):
+            raise ConfigError(
+                f"terrain {self.name!r}: expected a {self.config_class.__name__}, found "
+                f"{type(config).__name__}",
+                key="terrain",
+            )
+        self.config = config
+        self.check()
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}({self.config!r})"
+
+    def check(self) -> None:
+        """Raise :class:`ConfigError` naming the key on a bad value."""
+
+    def __call__(self, ms: Any) -> None:
+        """Add the terrain's geoms to the world body of ``ms`` (an ``mujoco.MjSpec``).
+
+        Also sets ``noslip_iterations`` (:data:`NOSLIP_ITERATIONS`): MuJoCo's soft
+        friction constraints otherwise let a body creep down a slope it should stick to
+        (measured: a Go2 holding a stand on the 10 degree slope, friction 0.9, crept
+        downhill at 13 mm/s; with 5 no-slip iterations at 0.15 mm/s). Every terrain, the
+        flat one included, sets the same options, so terrains compare like for like.
+        """
+        ms.option.noslip_iterations = max(ms.option.noslip_iterations, NOSLIP_ITERATIONS)
+        self._add(ms)
+
+    def _add(self, ms: Any) -> None:
+        """Add the geoms (none for the flat floor)."""
+
+    def height(self, x: Any, y: Any) -> np.ndarray:
+        """Ground height :math:`h(x, y)`, m (arrays broadcast)."""
+        return np.zeros(np.broadcast(np.asarray(x), np.asarray(y)).shape)
+
+    def normal(self, x: float, y: float) -> np.ndarray:
+        """Upward unit normal of the ground at ``(x, y)`` (central differences of ``h``)."""
+        d = 1e-4
+        hx = (self.height(x + d, y) - self.height(x - d, y)) / (2 * d)
+        hy = (self.height(x, y + d) - self.height(x, y - d)) / (2 * d)
+        n = np.array([-float(hx), -float(hy), 1.0])
+        return n / np.linalg.norm(n)
+
+    def place(self, robot: Any, state: RobotState) -> RobotState:
+        """Move a standing state (feet on :math:`z = 0`) onto this terrain.
+
+        The configuration is rotated about the point under the base by the smallest
+        rotation taking :math:`e_z` to the ground normal :math:`n` there (unless
+        :attr:`tilt_to_ground` is false), then lifted by
+
+        .. math::
+
+            \\Delta z = \\max_i \\left(h(x_i, y_i) + \\frac{\\rho}{n_z(x_i, y_i)} - z_i\\right)
+
+        (:math:`(x_i, y_i, z_i)` the foot sphere centres, :math:`\\rho` their radius),
+        so the foot over the highest ground just touches it.
+        """
+        s = state.copy()
+        x, y = float(s.base_pos[0]), float(s.base_pos[1])
+        up = self.normal(x, y) if self.tilt_to_ground else np.array([0.0, 0.0, 1.0])
+        tilt = _quat_between(np.array([0.0, 0.0, 1.0]), up)
+        pivot = np.array([x, y, 0.0])
+        s.base_pos = pivot + quat_to_rot(tilt) @ (s.base_pos - pivot)
+        s.base_quat = _quat_mul(tilt, s.base_quat)
+        feet = robot.foot_positions(s)
+        nz = np.array([self.normal(fx, fy)[2] for fx, fy in feet[:, :2]])
+        lift = np.max(self.height(feet[:, 0], feet[:, 1]) + robot.foot_radius / nz - feet[:, 2])
+        s.base_pos = s.base_pos + np.array([0.0, 0.0, lift])
+        return s
+
+
+class Flat(Terrain):
+    """The floor only: :math:`h = 0`."""
+
+    name = "flat"
+    config_class = FlatConfig
+
+    def place(self, robot: Any, state: RobotState) -> RobotState:
+        """The state unchanged (it already rests on the floor)."""
+        return state.copy()
+
+
+def _floor_props(ms: Any) -> dict[str, Any]:
+    floor = ms.geom(FLOOR)
+    if floor is None:
+        raise ConfigError(
+            f"terrain: the world has no geom named {FLOOR!r} to copy friction and contact "
+            "classes from; build the world with controllers.robots.mjcf.build_mj_model",
+            key="terrain",
+        )
+    return {"friction": list(floor.friction), "condim": int(floor.condim),
+            "contype": int(floor.contype), "conaffinity": int(floor.conaffinity)}
+
+
+def _add_box(ms: Any, name: str, centre: Any, half: Any, quat: Any = (1.0, 0, 0, 0)) -> None:
+    import mujoco
+
+    ms.worldbody.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_BOX, pos=list(centre),
+                          size=list(half), quat=list(quat), **_floor_props(ms))
+
+
+class Slope(Terrain):
+    """An inclined box whose top face is :math:`z = \\tan(a)(x - x_0)`, normal
+    :math:`(-\\sin a, 0, \\cos a)`."""
+
+    name = "slope"
+    config_class = SlopeConfig
+    THICKNESS = 0.2  # m, of the box under the inclined face
+
+    def check(self) -> None:
+        """Angle in (0, 45) degrees, positive length and width."""
+        c = self.config
+        _positive(c, "length", "width")
+        if not 0 < c.angle_deg < 45:
+            raise ConfigError(
+                f"terrain key 'angle_deg': expected an angle in (0, 45) degrees, found "
+                f"{c.angle_deg!r}", key="angle_deg")
+
+    def _add(self, ms: Any) -> None:
+        """Add the inclined box."""
+        c, a = self.config, math.radians(self.config.angle_deg)
+        n = np.array([-math.sin(a), 0.0, math.cos(a)])
+        top_mid = np.array([c.start_x + c.length / 2, 0.0, math.tan(a) * c.length / 2])
+        half = (c.length / (2 * math.cos(a)), c.width / 2, self.THICKNESS / 2)
+        _add_box(ms, "terrain_slope", top_mid - half[2] * n, half,
+                 (math.cos(-a / 2), 0.0, math.sin(-a / 2), 0.0))
+
+    def height(self, x: Any, y: Any) -> np.ndarray:
+        """:math:`\\tan(a)(x - x_0)` over the slope, 0 elsewhere."""
+        c = self.config
+        x, y = np.broadcast_arrays(np.asarray(x, float), np.asarray(y, float))
+        on = (x >= c.start_x) & (x <= c.start_x + c.length) & (np.abs(y) <= c.width / 2)
+        return np.where(on, math.tan(math.radians(c.angle_deg)) * (x - c.start_x), 0.0)
+
+
+class Stairs(Terrain):
+    """Steps up along +x: :math:`h = r \\min(n, \\lceil (x - x_0) / d \\rceil)` on the flight."""
+
+    name = "stairs"
+    config_class = StairsConfig
+
+    def normal(self, x: float, y: float) -> np.ndarray:
+        """Vertical (the treads are level)."""
+        return np.array([0.0, 0.0, 1.0])
+
+    def check(self) -> None:
+        """Positive sizes and at least one step."""
+        c = self.config
+        _positive(c, "rise", "run", "landing", "width")
+        if not (isinstance(c.steps, int) and c.steps >= 1):
+            raise ConfigError(
+                f"terrain key 'steps': expected an integer >= 1, found {c.steps!r}", key="steps")
+
+    def _add(self, ms: Any) -> None:
+        """Add one box per step (the last one extended by the landing)."""
+        c = self.config
+        for i in range(1, c.steps + 1):
+            x0 = c.start_x + (i - 1) * c.run
+            depth = c.run + (c.landing if i == c.steps else 0.0)
+            _add_box(ms, f"terrain_step{i}", (x0 + depth / 2, 0.0, i * c.rise / 2),
+                     (depth / 2, c.width / 2, i * c.rise / 2))
+
+    def height(self, x: Any, y: Any) -> np.ndarray:
+        """Step height under ``(x, y)``, 0 off the flight."""
+        c = self.config
+        x, y = np.broadcast_arrays(np.asarray(x, float), np.asarray(y, float))
+        end = c.start_x + c.steps * c.run + c.landing
+        on = (x > c.start_x) & (x <= end) & (np.abs(y) <= c.width / 2)
+        step = np.clip(np.ceil((x - c.start_x) / c.run), 1, c.steps)
+        return np.where(on, c.rise * step, 0.0)
+
+
+class Rough(Terrain):
+    """A height field (``hfield``): seeded, smoothed noise in :math:`[0, A]`.
+
+    The grid has ``ncol`` columns along x and ``nrow`` rows along y; vertex
+    :math:`(r, c)` lies at :math:`x = x_c - s_x/2 + c\\,\\Delta_x`,
+    :math:`y = -s_y/2 + r\\,\\Delta_y`. MuJoCo splits each cell into two triangles
+    along the diagonal from :math:`(r, c)` to :math:`(r+1, c+1)`; :meth:`height`
+    interpolates on the same triangles, so it is the collision surface.
+    """
+
+    name = "rough"
+    config_class = RoughConfig
+    tilt_to_ground = False  # the robot starts level, its highest foot touching
+    BASE_DEPTH = 0.05  # m, thickness of the hfield's box below its lowest point
+
+    def check(self) -> None:
+        """Positive amplitude, sizes, resolution and smoothing; at least 3 x 3 vertices."""
+        c = self.config
+        _positive(c, "amplitude", "resolution", "smoothing")
+        if len(c.size) != 2 or min(c.size) <= 2 * max(c.resolution, c.margin):
+            raise ConfigError(
+                f"terrain key 'size': expected (x, y) extents larger than twice the margin "
+                f"and the resolution, found {c.size!r}", key="size")
+        if c.margin < 0:
+            raise ConfigError(
+                f"terrain key 'margin': expected >= 0 m, found {c.margin!r}", key="margin")
+
+    @functools.cached_property
+    def grid(self) -> np.ndarray:
+        """Normalised heights in [0, 1], shape (nrow, ncol) (rows along y)."""
+        from scipy.ndimage import gaussian_filter
+
+        c = self.config
+        ncol, nrow = (round(s / c.resolution) + 1 for s in c.size)
+        noise = np.random.default_rng(c.seed).standard_normal((nrow, ncol))
+        field = gaussian_filter(noise, c.smoothing / c.resolution, mode="reflect")
+        taper = [np.clip(np.minimum(np.arange(k), np.arange(k)[::-1]) * c.resolution
+                         / c.margin, 0, 1) if c.margin > 0 else np.ones(k) for k in (nrow, ncol)]
+        field = (field - field.min()) * np.outer(taper[0], taper[1])
+        return field / field.max()
+
+    def _add(self, ms: Any) -> None:
+        """Add the hfield asset and its geom (normalised data, elevation = amplitude)."""
+        import mujoco
+
+        c = self.config
+        nrow, ncol = self.grid.shape
+        ms.add_hfield(name=_HFIELD, nrow=nrow, ncol=ncol,
+                      size=[c.size[0] / 2, c.size[1] / 2, c.amplitude, self.BASE_DEPTH],
+                      userdata=self.grid.ravel().tolist())
+        ms.worldbody.add_geom(name=_HFIELD, type=mujoco.mjtGeom.mjGEOM_HFIELD,
+                              hfieldname=_HFIELD, pos=[c.center_x, 0.0, 0.0], **_floor_props(ms))
+
+    def height(self, x: Any, y: Any) -> np.ndarray:
+        """Heights on MuJoCo's triangles, 0 off the field."""
+        c, g = self.config, self.grid
+        nrow, ncol = g.shape
+        x, y = np.broadcast_arrays(np.asarray(x, float), np.asarray(y, float))
+        u = (x - c.center_x + c.size[0] / 2) / c.size[0] * (ncol - 1)
+        v = (y + c.size[1] / 2) / c.size[1] * (nrow - 1)
+        on = (u >= 0) & (u <= ncol - 1) & (v >= 0) & (v <= nrow - 1)
+        ci = np.clip(np.floor(u), 0, ncol - 2).astype(int)
+        ri = np.clip(np.floor(v), 0, nrow - 2).astype(int)
+        fu, fv = np.clip(u - ci, 0, 1), np.clip(v - ri, 0, 1)
+        h00, h11 = g[ri, ci], g[ri + 1, ci + 1]
+        h01, h10 = g[ri, ci + 1], g[ri + 1, ci]  # (row, col) offsets
+        lower = h00 + fu * (h01 - h00) + fv * (h11 - h01)  # triangle (0,0) (0,1) (1,1)
+        upper = h00 + fv * (h10 - h00) + fu * (h11 - h10)  # triangle (0,0) (1,0) (1,1)
+        z = np.where(fu >= fv, lower, upper)
+        return np.where(on, c.amplitude * z, 0.0)
+
+
+TERRAINS: dict[str, type[Terrain]] = {"flat": Flat, "slope": Slope, "stairs": Stairs,
+                                      "rough": Rough}
+
+
+def make_terrain(name: str, **params: Any) -> Terrain:
+    """Build terrain ``name`` with config fields ``params`` (others: defaults).
+
+    Raises
+    ------
+    UnknownNameError
+        If ``name`` is not one of :data:`TERRAINS`.
+    ConfigError
+        On an unknown parameter or a bad value.
+    """
+    if name not in TERRAINS:
+        raise UnknownNameError("terrain", name, list(TERRAINS))
+    cls = TERRAINS[name]
+    fields = {f.name for f in dataclasses.fields(cls.config_class)}
+    unknown = sorted(set(params) - fields)
+    if unknown:
+        raise ConfigError(
+            f"terrain {name!r}: unknown key(s) {', '.join(unknown)}; valid keys: "
+            f"{', '.join(sorted(fields)) or '(none)'}", key=unknown[0])
+    return cls(cls.config_class(**params))
+
+
+def terrain_from_config(config: Any) -> Terrain:
+    """The terrain of a config object (:class:`SlopeConfig` -> :class:`Slope`...)."""
+    for cls in TERRAINS.values():
+        if type(config) is cls.config_class:
+            return cls(config)
+    names = ", ".join(c.config_class.__name__ for c in TERRAINS.values())
+    raise ConfigError(f"terrain config: expected one of {names}, found {type(config).__name__}",
+                      key="terrain")
+
+
+def _quat_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Quaternion (w, x, y, z) of the smallest rotation taking unit vector ``a`` to ``b``."""
+    axis = np.cross(a, b)
+    sin = float(np.linalg.norm(axis))
+    if sin < 1e-12:
+        return np.array([1.0, 0.0, 0.0, 0.0])
+    half = 0.5 * math.atan2(sin, float(a @ b))
+    return np.array([math.cos(half), *(math.sin(half) * axis / sin)])
+
+
+def _quat_mul(p: np.ndarray, q: np.ndarray) -> np.ndarray:
+    w1, v1, w2, v2 = p[0], p[1:], q[0], q[1:]
+    return np.array([w1 * w2 - v1 @ v2, *(w1 * v2 + w2 * v1 + np.cross(v1, v2))])
