@@ -83,7 +83,20 @@ def measure(name: str, duration: float = DURATION, seed: int = 0) -> dict:
     z_ref = float(ctrl.z_base_ref)
     frame = log.frame
     lift = [c for c in frame.columns if c.startswith("ctrl.lu.liftoff.")]
+    out_push = None
+    if push:
+        vy = heading_velocity(log)[:, 1]
+        after = log.t >= 5.0
+        peak = int(np.argmax(np.abs(vy) * after))
+        settled = np.flatnonzero((log.t > log.t[peak]) & (np.abs(vy) < 0.05))
+        out_push = {"force_N": 50.0, "duration_s": 0.1, "t_s": 5.0,
+                    "peak_lateral_velocity": float(vy[peak]), "t_peak_s": float(log.t[peak]),
+                    "recovered_below_0.05_at_s": float(log.t[settled[0]]) if settled.size
+                    else None,
+                    "lateral_drift_m": float(log.field("base_pos")[-1, 1]
+                                             - log.field("base_pos")[after][0, 1])}
     return {
+        "push": out_push,
         "controller": controller, "gait": gait, "fell": bool(result.fell),
         "fall": dict(log.meta.fall) if log.meta.fall else None,
         "duration": float(log.t[-1] + 1 / log.meta.control_hz),
