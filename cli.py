@@ -121,10 +121,61 @@ def _run_import(args: argparse.Namespace) -> int:
     return 0
 
 
+def _tau_arg(text: str) -> str | float:
+    if text == "auto":
+        return text
+    try:
+        value = float(text)
+    except ValueError:
+        value = -1.0
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"expected 'auto' or a positive number of seconds, found {text!r}")
+    return value
+
+
+def _add_fit(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "fit",
+        help="fit the reward weights, horizon and Q function a controller optimises",
+        description="Inverse LQR on a log (streamed): policy regression, weight SDP, output-error "
+        "refinement; writes weights, identifiability intervals, tau and r2 to FIT.json.",
+    )
+    p.add_argument("log", metavar="LOG.parquet", help="log written by invopt (simulate or import)")
+    p.add_argument("--model", choices=("srb", "joint"), default="srb",
+                   help="reduced model: single rigid body (default) or joint space")
+    p.add_argument("--structure", choices=("diagonal", "block", "full"), default="diagonal",
+                   help="reward structure (default diagonal)")
+    p.add_argument("--tau", type=_tau_arg, default="auto", metavar="auto|SECONDS",
+                   help="discount time constant: auto (estimated, default) or seconds")
+    p.add_argument("--out", required=True, metavar="FIT.json", help="where to write the fit")
+    p.set_defaults(run=_run_fit)
+
+
+def _run_fit(args: argparse.Namespace) -> int:
+    from invopt.inverse.report import fit_log
+
+    pin_model = None
+    if args.model == "joint":
+        from controllers.robots import load_robot
+        from invopt.log import read_meta
+
+        pin_model = load_robot(read_meta(args.log).robot).pin_model
+    report = fit_log(args.log, args.out, model=args.model, structure=args.structure,
+                     tau=args.tau, pin_model=pin_model)
+    print(f"tau {report['tau']:.4g} s  r2 {report['r2']:.4f}  residual {report['residual']:.3g}  "
+          f"family dimension {report['family_dimension']}  ({report['normalisation']})")
+    for term, value in report["weights"].items():
+        lo, hi = report["intervals"][term]
+        print(f"  {term:24s} {value:12.6g}   [{lo:.6g}, {hi:.6g}]")
+    print(f"fit written to {args.out}")
+    return 0
+
+
 COMMANDS: tuple[Callable[[argparse._SubParsersAction], None], ...] = (
     _add_simulate,
     _add_config,
     _add_import,
+    _add_fit,
 )
 
 

@@ -86,6 +86,11 @@ class RewardStructure:
     force_terms: tuple[str, ...]
     state_basis: np.ndarray
     force_basis: np.ndarray
+    force_kind: str = ""
+
+    def __post_init__(self) -> None:
+        if not self.force_kind:
+            object.__setattr__(self, "force_kind", self.kind)
 
     @property
     def n(self) -> int:
@@ -111,7 +116,7 @@ class RewardStructure:
     def nonnegative(self) -> bool:
         """True when every basis matrix is PSD with disjoint support, so that
         :math:`\\theta \\ge 0` is equivalent to the PSD cones (the diagonal case)."""
-        return self.kind == "diagonal"
+        return self.kind == "diagonal" and self.force_kind == "diagonal"
 
     @property
     def normalisation(self) -> str:
@@ -209,6 +214,7 @@ def make_structure(
     force_names: Sequence[str],
     state_groups: Sequence[Group] | None = None,
     force_groups: Sequence[Group] | None = None,
+    force_kind: str | None = None,
 ) -> RewardStructure:
     """Build a :class:`RewardStructure`.
 
@@ -221,16 +227,21 @@ def make_structure(
     state_groups, force_groups : sequence of Group, optional
         Groups (default: one group holding every coordinate, untied; for
         ``diagonal`` that is one weight per coordinate).
+    force_kind : str, optional
+        Structure of :math:`H_F` when it differs from ``kind`` (the SRB's ``full``
+        uses a full 3x3 force block shared by the feet: ``block``).
 
     Raises
     ------
     UnknownNameError
         For an unknown ``kind``.
     """
-    if kind not in STRUCTURES:
-        raise UnknownNameError("reward structure", kind, STRUCTURES)
+    force_kind = kind if force_kind is None else force_kind
+    for k in (kind, force_kind):
+        if k not in STRUCTURES:
+            raise UnknownNameError("reward structure", k, STRUCTURES)
     sg = state_groups or [Group("x", (tuple(range(len(state_names))),), tuple(state_names))]
     fg = force_groups or [Group("F", (tuple(range(len(force_names))),), tuple(force_names))]
     st, sb = _side(kind, state_names, sg)
-    ft, fb = _side(kind, force_names, fg)
-    return RewardStructure(kind, tuple(st), tuple(ft), np.array(sb), np.array(fb))
+    ft, fb = _side(force_kind, force_names, fg)
+    return RewardStructure(kind, tuple(st), tuple(ft), np.array(sb), np.array(fb), force_kind)

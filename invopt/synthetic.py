@@ -295,9 +295,13 @@ def go2_srb_log(
     lin0 = srb.linearise(feet_rel, contact.mean(0), 0.0)
     H_X = lin0.T.T @ np.diag(w[:12]) @ lin0.T
     H_F = np.kron(np.eye(4), H3)
-    _, K0 = care(lin0.A, lin0.B, H_X, H_F, tau)
-    scale = noise_scale * np.array([0.02, 0.02, 0.02, 0.01, 0.01, 0.005, 0.05, 0.1, 0.05,
-                                    2.0, 2.0, 2.0])
+    # the excitation loop (states only; the logged forces follow the true policy below) is a
+    # stiff undiscounted LQR, so that the states stay near the stance whatever the weights
+    H_sim = lin0.T.T @ np.diag(w[:12] + np.array([10.0] * 6 + [1.0] * 6)) @ lin0.T
+    _, K0 = care(lin0.A, lin0.B, H_sim, H_F, None)
+    # process noise per sqrt(10 ms): rad, m, N m s, N s
+    scale = noise_scale * np.array([0.002, 0.002, 0.002, 0.001, 0.001, 0.001, 0.005, 0.01,
+                                    0.005, 0.2, 0.2, 0.2])
     e = _ar1(expm((lin0.A - lin0.B @ K0) * dt), rng.standard_normal((n_samples, 12)) * scale
              * np.sqrt(dt / 0.01))
     x_ref = np.array([0, 0, 0, 0, 0, z0, 0, 0, 0, 0, 0, 0], dtype=float)

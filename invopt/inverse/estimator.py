@@ -141,7 +141,8 @@ class InverseLQR:
         self.k_ = stats.S[model.n, model.n + 1 :] / stats.count + res.K @ (
             stats.S[: model.n, model.n] / stats.count)
         ssr = stats.ssr(res.K)
-        return self._finish(model, res, K_ls, ssr, ssr_ls, stats.sst(), stats.count * model.m)
+        return self._finish(model, res, K_ls, ssr, ssr_ls, stats.sst(), stats.count * model.m,
+                            K_ls.size)
 
     def fit_gain(self, K: np.ndarray, A: np.ndarray, B: np.ndarray,
                  T: np.ndarray | None = None) -> InverseLQR:
@@ -160,7 +161,7 @@ class InverseLQR:
         res_fun.K_ls, res_fun.Lc, res_fun.ssr_ls, res_fun.n_extra = K, np.eye(n), 0.0, 0
         res = self._solve(model, K, res_fun)
         mis = float(np.linalg.norm(res.K - K) ** 2)
-        return self._finish(model, res, K, mis, 0.0, float(np.linalg.norm(K) ** 2), 0)
+        return self._finish(model, res, K, mis, 0.0, float(np.linalg.norm(K) ** 2), 0, K.size)
 
     def score(self, log) -> float:
         """:math:`R^2` of the fitted policy's forces on ``log`` (higher is better)."""
@@ -239,7 +240,8 @@ class InverseLQR:
         H3 = self._struct.H_F(res.theta)[:3, :3]
         ssr = res_fun.ssr(res.P[6:], res.extra, np.linalg.inv(H3))
         n_obs = float(stats.n_stance.sum() * 3)
-        return self._finish(lm, res, K_bar, ssr, ssr_ls, stats.sst(), n_obs)
+        n_reg = 6 * (stats.n + 1) + (2 if self.structure == "diagonal" else 0)
+        return self._finish(lm, res, K_bar, ssr, ssr_ls, stats.sst(), n_obs, n_reg)
 
     def _tau_search(self, model, K, sdp) -> tuple[float | None, np.ndarray, float]:
         from scipy.optimize import minimize_scalar
@@ -266,17 +268,22 @@ class InverseLQR:
     def _solve(self, model: LinearModel, K: np.ndarray, res_fun) -> _Result:
         sg = model.state_groups or None
         fg = model.force_groups or None
-        s = make_structure(self.structure, model.state_names, model.force_names, sg, fg)
+        # the SRB policy statistics need force weights shared by the feet: its "full"
+        # structure is a full H_X with a full 3x3 force block shared by the feet
+        fk = "block" if (model.name == "srb" and self.structure == "full") else None
+        s = make_structure(self.structure, model.state_names, model.force_names, sg, fg, fk)
         self._struct = s
         sdp = _sdp.WeightSDP(s, model.m * model.n)
         self._sdp = sdp
         tau, theta, _ = self._tau_search(model, K, sdp)
         if s.nonnegative:
-            theta = np.maximum(theta, 1e-9 * theta.max())
+            theta = np.maximum(theta, 1e-3 * theta.max())  # log-parameters need room to move
         extra = res_fun.initial_extra()
         if self.refine:
             theta, tau, extra = self._refine(model, s, theta, tau, extra, res_fun)
-        theta = s.normalise(theta)
+        normalised = s.normalise(theta)
+        extra = extra * (normalised[0] / theta[0])  # the affine term scales with P
+        theta = normalised
         T = model.T
         P, Kf = care(model.A, model.B, T.T @ s.H_X(theta) @ T, s.H_F(theta), tau)
         return _Result(theta, tau, P, Kf, extra)
@@ -321,7 +328,10 @@ class InverseLQR:
         th, t, ex = unpack(x)
         return th, t, ex
 
-    def _finish(self, model, res: _Result, K_data, ssr, ssr_ls, sst, n_obs) -> InverseLQR:
+    def _finish(self, model, res: _Result, K_data, ssr, ssr_ls, sst, n_obs, n_reg) -> InverseLQR:
+        """Set the learned attributes. ``explained_`` tests the excess output error of the
+        structured policy over the free regression (``n_reg`` parameters) against
+        :math:`\\sigma^2 \\chi^2_{dof}` (mean + 5 sd), :math:`\\sigma^2` from the regression residual."""
         s = self._struct
         theta = res.theta
         self.model_, self.structure_ = model, s
@@ -336,13 +346,14 @@ class InverseLQR:
         _, best = self._sdp.solve(L, scale)
         best = min(best, float(np.linalg.norm(L @ theta)))
         eps = best * (1 + self.interval_rtol) + self.interval_atol * np.linalg.norm(L * scale)
-        iv = self._sdp.intervals(L, eps, scale)
+        iv = self._sdp.intervals(L, eps, scale, theta)
         self.intervals_ = {t: (float(lo), float(hi)) for t, (lo, hi) in zip(s.terms, iv, strict=True)}
         excess = max(ssr - ssr_ls, 0.0)
         self.residual_ = float(np.sqrt(excess / max(sst - ssr_ls, 1e-300)))
         self.r2_ = float(1.0 - ssr / max(sst, 1e-300))
-        dof = max(K_data.size - s.n_params, 1)
-        sigma2 = ssr_ls / max(n_obs - K_data.size, 1.0) if n_obs else 0.0
+        n_fit = s.n_params - 1 + int(self.tau == "auto") + len(res.extra)
+        dof = max(n_reg - n_fit, 1)
+        sigma2 = ssr_ls / max(n_obs - n_reg, 1.0) if n_obs else 0.0
         self.explained_ = bool(
             excess <= sigma2 * (dof + 5 * np.sqrt(2 * dof)) + 1e-12 * max(sst - ssr_ls, 1e-300))
         return self

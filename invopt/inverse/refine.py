@@ -28,7 +28,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from invopt.errors import InfeasibleFitError
+from invopt.errors import InfeasibleFitError, ShapeError
 from invopt.inverse.sdp import lyapunov_terms
 from invopt.lqr import care, lyap_batch
 from invopt.models import LinearModel, SRBModel
@@ -156,7 +156,7 @@ def levenberg_marquardt(
             try:
                 step = np.linalg.solve(H + lam * np.diag(d), -g)
                 r_new, J_new = fun(x + step)
-            except (InfeasibleFitError, np.linalg.LinAlgError):
+            except (InfeasibleFitError, ShapeError, np.linalg.LinAlgError, FloatingPointError):
                 lam *= 10.0
                 continue
             c_new = float(r_new @ r_new)

@@ -92,6 +92,7 @@ def family_dimension(L: np.ndarray, rtol: float = 1e-7) -> int:
 
 
 _OK = ("optimal", "optimal_inaccurate")
+FAR = 0.1  # inverse radius of the far box on exact-family directions (see intervals)
 
 
 class WeightSDP:
@@ -124,32 +125,30 @@ class WeightSDP:
             raise InfeasibleFitError("internal: the weight SDP is not DPP")
 
     def _box(self, cp, p: int):
-        """Interval SDP in the coordinates :math:`\\theta = Z v` that map the sublevel
-        set :math:`\\|\\mathcal{L}\\theta\\| \\le \\epsilon` to
-        :math:`\\|\\mathrm{mask} \\odot v\\| \\le 1` (SVD of :math:`\\mathcal{L}`; exact-family
-        directions free), which stays well conditioned however small epsilon is."""
+        """Interval SDP in coordinates :math:`\\theta = \\theta_c + Z v` (see :meth:`intervals`)."""
         s = self.structure
         pX = len(s.state_terms)
         v = cp.Variable(p, name="v")
         self.Z = cp.Parameter((p, p), name="Z")
+        self.center = cp.Parameter(p, name="center")
         self.mask = cp.Parameter(p, nonneg=True, name="mask")
         self.cZ = cp.Parameter(p, name="cZ")
-        trace = np.array([0.0] * pX + [np.trace(E) for E in s.force_basis])
+        self._trace_full = np.array([0.0] * pX + [np.trace(E) for E in s.force_basis])
         self.trZ = cp.Parameter(p, name="trZ")
-        self._trace_full = trace
-        cons = [self.trZ @ v == s.m, cp.norm(cp.multiply(self.mask, v), 2) <= 1.0]
+        self.tr_rhs = cp.Parameter(name="tr_rhs")
+        cons = [self.trZ @ v == self.tr_rhs, cp.norm(cp.multiply(self.mask, v), 2) <= 1.0]
         self._flatZ = []
         if s.nonnegative:
-            cons.append(self.Z @ v >= 0)
+            cons.append(self.Z @ v + self.center >= 0)
         else:
             for sl, basis in ((slice(0, pX), s.state_basis), (slice(pX, None), s.force_basis)):
                 k = basis.shape[1]
-                H = cp.Variable((k, k), symmetric=True)
-                par = cp.Parameter((k * k, p))
+                par, off = cp.Parameter((k * k, p)), cp.Parameter(k * k)
                 full = np.zeros((k * k, p))
                 full[:, sl] = basis.reshape(len(basis), -1).T
-                self._flatZ.append((par, full))
-                cons += [cp.vec(H, order="C") == par @ v, H >> 0]
+                self._flatZ.append((par, off, full))
+                H = cp.reshape(par @ v + off, (k, k), order="C")
+                cons.append(0.5 * (H + H.T) >> 0)
         self.v = v
         return cp.Problem(cp.Minimize(self.cZ @ v), cons)
 
@@ -168,9 +167,9 @@ class WeightSDP:
             return [*cons, u >= 0]
         for sl, basis in ((slice(0, pX), s.state_basis), (slice(pX, None), s.force_basis)):
             k = basis.shape[1]
-            H = cp.Variable((k, k), symmetric=True)
             flat = basis.reshape(len(basis), -1).T  # column-major == row-major (symmetric)
-            cons += [cp.vec(H, order="C") == self._param(cp, flat, sl) @ u[sl], H >> 0]
+            H = cp.reshape(self._param(cp, flat, sl) @ u[sl], (k, k), order="C")
+            cons.append(0.5 * (H + H.T) >> 0)
         return cons
 
     def _set(self, L: np.ndarray, scale: np.ndarray) -> float:
@@ -188,9 +187,13 @@ class WeightSDP:
         tight = {"tol_gap_abs": 1e-11, "tol_gap_rel": 1e-11, "tol_feas": 1e-11,
                  "tol_ktratio": 1e-9}
         error = None
-        for opts in (tight, {}):
+        # Clarabel (tight, then default settings, then its faer backend); SCS as a last resort
+        chain = [(cp.CLARABEL, tight), (cp.CLARABEL, {}),
+                 (cp.CLARABEL, {"direct_solve_method": "faer"}),
+                 (cp.SCS, {"eps": 1e-8, "max_iters": 4000})]
+        for solver, opts in chain:
             try:
-                problem.solve(solver=cp.CLARABEL, **opts)
+                problem.solve(solver=solver, **opts)
             except cp.error.SolverError as exc:
                 error = exc
                 continue
@@ -223,35 +226,58 @@ class WeightSDP:
         theta = np.asarray(self.u.value, dtype=float) * scale
         return theta, float(np.linalg.norm(L @ theta))
 
-    def intervals(self, L: np.ndarray, eps: float, scale: np.ndarray) -> np.ndarray:
+    def intervals(
+        self, L: np.ndarray, eps: float, scale: np.ndarray, theta: np.ndarray
+    ) -> np.ndarray:
         """(p, 2) min and max of each normalised weight s.t. :math:`\\|\\mathcal{L}\\theta\\| \\le \\epsilon`.
 
-        ``scale`` (p,): a positive typical magnitude of each weight. Unbounded
-        directions give infinite ends.
+        With the SVD :math:`\\mathcal{L}\\,\\mathrm{diag}(s) = U \\Sigma V^T` the sublevel
+        set is :math:`\\theta = s \\odot V w`, :math:`\\|\\Sigma w\\| \\le \\epsilon`:
+        directions with :math:`\\sigma_i \\approx 0` are the exact-solution family
+        (free, bounded only by the cones and the normalisation; a far box of
+        100 p times the weights' scale stands for infinity and ends on it are reported
+        infinite); directions of width :math:`\\epsilon/\\sigma_i < 10^{-3}` are fixed
+        at ``theta`` and their exact contribution :math:`\\|Z_{j,thin}\\|_2` is added to
+        the ends afterwards (this keeps the conic problem well scaled however
+        small epsilon is); the others are variables in the scaled ball.
+
+        Parameters
+        ----------
+        L : ndarray (rows, p)
+        eps : float
+        scale : ndarray (p,)
+            Positive typical magnitude of each weight.
+        theta : ndarray (p,)
+            A point of the set (the estimate).
         """
-        Ls = L * scale[None, :]
-        _, sig, Vt = np.linalg.svd(Ls, full_matrices=False)
+        _, sig, Vt = np.linalg.svd(L * scale[None, :], full_matrices=True)
         p = self.structure.n_params
         sv = np.zeros(p)
         sv[: len(sig)] = sig
-        V = np.zeros((p, p))
-        V[:, : len(Vt)] = Vt.T
-        if len(Vt) < p:  # complete the basis of the null space
-            V[:, len(Vt):] = np.linalg.svd(Vt, full_matrices=True)[2][len(Vt):].T
+        V = Vt.T
         free = sv <= 1e-13 * max(sv.max(), 1e-300)
         width = np.where(free, 10.0 * np.sqrt(p), eps / np.where(free, 1.0, sv))
-        Z = scale[:, None] * V * width[None, :]
-        self.Z.value = Z
-        self.mask.value = (~free).astype(float)
-        self.trZ.value = self._trace_full @ Z
-        for par, full in self._flatZ:
-            par.value = full @ Z
+        thin = ~free & (width < 1e-3)
+        Zall = scale[:, None] * V * width[None, :]
+        Z = np.where(thin[None, :], 0.0, Zall)
+        w_c = V.T @ (theta / scale)
+        center = scale * (V[:, thin] @ w_c[thin])
+        slack = np.linalg.norm(Zall[:, thin], axis=1)
+        self._fill(Z, center, np.where(free, FAR / np.sqrt(p), 1.0))
         out = np.zeros((p, 2))
         for j in range(p):
             for col, sign in ((0, 1.0), (1, -1.0)):
                 self.cZ.value = sign * Z[j]
-                if self._solve(self.box, f"interval SDP of weight {self.structure.terms[j]!r}"):
-                    out[j, col] = float(Z[j] @ self.v.value)
-                else:  # the sublevel set is unbounded in this direction
+                ok = self._solve(self.box, f"interval SDP of weight {self.structure.terms[j]!r}")
+                if ok and np.linalg.norm(self.v.value[free]) < 0.5 * np.sqrt(p) / FAR:
+                    out[j, col] = float(Z[j] @ self.v.value + center[j]) - sign * slack[j]
+                else:  # the exact-solution family is unbounded in this direction
                     out[j, col] = -np.inf if sign > 0 else np.inf
         return out
+
+    def _fill(self, Z: np.ndarray, center: np.ndarray, mask: np.ndarray) -> None:
+        self.Z.value, self.center.value, self.mask.value = Z, center, mask
+        self.trZ.value = self._trace_full @ Z
+        self.tr_rhs.value = self.structure.m - float(self._trace_full @ center)
+        for par, off, full in self._flatZ:
+            par.value, off.value = full @ Z, full @ center
