@@ -167,3 +167,23 @@ def test_configs_round_trip_through_toml(tmp_path):
     path.write_text("[command]\nschedule = [[0.0, 0.3, 0.0, 0.0], [1.0, 0.6, 0.0, 0.2]]\n")
     cfg = load_toml(path, LocomotionConfig, base=LocomotionConfig())
     assert cfg.command.schedule == ((0.0, 0.3, 0.0, 0.0), (1.0, 0.6, 0.0, 0.2))
+
+
+def test_inverse_kkt_recovers_the_weights_from_the_logged_plans(trot):
+    from invopt.inverse.kkt import KKT_TERMS, InverseKKT
+
+    ctrl, result = trot
+    cfg = ctrl.mpc.config
+    frame = result.log.frame
+    rows = frame[frame["ctrl.mpc.new_solve"] > 0.5].iloc[5:200]
+    cols = [f"ctrl.mpc.force.{k}.{leg}.{a}" for k in range(10) for leg in LEGS for a in "xyz"]
+    plans, forces = [], []
+    for _, row in rows.iterrows():
+        qp = rebuild_qp(row, cfg.state_weights, cfg.force_weight)  # weights unused by the fit
+        plans.append(qp)
+        forces.append(row[cols].to_numpy(float)[qp.columns])
+    est = InverseKKT().fit_plans(plans, forces)
+    w = np.asarray(cfg.state_weights)
+    truth = np.append(w, cfg.force_weight) / w.sum()
+    fitted = np.array([est.weights_[t] for t in KKT_TERMS])
+    np.testing.assert_allclose(fitted, truth, rtol=1e-6, atol=1e-9)
