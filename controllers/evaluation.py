@@ -132,24 +132,10 @@ class Trial:
 class TrialRecord:
     """Outcome of one trial (errors over the measurement window; see the module text).
 
-    Attributes
-    ----------
-    kind, label : str
-        ``push`` / ``noise`` / ``terrain`` and what was done ("push 52 N at 135 deg...").
-    seed : int
-        The trial's simulation seed.
-    survived : bool
-        No fall detected; ``fall_time`` (s) and ``fall_reason`` otherwise.
-    vel_err_mean, vel_err_max : float
-        Heading-frame planar velocity error, m/s.
-    height_err_mean, height_err_max : float
-        Base height above the local ground minus the reference, absolute, m.
-    tilt_mean, tilt_max : float
-        Base tilt from the vertical, rad.
-    distance : float
-        Forward progress of the base along x, m.
-    wall_time : float
-        Wall time of the trial, s (the only field that differs between runs).
+    ``kind`` (push / noise / terrain), ``label`` (what was done), ``seed`` (of the run),
+    ``survived`` (else ``fall_time``, s, and ``fall_reason``), the mean and maximum of
+    the velocity error (m/s), the height error (m) and the tilt (rad), ``distance`` (base
+    progress along x, m) and ``wall_time`` (s; the only field that differs between runs).
     """
 
     kind: str
@@ -212,7 +198,8 @@ class StabilityResult:
 
 @dataclasses.dataclass(frozen=True)
 class AdaptabilityResult:
-    """Terrains; ``relative[name][metric]`` is the terrain's error over the flat one's."""
+    """Terrains. ``relative[name][metric]`` is the terrain's value over flat's, ``excess``
+    the difference (useful when flat's error is nearly 0, as for a stand)."""
 
     controller: str
     robot: str
@@ -220,6 +207,7 @@ class AdaptabilityResult:
     trials: tuple[TrialRecord, ...]
     by_terrain: Mapping[str, TrialRecord]
     relative: Mapping[str, Mapping[str, float]]
+    excess: Mapping[str, Mapping[str, float]]
     overall: Aggregate
     how: str
     wall_time: float
@@ -232,10 +220,9 @@ class Executor(Protocol):
 
 
 class SequentialExecutor:
-    """In this process, one after the other."""
+    """In this process, one after the other: ``[fn(item) for item in items]``."""
 
     def map(self, fn: Callable[[Any], Any], items: Iterable[Any]) -> list[Any]:
-        """``[fn(item) for item in items]``."""
         return [fn(item) for item in items]
 
 
@@ -304,6 +291,12 @@ def _setup(controller: str, robot: Any, config: Any, command: Mapping[str, Any] 
     return bot, config, "velocity"
 
 
+def _run(trials: list[Trial], executor: Executor | None) -> tuple[tuple[TrialRecord, ...], float]:
+    start = time.perf_counter()
+    records = tuple((executor or SequentialExecutor()).map(run_trial, trials))
+    return records, time.perf_counter() - start
+
+
 def _sim(ev: EvaluationConfig, seed: int, **changes: Any) -> SimConfig:
     return SimConfig(duration=ev.duration, seed=seed, initial=ev.initial, **changes)
 
@@ -351,9 +344,7 @@ def evaluate_stability(controller: str, robot: Any = "go2", config: Any = None,
                                for f in dataclasses.fields(SensorNoise)})
         trials.append(Trial("noise", f"sensor noise x{level:g}", controller, bot, config,
                             _sim(ev, s, noise=noise), None, ev.settle))
-    start = time.perf_counter()
-    records = tuple((executor or SequentialExecutor()).map(run_trial, trials))
-    wall = time.perf_counter() - start
+    records, wall = _run(trials, executor)
     how = (f"{len(pushes)} trials of {ev.duration:g} s on flat ground, each with one horizontal "
            f"push of {ev.push_force[0]:g}-{ev.push_force[1]:g} N for "
            f"{ev.push_duration[0]:g}-{ev.push_duration[1]:g} s starting at "
@@ -376,9 +367,10 @@ def evaluate_adaptability(controller: str, robot: Any = "go2", config: Any = Non
     """Survival and tracking on each terrain of ``evaluation.terrains``, and ratios to flat.
 
     Parameters and errors as :func:`evaluate_stability`; an unknown terrain name raises
-    :class:`~invopt.errors.UnknownNameError`. ``relative`` holds, per terrain, the ratios
-    of ``vel_err_mean``, ``height_err_mean``, ``tilt_mean`` and ``distance`` to flat's
-    (``nan`` when flat's value is 0 or flat is not evaluated).
+    :class:`~invopt.errors.UnknownNameError`. ``relative`` and ``excess`` hold, per
+    terrain, the ratios and differences of ``vel_err_mean``, ``height_err_mean``,
+    ``tilt_mean`` and ``distance`` to flat's (``nan`` when flat's value is 0 or flat is
+    not evaluated).
     """
     from controllers.sim.terrain import make_terrain
 
@@ -389,24 +381,24 @@ def evaluate_adaptability(controller: str, robot: Any = "go2", config: Any = Non
     seeds = _trial_seeds(ev.seed + 1, len(terrains))
     trials = [Trial("terrain", t.name, controller, bot, config, _sim(ev, s), t.config,
                     ev.settle) for t, s in zip(terrains, seeds, strict=True)]
-    start = time.perf_counter()
-    records = tuple((executor or SequentialExecutor()).map(run_trial, trials))
-    wall = time.perf_counter() - start
+    records, wall = _run(trials, executor)
     by = {t.name: r for t, r in zip(terrains, records, strict=True)}
-    relative = {name: _ratios(r, by.get("flat")) for name, r in by.items()}
+    flat = by.get("flat")
+    relative = {name: _compare(r, flat, ratio=True) for name, r in by.items()}
+    excess = {name: _compare(r, flat, ratio=False) for name, r in by.items()}
     how = (f"one {ev.duration:g} s trial per terrain ({'; '.join(repr(t) for t in terrains)}), "
            f"no push or noise; initial pose {ev.initial!r} placed on the terrain at the "
            f"origin heading +x; errors from t = {ev.settle:g} s, height above the local "
            f"ground; seed {ev.seed}; tracking = {tracking} error; ratios are terrain / flat")
-    return AdaptabilityResult(controller, bot.name, tracking, records, by, relative,
+    return AdaptabilityResult(controller, bot.name, tracking, records, by, relative, excess,
                               Aggregate.of(records), how, wall)
 
 
-def _ratios(r: TrialRecord, flat: TrialRecord | None) -> dict[str, float]:
+def _compare(r: TrialRecord, flat: TrialRecord | None, ratio: bool) -> dict[str, float]:
     out = {}
     for key in ("vel_err_mean", "height_err_mean", "tilt_mean", "distance"):
-        base = getattr(flat, key) if flat is not None else 0.0
-        out[key] = getattr(r, key) / base if base != 0 else math.nan
+        value, base = getattr(r, key), math.nan if flat is None else getattr(flat, key)
+        out[key] = (value / base if base != 0 else math.nan) if ratio else value - base
     return out
 
 
