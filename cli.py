@@ -38,6 +38,9 @@ def _add_simulate(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--vx", type=float, default=None, help="forward velocity command, m/s")
     p.add_argument("--vy", type=float, default=None, help="lateral velocity command, m/s")
     p.add_argument("--yaw-rate", type=float, default=None, help="yaw-rate command, rad/s")
+    p.add_argument(
+        "--terrain", default=None, metavar="NAME", help="flat, slope, stairs or rough terrain"
+    )
     p.add_argument("--out", required=True, metavar="LOG.parquet", help="where to write the log")
     p.set_defaults(run=_run_simulate)
 
@@ -55,6 +58,7 @@ def _run_simulate(args: argparse.Namespace) -> int:
         vx=args.vx,
         vy=args.vy,
         yaw_rate=args.yaw_rate,
+        terrain=args.terrain,
     )
     path = result.log.write(args.out)
     print(result.summary())

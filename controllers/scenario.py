@@ -38,6 +38,7 @@ def simulate_command(
     vx: float | None = None,
     vy: float | None = None,
     yaw_rate: float | None = None,
+    terrain: str | None = None,
 ) -> SimResult:
     """Run a controller's standard scenario (the ``invopt simulate`` command).
 
@@ -53,11 +54,14 @@ def simulate_command(
         TOML overrides of the controller's default config (keys of ``invopt config show``).
     gait, vx, vy, yaw_rate : optional
         Locomotion command, for controllers that take one.
+    terrain : str, optional
+        A terrain name of :data:`controllers.sim.terrain.TERRAINS` with its default config
+        (the robot is placed on it at the origin); ``None``: the flat floor alone.
 
     Raises
     ------
     UnknownNameError
-        On an unknown controller or robot.
+        On an unknown controller, robot or terrain.
     ConfigError
         On a bad config file, key or value, or a command given to a controller without one.
     """
@@ -81,4 +85,9 @@ def simulate_command(
     else:
         config = entry.apply_command(config, **command)
     sim = scenario_config(controller, duration, seed)
-    return Simulator(bot, sim).run(entry.make(bot, config))
+    world = None
+    if terrain is not None:
+        from controllers.sim.terrain import make_terrain
+
+        world = make_terrain(terrain)
+    return Simulator(bot, sim, world).run(entry.make(bot, config))

@@ -261,3 +261,17 @@ def test_terrains_pickle_with_their_config():
     u = pickle.loads(pickle.dumps(t))
     assert dataclasses.asdict(u.config) == dataclasses.asdict(t.config)
     np.testing.assert_array_equal(u.grid, t.grid)
+
+
+def test_simulate_command_and_cli_take_a_terrain(tmp_path, capsys):
+    from cli import main
+    from controllers.scenario import simulate_command
+
+    result = simulate_command("position", duration=0.1, terrain="slope")
+    _, qx, qy, _ = result.log.field("base_quat")[0]
+    assert math.acos(1 - 2 * (qx * qx + qy * qy)) == pytest.approx(math.radians(10.0), abs=1e-6)
+    with pytest.raises(UnknownNameError, match=r"unknown terrain 'lava'"):
+        simulate_command("position", duration=0.1, terrain="lava")
+    out = tmp_path / "log.parquet"
+    assert main(["simulate", "--terrain", "lava", "--out", str(out)]) == 2
+    assert "unknown terrain 'lava'" in capsys.readouterr().err and not out.exists()
