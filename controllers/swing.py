@@ -40,8 +40,8 @@ class SwingConfig:
         Apex height :math:`h` above the lift-off height, m (MIT: 0.06).
     kp : tuple of 3 floats
         Swing Cartesian stiffness in the body frame (x, y, z), N/m. MIT's
-        Mini Cheetah uses (700, 700, 150); the default here scales it by the
-        Go2/Mini-Cheetah mass ratio 15.2 / 9 ~ 1.7.
+        Mini Cheetah uses (700, 700, 150); the defaults are these times about 1.7
+        (rounded), close to the Go2/Mini-Cheetah mass ratio 16.1 / 9 = 1.79.
     kd : tuple of 3 floats
         Swing Cartesian damping, N s/m (MIT: 7 each; scaled likewise).
     stance_kd : tuple of 3 floats
