@@ -241,3 +241,15 @@ def test_plan_columns_layout():
     assert len(cols) == len(set(cols))
     assert cols[0] == "ctrl.mpc.ref.0.roll" and f"ctrl.mpc.force.9.{LEGS[-1]}.z" in cols
     assert all(c.startswith("ctrl.mpc.") for c in cols)
+
+
+def test_reference_model_reports_an_unsolved_problem(monkeypatch):
+    from controllers.mpc.reference import ReferenceMPC
+    from invopt.errors import InfeasibleFitError
+
+    ref = ReferenceMPC(10, np.asarray(CFG.state_weights), CFG.force_weight, CFG.mu)
+    x0, X_ref, contacts, r, yaw = random_problem(np.random.default_rng(9))
+    Ad, Bd = discrete_srb(MASS, world_inertia(INERTIA_B, yaw), r, yaw, 0.026)
+    monkeypatch.setattr(ref.problem, "solve", lambda **kwargs: None)  # a solver that gave up
+    with pytest.raises(InfeasibleFitError, match="reference MPC problem not solved"):
+        ref.solve(x0, X_ref, contacts, Ad, Bd, CFG.f_max)

@@ -187,3 +187,10 @@ def test_inverse_kkt_recovers_the_weights_from_the_logged_plans(trot):
     truth = np.append(w, cfg.force_weight) / w.sum()
     fitted = np.array([est.weights_[t] for t in KKT_TERMS])
     np.testing.assert_allclose(fitted, truth, rtol=1e-6, atol=1e-9)
+
+
+def test_command_rate_limits_must_be_positive():
+    from controllers.commands import CommandConfig, CommandFilter
+
+    with pytest.raises(ConfigError, match="max_accel / max_yaw_accel: expected positive"):
+        CommandFilter(CommandConfig(max_yaw_accel=0.0), dt=0.002)
