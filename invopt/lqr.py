@@ -123,8 +123,9 @@ def care(
         When the Riccati equation has no stabilising solution.
     """
     A, B, H_X, H_F = _check_problem(A, B, H_X, H_F)
+    At = shifted(A, tau)
     try:
-        P = sla.solve_continuous_are(shifted(A, tau), B, H_X, H_F)
+        P = sla.solve_continuous_are(At, B, H_X, H_F)
     except (np.linalg.LinAlgError, ValueError) as exc:
         raise InfeasibleFitError(
             f"the Riccati equation has no stabilising solution ({exc}); check that (A, B) is "

@@ -336,11 +336,30 @@ def stream(
         batches = source
     if isinstance(model, SRBModel):
         stats = SRBStats.zeros(12, len(model.feet))
-        for b in batches:
+        for start, b in _checked(batches):
             stats.update(model, b)
         return stats
     nj = len(model.joint_names)
     stats = AffineStats.zeros(2 * nj, nj)
-    for b in batches:
+    for start, b in _checked(batches):
         stats.update(*model.samples(b))
     return stats
+
+
+def _checked(batches: Iterable[pd.DataFrame]):
+    """Yield (first row, batch), refusing non-finite values as :meth:`Log.validate` does."""
+    from invopt.errors import LogSchemaError
+
+    start = 0
+    for b in batches:
+        values = b.select_dtypes(include="number")
+        bad = ~np.isfinite(values.to_numpy(dtype=float))
+        if bad.any():
+            row, col = np.argwhere(bad)[0]
+            raise LogSchemaError(
+                f"column {values.columns[col]!r} has a non-finite value at row {start + row}; "
+                "drop or interpolate those rows before fitting",
+                column=str(values.columns[col]),
+            )
+        yield start, b
+        start += len(b)

@@ -36,6 +36,7 @@ __all__ = [
     "closed_loop",
     "go2_srb",
     "go2_srb_log",
+    "joint_log",
     "random_system",
     "true_weights",
 ]
@@ -340,3 +341,67 @@ def go2_srb_log(
     ref = {REF_PREFIX + s: np.full(n_samples, v0) for s, v0 in zip(MPC_STATE_NAMES, x_ref, strict=True)}
     truth = {"weights": w, "tau": tau, "G": G, "names": MPC_STATE_NAMES + ("fx", "fy", "fz")}
     return Log.from_arrays(meta, fields, extra=ref), truth
+
+
+def joint_log(
+    pin_model,
+    n_samples: int,
+    q0: np.ndarray | None = None,
+    tau: float = 0.5,
+    force_noise: float = 0.0,
+    seed: int = 0,
+    batch_size: int = 65536,
+):
+    """A synthetic joint-space log of a fixed-base Pinocchio model under a known reward.
+
+    The torques follow :math:`\\tau = k - K e` with :math:`e = (q - q_0, M(q_0)\\dot q)`
+    and :math:`K` the discounted LQR gain of the joint-space linearisation at
+    :math:`q_0` = the mean joint angles of the first ``batch_size`` rows (exactly
+    the linearisation :class:`invopt.inverse.InverseLQR` uses), so recovery is an
+    exact oracle. Returns the log and ``{"weights", "tau", "names"}``.
+    """
+    from scipy.linalg import expm
+
+    from invopt.log import Log, LogMeta
+    from invopt.models import JointModel
+
+    rng = np.random.default_rng(seed)
+    jm = JointModel.from_pinocchio(pin_model, q0)
+    lm = jm.linearise()
+    n, m = lm.n, lm.m
+    w = true_weights(n + m, rng)
+    H_F = np.diag(w[n:])
+    H_sim = lm.T.T @ np.diag(w[:n] + 10.0) @ lm.T
+    _, K_sim = care(lm.A, lm.B, H_sim, H_F, None)
+    Acl = lm.A - lm.B @ K_sim
+    dt = 1.0 / float(np.median(np.abs(np.linalg.eigvals(Acl))))
+    e = _ar1(expm(Acl * dt), rng.standard_normal((n_samples, n)) * np.sqrt(dt) * 0.1)
+    q = jm.q0 + e[:, :m]
+    dq = e[:, m:] @ np.linalg.inv(jm.M).T
+    jm2 = JointModel.from_pinocchio(pin_model, q[:batch_size].mean(0), jm.joint_names)
+    lm2 = jm2.linearise()
+    _, K = care(lm2.A, lm2.B, lm2.T.T @ np.diag(w[:n]) @ lm2.T, H_F, tau)
+    e2, _ = jm2.samples(_frame(jm.joint_names, q, dq))
+    torque = rng.standard_normal(m) - e2 @ K.T
+    torque = torque + force_noise * torque.std(0) * rng.standard_normal(torque.shape)
+    meta = LogMeta(robot="synthetic", joint_names=jm.joint_names, feet=(),
+                   controller="synthetic-joint-lqr", seed=seed, source_format="synthetic",
+                   extra={"tau": tau, "force_noise": force_noise})
+    N = n_samples
+    fields = {
+        "t": np.arange(N) * dt, "base_pos": np.zeros((N, 3)),
+        "base_quat": np.tile([1.0, 0.0, 0.0, 0.0], (N, 1)), "base_lin_vel": np.zeros((N, 3)),
+        "base_ang_vel": np.zeros((N, 3)), "q": q, "dq": dq, "tau": torque,
+        "foot_pos": np.zeros((N, 0, 3)), "contact": np.zeros((N, 0), bool),
+        "grf": np.zeros((N, 0, 3)),
+    }
+    return Log.from_arrays(meta, fields), {"weights": w, "tau": tau, "names": lm.state_names + lm.force_names}
+
+
+def _frame(joints, q, dq):
+    import pandas as pd
+
+    cols = {f"q.{j}": q[:, i] for i, j in enumerate(joints)}
+    cols.update({f"dq.{j}": dq[:, i] for i, j in enumerate(joints)})
+    cols.update({f"tau.{j}": np.zeros(len(q)) for j in joints})
+    return pd.DataFrame(cols)

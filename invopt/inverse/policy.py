@@ -10,7 +10,7 @@ the least-squares :math:`M = [-G, g]` of
 
 is linear; the two free ratios of :math:`h` (its scale is the normalisation
 :math:`\\mathrm{mean}(h) = 1`) are found by a 2-D Nelder-Mead search of the
-profiled residual.
+profiled residual (a 15 x 15 grid over +-7 in log ratio, then refined).
 """
 
 from __future__ import annotations
@@ -60,7 +60,10 @@ def regress_srb(res: SRBResidual, search_h: bool = True) -> tuple[np.ndarray, np
         return _solve(Phi, res.Omega, np.diag(1.0 / h_of(u)))[1]
 
     u = np.zeros(2)
-    if search_h:
+    if search_h:  # coarse grid over three decades each way, then Nelder-Mead
+        grid = np.linspace(-7.0, 7.0, 15)
+        u = min(([a, b] for a in grid for b in grid), key=lambda g: cost(np.asarray(g)))
+        u = np.asarray(u, dtype=float)
         opt = minimize(cost, u, method="Nelder-Mead",
                        options={"xatol": 1e-10, "fatol": 1e-14 * max(cost(u), 1e-300),
                                 "maxiter": 2000})
