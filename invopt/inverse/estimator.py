@@ -141,8 +141,11 @@ class InverseLQR:
         self.k_ = stats.S[model.n, model.n + 1 :] / stats.count + res.K @ (
             stats.S[: model.n, model.n] / stats.count)
         ssr = stats.ssr(res.K)
-        return self._finish(model, res, K_ls, ssr, ssr_ls, stats.sst(), stats.count * model.m,
-                            K_ls.size)
+        beta = np.linalg.solve(stats.zz, stats.S[: model.n + 1, model.n + 1 :])
+        per_channel = np.diag(stats.S[model.n + 1 :, model.n + 1 :]) - np.sum(
+            beta * stats.S[: model.n + 1, model.n + 1 :], 0)
+        sigma2 = float(per_channel.max()) / max(stats.count - model.n - 1, 1.0)
+        return self._finish(model, res, K_ls, ssr, ssr_ls, stats.sst(), sigma2, K_ls.size)
 
     def fit_gain(self, K: np.ndarray, A: np.ndarray, B: np.ndarray,
                  T: np.ndarray | None = None) -> InverseLQR:
@@ -161,7 +164,7 @@ class InverseLQR:
         res_fun.K_ls, res_fun.Lc, res_fun.ssr_ls, res_fun.n_extra = K, np.eye(n), 0.0, 0
         res = self._solve(model, K, res_fun)
         mis = float(np.linalg.norm(res.K - K) ** 2)
-        return self._finish(model, res, K, mis, 0.0, float(np.linalg.norm(K) ** 2), 0, K.size)
+        return self._finish(model, res, K, mis, 0.0, float(np.linalg.norm(K) ** 2), 0.0, K.size)
 
     def score(self, log) -> float:
         """:math:`R^2` of the fitted policy's forces on ``log`` (higher is better)."""
@@ -239,9 +242,10 @@ class InverseLQR:
         self.g_ = res.extra
         H3 = self._struct.H_F(res.theta)[:3, :3]
         ssr = res_fun.ssr(res.P[6:], res.extra, np.linalg.inv(H3))
-        n_obs = float(stats.n_stance.sum() * 3)
         n_reg = 6 * (stats.n + 1) + (2 if self.structure == "diagonal" else 0)
-        return self._finish(lm, res, K_bar, ssr, ssr_ls, stats.sst(), n_obs, n_reg)
+        axes = res_fun.ssr_axes(stats, G, g, np.diag(1.0 / h))
+        sigma2 = float(axes.max()) / max(stats.n_stance.sum() - n_reg / 3, 1.0)
+        return self._finish(lm, res, K_bar, ssr, ssr_ls, stats.sst(), sigma2, n_reg)
 
     def _tau_search(self, model, K, sdp) -> tuple[float | None, np.ndarray, float]:
         from scipy.optimize import minimize_scalar
@@ -328,10 +332,11 @@ class InverseLQR:
         th, t, ex = unpack(x)
         return th, t, ex
 
-    def _finish(self, model, res: _Result, K_data, ssr, ssr_ls, sst, n_obs, n_reg) -> InverseLQR:
+    def _finish(self, model, res: _Result, K_data, ssr, ssr_ls, sst, sigma2, n_reg) -> InverseLQR:
         """Set the learned attributes. ``explained_`` tests the excess output error of the
         structured policy over the free regression (``n_reg`` parameters) against
-        :math:`\\sigma^2 \\chi^2_{dof}` (mean + 5 sd), :math:`\\sigma^2` from the regression residual."""
+        :math:`\\sigma^2 \\chi^2_{dof}` (mean + 5 sd), :math:`\\sigma^2` the largest per-channel
+        residual variance of the regression (conservative under unequal channel noise)."""
         s = self._struct
         theta = res.theta
         self.model_, self.structure_ = model, s
@@ -353,7 +358,6 @@ class InverseLQR:
         self.r2_ = float(1.0 - ssr / max(sst, 1e-300))
         n_fit = s.n_params - 1 + int(self.tau == "auto") + len(res.extra)
         dof = max(n_reg - n_fit, 1)
-        sigma2 = ssr_ls / max(n_obs - n_reg, 1.0) if n_obs else 0.0
         self.explained_ = bool(
             excess <= sigma2 * (dof + 5 * np.sqrt(2 * dof)) + 1e-12 * max(sst - ssr_ls, 1e-300))
         return self

@@ -10,7 +10,7 @@ the least-squares :math:`M = [-G, g]` of
 
 is linear; the two free ratios of :math:`h` (its scale is the normalisation
 :math:`\\mathrm{mean}(h) = 1`) are found by a 2-D Nelder-Mead search of the
-profiled residual (a 15 x 15 grid over +-7 in log ratio, then refined).
+profiled residual (a 9 x 9 grid over +-6 in log ratio, then refined).
 """
 
 from __future__ import annotations
@@ -27,11 +27,24 @@ def _design(res: SRBResidual) -> np.ndarray:
     return np.einsum("ri,bji->brj", res.LR.T, res.IJ, optimize=True)
 
 
-def _solve(Phi: np.ndarray, Omega: np.ndarray, D: np.ndarray) -> tuple[np.ndarray, float]:
-    A = np.concatenate([np.tensordot(D[a], Phi, axes=1) for a in range(3)])
-    y = Omega.T.ravel()
-    m, *_ = np.linalg.lstsq(A, y, rcond=None)
-    return m, float(np.sum((A @ m - y) ** 2))
+class _Normal:
+    """Normal equations of the regression for any D from per-axis Gram blocks:
+    :math:`N(D) = \\sum_{bc} (D^T D)_{bc} \\Phi_b^T \\Phi_c`,
+    :math:`q(D) = \\sum_{ab} D_{ab} \\Phi_b^T \\Omega_a`."""
+
+    def __init__(self, Phi: np.ndarray, Omega: np.ndarray) -> None:
+        self.G = np.einsum("bri,crj->bcij", Phi, Phi, optimize=True)
+        self.c = np.einsum("bri,ra->abi", Phi, Omega, optimize=True)
+        self.oo = float(np.sum(Omega**2))
+
+    def solve(self, D: np.ndarray) -> tuple[np.ndarray, float]:
+        N = np.einsum("bc,bcij->ij", D.T @ D, self.G)
+        q = np.einsum("ab,abi->i", D, self.c)
+        try:
+            m = np.linalg.solve(N, q)
+        except np.linalg.LinAlgError:
+            m = np.linalg.lstsq(N, q, rcond=None)[0]
+        return m, max(self.oo - 2 * m @ q + m @ N @ m, 0.0)
 
 
 def regress_srb(res: SRBResidual, search_h: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
@@ -50,26 +63,26 @@ def regress_srb(res: SRBResidual, search_h: bool = True) -> tuple[np.ndarray, np
     """
     from scipy.optimize import minimize
 
-    Phi = _design(res)
+    normal = _Normal(_design(res), res.Omega)
 
     def h_of(u: np.ndarray) -> np.ndarray:
         h = np.exp(np.concatenate([[0.0], u]))
         return h * 3.0 / h.sum()
 
     def cost(u: np.ndarray) -> float:
-        return _solve(Phi, res.Omega, np.diag(1.0 / h_of(u)))[1]
+        return normal.solve(np.diag(1.0 / h_of(u)))[1]
 
     u = np.zeros(2)
     if search_h:  # coarse grid over three decades each way, then Nelder-Mead
-        grid = np.linspace(-7.0, 7.0, 15)
+        grid = np.linspace(-6.0, 6.0, 9)
         u = min(([a, b] for a in grid for b in grid), key=lambda g: cost(np.asarray(g)))
         u = np.asarray(u, dtype=float)
         opt = minimize(cost, u, method="Nelder-Mead",
-                       options={"xatol": 1e-10, "fatol": 1e-14 * max(cost(u), 1e-300),
-                                "maxiter": 2000})
+                       options={"xatol": 1e-8, "fatol": 1e-13 * max(cost(u), 1e-300),
+                                "maxiter": 400})
         u = opt.x
     h = h_of(u)
-    m, ssr = _solve(Phi, res.Omega, np.diag(1.0 / h))
+    m, ssr = normal.solve(np.diag(1.0 / h))
     k = res.k
     M = m.reshape(6, k, order="F")
     return -M[:, : k - 1], M[:, k - 1], h, ssr + res.const

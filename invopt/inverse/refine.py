@@ -109,6 +109,12 @@ class SRBResidual:
     def Y(self, m: np.ndarray) -> np.ndarray:
         return np.einsum("ri,bij,j->rb", self.LR.T, np.swapaxes(self.IJ, 1, 2), m, optimize=True)
 
+    def ssr_axes(self, stats: SRBStats, G: np.ndarray, g: np.ndarray, D: np.ndarray) -> np.ndarray:
+        """Residual sum of squares per force axis (x, y, z)."""
+        m = np.concatenate([(-G).ravel(order="F"), g])
+        r = self.Y(m) @ D.T - self.Omega
+        return np.sum(r**2, 0) + stats.FF.sum(0) - np.sum(self.Omega**2, 0)
+
     def ssr(self, G: np.ndarray, g: np.ndarray, D: np.ndarray) -> float:
         m = np.concatenate([(-G).ravel(order="F"), g])
         return float(np.sum((self.Y(m) @ D.T - self.Omega) ** 2) + self.const)
