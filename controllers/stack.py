@@ -29,6 +29,7 @@ Logged per tick besides the MPC's ``ctrl.mpc.*`` (:mod:`controllers.convex_mpc`)
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import Any, Literal
 
 import numpy as np
@@ -42,7 +43,7 @@ from controllers.convex_mpc import (
     ConvexMPC,
     MPCConfig,
 )
-from controllers.footstep import FootstepConfig, raibert_footholds, rot_z
+from controllers.footstep import FootstepConfig, raibert_footholds
 from controllers.gait import GaitConfig, make_gait
 from controllers.leg_utility import LegUtilityConfig, UtilityScheduler, leg_utility
 from controllers.swing import SwingConfig, swing_trajectory
@@ -168,8 +169,8 @@ class LocomotionController:
         self.footstep = dataclasses.replace(
             c.footstep, ground_height=c.footstep.ground_height + robot.foot_radius,
             lateral_offset=c.footstep.lateral_offset + c.gait.shift())
-        self.kp, self.kd = np.diag(c.swing.kp), np.diag(c.swing.kd)
-        self.kd_stance = np.diag(c.swing.stance_kd)
+        self.kp, self.kd = np.array(c.swing.kp), np.array(c.swing.kd)
+        self.kd_stance = np.array(c.swing.stance_kd)
         self.tau_max = np.asarray(robot.torque_limits, float)
         self._quat_to_rot = quat_to_rot
         import pinocchio
@@ -178,6 +179,8 @@ class LocomotionController:
         self._leg_v = np.asarray(robot.pin_v_idx)
         self._leg_q = np.asarray(robot.pin_q_idx)
         self._pin_q = np.zeros(robot.pin_model.nq)
+        self._zeros = np.zeros(12)  # shared q_des, dq_des, kp, kd of the torque command
+        self._zeros.flags.writeable = False
         self.cmd_filter = CommandFilter(c.command, self.dt)
         self.reset(rest)
 
@@ -208,7 +211,8 @@ class LocomotionController:
         kin = self.robot.kinematics(s)
         cmd = self.cmd_filter(t)
         x0 = self._srb_state(s, kin)
-        v_des_w = rot_z(self.yaw) @ np.array([cmd[0], cmd[1], 0.0])
+        cy, sy = math.cos(self.yaw), math.sin(self.yaw)
+        v_des_w = np.array([cy * cmd[0] - sy * cmd[1], sy * cmd[0] + cy * cmd[1], 0.0])
         self._integrate_reference(x0, v_des_w, cmd[2])
         new_solve = k % self.iters == 0
         contact, swing_phase, swing_time, stance_time = self._schedule(t, s, R, kin, v_des_w,
@@ -228,8 +232,9 @@ class LocomotionController:
         tau = np.minimum(np.maximum(tau, -self.tau_max), self.tau_max)
         log = dict(self._plan_log)
         log["ctrl.mpc.new_solve"] = float(new_solve)
-        log.update(self._tick_log(cmd, contact))
-        return JointCommand.torque(tau, grf=forces, log=log)
+        self._tick_log(log, cmd, contact)
+        z = self._zeros
+        return JointCommand(tau, z, z, z, z, grf=forces, log=log)
 
     # -- pieces ----------------------------------------------------------------------
     def _srb_state(self, s: RobotState, kin: Any) -> np.ndarray:
@@ -253,9 +258,10 @@ class LocomotionController:
 
     def _integrate_reference(self, x0: np.ndarray, v_des_w: np.ndarray, yaw_rate: float) -> None:
         c = self.config
-        self.pos_des = self.pos_des + v_des_w[:2] * self.dt
-        e = c.max_position_error
-        self.pos_des = np.minimum(np.maximum(self.pos_des, x0[3:5] - e), x0[3:5] + e)
+        e, dt = c.max_position_error, self.dt
+        x = min(max(self.pos_des[0] + v_des_w[0] * dt, x0[3] - e), x0[3] + e)
+        y = min(max(self.pos_des[1] + v_des_w[1] * dt, x0[4] - e), x0[4] + e)
+        self.pos_des = np.array([x, y])
         yaw_des = self.yaw_des + yaw_rate * self.dt
         self.yaw_des = min(max(yaw_des, self.yaw - c.max_yaw_error), self.yaw + c.max_yaw_error)
 
@@ -309,8 +315,8 @@ class LocomotionController:
                     yaw_rate, forces) -> np.ndarray:
         """Per-leg Cartesian force at the foot (world), shape (4, 3)."""
         p, v = kin.foot_pos_w, kin.foot_vel_w
-        Kds = R @ self.kd_stance @ R.T
-        f_stance = -forces - v @ Kds.T
+        v_b = v @ R  # foot velocities in the body frame; gains are diagonal there
+        f_stance = -forces - (v_b * self.kd_stance) @ R.T
         if contact.all():
             return f_stance
         if self._refresh_footholds:  # on MPC ticks and lift-offs: the target moves slowly
@@ -319,8 +325,7 @@ class LocomotionController:
                                         yaw_rate, stance_time, remaining, self.footstep)
         p_des, v_des = swing_trajectory(self.p0, self.pf, swing_phase, swing_time,
                                         self.config.swing.height)
-        Kp, Kd = R @ self.kp @ R.T, R @ self.kd @ R.T
-        f_swing = (p_des - p) @ Kp.T + (v_des - v) @ Kd.T
+        f_swing = (((p_des - p) @ R) * self.kp + ((v_des @ R) - v_b) * self.kd) @ R.T
         return np.where(contact[:, None], f_stance, f_swing)
 
     def _leg_gravity(self, s: RobotState) -> np.ndarray:
@@ -331,13 +336,15 @@ class LocomotionController:
         g = self._pin.computeGeneralizedGravity(self.robot.pin_model, self._pin_data, q)
         return g[self._leg_v]
 
-    def _tick_log(self, cmd: np.ndarray, contact: np.ndarray) -> dict[str, float]:
-        out = {"ctrl.cmd.vx": float(cmd[0]), "ctrl.cmd.vy": float(cmd[1]),
-               "ctrl.cmd.yaw_rate": float(cmd[2]), "ctrl.ref.base_z": self.z_base_ref}
-        for i, leg in enumerate(LEGS):
-            out[f"ctrl.contact_plan.{leg}"] = float(contact[i])
+    _TICK_KEYS = ("ctrl.cmd.vx", "ctrl.cmd.vy", "ctrl.cmd.yaw_rate",
+                  *(f"ctrl.contact_plan.{leg}" for leg in LEGS))
+    _LU_KEYS = (*(f"ctrl.lu.utility.{leg}" for leg in LEGS),
+                *(f"ctrl.lu.liftoff.{leg}" for leg in LEGS))
+
+    def _tick_log(self, log: dict[str, float], cmd: np.ndarray, contact: np.ndarray) -> None:
+        log.update(zip(self._TICK_KEYS, [*cmd.tolist(), *contact.astype(float).tolist()],
+                       strict=True))
+        log["ctrl.ref.base_z"] = self.z_base_ref
         if self.config.stepping == "leg_utility":
-            for i, leg in enumerate(LEGS):
-                out[f"ctrl.lu.utility.{leg}"] = float(self.util[i])
-                out[f"ctrl.lu.liftoff.{leg}"] = float(self.liftoff[i])
-        return out
+            values = [*self.util.tolist(), *self.liftoff.astype(float).tolist()]
+            log.update(zip(self._LU_KEYS, values, strict=True))

@@ -169,24 +169,26 @@ def test_configs_round_trip_through_toml(tmp_path):
     assert cfg.command.schedule == ((0.0, 0.3, 0.0, 0.0), (1.0, 0.6, 0.0, 0.2))
 
 
-def test_inverse_kkt_recovers_the_weights_from_the_logged_plans(trot):
-    from invopt.inverse.kkt import KKT_TERMS, InverseKKT
+def test_logged_plans_satisfy_the_inverse_kkt_conditions_of_the_true_weights(trot):
+    """The inverse-KKT statistics (invopt.inverse.kkt) of the logged plans vanish at the
+    MPC's weights and not at others: the log identifies what the MPC optimised."""
+    from invopt.inverse.kkt import KKTStatistics, kkt_matrix
 
     ctrl, result = trot
     cfg = ctrl.mpc.config
     frame = result.log.frame
     rows = frame[frame["ctrl.mpc.new_solve"] > 0.5].iloc[5:200]
     cols = [f"ctrl.mpc.force.{k}.{leg}.{a}" for k in range(10) for leg in LEGS for a in "xyz"]
-    plans, forces = [], []
+    stats = KKTStatistics()
     for _, row in rows.iterrows():
-        qp = rebuild_qp(row, cfg.state_weights, cfg.force_weight)  # weights unused by the fit
-        plans.append(qp)
-        forces.append(row[cols].to_numpy(float)[qp.columns])
-    est = InverseKKT().fit_plans(plans, forces)
-    w = np.asarray(cfg.state_weights)
-    truth = np.append(w, cfg.force_weight) / w.sum()
-    fitted = np.array([est.weights_[t] for t in KKT_TERMS])
-    np.testing.assert_allclose(fitted, truth, rtol=1e-6, atol=1e-9)
+        qp = rebuild_qp(row, cfg.state_weights, cfg.force_weight)  # weights unused by D
+        stats.add(*kkt_matrix(qp, row[cols].to_numpy(float)[qp.columns], 1e-6))
+    theta = np.append(cfg.state_weights, cfg.force_weight)
+    rel = theta @ stats.sigma @ theta / (theta @ stats.gram @ theta)
+    assert abs(rel) <= 1e-10  # zero to round-off
+    other = theta.copy()
+    other[5] *= 2.0  # z weight doubled
+    assert other @ stats.sigma @ other / (other @ stats.gram @ other) > 0.1
 
 
 def test_command_rate_limits_must_be_positive():
