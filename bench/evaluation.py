@@ -7,8 +7,10 @@ the Go2: :func:`controllers.evaluation.evaluate_stability` (8 seeded pushes of
 0.08 x 0.30 m steps, 2.5 cm rough height field), 4 s trials, run sequentially;
 locomotion controllers trot at 0.5 m/s (:data:`controllers.evaluation.STANDARD_COMMAND`).
 Then, as the baseline of the executor, the stability set of one controller
-(``--pool-controller``) again through a 2-process pool: wall-time ratio pool /
-sequential and whether the records are identical.
+(``--pool-controller``) sequentially and through a 2-process pool, alternated
+``--pool-repeats`` times: median wall times, their ratio pool / sequential and
+whether the records are identical. (The per-controller wall times are single runs;
+the survival and error figures are deterministic.)
 
 Prints and writes ``bench/results/evaluation.json``: per controller the survival
 rates, tracking errors (mean of trial means, max of trial maxima), per-terrain
@@ -24,6 +26,7 @@ import dataclasses
 import json
 import os
 import platform
+import statistics
 import time
 from pathlib import Path
 
@@ -65,16 +68,23 @@ def _controller(name: str, robot: str, ev: EvaluationConfig) -> dict:
     }
 
 
-def _pool_baseline(name: str, robot: str, ev: EvaluationConfig) -> dict:
-    seq = evaluate_stability(name, robot, evaluation=ev, executor=SequentialExecutor())
-    pool = evaluate_stability(name, robot, evaluation=ev, executor=ProcessExecutor(2))
-
+def _pool_baseline(name: str, robot: str, ev: EvaluationConfig, repeats: int) -> dict:
     def strip(rs):
         return [dataclasses.replace(r, wall_time=0.0) for r in rs]
 
-    return {"controller": name, "trials": len(seq.trials), "sequential_s": seq.wall_time,
-            "pool2_s": pool.wall_time, "ratio_pool_to_sequential": pool.wall_time / seq.wall_time,
-            "records_identical": strip(seq.trials) == strip(pool.trials)}
+    seq_s, pool_s, identical = [], [], True
+    for _ in range(repeats):  # alternate, so that load changes hit both alike
+        seq = evaluate_stability(name, robot, evaluation=ev, executor=SequentialExecutor())
+        pool = evaluate_stability(name, robot, evaluation=ev, executor=ProcessExecutor(2))
+        seq_s.append(seq.wall_time)
+        pool_s.append(pool.wall_time)
+        identical &= strip(seq.trials) == strip(pool.trials)
+    seq_med, pool_med = statistics.median(seq_s), statistics.median(pool_s)
+    return {"controller": name, "trials": len(seq.trials), "repeats": repeats,
+            "sequential_median_s": seq_med, "pool2_median_s": pool_med,
+            "sequential_samples_s": seq_s, "pool2_samples_s": pool_s,
+            "ratio_pool_to_sequential": pool_med / seq_med, "records_identical": identical,
+            "load_average_1min": os.getloadavg()[0]}
 
 
 def _print(name: str, out: dict) -> None:
@@ -100,6 +110,7 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--controllers", default=",".join(CONTROLLERS))
     parser.add_argument("--robot", default="go2")
     parser.add_argument("--pool-controller", default="impedance")
+    parser.add_argument("--pool-repeats", type=int, default=3)
     args = parser.parse_args(argv)
     import mujoco
 
@@ -111,11 +122,12 @@ def main(argv: list[str] | None = None) -> dict:
         out["controllers"][name] = _controller(name, args.robot, ev)
         _print(name, out["controllers"][name])
     if args.pool_controller:
-        base = out["executor_baseline"] = _pool_baseline(args.pool_controller, args.robot, ev)
-        print(f"executor: {base['trials']} {base['controller']} trials sequential "
-              f"{base['sequential_s']:.1f} s, 2-process pool {base['pool2_s']:.1f} s (ratio "
-              f"{base['ratio_pool_to_sequential']:.2f}), identical records: "
-              f"{base['records_identical']}")
+        base = out["executor_baseline"] = _pool_baseline(args.pool_controller, args.robot, ev,
+                                                         args.pool_repeats)
+        print(f"executor: {base['trials']} {base['controller']} trials, medians of "
+              f"{base['repeats']}: sequential {base['sequential_median_s']:.1f} s, 2-process "
+              f"pool {base['pool2_median_s']:.1f} s (ratio {base['ratio_pool_to_sequential']:.2f}"
+              f"), identical records: {base['records_identical']}")
     text = json.dumps(out, indent=2, default=float)
     _atomic_write(RESULT, lambda tmp: Path(tmp).write_text(text + "\n"))
     print(f"written to {RESULT}")
