@@ -227,7 +227,11 @@ class SequentialExecutor:
 
 
 class ProcessExecutor:
-    """A local :class:`concurrent.futures.ProcessPoolExecutor` (``max_workers`` processes)."""
+    """A local :class:`concurrent.futures.ProcessPoolExecutor` (``max_workers`` processes).
+
+    Workers are spawned (not forked), so a script using it needs the usual
+    ``if __name__ == "__main__":`` guard.
+    """
 
     def __init__(self, max_workers: int = 2) -> None:
         if max_workers < 1:
