@@ -178,3 +178,14 @@ def test_noise_unit_is_a_real_noise_and_empty_aggregates_are_nan():
     assert NOISE_UNIT.any
     empty = Aggregate.of([])
     assert empty.n == 0 and math.isnan(empty.survival_rate) and math.isnan(empty.tilt_max)
+
+
+def test_importing_the_evaluation_and_terrains_loads_no_simulator():
+    import subprocess
+    import sys
+
+    code = ("import sys, controllers.evaluation, controllers.sim.terrain; "
+            "print(sorted(m for m in ('mujoco', 'pinocchio', 'scipy', 'cvxpy') "
+            "if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"
