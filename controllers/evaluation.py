@@ -108,6 +108,11 @@ class EvaluationConfig:
             if not 0 <= lo <= hi:
                 raise ConfigError(f"evaluation key {key!r}: expected 0 <= low <= high, found "
                                   f"{(lo, hi)!r}", key=key)
+        if self.pushes > 0 and self.push_time[1] + self.push_duration[1] > self.duration:
+            raise ConfigError(
+                f"evaluation key 'push_time': pushes must end within the {self.duration:g} s "
+                f"trial, found pushes up to {self.push_time[1] + self.push_duration[1]:g} s; "
+                "lengthen 'duration' or move 'push_time' earlier", key="push_time")
         if self.pushes < 0 or min(self.noise_levels, default=0.0) < 0:
             raise ConfigError(
                 f"evaluation keys 'pushes', 'noise_levels': expected >= 0, found "

@@ -160,6 +160,8 @@ def test_executor_factory():
      ConfigError, r"0 <= settle < duration, found 4.0, 5.0"),
     (lambda: evaluate_stability("position", evaluation=EvaluationConfig(push_force=(80, 30))),
      ConfigError, r"'push_force': expected 0 <= low <= high"),
+    (lambda: evaluate_stability("position", evaluation=EvaluationConfig(duration=2.0)),
+     ConfigError, r"pushes must end within the 2 s trial, found pushes up to 2.7 s"),
     (lambda: evaluate_stability("position", evaluation=EvaluationConfig(pushes=-1)),
      ConfigError, r"'pushes', 'noise_levels': expected >= 0"),
     (lambda: evaluate_stability("teleport"), UnknownNameError, r"unknown controller 'teleport'"),
