@@ -213,7 +213,8 @@ class Simulator:
             commands_grf=rec.commands_grf,
             fall=fall,
             extra={"sim": to_dict(cfg), "tau_sample": TAU_SAMPLE,
-                   "state": "true state; the controller saw it with config sim.noise added"},
+                   "state": "true state; the controller saw it with config sim.noise added",
+                   **_terrain_meta(self.terrain)},
         )
 
 
@@ -221,6 +222,15 @@ def run(controller: Controller, robot: Robot, config: SimConfig | None = None,
         terrain: Any = None) -> SimResult:
     """Run ``controller`` on ``robot`` in a fresh :class:`Simulator`."""
     return Simulator(robot, config, terrain).run(controller)
+
+
+def _terrain_meta(terrain: Any) -> dict[str, Any]:
+    """``{"terrain": {"name": ..., <config keys>}}`` of a terrain with a config, else ``{}``."""
+    config = getattr(terrain, "config", None)
+    if config is None or not dataclasses.is_dataclass(config):
+        return {}
+    return {"terrain": {"name": getattr(terrain, "name", type(terrain).__name__),
+                        **to_dict(config)}}
 
 
 def _check_command(cmd: JointCommand) -> None:

@@ -275,3 +275,18 @@ def test_simulate_command_and_cli_take_a_terrain(tmp_path, capsys):
     out = tmp_path / "log.parquet"
     assert main(["simulate", "--terrain", "lava", "--out", str(out)]) == 2
     assert "unknown terrain 'lava'" in capsys.readouterr().err and not out.exists()
+
+
+def test_log_metadata_names_the_terrain(go2, tmp_path):
+    from invopt.log import Log
+
+    terrain = make_terrain("rough", seed=9, amplitude=0.02)
+    log = Simulator(go2, SimConfig(duration=0.05, initial="stand"), terrain).run(
+        make_controller("position", go2)).log
+    back = Log.read(log.write(tmp_path / "rough.parquet"))
+    assert back.meta.extra["terrain"]["name"] == "rough"
+    assert back.meta.extra["terrain"]["seed"] == 9
+    assert back.meta.extra["terrain"]["amplitude"] == 0.02
+    flat_log = Simulator(go2, SimConfig(duration=0.05, initial="stand")).run(
+        make_controller("position", go2)).log
+    assert "terrain" not in flat_log.meta.extra
