@@ -79,7 +79,6 @@ def _add_config(sub: argparse._SubParsersAction) -> None:
 
 def _run_config_show(args: argparse.Namespace) -> int:
     from controllers.registry import default_config
-
     from invopt.config import to_toml
 
     print(to_toml(default_config(args.name, robot=args.robot)), end="")
@@ -133,7 +132,9 @@ def _tau_arg(text: str) -> str | float:
     except ValueError:
         value = -1.0
     if not value > 0:
-        raise argparse.ArgumentTypeError(f"expected 'auto' or a positive number of seconds, found {text!r}")
+        raise argparse.ArgumentTypeError(
+            f"expected 'auto' or a positive number of seconds, found {text!r}"
+        )
     return value
 
 

@@ -90,7 +90,11 @@ class LinearModel:
 
     def __post_init__(self) -> None:
         n, m = len(self.state_names), len(self.force_names)
-        for label, M, shape in (("A", self.A, (n, n)), ("B", self.B, (n, m)), ("T", self.T, (n, n))):
+        for label, M, shape in (
+            ("A", self.A, (n, n)),
+            ("B", self.B, (n, m)),
+            ("T", self.T, (n, n)),
+        ):
             if np.shape(M) != shape:
                 raise ShapeError(f"expected {shape}, found {np.shape(M)} for {label}")
 
@@ -108,7 +112,7 @@ class LinearModel:
 def skew(v: np.ndarray) -> np.ndarray:
     """:math:`[v]_\\times` for ``v`` of shape (..., 3)."""
     v = np.asarray(v, dtype=float)
-    S = np.zeros(v.shape + (3,))
+    S = np.zeros((*v.shape, 3))
     S[..., 0, 1], S[..., 0, 2] = -v[..., 2], v[..., 1]
     S[..., 1, 0], S[..., 1, 2] = v[..., 2], -v[..., 0]
     S[..., 2, 0], S[..., 2, 1] = -v[..., 1], v[..., 0]
@@ -144,7 +148,9 @@ def _rot_z(yaw: float) -> np.ndarray:
 def _cols(frame: pd.DataFrame, cols: Sequence[str]) -> np.ndarray:
     missing = [c for c in cols if c not in frame.columns]
     if missing:
-        raise LogSchemaError(f"log has no column {missing[0]!r}, needed by the model", column=missing[0])
+        raise LogSchemaError(
+            f"log has no column {missing[0]!r}, needed by the model", column=missing[0]
+        )
     return frame[list(cols)].to_numpy(dtype=float)
 
 
@@ -240,7 +246,15 @@ class SRBModel:
     def columns(self, frame_columns: Sequence[str] = ()) -> list[str]:
         """Log columns the model reads (reference columns when the log has them)."""
         meta = LogMeta(robot="", joint_names=(), feet=self.feet)
-        cols = ["base_pos", "base_quat", "base_lin_vel", "base_ang_vel", "foot_pos", "contact", "grf"]
+        cols = [
+            "base_pos",
+            "base_quat",
+            "base_lin_vel",
+            "base_ang_vel",
+            "foot_pos",
+            "contact",
+            "grf",
+        ]
         out = [c for f in cols for c in field_columns(f, meta)]
         for opt in ("com_pos", "com_vel"):
             extra = field_columns(opt, meta)
@@ -255,7 +269,8 @@ class SRBModel:
     def samples(self, frame: pd.DataFrame) -> SRBSamples:
         """State errors, lever arms and forces of a batch of log rows.
 
-        The reference is the MPC's (``ctrl.mpc.ref.0.<roll..vz>`` columns, the convex MPC's first-step reference) when the
+        The reference is the MPC's (``ctrl.mpc.ref.0.<roll..vz>`` columns, the convex
+        MPC's first-step reference) when the
         log has it, else zero (the fit's affine term then absorbs the set point).
         """
         meta = LogMeta(robot="", joint_names=(), feet=self.feet)
@@ -279,14 +294,16 @@ class SRBModel:
         ref_cols = [REF_PREFIX + s for s in MPC_STATE_NAMES]
         if all(c in frame.columns for c in ref_cols):
             ref = _cols(frame, ref_cols)
-            x_d = np.hstack([ref[:, :6], np.einsum("nij,nj->ni", I_w, ref[:, 6:9]), self.mass * ref[:, 9:]])
+            x_d = np.hstack(
+                [ref[:, :6], np.einsum("nij,nj->ni", I_w, ref[:, 6:9]), self.mass * ref[:, 9:]]
+            )
             e = x - x_d
             e[:, :3] = (e[:, :3] + np.pi) % (2 * np.pi) - np.pi
         else:
             e = x
         contact = frame[field_columns("contact", meta)].to_numpy().astype(bool)
         feet = _cols(frame, field_columns("foot_pos", meta)).reshape(-1, nf, 3)
-        rho = np.concatenate([feet - com[:, None, :], np.ones(feet.shape[:2] + (1,))], -1)
+        rho = np.concatenate([feet - com[:, None, :], np.ones((*feet.shape[:2], 1))], -1)
         rho *= contact[..., None]
         F = _cols(frame, field_columns("grf", meta)).reshape(-1, nf, 3) * contact[..., None]
         return SRBSamples(e, rho, F, contact)
@@ -311,8 +328,10 @@ class SRBModel:
             raise ShapeError(f"expected ({nf}, 3), found {r.shape} for the lever arms r")
         c = np.ones(nf) if contact is None else np.asarray(contact, dtype=float)
         return np.vstack(
-            [np.hstack([skew(ri) * ci for ri, ci in zip(r, c, strict=True)]),
-             np.hstack([np.eye(3) * ci for ci in c])]
+            [
+                np.hstack([skew(ri) * ci for ri, ci in zip(r, c, strict=True)]),
+                np.hstack([np.eye(3) * ci for ci in c]),
+            ]
         )
 
     def linearise(
@@ -409,7 +428,8 @@ class JointModel:
         return cls(tuple(order), q0, M[np.ix_(idx_v, idx_v)], dG[np.ix_(idx_v, idx_v)])
 
     def linearise(self) -> LinearModel:
-        """:math:`\\bar A = [[0, M^{-1}], [-\\partial g/\\partial q, 0]]`, :math:`\\bar B = [0; I]`."""
+        """:math:`\\bar A = [[0, M^{-1}], [-\\partial g/\\partial q, 0]]`,
+        :math:`\\bar B = [0; I]`."""
         nj = len(self.joint_names)
         Minv = np.linalg.inv(self.M)
         A = np.zeros((2 * nj, 2 * nj))
@@ -418,10 +438,17 @@ class JointModel:
         B = np.vstack([np.zeros((nj, nj)), np.eye(nj)])
         T = np.eye(2 * nj)
         T[nj:, nj:] = Minv
-        names = tuple(f"q.{j}" for j in self.joint_names) + tuple(f"dq.{j}" for j in self.joint_names)
-        sg = (Group("q", (tuple(range(nj)),), names[:nj]), Group("dq", (tuple(range(nj, 2 * nj)),), names[nj:]))
+        names = tuple(f"q.{j}" for j in self.joint_names) + tuple(
+            f"dq.{j}" for j in self.joint_names
+        )
+        sg = (
+            Group("q", (tuple(range(nj)),), names[:nj]),
+            Group("dq", (tuple(range(nj, 2 * nj)),), names[nj:]),
+        )
         fn = tuple(f"tau.{j}" for j in self.joint_names)
-        return LinearModel(A, B, T, names, fn, sg, (Group("tau", (tuple(range(nj)),), fn),), "joint")
+        return LinearModel(
+            A, B, T, names, fn, sg, (Group("tau", (tuple(range(nj)),), fn),), "joint"
+        )
 
     def columns(self) -> list[str]:
         """Log columns the model reads."""

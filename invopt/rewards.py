@@ -188,16 +188,18 @@ def _side(kind: str, names: Sequence[str], groups: Sequence[Group]):
         k = len(g.labels)
         for copy in g.copies:
             if len(copy) != k or any(not 0 <= c < n for c in copy):
-                raise ShapeError(
-                    f"group {g.name!r}: copy {copy} must hold {k} indices in [0, {n})"
-                )
+                raise ShapeError(f"group {g.name!r}: copy {copy} must hold {k} indices in [0, {n})")
             covered.update(copy)
-        pairs = [(a, a) for a in range(k)] if kind == "diagonal" else [
-            (a, b) for a in range(k) for b in range(a, k)
-        ]
+        pairs = (
+            [(a, a) for a in range(k)]
+            if kind == "diagonal"
+            else [(a, b) for a in range(k) for b in range(a, k)]
+        )
         for a, b in pairs:
             E = sum(_sym(n, c[a], c[b]) for c in g.copies)
-            terms.append(g.labels[a] if kind == "diagonal" else f"{g.name}[{g.labels[a]},{g.labels[b]}]")
+            terms.append(
+                g.labels[a] if kind == "diagonal" else f"{g.name}[{g.labels[a]},{g.labels[b]}]"
+            )
             basis.append(E)
     if covered != set(range(n)):
         missing = sorted(set(range(n)) - covered)

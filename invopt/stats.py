@@ -160,7 +160,8 @@ class AffineStats:
         return float(np.trace(self.S[n + 1 :, n + 1 :]) - sF @ sF / self.count)
 
     def centred(self) -> tuple[np.ndarray, np.ndarray]:
-        """Centred :math:`\\sum (x-\\bar x)(x-\\bar x)^T` and :math:`\\sum (x-\\bar x)(F-\\bar F)^T`."""
+        """Centred scatters :math:`\\sum (x-\\bar x)(x-\\bar x)^T` and
+        :math:`\\sum (x-\\bar x)(F-\\bar F)^T`."""
         n = self.n
         mx, mF = self.S[:n, n] / self.count, self.S[n, n + 1 :] / self.count
         Sxx = self.S[:n, :n] - self.count * np.outer(mx, mx)
@@ -188,8 +189,8 @@ class SRBStats:
     ----------
     n, n_feet : int
         State dimension (12) and number of feet.
-    core : ndarray
-        Unique entries of :math:`R` (pairs of z entries x pairs of rho entries).
+    core : ndarray (n + 1, n + 1, 10)
+        :math:`R` by z entries and the unique pairs of rho entries.
     W : ndarray (n + 1, 4, 3)
         :math:`\\sum_i z_{ip} \\sum_f \\rho_{ifr} F_{ifa}`.
     zz : ndarray (n + 1, n + 1)
@@ -220,22 +221,29 @@ class SRBStats:
         """Empty statistics."""
         k = n + 1
         return cls(
-            n, n_feet, np.zeros((k * (k + 1) // 2, 10)), np.zeros((k, 4, 3)), np.zeros((k, k)),
-            np.zeros((n_feet, 3)), np.zeros((n_feet, 3)), np.zeros(n_feet),
-            np.zeros((n_feet, 3)), np.zeros(2),
+            n,
+            n_feet,
+            np.zeros((k, k, 10)),
+            np.zeros((k, 4, 3)),
+            np.zeros((k, k)),
+            np.zeros((n_feet, 3)),
+            np.zeros((n_feet, 3)),
+            np.zeros(n_feet),
+            np.zeros((n_feet, 3)),
+            np.zeros(2),
         )
 
     def update_samples(self, e, rho, F, contact, yaw) -> SRBStats:
         """Add a batch (arrays as :class:`invopt.models.SRBSamples`) in place."""
         N = e.shape[0]
+        k = self.n + 1
         z = np.hstack([e, np.ones((N, 1))])
-        iu, ju = _triu(self.n + 1)
         ir, jr = _triu(4)
-        Y1 = z[:, iu] * z[:, ju]
-        Y2 = np.einsum("nfr,nfs->nrs", rho, rho, optimize=True)[:, ir, jr]
-        self.core += Y1.T @ Y2
-        V = np.einsum("nfr,nfa->nra", rho, F, optimize=True).reshape(N, 12)
-        self.W += (z.T @ V).reshape(self.n + 1, 4, 3)
+        rhoT = np.swapaxes(rho, 1, 2)
+        Y2 = np.matmul(rhoT, rho).reshape(N, 16)[:, ir * 4 + jr]  # sum_f rho rho^T, unique
+        self.core += (z.T @ (z[:, :, None] * Y2[:, None, :]).reshape(N, -1)).reshape(k, k, 10)
+        V = np.matmul(rhoT, F).reshape(N, 12)
+        self.W += (z.T @ V).reshape(k, 4, 3)
         self.zz += z.T @ z
         c = contact.astype(float)
         self.FF += np.einsum("nfa,nfa->fa", F, F)
@@ -261,13 +269,11 @@ class SRBStats:
     def R(self) -> np.ndarray:
         """:math:`R` expanded, shape (4(n+1), 4(n+1)), index p*4 + r."""
         k = self.n + 1
-        pz = np.zeros((k, k), dtype=int)
-        pz[_triu(k)] = np.arange(k * (k + 1) // 2)
-        pz = np.triu(pz) + np.triu(pz, 1).T
         pr = np.zeros((4, 4), dtype=int)
         pr[_triu(4)] = np.arange(10)
         pr = np.triu(pr) + np.triu(pr, 1).T
-        full = self.core[pz[:, None, :, None], pr[None, :, None, :]]
+        p = np.arange(k)
+        full = self.core[p[:, None, None, None], p[None, None, :, None], pr[None, :, None, :]]
         return full.reshape(4 * k, 4 * k)
 
     def axis_normal(self) -> tuple[np.ndarray, np.ndarray]:
@@ -295,8 +301,11 @@ class SRBStats:
                 f"feet {feet} are never in contact in the log; the SRB force model has no "
                 "columns for them. Check the contact flags"
             )
-        return (self.r_sum / self.n_stance[:, None], self.n_stance / self.count,
-                float(np.arctan2(self.yaw_cs[1], self.yaw_cs[0])))
+        return (
+            self.r_sum / self.n_stance[:, None],
+            self.n_stance / self.count,
+            float(np.arctan2(self.yaw_cs[1], self.yaw_cs[0])),
+        )
 
 
 def _has_ref(frame: pd.DataFrame) -> bool:
@@ -336,12 +345,12 @@ def stream(
         batches = source
     if isinstance(model, SRBModel):
         stats = SRBStats.zeros(12, len(model.feet))
-        for start, b in _checked(batches):
+        for _, b in _checked(batches):
             stats.update(model, b)
         return stats
     nj = len(model.joint_names)
     stats = AffineStats.zeros(2 * nj, nj)
-    for start, b in _checked(batches):
+    for _, b in _checked(batches):
         stats.update(*model.samples(b))
     return stats
 

@@ -4,7 +4,9 @@ Used by the tests and by ``bench/ioc.py``:
 
 * :func:`random_system`: a random controllable mechanical system, state
   :math:`x = (q, p)` (n = 2 n_dof), :math:`\\dot q = M^{-1} p`,
-  :math:`\\dot p = -S q - C M^{-1} p + B_0 F` (stiffness S, damping C, m forces).
+  :math:`\\dot p = -S q - C M^{-1} p + B_0 F` (random stiffness S with a few slightly
+  unstable modes, damping C, m random forces), kept when controllable and when the
+  discounted-LQR closed loop is also stable undiscounted.
 * :func:`true_weights`: diagonal weights log-uniform over three decades.
 * :func:`closed_loop`: samples of the discounted-LQR closed loop with process
   noise (exact discretisation :math:`x_{k+1} = e^{A_{cl} dt} x_k + w_k`) and the
@@ -41,7 +43,9 @@ __all__ = [
     "true_weights",
 ]
 
-GO2_JOINTS = tuple(f"{leg}_{j}_joint" for leg in ("FR", "FL", "RR", "RL") for j in ("hip", "thigh", "calf"))
+GO2_JOINTS = tuple(
+    f"{leg}_{j}_joint" for leg in ("FR", "FL", "RR", "RL") for j in ("hip", "thigh", "calf")
+)
 GO2_STAND = (0.0, 0.8, -1.5)  # rad per leg (hip, thigh, calf), a standing pose of the Go2 URDF
 
 
@@ -98,8 +102,8 @@ def random_system(n: int, m: int | None = None, tau: float = 0.5, seed: int = 0)
         Q = np.linalg.qr(rng.standard_normal((dof, dof)))[0]
         M = Q @ np.diag(10.0 ** rng.uniform(-0.5, 0.5, dof)) @ Q.T
         Minv = np.linalg.inv(M)
-        S = rng.standard_normal((dof, dof))
-        S = 0.5 * (S + S.T)
+        W = rng.standard_normal((dof, dof))
+        S = W @ W.T / dof - 0.1 * np.eye(dof)  # stiffness: mostly stable, a few soft modes
         C = 0.1 * np.eye(dof)
         A = np.block([[np.zeros((dof, dof)), Minv], [-S, -C @ Minv]])
         B = np.vstack([np.zeros((dof, m)), rng.standard_normal((dof, m))])
@@ -196,8 +200,15 @@ def go2_srb() -> tuple[SRBModel, np.ndarray, float]:
     pin.ccrba(model, data, q, np.zeros(model.nv))
     com = np.array(pin.centerOfMass(model, data, q))
     pin.updateFramePlacements(model, data)
-    feet = np.array([data.oMf[model.getFrameId(f"{leg}_foot")].translation
-                     for leg in ("FR", "FL", "RR", "RL")]) - com
+    feet = (
+        np.array(
+            [
+                data.oMf[model.getFrameId(f"{leg}_foot")].translation
+                for leg in ("FR", "FL", "RR", "RL")
+            ]
+        )
+        - com
+    )
     if not np.all(np.isfinite(feet)):
         raise LogSchemaError("Go2 URDF gave non-finite foot positions", column=None)
     srb = SRBModel(float(data.Ig.mass), np.array(data.Ig.inertia), com.copy())
@@ -212,21 +223,30 @@ def _go2_urdf() -> str:
     cands = []
     for base in sys.path:
         if base:
-            cands += glob.glob(str(Path(base) / "cmeel.prefix/share/example-robot-data/robots/"
-                                   "go2_description/urdf/go2.urdf"))
+            cands += glob.glob(
+                str(
+                    Path(base) / "cmeel.prefix/share/example-robot-data/robots/"
+                    "go2_description/urdf/go2.urdf"
+                )
+            )
     if not cands:
-        raise ShapeError("the Go2 URDF of example-robot-data is not installed; pip install "
-                         "example-robot-data")
+        raise ShapeError(
+            "the Go2 URDF of example-robot-data is not installed; pip install example-robot-data"
+        )
     return cands[0]
 
 
 def _rot_zyx(Theta: np.ndarray) -> np.ndarray:
     r, p, y = Theta.T
     cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
-    return np.stack([
-        np.stack([cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr], -1),
-        np.stack([sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr], -1),
-        np.stack([-sp, cp * sr, cp * cr], -1)], -2)
+    return np.stack(
+        [
+            np.stack([cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr], -1),
+            np.stack([sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr], -1),
+            np.stack([-sp, cp * sr, cp * cr], -1),
+        ],
+        -2,
+    )
 
 
 def _quat(R: np.ndarray) -> np.ndarray:
@@ -294,17 +314,19 @@ def go2_srb_log(
         contact[:, [1, 2]] = ~phase[:, None]
     H3 = np.diag(w[12:])
     lin0 = srb.linearise(feet_rel, contact.mean(0), 0.0)
-    H_X = lin0.T.T @ np.diag(w[:12]) @ lin0.T
     H_F = np.kron(np.eye(4), H3)
     # the excitation loop (states only; the logged forces follow the true policy below) is a
     # stiff undiscounted LQR, so that the states stay near the stance whatever the weights
     H_sim = lin0.T.T @ np.diag(w[:12] + np.array([10.0] * 6 + [1.0] * 6)) @ lin0.T
     _, K0 = care(lin0.A, lin0.B, H_sim, H_F, None)
     # process noise per sqrt(10 ms): rad, m, N m s, N s
-    scale = noise_scale * np.array([0.002, 0.002, 0.002, 0.001, 0.001, 0.001, 0.005, 0.01,
-                                    0.005, 0.2, 0.2, 0.2])
-    e = _ar1(expm((lin0.A - lin0.B @ K0) * dt), rng.standard_normal((n_samples, 12)) * scale
-             * np.sqrt(dt / 0.01))
+    scale = noise_scale * np.array(
+        [0.002, 0.002, 0.002, 0.001, 0.001, 0.001, 0.005, 0.01, 0.005, 0.2, 0.2, 0.2]
+    )
+    e = _ar1(
+        expm((lin0.A - lin0.B @ K0) * dt),
+        rng.standard_normal((n_samples, 12)) * scale * np.sqrt(dt / 0.01),
+    )
     x_ref = np.array([0, 0, 0, 0, 0, z0, 0, 0, 0, 0, 0, 0], dtype=float)
     R = _rot_zyx(e[:, :3])
     com = x_ref[3:6] + e[:, 3:6]
@@ -313,7 +335,9 @@ def go2_srb_log(
     v = e[:, 9:] / srb.mass
     off_w = R @ srb.com_offset_body
     feet_w = np.broadcast_to(feet_rel + x_ref[3:6], (n_samples, 4, 3))
-    rho = np.concatenate([feet_w - com[:, None], np.ones((n_samples, 4, 1))], -1) * contact[..., None]
+    rho = (
+        np.concatenate([feet_w - com[:, None], np.ones((n_samples, 4, 1))], -1) * contact[..., None]
+    )
     stats = SRBStats.zeros().update_samples(e, rho, np.zeros((n_samples, 4, 3)), contact, e[:, 2])
     lin = srb.linearise(*stats.nominal())
     P, _ = care(lin.A, lin.B, lin.T.T @ np.diag(w[:12]) @ lin.T, H_F, tau)
@@ -326,20 +350,36 @@ def go2_srb_log(
     std = np.array([F[contact[:, f], f].std(0) for f in range(4)])
     F = (F + force_noise * std * rng.standard_normal(F.shape)) * contact[..., None]
     meta = LogMeta(
-        robot="go2", joint_names=GO2_JOINTS, controller="synthetic-srb-lqr", seed=seed,
-        source_format="synthetic", mass=srb.mass, inertia_body=tuple(srb.inertia_body.ravel()),
-        com_offset_body=tuple(srb.com_offset_body), commands_grf=True, control_hz=1.0 / dt,
+        robot="go2",
+        joint_names=GO2_JOINTS,
+        controller="synthetic-srb-lqr",
+        seed=seed,
+        source_format="synthetic",
+        mass=srb.mass,
+        inertia_body=tuple(srb.inertia_body.ravel()),
+        com_offset_body=tuple(srb.com_offset_body),
+        commands_grf=True,
+        control_hz=1.0 / dt,
         extra={"gait": gait, "tau": tau, "force_noise": force_noise},
     )
     zeros = np.zeros((n_samples, 12))
     fields = {
-        "t": np.arange(n_samples) * dt, "base_pos": com - off_w, "base_quat": _quat(R),
-        "base_lin_vel": v - np.cross(omega, off_w), "base_ang_vel": omega,
-        "q": zeros + np.tile(GO2_STAND, 4), "dq": zeros, "tau": zeros, "foot_pos": feet_w,
-        "contact": contact, "grf": F,
+        "t": np.arange(n_samples) * dt,
+        "base_pos": com - off_w,
+        "base_quat": _quat(R),
+        "base_lin_vel": v - np.cross(omega, off_w),
+        "base_ang_vel": omega,
+        "q": zeros + np.tile(GO2_STAND, 4),
+        "dq": zeros,
+        "tau": zeros,
+        "foot_pos": feet_w,
+        "contact": contact,
+        "grf": F,
     }
-    ref = {REF_PREFIX + s: np.full(n_samples, v0) for s, v0 in zip(MPC_STATE_NAMES, x_ref, strict=True)}
-    truth = {"weights": w, "tau": tau, "G": G, "names": MPC_STATE_NAMES + ("fx", "fy", "fz")}
+    ref = {
+        REF_PREFIX + s: np.full(n_samples, v0) for s, v0 in zip(MPC_STATE_NAMES, x_ref, strict=True)
+    }
+    truth = {"weights": w, "tau": tau, "G": G, "names": (*MPC_STATE_NAMES, "fx", "fy", "fz")}
     return Log.from_arrays(meta, fields, extra=ref), truth
 
 
@@ -384,18 +424,34 @@ def joint_log(
     e2, _ = jm2.samples(_frame(jm.joint_names, q, dq))
     torque = rng.standard_normal(m) - e2 @ K.T
     torque = torque + force_noise * torque.std(0) * rng.standard_normal(torque.shape)
-    meta = LogMeta(robot="synthetic", joint_names=jm.joint_names, feet=(),
-                   controller="synthetic-joint-lqr", seed=seed, source_format="synthetic",
-                   extra={"tau": tau, "force_noise": force_noise})
+    meta = LogMeta(
+        robot="synthetic",
+        joint_names=jm.joint_names,
+        feet=(),
+        controller="synthetic-joint-lqr",
+        seed=seed,
+        source_format="synthetic",
+        extra={"tau": tau, "force_noise": force_noise},
+    )
     N = n_samples
     fields = {
-        "t": np.arange(N) * dt, "base_pos": np.zeros((N, 3)),
-        "base_quat": np.tile([1.0, 0.0, 0.0, 0.0], (N, 1)), "base_lin_vel": np.zeros((N, 3)),
-        "base_ang_vel": np.zeros((N, 3)), "q": q, "dq": dq, "tau": torque,
-        "foot_pos": np.zeros((N, 0, 3)), "contact": np.zeros((N, 0), bool),
+        "t": np.arange(N) * dt,
+        "base_pos": np.zeros((N, 3)),
+        "base_quat": np.tile([1.0, 0.0, 0.0, 0.0], (N, 1)),
+        "base_lin_vel": np.zeros((N, 3)),
+        "base_ang_vel": np.zeros((N, 3)),
+        "q": q,
+        "dq": dq,
+        "tau": torque,
+        "foot_pos": np.zeros((N, 0, 3)),
+        "contact": np.zeros((N, 0), bool),
         "grf": np.zeros((N, 0, 3)),
     }
-    return Log.from_arrays(meta, fields), {"weights": w, "tau": tau, "names": lm.state_names + lm.force_names}
+    return Log.from_arrays(meta, fields), {
+        "weights": w,
+        "tau": tau,
+        "names": lm.state_names + lm.force_names,
+    }
 
 
 def _frame(joints, q, dq):

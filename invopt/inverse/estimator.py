@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from invopt.errors import InfeasibleFitError, NotFittedError, ShapeError
+from invopt.errors import NotFittedError, ShapeError
 from invopt.inverse import sdp as _sdp
 from invopt.inverse.policy import regress_srb
 from invopt.inverse.refine import AffineResidual, GainMap, SRBResidual, levenberg_marquardt
@@ -136,19 +136,22 @@ class InverseLQR:
                 f"found ({stats.n}, {stats.m})"
             )
         excitation_check(stats.zz, stats.count, model.state_names)
-        K_ls, k, ssr_ls = stats.regress()
+        K_ls, _, ssr_ls = stats.regress()
         res = self._solve(model, K_ls, AffineResidual(stats))
         self.k_ = stats.S[model.n, model.n + 1 :] / stats.count + res.K @ (
-            stats.S[: model.n, model.n] / stats.count)
+            stats.S[: model.n, model.n] / stats.count
+        )
         ssr = stats.ssr(res.K)
         beta = np.linalg.solve(stats.zz, stats.S[: model.n + 1, model.n + 1 :])
         per_channel = np.diag(stats.S[model.n + 1 :, model.n + 1 :]) - np.sum(
-            beta * stats.S[: model.n + 1, model.n + 1 :], 0)
+            beta * stats.S[: model.n + 1, model.n + 1 :], 0
+        )
         sigma2 = float(per_channel.max()) / max(stats.count - model.n - 1, 1.0)
         return self._finish(model, res, K_ls, ssr, ssr_ls, stats.sst(), sigma2, K_ls.size)
 
-    def fit_gain(self, K: np.ndarray, A: np.ndarray, B: np.ndarray,
-                 T: np.ndarray | None = None) -> InverseLQR:
+    def fit_gain(
+        self, K: np.ndarray, A: np.ndarray, B: np.ndarray, T: np.ndarray | None = None
+    ) -> InverseLQR:
         """Fit weights to a known gain ``K`` of :math:`\\dot x = A x + B F`, :math:`F = -K x`."""
         self._reset()
         self._check_params()
@@ -159,7 +162,9 @@ class InverseLQR:
         B = check_shape("B", B, (n, m))
         K = check_shape("K", K, (m, n))
         T = np.eye(n) if T is None else check_shape("T", T, (n, n))
-        model = LinearModel(A, B, T, tuple(f"x{i}" for i in range(n)), tuple(f"u{i}" for i in range(m)))
+        model = LinearModel(
+            A, B, T, tuple(f"x{i}" for i in range(n)), tuple(f"u{i}" for i in range(m))
+        )
         res_fun = AffineResidual.__new__(AffineResidual)
         res_fun.K_ls, res_fun.Lc, res_fun.ssr_ls, res_fun.n_extra = K, np.eye(n), 0.0, 0
         res = self._solve(model, K, res_fun)
@@ -189,7 +194,9 @@ class InverseLQR:
 
             raise UnknownNameError("reward structure", str(self.structure), STRUCTURES)
         if self.tau != "auto" and not (isinstance(self.tau, int | float) and self.tau > 0):
-            raise ShapeError(f"tau must be 'auto' or a positive number of seconds, found {self.tau!r}")
+            raise ShapeError(
+                f"tau must be 'auto' or a positive number of seconds, found {self.tau!r}"
+            )
 
     def _check_fitted(self) -> None:
         if not hasattr(self, "weights_"):
@@ -224,8 +231,11 @@ class InverseLQR:
         if self.pin_model is None:
             raise ShapeError("model='joint' needs pin_model (a pinocchio.Model of the robot)")
         cols = [f"q.{j}" for j in meta.joint_names]
-        first = source.head(self.batch_size) if hasattr(source, "head") else next(
-            iter_batches(source, columns=cols, batch_size=self.batch_size))
+        first = (
+            source.head(self.batch_size)
+            if hasattr(source, "head")
+            else next(iter_batches(source, columns=cols, batch_size=self.batch_size))
+        )
         q0 = first[cols].to_numpy(float).mean(0)
         return JointModel.from_pinocchio(self.pin_model, q0, meta.joint_names)
 
@@ -304,7 +314,7 @@ class InverseLQR:
         def unpack(x):
             th = np.exp(x[:p]) if log_par else x[:p]
             t = float(np.exp(x[p])) if auto else tau
-            return th, t, x[p + int(auto):]
+            return th, t, x[p + int(auto) :]
 
         def fun(x):
             th, t, ex = unpack(x)
@@ -326,8 +336,9 @@ class InverseLQR:
             cols.append(Jx)
             return r, np.hstack(cols)
 
-        x0 = np.concatenate([np.log(theta) if log_par else theta,
-                             [np.log(tau)] if auto else [], extra])
+        x0 = np.concatenate(
+            [np.log(theta) if log_par else theta, [np.log(tau)] if auto else [], extra]
+        )
         x, _ = levenberg_marquardt(fun, x0)
         th, t, ex = unpack(x)
         return th, t, ex
@@ -345,21 +356,25 @@ class InverseLQR:
         self.weights_ = s.as_dict(theta)
         self.normalisation_ = s.normalisation
         self.family_dimension_ = _sdp.family_dimension(
-            _sdp.stationarity_matrix(model, s, res.K, res.tau))
+            _sdp.stationarity_matrix(model, s, res.K, res.tau)
+        )
         L = _sdp.stationarity_matrix(model, s, K_data, res.tau)
         scale = np.maximum(np.abs(theta), 1e-3 * np.abs(theta).max())
         _, best = self._sdp.solve(L, scale)
         best = min(best, float(np.linalg.norm(L @ theta)))
         eps = best * (1 + self.interval_rtol) + self.interval_atol * np.linalg.norm(L * scale)
         iv = self._sdp.intervals(L, eps, scale, theta)
-        self.intervals_ = {t: (float(lo), float(hi)) for t, (lo, hi) in zip(s.terms, iv, strict=True)}
+        self.intervals_ = {
+            t: (float(lo), float(hi)) for t, (lo, hi) in zip(s.terms, iv, strict=True)
+        }
         excess = max(ssr - ssr_ls, 0.0)
         self.residual_ = float(np.sqrt(excess / max(sst - ssr_ls, 1e-300)))
         self.r2_ = float(1.0 - ssr / max(sst, 1e-300))
         n_fit = s.n_params - 1 + int(self.tau == "auto") + len(res.extra)
         dof = max(n_reg - n_fit, 1)
         self.explained_ = bool(
-            excess <= sigma2 * (dof + 5 * np.sqrt(2 * dof)) + 1e-12 * max(sst - ssr_ls, 1e-300))
+            excess <= sigma2 * (dof + 5 * np.sqrt(2 * dof)) + 1e-12 * max(sst - ssr_ls, 1e-300)
+        )
         return self
 
 
@@ -367,4 +382,3 @@ def _tied(s: RewardStructure, model: LinearModel) -> bool:
     """Whether :math:`H_F = I \\otimes H_3` for every basis term (SRB refinement valid)."""
     k = model.m // 3
     return all(np.allclose(E, np.kron(np.eye(k), E[:3, :3])) for E in s.force_basis)
-

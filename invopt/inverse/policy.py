@@ -47,7 +47,9 @@ class _Normal:
         return m, max(self.oo - 2 * m @ q + m @ N @ m, 0.0)
 
 
-def regress_srb(res: SRBResidual, search_h: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+def regress_srb(
+    res: SRBResidual, search_h: bool = True
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
     """Least-squares Q-gradient policy.
 
     Returns
@@ -77,9 +79,12 @@ def regress_srb(res: SRBResidual, search_h: bool = True) -> tuple[np.ndarray, np
         grid = np.linspace(-6.0, 6.0, 9)
         u = min(([a, b] for a in grid for b in grid), key=lambda g: cost(np.asarray(g)))
         u = np.asarray(u, dtype=float)
-        opt = minimize(cost, u, method="Nelder-Mead",
-                       options={"xatol": 1e-8, "fatol": 1e-13 * max(cost(u), 1e-300),
-                                "maxiter": 400})
+        opt = minimize(
+            cost,
+            u,
+            method="Nelder-Mead",
+            options={"xatol": 1e-8, "fatol": 1e-13 * max(cost(u), 1e-300), "maxiter": 400},
+        )
         u = opt.x
     h = h_of(u)
     m, ssr = normal.solve(np.diag(1.0 / h))

@@ -18,7 +18,8 @@ evaluated from sufficient statistics as :math:`J = J_0 + \\|r(\\theta)\\|^2`,
     \\qquad \\partial_j K = H_F^{-1} (B^T \\partial_j P - E^F_j K) ,
 
 (the Lyapunov solutions of :func:`invopt.inverse.sdp.lyapunov_terms`) and for
-:math:`\\kappa = 1/\\tau`: :math:`A_{cl}^T \\partial_\\kappa P + \\partial_\\kappa P A_{cl} - P = 0`.
+:math:`\\kappa = 1/\\tau`:
+:math:`A_{cl}^T \\partial_\\kappa P + \\partial_\\kappa P A_{cl} - P = 0`.
 Diagonal weights and tau are optimised in logarithms (positivity).
 """
 
@@ -89,7 +90,8 @@ class SRBResidual:
     :math:`G` the momentum rows of :math:`P`, :math:`D = H_3^{-1}` the shared per-foot
     force weight, from :class:`~invopt.stats.SRBStats`: with :math:`R = L_R L_R^T`,
     :math:`Y_{:,b} = L_R^T (I \\otimes J_b)^T \\mathrm{vec} M` and
-    :math:`\\Omega_{:,a} = L_R^+ w_a`, :math:`J = \\|Y D^T - \\Omega\\|_F^2 + \\sum F^2 - \\|\\Omega\\|^2`.
+    :math:`\\Omega_{:,a} = L_R^+ w_a`,
+    :math:`J = \\|Y D^T - \\Omega\\|_F^2 + \\sum F^2 - \\|\\Omega\\|^2`.
     """
 
     def __init__(self, stats: SRBStats, g0: np.ndarray) -> None:

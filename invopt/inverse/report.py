@@ -23,9 +23,13 @@ def fit_report(est, meta=None, path: str | Path | None = None) -> dict[str, Any]
     est._check_fitted()
     prov: dict[str, Any] = {"invopt_version_fit": __version__}
     if meta is not None:
-        prov.update(robot=meta.robot, controller=meta.controller,
-                    source_format=meta.source_format, seed=meta.seed,
-                    invopt_version=meta.invopt_version)
+        prov.update(
+            robot=meta.robot,
+            controller=meta.controller,
+            source_format=meta.source_format,
+            seed=meta.seed,
+            invopt_version=meta.invopt_version,
+        )
     if path is not None:
         prov["file"] = Path(path).name
     return {

@@ -152,7 +152,7 @@ class WeightSDP:
         self.v = v
         return cp.Problem(cp.Minimize(self.cZ @ v), cons)
 
-    def _param(self, cp, base: np.ndarray, cols: slice) -> cp.Parameter:
+    def _param(self, cp, base: np.ndarray, cols: slice):
         par = cp.Parameter(base.shape, name=f"scaled{len(self._scaled)}")
         self._scaled.append((par, base, cols))
         return par
@@ -184,13 +184,15 @@ class WeightSDP:
         """Solve with tight tolerances, then Clarabel's defaults; False when unbounded."""
         import cvxpy as cp
 
-        tight = {"tol_gap_abs": 1e-11, "tol_gap_rel": 1e-11, "tol_feas": 1e-11,
-                 "tol_ktratio": 1e-9}
+        tight = {"tol_gap_abs": 1e-11, "tol_gap_rel": 1e-11, "tol_feas": 1e-11, "tol_ktratio": 1e-9}
         error = None
         # Clarabel (tight, then default settings, then its faer backend); SCS as a last resort
-        chain = [(cp.CLARABEL, tight), (cp.CLARABEL, {}),
-                 (cp.CLARABEL, {"direct_solve_method": "faer"}),
-                 (cp.SCS, {"eps": 1e-8, "max_iters": 4000})]
+        chain = [
+            (cp.CLARABEL, tight),
+            (cp.CLARABEL, {}),
+            (cp.CLARABEL, {"direct_solve_method": "faer"}),
+            (cp.SCS, {"eps": 1e-8, "max_iters": 4000}),
+        ]
         for solver, opts in chain:
             try:
                 problem.solve(solver=solver, **opts)
@@ -229,7 +231,8 @@ class WeightSDP:
     def intervals(
         self, L: np.ndarray, eps: float, scale: np.ndarray, theta: np.ndarray
     ) -> np.ndarray:
-        """(p, 2) min and max of each normalised weight s.t. :math:`\\|\\mathcal{L}\\theta\\| \\le \\epsilon`.
+        """(p, 2) min and max of each normalised weight over
+        :math:`\\|\\mathcal{L}\\theta\\| \\le \\epsilon`.
 
         With the SVD :math:`\\mathcal{L}\\,\\mathrm{diag}(s) = U \\Sigma V^T` the sublevel
         set is :math:`\\theta = s \\odot V w`, :math:`\\|\\Sigma w\\| \\le \\epsilon`:

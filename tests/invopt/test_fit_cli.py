@@ -22,8 +22,18 @@ def test_fit_writes_fit_json(trot_log, tmp_path, capsys):
     out = tmp_path / "FIT.json"
     assert cli.main(["fit", str(path), "--out", str(out)]) == 0
     fit = json.loads(out.read_text())
-    for key in ("weights", "intervals", "normalisation", "tau", "r2", "family_dimension",
-                "residual", "model", "structure", "provenance"):
+    for key in (
+        "weights",
+        "intervals",
+        "normalisation",
+        "tau",
+        "r2",
+        "family_dimension",
+        "residual",
+        "model",
+        "structure",
+        "provenance",
+    ):
         assert key in fit
     w = np.array([fit["weights"][k] for k in truth["names"]])
     true = truth["weights"] * 3 / truth["weights"][12:].sum()
@@ -44,8 +54,9 @@ def test_fit_writes_fit_json(trot_log, tmp_path, capsys):
 def test_fit_fixed_tau_and_block_structure(trot_log, tmp_path):
     path, _ = trot_log
     out = tmp_path / "fit.json"
-    assert cli.main(["fit", str(path), "--tau", "0.5", "--structure", "block", "--out",
-                     str(out)]) == 0
+    assert (
+        cli.main(["fit", str(path), "--tau", "0.5", "--structure", "block", "--out", str(out)]) == 0
+    )
     fit = json.loads(out.read_text())
     assert fit["tau"] == 0.5 and fit["structure"] == "block"
     assert "orientation[roll,pitch]" in fit["weights"] and fit["r2"] > 0.999
@@ -71,7 +82,9 @@ def test_help_does_not_import_heavy_modules():
     import subprocess
     import sys
 
-    code = ("import sys, cli; cli.build_parser(); "
-            "print(any(m in sys.modules for m in ('cvxpy', 'mujoco', 'pinocchio', 'scipy')))")
+    code = (
+        "import sys, cli; cli.build_parser(); "
+        "print(any(m in sys.modules for m in ('cvxpy', 'mujoco', 'pinocchio', 'scipy')))"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"

@@ -41,8 +41,9 @@ def test_family_dimension_counts_the_exact_solutions():
 def test_noise_free_diagonal_intervals_are_narrow_and_contain_truth():
     s = random_system(16, seed=5)
     x, F, _ = closed_loop(s, 10_000, seed=6)
-    model = LinearModel(s.A, s.B, np.eye(16), tuple(f"x{i}" for i in range(16)),
-                        tuple(f"u{i}" for i in range(8)))
+    model = LinearModel(
+        s.A, s.B, np.eye(16), tuple(f"x{i}" for i in range(16)), tuple(f"u{i}" for i in range(8))
+    )
     est = InverseLQR(tau="auto").fit_stats(AffineStats.from_arrays(x, F), model)
     true = est.structure_.normalise(s.weights)
     assert len(est.intervals_) == 24
@@ -53,8 +54,9 @@ def test_noise_free_diagonal_intervals_are_narrow_and_contain_truth():
 
 def test_noisy_intervals_widen_with_noise():
     s = random_system(8, seed=7)
-    model = LinearModel(s.A, s.B, np.eye(8), tuple(f"x{i}" for i in range(8)),
-                        tuple(f"u{i}" for i in range(4)))
+    model = LinearModel(
+        s.A, s.B, np.eye(8), tuple(f"x{i}" for i in range(8)), tuple(f"u{i}" for i in range(4))
+    )
     widths = []
     for noise in (0.0, 0.2):
         x, F, _ = closed_loop(s, 10_000, seed=8, force_noise=noise)

@@ -13,8 +13,9 @@ from invopt.synthetic import closed_loop, go2_srb_log, joint_log, random_system
 
 def _linear(s):
     n, m = s.B.shape
-    return LinearModel(s.A, s.B, np.eye(n), tuple(f"x{i}" for i in range(n)),
-                       tuple(f"u{i}" for i in range(m)))
+    return LinearModel(
+        s.A, s.B, np.eye(n), tuple(f"x{i}" for i in range(n)), tuple(f"u{i}" for i in range(m))
+    )
 
 
 def aligned_error(w, w_true):
@@ -86,7 +87,7 @@ def test_joint_space_recovery_from_a_log():
 
 def test_estimator_api_refit_additivity_and_score():
     log_a, _ = go2_srb_log(3000, seed=6, force_noise=0.05)
-    log_b, truth_b = go2_srb_log(3000, seed=7, force_noise=0.05)
+    log_b, _ = go2_srb_log(3000, seed=7, force_noise=0.05)
     est = InverseLQR(tau=0.5)
     with pytest.raises(NotFittedError, match="not fitted yet"):
         est.score(log_a)

@@ -22,7 +22,7 @@ from invopt.synthetic import random_system
 def test_care_kleinman_and_python_control_agree(n, tau):
     s = random_system(n, seed=n)
     P1, K1 = care(s.A, s.B, s.H_X, s.H_F, tau)
-    P2, K2 = kleinman(s.A, s.B, s.H_X, s.H_F, tau)
+    P2, _ = kleinman(s.A, s.B, s.H_X, s.H_F, tau)
     shift = 0.0 if tau is None else 1.0 / (2 * tau)
     K3, P3, _ = control.lqr(s.A - shift * np.eye(n), s.B, s.H_X, s.H_F)
     scale = np.abs(P1).max()
@@ -36,7 +36,8 @@ def test_care_kleinman_and_python_control_agree(n, tau):
 
 
 def test_scalar_closed_form():
-    # x' = a x + b u, cost q x^2 + r u^2 discounted by tau: P = r (a_t + sqrt(a_t^2 + b^2 q / r)) / b^2
+    # x' = a x + b u, cost q x^2 + r u^2 discounted by tau:
+    # P = r (a_t + sqrt(a_t^2 + b^2 q / r)) / b^2 with a_t = a - 1 / (2 tau)
     a, b, q, r, tau = 0.7, 2.0, 3.0, 0.5, 0.8
     at = a - 1 / (2 * tau)
     P_exact = r * (at + np.sqrt(at**2 + b**2 * q / r)) / b**2

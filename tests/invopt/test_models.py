@@ -89,11 +89,17 @@ def test_joint_model_matches_pinocchio_dynamics():
     assert np.allclose(lm.A[:6, 6:], np.linalg.inv(jm.M))
     # p' = tau - g(q): finite difference of Pinocchio's gravity torque
     eps = 1e-6
-    dg = np.stack([
-        (pin.computeGeneralizedGravity(model, data, q0 + eps * e)
-         - pin.computeGeneralizedGravity(model, data, q0 - eps * e)) / (2 * eps)
-        for e in np.eye(6)
-    ], axis=1)
+    dg = np.stack(
+        [
+            (
+                pin.computeGeneralizedGravity(model, data, q0 + eps * e)
+                - pin.computeGeneralizedGravity(model, data, q0 - eps * e)
+            )
+            / (2 * eps)
+            for e in np.eye(6)
+        ],
+        axis=1,
+    )
     assert np.allclose(lm.A[6:, :6], -dg, atol=1e-6)
     assert lm.state_names[0] == "q.shoulder1_joint" and lm.force_names[-1] == "tau.wrist2_joint"
     with pytest.raises(LogSchemaError, match="not one-dof joints"):

@@ -34,7 +34,9 @@ def test_srb_statistics_equal_direct_sums():
     st = stream(log.frame, srb, batch_size=64)
     s = srb.samples(log.frame)
     z = np.hstack([s.e, np.ones((300, 1))])
-    R = sum(np.kron(np.outer(z[i], z[i]), sum(np.outer(r, r) for r in s.rho[i])) for i in range(300))
+    R = sum(
+        np.kron(np.outer(z[i], z[i]), sum(np.outer(r, r) for r in s.rho[i])) for i in range(300)
+    )
     assert np.allclose(st.R(), R, rtol=1e-10, atol=1e-8)
     S_a, q_a = st.axis_normal()
     J = SRBModel.J_axes()
@@ -70,7 +72,9 @@ def test_excitation_errors_name_the_states():
     x = rng.standard_normal((400, 3))
     x[:, 1] = 2.0  # constant
     s = AffineStats.from_arrays(x, rng.standard_normal((400, 1)))
-    with pytest.raises(InfeasibleFitError, match=r"does not excite the states b: they are constant"):
+    with pytest.raises(
+        InfeasibleFitError, match=r"does not excite the states b: they are constant"
+    ):
         excitation_check(s.zz, s.count, ("a", "b", "c"))
     x[:, 1] = x[:, 0] * 3.0  # moves only together with a
     s = AffineStats.from_arrays(x, rng.standard_normal((400, 1)))

@@ -1,0 +1,292 @@
+"""Ground-truth benchmark of the inverse LQR engine -> bench/results/ioc.json.
+
+Run: ``OPENBLAS_NUM_THREADS=1 .venv/bin/python bench/ioc.py [--quick]``
+
+Figures (medians; the error is the scale-aligned relative l2 weight error):
+
+* noise-free diagonal recovery for n = 4 ... 48 random mechanical systems;
+* 1e4 samples, 20 random systems, force noise 0 / 5 / 20 %: weight and tau error;
+* Go2 single rigid body (stance and trot), force noise 0 / 5 / 20 %;
+* traps: gain 2 K* (diagonal: not explained; full: explained), full-structure
+  family dimension;
+* time of the intervals of 24 weights;
+* ``invopt fit`` end to end on a 1e6-sample log (wall time, median of 3) against
+  a baseline measured in the same run (a process that only reads the same
+  Parquet columns), and peak resident memory on a 1e7-sample log.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from invopt.inverse import InverseLQR  # noqa: E402
+from invopt.log import _atomic_write  # noqa: E402
+from invopt.models import LinearModel  # noqa: E402
+from invopt.stats import AffineStats  # noqa: E402
+from invopt.synthetic import closed_loop, go2_srb_log, random_system  # noqa: E402
+
+
+def aligned_error(w, w_true) -> float:
+    w, w_true = np.asarray(w, float), np.asarray(w_true, float)
+    c = (w @ w_true) / (w @ w)
+    return float(np.linalg.norm(c * w - w_true) / np.linalg.norm(w_true))
+
+
+def linear(s) -> LinearModel:
+    n, m = s.B.shape
+    return LinearModel(
+        s.A, s.B, np.eye(n), tuple(f"x{i}" for i in range(n)), tuple(f"u{i}" for i in range(m))
+    )
+
+
+def fit_system(s, samples, noise, seed):
+    x, F, _ = closed_loop(s, samples, force_noise=noise, seed=seed)
+    t = time.perf_counter()
+    est = InverseLQR().fit_stats(AffineStats.from_arrays(x, F), linear(s))
+    return est, time.perf_counter() - t
+
+
+def noise_free(sizes) -> dict:
+    out = {}
+    for n in sizes:
+        s = random_system(n, seed=1000 + n)
+        est, dt = fit_system(s, 10_000, 0.0, seed=n)
+        out[str(n)] = {
+            "error": aligned_error(list(est.weights_.values()), s.weights),
+            "tau": est.tau_,
+            "fit_s": dt,
+        }
+        print(
+            f"noise-free n={n:2d}: error {out[str(n)]['error']:.2e}  tau {est.tau_:.6f}  "
+            f"{dt:.2f} s",
+            flush=True,
+        )
+    return out
+
+
+def noisy(n_systems: int) -> dict:
+    rng = np.random.default_rng(0)
+    sizes = rng.choice([4, 8, 12, 16, 24], n_systems)
+    out = {}
+    for noise in (0.0, 0.05, 0.2):
+        errs, taus = [], []
+        for i, n in enumerate(sizes):
+            s = random_system(int(n), seed=i)
+            est, _ = fit_system(s, 10_000, noise, seed=100 + i)
+            errs.append(aligned_error(list(est.weights_.values()), s.weights))
+            taus.append(abs(est.tau_ / s.tau - 1))
+        out[f"{noise:.2f}"] = {
+            "median_error": float(np.median(errs)),
+            "max_error": float(np.max(errs)),
+            "median_tau_rel_error": float(np.median(taus)),
+            "max_tau_rel_error": float(np.max(taus)),
+            "sizes": [int(v) for v in sizes],
+        }
+        print(
+            f"random systems, force noise {noise:.0%}: median error {np.median(errs):.2e} "
+            f"(max {np.max(errs):.2e}), median tau error {np.median(taus):.2e}",
+            flush=True,
+        )
+    return out
+
+
+def srb(seeds: int) -> dict:
+    out = {}
+    for gait in ("stand", "trot"):
+        for noise in (0.0, 0.05, 0.2):
+            errs, taus, r2 = [], [], []
+            for seed in range(seeds):
+                log, truth = go2_srb_log(10_000, gait=gait, force_noise=noise, seed=seed)
+                est = InverseLQR().fit(log)
+                errs.append(aligned_error(list(est.weights_.values()), truth["weights"]))
+                taus.append(abs(est.tau_ / truth["tau"] - 1))
+                r2.append(est.r2_)
+            key = f"{gait}_{noise:.2f}"
+            out[key] = {
+                "median_error": float(np.median(errs)),
+                "median_tau_rel_error": float(np.median(taus)),
+                "median_r2": float(np.median(r2)),
+            }
+            print(
+                f"Go2 SRB {gait}, noise {noise:.0%}: median error {np.median(errs):.2e}, "
+                f"tau error {np.median(taus):.2e}, r2 {np.median(r2):.4f}",
+                flush=True,
+            )
+    return out
+
+
+def traps() -> dict:
+    s = random_system(8, seed=3)
+    diag = InverseLQR(tau=0.5).fit_gain(2 * s.K, s.A, s.B)
+    full = InverseLQR(tau=0.5, structure="full").fit_gain(2 * s.K, s.A, s.B)
+    exact = InverseLQR(tau=0.5, structure="full").fit_gain(s.K, s.A, s.B)
+    out = {
+        "2K_diagonal_explained": diag.explained_,
+        "2K_diagonal_residual": diag.residual_,
+        "2K_full_explained": full.explained_,
+        "2K_full_residual": full.residual_,
+        "full_family_dimension": exact.family_dimension_,
+        "full_family_dimension_expected": 36 + 10 - 32,
+    }
+    print(f"traps: {out}", flush=True)
+    return out
+
+
+def intervals_time() -> dict:
+    from invopt.inverse.sdp import WeightSDP, stationarity_matrix
+    from invopt.rewards import make_structure
+
+    s = random_system(16, seed=5)
+    model = linear(s)
+    st = make_structure("diagonal", model.state_names, model.force_names)
+    out = {}
+    for noise in (0.0, 0.05):
+        x, F, _ = closed_loop(s, 10_000, force_noise=noise, seed=6)
+        K = AffineStats.from_arrays(x, F).regress()[0]
+        L = stationarity_matrix(model, st, K, 0.5)
+        t = time.perf_counter()
+        sdp = WeightSDP(st, L.shape[0])
+        build = time.perf_counter() - t
+        theta, best = sdp.solve(L)
+        eps = 1.25 * best + 1e-9 * np.linalg.norm(L * theta)
+        times = []
+        for _ in range(3):
+            t = time.perf_counter()
+            iv = sdp.intervals(L, eps, np.maximum(theta, 1e-3 * theta.max()), theta)
+            times.append(time.perf_counter() - t)
+        width = float(np.median((iv[:, 1] - iv[:, 0]) / np.maximum(theta, 1e-12)))
+        out[f"{noise:.2f}"] = {
+            "n_weights": st.n_params,
+            "median_s": float(np.median(times)),
+            "build_s": build,
+            "median_relative_width": width,
+        }
+        print(
+            f"intervals of {st.n_params} weights, noise {noise:.0%}: {np.median(times):.2f} s "
+            f"(build {build:.2f} s), median relative width {width:.1e}",
+            flush=True,
+        )
+    return out
+
+
+def _run(cmd: list[str]) -> float:
+    env = dict(os.environ, OPENBLAS_NUM_THREADS="1")
+    t = time.perf_counter()
+    subprocess.run(cmd, check=True, capture_output=True, env=env, cwd=ROOT)
+    return time.perf_counter() - t
+
+
+def _write_repeated(log, path: Path, copies: int) -> None:
+    """A log of ``copies`` x len(log) rows (time shifted), written row group by row group."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    table = log.to_table()
+    span = float(log.t[-1] - log.t[0]) + float(log.t[1] - log.t[0])
+    t_col = table.schema.get_field_index("t")
+
+    def write(tmp):
+        with pq.ParquetWriter(tmp, table.schema, compression="zstd") as w:
+            for k in range(copies):
+                w.write_table(table.set_column(t_col, "t", pa.array(log.t + k * span)))
+
+    _atomic_write(path, write)
+
+
+def cli_perf(quick: bool) -> dict:
+    py = str(ROOT / ".venv/bin/python") if (ROOT / ".venv/bin/python").exists() else sys.executable
+    out = {}
+    with tempfile.TemporaryDirectory() as d:
+        d = Path(d)
+        n = 100_000 if quick else 1_000_000
+        log, _ = go2_srb_log(100_000, gait="trot", seed=1, force_noise=0.05)
+        big = d / "big.parquet"
+        _write_repeated(log, big, n // 100_000)
+        fit = [
+            py,
+            "-c",
+            "import cli, sys; sys.exit(cli.main(sys.argv[1:]))",
+            "fit",
+            str(big),
+            "--out",
+            str(d / "fit.json"),
+        ]
+        cols = (
+            "import pyarrow.parquet as pq, sys; from invopt.models import SRBModel; "
+            "from invopt.log import read_meta; p = sys.argv[1]; "
+            "m = SRBModel.from_meta(read_meta(p)); "
+            "pq.read_table(p, columns=m.columns(pq.read_schema(p).names))"
+        )
+        fit_t = [_run(fit) for _ in range(3)]
+        read_t = [_run([py, "-c", cols, str(big)]) for _ in range(3)]
+        out["fit_1e6"] = {
+            "samples": n,
+            "median_s": float(np.median(fit_t)),
+            "baseline_read_columns_s": float(np.median(read_t)),
+            "ratio_to_baseline": float(np.median(fit_t) / np.median(read_t)),
+        }
+        print(
+            f"invopt fit, {n} samples: {np.median(fit_t):.2f} s end to end; reading the "
+            f"columns alone {np.median(read_t):.2f} s",
+            flush=True,
+        )
+        if not quick:
+            huge = d / "huge.parquet"
+            _write_repeated(log, huge, 100)
+            code = (
+                "import resource, sys, cli; rc = cli.main(['fit', sys.argv[1], '--out', "
+                "sys.argv[2]]); print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)"
+            )
+            env = dict(os.environ, OPENBLAS_NUM_THREADS="1")
+            t = time.perf_counter()
+            res = subprocess.run(
+                [py, "-c", code, str(huge), str(d / "fit2.json")],
+                check=True,
+                capture_output=True,
+                text=True,
+                env=env,
+                cwd=ROOT,
+            )
+            dt = time.perf_counter() - t
+            rss_mb = int(res.stdout.strip().splitlines()[-1]) / 1024
+            out["fit_1e7"] = {"samples": 10_000_000, "peak_rss_mb": rss_mb, "wall_s": dt}
+            print(f"invopt fit, 1e7 samples: peak RSS {rss_mb:.0f} MB, {dt:.1f} s", flush=True)
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="small sizes (smoke run)")
+    args = ap.parse_args()
+    results = {
+        "noise_free": noise_free([4, 8] if args.quick else [4, 8, 12, 16, 24, 32, 48]),
+        "random_systems_1e4": noisy(3 if args.quick else 20),
+        "go2_srb_1e4": srb(1 if args.quick else 5),
+        "traps": traps(),
+        "intervals": intervals_time(),
+        "cli": cli_perf(args.quick),
+        "machine": {
+            "cpus": os.cpu_count(),
+            "OPENBLAS_NUM_THREADS": os.environ.get("OPENBLAS_NUM_THREADS"),
+        },
+    }
+    path = ROOT / "bench" / "results" / "ioc.json"
+    text = json.dumps(results, indent=2, default=float)
+    _atomic_write(path, lambda tmp: Path(tmp).write_text(text + "\n"))
+    print(f"written {path}")
+
+
+if __name__ == "__main__":
+    main()
