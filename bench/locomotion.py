@@ -44,7 +44,7 @@ SETTLE = 2.0  # the errors are over the last 8 s
 
 def heading_velocity(log) -> np.ndarray:
     """Base velocity in the heading (yaw) frame (vx, vy) and yaw rate, shape (N, 3)."""
-    from controllers.mpc.srb import rpy_from_quat
+    from invopt.srb import rpy_from_quat
 
     v = log.field("base_lin_vel")
     yaw = np.array([rpy_from_quat(q)[2] for q in log.field("base_quat")])

@@ -54,10 +54,11 @@ def _stats(times: list[float]) -> dict[str, float]:
 def main(n_solves: int = 1000) -> dict:
     """Run the benchmark; return (and write) the figures."""
     from controllers.convex_mpc import logged_inputs
-    from controllers.mpc.qp import build_qp, solve_qp
+    from controllers.mpc.qp import solve_qp
     from controllers.mpc.reference import ReferenceMPC
-    from controllers.mpc.srb import discrete_srb
     from invopt.log import _atomic_write
+    from invopt.mpc_qp import build_qp
+    from invopt.srb import discrete_srb
 
     log, ctrl = logged_trot(n_solves)
     cfg = ctrl.mpc.config

@@ -11,9 +11,9 @@ Every ``iterations_between_mpc`` control ticks the MPC solves, over a horizon of
     |f_{x}|, |f_{y}| \\le \\mu f_{z} ,\\; 0 \\le f_{z} \\le f_{max} \\text{ (stance)},\\;
     f = 0 \\text{ (swing)}
 
-with the SRB model of :mod:`controllers.mpc.srb` (mass and inertia from the
+with the SRB model of :mod:`invopt.srb` (mass and inertia from the
 robot's Pinocchio model at the nominal stance) in the condensed, stance-reduced
-form of :mod:`controllers.mpc.qp`, solved by DAQP (chosen by measurement:
+form of :mod:`invopt.mpc_qp`, solved by DAQP (chosen by measurement:
 ``bench/mpc.py``). A failed or late solve keeps the previous plan shifted by
 the steps elapsed; it is counted and logged.
 
@@ -31,12 +31,12 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from collections.abc import Mapping
-from typing import Any, Literal
+from typing import Literal
 
 import numpy as np
 
 from invopt.errors import ConfigError
+from invopt.mpc_qp import LEGS, STATE_NAMES, logged_inputs, plan_columns, rebuild_qp
 
 __all__ = [
     "LEGS",
@@ -49,8 +49,6 @@ __all__ = [
     "rebuild_qp",
 ]
 
-STATE_NAMES = ("roll", "pitch", "yaw", "x", "y", "z", "wx", "wy", "wz", "vx", "vy", "vz")
-LEGS = ("FR", "FL", "HR", "HL")
 # MIT Cheetah-Software ConvexMPCLocomotion defaults (cheetah_reference.md).
 MIT_STATE_WEIGHTS = (0.25, 0.25, 10.0, 2.0, 2.0, 50.0, 0.0, 0.0, 0.3, 0.2, 0.2, 0.1)
 MIT_FORCE_WEIGHT = 4e-5
@@ -165,21 +163,6 @@ class MPCPlan:
         )
 
 
-def plan_columns(horizon: int) -> list[str]:
-    """Names of the per-solve ``ctrl.mpc.`` columns (order of :meth:`ConvexMPC.plan_values`)."""
-    p = "ctrl.mpc."
-    cols = [f"{p}ref.{k}.{s}" for k in range(horizon) for s in STATE_NAMES]
-    cols += [f"{p}pred.{k}.{s}" for k in range(horizon) for s in STATE_NAMES]
-    cols += [f"{p}force.{k}.{leg}.{a}" for k in range(horizon) for leg in LEGS for a in "xyz"]
-    cols += [f"{p}contact.{k}.{leg}" for k in range(horizon) for leg in LEGS]
-    cols += [f"{p}x0.{s}" for s in (*STATE_NAMES, "g")]
-    cols += [f"{p}r.{leg}.{a}" for leg in LEGS for a in "xyz"]
-    cols += [f"{p}inertia_w.{i}{j}" for i in range(3) for j in range(3)]
-    cols += [f"{p}{s}" for s in ("yaw", "dt", "mass", "mu", "f_max", "solve_time", "status",
-                                 "fallback", "fallback_count", "solve_index")]
-    return cols
-
-
 class ConvexMPC:
     """The MPC solver: model pieces in, plan out.
 
@@ -238,8 +221,9 @@ class ConvexMPC:
         steps_since_last : int
             MPC steps since the previous plan was made (for the fallback shift).
         """
-        from controllers.mpc.qp import build_qp, solve_qp
-        from controllers.mpc.srb import world_inertia
+        from controllers.mpc.qp import solve_qp
+        from invopt.mpc_qp import build_qp
+        from invopt.srb import world_inertia
 
         c = self.config
         t0 = time.perf_counter()
@@ -277,70 +261,3 @@ class ConvexMPC:
              float(p.fallback), float(self.fallback_count), float(self.solve_index)],
         ])
         return head.tolist()
-
-
-def logged_inputs(row: Mapping[str, float], horizon: int = 10) -> dict[str, Any]:
-    """The model pieces of a logged solve: keyword arguments of
-    :func:`controllers.mpc.qp.build_qp` except ``weights`` and ``alpha``.
-
-    Parameters
-    ----------
-    row : mapping
-        One log row (e.g. ``log.frame.iloc[i]``) with the ``ctrl.mpc.`` columns.
-    horizon : int
-        The MPC horizon of the log.
-
-    Raises
-    ------
-    ConfigError
-        If a ``ctrl.mpc.`` column is missing.
-    """
-    p = "ctrl.mpc."
-    names = plan_columns(horizon)
-    missing = [n for n in names if n not in row]
-    if missing:
-        raise ConfigError(
-            f"log row lacks MPC column {missing[0]!r}; rebuilding the QP needs a log written "
-            "by the mpc or leg-utility controller (ctrl.mpc.* columns)", key=missing[0])
-    values = dict(zip(names, np.array([row[n] for n in names], float).tolist(), strict=True))
-
-    def get(cols: list[str]) -> np.ndarray:
-        return np.array([values[c] for c in cols])
-
-    X_ref = get([f"{p}ref.{k}.{s}" for k in range(horizon) for s in STATE_NAMES])
-    contacts = get([f"{p}contact.{k}.{leg}" for k in range(horizon) for leg in LEGS]) > 0.5
-    yaw, dt, mass, mu, f_max = get([p + s for s in ("yaw", "dt", "mass", "mu", "f_max")])
-    return {
-        "x0": get([f"{p}x0.{s}" for s in (*STATE_NAMES, "g")]),
-        "X_ref": X_ref.reshape(horizon, 12),
-        "contacts": contacts.reshape(horizon, 4),
-        "mass": float(mass),
-        "inertia_w": get([f"{p}inertia_w.{i}{j}" for i in range(3) for j in range(3)]
-                         ).reshape(3, 3),
-        "r": get([f"{p}r.{leg}.{a}" for leg in LEGS for a in "xyz"]).reshape(4, 3),
-        "yaw": float(yaw), "dt": float(dt), "mu": float(mu), "f_max": float(f_max),
-    }
-
-
-def rebuild_qp(row: Mapping[str, float], state_weights: np.ndarray, force_weight: float,
-               horizon: int = 10):
-    """The exact :class:`~controllers.mpc.qp.StanceQP` of a logged solve.
-
-    Parameters
-    ----------
-    row : mapping
-        One log row with the ``ctrl.mpc.`` columns (see :func:`logged_inputs`).
-    state_weights, force_weight
-        Weights to build the cost with (the logged config's, or candidates).
-    horizon : int
-        The MPC horizon of the log.
-
-    Raises
-    ------
-    ConfigError
-        If a ``ctrl.mpc.`` column is missing.
-    """
-    from controllers.mpc.qp import build_qp
-
-    return build_qp(**logged_inputs(row, horizon), weights=np.asarray(state_weights, float),
-                    alpha=float(force_weight))

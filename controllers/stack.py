@@ -187,7 +187,7 @@ class LocomotionController:
     # -- protocol --------------------------------------------------------------------
     def reset(self, state: RobotState) -> None:
         """Clear all internal state; the gait clock starts at ``state``."""
-        from controllers.mpc.srb import rpy_from_quat
+        from invopt.srb import rpy_from_quat
 
         self.tick = 0
         self.mpc.reset()
@@ -239,7 +239,7 @@ class LocomotionController:
     # -- pieces ----------------------------------------------------------------------
     def _srb_state(self, s: RobotState, kin: Any) -> np.ndarray:
         """MIT's 13-state :math:`x_0` (whole-body CoM, continuous yaw)."""
-        from controllers.mpc.srb import GRAVITY, rpy_from_quat
+        from invopt.srb import GRAVITY, rpy_from_quat
 
         rpy = rpy_from_quat(s.base_quat)
         self.yaw += (rpy[2] - self.yaw + np.pi) % (2 * np.pi) - np.pi
@@ -250,7 +250,7 @@ class LocomotionController:
         """:math:`\\omega_c = I_w^{-1} L_G`: the whole-body angular momentum about the CoM
         (Pinocchio's centroidal momentum) through the SRB inertia; unlike the base's
         angular velocity it is not shaken by the legs' motion relative to the base."""
-        from controllers.mpc.srb import world_inertia
+        from invopt.srb import world_inertia
 
         q, v = self.robot.pin_q_v(s)
         h = self._pin.computeCentroidalMomentum(self.robot.pin_model, self._pin_data, q, v)

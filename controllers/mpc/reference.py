@@ -1,6 +1,6 @@
 """A straightforward cvxpy + Clarabel formulation of the MPC problem (test and bench oracle).
 
-Independent of the condensed, stance-reduced form of :mod:`controllers.mpc.qp`:
+Independent of the condensed, stance-reduced form of :mod:`invopt.mpc_qp`:
 states are decision variables tied by the dynamics as equality constraints,
 all twelve force components of every step are variables, and a swing foot's
 normal-force bound is zero (which, with the pyramid, zeroes its force):

@@ -16,9 +16,10 @@ from controllers.convex_mpc import (
     plan_columns,
     rebuild_qp,
 )
-from controllers.mpc.qp import build_qp, solve_qp
-from controllers.mpc.srb import condensed, continuous_srb, discrete_srb, world_inertia
+from controllers.mpc.qp import solve_qp
 from invopt.errors import ConfigError, UnknownNameError
+from invopt.mpc_qp import build_qp
+from invopt.srb import condensed, continuous_srb, discrete_srb, world_inertia
 
 MASS = 16.085
 INERTIA_B = np.array([[0.11, 0.001, -0.002], [0.001, 0.30, 0.0], [-0.002, 0.0, 0.34]])

@@ -8,11 +8,12 @@ import numpy as np
 import pytest
 
 from controllers.convex_mpc import LEGS, logged_inputs, plan_columns, rebuild_qp
-from controllers.mpc.qp import build_qp, solve_qp
+from controllers.mpc.qp import solve_qp
 from controllers.registry import default_config, get_entry, make_controller
 from controllers.sim import SimConfig, run
 from controllers.stack import LocomotionConfig, apply_command
 from invopt.errors import ConfigError, UnknownNameError
+from invopt.mpc_qp import build_qp
 
 
 def _run(go2, name: str, duration: float, **command):
@@ -28,7 +29,7 @@ def trot(go2):
 
 
 def _heading_velocity(log):
-    from controllers.mpc.srb import rpy_from_quat
+    from invopt.srb import rpy_from_quat
 
     v = log.field("base_lin_vel")
     yaw = np.array([rpy_from_quat(q)[2] for q in log.field("base_quat")])

@@ -1,5 +1,8 @@
 """MIT's single-rigid-body (SRB) model: 13 states with a gravity state, exact ZOH.
 
+The model of the convex MPC (:mod:`controllers.convex_mpc`) and of its inverse
+(:mod:`invopt.inverse.kkt`); pure NumPy/SciPy.
+
 State (MIT order) :math:`x = (\\Theta, p, \\omega, v, g) \\in \\mathbb{R}^{13}`:
 roll-pitch-yaw :math:`\\Theta`, CoM position :math:`p` (world), angular velocity
 :math:`\\omega` (world), CoM velocity :math:`v` (world) and the constant gravity

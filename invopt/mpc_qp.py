@@ -1,0 +1,251 @@
+"""The convex MPC's problem: the stance-reduced condensed QP and its logged columns.
+
+Shared by the controller (:mod:`controllers.convex_mpc`, which solves it) and the
+inverse KKT estimator (:mod:`invopt.inverse.kkt`, which recovers its weights from
+logged solutions), so both use one definition.
+
+With :math:`X = A_{qp} x_0 + B_{qp} U`, state weights
+:math:`S = \\mathrm{blkdiag}(\\mathrm{diag}(Q, 0), \\dots)` (no weight on the gravity
+state) and force weight :math:`\\alpha`, the MPC solves
+
+.. math::
+
+    \\min_U \\; (X - X_{ref})^T S (X - X_{ref}) + \\alpha \\lVert U \\rVert^2
+    \\quad \\text{s.t.} \\quad |f_x|, |f_y| \\le \\mu f_z ,\\; 0 \\le f_z \\le f_{max}
+
+over the force variables of the feet in stance at each step only (swing-foot
+forces are zero and their columns are removed). In the solver's form
+:math:`\\min \\tfrac12 U^T H U + g^T U`:
+
+.. math::
+
+    H = 2 (B_{qp}^T S B_{qp} + \\alpha I) ,\\qquad
+    g = 2 B_{qp}^T S (A_{qp} x_0 - X_{ref}) ,
+
+constant :math:`c = (A_{qp} x_0 - X_{ref})^T S (A_{qp} x_0 - X_{ref})`, so the
+cost equals :math:`\\tfrac12 U^T H U + g^T U + c`. Constraints: simple bounds
+:math:`0 \\le f_z \\le f_{max}` and four pyramid rows :math:`C U \\le 0` per foot.
+KKT (DAQP's sign convention, one multiplier per bound and row):
+:math:`H U + g + \\lambda_b + C^T \\lambda_C = 0`, :math:`\\lambda \\ge 0` on active
+upper bounds and rows, :math:`\\le 0` on active lower bounds.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from invopt.errors import ConfigError
+from invopt.srb import N_STATE, condensed, discrete_srb
+
+__all__ = [
+    "LEGS",
+    "STATE_NAMES",
+    "StanceQP",
+    "build_qp",
+    "logged_inputs",
+    "plan_columns",
+    "rebuild_qp",
+]
+
+STATE_NAMES = ("roll", "pitch", "yaw", "x", "y", "z", "wx", "wy", "wz", "vx", "vy", "vz")
+LEGS = ("FR", "FL", "HR", "HL")
+_INF = 1e30
+
+
+@dataclasses.dataclass
+class StanceQP:
+    """One MPC problem in condensed, stance-reduced form.
+
+    Attributes
+    ----------
+    H, g, c : ndarray (n, n), ndarray (n,), float
+        Cost :math:`\\tfrac12 U^T H U + g^T U + c`.
+    C : ndarray (4 n_f, n)
+        Friction-pyramid rows, :math:`C U \\le 0`.
+    lb, ub : ndarray (n,)
+        Variable bounds (:math:`\\pm 10^{30}` on tangential components).
+    columns : ndarray (n,) of int
+        Index of each variable in the full force vector ``(N, 4, 3)`` flattened.
+    A_qp, B_qp : ndarray
+        Condensed prediction matrices (full, 12 N columns).
+    x0, X_ref : ndarray (13,), (N, 12)
+        Initial state and reference.
+    horizon : int
+    """
+
+    H: np.ndarray
+    g: np.ndarray
+    c: float
+    C: np.ndarray
+    lb: np.ndarray
+    ub: np.ndarray
+    columns: np.ndarray
+    A_qp: np.ndarray
+    B_qp: np.ndarray
+    x0: np.ndarray
+    X_ref: np.ndarray
+    horizon: int
+
+    @property
+    def n(self) -> int:
+        """Number of force variables."""
+        return self.columns.size
+
+    def expand(self, u: np.ndarray) -> np.ndarray:
+        """Full plan ``(N, 4, 3)`` from the reduced variables (zeros on swing feet)."""
+        full = np.zeros(self.horizon * 12)
+        full[self.columns] = u
+        return full.reshape(self.horizon, 4, 3)
+
+    def predict(self, u: np.ndarray) -> np.ndarray:
+        """Predicted states :math:`X`, shape ``(N, 13)``."""
+        X = self.A_qp @ self.x0 + self.B_qp[:, self.columns] @ u
+        return X.reshape(self.horizon, N_STATE)
+
+    def objective(self, u: np.ndarray) -> float:
+        """Cost :math:`\\tfrac12 u^T H u + g^T u + c` (the MPC's full objective)."""
+        return float(0.5 * u @ self.H @ u + self.g @ u + self.c)
+
+
+def build_qp(
+    x0: np.ndarray,
+    X_ref: np.ndarray,
+    contacts: np.ndarray,
+    mass: float,
+    inertia_w: np.ndarray,
+    r: np.ndarray,
+    yaw: float,
+    dt: float,
+    weights: np.ndarray,
+    alpha: float,
+    mu: float,
+    f_max: float,
+) -> StanceQP:
+    """Build the condensed stance-reduced QP (see the module docstring).
+
+    Parameters
+    ----------
+    x0 : ndarray (13,)
+        Initial state (MIT order, last entry the gravity state).
+    X_ref : ndarray (N, 12)
+        Reference of steps 1..N (without the gravity state).
+    contacts : ndarray (N, 4) of bool
+        Stance schedule.
+    mass, inertia_w, r, yaw, dt
+        SRB model pieces (:func:`invopt.srb.discrete_srb`).
+    weights : ndarray (12,)
+        Diagonal state weights :math:`Q`.
+    alpha, mu, f_max : float
+        Force weight, friction coefficient, normal-force limit (N).
+    """
+    N = X_ref.shape[0]
+    Ad, Bd = discrete_srb(mass, inertia_w, r, yaw, dt)
+    A_qp, B_qp = condensed(Ad, Bd, N)
+    cols = np.flatnonzero(np.repeat(np.asarray(contacts, bool).reshape(-1), 3))
+    sw = np.sqrt(np.tile(np.append(weights, 0.0), N))
+    Bs = sw[:, None] * B_qp[:, cols]
+    ref = np.hstack([X_ref, np.zeros((N, 1))]).reshape(-1)
+    e = sw * (A_qp @ x0 - ref)
+    n = cols.size
+    H = 2.0 * (Bs.T @ Bs)
+    H[np.diag_indices(n)] += 2.0 * alpha
+    g = 2.0 * Bs.T @ e
+    C, lb, ub = _constraints(n // 3, float(mu), float(f_max))
+    return StanceQP(H, g, float(e @ e), C, lb, ub, cols, A_qp, B_qp, np.asarray(x0, float),
+                    np.asarray(X_ref, float), N)
+
+
+@functools.lru_cache(maxsize=256)
+def _constraints(n_f: int, mu: float, f_max: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    pyramid = np.array([[1.0, 0, -mu], [-1.0, 0, -mu], [0, 1.0, -mu], [0, -1.0, -mu]])
+    out = (np.kron(np.eye(n_f), pyramid), np.tile([-_INF, -_INF, 0.0], n_f),
+           np.tile([_INF, _INF, f_max], n_f))
+    return out  # shared between calls: never modified in place
+
+
+def plan_columns(horizon: int) -> list[str]:
+    """Names of the per-solve ``ctrl.mpc.`` columns.
+
+    In the order of :meth:`controllers.convex_mpc.ConvexMPC.plan_values`.
+    """
+    p = "ctrl.mpc."
+    cols = [f"{p}ref.{k}.{s}" for k in range(horizon) for s in STATE_NAMES]
+    cols += [f"{p}pred.{k}.{s}" for k in range(horizon) for s in STATE_NAMES]
+    cols += [f"{p}force.{k}.{leg}.{a}" for k in range(horizon) for leg in LEGS for a in "xyz"]
+    cols += [f"{p}contact.{k}.{leg}" for k in range(horizon) for leg in LEGS]
+    cols += [f"{p}x0.{s}" for s in (*STATE_NAMES, "g")]
+    cols += [f"{p}r.{leg}.{a}" for leg in LEGS for a in "xyz"]
+    cols += [f"{p}inertia_w.{i}{j}" for i in range(3) for j in range(3)]
+    cols += [f"{p}{s}" for s in ("yaw", "dt", "mass", "mu", "f_max", "solve_time", "status",
+                                 "fallback", "fallback_count", "solve_index")]
+    return cols
+
+
+def logged_inputs(row: Mapping[str, float], horizon: int = 10) -> dict[str, Any]:
+    """The model pieces of a logged solve: keyword arguments of
+    :func:`build_qp` except ``weights`` and ``alpha``.
+
+    Parameters
+    ----------
+    row : mapping
+        One log row (e.g. ``log.frame.iloc[i]``) with the ``ctrl.mpc.`` columns.
+    horizon : int
+        The MPC horizon of the log.
+
+    Raises
+    ------
+    ConfigError
+        If a ``ctrl.mpc.`` column is missing.
+    """
+    p = "ctrl.mpc."
+    names = plan_columns(horizon)
+    missing = [n for n in names if n not in row]
+    if missing:
+        raise ConfigError(
+            f"log row lacks MPC column {missing[0]!r}; rebuilding the QP needs a log written "
+            "by the mpc or leg-utility controller (ctrl.mpc.* columns)", key=missing[0])
+    values = dict(zip(names, np.array([row[n] for n in names], float).tolist(), strict=True))
+
+    def get(cols: list[str]) -> np.ndarray:
+        return np.array([values[c] for c in cols])
+
+    X_ref = get([f"{p}ref.{k}.{s}" for k in range(horizon) for s in STATE_NAMES])
+    contacts = get([f"{p}contact.{k}.{leg}" for k in range(horizon) for leg in LEGS]) > 0.5
+    yaw, dt, mass, mu, f_max = get([p + s for s in ("yaw", "dt", "mass", "mu", "f_max")])
+    return {
+        "x0": get([f"{p}x0.{s}" for s in (*STATE_NAMES, "g")]),
+        "X_ref": X_ref.reshape(horizon, 12),
+        "contacts": contacts.reshape(horizon, 4),
+        "mass": float(mass),
+        "inertia_w": get([f"{p}inertia_w.{i}{j}" for i in range(3) for j in range(3)]
+                         ).reshape(3, 3),
+        "r": get([f"{p}r.{leg}.{a}" for leg in LEGS for a in "xyz"]).reshape(4, 3),
+        "yaw": float(yaw), "dt": float(dt), "mu": float(mu), "f_max": float(f_max),
+    }
+
+
+def rebuild_qp(row: Mapping[str, float], state_weights: np.ndarray, force_weight: float,
+               horizon: int = 10):
+    """The exact :class:`StanceQP` of a logged solve.
+
+    Parameters
+    ----------
+    row : mapping
+        One log row with the ``ctrl.mpc.`` columns (see :func:`logged_inputs`).
+    state_weights, force_weight
+        Weights to build the cost with (the logged config's, or candidates).
+    horizon : int
+        The MPC horizon of the log.
+
+    Raises
+    ------
+    ConfigError
+        If a ``ctrl.mpc.`` column is missing.
+    """
+    return build_qp(**logged_inputs(row, horizon), weights=np.asarray(state_weights, float),
+                    alpha=float(force_weight))
