@@ -21,6 +21,7 @@ __all__ = ["SAMPLES", "make_samples"]
 
 N_TICKS = 50
 WRENCH = '["/FR_foot/wrench", "/FL_foot/wrench", "/RR_foot/wrench", "/RL_foot/wrench"]'
+CONTACT = '["/FR_foot/contact", "/FL_foot/contact", "/RR_foot/contact", "/RL_foot/contact"]'
 MAPPINGS = {
     "trot_csv.toml": """# A foreign CSV: own names, ms, degrees, x-y-z-w, body-frame velocity.
 robot = "go2"
@@ -67,13 +68,14 @@ template = "force_{foot}_{axis}"
 [fields.contact]
 template = "contact_{foot}"
 """,
-    "trot_ros.toml": f"""# ROS bags: JointState, Odometry, a WrenchStamped per foot.
+    "trot_ros.toml": f"""# ROS bags: JointState, Odometry, a WrenchStamped and a Bool per foot.
 robot = "go2"
 [ros]
 joint_states = "/joint_states"
 odometry = "/odom"
 wrench = {WRENCH}
 grf_is_command = true
+contact = {CONTACT}
 """,
     "trot_lowstate.toml": """# Unitree LowState (motors, IMU, foot forces), Odometry for the base.
 robot = "go2"

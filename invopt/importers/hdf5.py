@@ -126,21 +126,24 @@ def _episode(path: Path, h5, layout: str, episode: str | None):
 
 
 def read_hdf5(path: str | Path, mapping: ImportMapping, robot: str | None = None) -> Log:
-    """Import an HDF5 dataset (see the module docstring)."""
-    import h5py
+    """Import an HDF5 dataset (see the module docstring).
+
+    The file is read in a child process (:func:`invopt.importers.guard.run_guarded`)
+    limited to ``[hdf5] timeout`` seconds: libhdf5 can loop for ever on a
+    corrupt file.
+    """
+    from invopt.importers.guard import run_guarded
 
     path = Path(path)
-    try:
-        with h5py.File(path, "r") as h5:
-            raw = _read(path, h5, mapping, robot)
-    except ImportFormatError:
-        raise
-    except Exception as exc:  # h5py raises OSError, KeyError, ValueError... on corrupt files
-        raise ImportFormatError(
-            f"{path}: cannot read the HDF5 file ({type(exc).__name__}: {exc}); it is corrupt or "
-            "truncated: re-export it"
-        ) from exc
+    raw = run_guarded(_read_file, (path, mapping, robot), path, "HDF5", mapping.hdf5.timeout)
     return build_log(raw, mapping, robot)
+
+
+def _read_file(path: Path, mapping: ImportMapping, robot: str | None) -> Raw:
+    import h5py
+
+    with h5py.File(path, "r") as h5:
+        return _read(path, h5, mapping, robot)
 
 
 def _read(path: Path, h5, mapping: ImportMapping, robot: str | None) -> Raw:

@@ -133,7 +133,8 @@ class RosTopics:
 
     ``twist_frame`` is the frame of ``nav_msgs/Odometry`` twist (REP 105: the
     child, i.e. body, frame). ``wrench`` lists one ``geometry_msgs/WrenchStamped``
-    topic per foot in the order FR, FL, RR, RL (empty: no forces). With
+    topic per foot in the order FR, FL, RR, RL (empty: no forces), ``contact`` one
+    ``std_msgs/Bool`` topic per foot (empty: contact from the vertical force). With
     ``low_state`` set, joints, IMU and foot forces come from
     ``unitree_go/msg/LowState`` (motor order FR, FL, RR, RL; hip, thigh, calf) and
     ``foot_force_scale`` converts its counts to newtons.
@@ -144,6 +145,7 @@ class RosTopics:
     imu: str | None = None
     low_state: str | None = None
     wrench: tuple[str, ...] = ()
+    contact: tuple[str, ...] = ()
     time_base: str | None = None
     stamp: Literal["header", "log"] = "header"
     twist_frame: Literal["body", "world"] = "body"
@@ -162,11 +164,13 @@ class LcmChannels:
 
 @dataclasses.dataclass(frozen=True)
 class Hdf5Layout:
-    """HDF5 layout (``auto`` detects Minari, D4RL or Isaac Lab), episode and time step."""
+    """HDF5 layout (``auto`` detects Minari, D4RL or Isaac Lab), episode, time step, and
+    the time limit of reading the file, s (libhdf5 can loop on a corrupt file)."""
 
     layout: Literal["auto", "minari", "d4rl", "isaaclab"] = "auto"
     episode: str | None = None
     dt: float | None = None
+    timeout: float = 120.0
 
 
 @dataclasses.dataclass(frozen=True)

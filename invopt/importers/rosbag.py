@@ -9,6 +9,7 @@ Topics (configurable in the mapping's ``[ros]`` section, :class:`RosTopics`):
 ``sensor_msgs/Imu`` (optional)         ``base_quat`` and body angular velocity, overriding odometry
 ``geometry_msgs/WrenchStamped`` x 4    force on the robot per foot, FR, FL, RR, RL, world frame:
                                        ``contact_force`` (measured) or ``grf`` (``grf_is_command``)
+``std_msgs/Bool`` x 4 (optional)       ``contact`` per foot, FR, FL, RR, RL (receive times)
 ``unitree_go/msg/LowState``            motors 0-11 (FR, FL, RR, RL x hip, thigh, calf): ``q``,
                                        ``dq``, ``tau_est``; IMU quaternion (w-x-y-z) and gyroscope;
                                        ``foot_force`` x ``foot_force_scale``: vertical contact force
@@ -43,6 +44,7 @@ MSGTYPES = {
     "odom": "nav_msgs/msg/Odometry",
     "imu": "sensor_msgs/msg/Imu",
     "wrench": "geometry_msgs/msg/WrenchStamped",
+    "contact": "std_msgs/msg/Bool",
     "low": "unitree_go/msg/LowState",
 }
 META_TOPIC = "/invopt/meta"  # std_msgs/String: metadata embedded by invopt's writer (JSON)
@@ -143,15 +145,19 @@ def _roles(mapping: ImportMapping) -> dict[str, tuple[str, str]]:
         roles["imu"] = (ros.imu, MSGTYPES["imu"])
     for i, topic in enumerate(ros.wrench):
         roles[f"wrench{i}"] = (topic, MSGTYPES["wrench"])
+    for i, topic in enumerate(ros.contact):
+        roles[f"contact{i}"] = (topic, MSGTYPES["contact"])
     return roles
 
 
 def _collect(path: Path, reader, mapping: ImportMapping) -> dict[str, tuple[np.ndarray, list]]:
     roles = _roles(mapping)
-    if len(mapping.ros.wrench) not in (0, 4):
-        raise ImportFormatError(
-            f"mapping: [ros] wrench lists {len(mapping.ros.wrench)} topics; give 4 (FR, FL, RR, RL)"
-        )
+    for key in ("wrench", "contact"):
+        if len(getattr(mapping.ros, key)) not in (0, 4):
+            raise ImportFormatError(
+                f"mapping: [ros] {key} lists {len(getattr(mapping.ros, key))} topics; give 4 "
+                "(FR, FL, RR, RL) or none"
+            )
     found = {c.topic: c.msgtype for c in reader.connections}
     for topic, msgtype in roles.values():
         if topic not in found:
@@ -172,7 +178,7 @@ def _collect(path: Path, reader, mapping: ImportMapping) -> dict[str, tuple[np.n
     for conn, stamp, data in reader.messages(connections=conns):
         role = by_topic[conn.topic]
         msg = reader.deserialize(data, conn.msgtype)
-        if header and role != "low":
+        if header and hasattr(msg, "header"):  # LowState and Bool have none: receive time
             stamp = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
         out[role][0].append(stamp)
         out[role][1].append(_EXTRACT[role.rstrip("0123")](msg))
@@ -199,6 +205,7 @@ _EXTRACT = {
         [m.orientation.w, *_xyz(m.orientation)], _xyz(m.angular_velocity)
     ),
     "wrench": lambda m: _xyz(m.wrench.force),
+    "contact": lambda m: float(m.data),
     "low": lambda m: (
         [(s.q, s.dq, s.tau_est) for s in m.motor_state[:12]],
         m.imu_state.quaternion, m.imu_state.gyroscope, m.foot_force,
@@ -267,6 +274,9 @@ def _assemble(path, streams, mapping: ImportMapping, robot: str | None, meta_jso
         names, fields_j = _joints(path, streams["joints"][1], lambda v: get("joints", v))
         fields.update(fields_j)
     commands = False
+    if mapping.ros.contact:
+        flags = [get(f"contact{i}", streams[f"contact{i}"][1]) for i in range(4)]
+        fields["contact"] = np.stack(flags, axis=1) > 0.5
     if mapping.ros.wrench:
         force = np.stack([get(f"wrench{i}", streams[f"wrench{i}"][1]) for i in range(4)], axis=1)
         commands = mapping.ros.grf_is_command

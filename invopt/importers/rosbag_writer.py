@@ -4,7 +4,8 @@ Topics written (names from :class:`~invopt.importers.mapping.RosTopics`, the
 wrench topics defaulting to :data:`DEFAULT_WRENCH`): ``sensor_msgs/JointState``
 (or, with ``low_state=True``, ``unitree_go/msg/LowState`` in float32),
 ``nav_msgs/Odometry`` (twist in the body frame, :math:`v_b = R^T v_w`, as REP 105
-states), one ``geometry_msgs/WrenchStamped`` per foot holding ``grf``, and one
+states), one ``geometry_msgs/WrenchStamped`` per foot holding ``grf``, one
+``std_msgs/Bool`` per foot holding ``contact`` (:data:`DEFAULT_CONTACT`), and one
 ``std_msgs/String`` on ``/invopt/meta`` with the embedded metadata (JSON). Stamps
 are ``t0_ns + round(t * 1e9)`` in the header and as the receive time.
 """
@@ -26,10 +27,11 @@ from invopt.importers.robots import URDF_LEGS, quat_to_matrix
 from invopt.importers.rosbag import META_TOPIC, MSGTYPES, typestore
 from invopt.log import Log
 
-__all__ = ["DEFAULT_WRENCH", "STORAGES", "write_rosbag"]
+__all__ = ["DEFAULT_CONTACT", "DEFAULT_WRENCH", "STORAGES", "write_rosbag"]
 
 STORAGES = ("mcap", "sqlite3", "ros1")
 DEFAULT_WRENCH = tuple(f"/{leg}_foot/wrench" for leg in URDF_LEGS)
+DEFAULT_CONTACT = tuple(f"/{leg}_foot/contact" for leg in URDF_LEGS)
 
 
 def write_rosbag(
@@ -102,6 +104,8 @@ def _write(log: Log, target: Path, storage: str, topics: RosTopics, kinds, t0: i
             (topics.odometry, MSGTYPES["odom"], build.odometry)]  # fmt: skip
     plan += [(w, MSGTYPES["wrench"], lambda i, s, f=f: build.wrench(i, s, f))
              for f, w in enumerate(wrench)]  # fmt: skip
+    plan += [(c, MSGTYPES["contact"], lambda i, s, f=f: build.contact(i, f))
+             for f, c in enumerate(topics.contact or DEFAULT_CONTACT)]  # fmt: skip
     if imu:
         plan.append((topics.imu or "/imu", MSGTYPES["imu"], build.imu))
     with writer:
@@ -125,6 +129,7 @@ class _Messages:
         self.w_b = np.einsum("nji,nj->ni", rot, log.field("base_ang_vel"))
         self.f = {k: log.field(k) for k in ("q", "dq", "tau", "base_pos", "base_quat", "grf")}
         self.names = list(log.meta.joint_names)
+        self.contacts = log.columns("contact")
 
     def header(self, ns: int, frame: str = ""):
         stamp = self.t["builtin_interfaces/msg/Time"](sec=ns // 10**9, nanosec=ns % 10**9)
@@ -163,6 +168,9 @@ class _Messages:
             angular_velocity_covariance=np.zeros(9), linear_acceleration=self.vec(np.zeros(3)),
             linear_acceleration_covariance=np.zeros(9),
         )  # fmt: skip
+
+    def contact(self, i: int, foot: int):
+        return self.t[MSGTYPES["contact"]](data=bool(self.log.frame[self.contacts[foot]].iat[i]))
 
     def wrench(self, i: int, ns: int, foot: int):
         t = self.t

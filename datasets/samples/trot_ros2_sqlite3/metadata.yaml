@@ -7,11 +7,11 @@ rosbag2_bagfile_information:
   files:
   - duration:
       nanoseconds: 98000000
-    message_count: 301
+    message_count: 501
     path: bag.db3
     starting_time:
       nanoseconds_since_epoch: 0
-  message_count: 301
+  message_count: 501
   relative_file_paths:
   - bag.db3
   ros_distro: rosbags
@@ -67,6 +67,38 @@ rosbag2_bagfile_information:
       type: geometry_msgs/msg/WrenchStamped
       type_description_hash: 
         RIHS01_8dc3deaf06b2ab281f9f9a742a8961c328ca7cec16e3fd6586d3a5c83fa78f77
+  - message_count: 50
+    topic_metadata:
+      name: /FR_foot/contact
+      offered_qos_profiles: []
+      serialization_format: cdr
+      type: std_msgs/msg/Bool
+      type_description_hash: 
+        RIHS01_feb91e995ff9ebd09c0cb3d2aed18b11077585839fb5db80193b62d74528f6c9
+  - message_count: 50
+    topic_metadata:
+      name: /FL_foot/contact
+      offered_qos_profiles: []
+      serialization_format: cdr
+      type: std_msgs/msg/Bool
+      type_description_hash: 
+        RIHS01_feb91e995ff9ebd09c0cb3d2aed18b11077585839fb5db80193b62d74528f6c9
+  - message_count: 50
+    topic_metadata:
+      name: /RR_foot/contact
+      offered_qos_profiles: []
+      serialization_format: cdr
+      type: std_msgs/msg/Bool
+      type_description_hash: 
+        RIHS01_feb91e995ff9ebd09c0cb3d2aed18b11077585839fb5db80193b62d74528f6c9
+  - message_count: 50
+    topic_metadata:
+      name: /RL_foot/contact
+      offered_qos_profiles: []
+      serialization_format: cdr
+      type: std_msgs/msg/Bool
+      type_description_hash: 
+        RIHS01_feb91e995ff9ebd09c0cb3d2aed18b11077585839fb5db80193b62d74528f6c9
   - message_count: 1
     topic_metadata:
       name: /invopt/meta

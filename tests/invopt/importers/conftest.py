@@ -12,6 +12,8 @@ SAMPLES = Path(__file__).resolve().parents[3] / "datasets" / "samples"
 ROS_MAPPING = (
     '[ros]\nwrench = ["/FR_foot/wrench", "/FL_foot/wrench", "/RR_foot/wrench", '
     '"/RL_foot/wrench"]\ngrf_is_command = true\n'
+    'contact = ["/FR_foot/contact", "/FL_foot/contact", "/RR_foot/contact", '
+    '"/RL_foot/contact"]\n'
 )
 
 

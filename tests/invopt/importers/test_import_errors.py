@@ -123,7 +123,7 @@ def mcap(trot, tmp_path):
 def test_rosbag_missing_topic_lists_the_topics(mcap, tmp_path):
     mapping = tmp_path / "m.toml"
     mapping.write_text('[ros]\nimu = "/imu/data"\n')
-    with pytest.raises(ImportFormatError, match=r"no topic '/imu/data'.*topics: /FL_foot/wrench"):
+    with pytest.raises(ImportFormatError, match=r"no topic '/imu/data'.*topics: /FL_foot/contact"):
         import_log(mcap, mapping=mapping)
 
 
@@ -329,3 +329,33 @@ def test_rosbag_unset_header_stamps_suggest_receive_times(trot, tmp_path):
     path = write_rosbag(frozen, tmp_path / "bag")
     with pytest.raises(ImportFormatError, match=r"repeated stamps.*stamp = \"log\""):
         import_log(path)
+
+
+def test_hdf5_file_on_which_libhdf5_loops_is_stopped(samples, tmp_path):
+    """A one-byte corruption found by the fuzz test makes libhdf5 loop reading attributes."""
+    path = tmp_path / "loop.hdf5"
+    data = bytearray((samples / "trot_isaaclab.hdf5").read_bytes())
+    data[2297] ^= 4  # found by the fuzz test
+    path.write_bytes(bytes(data))
+    mapping = tmp_path / "m.toml"
+    mapping.write_text("[hdf5]\ntimeout = 3.0\n")
+    with pytest.raises(ImportFormatError, match=r"loop\.hdf5: reading the HDF5 file did not fin"):
+        import_log(path, mapping=mapping)
+
+
+def test_guarded_reader_times_out_crashes_and_recovers():
+    import operator
+    import os
+    import time
+    from pathlib import Path
+
+    from invopt.importers.guard import run_guarded
+
+    assert run_guarded(operator.add, (1, 2), Path("f.h5"), "HDF5", 30) == 3
+    with pytest.raises(ImportFormatError, match=r"f\.h5: reading the HDF5 file did not finish"):
+        run_guarded(time.sleep, (30,), Path("f.h5"), "HDF5", 0.5)
+    with pytest.raises(ImportFormatError, match=r"f\.h5: the HDF5 library crashed.*status 3"):
+        run_guarded(os._exit, (3,), Path("f.h5"), "HDF5", 30)
+    with pytest.raises(ImportFormatError, match=r"f\.h5: cannot read the HDF5 file \(ValueError"):
+        run_guarded(int, ("x",), Path("f.h5"), "HDF5", 30)
+    assert run_guarded(operator.add, (2, 2), Path("f.h5"), "HDF5", 30) == 4  # a new worker

@@ -39,10 +39,11 @@ TARGETS = {
     "sqlite3": ("trot_ros2_sqlite3", "trot_ros.toml"),
     "lowstate": ("trot_lowstate_mcap", "trot_lowstate.toml"),
     "lcm": ("trot_cheetah.lcmlog", None),
-    "minari": ("trot_minari.h5", None),
-    "d4rl": ("trot_d4rl.hdf5", None),
-    "isaaclab": ("trot_isaaclab.hdf5", None),
+    "minari": ("trot_minari.h5", "hdf5"),
+    "d4rl": ("trot_d4rl.hdf5", "hdf5"),
+    "isaaclab": ("trot_isaaclab.hdf5", "hdf5"),
 }
+HDF5_MAPPING = "[hdf5]\ntimeout = 10.0\n"  # a corrupt file libhdf5 loops on costs 10 s
 
 
 @st.composite
@@ -80,9 +81,12 @@ def _storage(root: Path) -> Path:
 def test_corrupted_samples_give_an_import_error_or_a_valid_log(target):
     name, mapping = TARGETS[target]
     source = SAMPLES / name
-    mapping_path = SAMPLES / mapping if mapping else None
     size = (_storage(source) if source.is_dir() else source).stat().st_size
     with tempfile.TemporaryDirectory(prefix="invopt-fuzz-") as tmp:
+        mapping_path = SAMPLES / mapping if mapping and mapping != "hdf5" else None
+        if mapping == "hdf5":
+            mapping_path = Path(tmp) / "hdf5.toml"
+            mapping_path.write_text(HDF5_MAPPING)
         work = Path(tmp) / name
         if source.is_dir():
             shutil.copytree(source, work)

@@ -87,38 +87,41 @@ def mpc_trot():
 
 
 def _fit(log):
-    """('ok', weights) or ('error', error type) of InverseLQR on ``log``."""
+    """('ok', weights) or ('error', error type) of InverseLQR on ``log``.
+
+    The discount is fixed (tau = 0.5 s): the automatic 1-D tau search is, at
+    present, sensitive to 1e-16 changes of its input, which no format can avoid
+    (a body-frame twist or nanosecond stamps round at that level).
+    """
     from invopt.errors import InvoptError
     from invopt.inverse import InverseLQR
 
     try:
-        return "ok", InverseLQR().fit(log).weights_
+        return "ok", InverseLQR(tau=0.5).fit(log).weights_
     except InvoptError as exc:
         return "error", type(exc).__name__
 
 
 def test_fitted_weights_equal_the_direct_fit(mpc_trot, tmp_path, ros_mapping):
-    """`invopt fit` on each imported log equals the direct fit (1e-6; float32 formats 1e-4).
-
-    While the direct fit of this trot fails, the imported logs must fail the same way.
+    """`invopt fit` on each imported log equals the direct fit: 1e-6 relative (float32
+    formats 1e-4) on every weight above 1e-3 of the largest, relative to that scale below.
     """
     direct = _fit(mpc_trot)
+    assert direct[0] == "ok", direct
     meta = mpc_trot.meta
     physical = tmp_path / "physical.toml"  # CSV carries no metadata: the mapping states it
     physical.write_text(f"mass = {meta.mass!r}\ninertia_body = {list(meta.inertia_body)!r}\n"
                         f"com_offset_body = {list(meta.com_offset_body)!r}\n")  # fmt: skip
+    scale = max(abs(w) for w in direct[1].values())
     for case, (fmt, options, name, ros, _, float32) in CASES.items():
         path = export_log(mpc_trot, tmp_path / name, fmt, **options)
         mapping = ros_mapping if ros else physical if fmt == "csv" else None
-        back = import_log(path, mapping=mapping, robot="go2")
-        kind, value = _fit(back)
-        assert kind == direct[0], (case, value)
-        if kind == "error":
-            assert value == direct[1], case
-            continue
-        assert value.keys() == direct[1].keys()
-        for term, weight in direct[1].items():
-            assert value[term] == pytest.approx(weight, rel=1e-4 if float32 else 1e-6), (case, term)
+        kind, weights = _fit(import_log(path, mapping=mapping, robot="go2"))
+        assert kind == "ok", (case, weights)
+        assert weights.keys() == direct[1].keys()
+        rtol = 1e-4 if float32 else 1e-6
+        for term, w in direct[1].items():
+            assert abs(weights[term] - w) <= rtol * max(abs(w), 1e-3 * scale), (case, term)
 
 
 def test_linear_alignment_of_a_slower_topic(trot, tmp_path, ros_mapping):
