@@ -226,8 +226,13 @@ def _array(path: Path, rows: list, what: str) -> np.ndarray:
 def _assemble(path, streams, mapping: ImportMapping, robot: str | None, meta_json) -> Log:
     base_role = "low" if "low" in streams else "joints"
     if mapping.ros.time_base:
-        base_role = next((r for r, (t, _) in _roles(mapping).items()
-                          if t == mapping.ros.time_base), base_role)  # fmt: skip
+        roles = {t: r for r, (t, _) in _roles(mapping).items()}
+        if mapping.ros.time_base not in roles:
+            raise ImportFormatError(
+                f"{path}: [ros] time_base {mapping.ros.time_base!r} is none of the mapped topics "
+                f"({', '.join(roles)}); name one of them"
+            )
+        base_role = roles[mapping.ros.time_base]
     order = {r: np.argsort(s, kind="stable") for r, (s, _) in streams.items()}
     stamps = {r: s[order[r]] for r, (s, _) in streams.items()}
     ns0 = int(stamps[base_role][0])

@@ -359,3 +359,12 @@ def test_guarded_reader_times_out_crashes_and_recovers():
     with pytest.raises(ImportFormatError, match=r"f\.h5: cannot read the HDF5 file \(ValueError"):
         run_guarded(int, ("x",), Path("f.h5"), "HDF5", 30)
     assert run_guarded(operator.add, (2, 2), Path("f.h5"), "HDF5", 30) == 4  # a new worker
+
+
+def test_rosbag_time_base_must_be_a_mapped_topic(mcap, tmp_path):
+    mapping = tmp_path / "m.toml"
+    mapping.write_text('[ros]\ntime_base = "/tf"\n')
+    with pytest.raises(ImportFormatError, match=r"time_base '/tf' is none of the mapped topics"):
+        import_log(mcap, mapping=mapping)
+    mapping.write_text('[ros]\ntime_base = "/odom"\n')
+    assert len(import_log(mcap, mapping=mapping, robot="go2")) > 0
