@@ -161,7 +161,7 @@ def _read(path: Path, h5, mapping: ImportMapping, robot: str | None) -> Raw:
     fields: dict[str, np.ndarray] = {}
     body: set[str] = set()
     for field, spec in specs.items():
-        if spec.dataset is None:
+        if not spec.dataset:  # "" in the mapping: the source has no such field
             continue
         if spec.dataset not in group:
             if given.get(field) is not None or field in ("q", "base_pos"):

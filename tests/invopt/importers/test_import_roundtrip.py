@@ -198,3 +198,64 @@ def test_lcm_state_estimate_at_half_rate_is_aligned(trot, tmp_path, method):
     expected = before if method == "previous" else 0.5 * (before + after)
     np.testing.assert_allclose(pos[1::2][: len(expected)], expected, rtol=1e-6, atol=1e-7)
     assert back.meta.extra["import"]["align"] == method
+
+
+def test_foreign_d4rl_layout_through_a_mapping(trot, tmp_path):
+    """A D4RL file laid out by someone else: x-y-z-w quaternion, body-frame velocity,
+    degrees, joint names from the mapping, no time dataset (dt)."""
+    import h5py
+
+    from invopt.importers.robots import quat_to_matrix
+
+    n = len(trot)
+    rot = quat_to_matrix(trot.field("base_quat"))
+    v_body = np.einsum("nji,nj->ni", rot, trot.field("base_lin_vel"))
+    obs = np.hstack([np.degrees(trot.field("q")), trot.field("dq"), trot.field("base_pos"),
+                     trot.field("base_quat")[:, [1, 2, 3, 0]], v_body,
+                     trot.field("base_ang_vel")])  # fmt: skip
+    path = tmp_path / "theirs.hdf5"
+    with h5py.File(path, "w") as h5:
+        h5["observations"], h5["actions"] = obs, trot.field("tau")
+        h5["terminals"], h5["timeouts"] = np.zeros(n, bool), np.zeros(n, bool)
+    names = ", ".join(f'"{j}"' for j in trot.meta.joint_names)
+    mapping = tmp_path / "m.toml"
+    mapping.write_text(f"""robot = "go2"
+[joints]
+names = [{names}]
+[hdf5]
+layout = "d4rl"
+dt = 0.002
+[fields.q]
+dataset = "observations"
+unit = "deg"
+[fields.dq]
+dataset = "observations"
+start = 12
+[fields.base_pos]
+dataset = "observations"
+start = 24
+[fields.base_quat]
+dataset = "observations"
+start = 27
+order = "xyzw"
+[fields.base_lin_vel]
+dataset = "observations"
+start = 31
+frame = "body"
+[fields.base_ang_vel]
+dataset = "observations"
+start = 34
+[fields.tau]
+dataset = "actions"
+[fields.foot_pos]
+dataset = ""
+[fields.contact]
+dataset = ""
+[fields.grf]
+dataset = ""
+""")
+    back = import_log(path, mapping=mapping)
+    np.testing.assert_allclose(back.t, np.arange(n) * 0.002, atol=1e-15)
+    for field in ("q", "dq", "base_pos", "base_quat", "base_lin_vel", "tau", "foot_pos"):
+        np.testing.assert_allclose(back.field(field), trot.field(field), atol=1e-12, err_msg=field)
+    assert not back.meta.commands_grf
