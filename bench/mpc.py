@@ -63,7 +63,9 @@ def main(n_solves: int = 1000) -> dict:
     log, ctrl = logged_trot(n_solves)
     cfg = ctrl.mpc.config
     frame = log.frame
-    rows = frame[frame["ctrl.mpc.new_solve"] > 0.5].iloc[:n_solves]
+    # Fallback rows hold a shifted earlier plan, not the solution of their logged QP.
+    rows = frame[(frame["ctrl.mpc.new_solve"] > 0.5) & (frame["ctrl.mpc.fallback"] < 0.5)]
+    rows = rows.iloc[:n_solves]
     w = np.asarray(cfg.state_weights)
     ref = ReferenceMPC(cfg.horizon, w, cfg.force_weight, cfg.mu)
     names = ("daqp_build_solve", "daqp_solve", "daqp_build_solve_min_of_3",

@@ -24,7 +24,9 @@ Logged per tick (value of the latest solve), columns ``ctrl.mpc.*``:
 ``inertia_w.<ij>``, ``yaw`` (linearisation yaw), ``dt``, ``mass``, ``mu``,
 ``f_max``, ``solve_time`` (s), ``status`` (1 solved, 0 no stance foot, < 0
 solver failure), ``fallback``, ``fallback_count``, ``solve_index``,
-``new_solve``. :func:`rebuild_qp` rebuilds the exact QP of a logged solve.
+``new_solve``. :func:`rebuild_qp` rebuilds the exact QP of a logged solve; rows
+with ``fallback = 1`` hold a shifted earlier plan (with that plan's ``x0`` and
+``r``), not the solution of a QP: drop them before an inverse-KKT fit.
 """
 
 from __future__ import annotations
@@ -84,7 +86,10 @@ class MPCConfig:
     tol : float
         Solver primal tolerance (tight, so logged plans satisfy the KKT conditions).
     max_solve_time : float
-        Wall time after which a solve counts as late and falls back, s.
+        Wall time after which a solve counts as late and falls back, s (default dtMPC,
+        the real-time deadline). In simulation this makes a run depend on the machine's
+        load (a loaded machine may see a rare fallback); set it large for bit-exact
+        reproducible runs.
     """
 
     horizon: int = 10

@@ -18,6 +18,9 @@ from invopt.mpc_qp import build_qp
 
 def _run(go2, name: str, duration: float, **command):
     cfg = get_entry(name).apply_command(default_config(name, go2), **command)
+    # A wall-clock deadline makes runs on a loaded machine non-deterministic: the closed-loop
+    # tests use a lenient one (the fallback itself is tested in test_convex_mpc.py).
+    cfg = dataclasses.replace(cfg, max_solve_time=1.0)
     ctrl = make_controller(name, go2, cfg)
     return ctrl, run(ctrl, go2, SimConfig(duration=duration, initial="stand"))
 
@@ -73,7 +76,7 @@ def test_logged_plans_are_the_optima_of_the_rebuilt_qps(trot, tmp_path):
     path = result.log.write(tmp_path / "trot.parquet")
     frame = Log.read(path).frame  # float64 survives the Parquet round trip
     cfg = ctrl.mpc.config
-    solves = frame[frame["ctrl.mpc.new_solve"] > 0.5]
+    solves = frame[(frame["ctrl.mpc.new_solve"] > 0.5) & (frame["ctrl.mpc.fallback"] < 0.5)]
     for i in np.linspace(5, len(solves) - 1, 8).astype(int):
         row = solves.iloc[i]
         qp = rebuild_qp(row, cfg.state_weights, cfg.force_weight)
@@ -102,7 +105,7 @@ def test_config_file_changes_what_the_mpc_optimises(tmp_path):
 
     path = tmp_path / "mpc.toml"
     path.write_text("state_weights = [1, 1, 5, 1, 1, 20, 0.1, 0.1, 0.3, 0.5, 0.5, 0.1]\n"
-                    "force_weight = 2e-5\n")
+                    "force_weight = 2e-5\nmax_solve_time = 1.0\n")
     result = simulate_command("mpc", duration=0.2, config_path=path, gait="trot", vx=0.3)
     meta = result.log.meta.controller_config
     assert meta["force_weight"] == 2e-5 and meta["state_weights"][5] == 20.0
@@ -178,7 +181,8 @@ def test_logged_plans_satisfy_the_inverse_kkt_conditions_of_the_true_weights(tro
     ctrl, result = trot
     cfg = ctrl.mpc.config
     frame = result.log.frame
-    rows = frame[frame["ctrl.mpc.new_solve"] > 0.5].iloc[5:200]
+    rows = frame[(frame["ctrl.mpc.new_solve"] > 0.5) & (frame["ctrl.mpc.fallback"] < 0.5)]
+    rows = rows.iloc[5:200]
     cols = [f"ctrl.mpc.force.{k}.{leg}.{a}" for k in range(10) for leg in LEGS for a in "xyz"]
     stats = KKTStatistics()
     for _, row in rows.iterrows():
