@@ -201,3 +201,28 @@ def test_command_rate_limits_must_be_positive():
 
     with pytest.raises(ConfigError, match="max_accel / max_yaw_accel: expected positive"):
         CommandFilter(CommandConfig(max_yaw_accel=0.0), dt=0.002)
+
+
+@pytest.mark.parametrize("gait", ["trot_running", "bound", "pronk", "pace", "gallop", "walk",
+                                  "stand"])
+def test_every_gait_of_the_table_keeps_walking(go2, gait):
+    """Short runs (the 10 s figures are in bench/locomotion.py): no fall, forward progress."""
+    vx = 0.0 if gait in ("pronk", "stand") else 0.5
+    _, result = _run(go2, "mpc", 2.5, gait=gait, vx=vx)
+    assert not result.fell
+    v = _heading_velocity(result.log)[result.log.t >= 1.5].mean()
+    assert abs(v - vx) <= 0.15
+
+
+def test_lateral_push_is_recovered(go2):
+    from controllers.sim import Push
+
+    cfg = get_entry("mpc").apply_command(default_config("mpc", go2), gait="trot", vx=0.5)
+    ctrl = make_controller("mpc", go2, dataclasses.replace(cfg, max_solve_time=1.0))
+    push = Push(t=1.0, duration=0.1, force_w=(0.0, 50.0, 0.0))
+    result = run(ctrl, go2, SimConfig(duration=3.0, initial="stand", pushes=(push,)))
+    assert not result.fell
+    vy = result.log.field("base_lin_vel")[:, 1]
+    t = result.log.t
+    assert np.abs(vy[(t > 1.0) & (t < 1.3)]).max() > 0.1  # the push did move the robot
+    assert np.abs(vy[t > 2.5]).mean() < 0.05
