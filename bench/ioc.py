@@ -188,8 +188,9 @@ def _run(cmd: list[str]) -> float:
     return time.perf_counter() - t
 
 
-def _write_repeated(log, path: Path, copies: int) -> None:
-    """A log of ``copies`` x len(log) rows (time shifted), written row group by row group."""
+def _write_repeated(log, path: Path, copies: int, per_group: int = 10) -> None:
+    """A log of ``copies`` x len(log) rows (time shifted), in row groups of
+    ``per_group`` copies (1e6 rows for a 1e5-row log, as ``Log.write`` would group them)."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
@@ -197,10 +198,14 @@ def _write_repeated(log, path: Path, copies: int) -> None:
     span = float(log.t[-1] - log.t[0]) + float(log.t[1] - log.t[0])
     t_col = table.schema.get_field_index("t")
 
+    def shifted(k: int):
+        return table.set_column(t_col, "t", pa.array(log.t + k * span))
+
     def write(tmp):
         with pq.ParquetWriter(tmp, table.schema, compression="zstd") as w:
-            for k in range(copies):
-                w.write_table(table.set_column(t_col, "t", pa.array(log.t + k * span)))
+            for g in range(0, copies, per_group):
+                group = pa.concat_tables([shifted(k) for k in range(g, min(g + per_group, copies))])
+                w.write_table(group, row_group_size=len(group))
 
     _atomic_write(path, write)
 

@@ -241,7 +241,10 @@ class SRBStats:
         ir, jr = _triu(4)
         rhoT = np.swapaxes(rho, 1, 2)
         Y2 = np.matmul(rhoT, rho).reshape(N, 16)[:, ir * 4 + jr]  # sum_f rho rho^T, unique
-        self.core += (z.T @ (z[:, :, None] * Y2[:, None, :]).reshape(N, -1)).reshape(k, k, 10)
+        for i in range(0, N, 8192):  # sub-chunks bound the (rows, k, 10) temporary
+            zi, Yi = z[i : i + 8192], Y2[i : i + 8192]
+            prod = (zi[:, :, None] * Yi[:, None, :]).reshape(len(zi), -1)
+            self.core += (zi.T @ prod).reshape(k, k, 10)
         V = np.matmul(rhoT, F).reshape(N, 12)
         self.W += (z.T @ V).reshape(k, 4, 3)
         self.zz += z.T @ z
@@ -324,21 +327,15 @@ def _yaw(frame: pd.DataFrame) -> np.ndarray:
 def stream(
     source: str | Path | pd.DataFrame | Iterable[pd.DataFrame],
     model: SRBModel | JointModel,
-    batch_size: int = 65536,
+    batch_size: int = 16384,
 ):
     """Accumulate the model's statistics from a Parquet file, a frame or frames.
 
     Returns :class:`SRBStats` for an :class:`SRBModel`, :class:`AffineStats`
     for a :class:`JointModel`.
     """
-    from invopt.log import iter_batches
-
     if isinstance(source, str | Path):
-        import pyarrow.parquet as pq
-
-        names = pq.read_schema(source).names
-        cols = model.columns(names) if isinstance(model, SRBModel) else model.columns()
-        batches: Iterable[pd.DataFrame] = iter_batches(source, columns=cols, batch_size=batch_size)
+        batches: Iterable[pd.DataFrame] = _parquet_batches(source, model, batch_size)
     elif isinstance(source, pd.DataFrame):
         batches = (source.iloc[i : i + batch_size] for i in range(0, len(source), batch_size))
     else:
@@ -353,6 +350,19 @@ def stream(
     for _, b in _checked(batches):
         stats.update(*model.samples(b))
     return stats
+
+
+def _parquet_batches(path: str | Path, model, batch_size: int):
+    """Row batches of the model's columns. ``pre_buffer=False``: pyarrow's default
+    pre-buffering keeps whole row groups' bytes alive (resident memory then grows
+    with the file), and only the needed columns are decoded."""
+    import pyarrow.parquet as pq
+
+    names = pq.read_schema(path).names
+    cols = model.columns(names) if isinstance(model, SRBModel) else model.columns()
+    pf = pq.ParquetFile(path, pre_buffer=False, buffer_size=1 << 20)
+    for batch in pf.iter_batches(batch_size=batch_size, columns=cols):
+        yield batch.to_pandas()
 
 
 def _checked(batches: Iterable[pd.DataFrame]):

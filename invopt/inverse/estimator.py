@@ -100,7 +100,7 @@ class InverseLQR:
         interval_rtol: float = 0.25,
         interval_atol: float = 1e-9,
         refine: bool = True,
-        batch_size: int = 65536,
+        batch_size: int = 16384,
     ) -> None:
         self.structure = structure
         self.tau = tau
@@ -116,6 +116,7 @@ class InverseLQR:
     def fit(self, log) -> InverseLQR:
         """Fit to a :class:`~invopt.log.Log` or a Parquet path (streamed)."""
         self._reset()
+        _preload_cvxpy()
         stats, red = self._stats(log)
         return self.fit_stats(stats, red)
 
@@ -376,6 +377,15 @@ class InverseLQR:
             excess <= sigma2 * (dof + 5 * np.sqrt(2 * dof)) + 1e-12 * max(sst - ssr_ls, 1e-300)
         )
         return self
+
+
+def _preload_cvxpy() -> None:
+    """Import cvxpy in a background thread while the log streams (about 1 s saved)."""
+    import sys
+    import threading
+
+    if "cvxpy" not in sys.modules:
+        threading.Thread(target=__import__, args=("cvxpy",), daemon=True).start()
 
 
 def _tied(s: RewardStructure, model: LinearModel) -> bool:
