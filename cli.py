@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Callable, Sequence
+from pathlib import Path
 
 __all__ = ["build_parser", "main"]
 
@@ -146,8 +147,9 @@ def _add_fit(sub: argparse._SubParsersAction) -> None:
         "refinement; writes weights, identifiability intervals, tau and r2 to FIT.json.",
     )
     p.add_argument("log", metavar="LOG.parquet", help="log written by invopt (simulate or import)")
-    p.add_argument("--model", choices=("srb", "joint"), default="srb",
-                   help="reduced model: single rigid body (default) or joint space")
+    p.add_argument("--model", choices=("srb", "joint", "mpc"), default="srb",
+                   help="reduced model: single rigid body (default), joint space, or mpc "
+                   "(inverse KKT of the MPC's QP from its logged plans)")
     p.add_argument("--structure", choices=("diagonal", "block", "full"), default="diagonal",
                    help="reward structure (default diagonal)")
     p.add_argument("--tau", type=_tau_arg, default="auto", metavar="auto|SECONDS",
@@ -159,6 +161,8 @@ def _add_fit(sub: argparse._SubParsersAction) -> None:
 def _run_fit(args: argparse.Namespace) -> int:
     from invopt.inverse.report import fit_log
 
+    if args.model == "mpc":
+        return _run_fit_mpc(args)
     pin_model = None
     if args.model == "joint":
         from controllers.robots import load_robot
@@ -172,6 +176,32 @@ def _run_fit(args: argparse.Namespace) -> int:
     for term, value in report["weights"].items():
         lo, hi = report["intervals"][term]
         print(f"  {term:24s} {value:12.6g}   [{lo:.6g}, {hi:.6g}]")
+    print(f"fit written to {args.out}")
+    return 0
+
+
+def _run_fit_mpc(args: argparse.Namespace) -> int:
+    from invopt.inverse.kkt import InverseKKT
+    from invopt.inverse.report import write_fit
+
+    if args.structure != "diagonal" or args.tau != "auto":
+        from invopt.errors import ConfigError
+
+        raise ConfigError(
+            "--model mpc fits the MPC's diagonal state_weights and force_weight over its own "
+            "finite horizon: drop --structure and --tau"
+        )
+    report = InverseKKT().fit(args.log).summary()
+    report["provenance"]["file"] = Path(args.log).name
+    write_fit(report, args.out)
+    print(f"inverse KKT on {report['n_solves']} MPC solves ({report['source']}): "
+          f"median KKT residual {report['kkt_residual_median']:.3g}, r2 {report['r2']:.4f}, "
+          f"{'explained' if report['explained'] else 'NOT explained'} by an MPC QP of this form")
+    for term, value in report["weights"].items():
+        lo, hi = report["intervals"][term]
+        hi_text = "inf" if hi is None else f"{hi:.6g}"
+        flag = "" if report["identified"][term] else "  (not identified)"
+        print(f"  {term:8s} {value:12.6g}   [{lo:.6g}, {hi_text}]{flag}")
     print(f"fit written to {args.out}")
     return 0
 
@@ -212,6 +242,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except InvoptError as exc:
         print(f"invopt {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # output piped into `head` and the like
+        sys.stderr.close()
+        return 0
     except KeyboardInterrupt:
         print(f"invopt {args.command}: interrupted; no output was written", file=sys.stderr)
         return 130

@@ -51,6 +51,7 @@ __all__ = [
     "KKTPlan",
     "KKTStatistics",
     "kkt_matrix",
+    "resolve_r2",
 ]
 
 #: Term names of the MPC weights, in MIT's state order, then the force weight.
@@ -192,10 +193,19 @@ class InverseKKT:
         below a relative KKT residual :math:`\\rho` count as exact.
     identified_width : float
         A weight is reported as identified when its interval is narrower than
-        this fraction of the largest normalised weight.
+        this fraction of its value (for a weight of about zero: of a thousandth
+        of the largest state weight).
     residual_tol : float
-        Median relative KKT residual above which the log is reported as not
-        explained by this class of QP.
+        Median relative KKT residual at or below which the plans are exact
+        solutions of a QP of this class.
+    refine : bool
+        When the KKT residual is above ``residual_tol`` (noisy plans, or another
+        controller), refine by output error (:mod:`invopt.inverse.kkt_refine`):
+        re-solve the QPs and match the logged plans; intervals then come from
+        its Gauss-Newton Hessian (95 %).
+    r2_explained : float
+        After refinement, the log counts as explained by this class when the
+        re-solved plans reproduce this share of the logged plans' variance.
 
     Attributes
     ----------
@@ -207,8 +217,9 @@ class InverseKKT:
     identified_ : dict
         Term -> bool.
     residual_ : ndarray (n_solves,)
-        Relative KKT residual :math:`\\lVert P_i D_i \\theta \\rVert / \\lVert D_i \\theta \\rVert`
-        per solve (available after :meth:`fit`).
+        Relative KKT residual per solve: :math:`\\lVert P_i D_i \\theta \\rVert` over the
+        sum of the norms of the state-cost and force-cost gradients (which cancel,
+        up to the active constraints, at an optimum).
     explained_ : bool
         Whether the median residual is at most ``residual_tol``.
     multipliers_min_ : float
@@ -223,16 +234,44 @@ class InverseKKT:
         active_tol: float = 1e-6,
         interval_tol: float = 1e-3,
         residual_floor: float = 1e-6,
-        identified_width: float = 1e-3,
+        identified_width: float = 0.05,
         residual_tol: float = 1e-3,
+        refine: bool = True,
+        r2_explained: float = 0.95,
     ) -> None:
         self.active_tol = active_tol
         self.interval_tol = interval_tol
         self.residual_floor = residual_floor
         self.identified_width = identified_width
         self.residual_tol = residual_tol
+        self.refine = refine
+        self.r2_explained = r2_explained
 
     # -- fitting ---------------------------------------------------------------------
+    def fit(self, log) -> InverseKKT:
+        """Fit to a :class:`~invopt.log.Log` (or a Parquet path).
+
+        Uses the logged MPC plans when the log has them, else pseudo-plans of the
+        realised trajectory (:mod:`invopt.inverse.kkt_log`); :attr:`source_` says which.
+        """
+        from invopt.inverse.kkt_log import has_plans, plans_from_log, plans_from_trajectory
+        from invopt.log import Log
+
+        if not isinstance(log, Log):
+            log = Log.read(log)
+        if has_plans(log):
+            plans, forces, info = plans_from_log(log)
+            source = "logged plans"
+        else:
+            plans, forces, info = plans_from_trajectory(log)
+            source = "realised trajectory (the log carries no MPC plans)"
+        self.fit_plans(plans, forces)
+        self.r2_ = resolve_r2(plans, forces, self.theta_)
+        self.source_ = source
+        self.source_info_ = info
+        self.meta_ = log.meta
+        return self
+
     def fit_plans(self, plans: Sequence[KKTPlan], forces: Sequence[np.ndarray]) -> InverseKKT:
         """Fit from QP data and logged solutions (stance-reduced variables)."""
         plans, forces = list(plans), [np.asarray(u, float) for u in forces]
@@ -250,7 +289,27 @@ class InverseKKT:
             blocks.append((D, Ga))
         self.fit_stats(stats)
         self._residuals(blocks)
+        self.method_ = "inverse KKT (exact plans)"
+        if self.refine and not self.explained_:
+            self._refine(plans, forces)
         return self
+
+    def _refine(self, plans: Sequence[KKTPlan], forces: Sequence[np.ndarray]) -> None:
+        """Output-error refinement (noisy plans); intervals from its Gauss-Newton Hessian."""
+        from invopt.inverse.kkt_refine import refine_weights
+
+        theta, r2, half = refine_weights(plans, forces, self.theta_, active_tol=self.active_tol)
+        self.theta_ = theta
+        self.r2_refit_ = r2
+        low, high = np.maximum(theta - half, 0.0), theta + half
+        for j, k in enumerate(KKT_TERMS):
+            if k in self.unexcited_:
+                continue
+            self.weights_[k] = float(theta[j])
+            self.intervals_[k] = [float(low[j]), float(high[j])]
+            self.identified_[k] = self._is_identified(theta[j], low[j], high[j], theta)
+        self.explained_ = bool(r2 >= self.r2_explained)
+        self.method_ = "inverse KKT, then output error (re-solved plans match the logged ones)"
 
     def fit_stats(self, stats: KKTStatistics) -> InverseKKT:
         """Fit from accumulated :class:`KKTStatistics` (no per-solve residuals).
@@ -280,15 +339,14 @@ class InverseKKT:
         lo_sub, hi_sub = _intervals(sub, fstar, self.interval_tol, floor, is_w)
         low, high = np.zeros(N_W + 1), np.full(N_W + 1, np.inf)
         low[idx], high[idx] = lo_sub, hi_sub
-        scale = max(theta[:N_W].max(), 1e-300)
         self.unexcited_ = [KKT_TERMS[j] for j in np.flatnonzero(~excited)]
         self.weights_ = {k: float(v) for k, v in zip(KKT_TERMS, theta, strict=True)}
         self.intervals_ = {
             k: [float(a), float(b)] for k, a, b in zip(KKT_TERMS, low, high, strict=True)
         }
         self.identified_ = {
-            k: bool(b - a <= self.identified_width * scale)
-            for k, a, b in zip(KKT_TERMS, low, high, strict=True)
+            k: self._is_identified(v, a, b, theta)
+            for k, v, a, b in zip(KKT_TERMS, theta, low, high, strict=True)
         }
         d = _scaling(sub)
         ev = np.linalg.eigvalsh(sub / np.outer(d, d))
@@ -300,13 +358,23 @@ class InverseKKT:
         self.multipliers_min_ = None
         return self
 
+    def _is_identified(self, value: float, low: float, high: float, theta: np.ndarray) -> bool:
+        """Interval narrower than ``identified_width`` of the value (or, for a weight of
+        about zero, of the largest state weight)."""
+        floor = 1e-3 * float(theta[:N_W].max())
+        return bool(high - low <= self.identified_width * max(abs(value), floor))
+
     def _residuals(self, blocks: Iterable[tuple[np.ndarray, np.ndarray]]) -> None:
         theta = self.theta_
         res, lam_min = [], np.inf
         for D, Ga in blocks:
             r = D @ theta
             pr = _project_out(r[:, None], Ga)[:, 0]
-            res.append(np.linalg.norm(pr) / max(np.linalg.norm(r), 1e-300))
+            # Relative to the size of the two cost terms (which cancel at an optimum).
+            scale = np.linalg.norm(D[:, :N_W] @ theta[:N_W]) + np.linalg.norm(
+                D[:, N_W] * theta[N_W]
+            )
+            res.append(np.linalg.norm(pr) / max(scale, 1e-300))
             if Ga.shape[0]:
                 lam = np.linalg.lstsq(Ga.T, -(r - pr), rcond=None)[0]
                 lam_min = min(lam_min, float(lam.min()))
@@ -328,18 +396,37 @@ class InverseKKT:
         """FIT.json-ready results."""
         self._check()
         res = self.residual_
+        meta = getattr(self, "meta_", None)
+        provenance = {} if meta is None else {
+            "robot": meta.robot, "controller": meta.controller,
+            "source_format": meta.source_format, "seed": meta.seed,
+            "invopt_version": meta.invopt_version,
+        }  # fmt: skip
         return {
             "model": "mpc",
             "structure": "diagonal",
             "weights": self.weights_,
-            "intervals": self.intervals_,
+            "intervals": {
+                k: [lo, None if not np.isfinite(hi) else hi]
+                for k, (lo, hi) in self.intervals_.items()
+            },
             "identified": self.identified_,
             "normalisation": self.normalisation,
             "family_dimension": self.family_dimension_,
             "kkt_residual_median": None if res is None else float(np.median(res)),
             "kkt_residual_max": None if res is None else float(np.max(res)),
             "explained": self.explained_,
+            "method": self.method_,
             "n_solves": self.stats_.n_solves,
+            "unexcited": list(self.unexcited_),
+            "source": getattr(self, "source_", "plans"),
+            "r2": getattr(self, "r2_", None),
+            "tau": None,
+            "horizon_s": (self.source_info_["horizon"] * self.source_info_.get("dt", 0.0))
+            if hasattr(self, "source_info_") and "dt" in self.source_info_
+            else None,
+            "residual": None if res is None else float(np.median(res)),
+            "provenance": provenance,
         }
 
 
@@ -402,7 +489,7 @@ def _intervals(
     d = _scaling(sigma)
     S = sigma / np.outer(d, d)
     L = _factor(S)
-    bound = np.sqrt((1.0 + tol) * fstar + floor)
+    bound = np.sqrt((1.0 + tol) * max(fstar, 0.0) + floor)
     n = sigma.shape[0]
     phi = cp.Variable(n, nonneg=True)
     c = cp.Parameter(n)
@@ -418,3 +505,53 @@ def _intervals(
                 )
             out[j] = phi.value[j] / d[j]
     return np.maximum(low, 0.0), high
+
+
+def resolve_r2(
+    plans: Sequence[KKTPlan],
+    forces: Sequence[np.ndarray],
+    theta: np.ndarray,
+    max_solves: int = 100,
+) -> float:
+    """Share of the logged first-step force variance that re-solved QPs reproduce.
+
+    The QPs of (up to ``max_solves`` evenly spaced) logged solves are solved again
+    with the fitted weights (Clarabel) and their first-step forces compared with
+    the logged ones: :math:`R^2 = 1 - \\sum (f - \\hat f)^2 / \\sum (f - \\bar f)^2`.
+    """
+    import clarabel
+    import scipy.sparse as sp
+
+    pick = np.unique(np.linspace(0, len(plans) - 1, min(max_solves, len(plans))).astype(int))
+    logged, fitted = [], []
+    settings = clarabel.DefaultSettings()
+    settings.verbose = False
+    for i in pick:
+        plan, u = plans[i], forces[i]
+        N, n = plan.horizon, plan.columns.size
+        B = plan.B_qp[:, plan.columns]
+        s = np.tile(np.append(theta[:N_W], 0.0), N)
+        ref = np.hstack([plan.X_ref, np.zeros((N, 1))]).reshape(-1)
+        e0 = plan.A_qp @ plan.x0 - ref
+        H = 2.0 * (B.T @ (s[:, None] * B) + theta[N_W] * np.eye(n))
+        g = 2.0 * B.T @ (s * e0)
+        rows = [plan.C] if plan.C.size else []
+        fin_u, fin_l = plan.ub < _BIG, plan.lb > -_BIG
+        rows += [np.eye(n)[fin_u], -np.eye(n)[fin_l]]
+        A = np.vstack(rows)
+        b = np.concatenate([np.zeros(plan.C.shape[0]), plan.ub[fin_u], -plan.lb[fin_l]])
+        solver = clarabel.DefaultSolver(
+            sp.csc_matrix(np.triu(H)),
+            g,
+            sp.csc_matrix(A),
+            b,
+            [clarabel.NonnegativeConeT(b.size)],
+            settings,
+        )
+        sol = np.asarray(solver.solve().x)
+        first = plan.columns < 12
+        logged.append(u[first])
+        fitted.append(sol[first])
+    f, fh = np.concatenate(logged), np.concatenate(fitted)
+    sst = float(np.sum((f - f.mean()) ** 2))
+    return float(1.0 - np.sum((f - fh) ** 2) / sst) if sst > 0 else float("nan")
