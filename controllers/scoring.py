@@ -1,0 +1,290 @@
+"""``invopt score``: simulate, evaluate, fit, run the Q-gradient controller, report.
+
+For a registered controller (:func:`score_controller`) or any log (:func:`score_log`):
+
+1. the standard scenario is simulated (:func:`controllers.scenario.simulate_command`),
+   or the log is read;
+2. stability (seeded pushes, sensor noise) and 3. adaptability (terrains relative to
+   flat) are measured in closed loop (:mod:`controllers.evaluation`);
+4. the reward is fitted: ``InverseLQR(model="srb")`` for ``mpc`` and ``leg-utility``
+   (state and ground-reaction forces), ``InverseLQR(model="joint")`` for ``position``
+   and ``impedance`` (joint state and torques); a log of another controller uses the SRB
+   model when it commands ground-reaction forces and has the mass and inertia, else the
+   joint-space model;
+5. SRB model: the Q-gradient controller (:mod:`controllers.qgradient`) runs the same
+   scenario (same initial state, seed, terrain and command) in place of the MPC; its
+   survival and tracking sit next to the original's, and the discounted returns of both
+   runs under the recovered reward give the optimality gap in simulation; the analytic
+   gap on the linearised model compares the regressed gain with the CARE's
+   (:func:`invopt.score.analytic_gap`);
+6. ``report.html``, ``recording.rrd`` and ``scorecard.json`` are written (atomically).
+
+A log is re-simulated (steps 2, 3 and 5) when its metadata names a registered
+controller and a config that loads (a simulated log); otherwise those entries say
+"not measured: log only" and why.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from controllers.evaluation import EvaluationConfig
+from invopt.errors import ConfigError
+
+__all__ = ["MODEL_OF", "ScoreResult", "ScoreSettings", "score_controller", "score_log",
+           "stderr_progress"]
+
+#: Reduced model of each registered controller (issue 5).
+MODEL_OF = {"mpc": "srb", "leg-utility": "srb", "position": "joint", "impedance": "joint"}
+STEPS = 6
+Progress = Callable[[int, str], None]
+
+
+def stderr_progress(step: int, text: str) -> None:
+    """Print ``[step/6] text`` on stderr (the CLI's progress lines)."""
+    print(f"[{step}/{STEPS}] {text}", file=sys.stderr, flush=True)
+
+
+@dataclasses.dataclass(frozen=True)
+class ScoreSettings:
+    """Sizes of a score run.
+
+    Attributes
+    ----------
+    evaluation : EvaluationConfig
+        Stability and adaptability trials (default: the standard evaluation).
+    evaluate : bool
+        Run steps 2 and 3 (``False``: those entries say they were skipped).
+    qgradient : bool
+        Run the Q-gradient controller (step 5) for SRB fits.
+    structure : {"diagonal", "block", "full"}
+        Reward structure of the fit.
+    tau : "auto" or float
+        Discount time constant of the fit, s.
+    workers : int
+        Processes for the evaluation trials (1: sequential).
+    """
+
+    evaluation: EvaluationConfig = dataclasses.field(default_factory=EvaluationConfig)
+    evaluate: bool = True
+    qgradient: bool = True
+    structure: str = "diagonal"
+    tau: str | float = "auto"
+    workers: int = 1
+
+
+@dataclasses.dataclass(frozen=True)
+class ScoreResult:
+    """``data`` (the ReportData), ``summary`` (scorecard.json content), ``paths``."""
+
+    data: Any
+    summary: dict[str, Any]
+    paths: dict[str, Path]
+
+
+@dataclasses.dataclass
+class _Run:
+    """What the steps share."""
+
+    log: Any
+    robot: Any = None
+    controller: str | None = None
+    config: Any = None
+    sim: Any = None
+    terrain: Any = None
+    resim_reason: str = ""
+    timings: dict[str, float] = dataclasses.field(default_factory=dict)
+
+
+def score_controller(controller: str, out: str | Path, robot: str = "go2",
+                     duration: float | None = None, seed: int = 0,
+                     config_path: str | Path | None = None, gait: str | None = None,
+                     vx: float | None = None, vy: float | None = None,
+                     yaw_rate: float | None = None, terrain: str | None = None,
+                     settings: ScoreSettings | None = None,
+                     progress: Progress = stderr_progress) -> ScoreResult:
+    """Score a registered controller on its standard scenario (the simulate options).
+
+    Raises
+    ------
+    UnknownNameError
+        On an unknown controller, robot, gait or terrain.
+    ConfigError
+        On a bad config file or command, or bad settings.
+    """
+    from controllers.scenario import simulate_command
+
+    progress(1, f"simulating {controller} on {robot} ...")
+    start = time.perf_counter()
+    result = simulate_command(controller=controller, robot=robot, duration=duration, seed=seed,
+                              config_path=config_path, gait=gait, vx=vx, vy=vy,
+                              yaw_rate=yaw_rate, terrain=terrain)
+    run = _rerun_setup(result.log)
+    run.timings["simulate"] = time.perf_counter() - start
+    return _score(run, Path(out), settings or ScoreSettings(), progress)
+
+
+def score_log(path: str | Path, out: str | Path, settings: ScoreSettings | None = None,
+              progress: Progress = stderr_progress) -> ScoreResult:
+    """Score any log; re-simulate what needs the controller when the metadata allow it.
+
+    Raises
+    ------
+    LogSchemaError
+        If the file is not a valid invopt log.
+    """
+    from invopt.log import Log
+
+    progress(1, f"reading {path} ...")
+    start = time.perf_counter()
+    run = _rerun_setup(Log.read(path))
+    run.timings["read"] = time.perf_counter() - start
+    return _score(run, Path(out), settings or ScoreSettings(), progress)
+
+
+def _rerun_setup(log: Any) -> _Run:
+    """Controller, config, sim config and terrain from the log's metadata, if they load."""
+    from controllers.registry import CONTROLLERS
+    from controllers.robots import load_robot
+    from controllers.sim.config import SimConfig
+    from invopt.config import from_dict
+    from invopt.errors import InvoptError
+
+    meta = log.meta
+    run = _Run(log)
+    if meta.controller not in CONTROLLERS:
+        run.resim_reason = (f"the log's controller {meta.controller!r} is not a registered "
+                            "controller, so it cannot be run in closed loop")
+        return run
+    entry = CONTROLLERS[meta.controller]
+    try:
+        bot = load_robot(meta.robot)
+        config = from_dict(dict(meta.controller_config), entry.config_class,
+                           base=entry.default_config(bot))
+        sim = from_dict(dict(meta.extra.get("sim", {})), SimConfig)
+        terrain = _terrain(meta.extra.get("terrain"))
+    except InvoptError as exc:
+        run.resim_reason = f"the log's metadata do not give a runnable setup ({exc})"
+        return run
+    run.robot, run.controller, run.config, run.sim, run.terrain = bot, meta.controller, \
+        config, sim, terrain
+    return run
+
+
+def _terrain(spec: Any) -> Any:
+    if not spec:
+        return None
+    from controllers.sim.terrain import make_terrain
+
+    params = {k: tuple(v) if isinstance(v, list) else v for k, v in spec.items() if k != "name"}
+    return make_terrain(spec["name"], **params)
+
+
+def _model_of(run: _Run) -> str:
+    if run.log.meta.controller in MODEL_OF:
+        return MODEL_OF[run.log.meta.controller]
+    meta = run.log.meta
+    return "srb" if meta.commands_grf and meta.mass and meta.inertia_body else "joint"
+
+
+def _score(run: _Run, out: Path, settings: ScoreSettings, progress: Progress) -> ScoreResult:
+    from controllers import scoring_report
+    from invopt.errors import InvoptError
+
+    if settings.workers < 1:
+        raise ConfigError(f"workers: expected >= 1, found {settings.workers}", key="workers")
+    settings.evaluation.check()
+    ev = _evaluate(run, settings, progress)
+    progress(4, f"fitting the reward ({_model_of(run)} model) ...")
+    start = time.perf_counter()
+    est = _fit(run, settings)
+    run.timings["fit"] = time.perf_counter() - start
+    progress(5, "running the Q-gradient controller in closed loop ...")
+    start = time.perf_counter()
+    try:
+        qg = _qgradient(run, est, settings)
+    except InvoptError as exc:  # a fit whose Q function cannot drive the robot
+        qg = {"reason": f"the Q-gradient controller could not run: {exc}"}
+    run.timings["qgradient"] = time.perf_counter() - start
+    progress(6, f"writing the reports to {out} ...")
+    start = time.perf_counter()
+    result = scoring_report.write_reports(run, est, ev, qg, out)
+    run.timings["reports"] = time.perf_counter() - start
+    result.summary["timings_s"] = dict(run.timings)
+    scoring_report.write_json(result.paths["scorecard"], result.summary)
+    return result
+
+
+def _evaluate(run: _Run, settings: ScoreSettings, progress: Progress) -> dict[str, Any]:
+    from controllers.evaluation import evaluate_adaptability, evaluate_stability, make_executor
+
+    if run.controller is None:
+        progress(2, f"stability not measured: log only ({run.resim_reason})")
+        progress(3, "adaptability not measured: log only")
+        return {"reason": f"log only: {run.resim_reason}"}
+    if not settings.evaluate:
+        progress(2, "stability skipped (evaluate = false)")
+        progress(3, "adaptability skipped (evaluate = false)")
+        return {"reason": "not measured: the evaluation was switched off for this run"}
+    executor = make_executor(settings.workers)
+    progress(2, f"evaluating stability ({settings.evaluation.pushes} pushes, "
+                f"{len(settings.evaluation.noise_levels)} noise levels) ...")
+    start = time.perf_counter()
+    stab = evaluate_stability(run.controller, run.robot, run.config,
+                              evaluation=settings.evaluation, executor=executor)
+    run.timings["stability"] = time.perf_counter() - start
+    progress(3, f"evaluating adaptability ({', '.join(settings.evaluation.terrains)}) ...")
+    start = time.perf_counter()
+    adapt = evaluate_adaptability(run.controller, run.robot, run.config,
+                                  evaluation=settings.evaluation, executor=executor)
+    run.timings["adaptability"] = time.perf_counter() - start
+    return {"stability": stab, "adaptability": adapt}
+
+
+def _fit(run: _Run, settings: ScoreSettings) -> Any:
+    from invopt.inverse.estimator import InverseLQR
+
+    model = _model_of(run)
+    pin_model = None
+    if model == "joint":
+        from controllers.robots import load_robot
+
+        pin_model = (run.robot or load_robot(run.log.meta.robot)).pin_model
+    return InverseLQR(structure=settings.structure, tau=settings.tau, model=model,
+                      pin_model=pin_model).fit(run.log)
+
+
+def _qgradient(run: _Run, est: Any, settings: ScoreSettings) -> dict[str, Any]:
+    """Closed-loop Q-gradient run of the same scenario, and both returns."""
+    from controllers import score_analysis as sa
+
+    if est.model_.name != "srb":
+        return {"reason": "the Q-gradient controller is defined on the single-rigid-body "
+                          "model (ground-reaction forces); not run for a joint-space fit"}
+    if not settings.qgradient:
+        return {"reason": "the Q-gradient run was switched off for this run"}
+    if run.controller is None or run.config is None:
+        return {"reason": f"log only: {run.resim_reason}"}
+    from controllers.evaluation import trial_metrics
+    from controllers.qgradient import QFunction, QGradientController
+    from controllers.sim.runner import Simulator
+
+    qf = QFunction.from_estimator(est)
+    result = Simulator(run.robot, run.sim, run.terrain).run(
+        QGradientController(run.robot, run.config, qf))
+    qlog = result.log
+    settle = settings.evaluation.settle
+    m_q = trial_metrics(qlog, run.robot, run.config, run.terrain, settle)
+    m_o = trial_metrics(run.log, run.robot, run.config, run.terrain, settle)
+    t_end = float(min(qlog.t[-1], run.log.t[-1]))
+    J_q = sa.recovered_return(est, sa.samples(est, qlog), t_end)
+    J_o = sa.recovered_return(est, sa.samples(est, run.log), t_end)
+    return {"log": qlog, "fell": result.fell, "fall": qlog.meta.fall,
+            "vel_err": m_q[0], "vel_err_original": m_o[0], "height_err": m_q[2],
+            "height_err_original": m_o[2], "J_optimal": J_q, "J_controller": J_o,
+            "t_end": t_end, "duration": float(qlog.t[-1] - qlog.t[0])}

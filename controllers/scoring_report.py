@@ -1,0 +1,196 @@
+"""The scorecard, ReportData and files of ``invopt score`` (step 6 of :mod:`controllers.scoring`).
+
+``scorecard.json`` holds :meth:`reports.data.ReportData.summary` (verdict, weights with
+intervals, tau, r2, scorecard) plus ``model_key`` (``srb`` or ``joint``),
+``resimulated`` (whether closed-loop entries come from re-running the log's controller),
+``qgradient`` (the Q-gradient run's survival, velocity errors and returns),
+``analytic_gap``, ``files`` and ``timings_s``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from invopt import score
+
+__all__ = ["write_json", "write_reports"]
+
+MODEL_NAMES = {"srb": "single rigid body", "joint": "joint space"}
+
+
+def write_json(path: Path, content: dict[str, Any]) -> Path:
+    """Write ``content`` as JSON atomically (non-finite numbers become null)."""
+    from invopt.log import _atomic_write
+
+    text = json.dumps(_clean(content), indent=2, allow_nan=False)
+    _atomic_write(path, lambda tmp: Path(tmp).write_text(text + "\n"))
+    return path
+
+
+def _clean(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        return {str(k): _clean(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_clean(v) for v in obj]
+    if isinstance(obj, np.generic):
+        obj = obj.item()
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return "inf" if obj == math.inf else None
+    if isinstance(obj, Path):
+        return str(obj)
+    return obj
+
+
+def _reward_class(est: Any) -> str:
+    kind = est.structure_.kind
+    tau = "tau fitted" if est.tau == "auto" else f"tau fixed at {est.tau:g} s"
+    return f"{kind} H_X and H_F, no state-force cross term; {tau}"
+
+
+def _closed_loop_entries(ev: dict[str, Any]) -> list[score.Entry]:
+    if "reason" in ev:
+        return [score.not_measured("stability", ev["reason"]),
+                score.not_measured("adaptability", ev["reason"])]
+    stab, adapt = ev["stability"], ev["adaptability"]
+    velocity = stab.tracking == "velocity"
+    key, unit = ("vel_err_mean", "m/s") if velocity else ("height_err_mean", "m")
+    entries = [score.stability_entry(stab.overall.survival_rate, getattr(stab.overall, key),
+                                     stab.tracking, unit, stab.overall.n, stab.how)]
+    rel = {name: adapt.relative[name][key] for name in adapt.relative}
+    survived = {name: r.survived for name, r in adapt.by_terrain.items()}
+    entries.append(score.adaptability_entry(rel, survived, stab.tracking, adapt.how))
+    return entries
+
+
+def _qgradient_entry(qg: dict[str, Any]) -> score.Entry:
+    if "reason" in qg:
+        return score.Entry("Q-gradient controller (closed loop)", None, "", qg["reason"])
+    ratio = qg["vel_err"] / qg["vel_err_original"] if qg["vel_err_original"] > 0 else math.nan
+    fell = (f"fell at {qg['fall']['t']:.2f} s ({qg['fall']['reason']})" if qg["fell"]
+            else f"survived {qg['duration']:.1f} s")
+    return score.Entry(
+        "Q-gradient controller (closed loop)", round(ratio, 4) if math.isfinite(ratio) else None,
+        "x velocity error", f"the controller the fitted Q function defines (friction-cone QP "
+        f"per tick, same gait, footsteps, swing, scenario and seed) {fell}; mean velocity "
+        f"error {qg['vel_err']:.3g} m/s vs the original's {qg['vel_err_original']:.3g} m/s, "
+        f"height error {qg['height_err']:.3g} m vs {qg['height_err_original']:.3g} m "
+        "(from t = settle)", passed=bool(not qg["fell"] and ratio <= 1.5))
+
+
+def _optimality(est: Any, run: Any, qg: dict[str, Any], s: Any) -> tuple[list, dict]:
+    from controllers import score_analysis as sa
+    from invopt.errors import InvoptError
+
+    if "reason" in qg:
+        sim, sim_how = None, f"not measured in simulation: {qg['reason']}"
+    else:
+        sim = {"J_controller": qg["J_controller"], "J_optimal": qg["J_optimal"]}
+        sim_how = (f"discounted returns (tau = {est.tau_:.3g} s) of the two runs from the "
+                   f"same initial state and seed over the first {qg['t_end']:.2f} s under "
+                   "r = -(x-x_d)^T H_X (x-x_d) - F^T H_F F")
+    H_X, H_F = sa.reward_matrices(est)
+    K = sa.regressed_gain(est, run.log)
+    Sigma = s.e.T @ s.e / len(s.e)
+    try:
+        gap = score.analytic_gap(est.model_.A, est.model_.B, H_X, H_F, K, est.tau_, Sigma)
+    except (InvoptError, np.linalg.LinAlgError, ValueError) as exc:
+        why = f"not measured: the CARE of the recovered weights has no solution ({exc})"
+        return score.optimality_entries(sim, sim_how, None, why), {"reason": why}
+    how = ("P_K from the discounted Lyapunov equation of the gain regressed from the log, P* "
+           "from the discounted CARE of the recovered weights, both on the linearised "
+           f"{MODEL_NAMES[est.model_.name]} model; S = second moment of the logged state "
+           "errors")
+    return score.optimality_entries(sim, sim_how, gap, how), gap
+
+
+def _traces(est: Any, run: Any, s: Any, F_hat: np.ndarray, qg: dict[str, Any]):
+    from controllers.evaluation import reference_height
+    from reports.data import Trace
+    from reports.series import force_traces, tracking_traces
+
+    log = run.log
+    if est.model_.name == "srb":
+        forces = force_traces(log.t, s.F.reshape(-1, 4, 3), F_hat, list(log.meta.feet))
+    else:
+        forces = force_traces(log.t, s.F, F_hat, list(log.meta.joint_names))
+    height = reference_height(run.robot, run.config) if run.robot is not None else None
+    tracking = list(tracking_traces(log, height))
+    if "log" in qg and qg["log"].meta.control_hz == log.meta.control_hz:
+        from reports.series import heading_velocity
+
+        v = np.full(len(log), np.nan)
+        vq = heading_velocity(qg["log"])[:, 0]
+        n = min(len(v), len(vq))
+        v[:n] = vq[:n]
+        first = tracking[0]
+        tracking[0] = Trace(first.name, first.unit, first.t,
+                            (*first.lines, ("Q-gradient measured", v)))
+    return forces, tuple(tracking)
+
+
+def _force_share(est: Any, s: Any) -> float:
+    from controllers import score_analysis as sa
+
+    H_X, H_F = sa.reward_matrices(est)
+    cx = float(np.einsum("ni,ij,nj->", s.e, H_X, s.e))
+    cf = float(np.einsum("ni,ij,nj->", s.F, H_F, s.F))
+    return cf / (cx + cf) if cx + cf > 0 else math.nan
+
+
+def write_reports(run: Any, est: Any, ev: dict[str, Any], qg: dict[str, Any], out: Path):
+    """Build the scorecard and ReportData; write report.html, recording.rrd, scorecard.json."""
+    from controllers import score_analysis as sa
+    from controllers.scoring import ScoreResult
+    from reports.data import ReportData, ScoreEntry, Weight, provenance_from_log
+    from reports.html import write_html
+    from reports.rerun import write_recording
+
+    log = run.log
+    s = sa.samples(est, log)
+    F_hat = sa.reproduced(est, s)
+    rows = score.weight_rows(est.weights_, est.intervals_,
+                             (*est.model_.force_names, "fx", "fy", "fz"))
+    model = MODEL_NAMES[est.model_.name]
+    reward_class = _reward_class(est)
+    resim = "" if run.controller is None else (
+        f"closed-loop entries re-simulate {run.controller!r} with the log's config")
+    entries = _closed_loop_entries(ev)
+    entries.insert(1, score.horizon_entry(est.tau_, f"fitted on the {model} model"))
+    entries.append(score.simplicity_entry(est.r2_, rows, est.explained_,
+                                          est.family_dimension_))
+    ct = log.frame["sim.compute_time"].to_numpy() if "sim.compute_time" in log.frame else None
+    entries.append(score.efficiency_entry(ct, log.meta.control_hz))
+    opt, gap = _optimality(est, run, qg, s)
+    entries += opt
+    entries.append(_qgradient_entry(qg))
+    forces, tracking = _traces(est, run, s, F_hat, qg)
+    verdict = score.verdict(rows, model, reward_class, est.r2_, _force_share(est, s))
+    data = ReportData(
+        title=f"What does {log.meta.controller} optimise?", controller=log.meta.controller,
+        model=model, reward_class=reward_class, verdict=verdict,
+        weights=tuple(Weight(r.term, r.value, r.low, r.high, r.identified, r.group)
+                      for r in rows),
+        normalisation=est.normalisation_,
+        tau=est.tau_ if est.tau_ is not None and math.isfinite(est.tau_) else None,
+        r2=float(min(est.r2_, 1.0)) if math.isfinite(est.r2_) else None,
+        scorecard=tuple(ScoreEntry(e.criterion, e.value, e.unit, e.method, e.passed)
+                        for e in entries),
+        forces=forces, tracking=tracking, provenance=provenance_from_log(log))
+    out.mkdir(parents=True, exist_ok=True)
+    paths = {"html": out / "report.html", "recording": out / "recording.rrd",
+             "scorecard": out / "scorecard.json"}
+    write_html(paths["html"], data)
+    write_recording(paths["recording"], data, log,
+                    reproduced_grf=F_hat if est.model_.name == "srb" else None)
+    summary = data.summary()
+    summary.update(model_key=est.model_.name, resimulated=bool(resim), resimulation=resim or
+                   run.resim_reason, analytic_gap=gap, files={k: p.name for k, p in
+                                                             paths.items()},
+                   qgradient={k: v for k, v in qg.items() if k != "log"})
+    write_json(paths["scorecard"], summary)
+    return ScoreResult(data, summary, paths)

@@ -1,0 +1,343 @@
+"""The scorecard and the plain-words verdict (theory.md sec. 7).
+
+One :class:`Entry` per criterion, each with its number and how it was measured:
+
+================  ==========================================================
+stability         survival rate and tracking error over seeded pushes and
+                  sensor noise (measured in closed loop by the caller)
+long-term         the fitted discount time constant :math:`\\tau`
+adaptability      tracking on other terrains relative to flat ground
+simplicity        :math:`R^2` of the reproduced forces and how many weights
+                  the data identify
+efficiency        compute time per control tick against the control period
+optimality        the gap between the controller's discounted return and
+                  the optimal controller's under the recovered reward, in
+                  simulation and analytically on the linearised model
+================  ==========================================================
+
+The recovered reward is :math:`r(x, F) = -(x - x_d)^T H_X (x - x_d) - F^T H_F F`,
+its discounted return along a run
+
+.. math::
+
+    J = \\int_0^T e^{-t/\\tau}\\, r(x(t), F(t))\\, dt \\approx
+        \\sum_i e^{-(t_i - t_0)/\\tau}\\, r_i\\, \\Delta t_i ,
+
+and for the linearised model :math:`\\dot x = A x + B F` a linear gain :math:`F = -K x`
+has the value :math:`-x^T P_K x` with :math:`P_K` from the discounted Lyapunov equation
+
+.. math::
+
+    A_K^T P_K + P_K A_K + H_X + K^T H_F K = 0 ,\\qquad A_K = A - B K - I / (2\\tau) ,
+
+while the optimal value is :math:`-x^T P^* x` (the discounted CARE). The analytic gap,
+averaged over the logged states (second moment :math:`\\Sigma`), is
+:math:`\\operatorname{tr}((P_K - P^*)\\Sigma) \\ge 0`, stated relative to
+:math:`\\operatorname{tr}(P^*\\Sigma)`.
+
+Nothing here simulates: closed-loop figures are inputs (``controllers.scoring`` runs
+them), so this module imports neither MuJoCo nor the controllers.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+
+from invopt.errors import ShapeError
+
+__all__ = [
+    "NOT_MEASURED_LOG_ONLY",
+    "TERM_WORDS",
+    "Entry",
+    "WeightRow",
+    "adaptability_entry",
+    "analytic_gap",
+    "discounted_return",
+    "efficiency_entry",
+    "horizon_entry",
+    "identified",
+    "not_measured",
+    "optimality_entries",
+    "simplicity_entry",
+    "stability_entry",
+    "verdict",
+    "weight_rows",
+]
+
+NOT_MEASURED_LOG_ONLY = "not measured: log only"
+#: Plain words for the SRB terms (MPC state order) and force axes.
+TERM_WORDS = {
+    "roll": "roll", "pitch": "pitch", "yaw": "yaw", "x": "forward position",
+    "y": "lateral position", "z": "height", "wx": "roll rate", "wy": "pitch rate",
+    "wz": "yaw rate", "vx": "forward velocity", "vy": "lateral velocity",
+    "vz": "vertical velocity", "fx": "force x", "fy": "force y", "fz": "force z",
+}
+_ID_FACTOR = 3.0  # identified: the interval lies within a factor 3 of the estimate
+_ZERO = 1e-3  # "near zero": below this share of the group's largest weight
+
+
+@dataclasses.dataclass(frozen=True)
+class Entry:
+    """One scorecard line: ``criterion``, ``value`` (``None``: not measured, ``method`` says
+    why), ``unit``, ``method`` (how it was measured) and ``passed`` (or ``None``)."""
+
+    criterion: str
+    value: float | int | str | None
+    unit: str
+    method: str
+    passed: bool | None = None
+
+    def __post_init__(self) -> None:
+        if isinstance(self.value, float) and not math.isfinite(self.value):
+            object.__setattr__(self, "method", f"not measured: the computation gave "
+                               f"{self.value} (a failed fit or solve); {self.method}")
+            object.__setattr__(self, "value", None)
+            object.__setattr__(self, "passed", None)
+
+
+@dataclasses.dataclass(frozen=True)
+class WeightRow:
+    """A normalised weight with its interval clipped to the PSD cone (``low >= 0``)."""
+
+    term: str
+    value: float
+    low: float
+    high: float
+    identified: bool
+    group: str
+
+
+def not_measured(criterion: str, reason: str) -> Entry:
+    """An entry that was not measured, with the reason."""
+    return Entry(criterion, None, "", f"{NOT_MEASURED_LOG_ONLY}: {reason}"
+                 if "log only" not in reason else reason)
+
+
+def identified(value: float, low: float, high: float) -> bool:
+    """Whether the interval ``[low, high]`` lies within a factor 3 of ``value`` (> 0)."""
+    return bool(value > 0 and math.isfinite(high) and low >= value / _ID_FACTOR
+                and high <= value * _ID_FACTOR)
+
+
+def weight_rows(weights: Mapping[str, float], intervals: Mapping[str, Sequence[float]],
+                force_terms: Sequence[str]) -> list[WeightRow]:
+    """Weights as rows: values clipped at 0, intervals clipped to ``[0, inf]`` and widened
+    to contain the estimate (solver tolerance), ``identified`` by :func:`identified`."""
+    rows = []
+    for term, value in weights.items():
+        v = max(float(value), 0.0) if math.isfinite(float(value)) else 0.0
+        lo, hi = (float(x) for x in intervals.get(term, (math.nan, math.nan)))
+        lo = 0.0 if not math.isfinite(lo) else min(max(lo, 0.0), v)
+        hi = math.inf if math.isnan(hi) else max(hi, v)
+        rows.append(WeightRow(term, v, lo, hi, identified(v, lo, hi),
+                              "force" if term in force_terms else "state"))
+    return rows
+
+
+def discounted_return(t: np.ndarray, e: np.ndarray, F: np.ndarray, H_X: np.ndarray,
+                      H_F: np.ndarray, tau: float | None) -> float:
+    """:math:`\\sum_i e^{-(t_i - t_0)/\\tau} r_i \\Delta t_i` (module docstring), per unit time
+    when ``tau`` is ``None`` (the mean reward).
+
+    Parameters
+    ----------
+    t : ndarray (N,)
+        Time, s.
+    e, F : ndarray (N, n), (N, m)
+        State errors and forces in the coordinates of ``H_X``, ``H_F``.
+    H_X, H_F : ndarray (n, n), (m, m)
+    tau : float or None
+    """
+    t, e, F = np.asarray(t, float), np.asarray(e, float), np.asarray(F, float)
+    if e.ndim != 2 or F.ndim != 2 or not (len(t) == len(e) == len(F)) or len(t) < 2:
+        raise ShapeError(f"expected t (N,), e (N, n), F (N, m) with N >= 2, found "
+                         f"{t.shape}, {e.shape}, {F.shape}")
+    if H_X.shape != (e.shape[1],) * 2 or H_F.shape != (F.shape[1],) * 2:
+        raise ShapeError(f"expected H_X {(e.shape[1],) * 2} and H_F {(F.shape[1],) * 2}, "
+                         f"found {H_X.shape} and {H_F.shape}")
+    r = -np.einsum("ni,ij,nj->n", e, H_X, e) - np.einsum("ni,ij,nj->n", F, H_F, F)
+    dt = np.diff(t, append=t[-1] + (t[-1] - t[-2]))
+    if tau is None:
+        return float(np.sum(r * dt) / np.sum(dt))
+    return float(np.sum(np.exp(-(t - t[0]) / tau) * r * dt))
+
+
+def analytic_gap(A: np.ndarray, B: np.ndarray, H_X: np.ndarray, H_F: np.ndarray,
+                 K: np.ndarray, tau: float | None, Sigma: np.ndarray) -> dict[str, float]:
+    """Optimality gap of the gain ``K`` on the linear model (module docstring).
+
+    Returns
+    -------
+    dict
+        ``stable`` (whether :math:`A_K` is Hurwitz), ``value_K`` :math:`= \\mathrm{tr}(P_K
+        \\Sigma)`, ``value_opt`` :math:`= \\mathrm{tr}(P^* \\Sigma)` (costs, >= 0), ``gap``
+        and ``relative`` (``gap / value_opt``); NaN for the first three when unstable.
+    """
+    from scipy.linalg import solve_continuous_lyapunov
+
+    from invopt.lqr import care, shifted
+
+    P_opt, _ = care(A, B, H_X, H_F, tau)
+    A_K = shifted(A - B @ K, tau)
+    stable = bool(np.linalg.eigvals(A_K).real.max() < 0)
+    v_opt = float(np.trace(P_opt @ Sigma))
+    if not stable:
+        return {"stable": False, "value_K": math.nan, "value_opt": v_opt, "gap": math.nan,
+                "relative": math.nan}
+    P_K = solve_continuous_lyapunov(A_K.T, -(H_X + K.T @ H_F @ K))
+    v_K = float(np.trace(0.5 * (P_K + P_K.T) @ Sigma))
+    return {"stable": True, "value_K": v_K, "value_opt": v_opt, "gap": v_K - v_opt,
+            "relative": (v_K - v_opt) / v_opt if v_opt > 0 else math.nan}
+
+
+def stability_entry(survival_rate: float, tracking_error: float, tracking: str,
+                    unit: str, n: int, how: str) -> Entry:
+    """Stability: survival rate (the value) and mean tracking error over ``n`` trials."""
+    return Entry("stability", round(float(survival_rate), 4), "survival",
+                 f"survived {survival_rate:.0%} of {n} trials, mean {tracking} error "
+                 f"{tracking_error:.3g} {unit}; {how}", passed=bool(survival_rate >= 1.0))
+
+
+def horizon_entry(tau: float | None, how: str) -> Entry:
+    """Long-term evaluation: the fitted discount time constant."""
+    if tau is None or not math.isfinite(tau):
+        return Entry("long-term evaluation", None, "s", f"tau not estimated; {how}")
+    return Entry("long-term evaluation", float(tau), "s",
+                 f"discount time constant tau (gamma = exp(-dt/tau)) that best explains the "
+                 f"forces; {how}")
+
+
+def adaptability_entry(relative: Mapping[str, float], survived: Mapping[str, bool],
+                       metric: str, how: str) -> Entry:
+    """Adaptability: worst ratio of a terrain's tracking error to flat's (the value)."""
+    others = {k: v for k, v in relative.items() if k != "flat" and math.isfinite(v)}
+    parts = [f"{k} x{v:.2f}" + ("" if survived.get(k, True) else " (fell)")
+             for k, v in relative.items() if k != "flat"]
+    worst = max(others.values()) if others else None
+    return Entry("adaptability", None if worst is None else round(float(worst), 4),
+                 "x flat", f"mean {metric} error relative to flat ground: "
+                 f"{', '.join(parts) or 'no terrain'}; {how}",
+                 passed=all(survived.values()) if survived else None)
+
+
+def simplicity_entry(r2: float, rows: Sequence[WeightRow], explained: bool,
+                     family_dimension: int) -> Entry:
+    """Simplicity: :math:`R^2` of the reproduced forces and identified weights."""
+    n_id = sum(r.identified for r in rows)
+    return Entry("simplicity", round(float(r2), 4), "R^2",
+                 f"share of the stance-force variance the fitted quadratic-reward policy "
+                 f"explains; {n_id} of {len(rows)} weights identified (interval within a "
+                 f"factor {_ID_FACTOR:g} of the estimate); family dimension "
+                 f"{family_dimension}; misfit {'within' if explained else 'above'} noise",
+                 passed=bool(r2 >= 0.8))
+
+
+def efficiency_entry(compute_time: np.ndarray | None, control_hz: float | None) -> Entry:
+    """Efficiency: median compute time per control tick over the control period."""
+    if compute_time is None or control_hz is None or len(compute_time) == 0:
+        return not_measured("efficiency", "the log has no sim.compute_time column "
+                            "(per-tick controller time); only simulated logs have it")
+    ct = np.asarray(compute_time, float)
+    period = 1.0 / control_hz
+    med, p99 = float(np.median(ct)), float(np.percentile(ct, 99))
+    over = float(np.mean(ct > period))
+    return Entry("efficiency", round(med / period, 4), "x period",
+                 f"median controller compute time {med * 1e6:.0f} us per tick (99th percentile "
+                 f"{p99 * 1e6:.0f} us) against the {period * 1e3:.3g} ms control period "
+                 f"({control_hz:g} Hz); {over:.1%} of ticks over the period; measured in "
+                 "the simulated run (Python, this machine)", passed=bool(p99 <= period))
+
+
+def optimality_entries(simulated: Mapping[str, float] | None, sim_how: str,
+                       analytic: Mapping[str, float] | None, analytic_how: str) -> list[Entry]:
+    """The two optimality lines: in simulation and on the linearised model.
+
+    ``simulated`` holds ``J_controller`` and ``J_optimal`` (discounted returns, <= 0);
+    ``analytic`` is the output of :func:`analytic_gap`. ``None``: not measured, the
+    ``*_how`` text says why.
+    """
+    out = []
+    if simulated is None:
+        out.append(Entry("optimality (simulation)", None, "", sim_how))
+    else:
+        jc, jo = simulated["J_controller"], simulated["J_optimal"]
+        rel = (jo - jc) / abs(jo) if jo != 0 else math.nan
+        out.append(Entry("optimality (simulation)",
+                         round(rel, 4) if math.isfinite(rel) else None, "relative gap",
+                         f"(J_opt - J) / |J_opt| with J = {jc:.4g} (the controller) and J_opt "
+                         f"= {jo:.4g} (the Q-gradient controller); {sim_how}",
+                         passed=None))
+    if analytic is None:
+        out.append(Entry("optimality (linearised model)", None, "", analytic_how))
+    elif not analytic["stable"]:
+        out.append(Entry("optimality (linearised model)", None, "",
+                         f"the regressed gain does not stabilise the discounted linearised "
+                         f"model, so its value is unbounded; {analytic_how}", passed=False))
+    else:
+        out.append(Entry("optimality (linearised model)", round(analytic["relative"], 4),
+                         "relative gap", f"tr((P_K - P*) S) / tr(P* S) = {analytic['gap']:.4g} "
+                         f"/ {analytic['value_opt']:.4g}; {analytic_how}"))
+    return out
+
+
+def _words(term: str) -> str:
+    return TERM_WORDS.get(term, term)
+
+
+def _span(r: WeightRow, scale: float) -> str:
+    hi = "inf" if not math.isfinite(r.high) else f"{r.high / scale:.2g}"
+    return f"[{r.low / scale:.2g}, {hi}]"
+
+
+def verdict(rows: Sequence[WeightRow], model: str, reward_class: str, r2: float,
+            force_share: float | None = None, top: int = 2) -> tuple[str, ...]:
+    """Plain-words verdict: what the controller mostly optimises and what it ignores.
+
+    Parameters
+    ----------
+    rows : sequence of WeightRow
+    model, reward_class : str
+        What the verdict is relative to.
+    r2 : float
+        Share of the force variance explained.
+    force_share : float, optional
+        Force cost's share of the recovered cost along the run (for "force cost small").
+    top : int
+        How many leading state weights to name.
+    """
+    state = sorted((r for r in rows if r.group == "state"), key=lambda r: -r.value)
+    out = [f"Relative to the {model} model and the reward class '{reward_class}':"]
+    if not state or state[0].value <= 0:
+        return (*out, "no state weight is positive: the fit found nothing the controller "
+                "regulates.")
+    lead, scale = state[0], state[0].value
+    heads = [r for r in state[:top] if r.value >= _ZERO * scale]
+    others = [r for r in state[top:] if r.identified and r.value >= _ZERO * scale]
+    details = [f"{_words(r.term)} weight {r.value / scale:.2g} of {_words(lead.term)}'s "
+               f"{_span(r, scale)}" for r in heads[1:] + others]
+    out.append("regulates " + " and ".join(_words(r.term) for r in heads) + " most"
+               + ("; " + "; ".join(details) if details else "") + ".")
+    if force_share is not None and math.isfinite(force_share):
+        size = "small" if force_share < 0.1 else "large" if force_share > 0.5 else "moderate"
+        out.append(f"force cost {size}: {force_share:.0%} of the recovered cost along the run.")
+    ignored = [r for r in state if r.value < _ZERO * scale]
+    loose = [r for r in state if r.value >= _ZERO * scale and not r.identified]
+    if ignored:
+        out.append("does not appear to care about " + ", ".join(_words(r.term) for r in ignored)
+                   + f" (weights below {_ZERO:g} of {_words(lead.term)}'s).")
+    if loose:
+        out.append("not identified by the data: " + ", ".join(
+            f"{_words(r.term)} {_span(r, scale)}" for r in loose) + " (relative intervals).")
+    if not math.isfinite(r2):
+        out.append(f"caution: the fit's R^2 is {r2} (a failed fit): no weight above can be "
+                   "trusted.")
+    elif r2 < 0.8:
+        out.append(f"caution: this reward explains only {max(r2, 0.0):.0%} of the force "
+                   "variance (R^2 < 0.8), so the controller is not well described by it.")
+    else:
+        out.append(f"the fitted policy explains {r2:.0%} of the force variance.")
+    return tuple(out)
