@@ -45,6 +45,7 @@ from invopt.log import LogMeta, field_columns
 from invopt.rewards import Group
 
 __all__ = [
+    "CONTACT_PLAN_PREFIX",
     "GRAVITY",
     "MPC_STATE_NAMES",
     "REF_PREFIX",
@@ -59,6 +60,7 @@ __all__ = [
 GRAVITY = 9.81
 MPC_STATE_NAMES = ("roll", "pitch", "yaw", "x", "y", "z", "wx", "wy", "wz", "vx", "vy", "vz")
 FORCE_AXES = ("fx", "fy", "fz")
+CONTACT_PLAN_PREFIX = "ctrl.contact_plan."  # + foot: the controller's planned stance (0/1)
 REF_PREFIX = "ctrl.mpc.ref.0."  # + MPC_STATE_NAMES: the MPC's first-step reference (world, SI)
 
 
@@ -263,11 +265,18 @@ class SRBModel:
         ref = [REF_PREFIX + s for s in MPC_STATE_NAMES]
         if all(c in frame_columns for c in ref):
             out += ref
+        plan = [CONTACT_PLAN_PREFIX + f for f in self.feet]
+        if all(c in frame_columns for c in plan):
+            out += plan
         return out
 
     # -- per-sample quantities ------------------------------------------------------
     def samples(self, frame: pd.DataFrame) -> SRBSamples:
         """State errors, lever arms and forces of a batch of log rows.
+
+        Stance is the controller's contact plan (``ctrl.contact_plan.<foot>``) when
+        the log has it (the commanded forces follow the plan, not the measured
+        contact), else the ``contact`` flags.
 
         The reference is the MPC's (``ctrl.mpc.ref.0.<roll..vz>`` columns, the convex
         MPC's first-step reference) when the
@@ -301,7 +310,11 @@ class SRBModel:
             e[:, :3] = (e[:, :3] + np.pi) % (2 * np.pi) - np.pi
         else:
             e = x
-        contact = frame[field_columns("contact", meta)].to_numpy().astype(bool)
+        plan = [CONTACT_PLAN_PREFIX + f for f in self.feet]
+        if all(c in frame.columns for c in plan):  # commanded forces follow the planned stance
+            contact = frame[plan].to_numpy(dtype=float) > 0.5
+        else:
+            contact = frame[field_columns("contact", meta)].to_numpy().astype(bool)
         feet = _cols(frame, field_columns("foot_pos", meta)).reshape(-1, nf, 3)
         rho = np.concatenate([feet - com[:, None, :], np.ones((*feet.shape[:2], 1))], -1)
         rho *= contact[..., None]

@@ -313,7 +313,8 @@ class InverseLQR:
             return theta, tau, extra
 
         def unpack(x):
-            th = np.exp(x[:p]) if log_par else x[:p]
+            # log-weights are kept within 9 decades of the largest (the CARE needs H_F > 0)
+            th = np.exp(np.maximum(x[:p], x[:p].max() - 20.7)) if log_par else x[:p]
             t = float(np.exp(x[p])) if auto else tau
             return th, t, x[p + int(auto) :]
 
@@ -365,6 +366,8 @@ class InverseLQR:
         best = min(best, float(np.linalg.norm(L @ theta)))
         eps = best * (1 + self.interval_rtol) + self.interval_atol * np.linalg.norm(L * scale)
         iv = self._sdp.intervals(L, eps, scale, theta)
+        if s.nonnegative:  # the thin-direction slack must not cross the cone
+            iv = np.maximum(iv, 0.0)
         self.intervals_ = {
             t: (float(lo), float(hi)) for t, (lo, hi) in zip(s.terms, iv, strict=True)
         }

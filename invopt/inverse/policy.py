@@ -10,7 +10,9 @@ the least-squares :math:`M = [-G, g]` of
 
 is linear; the two free ratios of :math:`h` (its scale is the normalisation
 :math:`\\mathrm{mean}(h) = 1`) are found by a 2-D Nelder-Mead search of the
-profiled residual (a 9 x 9 grid over +-6 in log ratio, then refined).
+profiled residual (a 9 x 9 grid over +-6 in log ratio, then Nelder-Mead within
++-7, three decades each way: beyond that an axis decouples from the others and
+its ratio is not identified by the regression).
 """
 
 from __future__ import annotations
@@ -83,6 +85,7 @@ def regress_srb(
             cost,
             u,
             method="Nelder-Mead",
+            bounds=[(-7.0, 7.0)] * 2,
             options={"xatol": 1e-8, "fatol": 1e-13 * max(cost(u), 1e-300), "maxiter": 400},
         )
         u = opt.x
