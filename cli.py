@@ -206,11 +206,68 @@ def _run_fit_mpc(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_score(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "score",
+        help="score a controller (or a log): what it optimises and how well",
+        description="Simulate a controller's standard scenario (or read a log), evaluate it "
+        "under pushes, noise and terrains, fit the reward it optimises, run the Q-gradient "
+        "controller of the fitted Q function, and write DIR/report.html, DIR/recording.rrd "
+        "and DIR/scorecard.json.",
+    )
+    src = p.add_mutually_exclusive_group(required=True)
+    src.add_argument("--controller", help="controller name (see `invopt config list`)")
+    src.add_argument("--log", metavar="LOG.parquet", help="score this log instead")
+    p.add_argument("--robot", default="go2", help=ROBOT_HELP)
+    p.add_argument("--duration", type=float, default=None, help="seconds (default: the scenario's)")
+    p.add_argument("--seed", type=int, default=0, help="seed of all randomness (default 0)")
+    p.add_argument("--config", default=None, metavar="FILE.toml",
+                   help="controller config overrides")
+    p.add_argument("--gait", default=None, help="gait name for locomotion controllers")
+    p.add_argument("--vx", type=float, default=None, help="forward velocity command, m/s")
+    p.add_argument("--vy", type=float, default=None, help="lateral velocity command, m/s")
+    p.add_argument("--yaw-rate", type=float, default=None, help="yaw-rate command, rad/s")
+    p.add_argument("--terrain", default=None, metavar="NAME", help="flat, slope, stairs or rough")
+    p.add_argument("--trials", choices=("standard", "short", "none"), default="standard",
+                   help="evaluation size: standard (8 pushes, 2 noise levels, 4 terrains, 4 s "
+                   "trials), short (2 pushes, 1 noise level, flat and slope, 2.5 s), none")
+    p.add_argument("--workers", type=int, default=1, help="processes for the evaluation trials")
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    p.set_defaults(run=_run_score)
+
+
+def _run_score(args: argparse.Namespace) -> int:
+    from controllers.scoring import score_controller, score_log, settings_for
+    from reports.console import render_console
+
+    settings = settings_for(args.trials, args.workers)
+    if args.log is not None:
+        given = [f for f in ("duration", "config", "gait", "vx", "vy", "yaw_rate", "terrain")
+                 if getattr(args, f) is not None]
+        if given:
+            from invopt.errors import ConfigError
+
+            raise ConfigError(f"--log scores the log as it is, found simulate options "
+                              f"{', '.join('--' + g.replace('_', '-') for g in given)}; drop "
+                              "them, or use --controller", key=given[0])
+        result = score_log(args.log, args.out, settings)
+    else:
+        result = score_controller(
+            args.controller, args.out, robot=args.robot, duration=args.duration,
+            seed=args.seed, config_path=args.config, gait=args.gait, vx=args.vx, vy=args.vy,
+            yaw_rate=args.yaw_rate, terrain=args.terrain, settings=settings)
+    print(render_console(result.data), end="")
+    for path in result.paths.values():
+        print(f"written {path}")
+    return 0
+
+
 COMMANDS: tuple[Callable[[argparse._SubParsersAction], None], ...] = (
     _add_simulate,
     _add_config,
     _add_import,
     _add_fit,
+    _add_score,
 )
 
 

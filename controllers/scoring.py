@@ -36,12 +36,15 @@ from typing import Any
 from controllers.evaluation import EvaluationConfig
 from invopt.errors import ConfigError
 
-__all__ = ["MODEL_OF", "ScoreResult", "ScoreSettings", "score_controller", "score_log",
-           "stderr_progress"]
+__all__ = ["MODEL_OF", "SHORT_EVALUATION", "ScoreResult", "ScoreSettings", "score_controller",
+           "score_log", "settings_for", "stderr_progress"]
 
 #: Reduced model of each registered controller (issue 5).
 MODEL_OF = {"mpc": "srb", "leg-utility": "srb", "position": "joint", "impedance": "joint"}
 STEPS = 6
+#: The ``--trials short`` evaluation: 2 pushes, 1 noise level, flat and slope, 2.5 s trials.
+SHORT_EVALUATION = EvaluationConfig(duration=2.5, settle=0.5, pushes=2, push_time=(1.0, 1.5),
+                                    noise_levels=(1.0,), terrains=("flat", "slope"))
 Progress = Callable[[int, str], None]
 
 
@@ -99,6 +102,26 @@ class _Run:
     terrain: Any = None
     resim_reason: str = ""
     timings: dict[str, float] = dataclasses.field(default_factory=dict)
+
+
+def settings_for(trials: str = "standard", workers: int = 1) -> ScoreSettings:
+    """Settings of the CLI's ``--trials`` (``standard``, ``short`` or ``none``).
+
+    Raises
+    ------
+    ConfigError
+        On another name or ``workers < 1``.
+    """
+    if workers < 1:
+        raise ConfigError(f"--workers: expected >= 1, found {workers}", key="workers")
+    if trials == "standard":
+        return ScoreSettings(workers=workers)
+    if trials == "short":
+        return ScoreSettings(evaluation=SHORT_EVALUATION, workers=workers)
+    if trials == "none":
+        return ScoreSettings(evaluate=False, workers=workers)
+    raise ConfigError(f"trials: expected 'standard', 'short' or 'none', found {trials!r}",
+                      key="trials")
 
 
 def score_controller(controller: str, out: str | Path, robot: str = "go2",
@@ -200,20 +223,28 @@ def _score(run: _Run, out: Path, settings: ScoreSettings, progress: Progress) ->
         raise ConfigError(f"workers: expected >= 1, found {settings.workers}", key="workers")
     settings.evaluation.check()
     ev = _evaluate(run, settings, progress)
-    progress(4, f"fitting the reward ({_model_of(run)} model) ...")
+    model_key = _model_of(run)
+    progress(4, f"fitting the reward ({model_key} model) ...")
     start = time.perf_counter()
-    est = _fit(run, settings)
+    est, fit_error = None, ""
+    try:
+        est = _fit(run, settings)
+    except InvoptError as exc:  # e.g. a stand that does not excite the joints independently
+        fit_error = f"{type(exc).__name__}: {exc}"
+        progress(4, f"the fit failed; the report says why ({fit_error[:80]}...)")
     run.timings["fit"] = time.perf_counter() - start
     progress(5, "running the Q-gradient controller in closed loop ...")
     start = time.perf_counter()
-    try:
-        qg = _qgradient(run, est, settings)
-    except InvoptError as exc:  # a fit whose Q function cannot drive the robot
-        qg = {"reason": f"the Q-gradient controller could not run: {exc}"}
+    qg: dict[str, Any] = {"reason": "no reward was fitted"}
+    if est is not None:
+        try:
+            qg = _qgradient(run, est, settings)
+        except InvoptError as exc:  # a fit whose Q function cannot drive the robot
+            qg = {"reason": f"the Q-gradient controller could not run: {exc}"}
     run.timings["qgradient"] = time.perf_counter() - start
     progress(6, f"writing the reports to {out} ...")
     start = time.perf_counter()
-    result = scoring_report.write_reports(run, est, ev, qg, out)
+    result = scoring_report.write_reports(run, est, ev, qg, out, model_key, fit_error)
     run.timings["reports"] = time.perf_counter() - start
     result.summary["timings_s"] = dict(run.timings)
     scoring_report.write_json(result.paths["scorecard"], result.summary)

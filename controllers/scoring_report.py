@@ -142,55 +142,96 @@ def _force_share(est: Any, s: Any) -> float:
     return cf / (cx + cf) if cx + cf > 0 else math.nan
 
 
-def write_reports(run: Any, est: Any, ev: dict[str, Any], qg: dict[str, Any], out: Path):
-    """Build the scorecard and ReportData; write report.html, recording.rrd, scorecard.json."""
+def _fitted(run: Any, est: Any, ev: dict[str, Any], qg: dict[str, Any]) -> dict[str, Any]:
+    """ReportData fields (and extras) of a successful fit."""
     from controllers import score_analysis as sa
-    from controllers.scoring import ScoreResult
-    from reports.data import ReportData, ScoreEntry, Weight, provenance_from_log
-    from reports.html import write_html
-    from reports.rerun import write_recording
+    from reports.data import Weight
 
-    log = run.log
-    s = sa.samples(est, log)
+    s = sa.samples(est, run.log)
     F_hat = sa.reproduced(est, s)
     rows = score.weight_rows(est.weights_, est.intervals_,
                              (*est.model_.force_names, "fx", "fy", "fz"))
     model = MODEL_NAMES[est.model_.name]
     reward_class = _reward_class(est)
-    resim = "" if run.controller is None else (
-        f"closed-loop entries re-simulate {run.controller!r} with the log's config")
     entries = _closed_loop_entries(ev)
     entries.insert(1, score.horizon_entry(est.tau_, f"fitted on the {model} model"))
     entries.append(score.simplicity_entry(est.r2_, rows, est.explained_,
                                           est.family_dimension_))
-    ct = log.frame["sim.compute_time"].to_numpy() if "sim.compute_time" in log.frame else None
-    entries.append(score.efficiency_entry(ct, log.meta.control_hz))
+    entries.append(_efficiency(run.log))
     opt, gap = _optimality(est, run, qg, s)
-    entries += opt
-    entries.append(_qgradient_entry(qg))
+    entries += [*opt, _qgradient_entry(qg)]
     forces, tracking = _traces(est, run, s, F_hat, qg)
-    verdict = score.verdict(rows, model, reward_class, est.r2_, _force_share(est, s))
-    data = ReportData(
-        title=f"What does {log.meta.controller} optimise?", controller=log.meta.controller,
-        model=model, reward_class=reward_class, verdict=verdict,
+    fields = dict(
+        model=model, reward_class=reward_class,
+        verdict=score.verdict(rows, model, reward_class, est.r2_, _force_share(est, s)),
         weights=tuple(Weight(r.term, r.value, r.low, r.high, r.identified, r.group)
                       for r in rows),
         normalisation=est.normalisation_,
         tau=est.tau_ if est.tau_ is not None and math.isfinite(est.tau_) else None,
         r2=float(min(est.r2_, 1.0)) if math.isfinite(est.r2_) else None,
-        scorecard=tuple(ScoreEntry(e.criterion, e.value, e.unit, e.method, e.passed)
-                        for e in entries),
-        forces=forces, tracking=tracking, provenance=provenance_from_log(log))
+        scorecard=entries, forces=forces, tracking=tracking)
+    return {"fields": fields, "gap": gap, "grf": F_hat if est.model_.name == "srb" else None}
+
+
+def _unfitted(run: Any, model_key: str, ev: dict[str, Any], reason: str) -> dict[str, Any]:
+    """ReportData fields when the fit failed: closed-loop entries only, and why."""
+    from controllers.evaluation import reference_height
+    from reports.series import tracking_traces
+
+    model = MODEL_NAMES[model_key]
+    why = "not measured: no reward was fitted (the verdict says why)"
+    entries = _closed_loop_entries(ev)
+    entries.insert(1, score.Entry("long-term evaluation", None, "s", why))
+    entries += [score.Entry("simplicity", None, "R^2", why), _efficiency(run.log),
+                score.Entry("optimality (simulation)", None, "", why),
+                score.Entry("optimality (linearised model)", None, "", why),
+                score.Entry("Q-gradient controller (closed loop)", None, "", why)]
+    height = reference_height(run.robot, run.config) if run.robot is not None else None
+    fields = dict(
+        model=model, reward_class="diagonal H_X and H_F (fit failed)",
+        verdict=(f"Relative to the {model} model: no reward could be fitted to this log.",
+                 reason), weights=(), normalisation="none (no fit)", tau=None, r2=None,
+        scorecard=entries, forces=(), tracking=tracking_traces(run.log, height))
+    return {"fields": fields, "gap": {"reason": why}, "grf": None}
+
+
+def _efficiency(log: Any) -> score.Entry:
+    ct = log.frame["sim.compute_time"].to_numpy() if "sim.compute_time" in log.frame else None
+    return score.efficiency_entry(ct, log.meta.control_hz)
+
+
+def write_reports(run: Any, est: Any, ev: dict[str, Any], qg: dict[str, Any], out: Path,
+                  model_key: str = "srb", fit_error: str = ""):
+    """Build the scorecard and ReportData; write report.html, recording.rrd, scorecard.json.
+
+    ``est`` is the fitted ``InverseLQR``, or ``None`` when the fit failed (``fit_error``
+    says why; the report then holds the closed-loop entries only).
+    """
+    from controllers.scoring import ScoreResult
+    from reports.data import ReportData, ScoreEntry, provenance_from_log
+    from reports.html import write_html
+    from reports.rerun import write_recording
+
+    log = run.log
+    parts = _fitted(run, est, ev, qg) if est is not None else _unfitted(run, model_key, ev,
+                                                                        fit_error)
+    fields = parts["fields"]
+    fields["scorecard"] = tuple(ScoreEntry(e.criterion, e.value, e.unit, e.method, e.passed)
+                                for e in fields["scorecard"])
+    data = ReportData(title=f"What does {log.meta.controller} optimise?",
+                      controller=log.meta.controller, provenance=provenance_from_log(log),
+                      **fields)
     out.mkdir(parents=True, exist_ok=True)
     paths = {"html": out / "report.html", "recording": out / "recording.rrd",
              "scorecard": out / "scorecard.json"}
     write_html(paths["html"], data)
-    write_recording(paths["recording"], data, log,
-                    reproduced_grf=F_hat if est.model_.name == "srb" else None)
+    write_recording(paths["recording"], data, log, reproduced_grf=parts["grf"])
+    resim = "" if run.controller is None else (
+        f"closed-loop entries re-simulate {run.controller!r} with the log's config")
     summary = data.summary()
-    summary.update(model_key=est.model_.name, resimulated=bool(resim), resimulation=resim or
-                   run.resim_reason, analytic_gap=gap, files={k: p.name for k, p in
-                                                             paths.items()},
+    summary.update(model_key=model_key, resimulated=bool(resim),
+                   resimulation=resim or run.resim_reason, fit_error=fit_error or None,
+                   analytic_gap=parts["gap"], files={k: p.name for k, p in paths.items()},
                    qgradient={k: v for k, v in qg.items() if k != "log"})
     write_json(paths["scorecard"], summary)
     return ScoreResult(data, summary, paths)
