@@ -87,7 +87,17 @@ class InverseLQR:
     explained_ : bool
         Whether the misfit is within noise (a reward of the structure explains the gain).
     model_ : LinearModel
+        The linearised model (SRB: at the mean stance lever arms, contact
+        fractions and yaw of the data).
+    reduced_ : SRBModel or JointModel
+        The reduction used to read the log.
     structure_ : RewardStructure
+    normalisation_ : str
+    g_ : ndarray (6,)
+        SRB only: affine term of the policy, :math:`F_i = H_F^{-1} B_i^T (g - G e_i)`,
+        :math:`G` = ``P_[6:]``.
+    k_ : ndarray (m,)
+        Constant-B models only: the policy's offset, :math:`F = -K x + k`.
     """
 
     def __init__(

@@ -88,3 +88,11 @@ def test_help_does_not_import_heavy_modules():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
+
+
+def test_unexcited_log_names_the_states(tmp_path, capsys):
+    log, _ = go2_srb_log(200, seed=2, noise_scale=0.0)  # the robot never moves
+    path = log.write(tmp_path / "still.parquet")
+    assert cli.main(["fit", str(path), "--out", str(tmp_path / "fit.json")]) == 2
+    err = capsys.readouterr().err
+    assert "does not excite the states roll, pitch, yaw" in err and "constant" in err
