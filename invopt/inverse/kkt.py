@@ -262,18 +262,26 @@ class InverseKKT:
         if has_plans(log):
             plans, forces, info = plans_from_log(log)
             source = "logged plans"
+            self.fit_plans(plans, forces)
         else:
+            # What happened after a tick is not what was planned at it: judge these
+            # pseudo-plans by the exact KKT conditions only (no output-error refit).
             plans, forces, info = plans_from_trajectory(log)
             source = "realised trajectory (the log carries no MPC plans)"
-        self.fit_plans(plans, forces)
+            self.fit_plans(plans, forces, refine=False)
         self.r2_ = resolve_r2(plans, forces, self.theta_)
         self.source_ = source
         self.source_info_ = info
         self.meta_ = log.meta
         return self
 
-    def fit_plans(self, plans: Sequence[KKTPlan], forces: Sequence[np.ndarray]) -> InverseKKT:
-        """Fit from QP data and logged solutions (stance-reduced variables)."""
+    def fit_plans(
+        self, plans: Sequence[KKTPlan], forces: Sequence[np.ndarray], refine: bool | None = None
+    ) -> InverseKKT:
+        """Fit from QP data and logged solutions (stance-reduced variables).
+
+        ``refine`` overrides the estimator's ``refine`` for this fit.
+        """
         plans, forces = list(plans), [np.asarray(u, float) for u in forces]
         if len(plans) != len(forces):
             raise ShapeError(
@@ -290,7 +298,7 @@ class InverseKKT:
         self.fit_stats(stats)
         self._residuals(blocks)
         self.method_ = "inverse KKT (exact plans)"
-        if self.refine and not self.explained_:
+        if (self.refine if refine is None else refine) and not self.explained_:
             self._refine(plans, forces)
         return self
 
