@@ -185,6 +185,11 @@ class InverseLQR:
     def score(self, log) -> float:
         """:math:`R^2` of the fitted policy's forces on ``log`` (higher is better)."""
         self._check_fitted()
+        if not hasattr(self, "reduced_"):
+            raise NotFittedError(
+                "this InverseLQR was fitted with fit_gain or fit_stats, without a log model; "
+                "fit it on a log to score logs"
+            )
         stats, _ = self._stats(log, fitted=True)
         if isinstance(stats, SRBStats):
             D = np.linalg.inv(self.H_F_[:3, :3])
@@ -252,6 +257,7 @@ class InverseLQR:
 
     def _fit_srb(self, stats: SRBStats, srb: SRBModel) -> InverseLQR:
         excitation_check(stats.zz, stats.count, MPC_STATE_NAMES)
+        self.reduced_ = srb
         r_bar, c_bar, yaw = stats.nominal()
         lm = srb.linearise(r_bar, c_bar, yaw)
         res_fun = SRBResidual(stats, np.zeros(6))

@@ -58,6 +58,8 @@ def test_gain_scaling_trap():
     s = random_system(8, seed=3)
     exact = InverseLQR(tau=0.5).fit_gain(s.K, s.A, s.B)
     assert exact.explained_ and exact.residual_ < 1e-8
+    with pytest.raises(NotFittedError, match="without a log model"):
+        exact.score(go2_srb_log(50)[0])
     doubled = InverseLQR(tau=0.5).fit_gain(2 * s.K, s.A, s.B)
     assert not doubled.explained_
     assert doubled.residual_ > 1e-3
