@@ -72,14 +72,15 @@ def bench_mcap(tmp: Path, repeat: int, megabytes: float) -> dict:
     t_write = time.perf_counter() - t0
     size = sum(f.stat().st_size for f in path.glob("*.mcap"))
 
+    counted = []
+
     def raw_iter() -> None:
         with AnyReader([path]) as reader:
-            for _ in reader.messages():
-                pass
+            counted.append(sum(1 for _ in reader.messages()))
 
     t_import = _median_time(lambda: import_log(path, mapping=mapping, robot="go2"), repeat)
     t_base = _median_time(raw_iter, repeat)
-    return {"ticks": n, "messages": n * 6 + 1, "bytes": size, "write_s": t_write,
+    return {"ticks": n, "messages": counted[0], "bytes": size, "write_s": t_write,
             "import_s": t_import, "baseline_raw_iteration_s": t_base,
             "ratio_to_baseline": t_import / t_base, "target_s": TARGET_MCAP_S,
             "pass": t_import <= TARGET_MCAP_S}  # fmt: skip
