@@ -1,0 +1,118 @@
+"""Scorecard and verdict (invopt.score) against closed forms."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from invopt import score
+from invopt.errors import ShapeError
+
+
+def test_discounted_return_geometric_closed_form():
+    # constant error and force: r constant, sum_i q^i r dt with q = exp(-dt / tau)
+    N, dt, tau = 400, 0.002, 0.3
+    t = np.arange(N) * dt
+    e = np.tile([0.1, -0.2], (N, 1))
+    F = np.tile([3.0], (N, 1))
+    H_X, H_F = np.diag([2.0, 5.0]), np.array([[0.01]])
+    r = -(2.0 * 0.01 + 5.0 * 0.04) - 0.01 * 9.0
+    q = math.exp(-dt / tau)
+    expected = r * dt * (1 - q**N) / (1 - q)
+    assert score.discounted_return(t, e, F, H_X, H_F, tau) == pytest.approx(expected, rel=1e-12)
+    # undiscounted: the mean reward
+    assert score.discounted_return(t, e, F, H_X, H_F, None) == pytest.approx(r, rel=1e-12)
+
+
+def test_discounted_return_shape_errors():
+    t = np.arange(5.0)
+    with pytest.raises(ShapeError, match="expected t"):
+        score.discounted_return(t, np.zeros((4, 2)), np.zeros((5, 1)), np.eye(2), np.eye(1), 1.0)
+    with pytest.raises(ShapeError, match="expected H_X"):
+        score.discounted_return(t, np.zeros((5, 2)), np.zeros((5, 1)), np.eye(3), np.eye(1), 1.0)
+
+
+def test_analytic_gap_scalar_closed_form():
+    # xdot = F, reward -q x^2 - r F^2 undiscounted: P* = sqrt(q r), and a gain k has
+    # P_k = (q + r k^2) / (2 k) (Lyapunov: -2 k P + q + r k^2 = 0)
+    q, r = 4.0, 0.25
+    A, B, H_X, H_F = np.zeros((1, 1)), np.ones((1, 1)), np.array([[q]]), np.array([[r]])
+    k_opt = math.sqrt(q / r)
+    at_opt = score.analytic_gap(A, B, H_X, H_F, np.array([[k_opt]]), None, np.eye(1))
+    assert at_opt["stable"] and at_opt["gap"] == pytest.approx(0.0, abs=1e-10)
+    k = 3 * k_opt
+    g = score.analytic_gap(A, B, H_X, H_F, np.array([[k]]), None, np.array([[2.0]]))
+    P_k, P_opt = (q + r * k * k) / (2 * k), math.sqrt(q * r)
+    assert g["value_K"] == pytest.approx(2 * P_k)
+    assert g["value_opt"] == pytest.approx(2 * P_opt)
+    assert g["relative"] == pytest.approx((P_k - P_opt) / P_opt)
+
+
+def test_analytic_gap_discounted_and_unstable():
+    A, B, H_X, H_F = np.zeros((1, 1)), np.ones((1, 1)), np.eye(1), np.eye(1)
+    # discounted: A_K = -k - 1/(2 tau); k = -0.1 with tau = 1 is still "stable" (-0.4 < 0)
+    assert score.analytic_gap(A, B, H_X, H_F, np.array([[-0.1]]), 1.0, np.eye(1))["stable"]
+    bad = score.analytic_gap(A, B, H_X, H_F, np.array([[-1.0]]), 1.0, np.eye(1))
+    assert not bad["stable"] and math.isnan(bad["gap"])
+    entries = score.optimality_entries(None, "not run", bad, "how")
+    assert entries[0].value is None and entries[0].method == "not run"
+    assert entries[1].value is None and "does not stabilise" in entries[1].method
+
+
+def test_weight_rows_clip_and_identify():
+    rows = score.weight_rows({"z": 2.0, "vx": 1.0, "fz": 0.5, "bad": float("nan")},
+                             {"z": (1.0, 3.0), "vx": (-1e-6, 50.0), "fz": (0.45, 0.55)},
+                             ("fz",))
+    by = {r.term: r for r in rows}
+    assert by["z"].identified and not by["vx"].identified
+    assert by["vx"].low == 0.0 and by["fz"].group == "force" and by["z"].group == "state"
+    assert by["bad"].value == 0.0 and by["bad"].high == math.inf and not by["bad"].identified
+    assert score.identified(1.0, 0.4, 2.9) and not score.identified(1.0, 0.3, 2.0)
+    assert not score.identified(1.0, 0.5, math.inf)
+
+
+def test_verdict_names_leading_terms_ratios_and_ignored():
+    rows = score.weight_rows(
+        {"z": 50.0, "yaw": 10.0, "vx": 15.0, "roll": 1e-5, "wx": 20.0, "fx": 1.0},
+        {"z": (45.0, 55.0), "yaw": (9.0, 11.0), "vx": (14.0, 16.0), "roll": (0.0, 1e-4),
+         "wx": (0.0, 1e3), "fx": (0.9, 1.1)}, ("fx",))
+    text = score.verdict(rows, "single rigid body", "diagonal", r2=0.93, force_share=0.02)
+    joined = " ".join(text)
+    assert "single rigid body" in text[0] and "'diagonal'" in text[0]
+    assert text[1].startswith("regulates height and roll rate most")
+    assert "forward velocity weight 0.3 of height's [0.28, 0.32]" in text[1]
+    assert "yaw weight 0.2 of height's" in text[1]
+    assert "force cost small: 2%" in joined
+    assert "does not appear to care about roll" in joined
+    assert "not identified by the data: roll rate [0, 20]" in joined
+    assert "explains 93%" in joined
+    low = score.verdict(rows, "single rigid body", "diagonal", r2=0.4)
+    assert "only 40%" in low[-1]
+    assert "failed fit" in score.verdict(rows, "joint space", "diagonal", float("nan"))[-1]
+    none = score.verdict(score.weight_rows({"z": 0.0}, {}, ()), "joint space", "d", 0.9)
+    assert "nothing the controller regulates" in none[-1]
+
+
+def test_entries_numbers_and_not_measured():
+    ct = np.full(100, 1e-4)
+    ct[-1] = 5e-3
+    e = score.efficiency_entry(ct, 500.0)
+    assert e.value == pytest.approx(0.05) and e.passed is True and "1.0% of ticks" in e.method
+    assert score.efficiency_entry(None, 500.0).value is None
+    nm = score.not_measured("stability", "no controller")
+    assert nm.value is None and nm.method.startswith(score.NOT_MEASURED_LOG_ONLY)
+    nan = score.simplicity_entry(float("nan"), [], False, 0)
+    assert nan.value is None and "not measured" in nan.method and nan.passed is None
+    s = score.stability_entry(0.75, 0.05, "velocity", "m/s", 4, "pushes")
+    assert s.value == 0.75 and s.passed is False and "75% of 4" in s.method
+    a = score.adaptability_entry({"flat": 1.0, "slope": 1.5, "stairs": 3.0},
+                                 {"flat": True, "slope": True, "stairs": False}, "velocity", "x")
+    assert a.value == 3.0 and a.passed is False and "stairs x3.00 (fell)" in a.method
+    opt = score.optimality_entries({"J_controller": -12.0, "J_optimal": -10.0}, "sim",
+                                   {"stable": True, "relative": 0.1, "gap": 1.0,
+                                    "value_opt": 10.0}, "lin")
+    assert opt[0].value == pytest.approx(0.2) and opt[1].value == pytest.approx(0.1)
+    assert score.horizon_entry(None, "x").value is None
+    assert score.horizon_entry(0.25, "x").value == 0.25
