@@ -330,8 +330,8 @@ class InverseLQR:
 
         def unpack(x):
             # log-weights are kept within 9 decades of the largest (the CARE needs H_F > 0)
-            th = np.exp(np.maximum(x[:p], x[:p].max() - 20.7)) if log_par else x[:p]
-            t = float(np.exp(x[p])) if auto else tau
+            th = np.exp(np.clip(x[:p], x[:p].max() - 20.7, 700.0)) if log_par else x[:p]
+            t = float(np.exp(min(x[p], 700.0))) if auto else tau
             return th, t, x[p + int(auto) :]
 
         def fun(x):

@@ -163,7 +163,11 @@ def levenberg_marquardt(
         for _ in range(30):
             try:
                 step = np.linalg.solve(H + lam * np.diag(d), -g)
+                if not np.all(np.isfinite(step)):
+                    raise np.linalg.LinAlgError("non-finite step")
                 r_new, J_new = fun(x + step)
+                if not (np.all(np.isfinite(r_new)) and np.all(np.isfinite(J_new))):
+                    raise np.linalg.LinAlgError("non-finite residual")
             except (InfeasibleFitError, ShapeError, np.linalg.LinAlgError, FloatingPointError):
                 lam *= 10.0
                 continue
