@@ -83,11 +83,14 @@ class ScoreSettings:
 
 @dataclasses.dataclass(frozen=True)
 class ScoreResult:
-    """``data`` (the ReportData), ``summary`` (scorecard.json content), ``paths``."""
+    """``data`` (the ReportData), ``summary`` (scorecard.json content), ``paths``, the
+    scored ``log`` and the fitted ``estimator`` (``None`` when the fit failed)."""
 
     data: Any
     summary: dict[str, Any]
     paths: dict[str, Path]
+    log: Any = None
+    estimator: Any = None
 
 
 @dataclasses.dataclass
@@ -257,7 +260,7 @@ def _evaluate(run: _Run, settings: ScoreSettings, progress: Progress) -> dict[st
     if run.controller is None:
         progress(2, f"stability not measured: log only ({run.resim_reason})")
         progress(3, "adaptability not measured: log only")
-        return {"reason": f"log only: {run.resim_reason}"}
+        return {"reason": run.resim_reason, "log_only": True}
     if not settings.evaluate:
         progress(2, "stability skipped (evaluate = false)")
         progress(3, "adaptability skipped (evaluate = false)")

@@ -54,8 +54,9 @@ def _reward_class(est: Any) -> str:
 
 def _closed_loop_entries(ev: dict[str, Any]) -> list[score.Entry]:
     if "reason" in ev:
-        return [score.not_measured("stability", ev["reason"]),
-                score.not_measured("adaptability", ev["reason"])]
+        if ev.get("log_only"):
+            return [score.not_measured(c, ev["reason"]) for c in ("stability", "adaptability")]
+        return [score.Entry(c, None, "", ev["reason"]) for c in ("stability", "adaptability")]
     stab, adapt = ev["stability"], ev["adaptability"]
     velocity = stab.tracking == "velocity"
     key, unit = ("vel_err_mean", "m/s") if velocity else ("height_err_mean", "m")
@@ -234,4 +235,4 @@ def write_reports(run: Any, est: Any, ev: dict[str, Any], qg: dict[str, Any], ou
                    analytic_gap=parts["gap"], files={k: p.name for k, p in paths.items()},
                    qgradient={k: v for k, v in qg.items() if k != "log"})
     write_json(paths["scorecard"], summary)
-    return ScoreResult(data, summary, paths)
+    return ScoreResult(data, summary, paths, log, est)

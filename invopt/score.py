@@ -112,9 +112,9 @@ class WeightRow:
 
 
 def not_measured(criterion: str, reason: str) -> Entry:
-    """An entry that was not measured, with the reason."""
-    return Entry(criterion, None, "", f"{NOT_MEASURED_LOG_ONLY}: {reason}"
-                 if "log only" not in reason else reason)
+    """An entry not measured because only a log is available: ``"not measured: log only:
+    <reason>"``."""
+    return Entry(criterion, None, "", f"{NOT_MEASURED_LOG_ONLY}: {reason}")
 
 
 def identified(value: float, low: float, high: float) -> bool:

@@ -1,0 +1,133 @@
+"""The score pipeline: files, entries, log-only scoring, and the weight-direction check."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+
+from controllers.evaluation import EvaluationConfig
+from controllers.scoring import ScoreSettings, score_controller, score_log, settings_for
+from invopt.errors import ConfigError
+
+TINY = EvaluationConfig(duration=1.5, settle=0.5, pushes=1, push_time=(0.8, 1.0),
+                        noise_levels=(), terrains=("flat", "slope"))
+CRITERIA = ("stability", "long-term evaluation", "adaptability", "simplicity", "efficiency",
+            "optimality (simulation)", "optimality (linearised model)",
+            "Q-gradient controller (closed loop)")
+
+
+@pytest.fixture(scope="module")
+def mpc_score(tmp_path_factory):
+    out = tmp_path_factory.mktemp("score") / "mpc"
+    lines = []
+    result = score_controller("mpc", out, duration=3.0, vx=0.5,
+                              settings=ScoreSettings(evaluation=TINY),
+                              progress=lambda k, text: lines.append((k, text)))
+    return out, result, lines
+
+
+def test_score_mpc_writes_the_three_files(mpc_score):
+    out, result, lines = mpc_score
+    for name in ("report.html", "recording.rrd", "scorecard.json"):
+        assert (out / name).stat().st_size > 0
+    assert [k for k, _ in lines] == [1, 2, 3, 4, 5, 6]
+    card = json.loads((out / "scorecard.json").read_text())
+    assert [e["criterion"] for e in card["scorecard"]] == list(CRITERIA)
+    assert card["model"] == "single rigid body" and card["model_key"] == "srb"
+    assert card["resimulated"] is True
+    assert set(card["weights"][0]) >= {"term", "value", "low", "high", "identified"}
+    by = {e["criterion"]: e for e in card["scorecard"]}
+    assert by["stability"]["value"] == 1.0  # a gentle push at 0.5 m/s
+    assert by["long-term evaluation"]["value"] == pytest.approx(result.data.tau, rel=1e-3)
+    assert "relative to flat" in by["adaptability"]["method"]
+    assert 0 < by["efficiency"]["value"] < 1  # a tick computes within its 2 ms period
+    assert "Q-gradient" in by["optimality (simulation)"]["method"]
+    html = (out / "report.html").read_text()
+    assert "single rigid body" in html and "Q-gradient" in html
+    assert card["qgradient"]["J_controller"] < 0
+
+
+def test_recording_verifies(mpc_score):
+    from reports.rerun import recording_summary
+
+    out, _, _ = mpc_score
+    summary = recording_summary(out / "recording.rrd")
+    assert summary.has_blueprint
+    reproduced = [p for p in summary.entities if p.startswith("/world/grf_reproduced/")]
+    assert len(reproduced) == 4 and all(summary.entities[p] > 10 for p in reproduced)
+
+
+def test_reproduced_forces_give_the_fit_r2(mpc_score):
+    """The report's reproduced forces are the fitted policy: their R^2 on the logged
+    stance forces, computed here per sample, equals the estimator's r2_ (computed from
+    sufficient statistics)."""
+    from controllers import score_analysis as sa
+
+    _, result, _ = mpc_score
+    est = result.estimator
+    s = sa.samples(est, result.log)
+    F, F_hat = s.F.reshape(-1, 4, 3), sa.reproduced(est, s)
+    c = s.contact
+    ssr = np.sum(((F - F_hat) ** 2)[c])
+    mean = np.array([F[c[:, f], f].mean(0) for f in range(4)])
+    sst = sum(np.sum((F[c[:, f], f] - mean[f]) ** 2) for f in range(4))
+    assert 1 - ssr / sst == pytest.approx(est.r2_, rel=1e-6, abs=1e-9)
+    fz = np.array([tr.lines[1][1] for tr in result.data.forces])
+    np.testing.assert_allclose(fz, F_hat[:, :, 2].T)
+
+
+def test_score_log_of_an_unregistered_controller(tmp_path, mpc_score):
+    from invopt.log import Log
+
+    _, result, _ = mpc_score
+    # the same run under another controller name: nothing can be re-simulated
+    path = tmp_path / "renamed.parquet"
+    log = Log(result.log.frame, dataclasses.replace(result.log.meta, controller="my-ctrl"))
+    log.write(path)
+    lines = []
+    res = score_log(path, tmp_path / "out", ScoreSettings(evaluation=TINY),
+                    progress=lambda k, text: lines.append(text))
+    by = {e.criterion: e for e in res.data.scorecard}
+    for name in ("stability", "adaptability"):
+        assert by[name].value is None and by[name].method.startswith("not measured: log only")
+    assert "not a registered controller" in by["stability"].method
+    assert by["Q-gradient controller (closed loop)"].value is None
+    assert "log only" in by["optimality (simulation)"].method
+    assert by["simplicity"].value is not None or "not measured" in by["simplicity"].method
+    assert res.summary["resimulated"] is False
+    assert (tmp_path / "out" / "report.html").exists()
+
+
+def test_settings_errors():
+    with pytest.raises(ConfigError, match="expected 'standard', 'short' or 'none'"):
+        settings_for("huge")
+    with pytest.raises(ConfigError, match="workers: expected >= 1"):
+        settings_for("short", workers=0)
+    assert settings_for("none").evaluate is False
+    assert settings_for("short").evaluation.pushes == 2
+
+
+def test_doubling_the_height_weight_raises_the_recovered_height_weight(go2):
+    """MPC trots (4 s, 1 m/s) with the default state weights and with the z weight doubled:
+    the recovered z weight's share of the state weights rises."""
+    from controllers.registry import get_entry
+    from controllers.sim import SimConfig, Simulator
+    from invopt.inverse.estimator import InverseLQR
+
+    entry = get_entry("mpc")
+    base = entry.apply_command(entry.default_config(go2), vx=1.0)
+    shares = []
+    for factor in (1.0, 2.0):
+        w = list(base.state_weights)
+        w[5] *= factor
+        config = dataclasses.replace(base, state_weights=tuple(w))
+        log = Simulator(go2, SimConfig(duration=4.0, initial="stand")).run(
+            entry.make(go2, config)).log
+        W = InverseLQR(model="srb").fit(log).weights_
+        state = [W[k] for k in ("roll", "pitch", "yaw", "x", "y", "z", "wx", "wy", "wz",
+                                "vx", "vy", "vz")]
+        shares.append(W["z"] / sum(state))
+    assert shares[1] > shares[0], shares
