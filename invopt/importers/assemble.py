@@ -108,12 +108,7 @@ def build_log(raw: Raw, mapping: ImportMapping, robot: str | None = None) -> Log
     if not np.array_equal(idx, np.arange(len(idx))):
         for name in _JOINT_FIELDS:
             fields[name] = fields[name][:, idx]
-    quat = np.asarray(fields["base_quat"], dtype=np.float64)
-    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-        norm = np.linalg.norm(quat, axis=1, keepdims=True)
-        if np.any(np.abs(norm - 1.0) > 1e-9):
-            quat = quat / norm  # a zero or overflowing quaternion becomes NaN: caught below
-    fields["base_quat"] = quat
+    fields["base_quat"] = quat = _normalised(fields["base_quat"])
     _finite(raw, fields)
     if raw.body_frame:
         rot = _rot(quat)
@@ -136,6 +131,16 @@ def build_log(raw: Raw, mapping: ImportMapping, robot: str | None = None) -> Log
         raise ImportFormatError(
             f"{raw.file}: the imported data break the log schema: {exc}"
         ) from exc
+
+
+def _normalised(quat: np.ndarray) -> np.ndarray:
+    """Quaternions scaled to unit norm when off by more than 1e-9 (float32 sources)."""
+    quat = np.asarray(quat, dtype=np.float64)
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        norm = np.linalg.norm(quat, axis=1, keepdims=True)
+        if np.any(np.abs(norm - 1.0) > 1e-9):
+            quat = quat / norm  # a zero or overflowing quaternion becomes NaN: caught later
+    return quat
 
 
 def _fill_defaults(raw: Raw, fields: dict, mapping: ImportMapping, robot: str | None) -> None:

@@ -223,16 +223,21 @@ def _array(path: Path, rows: list, what: str) -> np.ndarray:
         ) from None
 
 
+def _time_base(path, streams, mapping: ImportMapping) -> str:
+    """Role whose stamps are the ticks (``[ros] time_base`` or the joint topic)."""
+    if not mapping.ros.time_base:
+        return "low" if "low" in streams else "joints"
+    roles = {t: r for r, (t, _) in _roles(mapping).items()}
+    if mapping.ros.time_base not in roles:
+        raise ImportFormatError(
+            f"{path}: [ros] time_base {mapping.ros.time_base!r} is none of the mapped topics "
+            f"({', '.join(roles)}); name one of them"
+        )
+    return roles[mapping.ros.time_base]
+
+
 def _assemble(path, streams, mapping: ImportMapping, robot: str | None, meta_json) -> Log:
-    base_role = "low" if "low" in streams else "joints"
-    if mapping.ros.time_base:
-        roles = {t: r for r, (t, _) in _roles(mapping).items()}
-        if mapping.ros.time_base not in roles:
-            raise ImportFormatError(
-                f"{path}: [ros] time_base {mapping.ros.time_base!r} is none of the mapped topics "
-                f"({', '.join(roles)}); name one of them"
-            )
-        base_role = roles[mapping.ros.time_base]
+    base_role = _time_base(path, streams, mapping)
     order = {r: np.argsort(s, kind="stable") for r, (s, _) in streams.items()}
     stamps = {r: s[order[r]] for r, (s, _) in streams.items()}
     ns0 = int(stamps[base_role][0])
@@ -244,13 +249,40 @@ def _assemble(path, streams, mapping: ImportMapping, robot: str | None, meta_jso
         )
     sec = {r: (s - ns0) * 1e-9 for r, s in stamps.items()}
     t = sec[base_role]
-    mask = common_span(t, [v for r, v in sec.items() if r != base_role], mapping.align, path)
-    t = t[mask]
+    t = t[common_span(t, [v for r, v in sec.items() if r != base_role], mapping.align, path)]
 
     def get(role: str, values, quaternion: bool = False) -> np.ndarray:
         arr = _array(path, values, f"topic {_roles(mapping)[role][0]!r}")[order[role]]
         return align(t, sec[role], arr, mapping.align, quaternion)
 
+    fields, body = _base_fields(streams, mapping, get)
+    if "low" in streams:
+        names = tuple(mapping.joints.names or canonical_joints(robot or mapping.robot or "go2"))
+        low = streams["low"][1]
+        motors = get("low", [m[0] for m in low])
+        fields["q"], fields["dq"], fields["tau"] = motors[:, :, 0], motors[:, :, 1], motors[:, :, 2]
+        fields["base_quat"] = get("low", [m[1] for m in low], quaternion=True)
+        fields["base_ang_vel"] = get("low", [m[2] for m in low])
+        body.add("base_ang_vel")
+        fz = get("low", [m[3] for m in low]) * mapping.ros.foot_force_scale
+        fields["contact_force"] = np.stack([np.zeros_like(fz), np.zeros_like(fz), fz], axis=2)
+    else:
+        names, fields_j = _joints(path, streams["joints"][1], lambda v: get("joints", v))
+        fields.update(fields_j)
+    commands = bool(mapping.ros.wrench) and mapping.ros.grf_is_command
+    if mapping.ros.contact:
+        flags = [get(f"contact{i}", streams[f"contact{i}"][1]) for i in range(4)]
+        fields["contact"] = np.stack(flags, axis=1) > 0.5
+    if mapping.ros.wrench:
+        force = np.stack([get(f"wrench{i}", streams[f"wrench{i}"][1]) for i in range(4)], axis=1)
+        fields["grf" if commands else "contact_force"] = force
+    extra = {"t0_ns": ns0, "topics": {r: tp for r, (tp, _) in _roles(mapping).items()}}
+    raw = Raw(path, "rosbag", t, fields, names, body, commands, extra, meta_json)
+    return build_log(raw, mapping, robot)
+
+
+def _base_fields(streams, mapping: ImportMapping, get) -> tuple[dict, set[str]]:
+    """Base pose and twist from odometry (and orientation, angular velocity from an IMU)."""
     fields: dict[str, np.ndarray] = {}
     body: set[str] = set()
     odom = streams["odom"][1]
@@ -265,30 +297,7 @@ def _assemble(path, streams, mapping: ImportMapping, robot: str | None, meta_jso
         fields["base_quat"] = get("imu", [m[0] for m in imu], quaternion=True)
         fields["base_ang_vel"] = get("imu", [m[1] for m in imu])
         body.add("base_ang_vel")
-    if "low" in streams:
-        names = tuple(mapping.joints.names or canonical_joints(robot or mapping.robot or "go2"))
-        low = streams["low"][1]
-        motors = get("low", [m[0] for m in low])
-        fields["q"], fields["dq"], fields["tau"] = motors[:, :, 0], motors[:, :, 1], motors[:, :, 2]
-        fields["base_quat"] = get("low", [m[1] for m in low], quaternion=True)
-        fields["base_ang_vel"] = get("low", [m[2] for m in low])
-        body.add("base_ang_vel")
-        fz = get("low", [m[3] for m in low]) * mapping.ros.foot_force_scale
-        fields["contact_force"] = np.stack([np.zeros_like(fz), np.zeros_like(fz), fz], axis=2)
-    else:
-        names, fields_j = _joints(path, streams["joints"][1], lambda v: get("joints", v))
-        fields.update(fields_j)
-    commands = False
-    if mapping.ros.contact:
-        flags = [get(f"contact{i}", streams[f"contact{i}"][1]) for i in range(4)]
-        fields["contact"] = np.stack(flags, axis=1) > 0.5
-    if mapping.ros.wrench:
-        force = np.stack([get(f"wrench{i}", streams[f"wrench{i}"][1]) for i in range(4)], axis=1)
-        commands = mapping.ros.grf_is_command
-        fields["grf" if commands else "contact_force"] = force
-    extra = {"t0_ns": ns0, "topics": {r: tp for r, (tp, _) in _roles(mapping).items()}}
-    raw = Raw(path, "rosbag", t, fields, names, body, commands, extra, meta_json)
-    return build_log(raw, mapping, robot)
+    return fields, body
 
 
 def _joints(path, rows, get) -> tuple[tuple[str, ...], dict[str, np.ndarray]]:
