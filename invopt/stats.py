@@ -327,7 +327,7 @@ def _yaw(frame: pd.DataFrame) -> np.ndarray:
 def stream(
     source: str | Path | pd.DataFrame | Iterable[pd.DataFrame],
     model: SRBModel | JointModel,
-    batch_size: int = 16384,
+    batch_size: int = 8192,
 ):
     """Accumulate the model's statistics from a Parquet file, a frame or frames.
 
@@ -360,7 +360,7 @@ def _parquet_batches(path: str | Path, model, batch_size: int):
 
     names = pq.read_schema(path).names
     cols = model.columns(names) if isinstance(model, SRBModel) else model.columns()
-    pf = pq.ParquetFile(path, pre_buffer=False, buffer_size=1 << 20)
+    pf = pq.ParquetFile(path, pre_buffer=False, buffer_size=1 << 16)
     for batch in pf.iter_batches(batch_size=batch_size, columns=cols):
         yield batch.to_pandas()
 

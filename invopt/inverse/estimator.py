@@ -110,7 +110,7 @@ class InverseLQR:
         interval_rtol: float = 0.25,
         interval_atol: float = 1e-9,
         refine: bool = True,
-        batch_size: int = 16384,
+        batch_size: int = 8192,
     ) -> None:
         self.structure = structure
         self.tau = tau
