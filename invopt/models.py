@@ -298,14 +298,15 @@ class SRBModel:
             v = _cols(frame, vcols)
         else:
             v = _cols(frame, field_columns("base_lin_vel", meta)) + np.cross(w, off_w)
-        I_w = R @ self.inertia_body @ np.swapaxes(R, -1, -2)
-        x = np.hstack([Theta, com, np.einsum("nij,nj->ni", I_w, w), self.mass * v])
+        def I_w(vec: np.ndarray) -> np.ndarray:  # R I_b R^T vec, without forming I_w
+            body = np.einsum("nji,nj->ni", R, vec) @ self.inertia_body.T
+            return np.einsum("nij,nj->ni", R, body)
+
+        x = np.hstack([Theta, com, I_w(w), self.mass * v])
         ref_cols = [REF_PREFIX + s for s in MPC_STATE_NAMES]
         if all(c in frame.columns for c in ref_cols):
             ref = _cols(frame, ref_cols)
-            x_d = np.hstack(
-                [ref[:, :6], np.einsum("nij,nj->ni", I_w, ref[:, 6:9]), self.mass * ref[:, 9:]]
-            )
+            x_d = np.hstack([ref[:, :6], I_w(ref[:, 6:9]), self.mass * ref[:, 9:]])
             e = x - x_d
             e[:, :3] = (e[:, :3] + np.pi) % (2 * np.pi) - np.pi
         else:
