@@ -60,6 +60,9 @@ class Raw:
         Provenance stored in ``meta.extra["import"]``.
     meta_json : str or None
         Metadata embedded by invopt's writers (:data:`EMBEDDED` keys are restored).
+    columns : dict
+        Extra columns (names prefixed ``ctrl.`` or ``sim.``) -> arrays ``(N,)``, kept as
+        they are (controller internals such as an MPC reference).
     """
 
     file: Path
@@ -71,6 +74,7 @@ class Raw:
     commands_grf: bool = False
     extra: dict[str, Any] = dataclasses.field(default_factory=dict)
     meta_json: str | None = None
+    columns: dict[str, np.ndarray] = dataclasses.field(default_factory=dict)
 
 
 def build_log(raw: Raw, mapping: ImportMapping, robot: str | None = None) -> Log:
@@ -126,7 +130,7 @@ def build_log(raw: Raw, mapping: ImportMapping, robot: str | None = None) -> Log
         **_meta_values(raw, mapping),
     )
     try:
-        return Log.from_arrays(meta, fields).validate()
+        return Log.from_arrays(meta, fields, raw.columns).validate()
     except LogSchemaError as exc:
         raise ImportFormatError(
             f"{raw.file}: the imported data break the log schema: {exc}"

@@ -7,7 +7,8 @@ one, each field's ``columns`` or ``template`` names the source columns, and
 ``unit``, ``scale``, ``order`` and ``frame`` state the conversion to the Log
 (:mod:`invopt.importers.mapping`). The writer applies the inverse conversion,
 so ``write_tabular`` then ``read_tabular`` with the same mapping is the identity
-(bit-exact: CSV floats are written with 17 significant digits).
+(bit-exact: CSV floats are written with 17 significant digits). Numeric extra
+columns (``ctrl.``, ``sim.``) pass through both ways under their own names.
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ from invopt.errors import ImportFormatError
 from invopt.importers.assemble import Raw, build_log, embedded_meta
 from invopt.importers.mapping import FieldSpec, ImportMapping
 from invopt.importers.robots import FEET, quat_to_matrix
-from invopt.log import FIELDS, Log, _atomic_write
+from invopt.log import EXTRA_PREFIXES, FIELDS, Log, _atomic_write
 
 __all__ = ["column_names", "read_tabular", "write_tabular"]
 
@@ -142,9 +143,11 @@ def read_tabular(
         if spec.frame == "body":
             body.add(field)
     t = fields.pop("t")
+    extras = {c: frame[c].to_numpy() for c in frame.columns
+              if c.startswith(EXTRA_PREFIXES) and frame[c].dtype.kind in "biuf"}  # fmt: skip
     return build_log(
         Raw(path, fmt, t, fields, tuple(joints), body, commands_grf="grf" in fields,
-            extra={"columns": len(frame.columns)}, meta_json=meta_json),
+            extra={"columns": len(frame.columns)}, meta_json=meta_json, columns=extras),
         mapping,
         robot,
     )
@@ -210,6 +213,9 @@ def write_tabular(
         flat = arr.reshape(len(arr), -1)
         for i, col in enumerate(column_names(field, spec, joints, feet)):
             data[col] = flat[:, i]
+    for col in log.frame.columns:  # numeric controller/simulator extras pass through
+        if col.startswith(EXTRA_PREFIXES) and log.frame[col].dtype.kind in "biuf":
+            data[col] = log.frame[col].to_numpy()
     frame = pd.DataFrame(data)
     if fmt == "csv":
         _atomic_write(path, lambda tmp: frame.to_csv(tmp, index=False, float_format="%.17g"))

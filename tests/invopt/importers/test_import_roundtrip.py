@@ -299,3 +299,12 @@ dataset = ""
     for field in ("q", "dq", "base_pos", "base_quat", "base_lin_vel", "tau", "foot_pos"):
         np.testing.assert_allclose(back.field(field), trot.field(field), atol=1e-12, err_msg=field)
     assert not back.meta.commands_grf
+
+
+@pytest.mark.parametrize("fmt", ["csv", "parquet"])
+def test_tabular_keeps_numeric_controller_columns(trot, tmp_path, fmt):
+    extra = np.linspace(0.0, 1.0, len(trot))
+    log = Log(trot.frame.assign(**{"ctrl.mpc.ref.0.z": extra, "sim.status": "ok"}), trot.meta)
+    back = import_log(export_log(log, tmp_path / f"log.{fmt}", fmt), robot="go2")
+    np.testing.assert_array_equal(back.frame["ctrl.mpc.ref.0.z"].to_numpy(), extra)
+    assert "sim.status" not in back.frame.columns  # text columns are not exported
