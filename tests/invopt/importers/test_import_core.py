@@ -141,7 +141,8 @@ def test_match_joints_lists_unmatched_names():
         canonical_joints("spot")
 
 
-def test_foot_positions_agree_with_a_free_flyer_model():
+@pytest.mark.parametrize("robot", ["go2", "go1", "a1"])
+def test_foot_positions_agree_with_a_free_flyer_model(robot):
     """Independent path: Pinocchio free-flyer FK with the base pose in the configuration."""
     import pinocchio as pin
 
@@ -151,13 +152,13 @@ def test_foot_positions_agree_with_a_free_flyer_model():
     quat = rng.normal(size=(n, 4))
     quat /= np.linalg.norm(quat, axis=1, keepdims=True)
     q = rng.uniform(-1, 1, size=(n, 12))
-    ours = foot_positions("go2", base, quat, q)
-    model = pin.buildModelFromUrdf(str(urdf_path("go2")), pin.JointModelFreeFlyer())
+    ours = foot_positions(robot, base, quat, q)
+    model = pin.buildModelFromUrdf(str(urdf_path(robot)), pin.JointModelFreeFlyer())
     data = model.createData()
     for k in range(n):
         config = np.zeros(model.nq)
         config[:3], config[3:7] = base[k], quat[k, [1, 2, 3, 0]]
-        for j, name in enumerate(canonical_joints("go2")):
+        for j, name in enumerate(canonical_joints(robot)):
             config[model.joints[model.getJointId(name)].idx_q] = q[k, j]
         pin.framesForwardKinematics(model, data, config)
         for f, leg in enumerate(("FR", "FL", "RR", "RL")):
