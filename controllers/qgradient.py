@@ -44,7 +44,7 @@ import numpy as np
 from controllers.stack import LocomotionConfig, LocomotionController
 from invopt.errors import NotFittedError, ShapeError
 
-__all__ = ["QFunction", "QGradientController", "qgradient_forces"]
+__all__ = ["QFunction", "QGradientController", "care_q_function", "qgradient_forces"]
 
 _INF = 1e30
 _STATE_NAMES = ("roll", "pitch", "yaw", "x", "y", "z", "wx", "wy", "wz", "vx", "vy", "vz")
@@ -107,6 +107,32 @@ class QFunction:
     def momentum_gradient(self, e: np.ndarray) -> np.ndarray:
         """:math:`w = g - G e`, half of :math:`(\\partial Q / \\partial p)^T`, shape (6,)."""
         return self.g - self.G @ e
+
+
+def care_q_function(robot: Any, config: Any, tau: float | None = 0.26,
+                    stance_fraction: float = 0.5) -> QFunction:
+    """The Q function of an MPC's own weights: the discounted CARE on the linearised SRB.
+
+    :math:`H_X = T^T \\mathrm{diag}(\\text{state\\_weights}) T` (the MPC's coordinates),
+    :math:`H_F = \\alpha I` (``force_weight``), linearised at the robot's standing feet with
+    each foot in stance ``stance_fraction`` of the time (0.5: a trot); the affine term
+    :math:`g_z = m g\\, \\alpha / (4 \\cdot \\text{stance\\_fraction})` makes the
+    unconstrained policy carry the weight on the feet in stance at zero error. An oracle:
+    a Q function known to be right for the MPC's reward, independent of any fit.
+    """
+    from invopt.lqr import care
+    from invopt.models import GRAVITY, SRBModel
+
+    srb = SRBModel(robot.mass, np.asarray(robot.inertia_body), np.asarray(robot.com_offset_body))
+    rest = robot.standing_state()
+    lm = srb.linearise(robot.foot_positions(rest) - robot.com(rest)[0],
+                       np.full(4, stance_fraction))
+    alpha = float(config.force_weight)
+    P, _ = care(lm.A, lm.B, lm.T.T @ np.diag(config.state_weights) @ lm.T,
+                alpha * np.eye(12), tau)
+    g = np.zeros(6)
+    g[5] = robot.mass * GRAVITY * alpha / (4 * stance_fraction)
+    return QFunction(P[6:], g, alpha * np.eye(3), robot.mass, np.asarray(robot.inertia_body))
 
 
 def _skew(v: np.ndarray) -> np.ndarray:

@@ -65,6 +65,9 @@ class ScoreSettings:
         Run steps 2 and 3 (``False``: those entries say they were skipped).
     qgradient : bool
         Run the Q-gradient controller (step 5) for SRB fits.
+    qgradient_factors : tuple of float
+        Extra Q-gradient runs with the command scaled by these factors (locomotion with a
+        non-zero constant command; the original controller runs them too).
     structure : {"diagonal", "block", "full"}
         Reward structure of the fit.
     tau : "auto" or float
@@ -76,6 +79,7 @@ class ScoreSettings:
     evaluation: EvaluationConfig = dataclasses.field(default_factory=EvaluationConfig)
     evaluate: bool = True
     qgradient: bool = True
+    qgradient_factors: tuple[float, ...] = (0.5,)
     structure: str = "diagonal"
     tau: str | float = "auto"
     workers: int = 1
@@ -294,9 +298,8 @@ def _fit(run: _Run, settings: ScoreSettings) -> Any:
 
 
 def _qgradient(run: _Run, est: Any, settings: ScoreSettings) -> dict[str, Any]:
-    """Closed-loop Q-gradient run of the same scenario, and both returns."""
-    from controllers import score_analysis as sa
-
+    """Closed-loop Q-gradient runs: the same scenario (and both returns), then the
+    command scaled by each of ``settings.qgradient_factors`` (both controllers)."""
     if est.model_.name != "srb":
         return {"reason": "the Q-gradient controller is defined on the single-rigid-body "
                           "model (ground-reaction forces); not run for a joint-space fit"}
@@ -304,21 +307,46 @@ def _qgradient(run: _Run, est: Any, settings: ScoreSettings) -> dict[str, Any]:
         return {"reason": "the Q-gradient run was switched off for this run"}
     if run.controller is None or run.config is None:
         return {"reason": f"log only: {run.resim_reason}"}
-    from controllers.evaluation import trial_metrics
-    from controllers.qgradient import QFunction, QGradientController
-    from controllers.sim.runner import Simulator
+    from controllers.qgradient import QFunction
 
     qf = QFunction.from_estimator(est)
+    main = _qg_run(run, est, qf, run.config, settings.evaluation.settle, run.log)
+    main["extra"] = []
+    cmd = getattr(run.config, "command", None)
+    if cmd is None or cmd.schedule or not any((cmd.vx, cmd.vy, cmd.yaw_rate)):
+        return main
+    for k in settings.qgradient_factors:
+        scaled = dataclasses.replace(cmd, vx=k * cmd.vx, vy=k * cmd.vy, yaw_rate=k * cmd.yaw_rate)
+        config = dataclasses.replace(run.config, command=scaled)
+        extra = _qg_run(run, est, qf, config, settings.evaluation.settle, None)
+        main["extra"].append({"factor": k, "command": [scaled.vx, scaled.vy, scaled.yaw_rate],
+                              **{n: v for n, v in extra.items() if n != "log"}})
+    return main
+
+
+def _qg_run(run: _Run, est: Any, qf: Any, config: Any, settle: float,
+            original: Any) -> dict[str, Any]:
+    """One Q-gradient run of ``config``'s scenario beside the original controller's run
+    (``original``: its log, else it is simulated too)."""
+    from controllers import score_analysis as sa
+    from controllers.evaluation import trial_metrics
+    from controllers.qgradient import QGradientController
+    from controllers.registry import get_entry
+    from controllers.sim.runner import Simulator
+
     result = Simulator(run.robot, run.sim, run.terrain).run(
-        QGradientController(run.robot, run.config, qf))
+        QGradientController(run.robot, config, qf))
+    if original is None:
+        original = Simulator(run.robot, run.sim, run.terrain).run(
+            get_entry(run.controller).make(run.robot, config)).log
     qlog = result.log
-    settle = settings.evaluation.settle
-    m_q = trial_metrics(qlog, run.robot, run.config, run.terrain, settle)
-    m_o = trial_metrics(run.log, run.robot, run.config, run.terrain, settle)
-    t_end = float(min(qlog.t[-1], run.log.t[-1]))
-    J_q = sa.recovered_return(est, sa.samples(est, qlog), t_end)
-    J_o = sa.recovered_return(est, sa.samples(est, run.log), t_end)
+    m_q = trial_metrics(qlog, run.robot, config, run.terrain, settle)
+    m_o = trial_metrics(original, run.robot, config, run.terrain, settle)
+    t_end = float(min(qlog.t[-1], original.t[-1]))
     return {"log": qlog, "fell": result.fell, "fall": qlog.meta.fall,
+            "original_fell": original.meta.fall is not None,
             "vel_err": m_q[0], "vel_err_original": m_o[0], "height_err": m_q[2],
-            "height_err_original": m_o[2], "J_optimal": J_q, "J_controller": J_o,
-            "t_end": t_end, "duration": float(qlog.t[-1] - qlog.t[0])}
+            "height_err_original": m_o[2],
+            "J_optimal": sa.recovered_return(est, sa.samples(est, qlog), t_end),
+            "J_controller": sa.recovered_return(est, sa.samples(est, original), t_end),
+            "t_end": t_end, "duration": float(qlog.t[-1] - qlog.t[0] + 1 / qlog.meta.control_hz)}

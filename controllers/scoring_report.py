@@ -68,19 +68,31 @@ def _closed_loop_entries(ev: dict[str, Any]) -> list[score.Entry]:
     return entries
 
 
-def _qgradient_entry(qg: dict[str, Any]) -> score.Entry:
+def _qgradient_entry(qg: dict[str, Any], label: str = "") -> score.Entry:
+    name = "Q-gradient controller (closed loop" + (f", {label})" if label else ")")
     if "reason" in qg:
-        return score.Entry("Q-gradient controller (closed loop)", None, "", qg["reason"])
+        return score.Entry(name, None, "", qg["reason"])
     ratio = qg["vel_err"] / qg["vel_err_original"] if qg["vel_err_original"] > 0 else math.nan
     fell = (f"fell at {qg['fall']['t']:.2f} s ({qg['fall']['reason']})" if qg["fell"]
             else f"survived {qg['duration']:.1f} s")
     return score.Entry(
-        "Q-gradient controller (closed loop)", round(ratio, 4) if math.isfinite(ratio) else None,
-        "x velocity error", f"the controller the fitted Q function defines (friction-cone QP "
-        f"per tick, same gait, footsteps, swing, scenario and seed) {fell}; mean velocity "
-        f"error {qg['vel_err']:.3g} m/s vs the original's {qg['vel_err_original']:.3g} m/s, "
-        f"height error {qg['height_err']:.3g} m vs {qg['height_err_original']:.3g} m "
-        "(from t = settle)", passed=bool(not qg["fell"] and ratio <= 1.5))
+        name, round(ratio, 4) if math.isfinite(ratio) else None, "x velocity error",
+        f"the controller the fitted Q function defines (friction-cone QP per tick, same gait, "
+        f"footsteps, swing, scenario and seed) {fell}; mean velocity error "
+        f"{qg['vel_err']:.3g} m/s vs the original's {qg['vel_err_original']:.3g} m/s"
+        f"{' (the original fell)' if qg.get('original_fell') else ''}, height error "
+        f"{qg['height_err']:.3g} m vs {qg['height_err_original']:.3g} m (from t = settle); "
+        "pass: no fall and at most 1.5x the original's velocity error",
+        passed=bool(not qg["fell"] and ratio <= 1.5))
+
+
+def _qgradient_entries(qg: dict[str, Any]) -> list[score.Entry]:
+    out = [_qgradient_entry(qg)]
+    for extra in qg.get("extra", []):
+        vx, vy, w = extra["command"]
+        out.append(_qgradient_entry(extra, f"command x{extra['factor']:g}: vx {vx:g} m/s, "
+                                           f"vy {vy:g} m/s, yaw rate {w:g} rad/s"))
+    return out
 
 
 def _optimality(est: Any, run: Any, qg: dict[str, Any], s: Any) -> tuple[list, dict]:
@@ -160,7 +172,7 @@ def _fitted(run: Any, est: Any, ev: dict[str, Any], qg: dict[str, Any]) -> dict[
                                           est.family_dimension_))
     entries.append(_efficiency(run.log))
     opt, gap = _optimality(est, run, qg, s)
-    entries += [*opt, _qgradient_entry(qg)]
+    entries += [*opt, *_qgradient_entries(qg)]
     forces, tracking = _traces(est, run, s, F_hat, qg)
     fields = dict(
         model=model, reward_class=reward_class,

@@ -5,7 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from controllers.qgradient import QFunction, QGradientController, qgradient_forces
+from controllers.qgradient import (
+    QFunction,
+    QGradientController,
+    care_q_function,
+    qgradient_forces,
+)
 from invopt.errors import NotFittedError, ShapeError
 
 R_FEET = np.array([[0.2, -0.15, -0.3], [0.2, 0.15, -0.3], [-0.2, -0.15, -0.3],
@@ -78,23 +83,6 @@ def test_q_function_errors():
         QFunction.from_estimator(InverseLQR())
 
 
-def lqr_q_function(robot, config, tau: float = 0.26) -> QFunction:
-    """Oracle Q function: the discounted CARE of the MPC's own weights on the linearised
-    SRB (trot: feet half the time in stance), affine term holding the weight on two feet."""
-    from invopt.lqr import care
-    from invopt.models import SRBModel
-
-    srb = SRBModel(robot.mass, np.asarray(robot.inertia_body), np.asarray(robot.com_offset_body))
-    rest = robot.standing_state()
-    lm = srb.linearise(robot.foot_positions(rest) - robot.com(rest)[0], np.full(4, 0.5))
-    alpha = config.force_weight
-    P, _ = care(lm.A, lm.B, lm.T.T @ np.diag(config.state_weights) @ lm.T,
-                alpha * np.eye(12), tau)
-    g = np.zeros(6)
-    g[5] = robot.mass * 9.81 * alpha / 2
-    return QFunction(P[6:], g, alpha * np.eye(3), robot.mass, np.asarray(robot.inertia_body))
-
-
 def test_controller_type_error(go2):
     with pytest.raises(ShapeError, match="expected a QFunction"):
         QGradientController(go2, None, q_function=None)
@@ -110,7 +98,7 @@ def test_lqr_q_function_trots_like_the_mpc(go2):
     entry = get_entry("mpc")
     config = entry.apply_command(entry.default_config(go2), vx=1.0)
     sim = SimConfig(duration=4.0, initial="stand")
-    ctrl = QGradientController(go2, config, lqr_q_function(go2, config))
+    ctrl = QGradientController(go2, config, care_q_function(go2, config))
     q = Simulator(go2, sim).run(ctrl)
     m = Simulator(go2, sim).run(entry.make(go2, config))
     assert not q.fell and not m.fell

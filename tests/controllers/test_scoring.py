@@ -35,7 +35,11 @@ def test_score_mpc_writes_the_three_files(mpc_score):
         assert (out / name).stat().st_size > 0
     assert [k for k, _ in lines] == [1, 2, 3, 4, 5, 6]
     card = json.loads((out / "scorecard.json").read_text())
-    assert [e["criterion"] for e in card["scorecard"]] == list(CRITERIA)
+    names = [e["criterion"] for e in card["scorecard"]]
+    assert names[:-1] == list(CRITERIA)
+    assert names[-1] == ("Q-gradient controller (closed loop, command x0.5: vx 0.25 m/s, "
+                         "vy 0 m/s, yaw rate 0 rad/s)")
+    assert card["qgradient"]["extra"][0]["command"] == [0.25, 0.0, 0.0]
     assert card["model"] == "single rigid body" and card["model_key"] == "srb"
     assert card["resimulated"] is True
     assert set(card["weights"][0]) >= {"term", "value", "low", "high", "identified"}
