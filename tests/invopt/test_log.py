@@ -71,6 +71,15 @@ def test_parquet_round_trip_is_bit_exact(tmp_path: Path):
     assert read_meta(path) == log.meta
 
 
+def test_written_file_has_the_usual_permissions(tmp_path: Path):
+    umask = os.umask(0o022)
+    try:
+        path = make_log().write(tmp_path / "run.parquet")
+    finally:
+        os.umask(umask)
+    assert path.stat().st_mode & 0o777 == 0o644
+
+
 def test_iter_batches_streams_all_rows(tmp_path: Path):
     log = make_log(1000)
     path = log.write(tmp_path / "run.parquet")
