@@ -24,7 +24,8 @@ control tick.
 :class:`controllers.stack.LocomotionController` (same gait or leg-utility schedule,
 Raibert footholds, swing and stance leg control) whose force planner is this QP,
 evaluated at every control tick from the measured state (the MPC's force is only
-renewed every ``iterations_between_mpc`` ticks; leg-utility lift-offs keep that rate).
+renewed every ``iterations_between_mpc`` ticks; leg-utility lift-offs and foothold
+refreshes keep that rate, so the footsteps are the stack's).
 The error :math:`e` is formed exactly as the fit forms it from a log
 (:meth:`invopt.models.SRBModel.samples`: Euler angles, CoM, :math:`L = I_w \\omega`
 with the base angular velocity, :math:`P = m v_{CoM}`), against the stack's
@@ -235,9 +236,15 @@ class QGradientController(LocomotionController):
 
     def _schedule(self, t: float, s: Any, R: np.ndarray, kin: Any, v_des_w: np.ndarray,
                   mpc_tick: bool) -> tuple[np.ndarray, np.ndarray, float, float]:
-        # leg-utility lift-offs stay on the original MPC ticks
-        return super()._schedule(t, s, R, kin, v_des_w,
-                                 (self.tick - 1) % self._mpc_iters == 0)
+        # leg-utility lift-offs and foothold refreshes stay on the original MPC ticks
+        mpc_tick = (self.tick - 1) % self._mpc_iters == 0
+        out = super()._schedule(t, s, R, kin, v_des_w, mpc_tick)
+        self._qg_refresh = mpc_tick or bool((~out[0] & self.prev_contact).any())
+        return out
+
+    def _leg_forces(self, *args: Any) -> np.ndarray:
+        self._refresh_footholds = self._qg_refresh  # as the MPC stack: MPC ticks, lift-offs
+        return super()._leg_forces(*args)
 
     def _centroidal_omega(self, s: Any, yaw: float) -> np.ndarray:
         return np.asarray(s.base_ang_vel, float)  # unused: the error uses the base's, as the fit
