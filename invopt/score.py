@@ -319,7 +319,9 @@ def verdict(rows: Sequence[WeightRow], model: str, reward_class: str, r2: float,
     others = [r for r in state[top:] if r.identified and r.value >= _ZERO * scale]
     details = [f"{_words(r.term)} weight {r.value / scale:.2g} of {_words(lead.term)}'s "
                f"{_span(r, scale)}" for r in heads[1:] + others]
-    out.append("regulates " + " and ".join(_words(r.term) for r in heads) + " most"
+    hedge = "" if any(r.identified for r in state) else "(tentatively: no state weight is " \
+        "identified) "
+    out.append(f"regulates {hedge}" + " and ".join(_words(r.term) for r in heads) + " most"
                + ("; " + "; ".join(details) if details else "") + ".")
     if force_share is not None and math.isfinite(force_share):
         size = "small" if force_share < 0.1 else "large" if force_share > 0.5 else "moderate"

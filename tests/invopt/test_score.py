@@ -91,6 +91,9 @@ def test_verdict_names_leading_terms_ratios_and_ignored():
     low = score.verdict(rows, "single rigid body", "diagonal", r2=0.4)
     assert "only 40%" in low[-1]
     assert "failed fit" in score.verdict(rows, "joint space", "diagonal", float("nan"))[-1]
+    loose = score.weight_rows({"z": 2.0, "vx": 1.0}, {"z": (0, 9.0), "vx": (0, 9.0)}, ())
+    assert "regulates (tentatively: no state weight is identified) height and forward " \
+        "velocity most" in score.verdict(loose, "single rigid body", "d", 0.9)[1]
     none = score.verdict(score.weight_rows({"z": 0.0}, {}, ()), "joint space", "d", 0.9)
     assert "nothing the controller regulates" in none[-1]
 
