@@ -14,11 +14,12 @@ joints in canonical order (per leg: hip ab/ad, hip, knee), so that
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Iterator, Mapping
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-__all__ = ["Controller", "JointCommand", "RobotState"]
+__all__ = ["Controller", "JointCommand", "LogRow", "RobotState"]
 
 
 @dataclasses.dataclass
@@ -79,8 +80,9 @@ class JointCommand:
     grf : ndarray (4, 3) or None
         Ground-reaction forces on the robot the controller commands, world
         frame, N (``None`` if the controller commands none).
-    log : dict or None
-        Extra per-tick values to log, column name (prefixed ``ctrl.``) -> value.
+    log : mapping or None
+        Extra per-tick values to log, column name (prefixed ``ctrl.``) -> value: a dict,
+        or a :class:`LogRow` (names and one float array, which the harness copies at once).
     """
 
     tau_ff: np.ndarray
@@ -89,13 +91,49 @@ class JointCommand:
     kp: np.ndarray
     kd: np.ndarray
     grf: np.ndarray | None = None
-    log: dict[str, float] | None = None
+    log: Mapping[str, float] | None = None
 
     @classmethod
     def torque(cls, tau: np.ndarray, **kwargs: Any) -> JointCommand:
         """A pure torque command (zero PD gains)."""
         z = np.zeros_like(tau)
         return cls(np.asarray(tau, float), z, z.copy(), z.copy(), z.copy(), **kwargs)
+
+
+class LogRow(Mapping[str, float]):
+    """Per-tick log values as a read-only mapping over one float array.
+
+    The fast form of :attr:`JointCommand.log` for controllers that log many values
+    (the MPC's plan): the harness copies ``array`` into its buffer in one operation when
+    ``names`` is the same tuple object every tick.
+
+    Parameters
+    ----------
+    names : tuple of str
+        Column names (``ctrl.`` prefixed); reuse one tuple object across ticks.
+    array : ndarray (len(names),)
+        The values, float64; the harness copies them before the next tick.
+    index : mapping, optional
+        ``name -> position`` (built on first lookup when not given).
+    """
+
+    __slots__ = ("_index", "array", "names")
+
+    def __init__(self, names: tuple[str, ...], array: np.ndarray,
+                 index: Mapping[str, int] | None = None) -> None:
+        self.names, self.array = names, array
+        self._index = index
+
+    def __getitem__(self, name: str) -> float:
+        if self._index is None:
+            self._index = {n: i for i, n in enumerate(self.names)}
+        return float(self.array[self._index[name]])
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self.names)
+
+    def __len__(self) -> int:
+        return len(self.names)
 
 
 @runtime_checkable

@@ -40,7 +40,7 @@ from typing import Any
 import numpy as np
 
 from invopt.errors import ConfigError
-from invopt.srb import N_STATE, condensed, discrete_srb
+from invopt.srb import N_STATE, condensed_srb
 
 __all__ = [
     "LEGS",
@@ -90,6 +90,9 @@ class StanceQP:
     x0: np.ndarray
     X_ref: np.ndarray
     horizon: int
+    # A_qp x0 and B_qp[:, columns] of build_qp, kept for predict (not part of the problem)
+    _free: np.ndarray | None = dataclasses.field(default=None, repr=False, compare=False)
+    _B_c: np.ndarray | None = dataclasses.field(default=None, repr=False, compare=False)
 
     @property
     def n(self) -> int:
@@ -104,8 +107,9 @@ class StanceQP:
 
     def predict(self, u: np.ndarray) -> np.ndarray:
         """Predicted states :math:`X`, shape ``(N, 13)``."""
-        X = self.A_qp @ self.x0 + self.B_qp[:, self.columns] @ u
-        return X.reshape(self.horizon, N_STATE)
+        free = self._free if self._free is not None else self.A_qp @ self.x0
+        B_c = self._B_c if self._B_c is not None else self.B_qp[:, self.columns]
+        return (free + B_c @ u).reshape(self.horizon, N_STATE)
 
     def objective(self, u: np.ndarray) -> float:
         """Cost :math:`\\tfrac12 u^T H u + g^T u + c` (the MPC's full objective)."""
@@ -143,21 +147,26 @@ def build_qp(
     alpha, mu, f_max : float
         Force weight, friction coefficient, normal-force limit (N).
     """
+    X_ref = np.asarray(X_ref, float)
+    x0 = np.asarray(x0, float)
     N = X_ref.shape[0]
-    Ad, Bd = discrete_srb(mass, inertia_w, r, yaw, dt)
-    A_qp, B_qp = condensed(Ad, Bd, N)
+    A_qp, B_qp = condensed_srb(mass, inertia_w, r, yaw, dt, N)
     cols = np.flatnonzero(np.repeat(np.asarray(contacts, bool).reshape(-1), 3))
     sw = np.sqrt(np.tile(np.append(weights, 0.0), N))
-    Bs = sw[:, None] * B_qp[:, cols]
-    ref = np.hstack([X_ref, np.zeros((N, 1))]).reshape(-1)
-    e = sw * (A_qp @ x0 - ref)
+    B_c = B_qp[:, cols]
+    Bs = sw[:, None] * B_c
+    ref = np.zeros((N, N_STATE))
+    ref[:, :12] = X_ref
+    free = A_qp @ x0
+    e = sw * (free - ref.reshape(-1))
     n = cols.size
     H = 2.0 * (Bs.T @ Bs)
-    H[np.diag_indices(n)] += 2.0 * alpha
+    H.flat[:: n + 1] += 2.0 * alpha
     g = 2.0 * Bs.T @ e
     C, lb, ub = _constraints(n // 3, float(mu), float(f_max))
-    return StanceQP(H, g, float(e @ e), C, lb, ub, cols, A_qp, B_qp, np.asarray(x0, float),
-                    np.asarray(X_ref, float), N)
+    qp = StanceQP(H, g, float(e @ e), C, lb, ub, cols, A_qp, B_qp, x0, X_ref, N)
+    qp._free, qp._B_c = free, B_c
+    return qp
 
 
 @functools.lru_cache(maxsize=256)

@@ -1,7 +1,7 @@
 """MIT's single-rigid-body (SRB) model: 13 states with a gravity state, exact ZOH.
 
 The model of the convex MPC (:mod:`controllers.convex_mpc`) and of its inverse
-(:mod:`invopt.inverse.kkt`); pure NumPy/SciPy.
+(:mod:`invopt.inverse.kkt`); pure NumPy.
 
 State (MIT order) :math:`x = (\\Theta, p, \\omega, v, g) \\in \\mathbb{R}^{13}`:
 roll-pitch-yaw :math:`\\Theta`, CoM position :math:`p` (world), angular velocity
@@ -28,10 +28,28 @@ Condensed over a horizon of :math:`N` steps:
 :math:`X = A_{qp} x_0 + B_{qp} U` with block row :math:`k` of :math:`A_{qp}`
 equal to :math:`A_d^{k+1}` and block :math:`(k, j \\le k)` of :math:`B_{qp}`
 equal to :math:`A_d^{k-j} B_d`.
+
+Structure. :math:`A` maps :math:`\\omega \\to \\Theta`, :math:`v \\to p` and
+:math:`g \\to v_z` only, and :math:`B` enters :math:`\\omega` and :math:`v` only, so
+:math:`A^3 = 0` (its only non-zero square entry is :math:`(A^2)_{p_z, g} = 1`) and
+:math:`A^2 B = 0`. The augmented matrix :math:`M` then has :math:`M^3 = 0` and the
+exponential is the exact three-term series
+
+.. math::
+
+    A_d = I + \\Delta t A + \\tfrac{\\Delta t^2}{2} A^2 ,\\qquad
+    B_d = \\Delta t B + \\tfrac{\\Delta t^2}{2} A B ,\\qquad
+    A_d^k = I + k \\Delta t A + \\tfrac{(k \\Delta t)^2}{2} A^2 ,\\qquad
+    A_d^m B_d = \\Delta t B + (m + \\tfrac12) \\Delta t^2 A B ,
+
+which :func:`discrete_srb` and :func:`condensed_srb` evaluate (equal to
+``scipy.linalg.expm`` and to :func:`condensed` up to round-off, see
+``tests/controllers/test_speed_equivalence.py``).
 """
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -40,6 +58,7 @@ __all__ = [
     "GRAVITY",
     "N_STATE",
     "condensed",
+    "condensed_srb",
     "continuous_srb",
     "discrete_srb",
     "rpy_from_quat",
@@ -97,28 +116,80 @@ def continuous_srb(
     A[3:6, 9:12] = np.eye(3)
     A[11, 12] = 1.0
     B = np.zeros((N_STATE, 12))
+    B[6:9], B[9:12] = _input_blocks(mass, inertia_w, r)
+    return A, B
+
+
+def _input_blocks(mass: float, inertia_w: np.ndarray, r: np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """Rows of :math:`B`: :math:`I_w^{-1} [r_i]_\\times` (3, 12) and :math:`I / m` (3, 12)."""
     r = np.asarray(r, float)
     S = np.zeros((3, 4, 3))  # S[:, i, :] = [r_i]x
     S[0, :, 1], S[0, :, 2] = -r[:, 2], r[:, 1]
     S[1, :, 0], S[1, :, 2] = r[:, 2], -r[:, 0]
     S[2, :, 0], S[2, :, 1] = -r[:, 1], r[:, 0]
-    B[6:9] = np.linalg.solve(inertia_w, S.reshape(3, 12))
-    B[9:12] = np.tile(np.eye(3) / mass, 4)
-    return A, B
+    return np.linalg.solve(inertia_w, S.reshape(3, 12)), np.tile(np.eye(3) / mass, 4)
 
 
 def discrete_srb(
     mass: float, inertia_w: np.ndarray, r: np.ndarray, yaw: float, dt: float
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Exact zero-order-hold :math:`A_d` (13, 13), :math:`B_d` (13, 12) by ``scipy.linalg.expm``."""
-    from scipy.linalg import expm
+    """Exact zero-order-hold :math:`A_d` (13, 13), :math:`B_d` (13, 12).
 
+    The three-term series of the module docstring (:math:`M^3 = 0`), which is the
+    exponential exactly; ``scipy.linalg.expm`` of the augmented matrix agrees to round-off.
+    """
     A, B = continuous_srb(mass, inertia_w, r, yaw)
-    M = np.zeros((N_STATE + 12, N_STATE + 12))
-    M[:N_STATE, :N_STATE] = A
-    M[:N_STATE, N_STATE:] = B
-    E = expm(dt * M)
-    return E[:N_STATE, :N_STATE], E[:N_STATE, N_STATE:]
+    AB = A @ B
+    Ad = np.eye(N_STATE) + dt * A
+    Ad[5, 12] = 0.5 * dt * dt  # (A^2)[z, g] = 1 is A^2's only non-zero entry
+    return Ad, dt * B + (0.5 * dt * dt) * AB
+
+
+@functools.lru_cache(maxsize=32)
+def _free_prediction(horizon: int, dt: float) -> np.ndarray:
+    """Yaw-independent part of :math:`A_d^{k+1}`, k = 0..N-1, shape (N, 13, 13)."""
+    k1 = (np.arange(horizon) + 1.0) * dt
+    A = np.tile(np.eye(N_STATE), (horizon, 1, 1))
+    for i in range(3):
+        A[:, 3 + i, 9 + i] = k1
+    A[:, 11, 12] = k1
+    A[:, 5, 12] = 0.5 * k1 * k1
+    return A
+
+
+@functools.lru_cache(maxsize=32)
+def _toeplitz_index(horizon: int) -> np.ndarray:
+    """``idx[k, j] = k - j`` for ``j <= k``, else ``horizon`` (a zero block)."""
+    k = np.arange(horizon)
+    d = k[:, None] - k[None, :]
+    return np.where(d >= 0, d, horizon)
+
+
+def condensed_srb(
+    mass: float, inertia_w: np.ndarray, r: np.ndarray, yaw: float, dt: float, horizon: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """:math:`A_{qp}` (13N, 13) and :math:`B_{qp}` (13N, 12N) of the SRB in closed form.
+
+    Same result as ``condensed(*discrete_srb(...), horizon)`` (up to round-off) without
+    the matrix powers: :math:`A_d^{k+1} = I + (k+1) \\Delta t A + ((k+1) \\Delta t)^2 A^2 / 2`
+    and :math:`A_d^m B_d = \\Delta t B + (m + 1/2) \\Delta t^2 A B` (module docstring).
+    """
+    N, n = int(horizon), N_STATE
+    c, s = math.cos(yaw), math.sin(yaw)
+    Rt = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])  # R_z(yaw)^T
+    B_w, B_v = _input_blocks(mass, inertia_w, r)
+    k1 = (np.arange(N) + 1.0) * dt
+    A_qp = _free_prediction(N, float(dt)).copy()
+    A_qp[:, 0:3, 6:9] = k1[:, None, None] * Rt
+    m = (np.arange(N) + 0.5)[:, None, None] * (dt * dt)
+    G = np.zeros((N + 1, n, 12))  # G[m] = A_d^m B_d; G[N] = 0 fills j > k
+    G[:N, 0:3] = m * (Rt @ B_w)
+    G[:N, 3:6] = m * B_v
+    G[:N, 6:9] = dt * B_w
+    G[:N, 9:12] = dt * B_v
+    B_qp = G[_toeplitz_index(N)].transpose(0, 2, 1, 3).reshape(n * N, 12 * N)
+    return A_qp.reshape(n * N, n), B_qp
 
 
 def condensed(Ad: np.ndarray, Bd: np.ndarray, horizon: int) -> tuple[np.ndarray, np.ndarray]:

@@ -30,31 +30,34 @@ class FootContacts:
     def __init__(self, model: Any, feet: tuple[str, ...]) -> None:
         import mujoco
 
-        self._mujoco = mujoco
-        self._foot_of_geom = np.full(model.ngeom, -1, dtype=int)
+        self._contact_force = mujoco.mj_contactForce
+        foot_of_geom = np.full(model.ngeom, -1, dtype=int)
         for i, foot in enumerate(feet):
-            self._foot_of_geom[model.geom(foot_geom_name(foot)).id] = i
-        self._ground = model.body_rootid[model.geom_bodyid] == 0
+            foot_of_geom[model.geom(foot_geom_name(foot)).id] = i
+        ground = model.body_rootid[model.geom_bodyid] == 0
+        self._foot_of_geom = foot_of_geom.tolist()  # Python lists: ~4 lookups per tick
+        self._ground = ground.tolist()
         self._f6 = np.zeros(6)
 
     def measure(self, model: Any, data: Any, flags: np.ndarray, forces: np.ndarray) -> None:
         """Fill ``flags`` (4,) bool and ``forces`` (4, 3) N for the current ``data``."""
-        flags[:] = False
-        forces[:] = 0.0
-        ncon = data.ncon
-        if ncon == 0:
+        flags.fill(False)
+        forces.fill(0.0)
+        if data.ncon == 0:
             return
         contact = data.contact
-        g1, g2 = contact.geom1, contact.geom2
-        frames = contact.frame
-        for k in range(ncon):
-            a, b = g1[k], g2[k]
-            if self._foot_of_geom[b] >= 0 and self._ground[a]:
-                foot, sign = self._foot_of_geom[b], 1.0
-            elif self._foot_of_geom[a] >= 0 and self._ground[b]:
-                foot, sign = self._foot_of_geom[a], -1.0
+        frames, f6 = None, self._f6
+        foot_of, ground = self._foot_of_geom, self._ground
+        for k, (a, b) in enumerate(contact.geom.tolist()):
+            if foot_of[b] >= 0 and ground[a]:
+                foot, sign = foot_of[b], 1.0
+            elif foot_of[a] >= 0 and ground[b]:
+                foot, sign = foot_of[a], -1.0
             else:
                 continue
-            self._mujoco.mj_contactForce(model, data, k, self._f6)
+            if frames is None:
+                frames = contact.frame
+            self._contact_force(model, data, k, f6)
             flags[foot] = True
-            forces[foot] += sign * (frames[k].reshape(3, 3).T @ self._f6[:3])
+            # frame rows are the contact axes (normal first): world force = frame^T f
+            forces[foot] += sign * (f6[:3] @ frames[k].reshape(3, 3))

@@ -1,4 +1,9 @@
-"""Preallocated per-tick buffers of a run, turned into an :class:`invopt.log.Log`."""
+"""Preallocated per-tick buffers of a run, turned into an :class:`invopt.log.Log`.
+
+The base and joint state of a tick is one row of a single buffer (the fields ``base_pos``
+to ``dq`` are column views of it), filled by one ``numpy.concatenate``; a controller's
+:class:`~controllers.base.LogRow` is one row copy.
+"""
 
 from __future__ import annotations
 
@@ -7,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from controllers.base import JointCommand, RobotState
+from controllers.base import JointCommand, LogRow, RobotState
 from invopt.errors import InvoptError
 from invopt.log import Log, LogMeta
 
@@ -29,10 +34,12 @@ _SHAPES = {
     "com_vel": (3,),
     "contact_force": (4, 3),
 }
+# Fields stored as one row per tick, in this order (RobotState's arrays).
+_STATE = ("base_pos", "base_quat", "base_lin_vel", "base_ang_vel", "q", "dq")
 
 
 class Recorder:
-    """Buffers for ``n`` control ticks; :meth:`row` views are filled in place.
+    """Buffers for ``n`` control ticks, filled in place tick by tick.
 
     Parameters
     ----------
@@ -43,8 +50,15 @@ class Recorder:
     def __init__(self, n: int) -> None:
         self.n = n
         self.count = 0
-        self.fields = {
-            k: np.zeros((n, *s), dtype=bool if k == "contact" else np.float64)
+        widths = [int(np.prod(_SHAPES[k])) for k in _STATE]
+        self._state_rows = np.zeros((n, sum(widths)))
+        views, start = {}, 0
+        for name, width in zip(_STATE, widths, strict=True):
+            views[name] = self._state_rows[:, start : start + width]
+            start += width
+        self.fields: dict[str, np.ndarray] = {
+            k: views[k] if k in views else
+            np.zeros((n, *s), dtype=bool if k == "contact" else np.float64)
             for k, s in _SHAPES.items()
         }
         self.push = np.zeros((n, 3))
@@ -53,19 +67,11 @@ class Recorder:
         self._ctrl_keys: tuple[str, ...] = ()
         self.commands_grf = False
 
-    def record_state(self, k: int, state: RobotState, kin: Any) -> None:
-        """Store the true state of tick ``k`` and its kinematics (Pinocchio)."""
-        f = self.fields
-        f["t"][k] = state.t
-        f["base_pos"][k] = state.base_pos
-        f["base_quat"][k] = state.base_quat
-        f["base_lin_vel"][k] = state.base_lin_vel
-        f["base_ang_vel"][k] = state.base_ang_vel
-        f["q"][k] = state.q
-        f["dq"][k] = state.dq
-        f["foot_pos"][k] = kin.foot_pos_w
-        f["com_pos"][k] = kin.com_pos_w
-        f["com_vel"][k] = kin.com_vel_w
+    def record_state(self, k: int, state: RobotState) -> None:
+        """Store the true state of tick ``k`` (one row copy)."""
+        self.fields["t"][k] = state.t
+        np.concatenate((state.base_pos, state.base_quat, state.base_lin_vel,
+                        state.base_ang_vel, state.q, state.dq), out=self._state_rows[k])
         self.count = k + 1
 
     def record_command(self, k: int, cmd: JointCommand) -> None:
@@ -73,6 +79,10 @@ class Recorder:
         if cmd.grf is not None:
             self.fields["grf"][k] = cmd.grf
             self.commands_grf = True
+        log = cmd.log
+        if type(log) is LogRow and log.names is self._ctrl_keys:
+            self._ctrl_rows[k] = log.array
+            return
         if cmd.log is None:
             if self.ctrl:
                 raise InvoptError(
@@ -80,18 +90,23 @@ class Recorder:
                     f"({', '.join(self.ctrl)}); return the same keys every tick"
                 )
             return
-        keys = tuple(cmd.log)
+        keys = log.names if type(log) is LogRow else tuple(log)
         if not self.ctrl and k == 0:
             for name in cmd.log:
                 if not name.startswith("ctrl."):
                     raise InvoptError(
                         f"controller log key {name!r} must start with 'ctrl.'; rename it"
                     )
+            if type(log) is LogRow and np.shape(log.array) != (len(keys),):
+                raise InvoptError(
+                    f"controller LogRow: expected {len(keys)} values for its {len(keys)} "
+                    f"names, found shape {np.shape(log.array)}; give one value per name"
+                )
             # One (n, keys) buffer, filled a row per tick (MPC plans log ~500 values a tick).
             self._ctrl_keys, self._ctrl_rows = keys, np.zeros((self.n, len(keys)))
             self.ctrl = {name: self._ctrl_rows[:, j] for j, name in enumerate(keys)}
         if keys == self._ctrl_keys:
-            self._ctrl_rows[k] = list(cmd.log.values())
+            self._ctrl_rows[k] = log.array if type(log) is LogRow else list(log.values())
             return
         if cmd.log.keys() != self.ctrl.keys():
             raise InvoptError(

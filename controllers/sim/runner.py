@@ -14,10 +14,18 @@ with one ``mj_step`` call. The motor model (MuJoCo actuators, see
     -\\tau_{max}, \\tau_{max}).
 
 Logged ``tau`` is this torque **at the first physics step of the tick** (the
-logged state's torque). ``contact`` and ``contact_force`` are MuJoCo's contacts
-and constraint forces of the last physics step before the tick (the step from
-:math:`t_k - 1` ms to :math:`t_k`; at :math:`t_0`, of the initial state), which
-saves a second ``mj_forward`` per tick. A fall (base height below ``fall_height_min`` or tilt above
+logged state's torque, MuJoCo's ``actuator_force``). ``contact`` and
+``contact_force`` are MuJoCo's contacts and constraint forces of the last physics
+step before the tick (the step from :math:`t_k - 1` ms to :math:`t_k`; at
+:math:`t_0`, of the initial state), which saves a second ``mj_forward`` per tick.
+
+Per tick the first physics step is split, ``mj_step1`` (positions and velocities of
+the tick's state) before the controller and ``mj_step2`` (motors, constraints,
+integration) after it, then ``mj_step`` advances the remaining steps: bit for bit
+the same physics as one ``mj_step`` call, and the logged foot positions
+(``site_xpos`` of the foot sites), CoM position and velocity (``subtree_com``,
+``subtree_linvel`` of the base) are MuJoCo's of the logged state, with no extra
+kinematics pass. A fall (base height below ``fall_height_min`` or tilt above
 ``fall_tilt_max``) is logged at the tick where it is detected, recorded in
 ``meta.fall`` and ends the run (that tick's command is logged, not applied).
 """
@@ -25,6 +33,7 @@ saves a second ``mj_forward`` per tick. A fall (base height below ``fall_height_
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
 from typing import Any
 
@@ -32,6 +41,7 @@ import numpy as np
 
 from controllers.base import Controller, JointCommand, RobotState
 from controllers.robots import Robot
+from controllers.robots.mjcf import foot_site_name
 from controllers.sim.config import SensorNoise, SimConfig
 from controllers.sim.contacts import FootContacts
 from controllers.sim.recorder import Recorder
@@ -110,6 +120,7 @@ class Simulator:
         self.data = mujoco.MjData(self.model)
         self.contacts = FootContacts(self.model, robot.feet)
         self.base_body = self.model.body(robot.spec.base_link).id
+        self.foot_sites = np.array([self.model.site(foot_site_name(f)).id for f in robot.feet])
 
     def reset(self) -> RobotState:
         """Put the robot in its initial pose, at rest on the floor; return the state."""
@@ -125,40 +136,63 @@ class Simulator:
 
     def run(self, controller: Controller) -> SimResult:
         """Run ``controller`` for ``config.duration`` seconds (or until a fall)."""
-        cfg, robot = self.config, self.robot
+        cfg = self.config
         nstep = cfg.check(controller.control_hz)
         n = round(cfg.duration * controller.control_hz)
         rec = Recorder(n)
         rng = np.random.default_rng(cfg.seed)
         state = self.reset()
         controller.reset(_noisy(state, cfg.noise, rng))
-        fall = None
         start = time.perf_counter()
-        for k in range(n):
-            state = robot.state_from_mujoco(self.data, t=k / controller.control_hz)
-            rec.record_state(k, state, robot.kinematics(state))
-            self.contacts.measure(
-                self.model, self.data, rec.fields["contact"][k], rec.fields["contact_force"][k]
-            )
-            seen = _noisy(state, cfg.noise, rng)
-            t0 = time.perf_counter()
-            cmd = controller.step(seen)
-            rec.compute_time[k] = time.perf_counter() - t0
-            if k == 0:
-                _check_command(cmd)
-            rec.record_command(k, cmd)
-            rec.fields["tau"][k] = self._load_motors(cmd, state, k)
-            rec.push[k] = self._load_push(state.t)
-            fall = self._fall(state)
-            if fall is not None:
-                break
-            self._mujoco.mj_step(self.model, self.data, nstep)
+        rec.push[:] = self._push_schedule(n, controller.control_hz)
+        fall = self._loop(controller, rec, nstep, rng)
         wall = time.perf_counter() - start
         sim_time = rec.count / controller.control_hz
         log = rec.to_log(self._meta(controller, rec, fall))
         return SimResult(log, fall is not None, sim_time / max(wall, 1e-12), wall)
 
-    def _load_motors(self, cmd: JointCommand, state: RobotState, k: int) -> np.ndarray:
+    def _loop(self, controller: Controller, rec: Recorder, nstep: int,
+              rng: np.random.Generator) -> dict[str, Any] | None:
+        """The control ticks (module docstring); returns the fall, if any."""
+        mj, m, d, robot = self._mujoco, self.model, self.data, self.robot
+        f, hz, noise = rec.fields, float(controller.control_hz), self.config.noise
+        contact, contact_force, foot, com, com_vel, tau = (
+            f[k] for k in ("contact", "contact_force", "foot_pos", "com_pos", "com_vel", "tau"))
+        site_xpos, sites = d.site_xpos, self.foot_sites
+        subtree_com, subtree_vel = d.subtree_com[self.base_body], d.subtree_linvel[self.base_body]
+        force, push, xfrc = d.actuator_force, rec.push, d.xfrc_applied[self.base_body, :3]
+        clock, measure, noisy = time.perf_counter, self.contacts.measure, noise.any
+        changed = np.ones(rec.n, bool)  # ticks whose push differs from the previous tick's
+        changed[1:] = (push[1:] != push[:-1]).any(axis=1)
+        for k in range(rec.n):
+            measure(m, d, contact[k], contact_force[k])  # of the last physics step
+            mj.mj_step1(m, d)  # positions and velocities of this tick's state
+            mj.mj_subtreeVel(m, d)
+            state = robot.state_from_mujoco(d, t=k / hz)
+            rec.record_state(k, state)
+            np.take(site_xpos, sites, axis=0, out=foot[k])
+            com[k], com_vel[k] = subtree_com, subtree_vel
+            seen = _noisy(state, noise, rng) if noisy else state
+            t0 = clock()
+            cmd = controller.step(seen)
+            rec.compute_time[k] = clock() - t0
+            if k == 0:
+                _check_command(cmd)
+            rec.record_command(k, cmd)
+            self._load_motors(cmd, state, k)
+            if changed[k]:
+                xfrc[:] = push[k]
+            fall = self._fall(state)
+            if fall is not None:  # logged, not applied: MuJoCo's torque is not computed
+                tau[k] = _motor_torque(cmd, state, robot.torque_limits)
+                return fall
+            mj.mj_step2(m, d)
+            tau[k] = force  # actuator order is the canonical joint order
+            if nstep > 1:
+                mj.mj_step(m, d, nstep - 1)
+        return None
+
+    def _load_motors(self, cmd: JointCommand, state: RobotState, k: int) -> None:
         kp, kd = cmd.kp, cmd.kd
         ctrl = cmd.tau_ff + kp * cmd.q_des + kd * cmd.dq_des
         if not np.isfinite(ctrl).all():
@@ -167,24 +201,24 @@ class Simulator:
                 "check the controller for a division by zero or a failed solve"
             )
         self.data.ctrl[:] = ctrl
-        self.model.actuator_biasprm[:, 1] = -kp
-        self.model.actuator_biasprm[:, 2] = -kd
-        tau = cmd.tau_ff + kp * (cmd.q_des - state.q) + kd * (cmd.dq_des - state.dq)
-        return np.clip(tau, -self.robot.torque_limits, self.robot.torque_limits)
+        bias = self.model.actuator_biasprm
+        bias[:, 1] = -kp
+        bias[:, 2] = -kd
 
-    def _load_push(self, t: float) -> np.ndarray:
-        force = np.zeros(3)
+    def _push_schedule(self, n: int, control_hz: float) -> np.ndarray:
+        """External force on the base at each tick, world, N, shape (n, 3)."""
+        t = np.arange(n) / control_hz
+        force = np.zeros((n, 3))
         for push in self.config.pushes:
-            if push.t - _EPS <= t < push.t + push.duration - _EPS:
-                force += push.force_w
-        self.data.xfrc_applied[self.base_body, :3] = force
+            active = (push.t - _EPS <= t) & (t < push.t + push.duration - _EPS)
+            force[active] += np.asarray(push.force_w, float)
         return force
 
     def _fall(self, state: RobotState) -> dict[str, Any] | None:
         cfg = self.config
-        _, x, y, _ = state.base_quat
-        tilt = float(np.arccos(np.clip(1.0 - 2.0 * (x * x + y * y), -1.0, 1.0)))
-        z = state.base_pos[2]
+        x, y = float(state.base_quat[1]), float(state.base_quat[2])
+        tilt = math.acos(min(max(1.0 - 2.0 * (x * x + y * y), -1.0), 1.0))
+        z = float(state.base_pos[2])
         if hasattr(self.terrain, "height"):  # height above the local ground
             z = z - float(self.terrain.height(state.base_pos[0], state.base_pos[1]))
         if z < cfg.fall_height_min:
@@ -231,6 +265,12 @@ def _terrain_meta(terrain: Any) -> dict[str, Any]:
         return {}
     return {"terrain": {"name": getattr(terrain, "name", type(terrain).__name__),
                         **to_dict(config)}}
+
+
+def _motor_torque(cmd: JointCommand, state: RobotState, limits: np.ndarray) -> np.ndarray:
+    """The motor model's torque at ``state`` (module docstring), N m, shape (12,)."""
+    tau = cmd.tau_ff + cmd.kp * (cmd.q_des - state.q) + cmd.kd * (cmd.dq_des - state.dq)
+    return np.clip(tau, -limits, limits)
 
 
 def _check_command(cmd: JointCommand) -> None:
