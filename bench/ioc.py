@@ -12,7 +12,7 @@ Figures (medians; the error is the scale-aligned relative l2 weight error):
 * time of the intervals of 24 weights;
 * ``invopt fit`` end to end on a 1e6-sample log (wall time, median of 3) against
   a baseline measured in the same run (a process that only reads the same
-  Parquet columns), and peak resident memory on a 1e7-sample log.
+  Parquet columns), and peak resident memory (VmHWM) on a 1e7-sample log.
 """
 
 from __future__ import annotations
@@ -250,9 +250,12 @@ def cli_perf(quick: bool) -> dict:
         if not quick:
             huge = d / "huge.parquet"
             _write_repeated(log, huge, 100)
+            # VmHWM: peak resident memory of this process image (ru_maxrss would also count
+            # the pages of the forking parent, which Linux keeps across exec)
             code = (
-                "import resource, sys, cli; rc = cli.main(['fit', sys.argv[1], '--out', "
-                "sys.argv[2]]); print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)"
+                "import sys, cli; rc = cli.main(['fit', sys.argv[1], '--out', sys.argv[2]]); "
+                "print([l.split()[1] for l in open('/proc/self/status') "
+                "if l.startswith('VmHWM')][0])"
             )
             env = dict(os.environ, OPENBLAS_NUM_THREADS="1")
             t = time.perf_counter()
