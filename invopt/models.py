@@ -156,6 +156,18 @@ def _cols(frame: pd.DataFrame, cols: Sequence[str]) -> np.ndarray:
     return frame[list(cols)].to_numpy(dtype=float)
 
 
+class _Block:
+    """The needed columns of a batch as one float64 array, sliced by column name
+    (one copy per batch instead of one per field)."""
+
+    def __init__(self, frame: pd.DataFrame, cols: Sequence[str]) -> None:
+        self.arr = _cols(frame, cols)
+        self.idx = {c: i for i, c in enumerate(cols)}
+
+    def __call__(self, names: Sequence[str]) -> np.ndarray:
+        return self.arr[:, [self.idx[c] for c in names]]
+
+
 @dataclasses.dataclass(frozen=True, eq=False)
 class SRBSamples:
     """Per-sample SRB quantities of a batch.
@@ -284,42 +296,45 @@ class SRBModel:
         """
         meta = LogMeta(robot="", joint_names=(), feet=self.feet)
         nf = len(self.feet)
-        R = quat_to_rot(_cols(frame, field_columns("base_quat", meta)))
+        names = list(frame.columns)
+        blk = _Block(frame, self.columns(names))
+        R = quat_to_rot(blk(field_columns("base_quat", meta)))
         Theta = euler_zyx(R)
         off_w = R @ self.com_offset_body
-        w = _cols(frame, field_columns("base_ang_vel", meta))
+        w = blk(field_columns("base_ang_vel", meta))
         com_cols = field_columns("com_pos", meta)
-        if all(c in frame.columns for c in com_cols):
-            com = _cols(frame, com_cols)
+        if all(c in blk.idx for c in com_cols):
+            com = blk(com_cols)
         else:
-            com = _cols(frame, field_columns("base_pos", meta)) + off_w
+            com = blk(field_columns("base_pos", meta)) + off_w
         vcols = field_columns("com_vel", meta)
-        if all(c in frame.columns for c in vcols):
-            v = _cols(frame, vcols)
+        if all(c in blk.idx for c in vcols):
+            v = blk(vcols)
         else:
-            v = _cols(frame, field_columns("base_lin_vel", meta)) + np.cross(w, off_w)
+            v = blk(field_columns("base_lin_vel", meta)) + np.cross(w, off_w)
+
         def I_w(vec: np.ndarray) -> np.ndarray:  # R I_b R^T vec, without forming I_w
             body = np.einsum("nji,nj->ni", R, vec) @ self.inertia_body.T
             return np.einsum("nij,nj->ni", R, body)
 
         x = np.hstack([Theta, com, I_w(w), self.mass * v])
         ref_cols = [REF_PREFIX + s for s in MPC_STATE_NAMES]
-        if all(c in frame.columns for c in ref_cols):
-            ref = _cols(frame, ref_cols)
+        if all(c in blk.idx for c in ref_cols):
+            ref = blk(ref_cols)
             x_d = np.hstack([ref[:, :6], I_w(ref[:, 6:9]), self.mass * ref[:, 9:]])
             e = x - x_d
             e[:, :3] = (e[:, :3] + np.pi) % (2 * np.pi) - np.pi
         else:
             e = x
         plan = [CONTACT_PLAN_PREFIX + f for f in self.feet]
-        if all(c in frame.columns for c in plan):  # commanded forces follow the planned stance
-            contact = frame[plan].to_numpy(dtype=float) > 0.5
+        if all(c in blk.idx for c in plan):  # commanded forces follow the planned stance
+            contact = blk(plan) > 0.5
         else:
-            contact = frame[field_columns("contact", meta)].to_numpy().astype(bool)
-        feet = _cols(frame, field_columns("foot_pos", meta)).reshape(-1, nf, 3)
+            contact = blk(field_columns("contact", meta)) > 0.5
+        feet = blk(field_columns("foot_pos", meta)).reshape(-1, nf, 3)
         rho = np.concatenate([feet - com[:, None, :], np.ones((*feet.shape[:2], 1))], -1)
         rho *= contact[..., None]
-        F = _cols(frame, field_columns("grf", meta)).reshape(-1, nf, 3) * contact[..., None]
+        F = blk(field_columns("grf", meta)).reshape(-1, nf, 3) * contact[..., None]
         return SRBSamples(e, rho, F, contact)
 
     # -- linearisation --------------------------------------------------------------
@@ -472,6 +487,7 @@ class JointModel:
     def samples(self, frame: pd.DataFrame) -> tuple[np.ndarray, np.ndarray]:
         """State errors :math:`(q - q_0, M \\dot q)` (N, 2 n_j) and torques (N, n_j)."""
         j = self.joint_names
-        q = _cols(frame, [f"q.{n}" for n in j]) - self.q0
-        p = _cols(frame, [f"dq.{n}" for n in j]) @ self.M.T
-        return np.hstack([q, p]), _cols(frame, [f"tau.{n}" for n in j])
+        blk = _Block(frame, self.columns())
+        q = blk([f"q.{n}" for n in j]) - self.q0
+        p = blk([f"dq.{n}" for n in j]) @ self.M.T
+        return np.hstack([q, p]), blk([f"tau.{n}" for n in j])

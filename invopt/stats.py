@@ -362,7 +362,33 @@ def _parquet_batches(path: str | Path, model, batch_size: int):
     cols = model.columns(names) if isinstance(model, SRBModel) else model.columns()
     pf = pq.ParquetFile(path, pre_buffer=False, buffer_size=1 << 16)
     for batch in pf.iter_batches(batch_size=batch_size, columns=cols):
-        yield batch.to_pandas()
+        yield _ArrowBatch(batch)
+
+
+class _ArrowBatch:
+    """A Parquet record batch as one float64 array with the small part of the
+    DataFrame interface the models use (``columns``, ``frame[cols].to_numpy()``),
+    which avoids a pandas conversion per batch."""
+
+    def __init__(self, batch) -> None:
+        self.columns = list(batch.schema.names)
+        cols = [batch.column(i).to_numpy(zero_copy_only=False) for i in range(batch.num_columns)]
+        self.arr = np.column_stack(cols).astype(float, copy=False)
+        self._idx = {c: i for i, c in enumerate(self.columns)}
+
+    def __len__(self) -> int:
+        return len(self.arr)
+
+    def __getitem__(self, cols):
+        return _Selection(self.arr[:, [self._idx[c] for c in cols]])
+
+
+class _Selection:
+    def __init__(self, arr: np.ndarray) -> None:
+        self.arr = arr
+
+    def to_numpy(self, dtype=None) -> np.ndarray:
+        return self.arr if dtype is None else self.arr.astype(dtype, copy=False)
 
 
 def _checked(batches: Iterable[pd.DataFrame]):
@@ -371,14 +397,18 @@ def _checked(batches: Iterable[pd.DataFrame]):
 
     start = 0
     for b in batches:
-        values = b.select_dtypes(include="number")
-        bad = ~np.isfinite(values.to_numpy(dtype=float))
+        if isinstance(b, _ArrowBatch):
+            names, values = b.columns, b.arr
+        else:
+            numeric = b.select_dtypes(include="number")
+            names, values = list(numeric.columns), numeric.to_numpy(dtype=float)
+        bad = ~np.isfinite(values)
         if bad.any():
             row, col = np.argwhere(bad)[0]
             raise LogSchemaError(
-                f"column {values.columns[col]!r} has a non-finite value at row {start + row}; "
+                f"column {names[col]!r} has a non-finite value at row {start + row}; "
                 "drop or interpolate those rows before fitting",
-                column=str(values.columns[col]),
+                column=str(names[col]),
             )
         yield start, b
         start += len(b)

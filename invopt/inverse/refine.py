@@ -144,7 +144,7 @@ def levenberg_marquardt(
     fun: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]],
     x0: np.ndarray,
     max_iter: int = 100,
-    tol: float = 1e-15,
+    tol: float = 1e-12,
 ) -> tuple[np.ndarray, float]:
     """Minimise :math:`\\|r(x)\\|^2` by Levenberg-Marquardt (Marquardt's diagonal scaling).
 
