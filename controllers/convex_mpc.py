@@ -255,14 +255,18 @@ class ConvexMPC:
 
     def plan_values(self) -> list[float]:
         """Values of :func:`plan_columns` for the current plan (float64 as Python floats)."""
+        return self.plan_array().tolist()
+
+    def plan_array(self, out: np.ndarray | None = None) -> np.ndarray:
+        """Values of :func:`plan_columns` for the current plan, float64 (written to ``out``
+        when given, shape ``(len(columns),)``)."""
         p, c = self.plan, self.config
         if p is None:
             raise ConfigError("ConvexMPC.plan_values called before the first solve")
-        head = np.concatenate([
-            p.X_ref.reshape(-1), p.states[:, :12].reshape(-1), p.forces.reshape(-1),
-            p.contacts.reshape(-1).astype(float), p.x0, p.r.reshape(-1),
-            p.inertia_w.reshape(-1),
-            [p.yaw, self.dt, self.mass, c.mu, c.f_max, p.solve_time, float(p.status),
-             float(p.fallback), float(self.fallback_count), float(self.solve_index)],
-        ])
-        return head.tolist()
+        tail = (p.yaw, self.dt, self.mass, c.mu, c.f_max, p.solve_time, float(p.status),
+                float(p.fallback), float(self.fallback_count), float(self.solve_index))
+        parts = (p.X_ref.reshape(-1), p.states[:, :12].reshape(-1), p.forces.reshape(-1),
+                 p.contacts.reshape(-1), p.x0, p.r.reshape(-1), p.inertia_w.reshape(-1), tail)
+        if out is None:
+            return np.concatenate(parts, dtype=float, casting="unsafe")
+        return np.concatenate(parts, out=out, casting="unsafe")

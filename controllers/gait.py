@@ -160,15 +160,19 @@ class Gait:
         """Scheduled stance at time(s) ``t``, bool, shape ``t.shape + (4,)``."""
         return self.leg_phase(t) < self.duty - 1e-12
 
+    def contact_and_swing_phase(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """Scheduled stance (4,) bool and swing phase (4,) at time ``t`` (of :meth:`phase`)."""
+        phi = np.mod(t / self.period - self.offsets, 1.0)
+        contact = phi < self.duty - 1e-12
+        if self.duty < 1.0:
+            return contact, ~contact * ((phi - self.duty) / (1.0 - self.duty))
+        return contact, np.zeros(4)
+
     def phase(self, t: float) -> GaitPhase:
         """Per-leg stance/swing state at time ``t`` on the gait clock."""
         phi = np.mod(t / self.period - self.offsets, 1.0)
-        contact = phi < self.duty - 1e-12
+        contact, swing_phase = self.contact_and_swing_phase(t)
         stance_phase = contact * (phi / self.duty)
-        if self.duty < 1.0:
-            swing_phase = ~contact * ((phi - self.duty) / (1.0 - self.duty))
-        else:
-            swing_phase = np.zeros(4)
         swing_remaining = ~contact * ((1.0 - swing_phase) * self.swing_time)
         return GaitPhase(
             contact, stance_phase, swing_phase, self.stance_time, self.swing_time,

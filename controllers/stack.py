@@ -34,7 +34,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from controllers.base import JointCommand, RobotState
+from controllers.base import JointCommand, LogRow, RobotState
 from controllers.commands import CommandConfig, CommandFilter
 from controllers.convex_mpc import (
     LEGS,
@@ -47,6 +47,7 @@ from controllers.footstep import FootstepConfig, raibert_footholds
 from controllers.gait import GaitConfig, make_gait
 from controllers.leg_utility import LegUtilityConfig, UtilityScheduler, leg_utility
 from controllers.swing import SwingConfig, swing_trajectory
+from invopt.srb import GRAVITY, rpy_from_quat, world_inertia
 
 __all__ = [
     "LegUtilityLocomotionConfig",
@@ -182,13 +183,26 @@ class LocomotionController:
         self._zeros = np.zeros(12)  # shared q_des, dq_des, kp, kd of the torque command
         self._zeros.flags.writeable = False
         self.cmd_filter = CommandFilter(c.command, self.dt)
+        self._neg_tau_max = -self.tau_max
+        self._no_liftoff = np.zeros(4, bool)
+        self._no_liftoff.flags.writeable = False
+        self._init_log()
         self.reset(rest)
+
+    def _init_log(self) -> None:
+        """Names and buffer of the per-tick :class:`~controllers.base.LogRow`: the plan
+        columns (rewritten on solve ticks), then the per-tick values."""
+        names = [*self.mpc.columns, "ctrl.mpc.new_solve", *self._TICK_KEYS, "ctrl.ref.base_z"]
+        if self.config.stepping == "leg_utility":
+            names += self._LU_KEYS
+        self._log_names = tuple(names)
+        self._log_index = {n: i for i, n in enumerate(names)}
+        self._log_row = np.zeros(len(names))
+        self._n_plan = len(self.mpc.columns)
 
     # -- protocol --------------------------------------------------------------------
     def reset(self, state: RobotState) -> None:
         """Clear all internal state; the gait clock starts at ``state``."""
-        from invopt.srb import rpy_from_quat
-
         self.tick = 0
         self.mpc.reset()
         self.cmd_filter.reset()
@@ -200,7 +214,9 @@ class LocomotionController:
         self.liftoff = np.zeros(4, bool)
         self.pf = self.p0.copy()
         self._refresh_footholds = True
-        self._plan_log: dict[str, float] = {}
+        # a dict of plan values set by a planner's _solve (e.g. the Q-gradient's); None: the
+        # MPC's plan, written into the LogRow buffer on solve ticks
+        self._plan_log: dict[str, float] | None = None
 
     def step(self, state: RobotState) -> JointCommand:
         """One control tick (see the module docstring)."""
@@ -211,47 +227,64 @@ class LocomotionController:
         kin = self.robot.kinematics(s)
         cmd = self.cmd_filter(t)
         x0 = self._srb_state(s, kin)
+        vx, vy, yaw_rate = cmd.tolist()
         cy, sy = math.cos(self.yaw), math.sin(self.yaw)
-        v_des_w = np.array([cy * cmd[0] - sy * cmd[1], sy * cmd[0] + cy * cmd[1], 0.0])
-        self._integrate_reference(x0, v_des_w, cmd[2])
+        v_des_w = np.array([cy * vx - sy * vy, sy * vx + cy * vy, 0.0])
+        self._integrate_reference(x0, v_des_w, yaw_rate)
         new_solve = k % self.iters == 0
         contact, swing_phase, swing_time, stance_time = self._schedule(t, s, R, kin, v_des_w,
                                                                        new_solve)
         started = ~contact & self.prev_contact
-        self.p0[started] = kin.foot_pos_w[started]
-        self._refresh_footholds = new_solve or bool(started.any())
+        lifted = bool(started.any())
+        if lifted:
+            self.p0[started] = kin.foot_pos_w[started]
+        self._refresh_footholds = new_solve or lifted
         self.prev_contact = contact
         if new_solve:
             if self.config.angular_velocity == "centroidal":
                 x0[6:9] = self._centroidal_omega(s, x0[2])
-            self._solve(t, x0, kin.foot_pos_w, v_des_w, cmd[2], contact)
+            self._solve(t, x0, kin.foot_pos_w, v_des_w, yaw_rate, contact)
         forces = self.mpc.plan.forces[0] * contact[:, None]
         f_leg = self._leg_forces(s, R, kin, contact, swing_phase, swing_time, stance_time,
-                                 v_des_w, cmd[2], forces)
+                                 v_des_w, yaw_rate, forces)
         tau = np.einsum("lij,li->lj", kin.J_leg_w, f_leg).reshape(-1) + self._leg_gravity(s)
-        tau = np.minimum(np.maximum(tau, -self.tau_max), self.tau_max)
-        log = dict(self._plan_log)
-        log["ctrl.mpc.new_solve"] = float(new_solve)
-        self._tick_log(log, cmd, contact)
+        tau = np.minimum(np.maximum(tau, self._neg_tau_max), self.tau_max)
         z = self._zeros
-        return JointCommand(tau, z, z, z, z, grf=forces, log=log)
+        return JointCommand(tau, z, z, z, z, grf=forces, log=self._log(new_solve, cmd, contact))
+
+    def _log(self, new_solve: bool, cmd: np.ndarray, contact: np.ndarray
+             ) -> LogRow | dict[str, float]:
+        """This tick's log: a LogRow over the plan and the tick values (see the module
+        docstring), or, for a planner that logs a dict (``_plan_log``), that dict extended."""
+        if self._plan_log is not None:
+            log = dict(self._plan_log)
+            log["ctrl.mpc.new_solve"] = float(new_solve)
+            self._tick_log(log, cmd, contact)
+            return log
+        row, i = self._log_row, self._n_plan
+        row[i] = float(new_solve)
+        row[i + 1 : i + 4] = cmd
+        row[i + 4 : i + 8] = contact
+        row[i + 8] = self.z_base_ref
+        if self.config.stepping == "leg_utility":
+            row[i + 9 : i + 13] = self.util
+            row[i + 13 : i + 17] = self.liftoff
+        return LogRow(self._log_names, row.copy(), self._log_index)
 
     # -- pieces ----------------------------------------------------------------------
     def _srb_state(self, s: RobotState, kin: Any) -> np.ndarray:
         """MIT's 13-state :math:`x_0` (whole-body CoM, continuous yaw)."""
-        from invopt.srb import GRAVITY, rpy_from_quat
-
-        rpy = rpy_from_quat(s.base_quat)
-        self.yaw += (rpy[2] - self.yaw + np.pi) % (2 * np.pi) - np.pi
-        rpy[2] = self.yaw
-        return np.concatenate([rpy, kin.com_pos_w, s.base_ang_vel, kin.com_vel_w, [GRAVITY]])
+        roll, pitch, yaw = rpy_from_quat(s.base_quat).tolist()
+        self.yaw += (yaw - self.yaw + math.pi) % (2 * math.pi) - math.pi
+        x0 = np.empty(13)
+        x0[0], x0[1], x0[2] = roll, pitch, self.yaw
+        x0[3:6], x0[6:9], x0[9:12], x0[12] = kin.com_pos_w, s.base_ang_vel, kin.com_vel_w, GRAVITY
+        return x0
 
     def _centroidal_omega(self, s: RobotState, yaw: float) -> np.ndarray:
         """:math:`\\omega_c = I_w^{-1} L_G`: the whole-body angular momentum about the CoM
         (Pinocchio's centroidal momentum) through the SRB inertia; unlike the base's
         angular velocity it is not shaken by the legs' motion relative to the base."""
-        from invopt.srb import world_inertia
-
         q, v = self.robot.pin_q_v(s)
         h = self._pin.computeCentroidalMomentum(self.robot.pin_model, self._pin_data, q, v)
         return np.linalg.solve(world_inertia(self.robot.inertia_body, yaw), h.angular)
@@ -281,15 +314,15 @@ class LocomotionController:
                   mpc_tick: bool) -> tuple[np.ndarray, np.ndarray, float, float]:
         """Contacts, swing phases, swing and stance durations of this tick."""
         if self.config.stepping == "gait":
-            ph = self.gait.phase(t + 0.5 * self.dt)
-            self.liftoff = np.zeros(4, bool)
-            return ph.contact, ph.swing_phase, self.gait.swing_time, self.gait.stance_time
+            contact, swing_phase = self.gait.contact_and_swing_phase(t + 0.5 * self.dt)
+            self.liftoff = self._no_liftoff
+            return contact, swing_phase, self.gait.swing_time, self.gait.stance_time
         lu = self.config.leg_utility
         self.util = self._utilities(s, R, kin, v_des_w)
         if mpc_tick:
             self.liftoff = self.utility.update(t, self.util)
         else:
-            self.liftoff = np.zeros(4, bool)
+            self.liftoff = self._no_liftoff
         return (self.utility.contact.copy(), self.utility.swing_phase(t), lu.swing_time,
                 lu.swing_time)
 
@@ -309,7 +342,7 @@ class LocomotionController:
         contacts[0] = contact
         X_ref = self._reference(v_des_w, yaw_rate)
         self.mpc.solve(x0, X_ref, contacts, feet_w - x0[3:6], x0[2])
-        self._plan_log = dict(zip(self.mpc.columns, self.mpc.plan_values(), strict=True))
+        self.mpc.plan_array(out=self._log_row[: self._n_plan])
 
     def _leg_forces(self, s, R, kin, contact, swing_phase, swing_time, stance_time, v_des_w,
                     yaw_rate, forces) -> np.ndarray:

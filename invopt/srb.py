@@ -77,7 +77,7 @@ def skew(r: np.ndarray) -> np.ndarray:
 
 def rpy_from_quat(quat_wxyz: np.ndarray) -> np.ndarray:
     """Roll, pitch, yaw (ZYX Euler angles, rad) of a unit quaternion (w, x, y, z)."""
-    w, x, y, z = (float(c) for c in quat_wxyz)
+    w, x, y, z = np.asarray(quat_wxyz, float).tolist()
     roll = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
     pitch = math.asin(min(max(2.0 * (w * y - z * x), -1.0), 1.0))
     yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))

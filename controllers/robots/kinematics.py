@@ -66,32 +66,39 @@ class PinocchioKinematics:
         self._model = robot.pin_model
         self._data = self._model.createData()
         self._frames = [self._model.getFrameId(f) for f in robot.spec.foot_frames]
-        self._leg_v = robot.pin_v_idx.reshape(4, 3)
+        nv = self._model.nv
+        leg_v = robot.pin_v_idx.reshape(4, 3)
+        # J_leg[i, r, j] = J_full[i, r, leg_v[i, j]] as one gather from the flat J_full
+        self._leg_flat = (np.arange(4)[:, None, None] * 3 * nv
+                          + np.arange(3)[None, :, None] * nv + leg_v[:, None, :])
         self._lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-        self._key = np.full(38, np.nan)
+        size = 13 + 2 * len(robot.joint_names)  # base pose and twist, q, dq
+        self._key = np.full(size, np.nan)
+        self._new_key = np.empty(size)
         self._last: Kinematics | None = None
 
     def __call__(self, state: RobotState) -> Kinematics:
         """Evaluate all quantities at ``state`` (cached when the state repeats)."""
-        key = np.concatenate([state.base_pos, state.base_quat, state.base_lin_vel,
-                              state.base_ang_vel, state.q, state.dq])
+        key = self._new_key
+        np.concatenate((state.base_pos, state.base_quat, state.base_lin_vel,
+                        state.base_ang_vel, state.q, state.dq), out=key)
         if self._last is not None and np.array_equal(key, self._key):
             return self._last
         self._last = self._evaluate(state)
-        self._key = key
+        self._key, self._new_key = key, self._key
         return self._last
 
     def _evaluate(self, state: RobotState) -> Kinematics:
-        pin, model, data = self._pin, self._model, self._data
+        pin, model, data, lwa = self._pin, self._model, self._data, self._lwa
         q, v = self._robot.pin_q_v(state)
         pin.computeJointJacobians(model, data, q)
         pin.updateFramePlacements(model, data)
         pos = np.empty((4, 3))
         J_full = np.empty((4, 3, model.nv))
+        oMf = data.oMf
         for i, fid in enumerate(self._frames):
-            pos[i] = data.oMf[fid].translation
-            J_full[i] = pin.getFrameJacobian(model, data, fid, self._lwa)[:3]
-        vel = J_full @ v
-        J_leg = np.stack([J_full[i][:, self._leg_v[i]] for i in range(4)])
+            pos[i] = oMf[fid].translation
+            J_full[i] = pin.getFrameJacobian(model, data, fid, lwa)[:3]
         com = pin.centerOfMass(model, data, q, v, False)
-        return Kinematics(pos, vel, J_leg, J_full, np.array(com), np.array(data.vcom[0]))
+        return Kinematics(pos, J_full @ v, J_full.reshape(-1)[self._leg_flat], J_full,
+                          np.array(com), np.array(data.vcom[0]))

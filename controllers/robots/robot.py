@@ -39,7 +39,7 @@ FEET = ("FR", "FL", "HR", "HL")
 
 def quat_to_rot(quat_wxyz: np.ndarray) -> np.ndarray:
     """Rotation matrix (base to world) of a unit quaternion (w, x, y, z)."""
-    w, x, y, z = quat_wxyz
+    w, x, y, z = np.asarray(quat_wxyz, float).tolist()  # Python floats: same IEEE arithmetic
     return np.array(
         [
             [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
@@ -160,15 +160,11 @@ class Robot:
     def state_from_mujoco(self, data: Any, t: float | None = None) -> RobotState:
         """The :class:`RobotState` of MuJoCo ``data`` (world velocities, wxyz, canonical)."""
         qpos, qvel = data.qpos, data.qvel
-        quat = np.array(qpos[3:7])
+        quat = qpos[3:7].copy()
+        q_idx, v_idx = self._mj_index
         return RobotState(
-            t=float(data.time if t is None else t),
-            base_pos=np.array(qpos[0:3]),
-            base_quat=quat,
-            base_lin_vel=np.array(qvel[0:3]),
-            base_ang_vel=quat_to_rot(quat) @ qvel[3:6],
-            q=qpos[self.mj_q_idx],
-            dq=qvel[self.mj_v_idx],
+            float(data.time if t is None else t), qpos[0:3].copy(), quat, qvel[0:3].copy(),
+            quat_to_rot(quat) @ qvel[3:6], qpos[q_idx], qvel[v_idx],
         )
 
     def mujoco_qpos_qvel(self, state: RobotState) -> tuple[np.ndarray, np.ndarray]:
