@@ -361,8 +361,45 @@ def _parquet_batches(path: str | Path, model, batch_size: int):
     names = pq.read_schema(path).names
     cols = model.columns(names) if isinstance(model, SRBModel) else model.columns()
     pf = pq.ParquetFile(path, pre_buffer=False, buffer_size=1 << 16)
-    for batch in pf.iter_batches(batch_size=batch_size, columns=cols):
-        yield _ArrowBatch(batch)
+    batches = pf.iter_batches(batch_size=batch_size, columns=cols)
+    yield from _prefetch(_ArrowBatch(b) for b in batches)
+
+
+def _prefetch(items, depth: int = 2):
+    """Iterate ``items`` in a background thread, ``depth`` ahead (Parquet decoding
+    releases the GIL, so it overlaps with the statistics of the previous batch)."""
+    import queue
+    import threading
+
+    q: queue.Queue = queue.Queue(maxsize=depth)
+    done, stop = object(), threading.Event()
+
+    def put(item) -> None:
+        while not stop.is_set():
+            try:
+                q.put(item, timeout=0.05)
+                return
+            except queue.Full:
+                continue
+
+    def run() -> None:
+        try:
+            for item in items:
+                if stop.is_set():
+                    return
+                put(item)
+        except BaseException as exc:  # re-raised in the consumer
+            put(exc)
+        put(done)
+
+    threading.Thread(target=run, daemon=True).start()
+    try:
+        while (item := q.get()) is not done:
+            if isinstance(item, BaseException):
+                raise item
+            yield item
+    finally:  # the consumer stopped (or failed): let the producer finish
+        stop.set()
 
 
 class _ArrowBatch:
