@@ -88,7 +88,7 @@ def swing_trajectory(
         If a duration is not positive.
     """
     duration = np.asarray(duration, dtype=float)
-    if (duration <= 0).any():
+    if not (duration > 0).all():
         raise ConfigError(
             f"swing duration must be positive (s), found {duration}; check the gait's "
             "stance duration (a stance of 10 segments has no swing)",
@@ -97,13 +97,16 @@ def swing_trajectory(
     p0 = np.asarray(p0, float)
     pf = np.asarray(pf, float)
     phase = np.asarray(phase, float)
-    s, ds = smoothstep(phase)
+    # one smoothstep over both phases: x-y (phi) and z (2 phi, or 2 phi - 1 after the apex)
+    first = phase < 0.5
+    both = np.empty((2, *phase.shape))
+    both[0] = phase
+    both[1] = 2.0 * phase - ~first  # 2 phi - 1 where phi >= 1/2
+    (s, sz), (ds, dsz) = smoothstep(both)
     d = pf - p0
     p = p0 + s[..., None] * d
     v = (ds / duration)[..., None] * d
     # z: first half rises by h from p0_z, second half falls from p0_z + h to pf_z.
-    first = phase < 0.5
-    sz, dsz = smoothstep(np.where(first, 2.0 * phase, 2.0 * phase - 1.0))
     base = np.where(first, p0[..., 2], p0[..., 2] + height)
     span = np.where(first, height, d[..., 2] - height)
     p[..., 2] = base + sz * span

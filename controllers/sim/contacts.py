@@ -41,13 +41,14 @@ class FootContacts:
 
     def measure(self, model: Any, data: Any, flags: np.ndarray, forces: np.ndarray) -> None:
         """Fill ``flags`` (4,) bool and ``forces`` (4, 3) N for the current ``data``."""
-        flags.fill(False)
-        forces.fill(0.0)
         if data.ncon == 0:
+            flags.fill(False)
+            forces.fill(0.0)
             return
         contact = data.contact
         frames, f6 = None, self._f6
         foot_of, ground = self._foot_of_geom, self._ground
+        on, total = [False] * 4, [0.0] * 12
         for k, (a, b) in enumerate(contact.geom.tolist()):
             if foot_of[b] >= 0 and ground[a]:
                 foot, sign = foot_of[b], 1.0
@@ -56,8 +57,13 @@ class FootContacts:
             else:
                 continue
             if frames is None:
-                frames = contact.frame
+                frames = contact.frame.tolist()
             self._contact_force(model, data, k, f6)
-            flags[foot] = True
-            # frame rows are the contact axes (normal first): world force = frame^T f
-            forces[foot] += sign * (f6[:3] @ frames[k].reshape(3, 3))
+            fn, ft1, ft2 = f6.tolist()[:3]
+            fr = frames[k]  # rows: normal, tangents; world force = frame^T f
+            on[foot] = True
+            i = 3 * foot
+            for j in range(3):
+                total[i + j] += sign * (fn * fr[j] + ft1 * fr[3 + j] + ft2 * fr[6 + j])
+        flags[:] = on
+        forces.flat[:] = total

@@ -155,6 +155,7 @@ class Simulator:
               rng: np.random.Generator) -> dict[str, Any] | None:
         """The control ticks (module docstring); returns the fall, if any."""
         mj, m, d, robot = self._mujoco, self.model, self.data, self.robot
+        self._gains: tuple[Any, Any] = (None, None)  # gains loaded into biasprm
         f, hz, noise = rec.fields, float(controller.control_hz), self.config.noise
         contact, contact_force, foot, com, com_vel, tau = (
             f[k] for k in ("contact", "contact_force", "foot_pos", "com_pos", "com_vel", "tau"))
@@ -201,9 +202,13 @@ class Simulator:
                 "check the controller for a division by zero or a failed solve"
             )
         self.data.ctrl[:] = ctrl
+        if kp is self._gains[0] and kd is self._gains[1] and not (
+                kp.flags.writeable or kd.flags.writeable):
+            return  # the same read-only gains as last tick (torque control): already loaded
         bias = self.model.actuator_biasprm
         bias[:, 1] = -kp
         bias[:, 2] = -kd
+        self._gains = (kp, kd)
 
     def _push_schedule(self, n: int, control_hz: float) -> np.ndarray:
         """External force on the base at each tick, world, N, shape (n, 3)."""
