@@ -47,6 +47,7 @@ from invopt.rewards import Group
 __all__ = [
     "CONTACT_PLAN_PREFIX",
     "GRAVITY",
+    "MPC_PREFIX",
     "MPC_STATE_NAMES",
     "REF_PREFIX",
     "JointModel",
@@ -61,6 +62,7 @@ GRAVITY = 9.81
 MPC_STATE_NAMES = ("roll", "pitch", "yaw", "x", "y", "z", "wx", "wy", "wz", "vx", "vy", "vz")
 FORCE_AXES = ("fx", "fy", "fz")
 CONTACT_PLAN_PREFIX = "ctrl.contact_plan."  # + foot: the controller's planned stance (0/1)
+MPC_PREFIX = "ctrl.mpc."  # convex-MPC solve inputs: x0.<s>, r.<foot>.<a>, contact.0.<foot>, ...
 REF_PREFIX = "ctrl.mpc.ref.0."  # + MPC_STATE_NAMES: the MPC's first-step reference (world, SI)
 
 
@@ -181,12 +183,15 @@ class SRBSamples:
     F : ndarray (N, 4, 3)
         Commanded ground-reaction forces, zero for swing feet.
     contact : ndarray (N, 4) bool
+    yaw : ndarray (N,)
+        Yaw of the state (not of the error), rad: the nominal linearisation yaw.
     """
 
     e: np.ndarray
     rho: np.ndarray
     F: np.ndarray
     contact: np.ndarray
+    yaw: np.ndarray
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -280,14 +285,54 @@ class SRBModel:
         plan = [CONTACT_PLAN_PREFIX + f for f in self.feet]
         if all(c in frame_columns for c in plan):
             out += plan
+        mpc = self._mpc_columns()
+        if all(c in frame_columns for c in mpc):
+            out += mpc
         return out
+
+    def _mpc_columns(self) -> list[str]:
+        """The convex MPC's solve inputs (``controllers.convex_mpc`` log columns)."""
+        p = MPC_PREFIX
+        return (
+            [f"{p}x0.{s}" for s in MPC_STATE_NAMES]
+            + [f"{p}r.{f}.{a}" for f in self.feet for a in "xyz"]
+            + [f"{p}contact.0.{f}" for f in self.feet]
+            + [f"{p}inertia_w.{i}{j}" for i in range(3) for j in range(3)]
+            + [f"{p}mass"]
+        )
+
+    def _mpc_samples(self, blk: _Block) -> SRBSamples:
+        """Samples from the MPC's own solve inputs: its state ``x0`` at the latest solve,
+        the lever arms and the planned contact it used, its inertia and mass. The
+        logged force is the first step of that solve's plan, held until the next
+        solve, so it is a function of ``x0``, not of the current state."""
+        p, nf = MPC_PREFIX, len(self.feet)
+        x0 = blk([f"{p}x0.{s}" for s in MPC_STATE_NAMES])
+        ref = blk([REF_PREFIX + s for s in MPC_STATE_NAMES])
+        I_w = blk([f"{p}inertia_w.{i}{j}" for i in range(3) for j in range(3)]).reshape(-1, 3, 3)
+        mass = blk([f"{p}mass"])
+
+        def momentum(x: np.ndarray) -> np.ndarray:
+            L = np.einsum("nij,nj->ni", I_w, x[:, 6:9])
+            return np.hstack([x[:, :6], L, mass * x[:, 9:]])
+
+        e = momentum(x0) - momentum(ref)
+        e[:, :3] = (e[:, :3] + np.pi) % (2 * np.pi) - np.pi
+        contact = blk([f"{p}contact.0.{f}" for f in self.feet]) > 0.5
+        r = blk([f"{p}r.{f}.{a}" for f in self.feet for a in "xyz"]).reshape(-1, nf, 3)
+        rho = np.concatenate([r, np.ones((*r.shape[:2], 1))], -1) * contact[..., None]
+        meta = LogMeta(robot="", joint_names=(), feet=self.feet)
+        F = blk(field_columns("grf", meta)).reshape(-1, nf, 3) * contact[..., None]
+        return SRBSamples(e, rho, F, contact, x0[:, 2])
 
     # -- per-sample quantities ------------------------------------------------------
     def samples(self, frame: pd.DataFrame) -> SRBSamples:
         """State errors, lever arms and forces of a batch of log rows.
 
-        Stance is the controller's contact plan (``ctrl.contact_plan.<foot>``) when
-        the log has it (the commanded forces follow the plan, not the measured
+        A convex-MPC log (``ctrl.mpc.x0.*``, ``r.*``, ``contact.0.*``, ``inertia_w.*``,
+        ``mass``) is read from the MPC's own solve inputs (:meth:`_mpc_samples`).
+        Otherwise stance is the controller's contact plan (``ctrl.contact_plan.<foot>``)
+        when the log has it (the commanded forces follow the plan, not the measured
         contact), else the ``contact`` flags.
 
         The reference is the MPC's (``ctrl.mpc.ref.0.<roll..vz>`` columns, the convex
@@ -298,6 +343,8 @@ class SRBModel:
         nf = len(self.feet)
         names = list(frame.columns)
         blk = _Block(frame, self.columns(names))
+        if all(c in blk.idx for c in self._mpc_columns()):
+            return self._mpc_samples(blk)
         R = quat_to_rot(blk(field_columns("base_quat", meta)))
         Theta = euler_zyx(R)
         off_w = R @ self.com_offset_body
@@ -335,7 +382,7 @@ class SRBModel:
         rho = np.concatenate([feet - com[:, None, :], np.ones((*feet.shape[:2], 1))], -1)
         rho *= contact[..., None]
         F = blk(field_columns("grf", meta)).reshape(-1, nf, 3) * contact[..., None]
-        return SRBSamples(e, rho, F, contact)
+        return SRBSamples(e, rho, F, contact, Theta[:, 2])
 
     # -- linearisation --------------------------------------------------------------
     @staticmethod

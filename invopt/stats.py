@@ -260,8 +260,7 @@ class SRBStats:
     def update(self, model: SRBModel, frame: pd.DataFrame) -> SRBStats:
         """Add a batch of log rows in place; return ``self``."""
         s = model.samples(frame)
-        yaw = s.e[:, 2] if not _has_ref(frame) else _yaw(frame)
-        return self.update_samples(s.e, s.rho, s.F, s.contact, yaw)
+        return self.update_samples(s.e, s.rho, s.F, s.contact, s.yaw)
 
     def __add__(self, other: SRBStats) -> SRBStats:
         if (self.n, self.n_feet) != (other.n, other.n_feet):
@@ -309,19 +308,6 @@ class SRBStats:
             self.n_stance / self.count,
             float(np.arctan2(self.yaw_cs[1], self.yaw_cs[0])),
         )
-
-
-def _has_ref(frame: pd.DataFrame) -> bool:
-    from invopt.models import REF_PREFIX
-
-    return REF_PREFIX + "yaw" in frame.columns
-
-
-def _yaw(frame: pd.DataFrame) -> np.ndarray:
-    from invopt.models import euler_zyx, quat_to_rot
-
-    q = frame[["base_quat.w", "base_quat.x", "base_quat.y", "base_quat.z"]].to_numpy(float)
-    return euler_zyx(quat_to_rot(q))[:, 2]
 
 
 def stream(
