@@ -106,3 +106,32 @@ def test_joint_model_matches_pinocchio_dynamics():
         JointModel.from_pinocchio(model, joint_names=["nope"])
     with pytest.raises(ShapeError, match=r"expected \(6,\), found \(2,\) for q0"):
         JointModel.from_pinocchio(model, np.zeros(2))
+
+
+def test_mpc_solve_inputs_give_the_same_samples():
+    from invopt.models import MPC_PREFIX, MPC_STATE_NAMES
+
+    log, _ = go2_srb_log(100, seed=8, gait="trot")
+    srb = SRBModel.from_meta(log.meta)
+    ref = srb.samples(log.frame)
+    R = quat_to_rot(log.field("base_quat"))
+    off = R @ srb.com_offset_body
+    w = log.field("base_ang_vel")
+    com = log.field("base_pos") + off
+    x0 = np.hstack([euler_zyx(R), com, w, log.field("base_lin_vel") + np.cross(w, off)])
+    frame = log.frame.copy()
+    for i, s in enumerate(MPC_STATE_NAMES):
+        frame[f"{MPC_PREFIX}x0.{s}"] = x0[:, i]
+    r = log.field("foot_pos") - com[:, None]
+    I_w = R @ srb.inertia_body @ np.swapaxes(R, 1, 2)
+    for f, foot in enumerate(srb.feet):
+        frame[f"{MPC_PREFIX}contact.0.{foot}"] = log.field("contact")[:, f].astype(float)
+        for a, ax in enumerate("xyz"):
+            frame[f"{MPC_PREFIX}r.{foot}.{ax}"] = r[:, f, a]
+    for i in range(3):
+        for j in range(3):
+            frame[f"{MPC_PREFIX}inertia_w.{i}{j}"] = I_w[:, i, j]
+    frame[f"{MPC_PREFIX}mass"] = srb.mass
+    mpc = srb.samples(frame)
+    for name in ("e", "rho", "F", "contact", "yaw"):
+        assert np.allclose(getattr(mpc, name), getattr(ref, name), atol=1e-9), name
