@@ -79,15 +79,20 @@ class CommandFilter:
     def __init__(self, config: CommandConfig, dt: float) -> None:
         self.config = config.validate()
         self.step_max = np.array([config.max_accel, config.max_accel, config.max_yaw_accel]) * dt
-        self.value = np.zeros(3)
+        self._step_max = self.step_max.tolist()
+        self._constant = (config.vx, config.vy, config.yaw_rate)
+        self.reset()
 
     def reset(self) -> None:
         """Back to a zero command."""
         self.value = np.zeros(3)
+        self._value = [0.0, 0.0, 0.0]
 
     def __call__(self, t: float) -> np.ndarray:
         """Filtered command at time ``t`` (call once per tick)."""
-        target = command_at(self.config, t)
-        step = np.minimum(np.maximum(target - self.value, -self.step_max), self.step_max)
-        self.value = self.value + step
+        target = command_at(self.config, t).tolist() if self.config.schedule else self._constant
+        v, m = self._value, self._step_max
+        for i in range(3):  # three scalars: Python floats, the same IEEE arithmetic as arrays
+            v[i] = v[i] + min(max(target[i] - v[i], -m[i]), m[i])
+        self.value = np.array(v)
         return self.value.copy()

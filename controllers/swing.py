@@ -97,18 +97,43 @@ def swing_trajectory(
     p0 = np.asarray(p0, float)
     pf = np.asarray(pf, float)
     phase = np.asarray(phase, float)
-    # one smoothstep over both phases: x-y (phi) and z (2 phi, or 2 phi - 1 after the apex)
-    first = phase < 0.5
-    both = np.empty((2, *phase.shape))
-    both[0] = phase
-    both[1] = 2.0 * phase - ~first  # 2 phi - 1 where phi >= 1/2
-    (s, sz), (ds, dsz) = smoothstep(both)
-    d = pf - p0
-    p = p0 + s[..., None] * d
-    v = (ds / duration)[..., None] * d
+    if p0.shape == pf.shape and p0.shape[:-1] == phase.shape and duration.ndim == 0:
+        shape = p0.shape  # the stack's case: (4, 3), (4, 3), (4,), scalar
+        T = duration.item()
+        rows = [_swing_row(a, b, phi, T, height) for a, b, phi in zip(
+            p0.reshape(-1, 3).tolist(), pf.reshape(-1, 3).tolist(),
+            phase.reshape(-1).tolist(), strict=True)]
+    else:
+        shape = np.broadcast_shapes(p0.shape, pf.shape, (*phase.shape, 3),
+                                    (*duration.shape, 3))
+        rows = [_swing_row(a, b, phi, T, height) for a, b, phi, T in zip(
+            np.broadcast_to(p0, shape).reshape(-1, 3).tolist(),
+            np.broadcast_to(pf, shape).reshape(-1, 3).tolist(),
+            np.broadcast_to(phase, shape[:-1]).reshape(-1).tolist(),
+            np.broadcast_to(duration, shape[:-1]).reshape(-1).tolist(), strict=True)]
+    # a few legs per call: Python floats per row beat whole-array NumPy operations
+    out = np.array(rows).reshape(-1, 6)
+    return out[:, :3].reshape(shape), out[:, 3:].reshape(shape)
+
+
+def _smoothstep(phi: float) -> tuple[float, float]:
+    phi = min(max(phi, 0.0), 1.0)
+    return phi * phi * (3.0 - 2.0 * phi), 6.0 * phi * (1.0 - phi)
+
+
+def _swing_row(p0: list[float], pf: list[float], phi: float, T: float, h: float
+               ) -> tuple[float, ...]:
+    """Position and velocity (6 floats) of one swing (module docstring)."""
+    h = float(h)
+    s, ds = _smoothstep(phi)
+    dx, dy, dz = pf[0] - p0[0], pf[1] - p0[1], pf[2] - p0[2]
+    rate = ds / T
     # z: first half rises by h from p0_z, second half falls from p0_z + h to pf_z.
-    base = np.where(first, p0[..., 2], p0[..., 2] + height)
-    span = np.where(first, height, d[..., 2] - height)
-    p[..., 2] = base + sz * span
-    v[..., 2] = 2.0 * dsz * span / duration
-    return p, v
+    if phi < 0.5:
+        sz, dsz = _smoothstep(2.0 * phi)
+        base, span = p0[2], h
+    else:
+        sz, dsz = _smoothstep(2.0 * phi - 1.0)
+        base, span = p0[2] + h, dz - h
+    return (p0[0] + s * dx, p0[1] + s * dy, base + sz * span,
+            rate * dx, rate * dy, 2.0 * dsz * span / T)

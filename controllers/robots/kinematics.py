@@ -72,20 +72,18 @@ class PinocchioKinematics:
         self._leg_flat = (np.arange(4)[:, None, None] * 3 * nv
                           + np.arange(3)[None, :, None] * nv + leg_v[:, None, :])
         self._lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-        size = 13 + 2 * len(robot.joint_names)  # base pose and twist, q, dq
-        self._key = np.full(size, np.nan)
-        self._new_key = np.empty(size)
+        self._buffer = np.empty(13 + 2 * len(robot.joint_names))  # pose, twist, q, dq
+        self._key = b""
         self._last: Kinematics | None = None
 
     def __call__(self, state: RobotState) -> Kinematics:
         """Evaluate all quantities at ``state`` (cached when the state repeats)."""
-        key = self._new_key
         np.concatenate((state.base_pos, state.base_quat, state.base_lin_vel,
-                        state.base_ang_vel, state.q, state.dq), out=key)
-        if self._last is not None and np.array_equal(key, self._key):
-            return self._last
-        self._last = self._evaluate(state)
-        self._key, self._new_key = key, self._key
+                        state.base_ang_vel, state.q, state.dq), out=self._buffer)
+        key = self._buffer.tobytes()  # the exact values (bit patterns)
+        if self._last is None or key != self._key:
+            self._last = self._evaluate(state)
+            self._key = key
         return self._last
 
     def _evaluate(self, state: RobotState) -> Kinematics:

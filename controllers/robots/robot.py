@@ -180,14 +180,14 @@ class Robot:
 
     def pin_q_v(self, state: RobotState) -> tuple[np.ndarray, np.ndarray]:
         """Pinocchio ``(q (19,), v (18,))``: xyzw quaternion, base-frame base twist."""
-        q, v = np.zeros(19), np.zeros(18)
+        q, v = np.empty(19), np.empty(18)
         quat = np.asarray(state.base_quat, float)
-        R = quat_to_rot(quat)
+        Rt = quat_to_rot(quat).T
         q[0:3] = state.base_pos
         q[3:6], q[6] = quat[1:4], quat[0]
         q[self.pin_q_idx] = state.q
-        v[0:3] = R.T @ np.asarray(state.base_lin_vel, float)
-        v[3:6] = R.T @ np.asarray(state.base_ang_vel, float)
+        v[0:3] = Rt @ np.asarray(state.base_lin_vel, float)
+        v[3:6] = Rt @ np.asarray(state.base_ang_vel, float)
         v[self.pin_v_idx] = state.dq
         return q, v
 
