@@ -398,6 +398,7 @@ class _ArrowBatch:
         cols = [batch.column(i).to_numpy(zero_copy_only=False) for i in range(batch.num_columns)]
         self.arr = np.column_stack(cols).astype(float, copy=False)
         self._idx = {c: i for i, c in enumerate(self.columns)}
+        self.finite = bool(np.isfinite(self.arr).all())  # checked in the decoding thread
 
     def __len__(self) -> int:
         return len(self.arr)
@@ -421,6 +422,10 @@ def _checked(batches: Iterable[pd.DataFrame]):
     start = 0
     for b in batches:
         if isinstance(b, _ArrowBatch):
+            if b.finite:
+                yield start, b
+                start += len(b)
+                continue
             names, values = b.columns, b.arr
         else:
             numeric = b.select_dtypes(include="number")

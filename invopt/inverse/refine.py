@@ -107,9 +107,14 @@ class SRBResidual:
         self.Omega = pinv @ W
         self.const = float(stats.FF.sum() - np.sum(self.Omega**2))
         self.k, self.n_extra, self.g0 = k, 6, np.asarray(g0, dtype=float)
+        # Phi_b = L_R^T (I x J_b)^T, (3, rank, 6k): Y(m)[:, b] = Phi_b m
+        self.Phi = np.einsum("ri,bji->brj", self.LR.T, self.IJ, optimize=True)
 
     def Y(self, m: np.ndarray) -> np.ndarray:
-        return np.einsum("ri,bij,j->rb", self.LR.T, np.swapaxes(self.IJ, 1, 2), m, optimize=True)
+        """:math:`Y` (rank, 3) of ``m`` (6k,), or (p, rank, 3) of a stack ``m`` (p, 6k)."""
+        if m.ndim == 1:
+            return (self.Phi @ m).T
+        return np.einsum("brj,pj->prb", self.Phi, m, optimize=True)
 
     def ssr_axes(self, stats: SRBStats, G: np.ndarray, g: np.ndarray, D: np.ndarray) -> np.ndarray:
         """Residual sum of squares per force axis (x, y, z)."""
@@ -125,16 +130,14 @@ class SRBResidual:
         m = np.concatenate([(-G).ravel(order="F"), g])
         Y = self.Y(m)
         r = (Y @ D.T - self.Omega).ravel()
-        cols = []
-        for dGj, dDj in zip(dG, dD, strict=True):
-            dm = np.concatenate([(-dGj).ravel(order="F"), np.zeros(6)])
-            cols.append((self.Y(dm) @ D.T + Y @ dDj.T).ravel())
-        extra = []
-        for i in range(6):
-            dm = np.zeros(len(m))
-            dm[-6 + i] = 1.0
-            extra.append((self.Y(dm) @ D.T).ravel())
-        return r, np.array(cols).T, np.array(extra).T
+        dG = np.asarray(dG)
+        dm = np.zeros((len(dG), len(m)))
+        dm[:, : -6] = -np.swapaxes(dG, 1, 2).reshape(len(dG), -1)  # column-major vec
+        dY = self.Y(dm) @ D.T + np.einsum("rb,pab->pra", Y, np.asarray(dD), optimize=True)
+        ext = np.zeros((6, len(m)))
+        ext[:, -6:] = np.eye(6)
+        extra = self.Y(ext) @ D.T
+        return r, dY.reshape(len(dG), -1).T, extra.reshape(6, -1).T
 
     def initial_extra(self) -> np.ndarray:
         return self.g0.copy()
