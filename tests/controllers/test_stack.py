@@ -190,7 +190,10 @@ def test_logged_plans_satisfy_the_inverse_kkt_conditions_of_the_true_weights(tro
         stats.add(*kkt_matrix(qp, row[cols].to_numpy(float)[qp.columns], 1e-6))
     theta = np.append(cfg.state_weights, cfg.force_weight)
     rel = theta @ stats.sigma @ theta / (theta @ stats.gram @ theta)
-    assert abs(rel) <= 1e-10  # zero to round-off
+    # zero to round-off: theta' Sigma theta from the summed 13 x 13 statistics has a float
+    # floor near 1e-10 here (between -9e-12 and 1.5e-10 across bit-level changes of the
+    # pipeline; the direct sum of |P D theta|^2 is ~1e-24 of sum |D theta|^2)
+    assert abs(rel) <= 1e-9
     other = theta.copy()
     other[5] *= 2.0  # z weight doubled
     assert other @ stats.sigma @ other / (other @ stats.gram @ other) > 0.1
