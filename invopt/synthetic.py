@@ -295,10 +295,8 @@ def go2_srb_log(
     truth : dict
         ``weights`` (15,), ``tau``, ``G`` (6, 12), ``names``.
     """
-    from scipy.linalg import expm
 
-    from invopt.log import Log, LogMeta
-    from invopt.stats import SRBStats
+    from invopt.log import Log
 
     if gait not in ("stand", "trot"):
         raise ShapeError(f"gait must be 'stand' or 'trot', found {gait!r}")
@@ -312,59 +310,85 @@ def go2_srb_log(
         phase = (np.arange(n_samples) * dt // 0.13).astype(int) % 2 == 0
         contact[:, [0, 3]] = phase[:, None]
         contact[:, [1, 2]] = ~phase[:, None]
-    H3 = np.diag(w[12:])
+    e = _srb_states(srb, feet_rel, contact, w, dt, noise_scale, rng)
+    x_ref = np.array([0, 0, 0, 0, 0, z0, 0, 0, 0, 0, 0, 0], dtype=float)
+    com = x_ref[3:6] + e[:, 3:6]
+    feet_w = np.broadcast_to(feet_rel + x_ref[3:6], (n_samples, 4, 3))
+    rho = np.concatenate([feet_w - com[:, None], np.ones((n_samples, 4, 1))], -1)
+    rho *= contact[..., None]
+    F, G = _srb_forces(srb, e, rho, contact, w, tau, 4.0 if gait == "stand" else 2.0)
+    std = np.array([F[contact[:, f], f].std(0) for f in range(4)])
+    F = (F + force_noise * std * rng.standard_normal(F.shape)) * contact[..., None]
+    meta, fields = _srb_fields(srb, e, com, feet_w, contact, F, dt)
+    meta = dataclasses.replace(
+        meta, seed=seed, extra={"gait": gait, "tau": tau, "force_noise": force_noise}
+    )
+    ref = {
+        REF_PREFIX + s: np.full(n_samples, v0) for s, v0 in zip(MPC_STATE_NAMES, x_ref, strict=True)
+    }
+    truth = {"weights": w, "tau": tau, "G": G, "names": (*MPC_STATE_NAMES, "fx", "fy", "fz")}
+    return Log.from_arrays(meta, fields, extra=ref), truth
+
+
+def _srb_states(srb, feet_rel, contact, w, dt, noise_scale, rng) -> np.ndarray:
+    """Model-coordinate states of a stiff undiscounted LQR loop with process noise (the
+    excitation only: the logged forces follow the true policy, see :func:`_srb_forces`)."""
+    from scipy.linalg import expm
+
     lin0 = srb.linearise(feet_rel, contact.mean(0), 0.0)
-    H_F = np.kron(np.eye(4), H3)
-    # the excitation loop (states only; the logged forces follow the true policy below) is a
-    # stiff undiscounted LQR, so that the states stay near the stance whatever the weights
     H_sim = lin0.T.T @ np.diag(w[:12] + np.array([10.0] * 6 + [1.0] * 6)) @ lin0.T
-    _, K0 = care(lin0.A, lin0.B, H_sim, H_F, None)
+    _, K0 = care(lin0.A, lin0.B, H_sim, np.kron(np.eye(4), np.diag(w[12:])), None)
     # process noise per sqrt(10 ms): rad, m, N m s, N s
     scale = noise_scale * np.array(
         [0.002, 0.002, 0.002, 0.001, 0.001, 0.001, 0.005, 0.01, 0.005, 0.2, 0.2, 0.2]
     )
-    e = _ar1(
-        expm((lin0.A - lin0.B @ K0) * dt),
-        rng.standard_normal((n_samples, 12)) * scale * np.sqrt(dt / 0.01),
-    )
-    x_ref = np.array([0, 0, 0, 0, 0, z0, 0, 0, 0, 0, 0, 0], dtype=float)
+    noise = rng.standard_normal((len(contact), 12)) * scale * np.sqrt(dt / 0.01)
+    return _ar1(expm((lin0.A - lin0.B @ K0) * dt), noise)
+
+
+def _srb_forces(srb, e, rho, contact, w, tau, feet_in_stance):
+    """Forces of the true reward's Q-gradient policy, :math:`F_f = H_3^{-1} B_f^T (g - G e)`,
+    with :math:`G` from the CARE linearised exactly as the estimator does (the mean
+    stance lever arms, contact fractions and yaw of these samples)."""
+    from invopt.stats import SRBStats
+
+    n = len(e)
+    H3 = np.diag(w[12:])
+    stats = SRBStats.zeros().update_samples(e, rho, np.zeros((n, 4, 3)), contact, e[:, 2])
+    lin = srb.linearise(*stats.nominal())
+    P, _ = care(lin.A, lin.B, lin.T.T @ np.diag(w[:12]) @ lin.T, np.kron(np.eye(4), H3), tau)
+    G = P[6:]
+    g = np.zeros(6)
+    g[5] = w[14] * srb.mass * GRAVITY / feet_in_stance
+    Bf = np.concatenate([skew(rho[..., :3]), np.broadcast_to(np.eye(3), (n, 4, 3, 3))], -2)
+    F = np.einsum("ab,nfcb,nc->nfa", np.linalg.inv(H3), Bf, g - e @ G.T, optimize=True)
+    return F * contact[..., None], G
+
+
+def _srb_fields(srb, e, com, feet_w, contact, F, dt):
+    """Log metadata and fields of SRB states ``e`` (model coordinates)."""
+    from invopt.log import LogMeta
+
+    n = len(e)
     R = _rot_zyx(e[:, :3])
-    com = x_ref[3:6] + e[:, 3:6]
     I_w = R @ srb.inertia_body @ np.swapaxes(R, 1, 2)
     omega = np.linalg.solve(I_w, e[:, 6:9][..., None])[..., 0]
     v = e[:, 9:] / srb.mass
     off_w = R @ srb.com_offset_body
-    feet_w = np.broadcast_to(feet_rel + x_ref[3:6], (n_samples, 4, 3))
-    rho = (
-        np.concatenate([feet_w - com[:, None], np.ones((n_samples, 4, 1))], -1) * contact[..., None]
-    )
-    stats = SRBStats.zeros().update_samples(e, rho, np.zeros((n_samples, 4, 3)), contact, e[:, 2])
-    lin = srb.linearise(*stats.nominal())
-    P, _ = care(lin.A, lin.B, lin.T.T @ np.diag(w[:12]) @ lin.T, H_F, tau)
-    G = P[6:]
-    g = np.zeros(6)
-    g[5] = w[14] * srb.mass * GRAVITY / (4.0 if gait == "stand" else 2.0)
-    Bf = np.concatenate([skew(rho[..., :3]), np.broadcast_to(np.eye(3), (n_samples, 4, 3, 3))], -2)
-    F = np.einsum("ab,nfcb,nc->nfa", np.linalg.inv(H3), Bf, g - e @ G.T, optimize=True)
-    F *= contact[..., None]
-    std = np.array([F[contact[:, f], f].std(0) for f in range(4)])
-    F = (F + force_noise * std * rng.standard_normal(F.shape)) * contact[..., None]
     meta = LogMeta(
         robot="go2",
         joint_names=GO2_JOINTS,
         controller="synthetic-srb-lqr",
-        seed=seed,
         source_format="synthetic",
         mass=srb.mass,
         inertia_body=tuple(srb.inertia_body.ravel()),
         com_offset_body=tuple(srb.com_offset_body),
         commands_grf=True,
         control_hz=1.0 / dt,
-        extra={"gait": gait, "tau": tau, "force_noise": force_noise},
     )
-    zeros = np.zeros((n_samples, 12))
+    zeros = np.zeros((n, 12))
     fields = {
-        "t": np.arange(n_samples) * dt,
+        "t": np.arange(n) * dt,
         "base_pos": com - off_w,
         "base_quat": _quat(R),
         "base_lin_vel": v - np.cross(omega, off_w),
@@ -376,11 +400,7 @@ def go2_srb_log(
         "contact": contact,
         "grf": F,
     }
-    ref = {
-        REF_PREFIX + s: np.full(n_samples, v0) for s, v0 in zip(MPC_STATE_NAMES, x_ref, strict=True)
-    }
-    truth = {"weights": w, "tau": tau, "G": G, "names": (*MPC_STATE_NAMES, "fx", "fy", "fz")}
-    return Log.from_arrays(meta, fields, extra=ref), truth
+    return meta, fields
 
 
 def joint_log(
