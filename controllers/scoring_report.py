@@ -68,7 +68,7 @@ def _closed_loop_entries(ev: dict[str, Any]) -> list[score.Entry]:
     return entries
 
 
-def _qgradient_entry(qg: dict[str, Any], label: str = "") -> score.Entry:
+def _qgradient_entry(qg: dict[str, Any], label: str = "", command: str = "") -> score.Entry:
     name = "Q-gradient controller (closed loop" + (f", {label})" if label else ")")
     if "reason" in qg:
         return score.Entry(name, None, "", qg["reason"])
@@ -78,7 +78,7 @@ def _qgradient_entry(qg: dict[str, Any], label: str = "") -> score.Entry:
     return score.Entry(
         name, round(ratio, 4) if math.isfinite(ratio) else None, "x velocity error",
         f"the controller the fitted Q function defines (friction-cone QP per tick, same gait, "
-        f"footsteps, swing, scenario and seed) {fell}; mean velocity error "
+        f"footsteps, swing, scenario and seed{command}) {fell}; mean velocity error "
         f"{qg['vel_err']:.3g} m/s vs the original's {qg['vel_err_original']:.3g} m/s"
         f"{' (the original fell)' if qg.get('original_fell') else ''}, height error "
         f"{qg['height_err']:.3g} m vs {qg['height_err_original']:.3g} m (from t = settle); "
@@ -90,8 +90,9 @@ def _qgradient_entries(qg: dict[str, Any]) -> list[score.Entry]:
     out = [_qgradient_entry(qg)]
     for extra in qg.get("extra", []):
         vx, vy, w = extra["command"]
-        out.append(_qgradient_entry(extra, f"command x{extra['factor']:g}: vx {vx:g} m/s, "
-                                           f"vy {vy:g} m/s, yaw rate {w:g} rad/s"))
+        out.append(_qgradient_entry(extra, f"{extra['factor']:g}x command",
+                                    f"; command vx {vx:g} m/s, vy {vy:g} m/s, yaw rate "
+                                    f"{w:g} rad/s"))
     return out
 
 

@@ -37,8 +37,8 @@ def test_score_mpc_writes_the_three_files(mpc_score):
     card = json.loads((out / "scorecard.json").read_text())
     names = [e["criterion"] for e in card["scorecard"]]
     assert names[:-1] == list(CRITERIA)
-    assert names[-1] == ("Q-gradient controller (closed loop, command x0.5: vx 0.25 m/s, "
-                         "vy 0 m/s, yaw rate 0 rad/s)")
+    assert names[-1] == "Q-gradient controller (closed loop, 0.5x command)"
+    assert "command vx 0.25 m/s" in card["scorecard"][-1]["method"]
     assert card["qgradient"]["extra"][0]["command"] == [0.25, 0.0, 0.0]
     assert card["model"] == "single rigid body" and card["model_key"] == "srb"
     assert card["resimulated"] is True
@@ -135,3 +135,32 @@ def test_doubling_the_height_weight_raises_the_recovered_height_weight(go2):
                                 "vx", "vy", "vz")]
         shares.append(W["z"] / sum(state))
     assert shares[1] > shares[0], shares
+
+
+def test_fitted_q_gradient_trots_at_half_and_full_speed(go2):
+    """Issue 5 acceptance: fit the MPC's 10 s trot at 1 m/s; the fitted policy explains
+    >= 80 % of the stance-force variance, and the Q-gradient controller of the fitted Q
+    trots 10 s at 0.5 and 1.0 m/s without falling, velocity error <= 1.5x the MPC's."""
+    from controllers.evaluation import trial_metrics
+    from controllers.qgradient import QFunction, QGradientController
+    from controllers.registry import get_entry
+    from controllers.sim import SimConfig, Simulator
+    from invopt.inverse.estimator import InverseLQR
+
+    entry = get_entry("mpc")
+    base = entry.default_config(go2)
+    sim = SimConfig(duration=10.0, initial="stand")
+    trot = entry.apply_command(base, vx=1.0)
+    mpc_logs = {1.0: Simulator(go2, sim).run(entry.make(go2, trot)).log}
+    est = InverseLQR(model="srb").fit(mpc_logs[1.0])
+    assert est.r2_ >= 0.8, est.r2_
+    qf = QFunction.from_estimator(est)
+    for vx in (0.5, 1.0):
+        config = entry.apply_command(base, vx=vx)
+        if vx not in mpc_logs:
+            mpc_logs[vx] = Simulator(go2, sim).run(entry.make(go2, config)).log
+        q = Simulator(go2, sim).run(QGradientController(go2, config, qf))
+        assert not q.fell, (vx, q.log.meta.fall)
+        e_q = trial_metrics(q.log, go2, config, None, 1.0)[0]
+        e_m = trial_metrics(mpc_logs[vx], go2, config, None, 1.0)[0]
+        assert e_q <= 1.5 * e_m, (vx, e_q, e_m)
