@@ -119,7 +119,8 @@ def _optimality(est: Any, run: Any, qg: dict[str, Any], s: Any) -> tuple[list, d
            "from the discounted CARE of the recovered weights, both on the linearised "
            f"{MODEL_NAMES[est.model_.name]} model; S = second moment of the logged state "
            "errors")
-    return score.optimality_entries(sim, sim_how, gap, how), gap
+    dt = 1.0 / run.log.meta.control_hz if run.log.meta.control_hz else None
+    return score.optimality_entries(sim, sim_how, gap, how, est.tau_, dt), gap
 
 
 def _traces(est: Any, run: Any, s: Any, F_hat: np.ndarray, qg: dict[str, Any]):
@@ -168,7 +169,9 @@ def _fitted(run: Any, est: Any, ev: dict[str, Any], qg: dict[str, Any]) -> dict[
     model = MODEL_NAMES[est.model_.name]
     reward_class = _reward_class(est)
     entries = _closed_loop_entries(ev)
-    entries.insert(1, score.horizon_entry(est.tau_, f"fitted on the {model} model"))
+    hz = run.log.meta.control_hz
+    entries.insert(1, score.horizon_entry(est.tau_, f"fitted on the {model} model",
+                                          1.0 / hz if hz else None))
     entries.append(score.simplicity_entry(est.r2_, rows, est.explained_,
                                           est.family_dimension_))
     entries.append(_efficiency(run.log))

@@ -202,10 +202,16 @@ def stability_entry(survival_rate: float, tracking_error: float, tracking: str,
                  f"{tracking_error:.3g} {unit}; {how}", passed=bool(survival_rate >= 1.0))
 
 
-def horizon_entry(tau: float | None, how: str) -> Entry:
-    """Long-term evaluation: the fitted discount time constant."""
+def horizon_entry(tau: float | None, how: str, dt: float | None = None) -> Entry:
+    """Long-term evaluation: the fitted discount time constant (``dt``: control period;
+    a tau below it is flagged as degenerate, the reward then only sees the next tick)."""
     if tau is None or not math.isfinite(tau):
         return Entry("long-term evaluation", None, "s", f"tau not estimated; {how}")
+    if dt is not None and tau < dt:
+        return Entry("long-term evaluation", float(tau), "s",
+                     f"degenerate: tau is below the {dt * 1e3:.3g} ms control period, so the "
+                     f"fit found no horizon (a failed or poorly excited fit); {how}",
+                     passed=False)
     return Entry("long-term evaluation", float(tau), "s",
                  f"discount time constant tau (gamma = exp(-dt/tau)) that best explains the "
                  f"forces; {how}")
@@ -253,14 +259,20 @@ def efficiency_entry(compute_time: np.ndarray | None, control_hz: float | None) 
 
 
 def optimality_entries(simulated: Mapping[str, float] | None, sim_how: str,
-                       analytic: Mapping[str, float] | None, analytic_how: str) -> list[Entry]:
+                       analytic: Mapping[str, float] | None, analytic_how: str,
+                       tau: float | None = None, dt: float | None = None) -> list[Entry]:
     """The two optimality lines: in simulation and on the linearised model.
 
     ``simulated`` holds ``J_controller`` and ``J_optimal`` (discounted returns, <= 0);
     ``analytic`` is the output of :func:`analytic_gap`. ``None``: not measured, the
-    ``*_how`` text says why.
+    ``*_how`` text says why. A ``tau`` below the control period ``dt`` makes the
+    simulated returns one-tick rewards: then not measured.
     """
     out = []
+    if simulated is not None and tau is not None and dt is not None and tau < dt:
+        simulated, sim_how = None, (f"not measured: tau = {tau:.3g} s is below the "
+                                    f"{dt * 1e3:.3g} ms control period, so the discounted "
+                                    "returns would weigh the first tick only")
     if simulated is None:
         out.append(Entry("optimality (simulation)", None, "", sim_how))
     else:

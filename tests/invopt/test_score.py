@@ -119,3 +119,8 @@ def test_entries_numbers_and_not_measured():
     assert opt[0].value == pytest.approx(0.2) and opt[1].value == pytest.approx(0.1)
     assert score.horizon_entry(None, "x").value is None
     assert score.horizon_entry(0.25, "x").value == 0.25
+    tiny = score.horizon_entry(1e-200, "x", dt=0.002)
+    assert tiny.passed is False and "below the 2 ms control period" in tiny.method
+    deg = score.optimality_entries({"J_controller": -1.0, "J_optimal": -1e-30}, "sim", None,
+                                   "lin", tau=1e-200, dt=0.002)
+    assert deg[0].value is None and "weigh the first tick only" in deg[0].method
