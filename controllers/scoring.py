@@ -240,14 +240,17 @@ def _score(run: _Run, out: Path, settings: ScoreSettings, progress: Progress) ->
         fit_error = f"{type(exc).__name__}: {exc}"
         progress(4, f"the fit failed; the report says why ({fit_error[:80]}...)")
     run.timings["fit"] = time.perf_counter() - start
-    progress(5, "running the Q-gradient controller in closed loop ...")
     start = time.perf_counter()
-    qg: dict[str, Any] = {"reason": "no reward was fitted"}
-    if est is not None:
+    skip = _qg_skip(run, est, settings)
+    qg: dict[str, Any] = {"reason": skip or ""}
+    if skip is None:
+        progress(5, "running the Q-gradient controller in closed loop ...")
         try:
             qg = _qgradient(run, est, settings)
         except InvoptError as exc:  # a fit whose Q function cannot drive the robot
             qg = {"reason": f"the Q-gradient controller could not run: {exc}"}
+    else:
+        progress(5, f"Q-gradient controller not run: {skip}")
     run.timings["qgradient"] = time.perf_counter() - start
     progress(6, f"writing the reports to {out} ...")
     start = time.perf_counter()
@@ -297,16 +300,23 @@ def _fit(run: _Run, settings: ScoreSettings) -> Any:
                       pin_model=pin_model).fit(run.log)
 
 
+def _qg_skip(run: _Run, est: Any, settings: ScoreSettings) -> str | None:
+    """Why the Q-gradient controller is not run (``None``: it is)."""
+    if est is None:
+        return "no reward was fitted"
+    if est.model_.name != "srb":
+        return ("the Q-gradient controller is defined on the single-rigid-body model "
+                "(ground-reaction forces); not run for a joint-space fit")
+    if not settings.qgradient:
+        return "the Q-gradient run was switched off for this run"
+    if run.controller is None or run.config is None:
+        return f"log only: {run.resim_reason}"
+    return None
+
+
 def _qgradient(run: _Run, est: Any, settings: ScoreSettings) -> dict[str, Any]:
     """Closed-loop Q-gradient runs: the same scenario (and both returns), then the
     command scaled by each of ``settings.qgradient_factors`` (both controllers)."""
-    if est.model_.name != "srb":
-        return {"reason": "the Q-gradient controller is defined on the single-rigid-body "
-                          "model (ground-reaction forces); not run for a joint-space fit"}
-    if not settings.qgradient:
-        return {"reason": "the Q-gradient run was switched off for this run"}
-    if run.controller is None or run.config is None:
-        return {"reason": f"log only: {run.resim_reason}"}
     from controllers.qgradient import QFunction
 
     qf = QFunction.from_estimator(est)

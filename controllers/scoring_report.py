@@ -69,7 +69,7 @@ def _closed_loop_entries(ev: dict[str, Any]) -> list[score.Entry]:
 
 
 def _qgradient_entry(qg: dict[str, Any], label: str = "", command: str = "") -> score.Entry:
-    name = "Q-gradient controller (closed loop" + (f", {label})" if label else ")")
+    name = "Q-gradient controller" + (f", {label}" if label else "")
     if "reason" in qg:
         return score.Entry(name, None, "", qg["reason"])
     ratio = qg["vel_err"] / qg["vel_err_original"] if qg["vel_err_original"] > 0 else math.nan
@@ -202,7 +202,7 @@ def _unfitted(run: Any, model_key: str, ev: dict[str, Any], reason: str) -> dict
     entries += [score.Entry("simplicity", None, "R^2", why), _efficiency(run.log),
                 score.Entry("optimality (simulation)", None, "", why),
                 score.Entry("optimality (linearised model)", None, "", why),
-                score.Entry("Q-gradient controller (closed loop)", None, "", why)]
+                score.Entry("Q-gradient controller", None, "", why)]
     height = reference_height(run.robot, run.config) if run.robot is not None else None
     fields = dict(
         model=model, reward_class="diagonal H_X and H_F (fit failed)",

@@ -16,7 +16,7 @@ TINY = EvaluationConfig(duration=1.5, settle=0.5, pushes=1, push_time=(0.8, 1.0)
                         noise_levels=(), terrains=("flat", "slope"))
 CRITERIA = ("stability", "long-term evaluation", "adaptability", "simplicity", "efficiency",
             "optimality (simulation)", "optimality (linearised model)",
-            "Q-gradient controller (closed loop)")
+            "Q-gradient controller")
 
 
 @pytest.fixture(scope="module")
@@ -37,7 +37,7 @@ def test_score_mpc_writes_the_three_files(mpc_score):
     card = json.loads((out / "scorecard.json").read_text())
     names = [e["criterion"] for e in card["scorecard"]]
     assert names[:-1] == list(CRITERIA)
-    assert names[-1] == "Q-gradient controller (closed loop, 0.5x command)"
+    assert names[-1] == "Q-gradient controller, 0.5x command"
     assert "command vx 0.25 m/s" in card["scorecard"][-1]["method"]
     assert card["qgradient"]["extra"][0]["command"] == [0.25, 0.0, 0.0]
     assert card["model"] == "single rigid body" and card["model_key"] == "srb"
@@ -98,7 +98,7 @@ def test_score_log_of_an_unregistered_controller(tmp_path, mpc_score):
     for name in ("stability", "adaptability"):
         assert by[name].value is None and by[name].method.startswith("not measured: log only")
     assert "not a registered controller" in by["stability"].method
-    assert by["Q-gradient controller (closed loop)"].value is None
+    assert by["Q-gradient controller"].value is None
     assert "log only" in by["optimality (simulation)"].method
     assert by["simplicity"].value is not None or "not measured" in by["simplicity"].method
     assert res.summary["resimulated"] is False
