@@ -6,7 +6,7 @@ For each repeat, in the same process and on the same MuJoCo model
 * ``raw``: ``mj_step(model, data, 2)`` 5000 times with the motors loaded once
   (the physics floor of the harness, no Python per tick beyond the call);
 * ``position`` / ``impedance``: the 10 s crouch-to-stand scenario of
-  ``invopt simulate`` through the harness (state conversion, Pinocchio
+  ``invopt simulate`` through the harness (state conversion, MuJoCo's logged
   kinematics, contact measurement, the controller, logging).
 
 Prints and writes ``bench/results/sim.json``: median real-time factors, the ratio

@@ -5,12 +5,15 @@ For each repeat, in one process, on the same Go2 MuJoCo model (physics 1 kHz, co
 
 * ``raw``: bare ``mj_step(model, data, 2)`` per tick (``bench/sim.py``'s floor);
 * ``harness``: the harness with a trivial controller (a fixed joint-PD command), i.e.
-  state conversion, Pinocchio kinematics, contacts and logging without a controller;
+  state conversion, the logged kinematics (MuJoCo's, from the split first physics step),
+  contacts and logging without a controller;
 * ``mpc``: the 10 s trot at 1.0 m/s of the ``mpc`` controller (gait, footholds, swing,
   one MPC solve every 13 ticks, leg control, ~500 logged values per tick).
 
 Prints and writes ``bench/results/sim_mpc.json``: median real-time factors, the ratio
-mpc / raw, the median controller step and the median MPC solve time.
+mpc / raw, the median controller step, the median MPC solve time, and the wall time per
+control tick of the MPC run split into the controller (mean ``sim.compute_time``) and
+the rest (physics, harness, logging).
 
 Run: ``OPENBLAS_NUM_THREADS=1 .venv/bin/python bench/sim_mpc.py [--repeats 3]``
 """
@@ -75,7 +78,7 @@ def main(argv: list[str] | None = None) -> dict:
     sim = Simulator(robot, SimConfig(duration=args.duration, initial="stand"))
     cfg = get_entry("mpc").apply_command(default_config("mpc", robot), gait="trot", vx=1.0)
     samples: dict[str, list[float]] = {"raw": [], "harness": [], "mpc": []}
-    step, solve, fell = [], [], False
+    step, solve, fell, tick, ctrl_mean = [], [], False, [], []
     for _ in range(args.repeats):
         samples["raw"].append(raw_rtf(sim, args.duration))
         hold = HoldController(robot)
@@ -85,6 +88,8 @@ def main(argv: list[str] | None = None) -> dict:
         samples["mpc"].append(result.real_time_factor)
         frame = result.log.frame
         step.append(float(np.median(frame["sim.compute_time"])))
+        ctrl_mean.append(float(np.mean(frame["sim.compute_time"])))
+        tick.append(result.wall_time / len(frame))
         solve.append(float(np.median(frame.loc[frame["ctrl.mpc.new_solve"] > 0.5,
                                                "ctrl.mpc.solve_time"])))
         fell |= result.fell
@@ -99,6 +104,8 @@ def main(argv: list[str] | None = None) -> dict:
         "ratio_harness_to_raw": med["harness"] / med["raw"],
         "controller_step_median_s": statistics.median(step),
         "mpc_solve_median_s": statistics.median(solve),
+        "mpc_tick_wall_median_s": statistics.median(tick),
+        "mpc_tick_controller_mean_median_s": statistics.median(ctrl_mean),
         "fell": fell,
         "target_rtf": 20.0,
         "load_average": os.getloadavg()[0],
@@ -109,7 +116,10 @@ def main(argv: list[str] | None = None) -> dict:
     print(f"raw MuJoCo RTF {med['raw']:.1f}; harness + trivial controller RTF "
           f"{med['harness']:.1f}; MPC trot RTF {med['mpc']:.1f} ({pct:.1f} % of raw); "
           f"controller step {1e6 * out['controller_step_median_s']:.0f} us, MPC solve "
-          f"{1e6 * out['mpc_solve_median_s']:.0f} us (medians); load {out['load_average']:.1f}")
+          f"{1e6 * out['mpc_solve_median_s']:.0f} us (medians); MPC tick "
+          f"{1e6 * out['mpc_tick_wall_median_s']:.0f} us wall, of which controller "
+          f"{1e6 * out['mpc_tick_controller_mean_median_s']:.0f} us (mean); "
+          f"load {out['load_average']:.1f}")
     return out
 
 

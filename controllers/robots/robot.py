@@ -37,16 +37,28 @@ __all__ = ["FEET", "Robot", "quat_to_rot"]
 FEET = ("FR", "FL", "HR", "HL")
 
 
+_LAST_ROT: tuple[bytes, np.ndarray] = (b"", np.eye(3))  # the harness and the controller
+# convert the same tick's quaternion several times: the last result is reused (as a copy)
+
+
 def quat_to_rot(quat_wxyz: np.ndarray) -> np.ndarray:
     """Rotation matrix (base to world) of a unit quaternion (w, x, y, z)."""
-    w, x, y, z = np.asarray(quat_wxyz, float).tolist()  # Python floats: same IEEE arithmetic
-    return np.array(
+    global _LAST_ROT
+    quat = np.asarray(quat_wxyz, float)
+    key = quat.tobytes()
+    last_key, last = _LAST_ROT
+    if key == last_key:
+        return last.copy()
+    w, x, y, z = quat.tolist()  # Python floats: the same IEEE arithmetic as NumPy scalars
+    R = np.array(
         [
             [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
             [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
             [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
         ]
     )
+    _LAST_ROT = (key, R)
+    return R.copy()
 
 
 class Robot:
