@@ -262,12 +262,42 @@ def _run_score(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_report(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "report",
+        help="show the verdict of a score folder or a FIT.json (and write its HTML)",
+        description="Print the verdict table of an `invopt score` folder (its scorecard.json) "
+        "or of a FIT.json of `invopt fit`; with --out, also write DIR/report.html (without "
+        "time series: those need the log, use `invopt score --log`).",
+    )
+    p.add_argument("path", metavar="DIR_or_FIT", help="score folder, scorecard.json or FIT.json")
+    p.add_argument("--out", default=None, metavar="DIR", help="write DIR/report.html too")
+    p.set_defaults(run=_run_report)
+
+
+def _run_report(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from controllers.scoring_report import report_from_file
+    from reports.console import render_console
+
+    data = report_from_file(args.path)
+    print(render_console(data), end="")
+    if args.out is not None:
+        from reports.html import write_html
+
+        Path(args.out).mkdir(parents=True, exist_ok=True)
+        print(f"written {write_html(Path(args.out) / 'report.html', data)}")
+    return 0
+
+
 COMMANDS: tuple[Callable[[argparse._SubParsersAction], None], ...] = (
     _add_simulate,
     _add_config,
     _add_import,
     _add_fit,
     _add_score,
+    _add_report,
 )
 
 

@@ -18,7 +18,7 @@ import numpy as np
 
 from invopt import score
 
-__all__ = ["write_json", "write_reports"]
+__all__ = ["report_from_file", "write_json", "write_reports"]
 
 MODEL_NAMES = {"srb": "single rigid body", "joint": "joint space"}
 
@@ -252,3 +252,75 @@ def write_reports(run: Any, est: Any, ev: dict[str, Any], qg: dict[str, Any], ou
                    qgradient={k: v for k, v in qg.items() if k != "log"})
     write_json(paths["scorecard"], summary)
     return ScoreResult(data, summary, paths, log, est)
+
+
+def _inf(value: Any) -> float:
+    return math.inf if value == "inf" else float(value)
+
+
+def _from_scorecard(card: dict[str, Any]) -> Any:
+    from reports.data import ReportData, ScoreEntry, Weight
+
+    weights = tuple(Weight(w["term"], float(w["value"]), None if w["low"] is None else
+                           _inf(w["low"]), None if w["high"] is None else _inf(w["high"]),
+                           bool(w["identified"]), w["group"]) for w in card["weights"])
+    entries = tuple(ScoreEntry(e["criterion"], e["value"], e["unit"], e["method"], e["passed"])
+                    for e in card["scorecard"])
+    return ReportData(card["title"], card["controller"], card["model"], card["reward_class"],
+                      tuple(card["verdict"]), weights, card["normalisation"], card["tau"],
+                      card["r2"], entries)
+
+
+def _from_fit(fit: dict[str, Any]) -> Any:
+    from reports.data import ReportData, ScoreEntry, Weight
+
+    rows = score.weight_rows(fit["weights"], fit["intervals"], (*fit["forces"], "fx", "fy",
+                                                                 "fz"))
+    model = MODEL_NAMES.get(fit["model"], "single rigid body")
+    reward_class = f"{fit['structure']} H_X and H_F, no state-force cross term"
+    entries = [score.horizon_entry(fit["tau"], "from FIT.json"),
+               score.simplicity_entry(fit["r2"], rows, bool(fit["explained"]),
+                                      int(fit["family_dimension"]))]
+    controller = str(fit.get("provenance", {}).get("controller", "unknown"))
+    return ReportData(f"What does {controller} optimise?", controller, model, reward_class,
+                      score.verdict(rows, model, reward_class, float(fit["r2"])),
+                      tuple(Weight(r.term, r.value, r.low, r.high, r.identified, r.group)
+                            for r in rows), fit["normalisation"], fit["tau"],
+                      min(float(fit["r2"]), 1.0),
+                      tuple(ScoreEntry(e.criterion, e.value, e.unit, e.method, e.passed)
+                            for e in entries))
+
+
+def report_from_file(path: str | Path) -> Any:
+    """The :class:`~reports.data.ReportData` of a score folder (its ``scorecard.json``),
+    a ``scorecard.json`` or a ``FIT.json`` of ``invopt fit`` (verdict, weights, tau, r2;
+    no time series: those need the log).
+
+    Raises
+    ------
+    ConfigError
+        If the path does not exist or is neither file.
+    """
+    from invopt.errors import ConfigError
+
+    p = Path(path)
+    p = p / "scorecard.json" if p.is_dir() else p
+    if not p.is_file():
+        raise ConfigError(f"expected a score folder (with scorecard.json), a scorecard.json or "
+                          f"a FIT.json, found no file {p}; run `invopt score` or `invopt fit` "
+                          "first", key="path")
+    try:
+        content = json.loads(p.read_text())
+    except (ValueError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"{p} is not JSON ({exc}); give a scorecard.json or a FIT.json",
+                          key="path") from None
+    try:
+        if isinstance(content, dict) and "scorecard" in content:
+            return _from_scorecard(content)
+        if isinstance(content, dict) and {"weights", "intervals", "forces"} <= set(content):
+            return _from_fit(content)
+    except (KeyError, TypeError) as exc:
+        raise ConfigError(f"{p} lacks the key {exc} of its format; regenerate it with the "
+                          "current invopt", key="path") from None
+    raise ConfigError(f"{p} is neither a scorecard.json (key 'scorecard') nor a FIT.json "
+                      "(keys 'weights', 'intervals', 'forces')", key="path")

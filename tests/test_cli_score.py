@@ -32,6 +32,21 @@ def test_score_controller_and_log(tmp_path, capsys):
                  "--out", str(tmp_path / "fromlog")]) == 0
     card = json.loads((tmp_path / "fromlog" / "scorecard.json").read_text())
     assert card["resimulated"] is True and "re-simulate 'mpc'" in card["resimulation"]
+    # invopt report: the score folder's verdict again, and a FIT.json's
+    assert main(["report", str(out)]) == 0
+    shown = " ".join(capsys.readouterr().out.split())
+    first = json.loads((out / "scorecard.json").read_text())
+    assert " ".join(first["verdict"][1].split()) in shown
+    for line in first["scorecard"]:
+        assert line["criterion"] in shown
+    fit = tmp_path / "FIT.json"
+    assert main(["fit", str(log), "--out", str(fit)]) == 0
+    capsys.readouterr()
+    assert main(["report", str(fit), "--out", str(tmp_path / "fitreport")]) == 0
+    shown = capsys.readouterr().out
+    assert "long-term evaluation" in shown and "simplicity" in shown
+    assert "single rigid body" in shown
+    assert (tmp_path / "fitreport" / "report.html").stat().st_size > 0
 
 
 def test_score_errors(tmp_path, capsys):
@@ -45,6 +60,23 @@ def test_score_errors(tmp_path, capsys):
     with pytest.raises(SystemExit):
         main(["score", "--controller", "mpc", "--log", "x.parquet", "--out", str(tmp_path)])
     assert "not allowed with argument" in capsys.readouterr().err
+
+
+def test_report_errors(tmp_path, capsys):
+    assert main(["report", str(tmp_path / "nothing")]) == 2
+    assert "expected a score folder" in capsys.readouterr().err
+    bad = tmp_path / "bad.json"
+    bad.write_text("{not json")
+    assert main(["report", str(bad)]) == 2
+    assert "is not JSON" in capsys.readouterr().err
+    other = tmp_path / "other.json"
+    other.write_text(json.dumps({"hello": 1}))
+    assert main(["report", str(other)]) == 2
+    assert "neither a scorecard.json" in capsys.readouterr().err
+    broken = tmp_path / "broken.json"
+    broken.write_text(json.dumps({"scorecard": [], "title": "x"}))
+    assert main(["report", str(broken)]) == 2
+    assert "lacks the key" in capsys.readouterr().err
 
 
 def test_score_help_imports_nothing_heavy():
