@@ -46,7 +46,7 @@ from controllers.convex_mpc import (
 from controllers.footstep import FootstepConfig, raibert_footholds
 from controllers.gait import GaitConfig, make_gait
 from controllers.leg_utility import LegUtilityConfig, UtilityScheduler, leg_utility
-from controllers.swing import SwingConfig, swing_trajectory
+from controllers.swing import SwingConfig, swing_point
 from invopt.srb import GRAVITY, rpy_from_quat, world_inertia
 
 __all__ = [
@@ -172,6 +172,8 @@ class LocomotionController:
             lateral_offset=c.footstep.lateral_offset + c.gait.shift())
         self.kp, self.kd = np.array(c.swing.kp), np.array(c.swing.kd)
         self.kd_stance = np.array(c.swing.stance_kd)
+        self._kp_list, self._kd_list = self.kp.tolist(), self.kd.tolist()
+        self._kd_stance_list = self.kd_stance.tolist()
         self.tau_max = np.asarray(robot.torque_limits, float)
         self._quat_to_rot = quat_to_rot
         import pinocchio
@@ -346,20 +348,49 @@ class LocomotionController:
 
     def _leg_forces(self, s, R, kin, contact, swing_phase, swing_time, stance_time, v_des_w,
                     yaw_rate, forces) -> np.ndarray:
-        """Per-leg Cartesian force at the foot (world), shape (4, 3)."""
-        p, v = kin.foot_pos_w, kin.foot_vel_w
-        v_b = v @ R  # foot velocities in the body frame; gains are diagonal there
-        f_stance = -forces - (v_b * self.kd_stance) @ R.T
-        if contact.all():
-            return f_stance
-        if self._refresh_footholds:  # on MPC ticks and lift-offs: the target moves slowly
+        """Per-leg Cartesian force at the foot (world), shape (4, 3).
+
+        Stance: :math:`-f - R K_{d,st} R^T v`; swing: :math:`R (K_p R^T (p_d - p) + K_d
+        R^T (\\dot p_d - v))` (module docstring), per leg in Python floats (a few legs:
+        cheaper than array operations).
+        """
+        stance = contact.tolist()
+        if not all(stance) and self._refresh_footholds:  # MPC ticks and lift-offs
             remaining = (1.0 - swing_phase) * swing_time
             self.pf = raibert_footholds(s.base_pos, R, self.hips_b, s.base_lin_vel, v_des_w,
                                         yaw_rate, stance_time, remaining, self.footstep)
-        p_des, v_des = swing_trajectory(self.p0, self.pf, swing_phase, swing_time,
-                                        self.config.swing.height)
-        f_swing = (((p_des - p) @ R) * self.kp + ((v_des @ R) - v_b) * self.kd) @ R.T
-        return np.where(contact[:, None], f_stance, f_swing)
+        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R.tolist()
+        p, v, f = kin.foot_pos_w.tolist(), kin.foot_vel_w.tolist(), forces.tolist()
+        p0, pf, phase = self.p0.tolist(), self.pf.tolist(), swing_phase.tolist()
+        (kp0, kp1, kp2), (kd0, kd1, kd2) = self._kp_list, self._kd_list
+        ks0, ks1, ks2 = self._kd_stance_list
+        T, h = float(swing_time), self.config.swing.height
+        if not all(stance) and not T > 0:
+            from invopt.errors import ConfigError
+
+            raise ConfigError(f"swing duration must be positive (s), found {T}; check the "
+                              "gait's stance duration", key="swing.duration")
+        out = []
+        for i in range(4):
+            vx, vy, vz = v[i]
+            b0 = vx * r00 + vy * r10 + vz * r20  # v in the body frame (v @ R)
+            b1 = vx * r01 + vy * r11 + vz * r21
+            b2 = vx * r02 + vy * r12 + vz * r22
+            if stance[i]:
+                w0, w1, w2 = -b0 * ks0, -b1 * ks1, -b2 * ks2
+                fx, fy, fz = f[i]
+            else:
+                px, py, pz, ux, uy, uz = swing_point(p0[i], pf[i], phase[i], T, h)
+                ex, ey, ez = px - p[i][0], py - p[i][1], pz - p[i][2]
+                ux, uy, uz = ux - vx, uy - vy, uz - vz
+                w0 = (ex * r00 + ey * r10 + ez * r20) * kp0 + (ux * r00 + uy * r10 + uz * r20) * kd0
+                w1 = (ex * r01 + ey * r11 + ez * r21) * kp1 + (ux * r01 + uy * r11 + uz * r21) * kd1
+                w2 = (ex * r02 + ey * r12 + ez * r22) * kp2 + (ux * r02 + uy * r12 + uz * r22) * kd2
+                fx = fy = fz = 0.0
+            out.append((w0 * r00 + w1 * r01 + w2 * r02 - fx,  # R w - f
+                        w0 * r10 + w1 * r11 + w2 * r12 - fy,
+                        w0 * r20 + w1 * r21 + w2 * r22 - fz))
+        return np.array(out)
 
     def _leg_gravity(self, s: RobotState) -> np.ndarray:
         """Gravity torques of the leg joints, :math:`g(q)` at the leg rows (canonical order)."""

@@ -27,7 +27,7 @@ import numpy as np
 
 from invopt.errors import ConfigError
 
-__all__ = ["SwingConfig", "smoothstep", "swing_trajectory"]
+__all__ = ["SwingConfig", "smoothstep", "swing_point", "swing_trajectory"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -100,13 +100,13 @@ def swing_trajectory(
     if p0.shape == pf.shape and p0.shape[:-1] == phase.shape and duration.ndim == 0:
         shape = p0.shape  # the stack's case: (4, 3), (4, 3), (4,), scalar
         T = duration.item()
-        rows = [_swing_row(a, b, phi, T, height) for a, b, phi in zip(
+        rows = [swing_point(a, b, phi, T, height) for a, b, phi in zip(
             p0.reshape(-1, 3).tolist(), pf.reshape(-1, 3).tolist(),
             phase.reshape(-1).tolist(), strict=True)]
     else:
         shape = np.broadcast_shapes(p0.shape, pf.shape, (*phase.shape, 3),
                                     (*duration.shape, 3))
-        rows = [_swing_row(a, b, phi, T, height) for a, b, phi, T in zip(
+        rows = [swing_point(a, b, phi, T, height) for a, b, phi, T in zip(
             np.broadcast_to(p0, shape).reshape(-1, 3).tolist(),
             np.broadcast_to(pf, shape).reshape(-1, 3).tolist(),
             np.broadcast_to(phase, shape[:-1]).reshape(-1).tolist(),
@@ -121,9 +121,13 @@ def _smoothstep(phi: float) -> tuple[float, float]:
     return phi * phi * (3.0 - 2.0 * phi), 6.0 * phi * (1.0 - phi)
 
 
-def _swing_row(p0: list[float], pf: list[float], phi: float, T: float, h: float
-               ) -> tuple[float, ...]:
-    """Position and velocity (6 floats) of one swing (module docstring)."""
+def swing_point(p0: list[float], pf: list[float], phi: float, T: float, h: float
+                ) -> tuple[float, float, float, float, float, float]:
+    """:func:`swing_trajectory` of one foot in Python floats: ``(p_des, v_des)`` flattened.
+
+    ``p0``, ``pf`` are 3 floats (m), ``phi`` the phase, ``T`` > 0 the duration (s, not
+    checked here), ``h`` the apex height (m).
+    """
     h = float(h)
     s, ds = _smoothstep(phi)
     dx, dy, dz = pf[0] - p0[0], pf[1] - p0[1], pf[2] - p0[2]
