@@ -10,7 +10,8 @@ For each repeat, in one process, on the same Go2 MuJoCo model (physics 1 kHz, co
 * ``mpc``: the 10 s trot at 1.0 m/s of the ``mpc`` controller (gait, footholds, swing,
   one MPC solve every 13 ticks, leg control, ~500 logged values per tick).
 
-Prints and writes ``bench/results/sim_mpc.json``: median real-time factors, the ratio
+Prints and writes ``bench/results/sim_mpc.json``: median real-time factors (wall, and
+per process CPU second: the machine is shared, so the CPU figure is the steadier), the ratio
 mpc / raw, the median controller step, the median MPC solve time, and the wall time per
 control tick of the MPC run split into the controller (mean ``sim.compute_time``) and
 the rest (physics, harness, logging).
@@ -25,6 +26,7 @@ import importlib.util
 import json
 import os
 import statistics
+import time
 from pathlib import Path
 
 import numpy as np
@@ -78,13 +80,19 @@ def main(argv: list[str] | None = None) -> dict:
     sim = Simulator(robot, SimConfig(duration=args.duration, initial="stand"))
     cfg = get_entry("mpc").apply_command(default_config("mpc", robot), gait="trot", vx=1.0)
     samples: dict[str, list[float]] = {"raw": [], "harness": [], "mpc": []}
+    cpu_rtf: dict[str, list[float]] = {"harness": [], "mpc": []}  # simulated s / process CPU s
     step, solve, fell, tick, ctrl_mean = [], [], False, [], []
     for _ in range(args.repeats):
         samples["raw"].append(raw_rtf(sim, args.duration))
         hold = HoldController(robot)
         hold.config = cfg  # any frozen dataclass: the harness logs it
+        cpu = time.process_time()
         samples["harness"].append(sim.run(hold).real_time_factor)
-        result = sim.run(make_controller("mpc", robot, cfg))
+        cpu_rtf["harness"].append(args.duration / (time.process_time() - cpu))
+        controller = make_controller("mpc", robot, cfg)
+        cpu = time.process_time()
+        result = sim.run(controller)
+        cpu_rtf["mpc"].append(args.duration / (time.process_time() - cpu))
         samples["mpc"].append(result.real_time_factor)
         frame = result.log.frame
         step.append(float(np.median(frame["sim.compute_time"])))
@@ -100,6 +108,7 @@ def main(argv: list[str] | None = None) -> dict:
         "repeats": args.repeats,
         "rtf_median": med,
         "rtf_samples": samples,
+        "cpu_rtf_median": {k: statistics.median(v) for k, v in cpu_rtf.items()},
         "ratio_mpc_to_raw": med["mpc"] / med["raw"],
         "ratio_harness_to_raw": med["harness"] / med["raw"],
         "controller_step_median_s": statistics.median(step),
@@ -113,6 +122,8 @@ def main(argv: list[str] | None = None) -> dict:
     text = json.dumps(out, indent=2)
     _atomic_write(RESULT, lambda tmp: Path(tmp).write_text(text + "\n"))
     pct = 100 * out["ratio_mpc_to_raw"]
+    cpu_med = out["cpu_rtf_median"]
+    print(f"CPU-time RTF: harness {cpu_med['harness']:.1f}, MPC trot {cpu_med['mpc']:.1f}")
     print(f"raw MuJoCo RTF {med['raw']:.1f}; harness + trivial controller RTF "
           f"{med['harness']:.1f}; MPC trot RTF {med['mpc']:.1f} ({pct:.1f} % of raw); "
           f"controller step {1e6 * out['controller_step_median_s']:.0f} us, MPC solve "

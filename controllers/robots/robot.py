@@ -192,16 +192,28 @@ class Robot:
 
     def pin_q_v(self, state: RobotState) -> tuple[np.ndarray, np.ndarray]:
         """Pinocchio ``(q (19,), v (18,))``: xyzw quaternion, base-frame base twist."""
-        q, v = np.empty(19), np.empty(18)
         quat = np.asarray(state.base_quat, float)
         Rt = quat_to_rot(quat).T
-        q[0:3] = state.base_pos
-        q[3:6], q[6] = quat[1:4], quat[0]
-        q[self.pin_q_idx] = state.q
-        v[0:3] = Rt @ np.asarray(state.base_lin_vel, float)
-        v[3:6] = Rt @ np.asarray(state.base_ang_vel, float)
-        v[self.pin_v_idx] = state.dq
+        q_order, v_order = self._pin_order
+        q = np.concatenate((state.base_pos, quat[1:4], quat[0:1],
+                            np.asarray(state.q, float)[q_order]))
+        v = np.concatenate((Rt @ np.asarray(state.base_lin_vel, float),
+                            Rt @ np.asarray(state.base_ang_vel, float),
+                            np.asarray(state.dq, float)[v_order]))
         return q, v
+
+    @functools.cached_property
+    def _pin_order(self) -> tuple[np.ndarray, np.ndarray]:
+        """Canonical joint at each of Pinocchio's joint slots (``q[7:]``, ``v[6:]``)."""
+        q_idx, v_idx = self.pin_q_idx, self.pin_v_idx
+        n = len(self.joint_names)
+        if sorted(q_idx) != list(range(7, 7 + n)) or sorted(v_idx) != list(range(6, 6 + n)):
+            from invopt.errors import ConfigError
+
+            raise ConfigError(f"robot {self.name!r}: expected one-DoF joints filling "
+                              f"Pinocchio's q[7:] and v[6:], found q indices {list(q_idx)}; "
+                              "check the URDF's joint types")
+        return np.argsort(q_idx), np.argsort(v_idx)
 
     def state_from_pin(self, q: np.ndarray, v: np.ndarray, t: float = 0.0) -> RobotState:
         """The :class:`RobotState` of Pinocchio ``(q, v)`` (inverse of :meth:`pin_q_v`)."""
