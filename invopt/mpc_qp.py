@@ -151,8 +151,8 @@ def build_qp(
     x0 = np.asarray(x0, float)
     N = X_ref.shape[0]
     A_qp, B_qp = condensed_srb(mass, inertia_w, r, yaw, dt, N)
-    cols = np.flatnonzero(np.repeat(np.asarray(contacts, bool).reshape(-1), 3))
-    sw = np.sqrt(np.tile(np.append(weights, 0.0), N))
+    cols = _stance_columns(np.asarray(contacts, bool).tobytes())
+    sw = _sqrt_weights(np.asarray(weights, float).tobytes(), N)
     B_c = B_qp[:, cols]
     Bs = sw[:, None] * B_c
     ref = np.zeros((N, N_STATE))
@@ -167,6 +167,23 @@ def build_qp(
     qp = StanceQP(H, g, float(e @ e), C, lb, ub, cols, A_qp, B_qp, x0, X_ref, N)
     qp._free, qp._B_c = free, B_c
     return qp
+
+
+@functools.lru_cache(maxsize=4096)
+def _stance_columns(contacts: bytes) -> np.ndarray:
+    """Indices of the stance feet's force variables in the flattened ``(N, 4, 3)`` forces
+    (``contacts``: the bool schedule's bytes, row-major); shared, never modified."""
+    cols = np.flatnonzero(np.repeat(np.frombuffer(contacts, dtype=bool), 3))
+    cols.flags.writeable = False
+    return cols
+
+
+@functools.lru_cache(maxsize=64)
+def _sqrt_weights(weights: bytes, horizon: int) -> np.ndarray:
+    """:math:`\\sqrt{\\mathrm{diag}(S)}` over the horizon (0 on the gravity state); shared."""
+    sw = np.sqrt(np.tile(np.append(np.frombuffer(weights, dtype=float), 0.0), horizon))
+    sw.flags.writeable = False
+    return sw
 
 
 @functools.lru_cache(maxsize=256)

@@ -123,12 +123,25 @@ def continuous_srb(
 def _input_blocks(mass: float, inertia_w: np.ndarray, r: np.ndarray
                   ) -> tuple[np.ndarray, np.ndarray]:
     """Rows of :math:`B`: :math:`I_w^{-1} [r_i]_\\times` (3, 12) and :math:`I / m` (3, 12)."""
-    r = np.asarray(r, float)
-    S = np.zeros((3, 4, 3))  # S[:, i, :] = [r_i]x
-    S[0, :, 1], S[0, :, 2] = -r[:, 2], r[:, 1]
-    S[1, :, 0], S[1, :, 2] = r[:, 2], -r[:, 0]
-    S[2, :, 0], S[2, :, 1] = -r[:, 1], r[:, 0]
-    return np.linalg.solve(inertia_w, S.reshape(3, 12)), np.tile(np.eye(3) / mass, 4)
+    S = np.zeros(36)  # (3, 4, 3) flattened: S[:, i, :] = [r_i]x
+    S[_SKEW_AT] = np.asarray(r, float).reshape(-1)[_SKEW_FROM] * _SKEW_SIGN
+    return np.linalg.solve(inertia_w, S.reshape(3, 12)), _TILED_EYE / mass
+
+
+def _skew_layout() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Where ``[r_i]x`` of the four feet go in ``S`` (3, 4, 3), from which ``r`` entry, sign."""
+    at, src, sign = [], [], []
+    for i in range(4):  # [r]x = [[0, -z, y], [z, 0, -x], [-y, x, 0]]
+        for row, col, comp, sg in ((0, 1, 2, -1.0), (0, 2, 1, 1.0), (1, 0, 2, 1.0),
+                                   (1, 2, 0, -1.0), (2, 0, 1, -1.0), (2, 1, 0, 1.0)):
+            at.append(row * 12 + 3 * i + col)
+            src.append(3 * i + comp)
+            sign.append(sg)
+    return np.array(at), np.array(src), np.array(sign)
+
+
+_SKEW_AT, _SKEW_FROM, _SKEW_SIGN = _skew_layout()
+_TILED_EYE = np.tile(np.eye(3), 4)
 
 
 def discrete_srb(
@@ -159,6 +172,15 @@ def _free_prediction(horizon: int, dt: float) -> np.ndarray:
 
 
 @functools.lru_cache(maxsize=32)
+def _step_factors(horizon: int, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """:math:`(k+1) \\Delta t` and :math:`(m + 1/2) \\Delta t^2`, shape (N, 1, 1) each."""
+    k1 = ((np.arange(horizon) + 1.0) * dt)[:, None, None]
+    m = (np.arange(horizon) + 0.5)[:, None, None] * (dt * dt)
+    k1.flags.writeable = m.flags.writeable = False
+    return k1, m
+
+
+@functools.lru_cache(maxsize=32)
 def _toeplitz_index(horizon: int) -> np.ndarray:
     """``idx[k, j] = k - j`` for ``j <= k``, else ``horizon`` (a zero block)."""
     k = np.arange(horizon)
@@ -179,10 +201,9 @@ def condensed_srb(
     c, s = math.cos(yaw), math.sin(yaw)
     Rt = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])  # R_z(yaw)^T
     B_w, B_v = _input_blocks(mass, inertia_w, r)
-    k1 = (np.arange(N) + 1.0) * dt
+    k1, m = _step_factors(N, float(dt))
     A_qp = _free_prediction(N, float(dt)).copy()
-    A_qp[:, 0:3, 6:9] = k1[:, None, None] * Rt
-    m = (np.arange(N) + 0.5)[:, None, None] * (dt * dt)
+    A_qp[:, 0:3, 6:9] = k1 * Rt
     G = np.zeros((N + 1, n, 12))  # G[m] = A_d^m B_d; G[N] = 0 fills j > k
     G[:N, 0:3] = m * (Rt @ B_w)
     G[:N, 3:6] = m * B_v
