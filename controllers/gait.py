@@ -146,6 +146,7 @@ class Gait:
             )
         self.name = name
         self.offsets = np.array(offsets, dtype=float) / N_SEGMENTS
+        self._offsets = self.offsets.tolist()
         self.duty = int(stance) / N_SEGMENTS
         self.period = float(period)
         self.stance_time = self.duty * self.period
@@ -161,12 +162,19 @@ class Gait:
         return self.leg_phase(t) < self.duty - 1e-12
 
     def contact_and_swing_phase(self, t: float) -> tuple[np.ndarray, np.ndarray]:
-        """Scheduled stance (4,) bool and swing phase (4,) at time ``t`` (of :meth:`phase`)."""
-        phi = np.mod(t / self.period - self.offsets, 1.0)
-        contact = phi < self.duty - 1e-12
-        if self.duty < 1.0:
-            return contact, ~contact * ((phi - self.duty) / (1.0 - self.duty))
-        return contact, np.zeros(4)
+        """Scheduled stance (4,) bool and swing phase (4,) at time ``t`` (of :meth:`phase`).
+
+        Four legs: Python floats (the same IEEE arithmetic as the array form of
+        :meth:`leg_phase`, at a fraction of its call overhead).
+        """
+        x, d = t / self.period, self.duty
+        phi = [(x - o) % 1.0 for o in self._offsets]
+        contact = [p < d - 1e-12 for p in phi]
+        if d < 1.0:
+            swing = [0.0 if c else (p - d) / (1.0 - d) for p, c in zip(phi, contact, strict=True)]
+        else:
+            swing = [0.0] * 4
+        return np.array(contact), np.array(swing)
 
     def phase(self, t: float) -> GaitPhase:
         """Per-leg stance/swing state at time ``t`` on the gait clock."""

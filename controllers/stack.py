@@ -294,8 +294,9 @@ class LocomotionController:
     def _integrate_reference(self, x0: np.ndarray, v_des_w: np.ndarray, yaw_rate: float) -> None:
         c = self.config
         e, dt = c.max_position_error, self.dt
-        x = min(max(self.pos_des[0] + v_des_w[0] * dt, x0[3] - e), x0[3] + e)
-        y = min(max(self.pos_des[1] + v_des_w[1] * dt, x0[4] - e), x0[4] + e)
+        (px, py), (vx, vy, _), (cx, cy) = self.pos_des.tolist(), v_des_w.tolist(), x0[3:5].tolist()
+        x = min(max(px + vx * dt, cx - e), cx + e)
+        y = min(max(py + vy * dt, cy - e), cy + e)
         self.pos_des = np.array([x, y])
         yaw_des = self.yaw_des + yaw_rate * self.dt
         self.yaw_des = min(max(yaw_des, self.yaw - c.max_yaw_error), self.yaw + c.max_yaw_error)
