@@ -98,7 +98,11 @@ def leg_impedance_torque(
 
 def rotate_gains(K_b: np.ndarray | float, R: np.ndarray) -> np.ndarray:
     """Gains given in the body frame, expressed in the world frame: :math:`R K R^T`, (4, 3, 3)."""
-    return np.einsum("ij,ljk,mk->lim", R, _gain(K_b, "K_b"), R)
+    R = np.asarray(R, float)
+    K = np.asarray(K_b, float)
+    if K.ndim == 0 or K.shape == (3,):  # diagonal, the same for every leg: R diag(k) R^T
+        return ((R * K) @ R.T)[None].repeat(4, axis=0)
+    return R @ _gain(K, "K_b") @ R.T
 
 
 def static_foot_forces(
