@@ -90,12 +90,10 @@ class PinocchioKinematics:
         pin, model, data, lwa = self._pin, self._model, self._data, self._lwa
         q, v = self._robot.pin_q_v(state)
         pin.computeJointJacobians(model, data, q)
-        pin.updateFramePlacements(model, data)
         pos = np.empty((4, 3))
         J_full = np.empty((4, 3, model.nv))
-        oMf = data.oMf
-        for i, fid in enumerate(self._frames):
-            pos[i] = oMf[fid].translation
+        for i, fid in enumerate(self._frames):  # only the feet's placements are updated
+            pos[i] = pin.updateFramePlacement(model, data, fid).translation
             J_full[i] = pin.getFrameJacobian(model, data, fid, lwa)[:3]
         com = pin.centerOfMass(model, data, q, v, False)
         return Kinematics(pos, J_full @ v, J_full.reshape(-1)[self._leg_flat], J_full,
