@@ -240,6 +240,7 @@ def _score(run: _Run, out: Path, settings: ScoreSettings, progress: Progress) ->
         fit_error = f"{type(exc).__name__}: {exc}"
         progress(4, f"the fit failed; the report says why ({fit_error[:80]}...)")
     run.timings["fit"] = time.perf_counter() - start
+    kkt = _fit_kkt(run, progress)
     start = time.perf_counter()
     skip = _qg_skip(run, est, settings)
     qg: dict[str, Any] = {"reason": skip or ""}
@@ -254,7 +255,7 @@ def _score(run: _Run, out: Path, settings: ScoreSettings, progress: Progress) ->
     run.timings["qgradient"] = time.perf_counter() - start
     progress(6, f"writing the reports to {out} ...")
     start = time.perf_counter()
-    result = scoring_report.write_reports(run, est, ev, qg, out, model_key, fit_error)
+    result = scoring_report.write_reports(run, est, ev, qg, out, model_key, fit_error, kkt)
     run.timings["reports"] = time.perf_counter() - start
     result.summary["timings_s"] = dict(run.timings)
     scoring_report.write_json(result.paths["scorecard"], result.summary)
@@ -298,6 +299,25 @@ def _fit(run: _Run, settings: ScoreSettings) -> Any:
         pin_model = (run.robot or load_robot(run.log.meta.robot)).pin_model
     return InverseLQR(structure=settings.structure, tau=settings.tau, model=model,
                       pin_model=pin_model).fit(run.log)
+
+
+def _fit_kkt(run: _Run, progress: Progress) -> dict[str, Any] | None:
+    """Inverse KKT of an MPC log that carries its plans (the exact answer for that class),
+    shown beside the Q-function-class fit; ``None`` for logs without plans."""
+    from invopt.errors import InvoptError
+    from invopt.inverse.kkt import InverseKKT
+    from invopt.inverse.kkt_log import has_plans
+
+    if not has_plans(run.log):
+        return None
+    progress(4, "fitting the MPC's QP weights from its logged plans (inverse KKT) ...")
+    start = time.perf_counter()
+    try:
+        summary = InverseKKT().fit(run.log).summary()
+    except InvoptError as exc:
+        summary = {"error": f"{type(exc).__name__}: {exc}"}
+    run.timings["fit_kkt"] = time.perf_counter() - start
+    return summary
 
 
 def _qg_skip(run: _Run, est: Any, settings: ScoreSettings) -> str | None:

@@ -217,12 +217,40 @@ def _efficiency(log: Any) -> score.Entry:
     return score.efficiency_entry(ct, log.meta.control_hz)
 
 
+def _kkt_parts(kkt: dict[str, Any]) -> tuple[score.Entry, str]:
+    """Scorecard entry and verdict sentence of the inverse-KKT fit of an MPC's plans."""
+    if "error" in kkt:
+        why = f"not measured: the inverse KKT fit failed ({kkt['error']})"
+        return score.Entry("MPC weights (inverse KKT)", None, "R^2", why), why
+    def shown_term(k: str, v: float) -> str:
+        lo, hi = kkt["intervals"][k]
+        return f"{k} {v:.3g} [{lo:.3g}, {'inf' if hi is None else format(hi, '.3g')}]"
+
+    ranked = sorted(kkt["weights"].items(), key=lambda kv: -kv[1])
+    shown = [shown_term(k, v) for k, v in ranked if k != "force" and v > 0][:6]
+    n_id = sum(kkt["identified"].values())
+    verdict = "explained" if kkt["explained"] else "NOT explained"
+    method = (f"{kkt['method']} on {kkt['n_solves']} logged solves ({kkt['source']}): median "
+              f"KKT residual {kkt['kkt_residual_median']:.2g}; the plans are {verdict} by a QP "
+              f"of the MPC's form; R^2 of re-solved first-step forces; {n_id} of "
+              f"{len(kkt['weights'])} weights identified ({kkt['normalisation']}): "
+              + ", ".join(shown))
+    sentence = (f"From its logged plans (inverse KKT, the exact answer for a QP of the MPC's "
+                f"form): {', '.join(shown[:4])}; force weight {kkt['weights']['force']:.3g} "
+                f"({kkt['normalisation']}); the plans are {verdict} by that class "
+                f"(median KKT residual {kkt['kkt_residual_median']:.2g}).")
+    return score.Entry("MPC weights (inverse KKT)", kkt["r2"], "R^2", method,
+                       bool(kkt["explained"])), sentence
+
+
 def write_reports(run: Any, est: Any, ev: dict[str, Any], qg: dict[str, Any], out: Path,
-                  model_key: str = "srb", fit_error: str = ""):
+                  model_key: str = "srb", fit_error: str = "",
+                  kkt: dict[str, Any] | None = None):
     """Build the scorecard and ReportData; write report.html, recording.rrd, scorecard.json.
 
     ``est`` is the fitted ``InverseLQR``, or ``None`` when the fit failed (``fit_error``
-    says why; the report then holds the closed-loop entries only).
+    says why; the report then holds the closed-loop entries only). ``kkt`` is the
+    inverse-KKT summary of an MPC log with plans (shown beside the Q-function fit).
     """
     from controllers.scoring import ScoreResult
     from reports.data import ReportData, ScoreEntry, provenance_from_log
@@ -233,6 +261,10 @@ def write_reports(run: Any, est: Any, ev: dict[str, Any], qg: dict[str, Any], ou
     parts = _fitted(run, est, ev, qg) if est is not None else _unfitted(run, model_key, ev,
                                                                         fit_error)
     fields = parts["fields"]
+    if kkt is not None:
+        entry, sentence = _kkt_parts(kkt)
+        fields["scorecard"] = [*fields["scorecard"], entry]
+        fields["verdict"] = (*fields["verdict"], sentence)
     fields["scorecard"] = tuple(ScoreEntry(e.criterion, e.value, e.unit, e.method, e.passed)
                                 for e in fields["scorecard"])
     data = ReportData(title=f"What does {log.meta.controller} optimise?",
@@ -249,7 +281,8 @@ def write_reports(run: Any, est: Any, ev: dict[str, Any], qg: dict[str, Any], ou
     summary.update(model_key=model_key, resimulated=bool(resim),
                    resimulation=resim or run.resim_reason, fit_error=fit_error or None,
                    analytic_gap=parts["gap"], files={k: p.name for k, p in paths.items()},
-                   qgradient={k: v for k, v in qg.items() if k != "log"})
+                   qgradient={k: v for k, v in qg.items() if k != "log"},
+                   inverse_kkt=kkt)
     write_json(paths["scorecard"], summary)
     return ScoreResult(data, summary, paths, log, est)
 

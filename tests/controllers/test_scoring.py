@@ -33,12 +33,12 @@ def test_score_mpc_writes_the_three_files(mpc_score):
     out, result, lines = mpc_score
     for name in ("report.html", "recording.rrd", "scorecard.json"):
         assert (out / name).stat().st_size > 0
-    assert [k for k, _ in lines] == [1, 2, 3, 4, 5, 6]
+    assert [k for k, _ in lines] == [1, 2, 3, 4, 4, 5, 6]  # 4: both fits
     card = json.loads((out / "scorecard.json").read_text())
     names = [e["criterion"] for e in card["scorecard"]]
-    assert names[:-1] == list(CRITERIA)
-    assert names[-1] == "Q-gradient controller, 0.5x command"
-    assert "command vx 0.25 m/s" in card["scorecard"][-1]["method"]
+    assert names[:-2] == list(CRITERIA)
+    assert names[-2:] == ["Q-gradient controller, 0.5x command", "MPC weights (inverse KKT)"]
+    assert "command vx 0.25 m/s" in card["scorecard"][-2]["method"]
     assert card["qgradient"]["extra"][0]["command"] == [0.25, 0.0, 0.0]
     assert card["model"] == "single rigid body" and card["model_key"] == "srb"
     assert card["resimulated"] is True
@@ -52,6 +52,12 @@ def test_score_mpc_writes_the_three_files(mpc_score):
     html = (out / "report.html").read_text()
     assert "single rigid body" in html and "Q-gradient" in html
     assert card["qgradient"]["J_controller"] < 0
+    # The MPC's plans are logged: the exact inverse-KKT answer stands beside the Q fit.
+    kkt = card["inverse_kkt"]
+    assert kkt["explained"] and kkt["source"] == "logged plans"
+    assert by["MPC weights (inverse KKT)"]["passed"] is True
+    assert any("inverse KKT" in line for line in card["verdict"])
+    assert "MPC weights (inverse KKT)" in html
 
 
 def test_recording_verifies(mpc_score):
