@@ -189,8 +189,10 @@ class InverseKKT:
         each weight is minimised and maximised over
         :math:`\\theta^T \\Sigma \\theta \\le (1 + \\epsilon) f^\\star + f_0`.
     residual_floor : float
-        :math:`f_0 = \\rho^2 \\, \\theta^{\\star T} (\\sum_i D_i^T D_i) \\theta^\\star`: residuals
-        below a relative KKT residual :math:`\\rho` count as exact.
+        :math:`f_0 = \\rho^2 \\sum_i (\\lVert D_{i,w} w \\rVert^2
+        + \\lVert D_{i,\\alpha} \\alpha \\rVert^2)`: residuals below a relative KKT
+        residual :math:`\\rho` (relative to the state- and
+        force-cost gradients) count as exact.
     identified_width : float
         A weight is reported as identified when its interval is narrower than
         this fraction of its value (for a weight of about zero: of a thousandth
@@ -343,7 +345,11 @@ class InverseKKT:
         self.stats_ = stats
         self.theta_ = theta
         self.objective_ = fstar
-        floor = self.residual_floor**2 * float(theta @ stats.gram @ theta)
+        # Scale: the sizes of the state-cost and force-cost gradients, which cancel at
+        # an optimum (theta^T gram theta itself vanishes when no constraint is active).
+        w, a = theta[:N_W], theta[N_W]
+        scale = float(w @ stats.gram[:N_W, :N_W] @ w) + a * a * float(stats.gram[N_W, N_W])
+        floor = self.residual_floor**2 * scale
         lo_sub, hi_sub = _intervals(sub, fstar, self.interval_tol, floor, is_w)
         low, high = np.zeros(N_W + 1), np.full(N_W + 1, np.inf)
         low[idx], high[idx] = lo_sub, hi_sub
