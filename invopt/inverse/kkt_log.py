@@ -41,8 +41,14 @@ def mpc_horizon(log: Log) -> int:
 
 
 def has_plans(log: Log) -> bool:
-    """Whether the log carries MPC plans."""
-    return mpc_horizon(log) > 0 and _P + "new_solve" in log.frame.columns
+    """Whether the log carries complete MPC plans (every column of
+    :func:`invopt.mpc_qp.plan_columns` and ``new_solve``; a controller that logs only its
+    reference, like the Q-gradient controller, has none)."""
+    from invopt.mpc_qp import plan_columns
+
+    N = mpc_horizon(log)
+    cols = set(log.frame.columns)
+    return N > 0 and _P + "new_solve" in cols and all(c in cols for c in plan_columns(N))
 
 
 def _forces_columns(horizon: int) -> list[str]:

@@ -85,9 +85,20 @@ def test_two_percent_noise_on_the_plans_within_three_percent(default_trot):
 
 
 def test_a_log_without_plans_is_not_explained(go2, default_trot):
-    """The impedance stand, and the MPC's own realised trajectory without its plans, are
-    not solutions of a QP of this form: the fit says so instead of fitting silently."""
+    """The Q-gradient controller, the impedance stand, and the MPC's own realised
+    trajectory without its plans are not solutions of a QP of this form: the fit says so
+    instead of fitting silently."""
+    from controllers.qgradient import QGradientController, care_q_function
     from controllers.scenario import simulate_command
+    from invopt.inverse.kkt_log import has_plans
+
+    cfg, _ = default_trot
+    qg = run(QGradientController(go2, cfg, care_q_function(go2, cfg)), go2,
+             SimConfig(duration=4.0, initial="stand"))
+    assert not qg.fell and not has_plans(qg.log)  # it logs its reference, not a plan
+    est = InverseKKT().fit(qg.log)
+    assert est.source_.startswith("realised trajectory") and not est.explained_
+    assert np.median(est.residual_) > 0.05
 
     stand = simulate_command("impedance", "go2", 4.0, 0, None, None, None, None, None).log
     est = InverseKKT().fit(stand)
