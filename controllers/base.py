@@ -101,33 +101,40 @@ class JointCommand:
 
 
 class LogRow(Mapping[str, float]):
-    """Per-tick log values as a read-only mapping over one float array.
+    """Per-tick log values as a read-only mapping over float arrays.
 
     The fast form of :attr:`JointCommand.log` for controllers that log many values
-    (the MPC's plan): the harness copies ``array`` into its buffer in one operation when
-    ``names`` is the same tuple object every tick.
+    (the MPC's plan): when ``names`` is the same tuple object every tick the harness
+    copies ``array`` in one operation, and stores ``held`` only when it is a new object.
 
     Parameters
     ----------
     names : tuple of str
         Column names (``ctrl.`` prefixed); reuse one tuple object across ticks.
-    array : ndarray (len(names),)
-        The values, float64; the harness copies them before the next tick.
+    array : ndarray
+        Values of the names after the held ones, float64; copied every tick.
     index : mapping, optional
-        ``name -> position`` (built on first lookup when not given).
+        ``name -> position`` in ``names`` (built on first lookup when not given).
+    held : ndarray, optional
+        Values of the first ``held.size`` names, held over several ticks (a plan made
+        every few ticks): return the same array object while they hold and never modify
+        it afterwards; a new object when they change.
     """
 
-    __slots__ = ("_index", "array", "names")
+    __slots__ = ("_index", "array", "held", "names")
 
     def __init__(self, names: tuple[str, ...], array: np.ndarray,
-                 index: Mapping[str, int] | None = None) -> None:
-        self.names, self.array = names, array
+                 index: Mapping[str, int] | None = None, held: np.ndarray | None = None
+                 ) -> None:
+        self.names, self.array, self.held = names, array, held
         self._index = index
 
     def __getitem__(self, name: str) -> float:
         if self._index is None:
             self._index = {n: i for i, n in enumerate(self.names)}
-        return float(self.array[self._index[name]])
+        i = self._index[name]
+        p = 0 if self.held is None else self.held.size
+        return float(self.held[i] if i < p else self.array[i - p])
 
     def __iter__(self) -> Iterator[str]:
         return iter(self.names)

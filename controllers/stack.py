@@ -192,15 +192,16 @@ class LocomotionController:
         self.reset(rest)
 
     def _init_log(self) -> None:
-        """Names and buffer of the per-tick :class:`~controllers.base.LogRow`: the plan
-        columns (rewritten on solve ticks), then the per-tick values."""
-        names = [*self.mpc.columns, "ctrl.mpc.new_solve", *self._TICK_KEYS, "ctrl.ref.base_z"]
+        """Names of the per-tick :class:`~controllers.base.LogRow`: the plan columns (held:
+        a new array on each solve), then the per-tick values (their buffer)."""
+        tick = ["ctrl.mpc.new_solve", *self._TICK_KEYS, "ctrl.ref.base_z"]
         if self.config.stepping == "leg_utility":
-            names += self._LU_KEYS
+            tick += self._LU_KEYS
+        names = [*self.mpc.columns, *tick]
         self._log_names = tuple(names)
         self._log_index = {n: i for i, n in enumerate(names)}
-        self._log_row = np.zeros(len(names))
-        self._n_plan = len(self.mpc.columns)
+        self._log_row = np.zeros(len(tick))
+        self._plan_values = np.zeros(len(self.mpc.columns))
 
     # -- protocol --------------------------------------------------------------------
     def reset(self, state: RobotState) -> None:
@@ -263,15 +264,15 @@ class LocomotionController:
             log["ctrl.mpc.new_solve"] = float(new_solve)
             self._tick_log(log, cmd, contact)
             return log
-        row, i = self._log_row, self._n_plan
-        row[i] = float(new_solve)
-        row[i + 1 : i + 4] = cmd
-        row[i + 4 : i + 8] = contact
-        row[i + 8] = self.z_base_ref
+        row = self._log_row
+        row[0] = float(new_solve)
+        row[1:4] = cmd
+        row[4:8] = contact
+        row[8] = self.z_base_ref
         if self.config.stepping == "leg_utility":
-            row[i + 9 : i + 13] = self.util
-            row[i + 13 : i + 17] = self.liftoff
-        return LogRow(self._log_names, row.copy(), self._log_index)
+            row[9:13] = self.util
+            row[13:17] = self.liftoff
+        return LogRow(self._log_names, row.copy(), self._log_index, held=self._plan_values)
 
     # -- pieces ----------------------------------------------------------------------
     def _srb_state(self, s: RobotState, kin: Any) -> np.ndarray:
@@ -345,7 +346,7 @@ class LocomotionController:
         contacts[0] = contact
         X_ref = self._reference(v_des_w, yaw_rate)
         self.mpc.solve(x0, X_ref, contacts, feet_w - x0[3:6], x0[2])
-        self.mpc.plan_array(out=self._log_row[: self._n_plan])
+        self._plan_values = self.mpc.plan_array()  # a new array: the LogRow holds it
 
     def _leg_forces(self, s, R, kin, contact, swing_phase, swing_time, stance_time, v_des_w,
                     yaw_rate, forces) -> np.ndarray:

@@ -2,7 +2,8 @@
 
 The base and joint state of a tick is one row of a single buffer (the fields ``base_pos``
 to ``dq`` are column views of it), filled by one ``numpy.concatenate``; a controller's
-:class:`~controllers.base.LogRow` is one row copy.
+:class:`~controllers.base.LogRow` is one row copy, its held values (a plan that changes
+every few ticks) are kept once per change and forward-filled by :meth:`Recorder.finish`.
 """
 
 from __future__ import annotations
@@ -65,6 +66,10 @@ class Recorder:
         self.compute_time = np.zeros(n)
         self.ctrl: dict[str, np.ndarray] = {}
         self._ctrl_keys: tuple[str, ...] = ()
+        self._held_size = 0
+        self._held_rows: list[np.ndarray] = []
+        self._held_last: np.ndarray | None = None
+        self._held_index = np.zeros(n, dtype=np.intp)
         self.commands_grf = False
 
     def record_state(self, k: int, state: RobotState) -> None:
@@ -81,40 +86,77 @@ class Recorder:
             self.commands_grf = True
         log = cmd.log
         if type(log) is LogRow and log.names is self._ctrl_keys:
-            self._ctrl_rows[k] = log.array
+            self._record_row(k, log)
             return
-        if cmd.log is None:
-            if self.ctrl:
+        if log is None:
+            if self._ctrl_keys:
                 raise InvoptError(
                     f"controller returned no log extras at tick {k} but did before "
-                    f"({', '.join(self.ctrl)}); return the same keys every tick"
+                    f"({', '.join(self._ctrl_keys)}); return the same keys every tick"
                 )
             return
         keys = log.names if type(log) is LogRow else tuple(log)
-        if not self.ctrl and k == 0:
-            for name in cmd.log:
-                if not name.startswith("ctrl."):
-                    raise InvoptError(
-                        f"controller log key {name!r} must start with 'ctrl.'; rename it"
-                    )
-            if type(log) is LogRow and np.shape(log.array) != (len(keys),):
-                raise InvoptError(
-                    f"controller LogRow: expected {len(keys)} values for its {len(keys)} "
-                    f"names, found shape {np.shape(log.array)}; give one value per name"
-                )
-            # One (n, keys) buffer, filled a row per tick (MPC plans log ~500 values a tick).
-            self._ctrl_keys, self._ctrl_rows = keys, np.zeros((self.n, len(keys)))
-            self.ctrl = {name: self._ctrl_rows[:, j] for j, name in enumerate(keys)}
+        if not self._ctrl_keys and k == 0:
+            self._setup(log, keys)
         if keys == self._ctrl_keys:
-            self._ctrl_rows[k] = log.array if type(log) is LogRow else list(log.values())
+            if type(log) is LogRow:
+                self._record_row(k, log)
+            elif self._held_size:
+                raise InvoptError(
+                    f"controller returned a dict log at tick {k} after a LogRow with held "
+                    "values; return the same kind of log every tick")
+            else:
+                self._ctrl_rows[k] = list(log.values())
             return
-        if cmd.log.keys() != self.ctrl.keys():
+        if log.keys() != set(self._ctrl_keys) or self._held_size:
             raise InvoptError(
-                f"controller log keys changed at tick {k}: expected {sorted(self.ctrl)}, "
-                f"found {sorted(cmd.log)}; return the same keys every tick"
+                f"controller log keys changed at tick {k}: expected {sorted(self._ctrl_keys)}, "
+                f"found {sorted(log)}; return the same keys every tick"
             )
-        for name, value in cmd.log.items():
+        for name, value in log.items():
             self.ctrl[name][k] = value
+
+    def _setup(self, log: Any, keys: tuple[str, ...]) -> None:
+        """Buffers for the controller's log keys (first tick)."""
+        for name in keys:
+            if not name.startswith("ctrl."):
+                raise InvoptError(f"controller log key {name!r} must start with 'ctrl.'; rename it")
+        held = log.held if type(log) is LogRow else None
+        p = 0 if held is None else int(np.size(held))
+        if type(log) is LogRow and np.shape(log.array) != (len(keys) - p,):
+            raise InvoptError(
+                f"controller LogRow: expected {len(keys) - p} values for its {len(keys)} "
+                f"names ({p} held), found shape {np.shape(log.array)}; give one value per name"
+            )
+        # One (n, keys) buffer filled a row per tick; held values (the MPC's ~500 plan
+        # values, new every 13 ticks) stored once per change and expanded by finish().
+        self._ctrl_keys, self._held_size = keys, p
+        self._ctrl_rows = np.zeros((self.n, len(keys) - p))
+        self.ctrl = {name: self._ctrl_rows[:, j] for j, name in enumerate(keys[p:])}
+
+    def _record_row(self, k: int, log: LogRow) -> None:
+        held = log.held
+        if (0 if held is None else held.size) != self._held_size:
+            raise InvoptError(
+                f"controller LogRow at tick {k}: expected {self._held_size} held values, "
+                f"found {0 if held is None else held.size}; hold the same names every tick")
+        if held is not None:
+            if held is not self._held_last:
+                self._held_rows.append(held)
+                self._held_last = held
+            self._held_index[k] = len(self._held_rows) - 1
+        self._ctrl_rows[k] = log.array
+
+    def finish(self) -> None:
+        """Expand the held values to one row per tick (call once, after the last tick)."""
+        p = self._held_size
+        if not p or not self._held_rows:
+            return
+        block = np.asarray(self._held_rows)[self._held_index[: self.count]]
+        ctrl = {name: block[:, j] for j, name in enumerate(self._ctrl_keys[:p])}
+        ctrl.update(self.ctrl)
+        self.ctrl = ctrl
+        self._held_rows = []
 
     def to_log(self, meta: LogMeta) -> Log:
         """The :class:`Log` of the recorded ticks (arrays trimmed to the tick count)."""

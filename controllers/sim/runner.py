@@ -146,6 +146,7 @@ class Simulator:
         start = time.perf_counter()
         rec.push[:] = self._push_schedule(n, controller.control_hz)
         fall = self._loop(controller, rec, nstep, rng)
+        rec.finish()  # held log values to one row per tick: part of the run's cost
         wall = time.perf_counter() - start
         sim_time = rec.count / controller.control_hz
         log = rec.to_log(self._meta(controller, rec, fall))

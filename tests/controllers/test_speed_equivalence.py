@@ -162,41 +162,53 @@ class _NoConfig:
 
 
 class _Logging:
-    """A fixed joint-PD hold that logs two values, as a dict or as a LogRow."""
+    """A fixed joint-PD hold logging ``ctrl.a`` (changes every 5 ticks) and ``ctrl.b``
+    (every tick) as a dict, a LogRow, or a LogRow holding ``ctrl.a``."""
 
     name, control_hz, config = "logging", 500.0, _NoConfig()
 
-    def __init__(self, go2, as_row: bool, bad: bool = False) -> None:
-        self.q, self.as_row, self.bad = go2.nominal_q.copy(), as_row, bad
-        self.names = ("ctrl.a", "ctrl.b")
+    def __init__(self, go2, mode: str, bad: str = "") -> None:
+        self.q, self.mode, self.bad = go2.nominal_q.copy(), mode, bad
+        self.names, self.tick = ("ctrl.a", "ctrl.b"), 0
+        self.held = np.zeros(1)
 
     def reset(self, state) -> None:
         """Nothing to reset."""
 
     def step(self, state):
         z = np.zeros(12)
-        a, b = float(state.q[2]), float(state.t)
-        if self.as_row:
+        k, self.tick = self.tick, self.tick + 1
+        if k % 5 == 0:
+            self.held = np.array([float(state.q[2])])  # a new object when the value changes
+        a, b = float(self.held[0]), float(state.t)
+        if self.mode == "dict":
+            log = {"ctrl.a": a, "ctrl.b": b}
+        elif self.mode == "row":
             log = LogRow(self.names, np.array([a, b, 0.0] if self.bad else [a, b]))
         else:
-            log = {"ctrl.a": a, "ctrl.b": b}
+            held = None if self.bad and k == 3 else self.held
+            log = LogRow(self.names, np.array([b]), held=held)
         return JointCommand(z, self.q, z, np.full(12, 60.0), np.full(12, 2.0), log=log)
 
 
 def test_log_row_logs_what_a_dict_logs(go2):
     cfg = SimConfig(duration=0.2, initial="stand")
-    a = run(_Logging(go2, as_row=False), go2, cfg).log.frame
-    b = run(_Logging(go2, as_row=True), go2, cfg).log.frame
+    a = run(_Logging(go2, "dict"), go2, cfg).log.frame
     cols = [c for c in a.columns if c != "sim.compute_time"]
-    assert list(a.columns) == list(b.columns)
-    assert a[cols].equals(b[cols])
-    row = LogRow(("ctrl.x", "ctrl.y"), np.array([1.5, -2.0]))
-    assert dict(row) == {"ctrl.x": 1.5, "ctrl.y": -2.0} and len(row) == 2
+    for mode in ("row", "held"):
+        b = run(_Logging(go2, mode), go2, cfg).log.frame
+        assert list(a.columns) == list(b.columns)
+        assert a[cols].equals(b[cols]), mode
+    assert a["ctrl.a"].nunique() > 10  # the held value did change
+    row = LogRow(("ctrl.x", "ctrl.y", "ctrl.z"), np.array([-2.0, 4.0]), held=np.array([1.5]))
+    assert dict(row) == {"ctrl.x": 1.5, "ctrl.y": -2.0, "ctrl.z": 4.0} and len(row) == 3
 
 
 def test_log_row_with_the_wrong_length_is_rejected(go2):
     with pytest.raises(InvoptError, match="expected 2 values for its 2 names"):
-        run(_Logging(go2, as_row=True, bad=True), go2, SimConfig(duration=0.01))
+        run(_Logging(go2, "row", bad="length"), go2, SimConfig(duration=0.01))
+    with pytest.raises(InvoptError, match="expected 1 held values, found 0"):
+        run(_Logging(go2, "held", bad="held"), go2, SimConfig(duration=0.02))
 
 
 def test_row_by_row_swing_equals_array_formulas():
