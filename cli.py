@@ -173,11 +173,19 @@ def _run_fit(args: argparse.Namespace) -> int:
                      tau=args.tau, pin_model=pin_model)
     print(f"tau {report['tau']:.4g} s  r2 {report['r2']:.4f}  residual {report['residual']:.3g}  "
           f"family dimension {report['family_dimension']}  ({report['normalisation']})")
+    _print_weights(report, args.out)
+    return 0
+
+
+def _print_weights(report: dict, out: str) -> None:
+    """Weights with their intervals (``None``/inf high ends as ``inf``) and the output path."""
+    identified = report.get("identified", {})
     for term, value in report["weights"].items():
         lo, hi = report["intervals"][term]
-        print(f"  {term:24s} {value:12.6g}   [{lo:.6g}, {hi:.6g}]")
-    print(f"fit written to {args.out}")
-    return 0
+        hi_text = "inf" if hi is None else f"{hi:.6g}"
+        flag = "  (not identified)" if identified.get(term) is False else ""
+        print(f"  {term:24s} {value:12.6g}   [{lo:.6g}, {hi_text}]{flag}")
+    print(f"fit written to {out}")
 
 
 def _run_fit_mpc(args: argparse.Namespace) -> int:
@@ -197,12 +205,7 @@ def _run_fit_mpc(args: argparse.Namespace) -> int:
     print(f"inverse KKT on {report['n_solves']} MPC solves ({report['source']}): "
           f"median KKT residual {report['kkt_residual_median']:.3g}, r2 {report['r2']:.4f}, "
           f"{'explained' if report['explained'] else 'NOT explained'} by an MPC QP of this form")
-    for term, value in report["weights"].items():
-        lo, hi = report["intervals"][term]
-        hi_text = "inf" if hi is None else f"{hi:.6g}"
-        flag = "" if report["identified"][term] else "  (not identified)"
-        print(f"  {term:8s} {value:12.6g}   [{lo:.6g}, {hi_text}]{flag}")
-    print(f"fit written to {args.out}")
+    _print_weights(report, args.out)
     return 0
 
 
