@@ -149,25 +149,75 @@ def _rot_z(yaw: float) -> np.ndarray:
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
-def _cols(frame: pd.DataFrame, cols: Sequence[str]) -> np.ndarray:
+def _cols(frame, cols: Sequence[str]) -> np.ndarray:
+    """The columns ``cols`` of a batch as rows, shape (len(cols), N), float64, C order."""
     missing = [c for c in cols if c not in frame.columns]
     if missing:
         raise LogSchemaError(
             f"log has no column {missing[0]!r}, needed by the model", column=missing[0]
         )
-    return frame[list(cols)].to_numpy(dtype=float)
+    rows = getattr(frame, "rows", None)
+    if rows is not None:  # a decoded Parquet batch (invopt.stats): already one row per column
+        return rows(cols)
+    return np.ascontiguousarray(frame[list(cols)].to_numpy(dtype=float).T)
 
 
 class _Block:
-    """The needed columns of a batch as one float64 array, sliced by column name
-    (one copy per batch instead of one per field)."""
+    """The needed columns of a batch as one float64 array of rows (one row per
+    column, so every quantity below is a contiguous vector over the batch),
+    sliced by column name: a run of adjacent columns is a view, not a copy."""
 
-    def __init__(self, frame: pd.DataFrame, cols: Sequence[str]) -> None:
+    def __init__(self, frame, cols: Sequence[str]) -> None:
         self.arr = _cols(frame, cols)
         self.idx = {c: i for i, c in enumerate(cols)}
 
     def __call__(self, names: Sequence[str]) -> np.ndarray:
-        return self.arr[:, [self.idx[c] for c in names]]
+        i = [self.idx[c] for c in names]
+        if i == list(range(i[0], i[0] + len(i))):
+            return self.arr[i[0] : i[0] + len(i)]
+        return self.arr[i]
+
+
+def _rot_rows(q: np.ndarray) -> np.ndarray:
+    """:func:`quat_to_rot` of quaternion rows (4, N): rotation entries (3, 3, N)."""
+    w, x, y, z = q
+    R = np.empty((3, 3, q.shape[1]))
+    xx, yy, zz = x * x, y * y, z * z
+    xy, xz, yz, wx, wy, wz = x * y, x * z, y * z, w * x, w * y, w * z
+    R[0, 0], R[0, 1], R[0, 2] = 1 - 2 * (yy + zz), 2 * (xy - wz), 2 * (xz + wy)
+    R[1, 0], R[1, 1], R[1, 2] = 2 * (xy + wz), 1 - 2 * (xx + zz), 2 * (yz - wx)
+    R[2, 0], R[2, 1], R[2, 2] = 2 * (xz - wy), 2 * (yz + wx), 1 - 2 * (xx + yy)
+    return R
+
+
+def _cross_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """:math:`a \\times b` of vector rows (3, N)."""
+    return np.stack(
+        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    )
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class SRBRows:
+    """:class:`SRBSamples` of a batch stored by rows (the sample index last):
+    ``e`` (12, N), ``rho`` (n_feet, 4, N), ``F`` (n_feet, 3, N), ``contact``
+    (n_feet, N) bool, ``yaw`` (N,). What the streaming statistics consume."""
+
+    e: np.ndarray
+    rho: np.ndarray
+    F: np.ndarray
+    contact: np.ndarray
+    yaw: np.ndarray
+
+    def samples(self) -> SRBSamples:
+        """The same arrays with the sample index first."""
+        return SRBSamples(
+            np.ascontiguousarray(self.e.T),
+            np.ascontiguousarray(self.rho.transpose(2, 0, 1)),
+            np.ascontiguousarray(self.F.transpose(2, 0, 1)),
+            np.ascontiguousarray(self.contact.T),
+            self.yaw,
+        )
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -301,7 +351,7 @@ class SRBModel:
             + [f"{p}mass"]
         )
 
-    def _mpc_samples(self, blk: _Block) -> SRBSamples:
+    def _mpc_rows(self, blk: _Block) -> SRBRows:
         """Samples from the MPC's own solve inputs: its state ``x0`` at the latest solve,
         the lever arms and the planned contact it used, its inertia and mass. The
         logged force is the first step of that solve's plan, held until the next
@@ -309,28 +359,35 @@ class SRBModel:
         p, nf = MPC_PREFIX, len(self.feet)
         x0 = blk([f"{p}x0.{s}" for s in MPC_STATE_NAMES])
         ref = blk([REF_PREFIX + s for s in MPC_STATE_NAMES])
-        I_w = blk([f"{p}inertia_w.{i}{j}" for i in range(3) for j in range(3)]).reshape(-1, 3, 3)
+        I_w = blk([f"{p}inertia_w.{i}{j}" for i in range(3) for j in range(3)]).reshape(3, 3, -1)
         mass = blk([f"{p}mass"])
 
         def momentum(x: np.ndarray) -> np.ndarray:
-            L = np.einsum("nij,nj->ni", I_w, x[:, 6:9])
-            return np.hstack([x[:, :6], L, mass * x[:, 9:]])
+            L = (I_w * x[None, 6:9]).sum(1)
+            return np.concatenate([x[:6], L, mass * x[9:]])
 
         e = momentum(x0) - momentum(ref)
-        e[:, :3] = (e[:, :3] + np.pi) % (2 * np.pi) - np.pi
+        e[:3] = (e[:3] + np.pi) % (2 * np.pi) - np.pi
         contact = blk([f"{p}contact.0.{f}" for f in self.feet]) > 0.5
-        r = blk([f"{p}r.{f}.{a}" for f in self.feet for a in "xyz"]).reshape(-1, nf, 3)
-        rho = np.concatenate([r, np.ones((*r.shape[:2], 1))], -1) * contact[..., None]
+        r = blk([f"{p}r.{f}.{a}" for f in self.feet for a in "xyz"]).reshape(nf, 3, -1)
+        return self._feet_rows(blk, e, r, contact, x0[2])
+
+    def _feet_rows(self, blk: _Block, e, r: np.ndarray, contact: np.ndarray, yaw) -> SRBRows:
+        """:math:`\\rho_f = c_f (r_f, 1)` and :math:`F_f = c_f \\, \\mathrm{grf}_f`, by rows."""
+        nf, N = len(self.feet), contact.shape[1]
+        rho = np.empty((nf, 4, N))
+        np.multiply(r, contact[:, None], out=rho[:, :3])
+        rho[:, 3] = contact
         meta = LogMeta(robot="", joint_names=(), feet=self.feet)
-        F = blk(field_columns("grf", meta)).reshape(-1, nf, 3) * contact[..., None]
-        return SRBSamples(e, rho, F, contact, x0[:, 2])
+        F = blk(field_columns("grf", meta)).reshape(nf, 3, N) * contact[:, None]
+        return SRBRows(e, rho, F, contact, yaw)
 
     # -- per-sample quantities ------------------------------------------------------
     def samples(self, frame: pd.DataFrame) -> SRBSamples:
         """State errors, lever arms and forces of a batch of log rows.
 
         A convex-MPC log (``ctrl.mpc.x0.*``, ``r.*``, ``contact.0.*``, ``inertia_w.*``,
-        ``mass``) is read from the MPC's own solve inputs (:meth:`_mpc_samples`).
+        ``mass``) is read from the MPC's own solve inputs (:meth:`_mpc_rows`).
         Otherwise stance is the controller's contact plan (``ctrl.contact_plan.<foot>``)
         when the log has it (the commanded forces follow the plan, not the measured
         contact), else the ``contact`` flags.
@@ -339,50 +396,52 @@ class SRBModel:
         MPC's first-step reference) when the
         log has it, else zero (the fit's affine term then absorbs the set point).
         """
+        return self.sample_rows(frame).samples()
+
+    def sample_rows(self, frame) -> SRBRows:
+        """:meth:`samples` by rows (sample index last; the streaming statistics' input).
+        ``frame``: a DataFrame or a decoded Parquet batch of :mod:`invopt.stats`."""
         meta = LogMeta(robot="", joint_names=(), feet=self.feet)
-        nf = len(self.feet)
-        names = list(frame.columns)
-        blk = _Block(frame, self.columns(names))
+        blk = _Block(frame, self.columns(list(frame.columns)))
         if all(c in blk.idx for c in self._mpc_columns()):
-            return self._mpc_samples(blk)
-        R = quat_to_rot(blk(field_columns("base_quat", meta)))
-        Theta = euler_zyx(R)
-        off_w = R @ self.com_offset_body
+            return self._mpc_rows(blk)
+        R = _rot_rows(blk(field_columns("base_quat", meta)))
+        Theta = np.stack(
+            [
+                np.arctan2(R[2, 1], R[2, 2]),
+                -np.arcsin(np.clip(R[2, 0], -1.0, 1.0)),
+                np.arctan2(R[1, 0], R[0, 0]),
+            ]
+        )
+        off_w = (R * self.com_offset_body[None, :, None]).sum(1)
         w = blk(field_columns("base_ang_vel", meta))
         com_cols = field_columns("com_pos", meta)
-        if all(c in blk.idx for c in com_cols):
-            com = blk(com_cols)
-        else:
+        com = blk(com_cols) if all(c in blk.idx for c in com_cols) else None
+        if com is None:
             com = blk(field_columns("base_pos", meta)) + off_w
         vcols = field_columns("com_vel", meta)
         if all(c in blk.idx for c in vcols):
             v = blk(vcols)
         else:
-            v = blk(field_columns("base_lin_vel", meta)) + np.cross(w, off_w)
+            v = blk(field_columns("base_lin_vel", meta)) + _cross_rows(w, off_w)
 
         def I_w(vec: np.ndarray) -> np.ndarray:  # R I_b R^T vec, without forming I_w
-            body = np.einsum("nji,nj->ni", R, vec) @ self.inertia_body.T
-            return np.einsum("nij,nj->ni", R, body)
+            body = self.inertia_body @ (R * vec[:, None]).sum(0)
+            return (R * body[None]).sum(1)
 
-        x = np.hstack([Theta, com, I_w(w), self.mass * v])
+        x = np.concatenate([Theta, com, I_w(w), self.mass * v])
         ref_cols = [REF_PREFIX + s for s in MPC_STATE_NAMES]
         if all(c in blk.idx for c in ref_cols):
             ref = blk(ref_cols)
-            x_d = np.hstack([ref[:, :6], I_w(ref[:, 6:9]), self.mass * ref[:, 9:]])
-            e = x - x_d
-            e[:, :3] = (e[:, :3] + np.pi) % (2 * np.pi) - np.pi
-        else:
-            e = x
+            x -= np.concatenate([ref[:6], I_w(ref[6:9]), self.mass * ref[9:]])
+            x[:3] = (x[:3] + np.pi) % (2 * np.pi) - np.pi
         plan = [CONTACT_PLAN_PREFIX + f for f in self.feet]
         if all(c in blk.idx for c in plan):  # commanded forces follow the planned stance
             contact = blk(plan) > 0.5
         else:
             contact = blk(field_columns("contact", meta)) > 0.5
-        feet = blk(field_columns("foot_pos", meta)).reshape(-1, nf, 3)
-        rho = np.concatenate([feet - com[:, None, :], np.ones((*feet.shape[:2], 1))], -1)
-        rho *= contact[..., None]
-        F = blk(field_columns("grf", meta)).reshape(-1, nf, 3) * contact[..., None]
-        return SRBSamples(e, rho, F, contact, Theta[:, 2])
+        feet = blk(field_columns("foot_pos", meta)).reshape(len(self.feet), 3, -1)
+        return self._feet_rows(blk, x, feet - com[None], contact, Theta[2])
 
     # -- linearisation --------------------------------------------------------------
     @staticmethod
@@ -535,6 +594,6 @@ class JointModel:
         """State errors :math:`(q - q_0, M \\dot q)` (N, 2 n_j) and torques (N, n_j)."""
         j = self.joint_names
         blk = _Block(frame, self.columns())
-        q = blk([f"q.{n}" for n in j]) - self.q0
-        p = blk([f"dq.{n}" for n in j]) @ self.M.T
-        return np.hstack([q, p]), blk([f"tau.{n}" for n in j])
+        q = blk([f"q.{n}" for n in j]).T - self.q0
+        p = blk([f"dq.{n}" for n in j]).T @ self.M.T
+        return np.hstack([q, p]), np.ascontiguousarray(blk([f"tau.{n}" for n in j]).T)

@@ -181,6 +181,36 @@ def _triu(k: int) -> tuple[np.ndarray, np.ndarray]:
     return np.triu_indices(k)
 
 
+def _pairs(z: np.ndarray) -> np.ndarray:
+    """Rows :math:`z_p z_q`, :math:`p \\le q` (``triu_indices`` order), of rows ``z`` (k, N)."""
+    k = len(z)
+    out = np.empty((k * (k + 1) // 2, z.shape[1]))
+    start = 0
+    for p in range(k):
+        np.multiply(z[p:], z[p], out=out[start : start + k - p])
+        start += k - p
+    return out
+
+
+def _rho_pairs(rho: np.ndarray) -> np.ndarray:
+    """Rows of the 10 unique entries of :math:`\\sum_f \\rho_f \\rho_f^T` and a row of ones,
+    ``rho`` (n_feet, 4, N)."""
+    out = np.empty((11, rho.shape[-1]))
+    for t, (r, s) in enumerate(zip(*_triu(4), strict=True)):
+        _foot_sum(rho[:, r], rho[:, s], out[t])
+    out[10] = 1.0
+    return out
+
+
+def _foot_sum(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> np.ndarray:
+    """``out`` = :math:`\\sum_f a_f b_f` of rows ``a``, ``b`` (n_feet, ...), foot by foot."""
+    np.multiply(a[0], b[0], out=out)
+    tmp = np.empty_like(out)
+    for f in range(1, len(a)):
+        out += np.multiply(a[f], b[f], out=tmp)
+    return out
+
+
 @dataclasses.dataclass(eq=False)
 class SRBStats:
     """Sufficient statistics of the SRB Q-gradient policy (see the module docstring).
@@ -235,32 +265,51 @@ class SRBStats:
 
     def update_samples(self, e, rho, F, contact, yaw) -> SRBStats:
         """Add a batch (arrays as :class:`invopt.models.SRBSamples`) in place."""
-        N = e.shape[0]
-        k = self.n + 1
-        z = np.hstack([e, np.ones((N, 1))])
-        ir, jr = _triu(4)
-        rhoT = np.swapaxes(rho, 1, 2)
-        Y2 = np.matmul(rhoT, rho).reshape(N, 16)[:, ir * 4 + jr]  # sum_f rho rho^T, unique
-        for i in range(0, N, 8192):  # sub-chunks bound the (rows, k, 10) temporary
-            zi, Yi = z[i : i + 8192], Y2[i : i + 8192]
-            prod = (zi[:, :, None] * Yi[:, None, :]).reshape(len(zi), -1)
-            self.core += (zi.T @ prod).reshape(k, k, 10)
-        V = np.matmul(rhoT, F).reshape(N, 12)
-        self.W += (z.T @ V).reshape(k, 4, 3)
-        self.zz += z.T @ z
-        c = contact.astype(float)
-        self.FF += np.einsum("nfa,nfa->fa", F, F)
-        self.SF += F.sum(0)
-        self.n_stance += c.sum(0)
-        self.r_sum += rho[..., :3].sum(0)
+        return self.update_rows(
+            np.asarray(e, float).T,
+            np.asarray(rho, float).transpose(1, 2, 0),
+            np.asarray(F, float).transpose(1, 2, 0),
+            np.asarray(contact).T,
+            np.asarray(yaw, float),
+        )
+
+    def update_rows(self, e, rho, F, contact, yaw, chunk: int = 8192) -> SRBStats:
+        """Add a batch by rows (as :class:`invopt.models.SRBRows`) in place.
+
+        Per chunk of samples, with :math:`z = (e, 1)`: the unique products
+        :math:`z_p z_q` (:math:`p \\le q`) times the unique entries of
+        :math:`\\sum_f \\rho_f \\rho_f^T` and a one is one matrix product (``core``
+        and ``zz``); :math:`z` times :math:`\\sum_f \\rho_{fr} F_{fa}` another (``W``).
+        """
+        N, k = e.shape[-1], self.n + 1
+        ip, iq = np.triu_indices(k)
+        C = np.zeros((len(ip), 11))
+        for i in range(0, N, chunk):  # chunks keep the temporaries in cache
+            sl = slice(i, min(i + chunk, N))
+            z = np.empty((k, sl.stop - i))
+            z[: self.n], z[self.n] = e[:, sl], 1.0
+            C += _pairs(z) @ _rho_pairs(rho[..., sl]).T
+            V = np.empty((4, 3, z.shape[1]))
+            for r in range(4):
+                _foot_sum(rho[:, r, None, sl], F[..., sl], V[r])
+            V = V.reshape(12, -1)
+            self.W += (z @ V.T).reshape(k, 4, 3)
+        up = ip < iq
+        for a, b, rows in ((ip, iq, slice(None)), (iq[up], ip[up], up)):
+            self.core[a, b] += C[rows, :10]
+            self.zz[a, b] += C[rows, 10]
+        self.FF += np.einsum("fan,fan->fa", F, F)
+        self.SF += F.sum(-1)
+        self.n_stance += contact.sum(-1)
+        self.r_sum += rho[:, :3].sum(-1)
         self.yaw_cs += [np.cos(yaw).sum(), np.sin(yaw).sum()]
         self.count += N
         return self
 
     def update(self, model: SRBModel, frame: pd.DataFrame) -> SRBStats:
         """Add a batch of log rows in place; return ``self``."""
-        s = model.samples(frame)
-        return self.update_samples(s.e, s.rho, s.F, s.contact, s.yaw)
+        s = model.sample_rows(frame)
+        return self.update_rows(s.e, s.rho, s.F, s.contact, s.yaw)
 
     def __add__(self, other: SRBStats) -> SRBStats:
         if (self.n, self.n_feet) != (other.n, other.n_feet):
@@ -329,7 +378,8 @@ def stream(
     if isinstance(model, SRBModel):
         stats = SRBStats.zeros(12, len(model.feet))
         for _, b in _checked(batches):
-            stats.update(model, b)
+            s = model.sample_rows(b)
+            stats.update_rows(s.e, s.rho, s.F, s.contact, s.yaw)
         return stats
     nj = len(model.joint_names)
     stats = AffineStats.zeros(2 * nj, nj)
@@ -389,30 +439,26 @@ def _prefetch(items, depth: int = 2):
 
 
 class _ArrowBatch:
-    """A Parquet record batch as one float64 array with the small part of the
-    DataFrame interface the models use (``columns``, ``frame[cols].to_numpy()``),
+    """A Parquet record batch as one float64 array of rows (one per column), with
+    the part of the DataFrame interface the models use (``columns``, ``rows``),
     which avoids a pandas conversion per batch."""
 
     def __init__(self, batch) -> None:
         self.columns = list(batch.schema.names)
-        cols = [batch.column(i).to_numpy(zero_copy_only=False) for i in range(batch.num_columns)]
-        self.arr = np.column_stack(cols).astype(float, copy=False)
+        self.arr = np.empty((batch.num_columns, batch.num_rows))
+        for i in range(batch.num_columns):
+            self.arr[i] = batch.column(i).to_numpy(zero_copy_only=False)
         self._idx = {c: i for i, c in enumerate(self.columns)}
         self.finite = bool(np.isfinite(self.arr).all())  # checked in the decoding thread
 
     def __len__(self) -> int:
-        return len(self.arr)
+        return self.arr.shape[1]
 
-    def __getitem__(self, cols):
-        return _Selection(self.arr[:, [self._idx[c] for c in cols]])
-
-
-class _Selection:
-    def __init__(self, arr: np.ndarray) -> None:
-        self.arr = arr
-
-    def to_numpy(self, dtype=None) -> np.ndarray:
-        return self.arr if dtype is None else self.arr.astype(dtype, copy=False)
+    def rows(self, cols) -> np.ndarray:
+        """The columns ``cols`` as rows (len(cols), N); a view when they are all, in order."""
+        if list(cols) == self.columns:
+            return self.arr
+        return self.arr[[self._idx[c] for c in cols]]
 
 
 def _checked(batches: Iterable[pd.DataFrame]):
@@ -426,7 +472,7 @@ def _checked(batches: Iterable[pd.DataFrame]):
                 yield start, b
                 start += len(b)
                 continue
-            names, values = b.columns, b.arr
+            names, values = b.columns, b.arr.T
         else:
             numeric = b.select_dtypes(include="number")
             names, values = list(numeric.columns), numeric.to_numpy(dtype=float)
