@@ -4,7 +4,9 @@
 intervals, tau, r2, scorecard) plus ``model_key`` (``srb`` or ``joint``),
 ``resimulated`` (whether closed-loop entries come from re-running the log's controller),
 ``qgradient`` (the Q-gradient run's survival, velocity errors and returns),
-``analytic_gap``, ``files`` and ``timings_s``.
+``analytic_gap``, ``files``, ``timings_s`` and ``excitation`` (a joint-space fit on the
+excited subspace: its rank, the unexcited states, their description and the r2 there;
+``null`` otherwise).
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ import numpy as np
 
 from invopt import score
 
-__all__ = ["report_from_file", "write_json", "write_reports"]
+__all__ = ["report_from_file", "unexcited_sentence", "write_json", "write_reports"]
 
 MODEL_NAMES = {"srb": "single rigid body", "joint": "joint space"}
 
@@ -108,7 +110,10 @@ def _optimality(est: Any, run: Any, qg: dict[str, Any], s: Any) -> tuple[list, d
                    f"same initial state and seed over the first {qg['t_end']:.2f} s under "
                    "r = -(x-x_d)^T H_X (x-x_d) - F^T H_F F")
     H_X, H_F = sa.reward_matrices(est)
-    K = sa.regressed_gain(est, run.log)
+    # a subspace fit: the log gives the gain on the excited directions only; the rest is
+    # the fitted gain's (InverseLQR.K_regressed_)
+    K = getattr(est, "K_regressed_", None)
+    K = sa.regressed_gain(est, run.log) if K is None else K
     Sigma = s.e.T @ s.e / len(s.e)
     try:
         gap = score.analytic_gap(est.model_.A, est.model_.B, H_X, H_F, K, est.tau_, Sigma)
@@ -178,9 +183,11 @@ def _fitted(run: Any, est: Any, ev: dict[str, Any], qg: dict[str, Any]) -> dict[
     opt, gap = _optimality(est, run, qg, s)
     entries += [*opt, *_qgradient_entries(qg)]
     forces, tracking = _traces(est, run, s, F_hat, qg)
+    verdict = score.verdict(rows, model, reward_class, est.r2_, _force_share(est, s))
+    if getattr(est, "subspace_", None) is not None:
+        verdict = (*verdict, unexcited_sentence(est.subspace_, run.log))
     fields = dict(
-        model=model, reward_class=reward_class,
-        verdict=score.verdict(rows, model, reward_class, est.r2_, _force_share(est, s)),
+        model=model, reward_class=reward_class, verdict=verdict,
         weights=tuple(Weight(r.term, r.value, r.low, r.high, r.identified, r.group)
                       for r in rows),
         normalisation=est.normalisation_,
@@ -188,6 +195,21 @@ def _fitted(run: Any, est: Any, ev: dict[str, Any], qg: dict[str, Any]) -> dict[
         r2=float(min(est.r2_, 1.0)) if math.isfinite(est.r2_) else None,
         scorecard=entries, forces=forces, tracking=tracking)
     return {"fields": fields, "gap": gap, "grf": F_hat if est.model_.name == "srb" else None}
+
+
+def unexcited_sentence(sub: Any, log: Any) -> str:
+    """The verdict's sentence on the state directions a joint-space log does not excite
+    (:class:`invopt.stats.ExcitedSubspace`) and why."""
+    cols = [f"contact.{f}" for f in log.meta.feet if f"contact.{f}" in log.frame]
+    planted = bool(cols) and bool(log.frame[cols].to_numpy(bool).all())
+    why = ("with every foot planted throughout the log, the joints of each leg move only "
+           "together with the body (and the legs follow one common motion), so "
+           if planted else "so ")
+    return (f"not identified because not excited: {sub.describe()}; {why}the controller's "
+            "feedback along the other directions cannot be separated from this log, and "
+            "every weight that acts only there is not identified (open intervals above). The "
+            "reward was fitted on the excited subspace only; a log with independent joint "
+            "disturbances would identify the rest.")
 
 
 def _unfitted(run: Any, model_key: str, ev: dict[str, Any], reason: str) -> dict[str, Any]:
@@ -282,9 +304,20 @@ def write_reports(run: Any, est: Any, ev: dict[str, Any], qg: dict[str, Any], ou
                    resimulation=resim or run.resim_reason, fit_error=fit_error or None,
                    analytic_gap=parts["gap"], files={k: p.name for k, p in paths.items()},
                    qgradient={k: v for k, v in qg.items() if k != "log"},
-                   inverse_kkt=kkt)
+                   inverse_kkt=kkt, excitation=_excitation(est))
     write_json(paths["scorecard"], summary)
     return ScoreResult(data, summary, paths, log, est)
+
+
+def _excitation(est: Any) -> dict[str, Any] | None:
+    """scorecard.json ``excitation``: rank, unexcited states and the r2 on the excited
+    subspace of a subspace fit; ``None`` otherwise."""
+    sub = getattr(est, "subspace_", None) if est is not None else None
+    if sub is None:
+        return None
+    return {"rank": sub.rank, "n": len(sub.names), "rtol": sub.rtol,
+            "constant": list(sub.constant), "unexcited": list(est.unexcited_),
+            "description": sub.describe(), "r2_excited": est.r2_excited_}
 
 
 def _inf(value: Any) -> float:

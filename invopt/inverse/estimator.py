@@ -15,6 +15,22 @@ which is biased under force noise):
 3. **Output-error refinement** (Levenberg-Marquardt) of the weights and tau
    with :math:`K(H)` from the CARE (:mod:`invopt.inverse.refine`).
 4. **Identifiability**: family dimension and an interval per normalised weight.
+
+**Unexcited directions** (joint space, e.g. a stand: with the feet planted the
+joints of a leg move only together with the body). With ``excitation="auto"``
+(joint-space models) or ``"subspace"``, a log whose state covariance is rank
+deficient is fitted in its excited subspace (:func:`invopt.stats.excited_subspace`,
+correlation eigenvalues >= ``excitation_rtol`` of the largest, coordinates
+:math:`z = V^T x`, basis :math:`W`): the policy is regressed on :math:`z`, the
+weight SDP is seeded with that gain completed by a placeholder
+(:func:`invopt.inverse.policy.complete_gain`), the refinement fits :math:`K(H) W`
+only, and the intervals come from the linearised subspace output error
+(:func:`invopt.inverse.policy.subspace_identifiability`): weights the data do not
+touch get :math:`[0, \\infty)` and leave the normalisation. ``unexcited_`` names
+the states that are not excited. This is a statistical reduction (what *this* log
+excites), not the contact-constrained motion subspace, so it also covers states a
+log leaves still for other reasons. ``"strict"`` (and the default for other
+linear models) refuses such a log, naming the states.
 """
 
 from __future__ import annotations
@@ -27,14 +43,17 @@ import numpy as np
 
 from invopt.errors import NotFittedError, ShapeError
 from invopt.inverse import sdp as _sdp
-from invopt.inverse.policy import regress_srb
+from invopt.inverse.policy import complete_gain, regress_srb, subspace_identifiability
 from invopt.inverse.refine import AffineResidual, GainMap, SRBResidual, levenberg_marquardt
 from invopt.lqr import care, check_shape
 from invopt.models import MPC_STATE_NAMES, LinearModel, SRBModel
 from invopt.rewards import STRUCTURES, RewardStructure, make_structure
-from invopt.stats import AffineStats, SRBStats, excitation_check
+from invopt.stats import AffineStats, ExcitedSubspace, SRBStats, excitation_check, excited_subspace
 
-__all__ = ["InverseLQR"]
+__all__ = ["EXCITATION", "InverseLQR"]
+
+#: Treatments of a log that does not excite every state direction.
+EXCITATION = ("auto", "subspace", "strict")
 
 
 @dataclasses.dataclass
@@ -67,6 +86,11 @@ class InverseLQR:
         Run the output-error refinement.
     batch_size : int
         Rows per Parquet batch when streaming.
+    excitation : {"auto", "subspace", "strict"}
+        Logs that do not excite every state direction: fit in the excited subspace
+        (``"subspace"``; ``"auto"``: for joint-space models) or refuse (``"strict"``).
+    excitation_rtol : float
+        Correlation eigenvalues below this share of the largest are not excited.
 
     Attributes
     ----------
@@ -98,6 +122,16 @@ class InverseLQR:
         :math:`G` = ``P_[6:]``.
     k_ : ndarray (m,)
         Constant-B models only: the policy's offset, :math:`F = -K x + k`.
+    unexcited_ : list of str
+        States the log does not excite (empty when it excites every direction).
+    subspace_ : ExcitedSubspace or None
+        The excited subspace of a subspace fit.
+    K_regressed_ : ndarray (m, n)
+        Subspace fits: the gain regressed on the excited directions, completed by the
+        fitted gain along the unexcited ones (:math:`K_{ls} \\Pi + K (I - \\Pi)`).
+    r2_excited_ : float
+        Subspace fits: :math:`R^2` on the states projected onto the excited subspace
+        (``r2_`` uses the logged states).
     """
 
     def __init__(
@@ -111,6 +145,8 @@ class InverseLQR:
         interval_atol: float = 1e-9,
         refine: bool = True,
         batch_size: int = 8192,
+        excitation: str = "auto",
+        excitation_rtol: float = 1e-6,
     ) -> None:
         self.structure = structure
         self.tau = tau
@@ -121,6 +157,8 @@ class InverseLQR:
         self.interval_atol = interval_atol
         self.refine = refine
         self.batch_size = batch_size
+        self.excitation = excitation
+        self.excitation_rtol = excitation_rtol
 
     # -- entry points ------------------------------------------------------------------
     def fit(self, log) -> InverseLQR:
@@ -133,8 +171,9 @@ class InverseLQR:
     def fit_stats(self, stats: SRBStats | AffineStats, model: SRBModel | LinearModel) -> InverseLQR:
         """Fit from sufficient statistics (sums of several logs add up)."""
         self._check_params()
-        for name in ("k_", "g_"):
+        for name in ("k_", "g_", "subspace_", "K_regressed_", "r2_excited_"):
             self.__dict__.pop(name, None)
+        self.unexcited_ = []
         if isinstance(stats, SRBStats):
             if not isinstance(model, SRBModel):
                 raise ShapeError("SRB statistics need an SRBModel")
@@ -146,6 +185,9 @@ class InverseLQR:
                 f"expected statistics of (n, m) = ({model.n}, {model.m}) for the model, "
                 f"found ({stats.n}, {stats.m})"
             )
+        sub = self._subspace(stats, model)
+        if sub is not None:
+            return self._fit_subspace(stats, model, sub)
         excitation_check(stats.zz, stats.count, model.state_names)
         K_ls, _, ssr_ls = stats.regress()
         res = self._solve(model, K_ls, AffineResidual(stats))
@@ -178,6 +220,7 @@ class InverseLQR:
         )
         res_fun = AffineResidual.__new__(AffineResidual)
         res_fun.K_ls, res_fun.Lc, res_fun.ssr_ls, res_fun.n_extra = K, np.eye(n), 0.0, 0
+        res_fun.Wb = np.eye(n)
         res = self._solve(model, K, res_fun)
         mis = float(np.linalg.norm(res.K - K) ** 2)
         return self._finish(model, res, K, mis, 0.0, float(np.linalg.norm(K) ** 2), 0.0, K.size)
@@ -212,6 +255,15 @@ class InverseLQR:
         if self.tau != "auto" and not (isinstance(self.tau, int | float) and self.tau > 0):
             raise ShapeError(
                 f"tau must be 'auto' or a positive number of seconds, found {self.tau!r}"
+            )
+        if self.excitation not in EXCITATION:
+            from invopt.errors import UnknownNameError
+
+            raise UnknownNameError("excitation", str(self.excitation), EXCITATION)
+        if not 0 < self.excitation_rtol < 1:
+            raise ShapeError(
+                f"excitation_rtol must lie in (0, 1), found {self.excitation_rtol!r}; "
+                "1e-6 keeps directions with at least 1e-3 of the largest standard deviation"
             )
 
     def _check_fitted(self) -> None:
@@ -274,16 +326,68 @@ class InverseLQR:
         sigma2 = float(axes.max()) / max(stats.n_stance.sum() - n_reg / 3, 1.0)
         return self._finish(lm, res, K_bar, ssr, ssr_ls, stats.sst(), sigma2, n_reg)
 
-    def _tau_search(self, model, K, sdp) -> tuple[float | None, np.ndarray, float]:
+    def _subspace(self, stats: AffineStats, model: LinearModel) -> ExcitedSubspace | None:
+        """The excited subspace when the log leaves some direction unexcited and the
+        ``excitation`` setting fits such logs; ``None`` for the full-rank path."""
+        if self.excitation == "strict" or (self.excitation == "auto" and model.name != "joint"):
+            return None
+        sub = excited_subspace(stats.zz, stats.count, model.state_names, self.excitation_rtol)
+        return None if sub.full else sub
+
+    def _fit_subspace(self, stats: AffineStats, model: LinearModel, sub) -> InverseLQR:
+        """Fit on the excited subspace (module docstring): regression on :math:`z`, SDP on
+        the completed gain, refinement of :math:`K(H) W`, intervals of the linearised
+        subspace output error normalised over the weights the data touch."""
+        res_fun = AffineResidual(stats, sub)
+        res = self._solve(model, complete_gain(model, res_fun.K_ls, sub), res_fun, sub.W)
+        s, n, r = self._struct, model.n, sub.rank
+        T = np.zeros((n + 1, r + 1))
+        T[:n, :r], T[n, r] = sub.V, 1.0
+        Szz, SzF = T.T @ stats.zz @ T, T.T @ stats.S[: n + 1, n + 1 :]
+        beta = np.linalg.solve(Szz, SzF)
+        per_channel = np.diag(stats.S[n + 1 :, n + 1 :]) - np.sum(beta * SzF, 0)
+        sigma2 = float(per_channel.max()) / max(stats.count - r - 1, 1.0)
+        L, eps, inert = subspace_identifiability(
+            GainMap(model, s), res_fun, res.theta, res.tau, sigma2, self.interval_rtol
+        )
+        pX = len(s.state_terms)
+        norm = np.array([np.trace(E) for E in s.force_basis]) * ~inert[pX:]
+        if not norm.any():  # no force weight touched: keep trace H_F = m
+            norm = np.array([np.trace(E) for E in s.force_basis])
+        theta = res.theta * (norm.sum() / (norm @ res.theta[pX:]))
+        P, K = care(model.A, model.B, model.T.T @ s.H_X(theta) @ model.T, s.H_F(theta), res.tau)
+        res = _Result(theta, res.tau, P, K, res.extra)
+        sdp = _sdp.WeightSDP(s, L.shape[0], norm)
+        Pi = sub.W @ sub.V.T
+        self.subspace_, self.unexcited_ = sub, list(sub.unexcited)
+        self.K_regressed_ = res_fun.K_ls @ Pi + K @ (np.eye(n) - Pi)
+        mx = stats.S[:n, n] / stats.count
+        self.k_ = stats.S[n, n + 1 :] / stats.count + K @ mx
+        rr = res_fun.Lc.T @ ((K - res_fun.K_ls) @ sub.W).T
+        ssr_sub = res_fun.ssr_ls + float(np.sum(rr**2))
+        self._finish(model, res, K, ssr_sub, res_fun.ssr_ls, stats.sst(), sigma2,
+                     model.m * (r + 1), (L, eps, sdp))
+        self.r2_excited_ = self.r2_
+        self.r2_ = float(1.0 - stats.ssr(K) / max(stats.sst(), 1e-300))
+        dropped = [t for t, i in zip(s.force_terms, inert[pX:], strict=True) if i]
+        if dropped and norm.sum() < s.m:
+            self.normalisation_ = (
+                f"weights scaled so that the {int(norm.sum())} force weights the data "
+                f"identify have mean 1 ({', '.join(dropped)} left out: not excited); state "
+                "weights in the reported coordinates (SI units), all ratios to it"
+            )
+        return self
+
+    def _tau_search(self, model, K, sdp, W=None) -> tuple[float | None, np.ndarray, float]:
         from scipy.optimize import minimize_scalar
 
         s = self._struct
         if self.tau != "auto":
-            theta, r = sdp.solve(_sdp.stationarity_matrix(model, s, K, float(self.tau)))
+            theta, r = sdp.solve(_sdp.stationarity_matrix(model, s, K, float(self.tau), W))
             return float(self.tau), theta, r
 
         def resid(log_tau: float) -> float:
-            L = _sdp.stationarity_matrix(model, s, K, float(np.exp(log_tau)))
+            L = _sdp.stationarity_matrix(model, s, K, float(np.exp(log_tau)), W)
             return sdp.solve(L)[1]
 
         lo, hi = np.log(self.tau_bounds)
@@ -293,10 +397,10 @@ class InverseLQR:
         a, b = grid[max(i - 1, 0)], grid[min(i + 1, len(grid) - 1)]
         opt = minimize_scalar(resid, bounds=(a, b), method="bounded", options={"xatol": 1e-5})
         tau = float(np.exp(opt.x if opt.fun <= vals[i] else grid[i]))
-        theta, r = sdp.solve(_sdp.stationarity_matrix(model, s, K, tau))
+        theta, r = sdp.solve(_sdp.stationarity_matrix(model, s, K, tau, W))
         return tau, theta, r
 
-    def _solve(self, model: LinearModel, K: np.ndarray, res_fun) -> _Result:
+    def _solve(self, model: LinearModel, K: np.ndarray, res_fun, W=None) -> _Result:
         sg = model.state_groups or None
         fg = model.force_groups or None
         # the SRB policy statistics need force weights shared by the feet: its "full"
@@ -304,9 +408,10 @@ class InverseLQR:
         fk = "block" if (model.name == "srb" and self.structure == "full") else None
         s = make_structure(self.structure, model.state_names, model.force_names, sg, fg, fk)
         self._struct = s
-        sdp = _sdp.WeightSDP(s, model.m * model.n)
+        norm = None if W is None else _seed_norm(model, s, K, W, self.tau, self.tau_bounds)
+        sdp = _sdp.WeightSDP(s, model.m * (model.n if W is None else W.shape[1]), norm)
         self._sdp = sdp
-        tau, theta, _ = self._tau_search(model, K, sdp)
+        tau, theta, _ = self._tau_search(model, K, sdp, W)
         if s.nonnegative:
             theta = np.maximum(theta, 1e-3 * theta.max())  # log-parameters need room to move
         extra = res_fun.initial_extra()
@@ -361,7 +466,9 @@ class InverseLQR:
         th, t, ex = unpack(x)
         return th, t, ex
 
-    def _finish(self, model, res: _Result, K_data, ssr, ssr_ls, sst, sigma2, n_reg) -> InverseLQR:
+    def _finish(
+        self, model, res: _Result, K_data, ssr, ssr_ls, sst, sigma2, n_reg, ident=None
+    ) -> InverseLQR:
         """Set the learned attributes. ``explained_`` tests the excess output error of the
         structured policy over the free regression (``n_reg`` parameters) against
         :math:`\\sigma^2 \\chi^2_{dof}` (mean + 5 sd), :math:`\\sigma^2` the largest per-channel
@@ -373,15 +480,20 @@ class InverseLQR:
         self.H_X_, self.H_F_ = s.H_X(theta), s.H_F(theta)
         self.weights_ = s.as_dict(theta)
         self.normalisation_ = s.normalisation
-        self.family_dimension_ = _sdp.family_dimension(
-            _sdp.stationarity_matrix(model, s, res.K, res.tau)
-        )
-        L = _sdp.stationarity_matrix(model, s, K_data, res.tau)
         scale = np.maximum(np.abs(theta), 1e-3 * np.abs(theta).max())
-        _, best = self._sdp.solve(L, scale)
-        best = min(best, float(np.linalg.norm(L @ theta)))
-        eps = best * (1 + self.interval_rtol) + self.interval_atol * np.linalg.norm(L * scale)
-        iv = self._sdp.intervals(L, eps, scale, theta)
+        if ident is None:
+            self.family_dimension_ = _sdp.family_dimension(
+                _sdp.stationarity_matrix(model, s, res.K, res.tau)
+            )
+            L, sdp = _sdp.stationarity_matrix(model, s, K_data, res.tau), self._sdp
+            _, best = sdp.solve(L, scale)
+            best = min(best, float(np.linalg.norm(L @ theta)))
+            eps = best * (1 + self.interval_rtol)
+        else:  # subspace fit: the linearised output error (see _fit_subspace)
+            L, eps, sdp = ident
+            self.family_dimension_ = _sdp.family_dimension(L)
+        eps = eps + self.interval_atol * np.linalg.norm(L * scale)
+        iv = sdp.intervals(L, eps, scale, theta)
         if s.nonnegative:  # the thin-direction slack must not cross the cone
             iv = np.maximum(iv, 0.0)
         self.intervals_ = {
@@ -405,6 +517,17 @@ def _preload_cvxpy() -> None:
 
     if "cvxpy" not in sys.modules:
         threading.Thread(target=__import__, args=("cvxpy",), daemon=True).start()
+
+
+def _seed_norm(model, s: RewardStructure, K, W, tau, bounds) -> np.ndarray:
+    """Normalisation of the subspace SDP seed: force weights whose stationarity columns
+    along ``W`` vanish (at the fixed tau, else the geometric mean of ``bounds``) are left
+    out, or the SDP could put the whole trace on a weight the data never see."""
+    t = float(tau) if tau != "auto" else float(np.sqrt(bounds[0] * bounds[1]))
+    col = np.linalg.norm(_sdp.stationarity_matrix(model, s, K, t, W), axis=0)
+    live = col[len(s.state_terms) :] > 1e-9 * max(col.max(), 1e-300)
+    trace = np.array([np.trace(E) for E in s.force_basis])
+    return trace * live if live.any() else trace
 
 
 def _tied(s: RewardStructure, model: LinearModel) -> bool:

@@ -21,7 +21,7 @@ import numpy as np
 
 from invopt.inverse.refine import SRBResidual
 
-__all__ = ["regress_srb"]
+__all__ = ["complete_gain", "regress_srb", "subspace_identifiability"]
 
 
 def _design(res: SRBResidual) -> np.ndarray:
@@ -94,3 +94,48 @@ def regress_srb(
     k = res.k
     M = m.reshape(6, k, order="F")
     return -M[:, : k - 1], M[:, k - 1], h, ssr + res.const
+
+
+def complete_gain(model, K_sub: np.ndarray, sub) -> np.ndarray:
+    """An initial full gain from a gain identified on the excited subspace only.
+
+    :math:`K_0 = K_{sub} \\Pi + K_1 (I - \\Pi)`, :math:`\\Pi = W V^T`, with
+    :math:`K_1` the CARE gain of unit weights (:math:`H_X = T^T T`, :math:`H_F = I`,
+    undiscounted): the log says nothing about the gain along the unexcited
+    directions, so they get a stabilising placeholder. It only seeds the weight SDP;
+    the output-error refinement then fits :math:`K(H) W` to the data alone.
+    """
+    from invopt.lqr import care
+
+    _, K1 = care(model.A, model.B, model.T.T @ model.T, np.eye(model.m), None)
+    Pi = sub.W @ sub.V.T
+    return K_sub @ Pi + K1 @ (np.eye(model.n) - Pi)
+
+
+def subspace_identifiability(gm, res_fun, theta: np.ndarray, tau, sigma2: float, rtol: float):
+    """Linearised identifiability of the weights from a subspace output error.
+
+    With :math:`r(\\theta) = \\mathrm{vec}(L_z^T (K(\\theta) W - K_z)^T)` and its Jacobian
+    :math:`J` at the estimate (:class:`~invopt.inverse.refine.AffineResidual`), the
+    gain is invariant to the scale of the weights, so :math:`J \\hat\\theta = 0` and
+    the sublevel set :math:`\\{\\|r\\|^2 \\le (1 + \\rho)^2 \\|\\hat r\\|^2 + \\sigma^2 p\\}`
+    is, to first order, :math:`\\|J \\theta\\| \\le \\epsilon`,
+    :math:`\\epsilon^2 = ((1+\\rho)^2 - 1)\\|\\hat r\\|^2 + \\sigma^2 p` (tau held at its
+    estimate). Weights whose column :math:`J_j \\theta_j` vanishes (below 1e-9 of the
+    largest) do not touch the gain on the excited directions at all: they are *inert*,
+    their column is zeroed (interval :math:`[0, \\infty)` for diagonal weights) and
+    they are left out of the normalisation.
+
+    Returns
+    -------
+    L : ndarray (rows, p)
+    eps : float
+    inert : ndarray of bool (p,)
+    """
+    _, K, dK, _, _, _ = gm.gain(theta, tau)
+    r, J, _ = res_fun(K, dK, np.zeros(0))
+    col = np.linalg.norm(J * theta[None, :], axis=0)
+    inert = col <= 1e-9 * max(col.max(), 1e-300)
+    J = np.where(inert[None, :], 0.0, J)
+    eps = float(np.sqrt(((1 + rtol) ** 2 - 1) * (r @ r) + sigma2 * len(theta)))
+    return J, eps, inert

@@ -67,18 +67,34 @@ class GainMap:
 
 class AffineResidual:
     """:math:`r = \\mathrm{vec}(L_c^T (K - K_{ls})^T)` with :math:`L_c L_c^T` the centred
-    state scatter, so :math:`J(K) = J_{ls} + \\|r\\|^2` (the intercept profiled out)."""
+    state scatter, so :math:`J(K) = J_{ls} + \\|r\\|^2` (the intercept profiled out).
 
-    def __init__(self, stats: AffineStats) -> None:
-        self.K_ls, _, self.ssr_ls = stats.regress()
+    With an excited subspace ``sub`` (:func:`invopt.stats.excited_subspace`) the
+    criterion is the output error on the projected states :math:`\\Pi x = W z`,
+    :math:`z = V^T x`: :math:`r = \\mathrm{vec}(L_z^T (K W - K_z)^T)`,
+    :math:`L_z L_z^T` the centred scatter of :math:`z` and :math:`K_z` the
+    least-squares gain on :math:`z` (:meth:`AffineStats.regress_subspace`, stored as
+    ``K_ls`` :math:`= K_z V^T`). It depends on :math:`K` only through :math:`K W`:
+    the gain along unexcited directions is left free.
+    """
+
+    def __init__(self, stats: AffineStats, sub=None) -> None:
         Sxx, _ = stats.centred()
+        if sub is None:
+            self.K_ls, _, self.ssr_ls = stats.regress()
+            self.Wb = np.eye(stats.n)
+        else:
+            self.K_ls, _, self.ssr_ls = stats.regress_subspace(sub)
+            self.Wb = sub.W
+            Sxx = sub.V.T @ Sxx @ sub.V
         lam, V = np.linalg.eigh(0.5 * (Sxx + Sxx.T))
         self.Lc = V * np.sqrt(np.clip(lam, 0, None))
         self.n_extra = 0
 
     def __call__(self, K, dK, extra):
-        r = (self.Lc.T @ (K - self.K_ls).T).ravel()
-        J = np.einsum("ai,kja->kij", self.Lc, dK, optimize=True).reshape(len(dK), -1).T
+        r = (self.Lc.T @ ((K - self.K_ls) @ self.Wb).T).ravel()
+        dKW = np.asarray(dK) @ self.Wb
+        J = np.einsum("ai,kja->kij", self.Lc, dKW, optimize=True).reshape(len(dKW), -1).T
         return r, J, np.zeros((len(r), 0))
 
     def initial_extra(self) -> np.ndarray:

@@ -69,14 +69,24 @@ def lyapunov_terms(
 
 
 def stationarity_matrix(
-    model: LinearModel, structure: RewardStructure, K: np.ndarray, tau: float | None
+    model: LinearModel,
+    structure: RewardStructure,
+    K: np.ndarray,
+    tau: float | None,
+    W: np.ndarray | None = None,
 ) -> np.ndarray:
     """:math:`\\mathcal{L}(K, \\tau)`, shape (m n, p): column j is
-    :math:`\\mathrm{vec}(E^F_j K - B^T P_j)` (:math:`E^F_j = 0` for state terms)."""
+    :math:`\\mathrm{vec}(E^F_j K - B^T P_j)` (:math:`E^F_j = 0` for state terms).
+
+    With a basis ``W`` (n, r) of the excited state directions, only the stationarity
+    along them is kept: column j is :math:`\\mathrm{vec}((E^F_j K - B^T P_j) W)`,
+    shape (m r, p) (the gain is known from the data only on :math:`W`)."""
     P = lyapunov_terms(model, structure, K, tau)
     pX = len(structure.state_terms)
     cols = -np.einsum("ai,kaj->kij", model.B, P, optimize=True)
     cols[pX:] += np.einsum("kab,bj->kaj", structure.force_basis, K, optimize=True)
+    if W is not None:
+        cols = cols @ W
     return cols.reshape(len(cols), -1).T
 
 
@@ -108,12 +118,21 @@ class WeightSDP:
         Weight parameterisation (reported coordinates).
     n_rows : int
         Rows of :math:`\\mathcal{L}` (m n).
+    norm : ndarray (p_F,), optional
+        Normalisation :math:`\\sum_k c_k \\theta_k = \\sum_k c_k` over the force terms
+        (default :math:`c_k = \\mathrm{trace}\\, E_k`, i.e. trace :math:`H_F = m`;
+        a zero :math:`c_k` leaves a weight the data do not touch out of it).
     """
 
-    def __init__(self, structure: RewardStructure, n_rows: int) -> None:
+    def __init__(
+        self, structure: RewardStructure, n_rows: int, norm: np.ndarray | None = None
+    ) -> None:
         import cvxpy as cp
 
         self.structure = structure
+        trace = np.array([np.trace(E) for E in structure.force_basis])
+        self.norm = trace if norm is None else np.asarray(norm, dtype=float)
+        self.norm_rhs = float(self.norm.sum())
         p = structure.n_params
         self.L = cp.Parameter((n_rows, p), name="L")
         self.u = cp.Variable(p, name="u")
@@ -133,7 +152,7 @@ class WeightSDP:
         self.center = cp.Parameter(p, name="center")
         self.mask = cp.Parameter(p, nonneg=True, name="mask")
         self.cZ = cp.Parameter(p, name="cZ")
-        self._trace_full = np.array([0.0] * pX + [np.trace(E) for E in s.force_basis])
+        self._trace_full = np.concatenate([np.zeros(pX), self.norm])
         self.trZ = cp.Parameter(p, name="trZ")
         self.tr_rhs = cp.Parameter(name="tr_rhs")
         cons = [self.trZ @ v == self.tr_rhs, cp.norm(cp.multiply(self.mask, v), 2) <= 1.0]
@@ -161,8 +180,7 @@ class WeightSDP:
         s = self.structure
         pX = len(s.state_terms)
         u = self.u
-        trace = np.array([np.trace(E) for E in s.force_basis])[None, :]
-        cons = [self._param(cp, trace, slice(pX, None)) @ u[pX:] == s.m]
+        cons = [self._param(cp, self.norm[None, :], slice(pX, None)) @ u[pX:] == self.norm_rhs]
         if s.nonnegative:
             return [*cons, u >= 0]
         for sl, basis in ((slice(0, pX), s.state_basis), (slice(pX, None), s.force_basis)):
@@ -281,6 +299,6 @@ class WeightSDP:
     def _fill(self, Z: np.ndarray, center: np.ndarray, mask: np.ndarray) -> None:
         self.Z.value, self.center.value, self.mask.value = Z, center, mask
         self.trZ.value = self._trace_full @ Z
-        self.tr_rhs.value = self.structure.m - float(self._trace_full @ center)
+        self.tr_rhs.value = self.norm_rhs - float(self._trace_full @ center)
         for par, off, full in self._flatZ:
             par.value, off.value = full @ Z, full @ center

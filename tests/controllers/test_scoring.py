@@ -170,3 +170,30 @@ def test_fitted_q_gradient_trots_at_half_and_full_speed(go2):
         e_q = trial_metrics(q.log, go2, config, None, 1.0)[0]
         e_m = trial_metrics(mpc_logs[vx], go2, config, None, 1.0)[0]
         assert e_q <= 1.5 * e_m, (vx, e_q, e_m)
+
+
+@pytest.mark.parametrize("controller", ["position", "impedance"])
+def test_stand_controllers_get_a_joint_space_verdict(tmp_path, controller):
+    """Issue 5: the stand logs do not excite the joints independently (the feet are
+    planted); the fit runs on the excited subspace and the verdict names what is not
+    identified, instead of refusing."""
+    res = score_controller(controller, tmp_path / controller, settings=settings_for("short"),
+                           progress=lambda k, text: None)
+    card = json.loads((tmp_path / controller / "scorecard.json").read_text())
+    assert card["fit_error"] is None and res.estimator is not None
+    assert card["model_key"] == "joint" and len(card["weights"]) == 36
+    assert card["r2"] is not None and 0 < card["r2"] <= 1
+    by = {e["criterion"]: e for e in card["scorecard"]}
+    assert by["simplicity"]["value"] == pytest.approx(card["r2"], abs=1e-3)
+    exc = card["excitation"]
+    assert 0 < exc["rank"] < exc["n"] == 24 and exc["unexcited"]
+    assert set(exc["unexcited"]) <= {w["term"] for w in card["weights"]}
+    text = " ".join(card["verdict"])
+    assert "no reward could be fitted" not in text
+    assert "not identified because not excited" in text and "every foot planted" in text
+    assert f"excites {exc['rank']} of 24 state directions" in text
+    # what the data leave open is reported open, never as a bare point estimate
+    assert any(not w["identified"] for w in card["weights"])
+    assert card["r2"] >= 0.8 or "caution" in text
+    assert "not identified because not excited" in (tmp_path / controller /
+                                                    "report.html").read_text()
