@@ -10,7 +10,9 @@ For a registered controller (:func:`score_controller`) or any log (:func:`score_
    (state and ground-reaction forces), ``InverseLQR(model="joint")`` for ``position``
    and ``impedance`` (joint state and torques); a log of another controller uses the SRB
    model when it commands ground-reaction forces and has the mass and inertia, else the
-   joint-space model;
+   joint-space model (a stand, whose planted feet let the joints move only together with
+   the body, is fitted on the state directions it excites and the verdict names the
+   others: :class:`invopt.inverse.estimator.InverseLQR`, ``excitation``);
 5. SRB model: the Q-gradient controller (:mod:`controllers.qgradient`) runs the same
    scenario (same initial state, seed, terrain and command) in place of the MPC; its
    survival and tracking sit next to the original's, and the discounted returns of both

@@ -340,8 +340,8 @@ def _from_scorecard(card: dict[str, Any]) -> Any:
 def _from_fit(fit: dict[str, Any]) -> Any:
     from reports.data import ReportData, ScoreEntry, Weight
 
-    rows = score.weight_rows(fit["weights"], fit["intervals"], (*fit["forces"], "fx", "fy",
-                                                                 "fz"))
+    ends = {k: [math.nan if v is None else v for v in iv] for k, iv in fit["intervals"].items()}
+    rows = score.weight_rows(fit["weights"], ends, (*fit["forces"], "fx", "fy", "fz"))
     model = MODEL_NAMES.get(fit["model"], "single rigid body")
     reward_class = f"{fit['structure']} H_X and H_F, no state-force cross term"
     entries = [score.horizon_entry(fit["tau"], "from FIT.json"),

@@ -3,8 +3,10 @@
 Keys: ``weights`` (term -> normalised value), ``intervals`` (term -> [low,
 high]), ``normalisation`` (text), ``tau`` (s), ``r2``, ``family_dimension``,
 ``residual``, ``explained``, ``model``, ``structure``, ``states``, ``forces``,
-and ``provenance`` (the log's robot, controller, source format, seed, invopt
-version of the log and of the fit, file). Written atomically.
+``unexcited`` (states the log does not excite, empty when it excites them all; see
+:class:`~invopt.inverse.estimator.InverseLQR`) and ``provenance`` (the log's robot,
+controller, source format, seed, invopt version of the log and of the fit, file).
+Written atomically.
 """
 
 from __future__ import annotations
@@ -45,16 +47,25 @@ def fit_report(est, meta=None, path: str | Path | None = None) -> dict[str, Any]
         "structure": est.structure_.kind,
         "states": list(est.model_.state_names),
         "forces": list(est.model_.force_names),
+        "unexcited": list(getattr(est, "unexcited_", [])),
         "provenance": prov,
     }
 
 
 def write_fit(report: dict[str, Any], out: str | Path) -> Path:
-    """Write ``report`` as JSON to ``out`` atomically; return the path."""
+    """Write ``report`` as JSON to ``out`` atomically; return the path. Infinite interval
+    ends (weights the data leave unbounded) are written as ``null``."""
+    import math
+
     from invopt.log import _atomic_write
 
     out = Path(out)
-    text = json.dumps(report, indent=2, sort_keys=False, allow_nan=False)
+    ends = {
+        k: [None if v is None or not math.isfinite(float(v)) else v for v in iv]
+        for k, iv in report.get("intervals", {}).items()
+    }
+    text = json.dumps({**report, "intervals": ends} if ends else report, indent=2,
+                      sort_keys=False, allow_nan=False)
     _atomic_write(out, lambda tmp: Path(tmp).write_text(text + "\n"))
     return out
 

@@ -162,3 +162,28 @@ def test_errors():
         InverseLQR(excitation="sometimes").fit_gain(s.K, s.A, s.B)
     with pytest.raises(ShapeError, match=r"excitation_rtol must lie in \(0, 1\)"):
         InverseLQR(excitation_rtol=2.0).fit_gain(s.K, s.A, s.B)
+
+
+def test_fit_report_names_the_unexcited_states(locked):
+    from invopt.inverse.report import fit_report
+
+    report = fit_report(locked[3])
+    assert report["unexcited"] == [f"q.{LOCKED}", f"dq.{LOCKED}"]
+    assert report["intervals"][f"tau.{LOCKED}"] == [0.0, np.inf]
+
+
+def test_fit_json_of_open_intervals_reads_back(locked, tmp_path):
+    """FIT.json writes an open interval's infinite end as null; invopt report reads it
+    back as open (not identified)."""
+    import json
+
+    from controllers.scoring_report import report_from_file
+    from invopt.inverse.report import fit_report, write_fit
+
+    path = write_fit(fit_report(locked[3], locked[1].meta), tmp_path / "fit.json")
+    content = json.loads(path.read_text())
+    assert content["intervals"][f"q.{LOCKED}"] == [0.0, None]
+    data = report_from_file(path)
+    by = {w.term: w for w in data.weights}
+    assert by[f"q.{LOCKED}"].high == np.inf and not by[f"q.{LOCKED}"].identified
+    assert by["tau.shoulder3_joint"].identified
