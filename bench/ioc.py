@@ -1,6 +1,6 @@
 """Ground-truth benchmark of the inverse LQR engine -> bench/results/ioc.json.
 
-Run: ``OPENBLAS_NUM_THREADS=1 .venv/bin/python bench/ioc.py [--quick]``
+Run: ``OPENBLAS_NUM_THREADS=1 .venv/bin/python bench/ioc.py [--quick] [--only cli ...]``
 
 Figures (medians; the error is the scale-aligned relative l2 weight error):
 
@@ -10,9 +10,10 @@ Figures (medians; the error is the scale-aligned relative l2 weight error):
 * traps: gain 2 K* (diagonal: not explained; full: explained), full-structure
   family dimension;
 * time of the intervals of 24 weights;
-* ``invopt fit`` end to end on a 1e6-sample log (wall time, median of 3) against
-  a baseline measured in the same run (a process that only reads the same
-  Parquet columns), and peak resident memory (VmHWM) on a 1e7-sample log.
+* ``invopt fit`` end to end on a 1e6-sample log (wall and CPU time, median of 5)
+  against a baseline measured in the same run, interleaved (a process that only
+  reads the same Parquet columns), and peak resident memory (VmHWM) on a
+  1e7-sample log.
 """
 
 from __future__ import annotations
@@ -181,11 +182,20 @@ def intervals_time() -> dict:
     return out
 
 
-def _run(cmd: list[str]) -> float:
+def _run(cmd: list[str], cpu: list[float] | None = None) -> float:
+    """Wall time of ``cmd``; its CPU time (user + system, all threads) is appended to
+    ``cpu``: unlike the wall time it does not grow when other jobs share the cores."""
+    import resource
+
     env = dict(os.environ, OPENBLAS_NUM_THREADS="1")
+    r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t = time.perf_counter()
     subprocess.run(cmd, check=True, capture_output=True, env=env, cwd=ROOT)
-    return time.perf_counter() - t
+    dt = time.perf_counter() - t
+    r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    if cpu is not None:
+        cpu.append(r1.ru_utime - r0.ru_utime + r1.ru_stime - r0.ru_stime)
+    return dt
 
 
 def _write_repeated(log, path: Path, copies: int, per_group: int = 10) -> None:
@@ -234,17 +244,27 @@ def cli_perf(quick: bool) -> dict:
             "m = SRBModel.from_meta(read_meta(p)); "
             "pq.read_table(p, columns=m.columns(pq.read_schema(p).names))"
         )
-        fit_t = [_run(fit) for _ in range(3)]
-        read_t = [_run([py, "-c", cols, str(big)]) for _ in range(3)]
+        fit_cpu: list[float] = []
+        read_cpu: list[float] = []
+        fit_t, read_t = [], []
+        for _ in range(5):  # interleaved, so both see the same load of the shared machine
+            fit_t.append(_run(fit, fit_cpu))
+            read_t.append(_run([py, "-c", cols, str(big)], read_cpu))
         out["fit_1e6"] = {
             "samples": n,
             "median_s": float(np.median(fit_t)),
+            "min_s": float(np.min(fit_t)),
+            "cpu_median_s": float(np.median(fit_cpu)),
             "baseline_read_columns_s": float(np.median(read_t)),
+            "baseline_cpu_median_s": float(np.median(read_cpu)),
             "ratio_to_baseline": float(np.median(fit_t) / np.median(read_t)),
+            "load_average_1min": os.getloadavg()[0],
         }
         print(
-            f"invopt fit, {n} samples: {np.median(fit_t):.2f} s end to end; reading the "
-            f"columns alone {np.median(read_t):.2f} s",
+            f"invopt fit, {n} samples: {np.median(fit_t):.2f} s end to end (min "
+            f"{np.min(fit_t):.2f}, CPU {np.median(fit_cpu):.2f} s); reading the columns "
+            f"alone {np.median(read_t):.2f} s (CPU {np.median(read_cpu):.2f} s); load "
+            f"average {os.getloadavg()[0]:.2f}",
             flush=True,
         )
         if not quick:
@@ -274,23 +294,36 @@ def cli_perf(quick: bool) -> dict:
     return out
 
 
+SECTIONS = {
+    "noise_free": lambda q: noise_free([4, 8] if q else [4, 8, 12, 16, 24, 32, 48]),
+    "random_systems_1e4": lambda q: noisy(3 if q else 20),
+    "go2_srb_1e4": lambda q: srb(1 if q else 5),
+    "traps": lambda q: traps(),
+    "intervals": lambda q: intervals_time(),
+    "cli": cli_perf,
+}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="small sizes (smoke run)")
+    ap.add_argument(
+        "--only",
+        nargs="+",
+        choices=sorted(SECTIONS),
+        default=sorted(SECTIONS),
+        help="run only these sections; the other keys of ioc.json (including "
+        "inverse_kkt, written by bench/kkt.py) are kept",
+    )
     args = ap.parse_args()
-    results = {
-        "noise_free": noise_free([4, 8] if args.quick else [4, 8, 12, 16, 24, 32, 48]),
-        "random_systems_1e4": noisy(3 if args.quick else 20),
-        "go2_srb_1e4": srb(1 if args.quick else 5),
-        "traps": traps(),
-        "intervals": intervals_time(),
-        "cli": cli_perf(args.quick),
-        "machine": {
-            "cpus": os.cpu_count(),
-            "OPENBLAS_NUM_THREADS": os.environ.get("OPENBLAS_NUM_THREADS"),
-        },
-    }
     path = ROOT / "bench" / "results" / "ioc.json"
+    results = json.loads(path.read_text()) if path.exists() else {}
+    for name in sorted(args.only, key=list(SECTIONS).index):
+        results[name] = SECTIONS[name](args.quick)
+    results["machine"] = {
+        "cpus": os.cpu_count(),
+        "OPENBLAS_NUM_THREADS": os.environ.get("OPENBLAS_NUM_THREADS"),
+    }
     text = json.dumps(results, indent=2, default=float)
     _atomic_write(path, lambda tmp: Path(tmp).write_text(text + "\n"))
     print(f"written {path}")

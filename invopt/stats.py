@@ -534,13 +534,15 @@ def stream(
 def _parquet_batches(path: str | Path, model, batch_size: int):
     """Row batches of the model's columns. ``pre_buffer=False``: pyarrow's default
     pre-buffering keeps whole row groups' bytes alive (resident memory then grows
-    with the file), and only the needed columns are decoded."""
+    with the file), and only the needed columns are decoded. ``use_threads=False``:
+    the batches are decoded in the prefetch thread already; pyarrow's own pool only
+    adds CPU time (about 20 % more on 1e6 rows)."""
     import pyarrow.parquet as pq
 
     names = pq.read_schema(path).names
     cols = model.columns(names) if isinstance(model, SRBModel) else model.columns()
     pf = pq.ParquetFile(path, pre_buffer=False, buffer_size=1 << 16)
-    batches = pf.iter_batches(batch_size=batch_size, columns=cols)
+    batches = pf.iter_batches(batch_size=batch_size, columns=cols, use_threads=False)
     yield from _prefetch(_ArrowBatch(b) for b in batches)
 
 
