@@ -44,6 +44,9 @@ from typing import Any, Protocol
 import numpy as np
 
 from invopt.errors import InfeasibleFitError, NotFittedError, ShapeError
+from invopt.inverse.kkt_qp import intervals as _intervals
+from invopt.inverse.kkt_qp import min_quadratic as _min_quadratic
+from invopt.inverse.kkt_qp import scaling as _scaling
 
 __all__ = [
     "KKT_TERMS",
@@ -51,7 +54,6 @@ __all__ = [
     "KKTPlan",
     "KKTStatistics",
     "kkt_matrix",
-    "resolve_r2",
 ]
 
 #: Term names of the MPC weights, in MIT's state order, then the force weight.
@@ -271,6 +273,8 @@ class InverseKKT:
             plans, forces, info = plans_from_trajectory(log)
             source = "realised trajectory (the log carries no MPC plans)"
             self.fit_plans(plans, forces, refine=False)
+        from invopt.inverse.kkt_refine import resolve_r2
+
         self.r2_ = resolve_r2(plans, forces, self.theta_)
         self.source_ = source
         self.source_info_ = info
@@ -442,130 +446,3 @@ class InverseKKT:
             "residual": None if res is None else float(np.median(res)),
             "provenance": provenance,
         }
-
-
-def _scaling(sigma: np.ndarray) -> np.ndarray:
-    """Column scales :math:`d_j = \\sqrt{\\Sigma_{jj}}` (1 for unexcited terms)."""
-    d = np.sqrt(np.maximum(np.diag(sigma), 0.0))
-    d[d <= 1e-300] = 1.0
-    return d
-
-
-def _min_quadratic(sigma: np.ndarray, is_w: np.ndarray) -> tuple[np.ndarray, float]:
-    """Minimise :math:`\\theta^T \\Sigma \\theta`, :math:`\\theta \\ge 0`, state weights sum 1.
-
-    Solved in the scaled variable :math:`\\phi = d \\odot \\theta` (unit diagonal).
-    When the smallest eigenvector of the scaled matrix is sign-definite it is the
-    exact minimiser (the noise-free case); otherwise a QP (cvxpy + Clarabel).
-    """
-    d = _scaling(sigma)
-    S = sigma / np.outer(d, d)
-    _, vecs = np.linalg.eigh(0.5 * (S + S.T))
-    v = vecs[:, 0] / d
-    v = v * np.sign(v[np.argmax(np.abs(v))])
-    if v[is_w].sum() > 0 and v.min() >= -1e-9 * np.abs(v).max():
-        th = np.maximum(v, 0.0) / np.maximum(v, 0.0)[is_w].sum()
-        return th, float(th @ sigma @ th)
-    import cvxpy as cp
-
-    L = _factor(S)
-    phi = cp.Variable(sigma.shape[0], nonneg=True)
-    norm = (is_w / d) @ phi == 1
-    prob = cp.Problem(cp.Minimize(cp.sum_squares(L @ phi)), [norm])
-    prob.solve(solver=cp.CLARABEL)
-    if prob.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or phi.value is None:
-        raise InfeasibleFitError(
-            f"the inverse KKT QP ended with status {prob.status}; check the logged plans "
-            "(are there solves with stance feet and nonzero tracking error?)"
-        )
-    th = np.maximum(phi.value, 0.0) / d
-    th /= th[is_w].sum()
-    return th, float(th @ sigma @ th)
-
-
-def _factor(sigma: np.ndarray) -> np.ndarray:
-    """A square root :math:`L` with :math:`L^T L = \\Sigma` (eigen-decomposition)."""
-    vals, vecs = np.linalg.eigh(0.5 * (sigma + sigma.T))
-    return (vecs * np.sqrt(np.maximum(vals, 0.0))).T
-
-
-def _intervals(
-    sigma: np.ndarray, fstar: float, tol: float, floor: float, is_w: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """Min and max of each normalised weight over the near-optimal set (2 x 13 SOCPs).
-
-    The set is :math:`\\{\\theta \\ge 0 : \\sum_{j<12} \\theta_j = 1,\\;
-    \\theta^T \\Sigma \\theta \\le (1 + \\epsilon) f^\\star + f_0\\}`, built once
-    with a cvxpy parameter for the objective and re-solved, in scaled variables.
-    """
-    import cvxpy as cp
-
-    d = _scaling(sigma)
-    S = sigma / np.outer(d, d)
-    L = _factor(S)
-    bound = np.sqrt((1.0 + tol) * max(fstar, 0.0) + floor)
-    n = sigma.shape[0]
-    phi = cp.Variable(n, nonneg=True)
-    c = cp.Parameter(n)
-    prob = cp.Problem(cp.Maximize(c @ phi), [(is_w / d) @ phi == 1, cp.norm(L @ phi) <= bound])
-    low, high = np.empty(n), np.empty(n)
-    for j in range(n):
-        for sign, out in ((1.0, high), (-1.0, low)):
-            c.value = sign * np.eye(n)[j]
-            prob.solve(solver=cp.CLARABEL)
-            if phi.value is None:
-                raise InfeasibleFitError(
-                    f"interval problem for term {j} ended with status {prob.status}"
-                )
-            out[j] = phi.value[j] / d[j]
-    return np.maximum(low, 0.0), high
-
-
-def resolve_r2(
-    plans: Sequence[KKTPlan],
-    forces: Sequence[np.ndarray],
-    theta: np.ndarray,
-    max_solves: int = 100,
-) -> float:
-    """Share of the logged first-step force variance that re-solved QPs reproduce.
-
-    The QPs of (up to ``max_solves`` evenly spaced) logged solves are solved again
-    with the fitted weights (Clarabel) and their first-step forces compared with
-    the logged ones: :math:`R^2 = 1 - \\sum (f - \\hat f)^2 / \\sum (f - \\bar f)^2`.
-    """
-    import clarabel
-    import scipy.sparse as sp
-
-    pick = np.unique(np.linspace(0, len(plans) - 1, min(max_solves, len(plans))).astype(int))
-    logged, fitted = [], []
-    settings = clarabel.DefaultSettings()
-    settings.verbose = False
-    for i in pick:
-        plan, u = plans[i], forces[i]
-        N, n = plan.horizon, plan.columns.size
-        B = plan.B_qp[:, plan.columns]
-        s = np.tile(np.append(theta[:N_W], 0.0), N)
-        ref = np.hstack([plan.X_ref, np.zeros((N, 1))]).reshape(-1)
-        e0 = plan.A_qp @ plan.x0 - ref
-        H = 2.0 * (B.T @ (s[:, None] * B) + theta[N_W] * np.eye(n))
-        g = 2.0 * B.T @ (s * e0)
-        rows = [plan.C] if plan.C.size else []
-        fin_u, fin_l = plan.ub < _BIG, plan.lb > -_BIG
-        rows += [np.eye(n)[fin_u], -np.eye(n)[fin_l]]
-        A = np.vstack(rows)
-        b = np.concatenate([np.zeros(plan.C.shape[0]), plan.ub[fin_u], -plan.lb[fin_l]])
-        solver = clarabel.DefaultSolver(
-            sp.csc_matrix(np.triu(H)),
-            g,
-            sp.csc_matrix(A),
-            b,
-            [clarabel.NonnegativeConeT(b.size)],
-            settings,
-        )
-        sol = np.asarray(solver.solve().x)
-        first = plan.columns < 12
-        logged.append(u[first])
-        fitted.append(sol[first])
-    f, fh = np.concatenate(logged), np.concatenate(fitted)
-    sst = float(np.sum((f - f.mean()) ** 2))
-    return float(1.0 - np.sum((f - fh) ** 2) / sst) if sst > 0 else float("nan")

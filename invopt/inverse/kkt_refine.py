@@ -34,7 +34,7 @@ import numpy as np
 
 from invopt.inverse.kkt import _BIG, N_W, KKTPlan, kkt_matrix
 
-__all__ = ["refine_weights", "resolve"]
+__all__ = ["refine_weights", "resolve", "resolve_r2"]
 
 
 def _qp_data(plan: KKTPlan, theta: np.ndarray):
@@ -165,3 +165,27 @@ def refine_weights(
     sst = float(np.sum((f - f.mean()) ** 2))
     r2 = float(1.0 - np.sum(r**2) / sst) if sst > 0 else float("nan")
     return theta, r2, half
+
+
+def resolve_r2(
+    plans: Sequence[KKTPlan],
+    forces: Sequence[np.ndarray],
+    theta: np.ndarray,
+    max_solves: int = 100,
+) -> float:
+    """Share of the logged first-step force variance that re-solved QPs reproduce.
+
+    The QPs of (up to ``max_solves`` evenly spaced) logged solves are solved again
+    with the weights ``theta`` (:func:`resolve`) and their first-step forces compared
+    with the logged ones: :math:`R^2 = 1 - \\sum (f - \\hat f)^2 / \\sum (f - \\bar f)^2`.
+    """
+    pick = np.unique(np.linspace(0, len(plans) - 1, min(max_solves, len(plans))).astype(int))
+    logged, fitted = [], []
+    for i in pick:
+        plan, u = plans[i], np.asarray(forces[i], float)
+        first = plan.columns < 12
+        logged.append(u[first])
+        fitted.append(resolve(plan, theta)[first])
+    f, fh = np.concatenate(logged), np.concatenate(fitted)
+    sst = float(np.sum((f - f.mean()) ** 2))
+    return float(1.0 - np.sum((f - fh) ** 2) / sst) if sst > 0 else float("nan")
