@@ -175,8 +175,9 @@ def _fitted(run: Any, est: Any, ev: dict[str, Any], qg: dict[str, Any]) -> dict[
     reward_class = _reward_class(est)
     entries = _closed_loop_entries(ev)
     hz = run.log.meta.control_hz
+    span = float(run.log.t[-1] - run.log.t[0])
     entries.insert(1, score.horizon_entry(est.tau_, f"fitted on the {model} model",
-                                          1.0 / hz if hz else None))
+                                          1.0 / hz if hz else None, span))
     entries.append(score.simplicity_entry(est.r2_, rows, est.explained_,
                                           est.family_dimension_))
     entries.append(_efficiency(run.log))

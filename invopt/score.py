@@ -202,11 +202,17 @@ def stability_entry(survival_rate: float, tracking_error: float, tracking: str,
                  f"{tracking_error:.3g} {unit}; {how}", passed=bool(survival_rate >= 1.0))
 
 
-def horizon_entry(tau: float | None, how: str, dt: float | None = None) -> Entry:
+def horizon_entry(tau: float | None, how: str, dt: float | None = None,
+                  span: float | None = None) -> Entry:
     """Long-term evaluation: the fitted discount time constant (``dt``: control period;
-    a tau below it is flagged as degenerate, the reward then only sees the next tick)."""
+    a tau below it is flagged as degenerate, the reward then only sees the next tick;
+    ``span``: the log's duration, beyond which a tau cannot be told from no discount)."""
     if tau is None or not math.isfinite(tau):
         return Entry("long-term evaluation", None, "s", f"tau not estimated; {how}")
+    if span is not None and tau > span:
+        return Entry("long-term evaluation", float(tau), "s",
+                     f"not identified: tau exceeds the log's {span:.3g} s, so the data cannot "
+                     f"tell this reward from an undiscounted one; {how}")
     if dt is not None and tau < dt:
         return Entry("long-term evaluation", float(tau), "s",
                      f"degenerate: tau is below the {dt * 1e3:.3g} ms control period, so the "

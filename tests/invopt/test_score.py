@@ -124,3 +124,11 @@ def test_entries_numbers_and_not_measured():
     deg = score.optimality_entries({"J_controller": -1.0, "J_optimal": -1e-30}, "sim", None,
                                    "lin", tau=1e-200, dt=0.002)
     assert deg[0].value is None and "weigh the first tick only" in deg[0].method
+
+
+def test_horizon_beyond_the_log_is_not_identified():
+    from invopt.score import horizon_entry
+
+    e = horizon_entry(1.4e11, "fitted", dt=0.002, span=10.0)
+    assert e.value == 1.4e11 and e.method.startswith("not identified: tau exceeds the log's 10 s")
+    assert horizon_entry(0.3, "fitted", dt=0.002, span=10.0).method.startswith("discount")
