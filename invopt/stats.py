@@ -64,18 +64,7 @@ def excitation_check(zz: np.ndarray, count: float, names: tuple[str, ...], rtol:
     gain on them cannot be identified from it.
     """
     n = len(names)
-    if not np.all(np.isfinite(zz)):
-        raise InfeasibleFitError(
-            "the state statistics are not finite (NaN or Inf in the states); validate the log "
-            "(Log.validate) and drop non-finite rows"
-        )
-    if count < n + 2:
-        raise InfeasibleFitError(
-            f"the log has {int(count)} usable samples, fewer than the {n + 2} needed to "
-            "regress a policy on the state; record a longer log"
-        )
-    mean = zz[:n, n] / count
-    cov = zz[:n, :n] / count - np.outer(mean, mean)
+    mean, cov = _state_covariance(zz, count, n)
     var = np.diag(cov).copy()
     dead = [names[i] for i in range(n) if not var[i] > 1e-24 * max(1.0, np.abs(mean[i]) ** 2)]
     if dead:
