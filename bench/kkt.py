@@ -4,8 +4,9 @@ Run: ``OPENBLAS_NUM_THREADS=1 .venv/bin/python bench/kkt.py [--draws 6]``
 
 Figures (medians over repeats) go to ``bench/results/ioc.json`` under the key
 ``inverse_kkt`` (the rest of that file is ``bench/ioc.py``'s). Baseline measured
-in the same run: the forward cost of the same 400 solves (rebuilding and solving
-each QP with the MPC's DAQP), so the fit time is stated as a ratio to it too.
+in the same run: DAQP solves of the same 400 stance-reduced QPs (the rebuilt
+problems, which carry unit weights: same sizes and constraints as the MPC's, not its
+exact cost), so the fit time is stated as a ratio to a forward solve of each.
 """
 
 from __future__ import annotations
@@ -74,7 +75,7 @@ def main() -> None:
         t_fit.append(time.perf_counter() - t0)
         t0 = time.perf_counter()
         for p in plans:
-            solve_qp(p, "daqp", cfg.tol)  # the forward cost of the same problems
+            solve_qp(p, "daqp", cfg.tol)  # same-size QPs (unit weights), not the MPC's cost
         t_fwd.append(time.perf_counter() - t0)
     exact_err, exact_n = max_rel_error(est, truth(cfg))
     # Noise 2 % on the plans.
