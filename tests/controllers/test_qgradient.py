@@ -42,7 +42,7 @@ def test_interior_solution_is_the_unconstrained_policy():
 
 
 def test_constrained_solution_matches_cvxpy():
-    cp = pytest.importorskip("cvxpy")
+    import cvxpy as cp
     qf = _qf()
     rng = np.random.default_rng(3)
     mu, f_max = 0.4, 60.0

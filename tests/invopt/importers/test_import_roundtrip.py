@@ -80,7 +80,7 @@ def test_lowstate_round_trip_keeps_forces_as_measured_contact_force(trot, tmp_pa
 @pytest.fixture(scope="module")
 def mpc_trot():
     """A simulated 2 s MPC trot, restricted to the schema columns every format carries."""
-    scenario = pytest.importorskip("controllers.scenario")
+    from controllers import scenario
     log = scenario.simulate_command(controller="mpc", duration=2.0, seed=0).log
     core = [c for c in log.frame.columns if not c.startswith(("ctrl.", "sim.", "com_"))]
     return Log(log.frame[core], log.meta)
