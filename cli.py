@@ -340,5 +340,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
 
 
+def console() -> int:
+    """The ``invopt`` console script: :func:`main`, then ``gc.freeze()`` so that the
+    interpreter's exit does not walk every object a fit created (cvxpy's expression
+    trees): 0.1-0.15 s of a 2 s ``invopt fit``."""
+    import gc
+
+    status = main()
+    gc.freeze()
+    return status
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(console())

@@ -232,7 +232,7 @@ def cli_perf(quick: bool) -> dict:
         fit = [
             py,
             "-c",
-            "import cli, sys; sys.exit(cli.main(sys.argv[1:]))",
+            "import cli, sys; sys.exit(cli.console())",  # the console script's entry
             "fit",
             str(big),
             "--out",

@@ -40,12 +40,14 @@ import os
 import tempfile
 from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pandas as pd
 
 from invopt.errors import LogSchemaError
+
+if TYPE_CHECKING:  # pandas loads on first use: the fit path streams Arrow batches
+    import pandas as pd
 
 __all__ = [
     "EXTRA_PREFIXES",
@@ -314,6 +316,8 @@ class Log:
                     f"extra column {col!r}: expected shape ({n},), found {arr.shape}", column=col
                 )
             columns[col] = arr.astype(np.float64) if arr.dtype.kind in "iuf" else arr
+        import pandas as pd
+
         return cls(pd.DataFrame(columns, copy=False), meta)
 
     # -- access ---------------------------------------------------------------------

@@ -24,7 +24,6 @@ Bass's method, independent of the Riccati solver).
 from __future__ import annotations
 
 import numpy as np
-import scipy.linalg as sla
 
 from invopt.errors import InfeasibleFitError, ShapeError
 
@@ -122,6 +121,8 @@ def care(
     InfeasibleFitError
         When the Riccati equation has no stabilising solution.
     """
+    import scipy.linalg as sla  # not at module level: a fit imports it while the log streams
+
     A, B, H_X, H_F = _check_problem(A, B, H_X, H_F)
     At = shifted(A, tau)
     try:
@@ -143,6 +144,8 @@ def lyap_batch(A: np.ndarray, C: np.ndarray) -> np.ndarray:
     :math:`\\tilde C = V^T C V`. Falls back to the Bartels-Stewart solver when
     ``V`` is ill-conditioned (near-defective ``A``).
     """
+    import scipy.linalg as sla  # not at module level: a fit imports it while the log streams
+
     A = np.asarray(A, dtype=float)
     C = np.asarray(C, dtype=float)
     single = C.ndim == 2
@@ -166,6 +169,8 @@ def stabilising_gain(A: np.ndarray, B: np.ndarray) -> np.ndarray:
     :math:`(A + \\beta I) W + W (A + \\beta I)^T = 2 B B^T`; then
     :math:`K = B^T W^{-1}` makes :math:`A - B K` Hurwitz when (A, B) is controllable.
     """
+    import scipy.linalg as sla  # not at module level: a fit imports it while the log streams
+
     A, B = _check_problem(A, B)
     n = len(A)
     beta = 1.0 + np.abs(np.linalg.eigvals(A).real).max() + np.linalg.norm(A, 2) * 1e-3
@@ -212,6 +217,8 @@ def kleinman(
     InfeasibleFitError
         If ``K0`` does not stabilise :math:`A_\\tau`, or no convergence in ``max_iter``.
     """
+    import scipy.linalg as sla  # not at module level: a fit imports it while the log streams
+
     A, B, H_X, H_F = _check_problem(A, B, H_X, H_F)
     At = shifted(A, tau)
     K = stabilising_gain(At, B) if K0 is None else check_shape("K0", K0, B.T.shape)

@@ -36,13 +36,16 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
 
 from invopt.errors import LogSchemaError, ShapeError
 from invopt.log import LogMeta, field_columns
 from invopt.rewards import Group
+
+if TYPE_CHECKING:  # pandas loads on first use: the fit path streams Arrow batches
+    import pandas as pd
 
 __all__ = [
     "CONTACT_PLAN_PREFIX",

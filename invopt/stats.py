@@ -38,12 +38,15 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Iterable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
 
 from invopt.errors import InfeasibleFitError, ShapeError
 from invopt.models import JointModel, SRBModel
+
+if TYPE_CHECKING:  # pandas loads on first use: the fit path streams Arrow batches
+    import pandas as pd
 
 __all__ = [
     "AffineStats",
@@ -503,7 +506,7 @@ def stream(
     """
     if isinstance(source, str | Path):
         batches: Iterable[pd.DataFrame] = _parquet_batches(source, model, batch_size)
-    elif isinstance(source, pd.DataFrame):
+    elif _is_frame(source):
         batches = (source.iloc[i : i + batch_size] for i in range(0, len(source), batch_size))
     else:
         batches = source
@@ -518,6 +521,15 @@ def stream(
     for _, b in _checked(batches):
         stats.update(*model.samples(b))
     return stats
+
+
+def _is_frame(obj) -> bool:
+    """Whether ``obj`` is a pandas DataFrame (without importing pandas: if it is not
+    imported yet, nothing can be one)."""
+    import sys
+
+    pandas = sys.modules.get("pandas")
+    return pandas is not None and isinstance(obj, pandas.DataFrame)
 
 
 def _parquet_batches(path: str | Path, model, batch_size: int):
@@ -575,13 +587,17 @@ def _prefetch(items, depth: int = 2):
 class _ArrowBatch:
     """A Parquet record batch as one float64 array of rows (one per column), with
     the part of the DataFrame interface the models use (``columns``, ``rows``),
-    which avoids a pandas conversion per batch."""
+    which avoids a pandas conversion per batch.
+
+    Columns are copied straight from their Arrow value buffers (bool columns cast to
+    float64 first; a column with nulls becomes NaN, refused by :func:`_checked`):
+    ``Array.to_numpy`` would import pandas on its first call, 0.2 s of a CLI fit."""
 
     def __init__(self, batch) -> None:
         self.columns = list(batch.schema.names)
         self.arr = np.empty((batch.num_columns, batch.num_rows))
         for i in range(batch.num_columns):
-            self.arr[i] = batch.column(i).to_numpy(zero_copy_only=False)
+            self.arr[i] = _float_values(batch.column(i))
         self._idx = {c: i for i, c in enumerate(self.columns)}
         self.finite = bool(np.isfinite(self.arr).all())  # checked in the decoding thread
 
@@ -593,6 +609,18 @@ class _ArrowBatch:
         if list(cols) == self.columns:
             return self.arr
         return self.arr[[self._idx[c] for c in cols]]
+
+
+def _float_values(column) -> np.ndarray:
+    """An Arrow array's values as float64 (nulls as NaN), without pandas."""
+    import pyarrow as pa
+    import pyarrow.compute as pc
+
+    if column.type != pa.float64():
+        column = pc.cast(column, pa.float64())
+    if column.null_count:
+        column = pc.fill_null(column, np.nan)
+    return np.frombuffer(column.buffers()[1], np.float64, len(column), 8 * column.offset)
 
 
 def _checked(batches: Iterable[pd.DataFrame]):

@@ -511,12 +511,17 @@ class InverseLQR:
 
 
 def _preload_cvxpy() -> None:
-    """Import cvxpy in a background thread while the log streams (about 1 s saved)."""
+    """Import the solvers' modules (cvxpy, scipy.linalg) in a background thread while
+    the log streams: about 0.8 s of imports off a CLI fit's critical path."""
     import sys
     import threading
 
-    if "cvxpy" not in sys.modules:
-        threading.Thread(target=__import__, args=("cvxpy",), daemon=True).start()
+    def load() -> None:
+        for name in ("scipy.linalg", "cvxpy"):
+            if name not in sys.modules:
+                __import__(name)
+
+    threading.Thread(target=load, daemon=True).start()
 
 
 def _seed_norm(model, s: RewardStructure, K, W, tau, bounds) -> np.ndarray:

@@ -9,10 +9,15 @@ the least-squares :math:`M = [-G, g]` of
     F_{ifa} \\approx \\sum_b D_{ab}\\, b_{ifb}^T M z_i
 
 is linear; the two free ratios of :math:`h` (its scale is the normalisation
-:math:`\\mathrm{mean}(h) = 1`) are found by a 2-D Nelder-Mead search of the
-profiled residual (a 9 x 9 grid over +-6 in log ratio, then Nelder-Mead within
-+-7, three decades each way: beyond that an axis decouples from the others and
-its ratio is not identified by the regression).
+:math:`\\mathrm{mean}(h) = 1`) are found by a 2-D search of the
+profiled residual (a 9 x 9 grid over +-6 in log ratio, then bounded quasi-Newton,
+L-BFGS-B, within +-7, three decades each way: beyond that an axis decouples from
+the others and its ratio is not identified by the regression). The profiled
+residual :math:`s(d) = \\min_m \\|\\Omega\\|^2 - 2 m^T q(d) + m^T N(d) m` has, by the
+envelope theorem, the exact gradient
+:math:`\\partial s / \\partial d_a = -2 m^T c_{aa} + 2 d_a m^T G_{aa} m` in the
+diagonal of :math:`D` (:class:`_Normal`), so the search costs tens of residual
+evaluations instead of Nelder-Mead's ~1500.
 """
 
 from __future__ import annotations
@@ -48,6 +53,13 @@ class _Normal:
             m = np.linalg.lstsq(N, q, rcond=None)[0]
         return m, max(self.oo - 2 * m @ q + m @ N @ m, 0.0)
 
+    def grad_diag(self, d: np.ndarray, m: np.ndarray) -> np.ndarray:
+        """:math:`\\partial s / \\partial d_a` at :math:`D = \\mathrm{diag}(d)` and its
+        minimiser ``m`` (module docstring)."""
+        ii = np.arange(len(d))
+        Gm = np.einsum("aij,j->ai", self.G[ii, ii], m)
+        return -2.0 * self.c[ii, ii] @ m + 2.0 * d * (Gm @ m)
+
 
 def regress_srb(
     res: SRBResidual, search_h: bool = True
@@ -76,17 +88,27 @@ def regress_srb(
     def cost(u: np.ndarray) -> float:
         return normal.solve(np.diag(1.0 / h_of(u)))[1]
 
+    def cost_grad(u: np.ndarray) -> tuple[float, np.ndarray]:
+        d = 1.0 / h_of(u)
+        m, val = normal.solve(np.diag(d))
+        # d_a = 1 / h_a, log h = (0, u) - logsumexp + const: d(d_a)/du_j = -d_a (e_aj - s_j)
+        soft = np.exp(np.concatenate([[0.0], u]))
+        soft /= soft.sum()
+        jac = -d[:, None] * (np.eye(3)[:, 1:] - soft[None, 1:])
+        return val, normal.grad_diag(d, m) @ jac
+
     u = np.zeros(2)
-    if search_h:  # coarse grid over three decades each way, then Nelder-Mead
+    if search_h:  # coarse grid over three decades each way, then quasi-Newton
         grid = np.linspace(-6.0, 6.0, 9)
         u = min(([a, b] for a in grid for b in grid), key=lambda g: cost(np.asarray(g)))
         u = np.asarray(u, dtype=float)
         opt = minimize(
-            cost,
+            cost_grad,
             u,
-            method="Nelder-Mead",
+            jac=True,
+            method="L-BFGS-B",
             bounds=[(-7.0, 7.0)] * 2,
-            options={"xatol": 1e-8, "fatol": 1e-13 * max(cost(u), 1e-300), "maxiter": 400},
+            options={"ftol": 1e-15, "gtol": 1e-12 * max(cost(u), 1e-300), "maxiter": 200},
         )
         u = opt.x
     h = h_of(u)

@@ -89,3 +89,48 @@ def test_never_in_contact_foot_is_reported():
     st.n_stance[:] = [10, 0, 10, 10]
     with pytest.raises(InfeasibleFitError, match=r"feet \[1\] are never in contact"):
         st.nominal()
+
+
+def test_arrow_values_are_converted_exactly_without_pandas():
+    import subprocess
+    import sys
+
+    import pyarrow as pa
+
+    from invopt.stats import _float_values
+
+    base = pa.array(np.arange(10.0))
+    assert np.array_equal(_float_values(base.slice(3, 4)), [3.0, 4.0, 5.0, 6.0])  # offset
+    assert np.array_equal(_float_values(pa.array([True, False, True])), [1.0, 0.0, 1.0])
+    assert np.array_equal(_float_values(pa.array([1, -2], pa.int32())), [1.0, -2.0])
+    assert np.isnan(_float_values(pa.array([1.0, None]))[1])
+    # the streaming fit of a Parquet log needs neither pandas nor a pandas conversion
+    code = (
+        "import sys; from invopt.synthetic import go2_srb_log; from invopt.models import "
+        "SRBModel; from invopt.stats import stream; log, _ = go2_srb_log(300, seed=1); "
+        "p = log.write(sys.argv[1]); m = SRBModel.from_meta(log.meta); "
+        "[sys.modules.pop(k) for k in list(sys.modules) if k.split('.')[0] == 'pandas']; "
+        "s = stream(p, m); print(s.count, 'pandas' in sys.modules)"
+    )
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as d:
+        out = subprocess.run([sys.executable, "-c", code, f"{d}/log.parquet"],
+                             capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["300.0", "False"]
+
+
+def test_parquet_null_is_refused_with_the_column(tmp_path):
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    log, _ = go2_srb_log(50, seed=3)
+    path = log.write(tmp_path / "log.parquet")
+    table = pq.read_table(path)
+    i = table.schema.get_field_index("grf.FL.y")
+    values = table.column(i).to_pylist()
+    values[9] = None
+    bad = tmp_path / "null.parquet"
+    pq.write_table(table.set_column(i, "grf.FL.y", pa.array(values, pa.float64())), bad)
+    with pytest.raises(LogSchemaError, match=r"'grf.FL.y' has a non-finite value at row 9"):
+        stream(bad, SRBModel.from_meta(log.meta))
