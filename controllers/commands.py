@@ -85,14 +85,21 @@ class CommandFilter:
 
     def reset(self) -> None:
         """Back to a zero command."""
-        self.value = np.zeros(3)
         self._value = [0.0, 0.0, 0.0]
+
+    @property
+    def value(self) -> np.ndarray:
+        """The current filtered command ``(vx, vy, yaw_rate)``."""
+        return np.array(self._value)
 
     def __call__(self, t: float) -> np.ndarray:
         """Filtered command at time ``t`` (call once per tick)."""
+        return np.array(self.advance(t))
+
+    def advance(self, t: float) -> list[float]:
+        """:meth:`__call__` as three Python floats (a new list)."""
         target = command_at(self.config, t).tolist() if self.config.schedule else self._constant
         v, m = self._value, self._step_max
         for i in range(3):  # three scalars: Python floats, the same IEEE arithmetic as arrays
             v[i] = v[i] + min(max(target[i] - v[i], -m[i]), m[i])
-        self.value = np.array(v)
-        return self.value.copy()
+        return v.copy()

@@ -180,12 +180,12 @@ class LocomotionController:
 
         self._pin, self._pin_data = pinocchio, robot.pin_model.createData()
         self._leg_v = np.asarray(robot.pin_v_idx)
-        self._leg_q = np.asarray(robot.pin_q_idx)
-        self._pin_q = np.zeros(robot.pin_model.nq)
         self._zeros = np.zeros(12)  # shared q_des, dq_des, kp, kd of the torque command
         self._zeros.flags.writeable = False
         self.cmd_filter = CommandFilter(c.command, self.dt)
         self._neg_tau_max = -self.tau_max
+        self._tau_max_list, self._neg_tau_max_list = self.tau_max.tolist(), (-self.tau_max).tolist()
+        self._leg_v_list = self._leg_v.tolist()
         self._no_liftoff = np.zeros(4, bool)
         self._no_liftoff.flags.writeable = False
         self._init_log()
@@ -211,74 +211,97 @@ class LocomotionController:
         self.cmd_filter.reset()
         self.utility.reset(0.0)
         self.yaw = self.yaw_des = float(rpy_from_quat(state.base_quat)[2])
-        self.pos_des = np.array(self.robot.com(state)[0][:2])
+        self.pos_des = tuple(self.robot.com(state)[0][:2].tolist())
         self.p0 = self.robot.foot_positions(state).copy()
         self.prev_contact = np.ones(4, bool)
+        self._prev_stance = [True] * 4
         self.liftoff = np.zeros(4, bool)
         self.pf = self.p0.copy()
+        self._p0_list, self._pf_list = self.p0.tolist(), self.pf.tolist()
         self._refresh_footholds = True
         # a dict of plan values set by a planner's _solve (e.g. the Q-gradient's); None: the
         # MPC's plan, written into the LogRow buffer on solve ticks
         self._plan_log: dict[str, float] | None = None
 
     def step(self, state: RobotState) -> JointCommand:
-        """One control tick (see the module docstring)."""
-        k, t = self.tick, self.tick * self.dt
-        self.tick += 1
+        """One control tick (see the module docstring).
+
+        The per-tick arithmetic is in Python floats (a few legs and scalars: cheaper than
+        NumPy calls); arrays are made for the outputs, the hooks and the MPC solve ticks.
+        """
+        k = self.tick
+        t = k * self.dt
+        self.tick = k + 1
         s = state
         R = self._quat_to_rot(s.base_quat)
         kin = self.robot.kinematics(s)
-        cmd = self.cmd_filter(t)
-        x0 = self._srb_state(s, kin)
-        vx, vy, yaw_rate = cmd.tolist()
+        vx, vy, yaw_rate = cmd = self.cmd_filter.advance(t)
+        self._track_yaw(s.base_quat)
         cy, sy = math.cos(self.yaw), math.sin(self.yaw)
         v_des_w = np.array([cy * vx - sy * vy, sy * vx + cy * vy, 0.0])
-        self._integrate_reference(x0, v_des_w, yaw_rate)
+        com = kin.com_pos_w.tolist()
+        self._integrate_reference(com, v_des_w, yaw_rate)
         new_solve = k % self.iters == 0
         contact, swing_phase, swing_time, stance_time = self._schedule(t, s, R, kin, v_des_w,
                                                                        new_solve)
-        started = ~contact & self.prev_contact
-        lifted = bool(started.any())
+        stance = contact.tolist()
+        lifted = any(p and not c for p, c in zip(self._prev_stance, stance, strict=True))
         if lifted:
+            started = ~contact & self.prev_contact
             self.p0[started] = kin.foot_pos_w[started]
+            self._p0_list = self.p0.tolist()
         self._refresh_footholds = new_solve or lifted
-        self.prev_contact = contact
+        self.prev_contact, self._prev_stance = contact, stance
         if new_solve:
+            x0 = self._srb_state(s, kin)
             if self.config.angular_velocity == "centroidal":
                 x0[6:9] = self._centroidal_omega(s, x0[2])
             self._solve(t, x0, kin.foot_pos_w, v_des_w, yaw_rate, contact)
-        forces = self.mpc.plan.forces[0] * contact[:, None]
+        zero = (0.0, 0.0, 0.0)
+        forces = [f if c else zero for f, c in zip(self.mpc.plan.forces[0].tolist(), stance,
+                                                   strict=True)]
         f_leg = self._leg_forces(s, R, kin, contact, swing_phase, swing_time, stance_time,
                                  v_des_w, yaw_rate, forces)
-        tau = np.einsum("lij,li->lj", kin.J_leg_w, f_leg).reshape(-1) + self._leg_gravity(s)
-        tau = np.minimum(np.maximum(tau, self._neg_tau_max), self.tau_max)
         z = self._zeros
-        return JointCommand(tau, z, z, z, z, grf=forces, log=self._log(new_solve, cmd, contact))
+        return JointCommand(self._torques(s, kin, f_leg), z, z, z, z, grf=np.array(forces),
+                            log=self._log(new_solve, cmd, stance))
 
-    def _log(self, new_solve: bool, cmd: np.ndarray, contact: np.ndarray
+    def _torques(self, s: RobotState, kin: Any, f_leg: list) -> np.ndarray:
+        """:math:`\\tau = \\mathrm{clip}(J_{leg}^T f_{leg} + g_{leg}(q))` per leg, (12,)."""
+        g, lo, hi = self._leg_gravity(kin), self._neg_tau_max_list, self._tau_max_list
+        tau = []
+        for i, ((j0, j1, j2), (fx, fy, fz)) in enumerate(zip(kin.J_leg_w.tolist(), f_leg,
+                                                              strict=True)):
+            for j in range(3):
+                n = 3 * i + j
+                tau.append(min(max(j0[j] * fx + j1[j] * fy + j2[j] * fz + g[n], lo[n]), hi[n]))
+        return np.array(tau)
+
+    def _log(self, new_solve: bool, cmd: list[float], stance: list[bool]
              ) -> LogRow | dict[str, float]:
         """This tick's log: a LogRow over the plan and the tick values (see the module
         docstring), or, for a planner that logs a dict (``_plan_log``), that dict extended."""
         if self._plan_log is not None:
             log = dict(self._plan_log)
             log["ctrl.mpc.new_solve"] = float(new_solve)
-            self._tick_log(log, cmd, contact)
+            self._tick_log(log, cmd, stance)
             return log
-        row = self._log_row
-        row[0] = float(new_solve)
-        row[1:4] = cmd
-        row[4:8] = contact
-        row[8] = self.z_base_ref
+        values = [float(new_solve), *cmd, *(float(c) for c in stance), self.z_base_ref]
         if self.config.stepping == "leg_utility":
-            row[9:13] = self.util
-            row[13:17] = self.liftoff
-        return LogRow(self._log_names, row.copy(), self._log_index, held=self._plan_values)
+            values += [*self.util.tolist(), *(float(c) for c in self.liftoff.tolist())]
+        return LogRow(self._log_names, np.array(values), self._log_index,
+                      held=self._plan_values)
 
     # -- pieces ----------------------------------------------------------------------
-    def _srb_state(self, s: RobotState, kin: Any) -> np.ndarray:
-        """MIT's 13-state :math:`x_0` (whole-body CoM, continuous yaw)."""
-        roll, pitch, yaw = rpy_from_quat(s.base_quat).tolist()
+    def _track_yaw(self, quat: np.ndarray) -> None:
+        """Continuous yaw: the base's yaw unwrapped onto the previous tick's."""
+        w, x, y, z = quat.tolist()
+        yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))  # rpy_from_quat
         self.yaw += (yaw - self.yaw + math.pi) % (2 * math.pi) - math.pi
+
+    def _srb_state(self, s: RobotState, kin: Any) -> np.ndarray:
+        """MIT's 13-state :math:`x_0` (whole-body CoM, the continuous yaw of this tick)."""
+        roll, pitch, _ = rpy_from_quat(s.base_quat).tolist()
         x0 = np.empty(13)
         x0[0], x0[1], x0[2] = roll, pitch, self.yaw
         x0[3:6], x0[6:9], x0[9:12], x0[12] = kin.com_pos_w, s.base_ang_vel, kin.com_vel_w, GRAVITY
@@ -288,17 +311,21 @@ class LocomotionController:
         """:math:`\\omega_c = I_w^{-1} L_G`: the whole-body angular momentum about the CoM
         (Pinocchio's centroidal momentum) through the SRB inertia; unlike the base's
         angular velocity it is not shaken by the legs' motion relative to the base."""
-        q, v = self.robot.pin_q_v(s)
-        h = self._pin.computeCentroidalMomentum(self.robot.pin_model, self._pin_data, q, v)
+        kin = self.robot.kinematics(s)  # this tick's (cached): its Pinocchio q and v
+        h = self._pin.computeCentroidalMomentum(self.robot.pin_model, self._pin_data,
+                                                kin.q_pin, kin.v_pin)
         return np.linalg.solve(world_inertia(self.robot.inertia_body, yaw), h.angular)
 
-    def _integrate_reference(self, x0: np.ndarray, v_des_w: np.ndarray, yaw_rate: float) -> None:
+    def _integrate_reference(self, com: list[float], v_des_w: np.ndarray,
+                             yaw_rate: float) -> None:
+        """Advance the x, y and yaw references by the command (kept within the errors of
+        the config of the CoM ``com`` and the yaw)."""
         c = self.config
         e, dt = c.max_position_error, self.dt
-        (px, py), (vx, vy, _), (cx, cy) = self.pos_des.tolist(), v_des_w.tolist(), x0[3:5].tolist()
+        (px, py), (vx, vy, _), (cx, cy) = self.pos_des, v_des_w.tolist(), com[:2]
         x = min(max(px + vx * dt, cx - e), cx + e)
         y = min(max(py + vy * dt, cy - e), cy + e)
-        self.pos_des = np.array([x, y])
+        self.pos_des = (x, y)
         yaw_des = self.yaw_des + yaw_rate * self.dt
         self.yaw_des = min(max(yaw_des, self.yaw - c.max_yaw_error), self.yaw + c.max_yaw_error)
 
@@ -308,7 +335,7 @@ class LocomotionController:
         steps = (np.arange(N) + 1.0) * self.dt_mpc
         X = np.zeros((N, 12))
         X[:, 2] = self.yaw_des + yaw_rate * steps
-        X[:, 3:5] = self.pos_des + steps[:, None] * v_des_w[:2]
+        X[:, 3:5] = np.array(self.pos_des) + steps[:, None] * v_des_w[:2]
         X[:, 5] = self.z_com_ref
         X[:, 8] = yaw_rate
         X[:, 9:11] = v_des_w[:2]
@@ -349,21 +376,24 @@ class LocomotionController:
         self._plan_values = self.mpc.plan_array()  # a new array: the LogRow holds it
 
     def _leg_forces(self, s, R, kin, contact, swing_phase, swing_time, stance_time, v_des_w,
-                    yaw_rate, forces) -> np.ndarray:
-        """Per-leg Cartesian force at the foot (world), shape (4, 3).
+                    yaw_rate, forces) -> list[tuple[float, float, float]]:
+        """Per-leg Cartesian force at the foot (world), four ``(x, y, z)`` tuples.
 
         Stance: :math:`-f - R K_{d,st} R^T v`; swing: :math:`R (K_p R^T (p_d - p) + K_d
         R^T (\\dot p_d - v))` (module docstring), per leg in Python floats (a few legs:
-        cheaper than array operations).
+        cheaper than array operations). ``forces``: the four planned forces ``(x, y, z)``
+        (zero on swing legs).
         """
         stance = contact.tolist()
         if not all(stance) and self._refresh_footholds:  # MPC ticks and lift-offs
-            remaining = (1.0 - swing_phase) * swing_time
+            remaining = (1.0 - np.asarray(swing_phase)) * swing_time
             self.pf = raibert_footholds(s.base_pos, R, self.hips_b, s.base_lin_vel, v_des_w,
                                         yaw_rate, stance_time, remaining, self.footstep)
+            self._pf_list = self.pf.tolist()
         (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R.tolist()
-        p, v, f = kin.foot_pos_w.tolist(), kin.foot_vel_w.tolist(), forces.tolist()
-        p0, pf, phase = self.p0.tolist(), self.pf.tolist(), swing_phase.tolist()
+        p, v = kin.foot_pos_w.tolist(), kin.foot_vel_w.tolist()
+        p0, pf = self._p0_list, self._pf_list
+        phase = swing_phase.tolist() if isinstance(swing_phase, np.ndarray) else swing_phase
         (kp0, kp1, kp2), (kd0, kd1, kd2) = self._kp_list, self._kd_list
         ks0, ks1, ks2 = self._kd_stance_list
         T, h = float(swing_time), self.config.swing.height
@@ -380,7 +410,7 @@ class LocomotionController:
             b2 = vx * r02 + vy * r12 + vz * r22
             if stance[i]:
                 w0, w1, w2 = -b0 * ks0, -b1 * ks1, -b2 * ks2
-                fx, fy, fz = f[i]
+                fx, fy, fz = forces[i]
             else:
                 px, py, pz, ux, uy, uz = swing_point(p0[i], pf[i], phase[i], T, h)
                 ex, ey, ez = px - p[i][0], py - p[i][1], pz - p[i][2]
@@ -392,24 +422,22 @@ class LocomotionController:
             out.append((w0 * r00 + w1 * r01 + w2 * r02 - fx,  # R w - f
                         w0 * r10 + w1 * r11 + w2 * r12 - fy,
                         w0 * r20 + w1 * r21 + w2 * r22 - fz))
-        return np.array(out)
+        return out
 
-    def _leg_gravity(self, s: RobotState) -> np.ndarray:
-        """Gravity torques of the leg joints, :math:`g(q)` at the leg rows (canonical order)."""
-        q = self._pin_q
-        q[3:6], q[6] = s.base_quat[1:4], s.base_quat[0]  # Pinocchio: xyzw
-        q[self._leg_q] = s.q
-        g = self._pin.computeGeneralizedGravity(self.robot.pin_model, self._pin_data, q)
-        return g[self._leg_v]
+    def _leg_gravity(self, kin: Any) -> list[float]:
+        """Gravity torques of the leg joints, :math:`g(q)` at the leg rows (canonical order),
+        at the configuration of ``kin`` (:class:`~controllers.robots.kinematics.Kinematics`)."""
+        g = self._pin.computeGeneralizedGravity(self.robot.pin_model, self._pin_data, kin.q_pin)
+        g = g.tolist()
+        return [g[i] for i in self._leg_v_list]
 
     _TICK_KEYS = ("ctrl.cmd.vx", "ctrl.cmd.vy", "ctrl.cmd.yaw_rate",
                   *(f"ctrl.contact_plan.{leg}" for leg in LEGS))
     _LU_KEYS = (*(f"ctrl.lu.utility.{leg}" for leg in LEGS),
                 *(f"ctrl.lu.liftoff.{leg}" for leg in LEGS))
 
-    def _tick_log(self, log: dict[str, float], cmd: np.ndarray, contact: np.ndarray) -> None:
-        log.update(zip(self._TICK_KEYS, [*cmd.tolist(), *contact.astype(float).tolist()],
-                       strict=True))
+    def _tick_log(self, log: dict[str, float], cmd: list[float], stance: list[bool]) -> None:
+        log.update(zip(self._TICK_KEYS, [*cmd, *(float(c) for c in stance)], strict=True))
         log["ctrl.ref.base_z"] = self.z_base_ref
         if self.config.stepping == "leg_utility":
             values = [*self.util.tolist(), *self.liftoff.astype(float).tolist()]

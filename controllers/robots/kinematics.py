@@ -13,8 +13,7 @@ so a force :math:`f` at the foot (world frame) maps to the leg's joint torques
 
 from __future__ import annotations
 
-import dataclasses
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
@@ -26,9 +25,11 @@ if TYPE_CHECKING:
 __all__ = ["Kinematics", "PinocchioKinematics"]
 
 
-@dataclasses.dataclass(frozen=True)
-class Kinematics:
+class Kinematics(NamedTuple):
     """Kinematic quantities of one state (world frame, canonical leg order).
+
+    A named tuple (immutable, built once per control tick at a fraction of a frozen
+    dataclass's cost).
 
     Attributes
     ----------
@@ -41,6 +42,9 @@ class Kinematics:
         joints in Pinocchio order).
     com_pos_w, com_vel_w : ndarray (3,)
         Centre of mass position (m) and velocity (m/s).
+    q_pin, v_pin : ndarray (19,), (18,)
+        The state as Pinocchio's configuration and velocity (:meth:`Robot.pin_q_v`), for
+        further Pinocchio quantities of the same state (gravity torques, momentum).
     """
 
     foot_pos_w: np.ndarray
@@ -49,6 +53,8 @@ class Kinematics:
     J_foot_w: np.ndarray
     com_pos_w: np.ndarray
     com_vel_w: np.ndarray
+    q_pin: np.ndarray
+    v_pin: np.ndarray
 
 
 class PinocchioKinematics:
@@ -56,45 +62,61 @@ class PinocchioKinematics:
 
     The last result is cached on the state's values (the harness and the
     controller evaluate the same tick's state): treat its arrays as read-only.
+
+    Per evaluation: the state's arrays are packed into one buffer (the cache key), Pinocchio's
+    ``q`` is one gather from it and ``v`` two rotations :math:`R^T \\dot p`,
+    :math:`R^T \\omega` and a gather (the values of :meth:`Robot.pin_q_v`); then one
+    ``computeJointJacobians`` pass, the four foot placements and frame Jacobians, and the
+    CoM: about 20 Python-level calls per control tick.
     """
 
     def __init__(self, robot: Robot) -> None:
         import pinocchio as pin
 
+        from controllers.robots.robot import quat_to_rot
+
         self._pin = pin
-        self._robot = robot
+        self._quat_to_rot = quat_to_rot
         self._model = robot.pin_model
         self._data = self._model.createData()
         self._frames = [self._model.getFrameId(f) for f in robot.spec.foot_frames]
-        nv = self._model.nv
+        nv, n = self._model.nv, len(robot.joint_names)
         leg_v = robot.pin_v_idx.reshape(4, 3)
         # J_leg[i, r, j] = J_full[i, r, leg_v[i, j]] as one gather from the flat J_full
-        self._leg_flat = (np.arange(4)[:, None, None] * 3 * nv
+        self._leg_flat = (np.arange(4)[:, None, None] * 6 * nv  # (4, 6, nv) Jacobians
                           + np.arange(3)[None, :, None] * nv + leg_v[:, None, :])
         self._lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-        self._buffer = np.empty(13 + 2 * len(robot.joint_names))  # pose, twist, q, dq
+        self._buffer = np.empty(13 + 2 * n)  # pose, twist, q, dq (the cache key)
+        # Pinocchio q = (p, quat xyz, quat w, q in Pinocchio's joint order) gathered from it
+        q_order, v_order = robot._pin_order
+        self._q_src = np.concatenate(([0, 1, 2, 4, 5, 6, 3], 13 + q_order))
+        self._v_src = np.concatenate((np.arange(7, 13), 13 + n + v_order))
         self._key = b""
         self._last: Kinematics | None = None
 
     def __call__(self, state: RobotState) -> Kinematics:
         """Evaluate all quantities at ``state`` (cached when the state repeats)."""
+        buf = self._buffer
         np.concatenate((state.base_pos, state.base_quat, state.base_lin_vel,
-                        state.base_ang_vel, state.q, state.dq), out=self._buffer)
-        key = self._buffer.tobytes()  # the exact values (bit patterns)
+                        state.base_ang_vel, state.q, state.dq), out=buf)
+        key = buf.tobytes()  # the exact values (bit patterns)
         if self._last is None or key != self._key:
-            self._last = self._evaluate(state)
+            self._last = self._evaluate(buf)
             self._key = key
         return self._last
 
-    def _evaluate(self, state: RobotState) -> Kinematics:
-        pin, model, data, lwa = self._pin, self._model, self._data, self._lwa
-        q, v = self._robot.pin_q_v(state)
+    def _evaluate(self, buf: np.ndarray) -> Kinematics:
+        # (indexing with an index array, not np.take: a fraction of its call overhead)
+        pin, model, data, lwa, frames = self._pin, self._model, self._data, self._lwa, self._frames
+        q, v = buf[self._q_src], buf[self._v_src]
+        Rt = self._quat_to_rot(buf[3:7]).T
+        v[0:3] = Rt @ v[0:3]  # base-frame twist (Robot.pin_q_v)
+        v[3:6] = Rt @ v[3:6]
         pin.computeJointJacobians(model, data, q)
-        pos = np.empty((4, 3))
-        J_full = np.empty((4, 3, model.nv))
-        for i, fid in enumerate(self._frames):  # only the feet's placements are updated
-            pos[i] = pin.updateFramePlacement(model, data, fid).translation
-            J_full[i] = pin.getFrameJacobian(model, data, fid, lwa)[:3]
-        com = pin.centerOfMass(model, data, q, v, False)
-        return Kinematics(pos, J_full @ v, J_full.reshape(-1)[self._leg_flat], J_full,
-                          np.array(com), np.array(data.vcom[0]))
+        jacobian, update = pin.getFrameJacobian, pin.updateFramePlacement
+        J6 = np.array([jacobian(model, data, fid, lwa) for fid in frames])  # (4, 6, nv)
+        pos = np.array([update(model, data, fid).translation for fid in frames])
+        J_full = J6[:, :3]
+        com = pin.centerOfMass(model, data, q, v, False)  # a new array
+        return Kinematics(pos, J_full @ v, J6.reshape(-1)[self._leg_flat], J_full, com,
+                          data.vcom[0].copy(), q, v)

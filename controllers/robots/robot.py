@@ -19,6 +19,7 @@ With :math:`R` the base-to-world rotation, Pinocchio's free-flyer velocity is
 from __future__ import annotations
 
 import functools
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -50,13 +51,13 @@ def quat_to_rot(quat_wxyz: np.ndarray) -> np.ndarray:
     if key == last_key:
         return last.copy()
     w, x, y, z = quat.tolist()  # Python floats: the same IEEE arithmetic as NumPy scalars
-    R = np.array(
+    R = np.array(  # one flat list: a third of the cost of nested rows
         [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+            1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
+            2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
+            2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y),
         ]
-    )
+    ).reshape(3, 3)
     _LAST_ROT = (key, R)
     return R.copy()
 
@@ -171,13 +172,31 @@ class Robot:
     # -- state conversion ----------------------------------------------------------
     def state_from_mujoco(self, data: Any, t: float | None = None) -> RobotState:
         """The :class:`RobotState` of MuJoCo ``data`` (world velocities, wxyz, canonical)."""
-        qpos, qvel = data.qpos, data.qvel
-        quat = qpos[3:7].copy()
+        return self.mujoco_state_reader(data)(float(data.time if t is None else t))
+
+    def mujoco_state_reader(self, data: Any) -> Callable[[float], RobotState]:
+        """A function ``t -> RobotState`` of MuJoCo ``data``'s current state.
+
+        The harness's per-tick conversion: ``qpos`` and ``qvel`` are packed into one buffer
+        and gathered into the canonical layout (pose, twist, q, dq) by one ``take``; the
+        base angular velocity is rotated to the world frame, :math:`\\omega = R \\omega_b`.
+        The state's arrays are views of that new (37,) array, one per call.
+        """
+        qpos, qvel = data.qpos, data.qvel  # views of MjData's buffers, valid while it lives
+        nq = qpos.size
         q_idx, v_idx = self._mj_index
-        return RobotState(
-            float(data.time if t is None else t), qpos[0:3].copy(), quat, qvel[0:3].copy(),
-            quat_to_rot(quat) @ qvel[3:6], qpos[q_idx], qvel[v_idx],
-        )
+        src = np.concatenate((np.arange(7), nq + np.arange(6), q_idx, nq + v_idx))
+        buf, n = np.empty(nq + qvel.size), len(self.joint_names)
+        concatenate = np.concatenate
+
+        def read(t: float) -> RobotState:
+            concatenate((qpos, qvel), out=buf)
+            x = buf[src]  # (indexing, not np.take: a fraction of its call overhead)
+            w = x[10:13]
+            w[:] = quat_to_rot(x[3:7]) @ w
+            return RobotState(t, x[0:3], x[3:7], x[7:10], w, x[13 : 13 + n], x[13 + n :])
+
+        return read
 
     def mujoco_qpos_qvel(self, state: RobotState) -> tuple[np.ndarray, np.ndarray]:
         """MuJoCo ``(qpos (19,), qvel (18,))`` of a state."""

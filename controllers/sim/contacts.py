@@ -41,10 +41,15 @@ class FootContacts:
 
     def measure(self, model: Any, data: Any, flags: np.ndarray, forces: np.ndarray) -> None:
         """Fill ``flags`` (4,) bool and ``forces`` (4, 3) N for the current ``data``."""
+        on, total = self.read(model, data)
+        flags[:] = on
+        forces.flat[:] = total
+
+    def read(self, model: Any, data: Any) -> tuple[list[bool], list[float]]:
+        """The flags (4 bools) and forces (12 floats, foot-major) of the current ``data``
+        as Python lists (the harness keeps them and converts the whole run at its end)."""
         if data.ncon == 0:
-            flags.fill(False)
-            forces.fill(0.0)
-            return
+            return [False] * 4, [0.0] * 12
         contact = data.contact
         frames, f6 = None, self._f6
         foot_of, ground = self._foot_of_geom, self._ground
@@ -65,5 +70,4 @@ class FootContacts:
             i = 3 * foot
             for j in range(3):
                 total[i + j] += sign * (fn * fr[j] + ft1 * fr[3 + j] + ft2 * fr[6 + j])
-        flags[:] = on
-        forces.flat[:] = total
+        return on, total

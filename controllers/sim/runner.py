@@ -154,33 +154,53 @@ class Simulator:
 
     def _loop(self, controller: Controller, rec: Recorder, nstep: int,
               rng: np.random.Generator) -> dict[str, Any] | None:
-        """The control ticks (module docstring); returns the fall, if any."""
+        """The control ticks (module docstring); returns the fall, if any.
+
+        Per tick the MuJoCo kinematics (foot sites, base subtree CoM and velocity) are one row
+        copy and the contacts two Python lists; both are stored into the recorder's fields
+        after the last tick (:meth:`_store_mujoco_rows`).
+        """
+        d = self.data
+        lo, hi = int(self.foot_sites.min()), int(self.foot_sites.max())
+        sites = d.site_xpos[lo : hi + 1].reshape(-1)  # a view: the foot sites' row block
+        sources = (sites, d.subtree_com[self.base_body], d.subtree_linvel[self.base_body])
+        mj_rows = np.empty((rec.n, sites.size + 6))
+        contacts: list[tuple[list[bool], list[float]]] = []
+        fall = self._ticks(controller, rec, nstep, rng, sources, mj_rows, contacts)
+        self._store_mujoco_rows(rec, mj_rows, contacts, lo)
+        return fall
+
+    def _ticks(self, controller: Controller, rec: Recorder, nstep: int,
+               rng: np.random.Generator, sources: tuple[np.ndarray, ...], mj_rows: np.ndarray,
+               contacts: list) -> dict[str, Any] | None:
         mj, m, d, robot = self._mujoco, self.model, self.data, self.robot
         self._gains: tuple[Any, Any] = (None, None)  # gains loaded into biasprm
-        f, hz, noise = rec.fields, float(controller.control_hz), self.config.noise
-        contact, contact_force, foot, com, com_vel, tau = (
-            f[k] for k in ("contact", "contact_force", "foot_pos", "com_pos", "com_vel", "tau"))
-        site_xpos, sites = d.site_xpos, self.foot_sites
-        subtree_com, subtree_vel = d.subtree_com[self.base_body], d.subtree_linvel[self.base_body]
+        self._targets: tuple[Any, Any] = (None, None)  # read-only finite q_des, dq_des
+        self._ctrl, self._biasprm = d.ctrl, self.model.actuator_biasprm
+        hz, noise, tau = float(controller.control_hz), self.config.noise, rec.fields["tau"]
+        read_state, read_contacts = robot.mujoco_state_reader(d), self.contacts.read
         force, push, xfrc = d.actuator_force, rec.push, d.xfrc_applied[self.base_body, :3]
-        clock, measure, noisy = time.perf_counter, self.contacts.measure, noise.any
+        clock, noisy, concatenate = time.perf_counter, noise.any, np.concatenate
+        append, step1, step2, step, subtree_vel = (contacts.append, mj.mj_step1, mj.mj_step2,
+                                                   mj.mj_step, mj.mj_subtreeVel)
+        record_state, record_command, compute_time = (rec.record_state, rec.record_command,
+                                                      rec.compute_time)
         changed = np.ones(rec.n, bool)  # ticks whose push differs from the previous tick's
         changed[1:] = (push[1:] != push[:-1]).any(axis=1)
         for k in range(rec.n):
-            measure(m, d, contact[k], contact_force[k])  # of the last physics step
-            mj.mj_step1(m, d)  # positions and velocities of this tick's state
-            mj.mj_subtreeVel(m, d)
-            state = robot.state_from_mujoco(d, t=k / hz)
-            rec.record_state(k, state)
-            np.take(site_xpos, sites, axis=0, out=foot[k])
-            com[k], com_vel[k] = subtree_com, subtree_vel
+            append(read_contacts(m, d))  # of the last physics step
+            step1(m, d)  # positions and velocities of this tick's state
+            subtree_vel(m, d)
+            state = read_state(k / hz)
+            record_state(k, state)
+            concatenate(sources, out=mj_rows[k])
             seen = _noisy(state, noise, rng) if noisy else state
             t0 = clock()
             cmd = controller.step(seen)
-            rec.compute_time[k] = clock() - t0
+            compute_time[k] = clock() - t0
             if k == 0:
                 _check_command(cmd)
-            rec.record_command(k, cmd)
+            record_command(k, cmd)
             self._load_motors(cmd, state, k)
             if changed[k]:
                 xfrc[:] = push[k]
@@ -188,28 +208,56 @@ class Simulator:
             if fall is not None:  # logged, not applied: MuJoCo's torque is not computed
                 tau[k] = _motor_torque(cmd, state, robot.torque_limits)
                 return fall
-            mj.mj_step2(m, d)
+            step2(m, d)
             tau[k] = force  # actuator order is the canonical joint order
             if nstep > 1:
-                mj.mj_step(m, d, nstep - 1)
+                step(m, d, nstep - 1)
         return None
+
+    def _store_mujoco_rows(self, rec: Recorder, mj_rows: np.ndarray, contacts: list,
+                           lo: int) -> None:
+        """Foot positions, CoM and CoM velocity, contact flags and forces of the recorded
+        ticks into ``rec.fields`` (the foot sites in canonical order)."""
+        n, f = rec.count, rec.fields
+        if n == 0:
+            return
+        w = mj_rows.shape[1] - 6
+        f["foot_pos"][:n] = mj_rows[:n, :w].reshape(n, -1, 3)[:, self.foot_sites - lo]
+        f["com_pos"][:n], f["com_vel"][:n] = mj_rows[:n, w : w + 3], mj_rows[:n, w + 3 :]
+        f["contact"][:n] = [c[0] for c in contacts[:n]]
+        f["contact_force"][:n] = np.array([c[1] for c in contacts[:n]]).reshape(n, 4, 3)
 
     def _load_motors(self, cmd: JointCommand, state: RobotState, k: int) -> None:
         kp, kd = cmd.kp, cmd.kd
-        ctrl = cmd.tau_ff + kp * cmd.q_des + kd * cmd.dq_des
+        gains_loaded = (kp is self._gains[0] and kd is self._gains[1]
+                        and not (kp.flags.writeable or kd.flags.writeable))
+        if (gains_loaded and self._zero_gains and cmd.q_des is self._targets[0]
+                and cmd.dq_des is self._targets[1]):
+            # torque control (the same read-only zero gains and finite targets as last tick):
+            # tau_ff + 0 q_des + 0 dq_des is tau_ff
+            ctrl = cmd.tau_ff
+        else:
+            ctrl = cmd.tau_ff + kp * cmd.q_des + kd * cmd.dq_des
         if not np.isfinite(ctrl).all():
             raise InvoptError(
                 f"controller command at tick {k} (t = {state.t:.4f} s) is not finite; "
                 "check the controller for a division by zero or a failed solve"
             )
-        self.data.ctrl[:] = ctrl
-        if kp is self._gains[0] and kd is self._gains[1] and not (
-                kp.flags.writeable or kd.flags.writeable):
+        self._ctrl[:] = ctrl
+        if gains_loaded:
             return  # the same read-only gains as last tick (torque control): already loaded
-        bias = self.model.actuator_biasprm
+        bias = self._biasprm
         bias[:, 1] = -kp
         bias[:, 2] = -kd
         self._gains = (kp, kd)
+        self._zero_gains = not (kp.any() or kd.any())
+        q_des, dq_des = cmd.q_des, cmd.dq_des
+        if (isinstance(q_des, np.ndarray) and isinstance(dq_des, np.ndarray)
+                and not (q_des.flags.writeable or dq_des.flags.writeable)
+                and np.isfinite(q_des).all() and np.isfinite(dq_des).all()):
+            self._targets = (q_des, dq_des)
+        else:
+            self._targets = (None, None)
 
     def _push_schedule(self, n: int, control_hz: float) -> np.ndarray:
         """External force on the base at each tick, world, N, shape (n, 3)."""
@@ -222,7 +270,7 @@ class Simulator:
 
     def _fall(self, state: RobotState) -> dict[str, Any] | None:
         cfg = self.config
-        x, y = float(state.base_quat[1]), float(state.base_quat[2])
+        _, x, y, _ = state.base_quat.tolist()
         tilt = math.acos(min(max(1.0 - 2.0 * (x * x + y * y), -1.0), 1.0))
         z = float(state.base_pos[2])
         if hasattr(self.terrain, "height"):  # height above the local ground
