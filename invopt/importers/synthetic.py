@@ -7,16 +7,24 @@ velocities are the exact time derivatives. Stance feet carry half the weight
 (:math:`f_z = m g / 2`) plus a small horizontal component; swing feet carry none.
 Foot positions come from forward kinematics of the robot's URDF, so that an
 importer recomputing them from ``q`` reproduces them.
+
+:func:`kinematic_srb_log` is the other way round: the SRB log of a known reward
+(:func:`invopt.synthetic.go2_srb_log`, forces from the reward's Q-gradient policy)
+given joint angles by inverse kinematics of its feet, so that it survives the
+formats that keep only joints, base state and forces (ROS bags) and its weights are
+identified: the oracle of the fit-after-import round trip.
 """
 
 from __future__ import annotations
+
+import dataclasses
 
 import numpy as np
 
 from invopt.importers.robots import FEET, canonical_joints, foot_positions
 from invopt.log import Log, LogMeta
 
-__all__ = ["synthetic_trot"]
+__all__ = ["feet_inverse_kinematics", "kinematic_srb_log", "synthetic_trot"]
 
 # Go2 stance posture (hip, thigh, calf), rad: the Unitree "stand" pose.
 _STANCE = np.array([0.0, 0.8, -1.5])
@@ -106,3 +114,85 @@ def _base_motion(t: np.ndarray, w: float, vx: float) -> tuple[np.ndarray, ...]:
         [0.02 * w * np.cos(w * t), 0.03 * w * np.cos(w * t + 0.5), np.full(n, 0.1)], 1
     )
     return base_pos, quat, base_lin_vel, base_ang_vel
+
+
+def feet_inverse_kinematics(
+    robot: str,
+    base_pos: np.ndarray,
+    base_quat_wxyz: np.ndarray,
+    feet_w: np.ndarray,
+    q0: np.ndarray,
+    tol: float = 1e-13,
+    max_iter: int = 20,
+) -> np.ndarray:
+    """Joint angles (N, 12) putting the feet at ``feet_w`` (N, 4, 3), by Newton's method.
+
+    Per sample and leg, :math:`q \\leftarrow q + J_f(q)^{-1} (p_f^* - p_f(q))` on the
+    fixed-base URDF (base frame: :math:`p^* = R^T (p^*_w - p_{base})`), from ``q0``
+    (12,) at the first sample and from the previous solution after it.
+
+    Raises
+    ------
+    ImportFormatError
+        When a foot does not converge to ``tol`` (m) in ``max_iter`` steps (out of reach).
+    """
+    import pinocchio as pin
+
+    from invopt.errors import ImportFormatError
+    from invopt.importers.robots import URDF_LEGS, quat_to_matrix, urdf_path
+
+    model = pin.buildModelFromUrdf(str(urdf_path(robot)))
+    data = model.createData()
+    names = canonical_joints(robot)
+    cols = np.array([model.joints[model.getJointId(n)].idx_q for n in names])
+    vcols = np.array([model.joints[model.getJointId(n)].idx_v for n in names])
+    frames = [model.getFrameId(f"{leg}_foot") for leg in URDF_LEGS]
+    local = np.einsum("nji,nfj->nfi", quat_to_matrix(base_quat_wxyz), feet_w - base_pos[:, None])
+    out = np.empty((len(feet_w), 12))
+    qpin = pin.neutral(model)
+    qpin[cols] = q0
+    for k in range(len(feet_w)):
+        for f, fid in enumerate(frames):
+            leg_q, leg_v = cols[3 * f : 3 * f + 3], vcols[3 * f : 3 * f + 3]
+            for _ in range(max_iter):
+                pin.framesForwardKinematics(model, data, qpin)
+                err = local[k, f] - data.oMf[fid].translation
+                if np.abs(err).max() <= tol:
+                    break
+                J = pin.computeFrameJacobian(model, data, qpin, fid, pin.LOCAL_WORLD_ALIGNED)
+                qpin[leg_q] += np.linalg.solve(J[:3, leg_v], err)
+            else:
+                raise ImportFormatError(
+                    f"inverse kinematics of foot {FEET[f]} at sample {k} did not converge to "
+                    f"{tol} m in {max_iter} steps (error {np.abs(err).max():.2e} m): the foot "
+                    "target is out of the leg's reach"
+                )
+        out[k] = qpin[cols]
+    return out
+
+
+def kinematic_srb_log(n: int = 1500, seed: int = 0, gait: str = "trot", **kwargs):
+    """:func:`invopt.synthetic.go2_srb_log` with joint angles by inverse kinematics.
+
+    Returns ``(log, truth)`` as that function does; ``q`` puts every foot where the log
+    says (to 1e-13 m), ``dq`` is its central difference, and ``foot_pos`` is then the
+    forward kinematics of ``q``, so an importer that recomputes the feet from the joints
+    reproduces the log to rounding.
+    """
+    from invopt.synthetic import GO2_STAND, go2_srb_log
+
+    log, truth = go2_srb_log(n, seed=seed, gait=gait, **kwargs)
+    fields = {name: log.field(name) for name in ("t", "base_pos", "base_quat", "base_lin_vel",
+                                                  "base_ang_vel", "tau", "contact", "grf")}
+    q = feet_inverse_kinematics(log.meta.robot, fields["base_pos"], fields["base_quat"],
+                                log.field("foot_pos"), np.tile(GO2_STAND, 4))
+    fields["q"] = q
+    fields["dq"] = np.gradient(q, fields["t"], axis=0)
+    fields["foot_pos"] = foot_positions(log.meta.robot, fields["base_pos"], fields["base_quat"], q)
+    meta = dataclasses.replace(
+        log.meta,
+        joint_names=canonical_joints(log.meta.robot),
+        inertia_body=tuple(float(v) for v in log.meta.inertia_body),
+        com_offset_body=tuple(float(v) for v in log.meta.com_offset_body),
+    )
+    return Log.from_arrays(meta, fields).validate(), truth

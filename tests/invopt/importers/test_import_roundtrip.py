@@ -86,82 +86,106 @@ def mpc_trot():
     return Log(log.frame[core], log.meta)
 
 
-# Fit settings tried in order on the direct log; the first that fits is compared. A fixed
-# discount first: the automatic 1-D tau search is, at present, sensitive to 1e-16
-# changes of its input, which no format avoids (body-frame twists and nanosecond
-# stamps round at that level).
-FIT_SETTINGS = ({"tau": 0.5}, {"tau": 1.0}, {})
+@pytest.fixture(scope="module")
+def known_reward(tmp_path_factory):
+    """An SRB log whose forces are the Q-gradient policy of known weights (log-uniform
+    over three decades, tau 0.5 s), with joint angles by inverse kinematics so that the
+    formats that keep only joints (ROS) reproduce its feet; its direct `invopt fit`, and
+    the direct fit of the same log with every float column rounded to float32."""
+    import json
 
+    import cli
+    from invopt.importers.synthetic import kinematic_srb_log
 
-def _fit(log, settings: dict):
-    """('ok', weights) or ('error', error type) of InverseLQR(**settings) on ``log``."""
-    from invopt.errors import InvoptError
-    from invopt.inverse import InverseLQR
-
-    try:
-        return "ok", InverseLQR(**settings).fit(log).weights_
-    except InvoptError as exc:
-        return "error", type(exc).__name__
-
-
-def _perturbed(log: Log, eps: float) -> Log:
-    """``log`` with every float column scaled by (1 + eps * N(0, 1)) (seeded)."""
-    rng = np.random.default_rng(1)
+    log, truth = kinematic_srb_log(1500, seed=3, noise_scale=0.2)
+    d = tmp_path_factory.mktemp("known_reward")
     frame = log.frame.copy()
     for col in frame.columns:
         if col != "t" and frame[col].dtype.kind == "f":
-            frame[col] = frame[col] * (1 + eps * rng.standard_normal(len(frame)))
-    return Log(frame, log.meta)
+            frame[col] = frame[col].astype(np.float32).astype(np.float64)
+    fits = {}
+    for key, lg in (("direct", log), ("float32", Log(frame, log.meta))):
+        assert cli.main(["fit", str(lg.write(d / f"{key}.parquet")), "--out",
+                         str(d / f"{key}.json")]) == 0  # fmt: skip
+        fits[key] = json.loads((d / f"{key}.json").read_text())["weights"]
+    return log, truth, fits
 
 
-def _distance(fit, direct) -> float:
-    """Largest weight change relative to max(|w|, 1e-3 max|w|); inf if the outcome differs."""
-    if fit[0] != direct[0]:
-        return np.inf
-    if fit[0] == "error":
-        return 0.0 if fit[1] == direct[1] else np.inf
-    scale = max(abs(w) for w in direct[1].values())
-    return max(abs(fit[1][t] - w) / max(abs(w), 1e-3 * scale) for t, w in direct[1].items())
+def _rel(a: dict, b: dict) -> float:
+    """Largest relative difference of two weight dicts (same terms)."""
+    assert list(a) == list(b)
+    return max(abs(a[t] - b[t]) / abs(b[t]) for t in b)
 
 
-def test_fitted_weights_equal_the_direct_fit(mpc_trot, tmp_path, ros_mapping):
-    """`invopt fit` on each imported log equals the direct fit: 1e-6 relative (float32
-    formats 1e-4) on every weight above 1e-3 of the largest, relative to that scale below.
+def test_direct_fit_of_the_known_reward_recovers_it(known_reward):
+    _, truth, fits = known_reward
+    w = np.array(list(fits["direct"].values()))
+    assert list(fits["direct"]) == list(truth["names"])
+    assert np.max(np.abs(w * truth["weights"].sum() / w.sum() - truth["weights"])
+                  / truth["weights"]) <= 1e-6  # fmt: skip
+    # float32 storage of the data is a loss of information, not of the importers: rounding
+    # the log alone moves the weights far beyond 1e-4 (the forces' rounding, ~4e-6 N on
+    # 70 N, dominates), so float32 formats are compared with the rounded log's fit
+    assert 1e-4 < _rel(fits["float32"], fits["direct"]) < 1e-2
 
-    Precondition, measured here: the fit itself must be that stable under input
-    perturbations of the formats' own size (1e-15 for float64, 3e-8 for float32);
-    where it is not, the comparison cannot hold for any importer and the test
-    reports an expected failure with the measured sensitivity.
-    """
-    for settings in FIT_SETTINGS:
-        direct = _fit(mpc_trot, settings)
-        if direct[0] == "ok":
-            break
-    sensitivity = {
-        False: _distance(_fit(_perturbed(mpc_trot, 1e-15), settings), direct),
-        True: _distance(_fit(_perturbed(mpc_trot, 3e-8), settings), direct),
-    }
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_fit_after_import_equals_the_direct_fit(case, known_reward, tmp_path, ros_mapping,
+                                               capsys):  # fmt: skip
+    """`invopt import` then `invopt fit` equals `invopt fit` of the original log within
+    1e-6 relative on every weight; for float32 formats, of the original rounded to
+    float32 (see the test above for why not the unrounded one)."""
+    import json
+
+    import cli
+
+    log, _, fits = known_reward
+    fmt, options, name, ros, _, float32 = CASES[case]
+    path = export_log(log, tmp_path / name, fmt, **options)
+    args = ["import", str(path), "--format", fmt, "--robot", "go2",
+            "--out", str(tmp_path / "imported.parquet")]  # fmt: skip
+    if ros:
+        args += ["--mapping", str(ros_mapping)]
+    elif fmt == "csv":  # CSV carries no metadata: the mapping states it
+        meta = log.meta
+        physical = tmp_path / "physical.toml"
+        physical.write_text(f"mass = {meta.mass!r}\ninertia_body = {list(meta.inertia_body)!r}\n"
+                            f"com_offset_body = {list(meta.com_offset_body)!r}\n")  # fmt: skip
+        args += ["--mapping", str(physical)]
+    assert cli.main(args) == 0, capsys.readouterr().err
+    assert cli.main(["fit", str(tmp_path / "imported.parquet"), "--out",
+                     str(tmp_path / "fit.json")]) == 0  # fmt: skip
+    weights = json.loads((tmp_path / "fit.json").read_text())["weights"]
+    assert _rel(weights, fits["float32" if float32 else "direct"]) <= 1e-6
+
+
+def test_mpc_trot_statistics_survive_import(mpc_trot, tmp_path, ros_mapping):
+    """On the simulated MPC trot (schema columns only) the InverseLQR weights are not
+    identified (r2 ~0.02 without the MPC's reference), so the round trip is checked on
+    what every fit of it sees: the streamed SRB statistics, 1e-9 relative for float64
+    formats, and for float32 formats against the statistics of the log rounded to float32."""
+    from invopt.models import SRBModel
+    from invopt.stats import stream
+
+    model = SRBModel.from_meta(mpc_trot.meta)
+    frame = mpc_trot.frame.copy()
+    for col in frame.columns:
+        if col != "t" and frame[col].dtype.kind == "f":
+            frame[col] = frame[col].astype(np.float32).astype(np.float64)
+    oracle = {False: stream(mpc_trot.frame, model), True: stream(frame, model)}
     meta = mpc_trot.meta
-    physical = tmp_path / "physical.toml"  # CSV carries no metadata: the mapping states it
+    physical = tmp_path / "physical.toml"
     physical.write_text(f"mass = {meta.mass!r}\ninertia_body = {list(meta.inertia_body)!r}\n"
                         f"com_offset_body = {list(meta.com_offset_body)!r}\n")  # fmt: skip
-    unchecked = []
-    for case, (fmt, options, name, ros, exact, float32) in CASES.items():
-        rtol = 1e-4 if float32 else 1e-6
-        if sensitivity[float32] > rtol and not exact:
-            unchecked.append(case)
-            continue
+    for case, (fmt, options, name, ros, _, float32) in CASES.items():
         path = export_log(mpc_trot, tmp_path / name, fmt, **options)
-        mapping = ros_mapping if ros else physical if fmt == "csv" else None
-        fit = _fit(import_log(path, mapping=mapping, robot="go2"), settings)
-        assert _distance(fit, direct) <= rtol, (case, settings, fit, direct)
-    if unchecked:
-        pytest.xfail(
-            f"InverseLQR({settings}) on the MPC trot is ill-conditioned: input perturbations "
-            f"of 1e-15 / 3e-8 move the weights by {sensitivity[False]:.1e} / "
-            f"{sensitivity[True]:.1e} relative (direct fit: {direct[0]}); unchecked: "
-            + ", ".join(unchecked)
-        )
+        back = import_log(path, mapping=ros_mapping if ros else physical if fmt == "csv"
+                          else None, robot="go2")  # fmt: skip
+        got, want = stream(back.frame, model), oracle[float32]
+        for key in ("core", "W", "zz", "FF", "SF", "n_stance", "r_sum"):
+            a, b = getattr(got, key), getattr(want, key)
+            scale = np.abs(b).max()
+            assert np.abs(a - b).max() <= (1e-6 if float32 else 1e-9) * scale, (case, key)
 
 
 def test_linear_alignment_of_a_slower_topic(trot, tmp_path, ros_mapping):
