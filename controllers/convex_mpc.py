@@ -37,8 +37,10 @@ from typing import Literal
 
 import numpy as np
 
+from controllers.mpc.qp import solve_qp
 from invopt.errors import ConfigError
-from invopt.mpc_qp import LEGS, STATE_NAMES, logged_inputs, plan_columns, rebuild_qp
+from invopt.mpc_qp import LEGS, STATE_NAMES, build_qp, logged_inputs, plan_columns, rebuild_qp
+from invopt.srb import world_inertia
 
 __all__ = [
     "LEGS",
@@ -226,10 +228,6 @@ class ConvexMPC:
         steps_since_last : int
             MPC steps since the previous plan was made (for the fallback shift).
         """
-        from controllers.mpc.qp import solve_qp
-        from invopt.mpc_qp import build_qp
-        from invopt.srb import world_inertia
-
         c = self.config
         t0 = time.perf_counter()
         inertia_w = world_inertia(self.inertia_body, yaw)

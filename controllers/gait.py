@@ -151,6 +151,7 @@ class Gait:
         self.period = float(period)
         self.stance_time = self.duty * self.period
         self.swing_time = (1.0 - self.duty) * self.period
+        self._midpoints: dict[tuple[float, int], np.ndarray] = {}  # (dt, n) -> step midpoints
 
     def leg_phase(self, t: float | np.ndarray) -> np.ndarray:
         """Raw phase :math:`\\phi_j(t)` in [0, 1), shape ``t.shape + (4,)``."""
@@ -195,7 +196,11 @@ class Gait:
         (with ``dt = T / N`` and solves on segment boundaries this is exactly the
         segment's contact).
         """
-        return self.contact(t0 + (np.arange(n) + 0.5) * dt)
+        key = (dt, n)
+        mid = self._midpoints.get(key)
+        if mid is None:
+            mid = self._midpoints[key] = (np.arange(n) + 0.5) * dt
+        return np.mod((t0 + mid)[:, None] / self.period - self.offsets, 1.0) < self.duty - 1e-12
 
 
 def make_gait(config: GaitConfig) -> Gait:

@@ -183,6 +183,9 @@ class LocomotionController:
         self._zeros = np.zeros(12)  # shared q_des, dq_des, kp, kd of the torque command
         self._zeros.flags.writeable = False
         self.cmd_filter = CommandFilter(c.command, self.dt)
+        self._ref_steps = (np.arange(c.horizon) + 1.0) * self.dt_mpc  # times of steps 1..N
+        self._ref_template = np.zeros((c.horizon, 12))
+        self._ref_template[:, 5] = self.z_com_ref
         self._neg_tau_max = -self.tau_max
         self._tau_max_list, self._neg_tau_max_list = self.tau_max.tolist(), (-self.tau_max).tolist()
         self._leg_v_list = self._leg_v.tolist()
@@ -331,12 +334,10 @@ class LocomotionController:
 
     def _reference(self, v_des_w: np.ndarray, yaw_rate: float) -> np.ndarray:
         """:math:`X_{ref}` (N, 12) of steps 1..N."""
-        N = self.config.horizon
-        steps = (np.arange(N) + 1.0) * self.dt_mpc
-        X = np.zeros((N, 12))
+        steps = self._ref_steps
+        X = self._ref_template.copy()  # z reference set, zeros elsewhere
         X[:, 2] = self.yaw_des + yaw_rate * steps
         X[:, 3:5] = np.array(self.pos_des) + steps[:, None] * v_des_w[:2]
-        X[:, 5] = self.z_com_ref
         X[:, 8] = yaw_rate
         X[:, 9:11] = v_des_w[:2]
         return X

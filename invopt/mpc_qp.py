@@ -191,7 +191,9 @@ def _constraints(n_f: int, mu: float, f_max: float) -> tuple[np.ndarray, np.ndar
     pyramid = np.array([[1.0, 0, -mu], [-1.0, 0, -mu], [0, 1.0, -mu], [0, -1.0, -mu]])
     out = (np.kron(np.eye(n_f), pyramid), np.tile([-_INF, -_INF, 0.0], n_f),
            np.tile([_INF, _INF, f_max], n_f))
-    return out  # shared between calls: never modified in place
+    for a in out:
+        a.flags.writeable = False
+    return out  # shared between calls (read-only)
 
 
 def plan_columns(horizon: int) -> list[str]:

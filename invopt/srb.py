@@ -182,10 +182,16 @@ def _step_factors(horizon: int, dt: float) -> tuple[np.ndarray, np.ndarray]:
 
 @functools.lru_cache(maxsize=32)
 def _toeplitz_index(horizon: int) -> np.ndarray:
-    """``idx[k, j] = k - j`` for ``j <= k``, else ``horizon`` (a zero block)."""
+    """Flat index into ``G`` (N + 1, 13, 12) of every entry of :math:`B_{qp}` (13 N, 12 N):
+    block :math:`(k, j)` is ``G[k - j]`` for ``j <= k``, else ``G[N]`` (a zero block)."""
     k = np.arange(horizon)
     d = k[:, None] - k[None, :]
-    return np.where(d >= 0, d, horizon)
+    block = np.where(d >= 0, d, horizon)  # (N, N)
+    r, c = np.arange(N_STATE), np.arange(12)
+    idx = (block[:, None, :, None] * N_STATE + r[None, :, None, None]) * 12 + c
+    idx = idx.reshape(N_STATE * horizon, 12 * horizon)
+    idx.flags.writeable = False
+    return idx
 
 
 def condensed_srb(
@@ -209,7 +215,7 @@ def condensed_srb(
     G[:N, 3:6] = m * B_v
     G[:N, 6:9] = dt * B_w
     G[:N, 9:12] = dt * B_v
-    B_qp = G[_toeplitz_index(N)].transpose(0, 2, 1, 3).reshape(n * N, 12 * N)
+    B_qp = G.reshape(-1)[_toeplitz_index(N)]  # one gather of the blocks
     return A_qp.reshape(n * N, n), B_qp
 
 

@@ -47,13 +47,31 @@ def solve_qp(qp: StanceQP, solver: Solver = "daqp", tol: float = 1e-10) -> QPSol
     raise UnknownNameError("QP solver", solver, SOLVERS)
 
 
-def _solve_daqp(qp: StanceQP, tol: float) -> QPSolution:
-    import daqp
+_DAQP_BOUNDS: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = {}
 
+
+def _daqp_bounds(qp: StanceQP) -> tuple[np.ndarray, np.ndarray]:
+    """DAQP's stacked upper and lower bounds (variables, then the rows of ``C``); kept per
+    bound arrays when they are :func:`invopt.mpc_qp.build_qp`'s shared read-only ones."""
+    entry = _DAQP_BOUNDS.get(id(qp.ub))
+    if entry is not None and entry[0] is qp.ub and entry[1] is qp.lb:
+        return entry[2], entry[3]
     m = qp.C.shape[0]
     bu = np.concatenate([qp.ub, np.zeros(m)])
     bl = np.concatenate([qp.lb, np.full(m, -_INF)])
-    x, _, flag, info = daqp.solve(qp.H, qp.g, qp.C.copy(), bu, bl, primal_tol=tol)
+    if not (qp.ub.flags.writeable or qp.lb.flags.writeable):
+        if len(_DAQP_BOUNDS) > 256:
+            _DAQP_BOUNDS.clear()
+        _DAQP_BOUNDS[id(qp.ub)] = (qp.ub, qp.lb, bu, bl)
+    return bu, bl
+
+
+def _solve_daqp(qp: StanceQP, tol: float) -> QPSolution:
+    import daqp
+
+    bu, bl = _daqp_bounds(qp)
+    x, _, flag, info = daqp.solve(qp.H, qp.g, qp.C.copy(), bu.copy(), bl.copy(),
+                                  primal_tol=tol)
     status = 1 if flag in (1, 2) else int(flag) if flag < 0 else -100 - int(flag)
     return QPSolution(np.asarray(x, float), status, f"daqp exitflag {flag}", info.get("lam"))
 
