@@ -125,8 +125,14 @@ def care(
 
     A, B, H_X, H_F = _check_problem(A, B, H_X, H_F)
     At = shifted(A, tau)
-    try:
-        P = sla.solve_continuous_are(At, B, H_X, H_F)
+    try:  # overflow of huge (trial) weights raises here instead of warning in LAPACK's wrapper
+        with np.errstate(over="raise", invalid="raise", divide="raise"):
+            P = sla.solve_continuous_are(At, B, H_X, H_F)
+    except FloatingPointError as exc:
+        raise InfeasibleFitError(
+            f"the Riccati equation overflows ({exc}): the weights span too many decades for "
+            "double precision; rescale them (or the model's units)"
+        ) from exc
     except (np.linalg.LinAlgError, ValueError) as exc:
         raise InfeasibleFitError(
             f"the Riccati equation has no stabilising solution ({exc}); check that (A, B) is "

@@ -104,6 +104,8 @@ class InverseLQR:
     intervals_ : dict
         Term -> (low, high).
     family_dimension_ : int
+    sdp_solves_ : dict
+        Accepted conic solves by cvxpy status (``optimal``, ``optimal_inaccurate``).
     r2_ : float
         Share of force variance the fitted policy explains.
     residual_ : float
@@ -494,6 +496,10 @@ class InverseLQR:
             self.family_dimension_ = _sdp.family_dimension(L)
         eps = eps + self.interval_atol * np.linalg.norm(L * scale)
         iv = sdp.intervals(L, eps, scale, theta)
+        self.sdp_solves_ = dict(sdp.status_counts)
+        if sdp is not self._sdp:
+            for k, v in self._sdp.status_counts.items():
+                self.sdp_solves_[k] = self.sdp_solves_.get(k, 0) + v
         if s.nonnegative:  # the thin-direction slack must not cross the cone
             iv = np.maximum(iv, 0.0)
         self.intervals_ = {

@@ -48,6 +48,7 @@ def fit_report(est, meta=None, path: str | Path | None = None) -> dict[str, Any]
         "states": list(est.model_.state_names),
         "forces": list(est.model_.force_names),
         "unexcited": list(getattr(est, "unexcited_", [])),
+        "sdp_solves": dict(getattr(est, "sdp_solves_", {})),
         "provenance": prov,
     }
 

@@ -38,6 +38,8 @@ SDPs per weight of the identifiability intervals
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 
 from invopt.errors import InfeasibleFitError
@@ -133,6 +135,7 @@ class WeightSDP:
         trace = np.array([np.trace(E) for E in structure.force_basis])
         self.norm = trace if norm is None else np.asarray(norm, dtype=float)
         self.norm_rhs = float(self.norm.sum())
+        self.status_counts: dict[str, int] = {}  # accepted solves by cvxpy status
         p = structure.n_params
         self.L = cp.Parameter((n_rows, p), name="L")
         self.u = cp.Variable(p, name="u")
@@ -199,7 +202,11 @@ class WeightSDP:
         return norm
 
     def _solve(self, problem, what: str) -> bool:
-        """Solve with tight tolerances, then Clarabel's defaults; False when unbounded."""
+        """Solve with tight tolerances, then Clarabel's defaults; False when unbounded.
+
+        ``optimal_inaccurate`` (Clarabel met only its reduced tolerances, typically
+        under the tight ones) is accepted and counted in ``status_counts``: the output
+        error refinement and the reported residual judge the weights, not the solver."""
         import cvxpy as cp
 
         tight = {"tol_gap_abs": 1e-11, "tol_gap_rel": 1e-11, "tol_feas": 1e-11, "tol_ktratio": 1e-9}
@@ -213,11 +220,14 @@ class WeightSDP:
         ]
         for solver, opts in chain:
             try:
-                problem.solve(solver=solver, **opts)
+                with warnings.catch_warnings():  # an inaccurate solve is counted, not printed
+                    warnings.filterwarnings("ignore", "Solution may be inaccurate")
+                    problem.solve(solver=solver, **opts)
             except cp.error.SolverError as exc:
                 error = exc
                 continue
             if problem.status in _OK:
+                self.status_counts[problem.status] = self.status_counts.get(problem.status, 0) + 1
                 return True
             if problem.status in ("unbounded", "unbounded_inaccurate"):
                 return False

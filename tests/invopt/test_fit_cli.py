@@ -96,3 +96,22 @@ def test_unexcited_log_names_the_states(tmp_path, capsys):
     assert cli.main(["fit", str(path), "--out", str(tmp_path / "fit.json")]) == 2
     err = capsys.readouterr().err
     assert "does not excite the states roll, pitch, yaw" in err and "constant" in err
+
+
+def test_fit_prints_no_solver_warnings_and_reports_solve_statuses(tmp_path):
+    """Inaccurate conic solves (this noisy log has some) are counted in FIT.json, not
+    printed as raw warnings."""
+    import json
+    import subprocess
+    import sys
+
+    log, _ = go2_srb_log(3000, gait="trot", seed=1, force_noise=0.05)
+    path, out = log.write(tmp_path / "noisy.parquet"), tmp_path / "fit.json"
+    res = subprocess.run([sys.executable, "-c", "import cli, sys; sys.exit(cli.console())",
+                          "fit", str(path), "--out", str(out)],
+                         capture_output=True, text=True)  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    assert "Warning" not in res.stderr, res.stderr
+    solves = json.loads(out.read_text())["sdp_solves"]
+    assert solves.get("optimal_inaccurate", 0) > 0 and solves.get("optimal", 0) > 0
+    assert set(solves) == {"optimal", "optimal_inaccurate"}

@@ -1,5 +1,7 @@
 """Forward oracles: CARE vs Kleinman vs python-control, closed forms, error paths."""
 
+import warnings
+
 import control
 import numpy as np
 import pytest
@@ -82,3 +84,9 @@ def test_infeasible_riccati_and_bad_initial_gain():
         care(A, np.zeros((2, 1)), np.eye(2), np.eye(1))
     with pytest.raises(InfeasibleFitError, match="stabilising initial gain"):
         kleinman(A, np.eye(2), np.eye(2), np.eye(2), K0=np.zeros((2, 2)))
+    # weights spanning 600 decades overflow: an error, not LAPACK's RuntimeWarning
+    A2, B2 = np.array([[0.0, 1.0], [0.0, 0.0]]), np.array([[0.0], [1.0]])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(InfeasibleFitError, match="overflows"):
+            care(A2, B2, np.diag([1e300, 1e300]), np.eye(1) * 1e-300)
