@@ -4,7 +4,8 @@ Keys: ``weights`` (term -> normalised value), ``intervals`` (term -> [low,
 high]), ``normalisation`` (text), ``tau`` (s), ``r2``, ``family_dimension``,
 ``residual``, ``explained``, ``model``, ``structure``, ``states``, ``forces``,
 ``unexcited`` (states the log does not excite, empty when it excites them all; see
-:class:`~invopt.inverse.estimator.InverseLQR`) and ``provenance`` (the log's robot,
+:class:`~invopt.inverse.estimator.InverseLQR`), ``sdp_solves`` (accepted conic solves by
+status: ``optimal``, ``optimal_inaccurate``) and ``provenance`` (the log's robot,
 controller, source format, seed, invopt version of the log and of the fit, file).
 Written atomically.
 """
