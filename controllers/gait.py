@@ -163,7 +163,12 @@ class Gait:
         return self.leg_phase(t) < self.duty - 1e-12
 
     def contact_and_swing_phase(self, t: float) -> tuple[np.ndarray, np.ndarray]:
-        """Scheduled stance (4,) bool and swing phase (4,) at time ``t`` (of :meth:`phase`).
+        """Scheduled stance (4,) bool and swing phase (4,) at time ``t`` (of :meth:`phase`)."""
+        contact, swing = self.contact_and_swing_lists(t)
+        return np.array(contact), np.array(swing)
+
+    def contact_and_swing_lists(self, t: float) -> tuple[list[bool], list[float]]:
+        """:meth:`contact_and_swing_phase` as Python lists.
 
         Four legs: Python floats (the same IEEE arithmetic as the array form of
         :meth:`leg_phase`, at a fraction of its call overhead).
@@ -175,7 +180,7 @@ class Gait:
             swing = [0.0 if c else (p - d) / (1.0 - d) for p, c in zip(phi, contact, strict=True)]
         else:
             swing = [0.0] * 4
-        return np.array(contact), np.array(swing)
+        return contact, swing
 
     def phase(self, t: float) -> GaitPhase:
         """Per-leg stance/swing state at time ``t`` on the gait clock."""

@@ -47,7 +47,7 @@ from controllers.footstep import FootstepConfig, raibert_footholds
 from controllers.gait import GaitConfig, make_gait
 from controllers.leg_utility import LegUtilityConfig, UtilityScheduler, leg_utility
 from controllers.swing import SwingConfig, swing_point
-from invopt.srb import GRAVITY, rpy_from_quat, world_inertia
+from invopt.srb import GRAVITY, inv3, rpy_from_quat, world_inertia
 
 __all__ = [
     "LegUtilityLocomotionConfig",
@@ -187,8 +187,6 @@ class LocomotionController:
         self._ref_template = np.zeros((c.horizon, 12))
         self._ref_template[:, 5] = self.z_com_ref
         self._neg_tau_max = -self.tau_max
-        self._tau_max_list, self._neg_tau_max_list = self.tau_max.tolist(), (-self.tau_max).tolist()
-        self._leg_v_list = self._leg_v.tolist()
         self._no_liftoff = np.zeros(4, bool)
         self._no_liftoff.flags.writeable = False
         self._init_log()
@@ -241,14 +239,15 @@ class LocomotionController:
         vx, vy, yaw_rate = cmd = self.cmd_filter.advance(t)
         self._track_yaw(s.base_quat)
         cy, sy = math.cos(self.yaw), math.sin(self.yaw)
-        v_des_w = np.array([cy * vx - sy * vy, sy * vx + cy * vy, 0.0])
-        com = kin.com_pos_w.tolist()
-        self._integrate_reference(com, v_des_w, yaw_rate)
+        vx_w, vy_w = cy * vx - sy * vy, sy * vx + cy * vy
+        v_des_w = np.array([vx_w, vy_w, 0.0])
+        self._integrate_reference(kin.com_pos_w.tolist(), vx_w, vy_w, yaw_rate)
         new_solve = k % self.iters == 0
         contact, swing_phase, swing_time, stance_time = self._schedule(t, s, R, kin, v_des_w,
                                                                        new_solve)
         stance = contact.tolist()
-        lifted = any(p and not c for p, c in zip(self._prev_stance, stance, strict=True))
+        lifted = stance != self._prev_stance and any(
+            p and not c for p, c in zip(self._prev_stance, stance, strict=True))
         if lifted:
             started = ~contact & self.prev_contact
             self.p0[started] = kin.foot_pos_w[started]
@@ -260,9 +259,9 @@ class LocomotionController:
             if self.config.angular_velocity == "centroidal":
                 x0[6:9] = self._centroidal_omega(s, x0[2])
             self._solve(t, x0, kin.foot_pos_w, v_des_w, yaw_rate, contact)
-        zero = (0.0, 0.0, 0.0)
-        forces = [f if c else zero for f, c in zip(self.mpc.plan.forces[0].tolist(), stance,
-                                                   strict=True)]
+        forces = self.mpc.plan.forces[0].tolist()
+        if not all(stance):
+            forces = [f if c else [0.0, 0.0, 0.0] for f, c in zip(forces, stance, strict=True)]
         f_leg = self._leg_forces(s, R, kin, contact, swing_phase, swing_time, stance_time,
                                  v_des_w, yaw_rate, forces)
         z = self._zeros
@@ -271,14 +270,9 @@ class LocomotionController:
 
     def _torques(self, s: RobotState, kin: Any, f_leg: list) -> np.ndarray:
         """:math:`\\tau = \\mathrm{clip}(J_{leg}^T f_{leg} + g_{leg}(q))` per leg, (12,)."""
-        g, lo, hi = self._leg_gravity(kin), self._neg_tau_max_list, self._tau_max_list
-        tau = []
-        for i, ((j0, j1, j2), (fx, fy, fz)) in enumerate(zip(kin.J_leg_w.tolist(), f_leg,
-                                                              strict=True)):
-            for j in range(3):
-                n = 3 * i + j
-                tau.append(min(max(j0[j] * fx + j1[j] * fy + j2[j] * fz + g[n], lo[n]), hi[n]))
-        return np.array(tau)
+        tau = np.einsum("lij,li->lj", kin.J_leg_w, np.array(f_leg)).reshape(-1)
+        tau += self._leg_gravity(kin)
+        return np.minimum(np.maximum(tau, self._neg_tau_max), self.tau_max)
 
     def _log(self, new_solve: bool, cmd: list[float], stance: list[bool]
              ) -> LogRow | dict[str, float]:
@@ -289,9 +283,9 @@ class LocomotionController:
             log["ctrl.mpc.new_solve"] = float(new_solve)
             self._tick_log(log, cmd, stance)
             return log
-        values = [float(new_solve), *cmd, *(float(c) for c in stance), self.z_base_ref]
+        values = [float(new_solve), *cmd, *stance, self.z_base_ref]  # bools: 1.0 and 0.0
         if self.config.stepping == "leg_utility":
-            values += [*self.util.tolist(), *(float(c) for c in self.liftoff.tolist())]
+            values += [*self.util.tolist(), *self.liftoff.tolist()]
         return LogRow(self._log_names, np.array(values), self._log_index,
                       held=self._plan_values)
 
@@ -317,15 +311,15 @@ class LocomotionController:
         kin = self.robot.kinematics(s)  # this tick's (cached): its Pinocchio q and v
         h = self._pin.computeCentroidalMomentum(self.robot.pin_model, self._pin_data,
                                                 kin.q_pin, kin.v_pin)
-        return np.linalg.solve(world_inertia(self.robot.inertia_body, yaw), h.angular)
+        return inv3(world_inertia(self.robot.inertia_body, yaw)) @ h.angular
 
-    def _integrate_reference(self, com: list[float], v_des_w: np.ndarray,
+    def _integrate_reference(self, com: list[float], vx: float, vy: float,
                              yaw_rate: float) -> None:
-        """Advance the x, y and yaw references by the command (kept within the errors of
-        the config of the CoM ``com`` and the yaw)."""
+        """Advance the x, y and yaw references by the world-frame command ``vx``, ``vy``,
+        ``yaw_rate`` (kept within the config's errors of the CoM ``com`` and the yaw)."""
         c = self.config
         e, dt = c.max_position_error, self.dt
-        (px, py), (vx, vy, _), (cx, cy) = self.pos_des, v_des_w.tolist(), com[:2]
+        (px, py), (cx, cy) = self.pos_des, com[:2]
         x = min(max(px + vx * dt, cx - e), cx + e)
         y = min(max(py + vy * dt, cy - e), cy + e)
         self.pos_des = (x, y)
@@ -344,11 +338,12 @@ class LocomotionController:
 
     def _schedule(self, t: float, s: RobotState, R: np.ndarray, kin: Any, v_des_w: np.ndarray,
                   mpc_tick: bool) -> tuple[np.ndarray, np.ndarray, float, float]:
-        """Contacts, swing phases, swing and stance durations of this tick."""
+        """Contacts (bool array), swing phases (array, or four floats for the gait), swing and
+        stance durations of this tick."""
         if self.config.stepping == "gait":
-            contact, swing_phase = self.gait.contact_and_swing_phase(t + 0.5 * self.dt)
+            contact, swing_phase = self.gait.contact_and_swing_lists(t + 0.5 * self.dt)
             self.liftoff = self._no_liftoff
-            return contact, swing_phase, self.gait.swing_time, self.gait.stance_time
+            return np.array(contact), swing_phase, self.gait.swing_time, self.gait.stance_time
         lu = self.config.leg_utility
         self.util = self._utilities(s, R, kin, v_des_w)
         if mpc_tick:
@@ -425,12 +420,11 @@ class LocomotionController:
                         w0 * r20 + w1 * r21 + w2 * r22 - fz))
         return out
 
-    def _leg_gravity(self, kin: Any) -> list[float]:
+    def _leg_gravity(self, kin: Any) -> np.ndarray:
         """Gravity torques of the leg joints, :math:`g(q)` at the leg rows (canonical order),
         at the configuration of ``kin`` (:class:`~controllers.robots.kinematics.Kinematics`)."""
         g = self._pin.computeGeneralizedGravity(self.robot.pin_model, self._pin_data, kin.q_pin)
-        g = g.tolist()
-        return [g[i] for i in self._leg_v_list]
+        return g[self._leg_v]
 
     _TICK_KEYS = ("ctrl.cmd.vx", "ctrl.cmd.vy", "ctrl.cmd.yaw_rate",
                   *(f"ctrl.contact_plan.{leg}" for leg in LEGS))

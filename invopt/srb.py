@@ -61,6 +61,7 @@ __all__ = [
     "condensed_srb",
     "continuous_srb",
     "discrete_srb",
+    "inv3",
     "rpy_from_quat",
     "skew",
     "world_inertia",
@@ -125,7 +126,34 @@ def _input_blocks(mass: float, inertia_w: np.ndarray, r: np.ndarray
     """Rows of :math:`B`: :math:`I_w^{-1} [r_i]_\\times` (3, 12) and :math:`I / m` (3, 12)."""
     S = np.zeros(36)  # (3, 4, 3) flattened: S[:, i, :] = [r_i]x
     S[_SKEW_AT] = np.asarray(r, float).reshape(-1)[_SKEW_FROM] * _SKEW_SIGN
-    return np.linalg.solve(inertia_w, S.reshape(3, 12)), _TILED_EYE / mass
+    return inv3(inertia_w) @ S.reshape(3, 12), _TILED_EYE / mass
+
+
+def inv3(M: np.ndarray) -> np.ndarray:
+    """Inverse of a 3 x 3 matrix by its adjugate, :math:`M^{-1} = \\mathrm{adj}(M) / \\det M`.
+
+    Python floats: a fraction of ``numpy.linalg``'s per-call cost for the MPC's inertia
+    (symmetric positive definite, condition number ~4, so the explicit inverse loses nothing
+    against a factorisation).
+
+    Raises
+    ------
+    ShapeError
+        If ``M`` is not 3 x 3.
+    ZeroDivisionError
+        If ``M`` is singular.
+    """
+    M = np.asarray(M, float)
+    if M.shape != (3, 3):
+        from invopt.errors import ShapeError
+
+        raise ShapeError(f"inv3: expected a (3, 3) matrix, found shape {M.shape}")
+    (a, b, c), (d, e, f), (g, h, i) = M.tolist()
+    A, B, C = e * i - f * h, f * g - d * i, d * h - e * g  # cofactors of the first row
+    s = 1.0 / (a * A + b * B + c * C)
+    return np.array([A * s, (c * h - b * i) * s, (b * f - c * e) * s,
+                     B * s, (a * i - c * g) * s, (c * d - a * f) * s,
+                     C * s, (b * g - a * h) * s, (a * e - b * d) * s]).reshape(3, 3)
 
 
 def _skew_layout() -> tuple[np.ndarray, np.ndarray, np.ndarray]:

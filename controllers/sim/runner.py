@@ -121,6 +121,7 @@ class Simulator:
         self.contacts = FootContacts(self.model, robot.feet)
         self.base_body = self.model.body(robot.spec.base_link).id
         self.foot_sites = np.array([self.model.site(foot_site_name(f)).id for f in robot.feet])
+        self._ground_height = getattr(terrain, "height", None)  # falls judged above it
 
     def reset(self) -> RobotState:
         """Put the robot in its initial pose, at rest on the floor; return the state."""
@@ -272,9 +273,9 @@ class Simulator:
         cfg = self.config
         _, x, y, _ = state.base_quat.tolist()
         tilt = math.acos(min(max(1.0 - 2.0 * (x * x + y * y), -1.0), 1.0))
-        z = float(state.base_pos[2])
-        if hasattr(self.terrain, "height"):  # height above the local ground
-            z = z - float(self.terrain.height(state.base_pos[0], state.base_pos[1]))
+        px, py, z = state.base_pos.tolist()
+        if self._ground_height is not None:  # height above the local ground
+            z = z - float(self._ground_height(px, py))
         if z < cfg.fall_height_min:
             return {"t": state.t, "reason": f"base height {z:.4f} m below "
                     f"{cfg.fall_height_min} m"}
