@@ -81,7 +81,7 @@ def recovered_return(est: Any, s: Samples, t_end: float | None = None) -> float:
 
 def regressed_gain(est: Any, log: Log) -> np.ndarray:
     """The least-squares gain :math:`K` (m, n) of the logged controller on ``est.model_``."""
-    from invopt.stats import stream
+    from invopt.streaming import stream
 
     stats = stream(log.frame, est.reduced_)
     if est.model_.name == "srb":

@@ -200,7 +200,7 @@ def _fitted(run: Any, est: Any, ev: dict[str, Any], qg: dict[str, Any]) -> dict[
 
 def unexcited_sentence(sub: Any, log: Any) -> str:
     """The verdict's sentence on the state directions a joint-space log does not excite
-    (:class:`invopt.stats.ExcitedSubspace`) and why."""
+    (:class:`invopt.excitation.ExcitedSubspace`) and why."""
     cols = [f"contact.{f}" for f in log.meta.feet if f"contact.{f}" in log.frame]
     planted = bool(cols) and bool(log.frame[cols].to_numpy(bool).all())
     why = ("with every foot planted throughout the log, the joints of each leg move only "

@@ -160,7 +160,7 @@ def _cols(frame, cols: Sequence[str]) -> np.ndarray:
             f"log has no column {missing[0]!r}, needed by the model", column=missing[0]
         )
     rows = getattr(frame, "rows", None)
-    if rows is not None:  # a decoded Parquet batch (invopt.stats): already one row per column
+    if rows is not None:  # a decoded Parquet batch (invopt.streaming): already one row per column
         return rows(cols)
     return np.ascontiguousarray(frame[list(cols)].to_numpy(dtype=float).T)
 
@@ -403,7 +403,7 @@ class SRBModel:
 
     def sample_rows(self, frame) -> SRBRows:
         """:meth:`samples` by rows (sample index last; the streaming statistics' input).
-        ``frame``: a DataFrame or a decoded Parquet batch of :mod:`invopt.stats`."""
+        ``frame``: a DataFrame or a decoded Parquet batch of :mod:`invopt.streaming`."""
         meta = LogMeta(robot="", joint_names=(), feet=self.feet)
         blk = _Block(frame, self.columns(list(frame.columns)))
         if all(c in blk.idx for c in self._mpc_columns()):

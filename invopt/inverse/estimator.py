@@ -19,7 +19,7 @@ which is biased under force noise):
 **Unexcited directions** (joint space, e.g. a stand: with the feet planted the
 joints of a leg move only together with the body). With ``excitation="auto"``
 (joint-space models) or ``"subspace"``, a log whose state covariance is rank
-deficient is fitted in its excited subspace (:func:`invopt.stats.excited_subspace`,
+deficient is fitted in its excited subspace (:func:`invopt.excitation.excited_subspace`,
 correlation eigenvalues >= ``excitation_rtol`` of the largest, coordinates
 :math:`z = V^T x`, basis :math:`W`): the policy is regressed on :math:`z`, the
 weight SDP is seeded with that gain completed by a placeholder
@@ -42,13 +42,14 @@ from typing import Any
 import numpy as np
 
 from invopt.errors import NotFittedError, ShapeError
+from invopt.excitation import ExcitedSubspace, excitation_check, excited_subspace
 from invopt.inverse import sdp as _sdp
 from invopt.inverse.policy import complete_gain, regress_srb, subspace_identifiability
 from invopt.inverse.refine import AffineResidual, GainMap, SRBResidual, levenberg_marquardt
 from invopt.lqr import care, check_shape
 from invopt.models import MPC_STATE_NAMES, LinearModel, SRBModel
 from invopt.rewards import STRUCTURES, RewardStructure, make_structure
-from invopt.stats import AffineStats, ExcitedSubspace, SRBStats, excitation_check, excited_subspace
+from invopt.stats import AffineStats, SRBStats
 
 __all__ = ["EXCITATION", "InverseLQR"]
 
@@ -274,7 +275,7 @@ class InverseLQR:
 
     def _stats(self, log, fitted: bool = False):
         from invopt.log import Log, read_meta
-        from invopt.stats import stream
+        from invopt.streaming import stream
 
         if isinstance(log, Log):
             meta, source = log.meta, log.frame

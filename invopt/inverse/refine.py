@@ -69,7 +69,7 @@ class AffineResidual:
     """:math:`r = \\mathrm{vec}(L_c^T (K - K_{ls})^T)` with :math:`L_c L_c^T` the centred
     state scatter, so :math:`J(K) = J_{ls} + \\|r\\|^2` (the intercept profiled out).
 
-    With an excited subspace ``sub`` (:func:`invopt.stats.excited_subspace`) the
+    With an excited subspace ``sub`` (:func:`invopt.excitation.excited_subspace`) the
     criterion is the output error on the projected states :math:`\\Pi x = W z`,
     :math:`z = V^T x`: :math:`r = \\mathrm{vec}(L_z^T (K W - K_z)^T)`,
     :math:`L_z L_z^T` the centred scatter of :math:`z` and :math:`K_z` the

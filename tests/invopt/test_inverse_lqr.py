@@ -7,7 +7,8 @@ import pytest
 from invopt.errors import InfeasibleFitError, NotFittedError, ShapeError, UnknownNameError
 from invopt.inverse import InverseLQR
 from invopt.models import LinearModel, SRBModel
-from invopt.stats import AffineStats, stream
+from invopt.stats import AffineStats
+from invopt.streaming import stream
 from invopt.synthetic import closed_loop, go2_srb_log, joint_log, random_system
 
 

@@ -6,12 +6,13 @@ import pinocchio as pin
 import pytest
 
 from invopt.errors import InfeasibleFitError, ShapeError, UnknownNameError
+from invopt.excitation import excited_subspace
 from invopt.inverse import InverseLQR
 from invopt.inverse.sdp import stationarity_matrix
 from invopt.log import Log
 from invopt.models import LinearModel
 from invopt.rewards import make_structure
-from invopt.stats import AffineStats, excited_subspace
+from invopt.stats import AffineStats
 from invopt.synthetic import closed_loop, joint_log, random_system
 
 LOCKED = "extra_joint"

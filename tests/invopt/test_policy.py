@@ -8,7 +8,7 @@ import pytest
 from invopt.inverse.policy import _design, _Normal, regress_srb
 from invopt.inverse.refine import SRBResidual
 from invopt.models import SRBModel
-from invopt.stats import stream
+from invopt.streaming import stream
 from invopt.synthetic import go2_srb_log
 
 

@@ -4,8 +4,10 @@ import numpy as np
 import pytest
 
 from invopt.errors import InfeasibleFitError, LogSchemaError, ShapeError
+from invopt.excitation import excitation_check
 from invopt.models import SRBModel
-from invopt.stats import AffineStats, SRBStats, excitation_check, stream
+from invopt.stats import AffineStats, SRBStats
+from invopt.streaming import stream
 from invopt.synthetic import go2_srb_log
 
 
@@ -97,7 +99,7 @@ def test_arrow_values_are_converted_exactly_without_pandas():
 
     import pyarrow as pa
 
-    from invopt.stats import _float_values
+    from invopt.streaming import _float_values
 
     base = pa.array(np.arange(10.0))
     assert np.array_equal(_float_values(base.slice(3, 4)), [3.0, 4.0, 5.0, 6.0])  # offset
@@ -107,7 +109,7 @@ def test_arrow_values_are_converted_exactly_without_pandas():
     # the streaming fit of a Parquet log needs neither pandas nor a pandas conversion
     code = (
         "import sys; from invopt.synthetic import go2_srb_log; from invopt.models import "
-        "SRBModel; from invopt.stats import stream; log, _ = go2_srb_log(300, seed=1); "
+        "SRBModel; from invopt.streaming import stream; log, _ = go2_srb_log(300, seed=1); "
         "p = log.write(sys.argv[1]); m = SRBModel.from_meta(log.meta); "
         "[sys.modules.pop(k) for k in list(sys.modules) if k.split('.')[0] == 'pandas']; "
         "s = stream(p, m); print(s.count, 'pandas' in sys.modules)"

@@ -165,7 +165,7 @@ def test_mpc_trot_statistics_survive_import(mpc_trot, tmp_path, ros_mapping):
     what every fit of it sees: the streamed SRB statistics, 1e-9 relative for float64
     formats, and for float32 formats against the statistics of the log rounded to float32."""
     from invopt.models import SRBModel
-    from invopt.stats import stream
+    from invopt.streaming import stream
 
     model = SRBModel.from_meta(mpc_trot.meta)
     frame = mpc_trot.frame.copy()
