@@ -65,9 +65,10 @@ class FootContacts:
                 frames = contact.frame.tolist()
             self._contact_force(model, data, k, f6)
             fn, ft1, ft2 = f6.tolist()[:3]
-            fr = frames[k]  # rows: normal, tangents; world force = frame^T f
-            on[foot] = True
+            n0, n1, n2, a0, a1, a2, b0, b1, b2 = frames[k]  # rows: normal, tangents
+            on[foot] = True  # world force = frame^T f
             i = 3 * foot
-            for j in range(3):
-                total[i + j] += sign * (fn * fr[j] + ft1 * fr[3 + j] + ft2 * fr[6 + j])
+            total[i] += sign * (fn * n0 + ft1 * a0 + ft2 * b0)
+            total[i + 1] += sign * (fn * n1 + ft1 * a1 + ft2 * b1)
+            total[i + 2] += sign * (fn * n2 + ft1 * a2 + ft2 * b2)
         return on, total
