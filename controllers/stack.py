@@ -269,9 +269,15 @@ class LocomotionController:
                             log=self._log(new_solve, cmd, stance))
 
     def _torques(self, s: RobotState, kin: Any, f_leg: list) -> np.ndarray:
-        """:math:`\\tau = \\mathrm{clip}(J_{leg}^T f_{leg} + g_{leg}(q))` per leg, (12,)."""
-        tau = np.einsum("lij,li->lj", kin.J_leg_w, np.array(f_leg)).reshape(-1)
-        tau += self._leg_gravity(kin)
+        """:math:`\\tau = \\mathrm{clip}(J_{leg}^T f_{leg} + g_{leg}(q))` per leg, (12,)
+        (:math:`J^T f` in Python floats: 36 products, cheaper than building arrays for it)."""
+        jtf = []
+        for ((a0, a1, a2), (b0, b1, b2), (c0, c1, c2)), (fx, fy, fz) in zip(
+                kin.J_leg_w.tolist(), f_leg, strict=True):
+            jtf += (a0 * fx + b0 * fy + c0 * fz, a1 * fx + b1 * fy + c1 * fz,
+                    a2 * fx + b2 * fy + c2 * fz)
+        tau = self._leg_gravity(kin)
+        tau += jtf  # (J^T f) + g, as the sum's order of the array form
         return np.minimum(np.maximum(tau, self._neg_tau_max), self.tau_max)
 
     def _log(self, new_solve: bool, cmd: list[float], stance: list[bool]

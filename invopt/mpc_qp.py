@@ -40,7 +40,7 @@ from typing import Any
 import numpy as np
 
 from invopt.errors import ConfigError
-from invopt.srb import N_STATE, condensed_srb
+from invopt.srb import N_STATE, condensed_srb_parts
 
 __all__ = [
     "LEGS",
@@ -150,23 +150,66 @@ def build_qp(
     X_ref = np.asarray(X_ref, float)
     x0 = np.asarray(x0, float)
     N = X_ref.shape[0]
-    A_qp, B_qp = condensed_srb(mass, inertia_w, r, yaw, dt, N)
-    cols = _stance_columns(np.asarray(contacts, bool).tobytes())
+    A_qp, B_qp, Q, P = condensed_srb_parts(mass, inertia_w, r, yaw, dt, N)
+    key = np.asarray(contacts, bool).tobytes()
+    cols = _stance_columns(key)
     sw = _sqrt_weights(np.asarray(weights, float).tobytes(), N)
     B_c = B_qp[:, cols]
-    Bs = sw[:, None] * B_c
     ref = np.zeros((N, N_STATE))
     ref[:, :12] = X_ref
     free = A_qp @ x0
     e = sw * (free - ref.reshape(-1))
     n = cols.size
-    H = 2.0 * (Bs.T @ Bs)
+    H = _hessian(key, N, float(dt), sw[:6, None] * Q, sw[6:12, None] * P)
     H.flat[:: n + 1] += 2.0 * alpha
-    g = 2.0 * Bs.T @ e
+    g = 2.0 * B_c.T @ (sw * e)
     C, lb, ub = _constraints(n // 3, float(mu), float(f_max))
     qp = StanceQP(H, g, float(e @ e), C, lb, ub, cols, A_qp, B_qp, x0, X_ref, N)
     qp._free, qp._B_c = free, B_c
     return qp
+
+
+def _hessian(contacts: bytes, N: int, dt: float, Qs: np.ndarray, Ps: np.ndarray) -> np.ndarray:
+    """:math:`2 B_c^T S B_c` (n, n) from the block structure of :math:`B_{qp}`.
+
+    With :math:`A_d^m B_d = P + c_m Q` (:func:`invopt.srb.condensed_srb_parts`), P and Q in
+    disjoint rows (so :math:`P^T S Q = 0`), the block of steps :math:`(j, l)` is
+
+    .. math::
+
+        \\sum_{k \\ge \\max(j, l)}^{N-1} (A_d^{k-j} B_d)^T S (A_d^{k-l} B_d)
+        = (N - \\max(j, l))\\, P^T S P
+        + \\Big(\\sum_{k \\ge \\max(j, l)} c_{k-j} c_{k-l}\\Big) Q^T S Q ,
+
+    two (12, 12) products and a gather to the stance columns instead of the (13 N, n)
+    product. ``Qs``, ``Ps``: Q and P with their rows scaled by :math:`\\sqrt{S}`.
+    """
+    index, steps, coupling = _hessian_layout(contacts, N, dt)
+    H = steps * (Ps.T @ Ps).reshape(-1)[index]
+    H += coupling * (Qs.T @ Qs).reshape(-1)[index]
+    H *= 2.0
+    return H
+
+
+@functools.lru_cache(maxsize=1024)
+def _hessian_layout(contacts: bytes, N: int, dt: float
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """For the stance columns of ``contacts``: the flat (12, 12) index of each pair of their
+    force components, :math:`N - \\max(j, l)` and :math:`\\sum_{k \\ge \\max(j, l)}
+    c_{k-j} c_{k-l}` of their steps, each (n, n); shared, never modified."""
+    cols = _stance_columns(contacts)
+    step, comp = cols // 12, cols % 12
+    index = comp[:, None] * 12 + comp[None, :]
+    top = np.maximum(step[:, None], step[None, :])
+    c = (np.arange(N) + 0.5) * (dt * dt)  # c_m, m = 0..N-1
+    k = np.arange(N)
+    lag = k[None, :] - np.arange(N)[:, None]  # lag[j, k] = k - j
+    ck = np.where(lag >= 0, c[np.clip(lag, 0, N - 1)], 0.0)  # c_{k-j}, 0 for k < j
+    coupling_steps = ck @ ck.T  # [j, l] = sum_k c_{k-j} c_{k-l} over k >= max(j, l)
+    out = (index, (N - top).astype(float), coupling_steps[step[:, None], step[None, :]])
+    for a in out:
+        a.flags.writeable = False
+    return out
 
 
 @functools.lru_cache(maxsize=4096)

@@ -59,6 +59,7 @@ __all__ = [
     "N_STATE",
     "condensed",
     "condensed_srb",
+    "condensed_srb_parts",
     "continuous_srb",
     "discrete_srb",
     "inv3",
@@ -231,6 +232,20 @@ def condensed_srb(
     the matrix powers: :math:`A_d^{k+1} = I + (k+1) \\Delta t A + ((k+1) \\Delta t)^2 A^2 / 2`
     and :math:`A_d^m B_d = \\Delta t B + (m + 1/2) \\Delta t^2 A B` (module docstring).
     """
+    A_qp, B_qp, _, _ = condensed_srb_parts(mass, inertia_w, r, yaw, dt, horizon)
+    return A_qp, B_qp
+
+
+def condensed_srb_parts(
+    mass: float, inertia_w: np.ndarray, r: np.ndarray, yaw: float, dt: float, horizon: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`condensed_srb` and the two (6, 12) row blocks of :math:`A_d^m B_d`.
+
+    :math:`A_d^m B_d = P + c_m Q` with :math:`c_m = (m + 1/2) \\Delta t^2`,
+    :math:`Q = [R_z^T B_\\omega; B_v]` in the rows of :math:`\\Theta, p` and
+    :math:`P = \\Delta t [B_\\omega; B_v]` in the rows of :math:`\\omega, v`; returns
+    ``(A_qp, B_qp, Q, P)``.
+    """
     N, n = int(horizon), N_STATE
     c, s = math.cos(yaw), math.sin(yaw)
     Rt = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])  # R_z(yaw)^T
@@ -238,13 +253,13 @@ def condensed_srb(
     k1, m = _step_factors(N, float(dt))
     A_qp = _free_prediction(N, float(dt)).copy()
     A_qp[:, 0:3, 6:9] = k1 * Rt
+    Q = np.concatenate((Rt @ B_w, B_v))
+    P = np.concatenate((dt * B_w, dt * B_v))
     G = np.zeros((N + 1, n, 12))  # G[m] = A_d^m B_d; G[N] = 0 fills j > k
-    G[:N, 0:3] = m * (Rt @ B_w)
-    G[:N, 3:6] = m * B_v
-    G[:N, 6:9] = dt * B_w
-    G[:N, 9:12] = dt * B_v
+    G[:N, 0:6] = m * Q
+    G[:N, 6:12] = P
     B_qp = G.reshape(-1)[_toeplitz_index(N)]  # one gather of the blocks
-    return A_qp.reshape(n * N, n), B_qp
+    return A_qp.reshape(n * N, n), B_qp, Q, P
 
 
 def condensed(Ad: np.ndarray, Bd: np.ndarray, horizon: int) -> tuple[np.ndarray, np.ndarray]:
