@@ -23,7 +23,9 @@ forces are zero and their columns are removed). In the solver's form
     g = 2 B_{qp}^T S (A_{qp} x_0 - X_{ref}) ,
 
 constant :math:`c = (A_{qp} x_0 - X_{ref})^T S (A_{qp} x_0 - X_{ref})`, so the
-cost equals :math:`\\tfrac12 U^T H U + g^T U + c`. Constraints: simple bounds
+cost equals :math:`\\tfrac12 U^T H U + g^T U + c`. :math:`H` is formed from the block
+structure of :math:`B_{qp}` (two 12 x 12 products, see ``_hessian``), not by the
+:math:`13 N \\times n` product. Constraints: simple bounds
 :math:`0 \\le f_z \\le f_{max}` and four pyramid rows :math:`C U \\le 0` per foot.
 KKT (DAQP's sign convention, one multiplier per bound and row):
 :math:`H U + g + \\lambda_b + C^T \\lambda_C = 0`, :math:`\\lambda \\ge 0` on active
