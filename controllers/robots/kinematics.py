@@ -66,8 +66,9 @@ class PinocchioKinematics:
     Per evaluation: the state's arrays are packed into one buffer (the cache key), Pinocchio's
     ``q`` is one gather from it and ``v`` two rotations :math:`R^T \\dot p`,
     :math:`R^T \\omega` and a gather (the values of :meth:`Robot.pin_q_v`); then one
-    ``computeJointJacobians`` pass, the four foot placements and frame Jacobians, and the
-    CoM: about 20 Python-level calls per control tick.
+    forward pass (placements and velocities), the joint Jacobians at it, the four foot
+    placements and frame Jacobians, and the CoM and its velocity from the same pass: about
+    20 Python-level calls per control tick.
     """
 
     def __init__(self, robot: Robot) -> None:
@@ -86,6 +87,7 @@ class PinocchioKinematics:
         self._leg_flat = (np.arange(4)[:, None, None] * 6 * nv  # (4, 6, nv) Jacobians
                           + np.arange(3)[None, :, None] * nv + leg_v[:, None, :])
         self._lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        self._velocity_level = pin.KinematicLevel.VELOCITY
         self._buffer = np.empty(13 + 2 * n)  # pose, twist, q, dq (the cache key)
         # Pinocchio q = (p, quat xyz, quat w, q in Pinocchio's joint order) gathered from it
         q_order, v_order = robot._pin_order
@@ -112,11 +114,12 @@ class PinocchioKinematics:
         Rt = self._quat_to_rot(buf[3:7]).T
         v[0:3] = Rt @ v[0:3]  # base-frame twist (Robot.pin_q_v)
         v[3:6] = Rt @ v[3:6]
-        pin.computeJointJacobians(model, data, q)
+        pin.forwardKinematics(model, data, q, v)  # one pass: placements and velocities
+        pin.computeJointJacobians(model, data)  # at those placements
         jacobian, update = pin.getFrameJacobian, pin.updateFramePlacement
         J6 = np.array([jacobian(model, data, fid, lwa) for fid in frames])  # (4, 6, nv)
         pos = np.array([update(model, data, fid).translation for fid in frames])
         J_full = J6[:, :3]
-        com = pin.centerOfMass(model, data, q, v, False)  # a new array
+        com = pin.centerOfMass(model, data, self._velocity_level, False)  # a new array
         return Kinematics(pos, J_full @ v, J6.reshape(-1)[self._leg_flat], J_full, com,
                           data.vcom[0].copy(), q, v)

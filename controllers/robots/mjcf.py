@@ -3,7 +3,11 @@
 The world: the robot with a free joint on its base, a contact sphere and a
 site at every foot frame, torque motors on every leg joint, a floor, and the
 physics options (1 ms step, ``implicitfast``). Contacts are only robot-floor
-(robot geoms never collide with each other).
+(robot geoms never collide with each other). Each foot sphere has a contact sensor
+(``found`` and ``force``, ``reduce="netforce"``: the number of its contacts and their net
+force in the world frame, computed by MuJoCo at every physics step), which the harness
+records instead of walking the contact list in Python
+(:class:`controllers.sim.contacts.FootContacts`).
 
 Motor model. Each motor is a MuJoCo ``general`` actuator with unit gain and an
 affine bias, so that with ``ctrl = tau_ff + K_p q_des + K_d qd_des`` and
@@ -29,13 +33,15 @@ from invopt.errors import ConfigError
 if TYPE_CHECKING:
     import mujoco
 
-__all__ = ["FLOOR", "PHYSICS_TIMESTEP", "build_mj_model", "foot_geom_name", "foot_site_name"]
+__all__ = ["FLOOR", "PHYSICS_TIMESTEP", "build_mj_model", "foot_geom_name", "foot_sensor_name",
+           "foot_site_name"]
 
 PHYSICS_TIMESTEP = 0.001  # s, 1 kHz physics (issue 2)
 FLOOR = "floor"
 _ROBOT_CONTYPE, _FLOOR_CONTYPE = 2, 1
 # Torsional and rolling friction of the foot spheres (MuJoCo defaults).
 _SPIN_ROLL = (0.005, 0.0001)
+_REDUCE_NETFORCE = 3  # contact sensor reduce="netforce" (none, mindist, maxforce, netforce)
 
 
 def foot_site_name(foot: str) -> str:
@@ -46,6 +52,11 @@ def foot_site_name(foot: str) -> str:
 def foot_geom_name(foot: str) -> str:
     """Name of the MuJoCo contact sphere of canonical foot ``foot``."""
     return f"foot_{foot}_sphere"
+
+
+def foot_sensor_name(foot: str) -> str:
+    """Name of the MuJoCo contact sensor of canonical foot ``foot``'s sphere."""
+    return f"foot_{foot}_contact"
 
 
 def build_mj_model(
@@ -102,6 +113,12 @@ def build_mj_model(
             conaffinity=0,
             mass=0.0,
         )
+    fields = mujoco.mjtConDataField
+    data = (1 << int(fields.mjCONDATA_FOUND)) | (1 << int(fields.mjCONDATA_FORCE))
+    for foot in feet:  # consecutive: one block of 4 x (found, fx, fy, fz) in sensordata
+        ms.add_sensor(name=foot_sensor_name(foot), type=mujoco.mjtSensor.mjSENS_CONTACT,
+                      objtype=mujoco.mjtObj.mjOBJ_GEOM, objname=foot_geom_name(foot),
+                      intprm=[data, _REDUCE_NETFORCE, 1])
     for name, limit, arm in zip(
         spec.joint_names, spec.torque_limits_leg * 4, spec.armature_leg * 4, strict=True
     ):

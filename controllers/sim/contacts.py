@@ -1,4 +1,11 @@
-"""Foot contacts measured in MuJoCo: flags and contact forces on the robot (world frame)."""
+"""Foot contacts measured in MuJoCo: flags and contact forces on the robot (world frame).
+
+Two equal readings (bit for bit on the Go2's flat, slope, stairs and rough runs): the feet's
+MuJoCo contact sensors (:func:`controllers.robots.mjcf.build_mj_model`; MuJoCo computes them
+at every physics step, the harness copies their 16 values with the tick's other MuJoCo
+values and converts the run at its end, :meth:`FootContacts.from_sensor_rows`), and the
+contact list walked in Python (:meth:`FootContacts.read`, for models without the sensors).
+"""
 
 from __future__ import annotations
 
@@ -6,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from controllers.robots.mjcf import foot_geom_name
+from controllers.robots.mjcf import foot_geom_name, foot_sensor_name
 
 __all__ = ["FootContacts"]
 
@@ -38,6 +45,37 @@ class FootContacts:
         self._foot_of_geom = foot_of_geom.tolist()  # Python lists: ~4 lookups per tick
         self._ground = ground.tolist()
         self._f6 = np.zeros(6)
+        self.sensors = self._sensor_block(model, feet)
+
+    @staticmethod
+    def _sensor_block(model: Any, feet: tuple[str, ...]) -> slice | None:
+        """The ``sensordata`` entries of the feet's contact sensors, ``(found, fx, fy, fz)``
+        per foot in the order of ``feet``, or ``None`` when the model lacks them."""
+        try:
+            ids = [model.sensor(foot_sensor_name(f)).id for f in feet]
+        except KeyError:
+            return None
+        start = int(model.sensor_adr[ids[0]])
+        if (model.sensor_adr[ids] != start + 4 * np.arange(len(feet))).any() or (
+                model.sensor_dim[ids] != 4).any():
+            return None
+        return slice(start, start + 4 * len(feet))
+
+    def sensor_view(self, data: Any) -> np.ndarray:
+        """The feet's contact-sensor values in ``data`` (a view, 16 values; see
+        :meth:`from_sensor_rows`). Requires :attr:`sensors`."""
+        return data.sensordata[self.sensors]
+
+    @staticmethod
+    def from_sensor_rows(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Flags ``(n, 4)`` and forces on the feet ``(n, 4, 3)``, N, world, of ``n`` recorded
+        :meth:`sensor_view` rows ``(n, 16)``.
+
+        A foot is in contact when its sensor found a contact; MuJoCo's net force is the
+        force the foot exerts on the ground, so the force on the foot is its negative.
+        """
+        r = np.asarray(rows, float).reshape(len(rows), -1, 4)
+        return r[:, :, 0] > 0, -r[:, :, 1:]
 
     def measure(self, model: Any, data: Any, flags: np.ndarray, forces: np.ndarray) -> None:
         """Fill ``flags`` (4,) bool and ``forces`` (4, 3) N for the current ``data``."""

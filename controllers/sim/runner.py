@@ -17,7 +17,8 @@ Logged ``tau`` is this torque **at the first physics step of the tick** (the
 logged state's torque, MuJoCo's ``actuator_force``). ``contact`` and
 ``contact_force`` are MuJoCo's contacts and constraint forces of the last physics
 step before the tick (the step from :math:`t_k - 1` ms to :math:`t_k`; at
-:math:`t_0`, of the initial state), which saves a second ``mj_forward`` per tick.
+:math:`t_0`, of the initial state), which saves a second ``mj_forward`` per tick; they
+are the feet's MuJoCo contact sensors (:mod:`controllers.sim.contacts`).
 
 Per tick the first physics step is split, ``mj_step1`` (positions and velocities of
 the tick's state) before the controller and ``mj_step2`` (motors, constraints,
@@ -157,18 +158,21 @@ class Simulator:
               rng: np.random.Generator) -> dict[str, Any] | None:
         """The control ticks (module docstring); returns the fall, if any.
 
-        Per tick the MuJoCo kinematics (foot sites, base subtree CoM and velocity) are one row
-        copy and the contacts two Python lists; both are stored into the recorder's fields
-        after the last tick (:meth:`_store_mujoco_rows`).
+        Per tick the MuJoCo values (foot sites, base subtree CoM and velocity, the feet's
+        contact sensors) are one row copy, stored into the recorder's fields after the last
+        tick (:meth:`_store_mujoco_rows`).
         """
         d = self.data
         lo, hi = int(self.foot_sites.min()), int(self.foot_sites.max())
         sites = d.site_xpos[lo : hi + 1].reshape(-1)  # a view: the foot sites' row block
-        sources = (sites, d.subtree_com[self.base_body], d.subtree_linvel[self.base_body])
-        mj_rows = np.empty((rec.n, sites.size + 6))
-        contacts: list[tuple[list[bool], list[float]]] = []
-        fall = self._ticks(controller, rec, nstep, rng, sources, mj_rows, contacts)
-        self._store_mujoco_rows(rec, mj_rows, contacts, lo)
+        sources = [sites, d.subtree_com[self.base_body], d.subtree_linvel[self.base_body]]
+        if self.contacts.sensors is not None:  # contact sensors: last physics step's values
+            sources.append(self.contacts.sensor_view(d))  # (mj_step1 does not change them)
+        mj_rows = np.empty((rec.n, sum(a.size for a in sources)))
+        contacts: list[tuple[list[bool], list[float]]] | None = (
+            None if self.contacts.sensors is not None else [])
+        fall = self._ticks(controller, rec, nstep, rng, tuple(sources), mj_rows, contacts)
+        self._store_mujoco_rows(rec, mj_rows, contacts, lo, sites.size)
         return fall
 
     def _ticks(self, controller: Controller, rec: Recorder, nstep: int,
@@ -182,14 +186,15 @@ class Simulator:
         read_state, read_contacts = robot.mujoco_state_reader(d), self.contacts.read
         force, push, xfrc = d.actuator_force, rec.push, d.xfrc_applied[self.base_body, :3]
         clock, noisy, concatenate = time.perf_counter, noise.any, np.concatenate
-        append, step1, step2, step, subtree_vel = (contacts.append, mj.mj_step1, mj.mj_step2,
-                                                   mj.mj_step, mj.mj_subtreeVel)
+        append = None if contacts is None else contacts.append
+        step1, step2, step, subtree_vel = mj.mj_step1, mj.mj_step2, mj.mj_step, mj.mj_subtreeVel
         record_state, record_command, compute_time = (rec.record_state, rec.record_command,
                                                       rec.compute_time)
         changed = np.ones(rec.n, bool)  # ticks whose push differs from the previous tick's
         changed[1:] = (push[1:] != push[:-1]).any(axis=1)
         for k in range(rec.n):
-            append(read_contacts(m, d))  # of the last physics step
+            if append is not None:  # no contact sensors: walk the contact list
+                append(read_contacts(m, d))  # of the last physics step
             step1(m, d)  # positions and velocities of this tick's state
             subtree_vel(m, d)
             state = read_state(k / hz)
@@ -215,18 +220,22 @@ class Simulator:
                 step(m, d, nstep - 1)
         return None
 
-    def _store_mujoco_rows(self, rec: Recorder, mj_rows: np.ndarray, contacts: list,
-                           lo: int) -> None:
+    def _store_mujoco_rows(self, rec: Recorder, mj_rows: np.ndarray, contacts: list | None,
+                           lo: int, w: int) -> None:
         """Foot positions, CoM and CoM velocity, contact flags and forces of the recorded
-        ticks into ``rec.fields`` (the foot sites in canonical order)."""
+        ticks into ``rec.fields`` (the foot sites in canonical order); ``w`` is the width of
+        the site block, ``contacts`` the Python readings when there are no contact sensors."""
         n, f = rec.count, rec.fields
         if n == 0:
             return
-        w = mj_rows.shape[1] - 6
         f["foot_pos"][:n] = mj_rows[:n, :w].reshape(n, -1, 3)[:, self.foot_sites - lo]
-        f["com_pos"][:n], f["com_vel"][:n] = mj_rows[:n, w : w + 3], mj_rows[:n, w + 3 :]
-        f["contact"][:n] = [c[0] for c in contacts[:n]]
-        f["contact_force"][:n] = np.array([c[1] for c in contacts[:n]]).reshape(n, 4, 3)
+        f["com_pos"][:n], f["com_vel"][:n] = mj_rows[:n, w : w + 3], mj_rows[:n, w + 3 : w + 6]
+        if contacts is None:
+            f["contact"][:n], f["contact_force"][:n] = self.contacts.from_sensor_rows(
+                mj_rows[:n, w + 6 :])
+        else:
+            f["contact"][:n] = [c[0] for c in contacts[:n]]
+            f["contact_force"][:n] = np.array([c[1] for c in contacts[:n]]).reshape(n, 4, 3)
 
     def _load_motors(self, cmd: JointCommand, state: RobotState, k: int) -> None:
         kp, kd = cmd.kp, cmd.kd

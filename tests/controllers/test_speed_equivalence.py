@@ -3,7 +3,8 @@
 Oracles: ``scipy.linalg.expm`` and matrix powers for the closed-form SRB matrices; one
 ``mj_step`` call for the harness's ``mj_step1``/``mj_step2`` split; Pinocchio for the
 foot positions and CoM the harness now reads from MuJoCo; ``mj_contactForce`` rotated
-by a matrix product for the contact forces; a dict log for the LogRow log; NumPy
+by a matrix product for the contact forces, and that walk of the contact list for the
+feet's contact sensors; a dict log for the LogRow log; NumPy
 formulas for the row-by-row swing; and the final state of a 1 s MPC trot recorded
 with the implementation before these changes.
 """
@@ -154,6 +155,32 @@ def test_contact_forces_equal_matrix_rotated_mj_contact_force(go2):
         assert np.array_equal(flags, ref_flags)
         np.testing.assert_allclose(forces, ref, rtol=0, atol=1e-9)
     assert flags.all() and forces[:, 2].sum() > 0.5 * go2.mass * 9.81
+
+
+def test_contact_sensors_equal_the_contact_walk(go2):
+    """The harness's contact reading (the feet's MuJoCo contact sensors) equals the contact
+    list walked with mj_contactForce, through lift-offs, touchdowns and pushes."""
+    from controllers.sim.terrain import make_terrain
+
+    rng = np.random.default_rng(3)
+    for terrain in (None, make_terrain("stairs")):
+        sim = Simulator(go2, SimConfig(initial="stand"), terrain=terrain)
+        sim.reset()
+        m, d = sim.model, sim.data
+        assert sim.contacts.sensors is not None
+        m.actuator_biasprm[:, 1], m.actuator_biasprm[:, 2] = -60.0, -1.5
+        flags, forces, seen = np.zeros(4, bool), np.zeros((4, 3)), set()
+        for k in range(600):
+            q = go2.nominal_q + 0.4 * np.sin(0.02 * k + np.arange(12)) * (k % 200 > 100)
+            d.ctrl[:] = 60.0 * q + rng.normal(0, 2, 12)
+            d.xfrc_applied[sim.base_body, :3] = [0.0, 40.0 * (k % 150 < 10), 0.0]
+            mujoco.mj_step(m, d, 2)
+            sim.contacts.measure(m, d, flags, forces)
+            s_flags, s_forces = sim.contacts.from_sensor_rows(sim.contacts.sensor_view(d)[None])
+            np.testing.assert_array_equal(s_flags[0], flags)
+            np.testing.assert_allclose(s_forces[0], forces, rtol=0, atol=1e-9)
+            seen.add(tuple(flags))
+        assert len(seen) > 2  # feet on and off the ground
 
 
 @dataclasses.dataclass(frozen=True)
