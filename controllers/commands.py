@@ -99,7 +99,9 @@ class CommandFilter:
     def advance(self, t: float) -> list[float]:
         """:meth:`__call__` as three Python floats (a new list)."""
         target = command_at(self.config, t).tolist() if self.config.schedule else self._constant
-        v, m = self._value, self._step_max
-        for i in range(3):  # three scalars: Python floats, the same IEEE arithmetic as arrays
-            v[i] = v[i] + min(max(target[i] - v[i], -m[i]), m[i])
+        (a, b, c), (x, y, z), (m0, m1, m2) = target, self._value, self._step_max
+        # three scalars: Python floats, the same IEEE arithmetic as arrays
+        v = [x + min(max(a - x, -m0), m0), y + min(max(b - y, -m1), m1),
+             z + min(max(c - z, -m2), m2)]
+        self._value = v
         return v.copy()

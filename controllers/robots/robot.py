@@ -174,26 +174,33 @@ class Robot:
         """The :class:`RobotState` of MuJoCo ``data`` (world velocities, wxyz, canonical)."""
         return self.mujoco_state_reader(data)(float(data.time if t is None else t))
 
-    def mujoco_state_reader(self, data: Any) -> Callable[[float], RobotState]:
+    def mujoco_state_reader(self, data: Any, angular_velocity: np.ndarray | None = None
+                            ) -> Callable[[float], RobotState]:
         """A function ``t -> RobotState`` of MuJoCo ``data``'s current state.
 
         The harness's per-tick conversion: ``qpos`` and ``qvel`` are packed into one buffer
-        and gathered into the canonical layout (pose, twist, q, dq) by one ``take``; the
-        base angular velocity is rotated to the world frame, :math:`\\omega = R \\omega_b`.
-        The state's arrays are views of that new (37,) array, one per call.
+        and gathered into the canonical layout (pose, twist, q, dq) by one index; the base
+        angular velocity is rotated to the world frame, :math:`\\omega = R \\omega_b`, or,
+        when ``angular_velocity`` is given, read from it: a view of MuJoCo's world-frame
+        angular velocity of the base (``data.cvel[base, :3]``, valid after the velocity
+        stage, e.g. ``mj_step1``; equal to :math:`R \\omega_b` to round-off). The state's
+        arrays are views of one new (37,) array per call.
         """
         qpos, qvel = data.qpos, data.qvel  # views of MjData's buffers, valid while it lives
-        nq = qpos.size
+        nq, nv = qpos.size, qvel.size
         q_idx, v_idx = self._mj_index
-        src = np.concatenate((np.arange(7), nq + np.arange(6), q_idx, nq + v_idx))
-        buf, n = np.empty(nq + qvel.size), len(self.joint_names)
-        concatenate = np.concatenate
+        ang = np.arange(3, 6) + nq if angular_velocity is None else np.arange(3) + nq + nv
+        src = np.concatenate((np.arange(7), nq + np.arange(3), ang, q_idx, nq + v_idx))
+        parts = (qpos, qvel) if angular_velocity is None else (qpos, qvel, angular_velocity)
+        buf, n = np.empty(sum(p.size for p in parts)), len(self.joint_names)
+        concatenate, rotate = np.concatenate, angular_velocity is None
 
         def read(t: float) -> RobotState:
-            concatenate((qpos, qvel), out=buf)
+            concatenate(parts, out=buf)
             x = buf[src]  # (indexing, not np.take: a fraction of its call overhead)
             w = x[10:13]
-            w[:] = quat_to_rot(x[3:7]) @ w
+            if rotate:
+                w[:] = quat_to_rot(x[3:7]) @ w
             return RobotState(t, x[0:3], x[3:7], x[7:10], w, x[13 : 13 + n], x[13 + n :])
 
         return read
