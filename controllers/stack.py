@@ -47,7 +47,7 @@ from controllers.footstep import FootstepConfig, raibert_footholds
 from controllers.gait import GaitConfig, make_gait
 from controllers.leg_utility import LegUtilityConfig, UtilityScheduler, leg_utility
 from controllers.swing import SwingConfig, swing_point
-from invopt.srb import GRAVITY, inv3, rpy_from_quat, world_inertia
+from invopt.srb import GRAVITY, inv3, rpy_from_quat
 
 __all__ = [
     "LegUtilityLocomotionConfig",
@@ -159,6 +159,7 @@ class LocomotionController:
         self.iters = int(c.iterations_between_mpc)
         self.dt_mpc = self.iters * self.dt
         self.mpc = ConvexMPC(mpc_config(c), robot.mass, robot.inertia_body, self.dt_mpc)
+        self._inertia_body_inv = inv3(robot.inertia_body).tolist()
         self.gait = make_gait(c.gait)
         self.utility = UtilityScheduler(c.leg_utility)
         rest = robot.standing_state()
@@ -313,11 +314,20 @@ class LocomotionController:
     def _centroidal_omega(self, s: RobotState, yaw: float) -> np.ndarray:
         """:math:`\\omega_c = I_w^{-1} L_G`: the whole-body angular momentum about the CoM
         (Pinocchio's centroidal momentum) through the SRB inertia; unlike the base's
-        angular velocity it is not shaken by the legs' motion relative to the base."""
+        angular velocity it is not shaken by the legs' motion relative to the base.
+
+        :math:`I_w^{-1} = R_z I_b^{-1} R_z^T` (``I_b^{-1}`` computed once), in Python floats.
+        """
         kin = self.robot.kinematics(s)  # this tick's (cached): its Pinocchio q and v
         h = self._pin.computeCentroidalMomentum(self.robot.pin_model, self._pin_data,
                                                 kin.q_pin, kin.v_pin)
-        return inv3(world_inertia(self.robot.inertia_body, yaw)) @ h.angular
+        lx, ly, lz = h.angular.tolist()
+        c, sn = math.cos(yaw), math.sin(yaw)
+        a, b = c * lx + sn * ly, c * ly - sn * lx  # R_z^T L
+        (i00, i01, i02), (i10, i11, i12), (i20, i21, i22) = self._inertia_body_inv
+        u = i00 * a + i01 * b + i02 * lz
+        v = i10 * a + i11 * b + i12 * lz
+        return np.array([c * u - sn * v, sn * u + c * v, i20 * a + i21 * b + i22 * lz])
 
     def _integrate_reference(self, com: list[float], vx: float, vy: float,
                              yaw_rate: float) -> None:

@@ -116,11 +116,6 @@ def swing_trajectory(
     return out[:, :3].reshape(shape), out[:, 3:].reshape(shape)
 
 
-def _smoothstep(phi: float) -> tuple[float, float]:
-    phi = min(max(phi, 0.0), 1.0)
-    return phi * phi * (3.0 - 2.0 * phi), 6.0 * phi * (1.0 - phi)
-
-
 def swing_point(p0: list[float], pf: list[float], phi: float, T: float, h: float
                 ) -> tuple[float, float, float, float, float, float]:
     """:func:`swing_trajectory` of one foot in Python floats: ``(p_des, v_des)`` flattened.
@@ -129,15 +124,17 @@ def swing_point(p0: list[float], pf: list[float], phi: float, T: float, h: float
     checked here), ``h`` the apex height (m).
     """
     h = float(h)
-    s, ds = _smoothstep(phi)
+    x = min(max(phi, 0.0), 1.0)  # smoothstep in Python floats, inlined (two per leg)
+    s, ds = x * x * (3.0 - 2.0 * x), 6.0 * x * (1.0 - x)
     dx, dy, dz = pf[0] - p0[0], pf[1] - p0[1], pf[2] - p0[2]
     rate = ds / T
     # z: first half rises by h from p0_z, second half falls from p0_z + h to pf_z.
     if phi < 0.5:
-        sz, dsz = _smoothstep(2.0 * phi)
+        x = min(max(2.0 * phi, 0.0), 1.0)
         base, span = p0[2], h
     else:
-        sz, dsz = _smoothstep(2.0 * phi - 1.0)
+        x = min(max(2.0 * phi - 1.0, 0.0), 1.0)
         base, span = p0[2] + h, dz - h
+    sz, dsz = x * x * (3.0 - 2.0 * x), 6.0 * x * (1.0 - x)
     return (p0[0] + s * dx, p0[1] + s * dy, base + sz * span,
             rate * dx, rate * dy, 2.0 * dsz * span / T)
