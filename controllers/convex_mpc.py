@@ -232,7 +232,7 @@ class ConvexMPC:
         t0 = time.perf_counter()
         inertia_w = world_inertia(self.inertia_body, yaw)
         qp = build_qp(x0, X_ref, contacts, self.mass, inertia_w, r, yaw, self.dt, self.weights,
-                      c.force_weight, c.mu, c.f_max)
+                      c.force_weight, c.mu, c.f_max, full=False)
         sol = solve_qp(qp, c.solver, c.tol)
         elapsed = time.perf_counter() - t0
         status = 0 if qp.n == 0 else sol.status

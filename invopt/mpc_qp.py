@@ -42,7 +42,7 @@ from typing import Any
 import numpy as np
 
 from invopt.errors import ConfigError
-from invopt.srb import N_STATE, condensed_srb_parts
+from invopt.srb import N_STATE, _toeplitz_index, condensed_srb_parts
 
 __all__ = [
     "LEGS",
@@ -74,7 +74,8 @@ class StanceQP:
     columns : ndarray (n,) of int
         Index of each variable in the full force vector ``(N, 4, 3)`` flattened.
     A_qp, B_qp : ndarray
-        Condensed prediction matrices (full, 12 N columns).
+        Condensed prediction matrices (full, 12 N columns; ``B_qp`` is ``None`` when built
+        with ``build_qp(..., full=False)``).
     x0, X_ref : ndarray (13,), (N, 12)
         Initial state and reference.
     horizon : int
@@ -88,7 +89,7 @@ class StanceQP:
     ub: np.ndarray
     columns: np.ndarray
     A_qp: np.ndarray
-    B_qp: np.ndarray
+    B_qp: np.ndarray | None
     x0: np.ndarray
     X_ref: np.ndarray
     horizon: int
@@ -131,6 +132,7 @@ def build_qp(
     alpha: float,
     mu: float,
     f_max: float,
+    full: bool = True,
 ) -> StanceQP:
     """Build the condensed stance-reduced QP (see the module docstring).
 
@@ -148,15 +150,22 @@ def build_qp(
         Diagonal state weights :math:`Q`.
     alpha, mu, f_max : float
         Force weight, friction coefficient, normal-force limit (N).
+    full : bool
+        Also form the full :math:`B_{qp}` (``StanceQP.B_qp``); ``False`` leaves it ``None``
+        (the controller's solves need its stance columns only).
     """
     X_ref = np.asarray(X_ref, float)
     x0 = np.asarray(x0, float)
     N = X_ref.shape[0]
-    A_qp, B_qp, Q, P = condensed_srb_parts(mass, inertia_w, r, yaw, dt, N)
+    A_qp, G, Q, P = condensed_srb_parts(mass, inertia_w, r, yaw, dt, N)
     key = np.asarray(contacts, bool).tobytes()
     cols = _stance_columns(key)
     sw = _sqrt_weights(np.asarray(weights, float).tobytes(), N)
-    B_c = B_qp[:, cols]
+    if full:
+        B_qp = G.reshape(-1)[_toeplitz_index(N)]
+        B_c = B_qp[:, cols]
+    else:  # the stance columns only, by one gather from the blocks
+        B_qp, B_c = None, G.reshape(-1)[_stance_block_index(key, N)]
     ref = np.zeros((N, N_STATE))
     ref[:, :12] = X_ref
     free = A_qp @ x0
@@ -212,6 +221,15 @@ def _hessian_layout(contacts: bytes, N: int, dt: float
     for a in out:
         a.flags.writeable = False
     return out
+
+
+@functools.lru_cache(maxsize=1024)
+def _stance_block_index(contacts: bytes, N: int) -> np.ndarray:
+    """Flat index into the blocks ``G`` of :func:`invopt.srb.condensed_srb_parts` of the
+    stance columns of :math:`B_{qp}` (13 N, n); shared, never modified."""
+    index = np.ascontiguousarray(_toeplitz_index(N)[:, _stance_columns(contacts)])
+    index.flags.writeable = False
+    return index
 
 
 @functools.lru_cache(maxsize=4096)

@@ -232,19 +232,21 @@ def condensed_srb(
     the matrix powers: :math:`A_d^{k+1} = I + (k+1) \\Delta t A + ((k+1) \\Delta t)^2 A^2 / 2`
     and :math:`A_d^m B_d = \\Delta t B + (m + 1/2) \\Delta t^2 A B` (module docstring).
     """
-    A_qp, B_qp, _, _ = condensed_srb_parts(mass, inertia_w, r, yaw, dt, horizon)
-    return A_qp, B_qp
+    A_qp, G, _, _ = condensed_srb_parts(mass, inertia_w, r, yaw, dt, horizon)
+    return A_qp, G.reshape(-1)[_toeplitz_index(int(horizon))]  # one gather of the blocks
 
 
 def condensed_srb_parts(
     mass: float, inertia_w: np.ndarray, r: np.ndarray, yaw: float, dt: float, horizon: int
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """:func:`condensed_srb` and the two (6, 12) row blocks of :math:`A_d^m B_d`.
+    """:math:`A_{qp}`, the blocks of :math:`B_{qp}` and their two (6, 12) row blocks.
 
-    :math:`A_d^m B_d = P + c_m Q` with :math:`c_m = (m + 1/2) \\Delta t^2`,
-    :math:`Q = [R_z^T B_\\omega; B_v]` in the rows of :math:`\\Theta, p` and
-    :math:`P = \\Delta t [B_\\omega; B_v]` in the rows of :math:`\\omega, v`; returns
-    ``(A_qp, B_qp, Q, P)``.
+    Returns ``(A_qp, G, Q, P)``: ``G`` (N + 1, 13, 12) holds :math:`A_d^m B_d` for
+    m = 0..N-1 and a zero block ``G[N]`` (:math:`B_{qp}` is
+    ``G.reshape(-1)[_toeplitz_index(N)]``); :math:`A_d^m B_d = P + c_m Q` with
+    :math:`c_m = (m + 1/2) \\Delta t^2`, :math:`Q = [R_z^T B_\\omega; B_v]` in the rows of
+    :math:`\\Theta, p` and :math:`P = \\Delta t [B_\\omega; B_v]` in the rows of
+    :math:`\\omega, v`.
     """
     N, n = int(horizon), N_STATE
     c, s = math.cos(yaw), math.sin(yaw)
@@ -258,8 +260,7 @@ def condensed_srb_parts(
     G = np.zeros((N + 1, n, 12))  # G[m] = A_d^m B_d; G[N] = 0 fills j > k
     G[:N, 0:6] = m * Q
     G[:N, 6:12] = P
-    B_qp = G.reshape(-1)[_toeplitz_index(N)]  # one gather of the blocks
-    return A_qp.reshape(n * N, n), B_qp, Q, P
+    return A_qp.reshape(n * N, n), G, Q, P
 
 
 def condensed(Ad: np.ndarray, Bd: np.ndarray, horizon: int) -> tuple[np.ndarray, np.ndarray]:
