@@ -51,11 +51,13 @@ def quat_to_rot(quat_wxyz: np.ndarray) -> np.ndarray:
     if key == last_key:
         return last.copy()
     w, x, y, z = quat.tolist()  # Python floats: the same IEEE arithmetic as NumPy scalars
+    xx, yy, zz, xy, xz, yz = x * x, y * y, z * z, x * y, x * z, y * z
+    wx, wy, wz = w * x, w * y, w * z
     R = np.array(  # one flat list: a third of the cost of nested rows
         [
-            1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
-            2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
-            2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y),
+            1 - 2 * (yy + zz), 2 * (xy - wz), 2 * (xz + wy),
+            2 * (xy + wz), 1 - 2 * (xx + zz), 2 * (yz - wx),
+            2 * (xz - wy), 2 * (yz + wx), 1 - 2 * (xx + yy),
         ]
     ).reshape(3, 3)
     _LAST_ROT = (key, R)
