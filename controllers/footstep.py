@@ -25,6 +25,7 @@ The foothold height is the ground height (0 on flat ground).
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 
@@ -97,21 +98,24 @@ def raibert_footholds(
         Gains and clip (default :class:`FootstepConfig`).
     """
     config = FootstepConfig() if config is None else config
-    hips = np.array(hips_b, dtype=float)
-    side = np.sign(hips[:, 1])
-    hips[:, 1] += side * config.lateral_offset
-    hips = hips @ rot_z(0.5 * yaw_rate_des * stance_time).T
-    v_des_b = R_wb.T @ np.asarray(v_des_w, float)
-    v_des_b[2] = 0.0
-    local = hips + np.asarray(swing_remaining, float)[:, None] * v_des_b
-    p = np.asarray(base_pos_w, float) + local @ R_wb.T
-    z = float(base_pos_w[2])
-    k = 0.5 * z / G
-    kv, w = config.k_vel, yaw_rate_des
-    dx = 0.5 * v_w[0] * stance_time + kv * (v_w[0] - v_des_w[0]) + k * v_w[1] * w
-    dy = 0.5 * v_w[1] * stance_time + kv * (v_w[1] - v_des_w[1]) - k * v_w[0] * w
-    m = config.max_offset
-    p[:, 0] += min(max(dx, -m), m)
-    p[:, 1] += min(max(dy, -m), m)
-    p[:, 2] = config.ground_height
-    return p
+    # Four legs in Python floats (a fraction of the cost of ~20 small array operations)
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, _) = np.asarray(R_wb, float).tolist()
+    bx, by, bz = np.asarray(base_pos_w, float).tolist()
+    vx, vy, _ = np.asarray(v_w, float).tolist()
+    dvx, dvy, dvz = np.asarray(v_des_w, float).tolist()
+    ub = dvx * r00 + dvy * r10 + dvz * r20  # v_des in the body frame (R^T v_des), z dropped
+    vb = dvx * r01 + dvy * r11 + dvz * r21
+    angle = 0.5 * yaw_rate_des * stance_time
+    c, s = math.cos(angle), math.sin(angle)
+    k, kv, w, m = 0.5 * bz / G, config.k_vel, yaw_rate_des, config.max_offset
+    dx = 0.5 * vx * stance_time + kv * (vx - dvx) + k * vy * w
+    dy = 0.5 * vy * stance_time + kv * (vy - dvy) - k * vx * w
+    dx, dy, off = min(max(dx, -m), m), min(max(dy, -m), m), config.lateral_offset
+    out = []
+    for (hx, hy, hz), t in zip(np.asarray(hips_b, float).tolist(),
+                               np.asarray(swing_remaining, float).tolist(), strict=True):
+        hy += off if hy > 0.0 else -off if hy < 0.0 else 0.0  # outward: sign of y
+        lx, ly = c * hx - s * hy + t * ub, s * hx + c * hy + t * vb  # R_z h + v_des^b t
+        out.append((bx + r00 * lx + r01 * ly + r02 * hz + dx,
+                    by + r10 * lx + r11 * ly + r12 * hz + dy, config.ground_height))
+    return np.array(out)
