@@ -64,11 +64,11 @@ class PinocchioKinematics:
     controller evaluate the same tick's state): treat its arrays as read-only.
 
     Per evaluation: the state's arrays are packed into one buffer (the cache key), Pinocchio's
-    ``q`` is one gather from it and ``v`` two rotations :math:`R^T \\dot p`,
-    :math:`R^T \\omega` and a gather (the values of :meth:`Robot.pin_q_v`); then one
-    forward pass (placements and velocities), the joint Jacobians at it, the four foot
-    placements and frame Jacobians, and the CoM and its velocity from the same pass: about
-    20 Python-level calls per control tick.
+    ``q`` is one gather from it and ``v`` a gather and one product for the rotations
+    :math:`R^T \\dot p`, :math:`R^T \\omega` (the values of :meth:`Robot.pin_q_v` to
+    round-off); then one forward pass (placements and velocities), the joint Jacobians at
+    it, the four foot placements and frame Jacobians, and the CoM and its velocity from the
+    same pass: about 20 Python-level calls per control tick.
     """
 
     def __init__(self, robot: Robot) -> None:
@@ -111,9 +111,8 @@ class PinocchioKinematics:
         # (indexing with an index array, not np.take: a fraction of its call overhead)
         pin, model, data, lwa, frames = self._pin, self._model, self._data, self._lwa, self._frames
         q, v = buf[self._q_src], buf[self._v_src]
-        Rt = self._quat_to_rot(buf[3:7]).T
-        v[0:3] = Rt @ v[0:3]  # base-frame twist (Robot.pin_q_v)
-        v[3:6] = Rt @ v[3:6]
+        twist = v[0:6].reshape(2, 3)  # rows: world linear and angular velocity
+        twist[:] = twist @ self._quat_to_rot(buf[3:7])  # rows R^T p', R^T w: base frame
         pin.forwardKinematics(model, data, q, v)  # one pass: placements and velocities
         pin.computeJointJacobians(model, data)  # at those placements
         jacobian, update = pin.getFrameJacobian, pin.updateFramePlacement
