@@ -79,6 +79,14 @@ class Recorder:
                         state.base_ang_vel, state.q, state.dq), out=self._state_rows[k])
         self.count = k + 1
 
+    def record_state_row(self, k: int, t: float, row: np.ndarray) -> None:
+        """:meth:`record_state` of a state given as its row (37,): base_pos, base_quat,
+        base_lin_vel, base_ang_vel, q, dq (the array that the states of
+        :meth:`controllers.robots.Robot.mujoco_state_reader` are views of)."""
+        self.fields["t"][k] = t
+        self._state_rows[k] = row
+        self.count = k + 1
+
     def record_command(self, k: int, cmd: JointCommand) -> None:
         """Store the commanded ground forces and the controller's ``ctrl.`` extras."""
         if cmd.grf is not None:

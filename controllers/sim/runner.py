@@ -190,8 +190,8 @@ class Simulator:
         clock, noisy, concatenate = time.perf_counter, noise.any, np.concatenate
         append = None if contacts is None else contacts.append
         step1, step2, step, subtree_vel = mj.mj_step1, mj.mj_step2, mj.mj_step, mj.mj_subtreeVel
-        record_state, record_command, compute_time = (rec.record_state, rec.record_command,
-                                                      rec.compute_time)
+        record_row, record_command, compute_time = (rec.record_state_row, rec.record_command,
+                                                    rec.compute_time)
         changed = np.ones(rec.n, bool)  # ticks whose push differs from the previous tick's
         changed[1:] = (push[1:] != push[:-1]).any(axis=1)
         for k in range(rec.n):
@@ -200,7 +200,7 @@ class Simulator:
             step1(m, d)  # positions and velocities of this tick's state
             subtree_vel(m, d)
             state = read_state(k / hz)
-            record_state(k, state)
+            record_row(k, state.t, state.base_pos.base)  # the state's arrays view one row
             concatenate(sources, out=mj_rows[k])
             seen = _noisy(state, noise, rng) if noisy else state
             t0 = clock()
