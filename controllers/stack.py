@@ -149,8 +149,6 @@ class LocomotionController:
     """
 
     def __init__(self, robot: Any, config: LocomotionConfig | None = None) -> None:
-        from controllers.robots import quat_to_rot
-
         c = LocomotionConfig() if config is None else config
         self.robot, self.config = robot, c
         self.name = "leg-utility" if c.stepping == "leg_utility" else "mpc"
@@ -176,7 +174,6 @@ class LocomotionController:
         self._kp_list, self._kd_list = self.kp.tolist(), self.kd.tolist()
         self._kd_stance_list = self.kd_stance.tolist()
         self.tau_max = np.asarray(robot.torque_limits, float)
-        self._quat_to_rot = quat_to_rot
         import pinocchio
 
         self._pin, self._pin_data = pinocchio, robot.pin_model.createData()
@@ -235,10 +232,10 @@ class LocomotionController:
         t = k * self.dt
         self.tick = k + 1
         s = state
-        R = self._quat_to_rot(s.base_quat)
         kin = self.robot.kinematics(s)
+        R = kin.base_rot  # read-only here
         vx, vy, yaw_rate = cmd = self.cmd_filter.advance(t)
-        self._track_yaw(s.base_quat)
+        self._track_yaw(R)
         cy, sy = math.cos(self.yaw), math.sin(self.yaw)
         vx_w, vy_w = cy * vx - sy * vy, sy * vx + cy * vy
         v_des_w = np.array([vx_w, vy_w, 0.0])
@@ -297,10 +294,10 @@ class LocomotionController:
                       held=self._plan_values)
 
     # -- pieces ----------------------------------------------------------------------
-    def _track_yaw(self, quat: np.ndarray) -> None:
-        """Continuous yaw: the base's yaw unwrapped onto the previous tick's."""
-        w, x, y, z = quat.tolist()
-        yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))  # rpy_from_quat
+    def _track_yaw(self, R: np.ndarray) -> None:
+        """Continuous yaw: the base's yaw (of its rotation ``R``, ZYX Euler angles) unwrapped
+        onto the previous tick's."""
+        yaw = math.atan2(R[1, 0], R[0, 0])  # rpy_from_quat's: 2 (xy + wz), 1 - 2 (yy + zz)
         self.yaw += (yaw - self.yaw + math.pi) % (2 * math.pi) - math.pi
 
     def _srb_state(self, s: RobotState, kin: Any) -> np.ndarray:

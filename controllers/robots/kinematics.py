@@ -45,6 +45,9 @@ class Kinematics(NamedTuple):
     q_pin, v_pin : ndarray (19,), (18,)
         The state as Pinocchio's configuration and velocity (:meth:`Robot.pin_q_v`), for
         further Pinocchio quantities of the same state (gravity torques, momentum).
+    base_rot : ndarray (3, 3)
+        Base-to-world rotation of the state's quaternion
+        (:func:`~controllers.robots.robot.quat_to_rot`).
     """
 
     foot_pos_w: np.ndarray
@@ -55,6 +58,7 @@ class Kinematics(NamedTuple):
     com_vel_w: np.ndarray
     q_pin: np.ndarray
     v_pin: np.ndarray
+    base_rot: np.ndarray
 
 
 class PinocchioKinematics:
@@ -111,8 +115,9 @@ class PinocchioKinematics:
         # (indexing with an index array, not np.take: a fraction of its call overhead)
         pin, model, data, lwa, frames = self._pin, self._model, self._data, self._lwa, self._frames
         q, v = buf[self._q_src], buf[self._v_src]
+        R = self._quat_to_rot(buf[3:7])
         twist = v[0:6].reshape(2, 3)  # rows: world linear and angular velocity
-        twist[:] = twist @ self._quat_to_rot(buf[3:7])  # rows R^T p', R^T w: base frame
+        twist[:] = twist @ R  # rows R^T p', R^T w: the base-frame twist
         pin.forwardKinematics(model, data, q, v)  # one pass: placements and velocities
         pin.computeJointJacobians(model, data)  # at those placements
         jacobian, update = pin.getFrameJacobian, pin.updateFramePlacement
@@ -121,4 +126,4 @@ class PinocchioKinematics:
         J_full = J6[:, :3]
         com = pin.centerOfMass(model, data, self._velocity_level, False)  # a new array
         return Kinematics(pos, J_full @ v, J6.reshape(-1)[self._leg_flat], J_full, com,
-                          data.vcom[0].copy(), q, v)
+                          data.vcom[0].copy(), q, v, R)
