@@ -1,7 +1,9 @@
 """Preallocated per-tick buffers of a run, turned into an :class:`invopt.log.Log`.
 
 The base and joint state of a tick is one row of a single buffer (the fields ``base_pos``
-to ``dq`` are column views of it), filled by one ``numpy.concatenate``; a controller's
+to ``dq`` are column views of it), filled by one ``numpy.concatenate`` of a state's arrays
+(:meth:`Recorder.record_state`) or one copy of its row (:meth:`Recorder.record_state_row`,
+the harness's); a controller's
 :class:`~controllers.base.LogRow` is one row copy, its held values (a plan that changes
 every few ticks) are kept once per change and forward-filled by :meth:`Recorder.finish`.
 """
