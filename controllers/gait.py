@@ -174,10 +174,12 @@ class Gait:
         :meth:`leg_phase`, at a fraction of its call overhead).
         """
         x, d = t / self.period, self.duty
-        phi = [(x - o) % 1.0 for o in self._offsets]
-        contact = [p < d - 1e-12 for p in phi]
+        o0, o1, o2, o3 = self._offsets  # four legs, written out (no comprehension frames)
+        phi = ((x - o0) % 1.0, (x - o1) % 1.0, (x - o2) % 1.0, (x - o3) % 1.0)
+        e, span = d - 1e-12, 1.0 - d
+        contact = [phi[0] < e, phi[1] < e, phi[2] < e, phi[3] < e]
         if d < 1.0:
-            swing = [0.0 if c else (p - d) / (1.0 - d) for p, c in zip(phi, contact, strict=True)]
+            swing = [0.0 if c else (p - d) / span for p, c in zip(phi, contact, strict=True)]
         else:
             swing = [0.0] * 4
         return contact, swing

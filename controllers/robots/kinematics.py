@@ -121,8 +121,11 @@ class PinocchioKinematics:
         pin.forwardKinematics(model, data, q, v)  # one pass: placements and velocities
         pin.computeJointJacobians(model, data)  # at those placements
         jacobian, update = pin.getFrameJacobian, pin.updateFramePlacement
-        J6 = np.array([jacobian(model, data, fid, lwa) for fid in frames])  # (4, 6, nv)
-        pos = np.array([update(model, data, fid).translation for fid in frames])
+        f0, f1, f2, f3 = frames  # four feet, written out (no comprehension frames)
+        J6 = np.array([jacobian(model, data, f0, lwa), jacobian(model, data, f1, lwa),
+                       jacobian(model, data, f2, lwa), jacobian(model, data, f3, lwa)])
+        pos = np.array([update(model, data, f0).translation, update(model, data, f1).translation,
+                        update(model, data, f2).translation, update(model, data, f3).translation])
         J_full = J6[:, :3]
         com = pin.centerOfMass(model, data, self._velocity_level, False)  # a new array
         return Kinematics(pos, J_full @ v, J6.reshape(-1)[self._leg_flat], J_full, com,
