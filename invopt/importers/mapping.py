@@ -137,7 +137,11 @@ class RosTopics:
     ``std_msgs/Bool`` topic per foot (empty: contact from the vertical force). With
     ``low_state`` set, joints, IMU and foot forces come from
     ``unitree_go/msg/LowState`` (motor order FR, FL, RR, RL; hip, thigh, calf) and
-    ``foot_force_scale`` converts its counts to newtons.
+    ``foot_force_scale`` converts its counts to newtons. ``reference`` is an optional
+    ``nav_msgs/Odometry`` topic of the controller's reference (desired) base state,
+    pose and twist both in the world frame; it becomes the MPC reference columns
+    ``ctrl.mpc.ref.0.<roll..vz>`` that the SRB fit measures the state from (without a
+    reference the fit's affine term can absorb only a constant set point).
     """
 
     joint_states: str = "/joint_states"
@@ -151,6 +155,7 @@ class RosTopics:
     twist_frame: Literal["body", "world"] = "body"
     grf_is_command: bool = False
     foot_force_scale: float = 1.0
+    reference: str | None = None
 
 
 @dataclasses.dataclass(frozen=True)

@@ -13,6 +13,9 @@ Topics (configurable in the mapping's ``[ros]`` section, :class:`RosTopics`):
 ``unitree_go/msg/LowState``            motors 0-11 (FR, FL, RR, RL x hip, thigh, calf): ``q``,
                                        ``dq``, ``tau_est``; IMU quaternion (w-x-y-z) and gyroscope;
                                        ``foot_force`` x ``foot_force_scale``: vertical contact force
+``nav_msgs/Odometry`` (optional,       the controller's reference base state, world frame pose
+``reference``)                         and twist: ``ctrl.mpc.ref.0.<roll..vz>`` (ZYX Euler
+                                       angles, yaw unwrapped over time)
 =====================================  =========================================================
 
 The time base is the stamps of ``time_base`` (default: the joint topic), header
@@ -147,6 +150,8 @@ def _roles(mapping: ImportMapping) -> dict[str, tuple[str, str]]:
         roles[f"wrench{i}"] = (topic, MSGTYPES["wrench"])
     for i, topic in enumerate(ros.contact):
         roles[f"contact{i}"] = (topic, MSGTYPES["contact"])
+    if ros.reference:
+        roles["ref"] = (ros.reference, MSGTYPES["odom"])
     return roles
 
 
@@ -205,6 +210,7 @@ _EXTRACT = {
         [m.orientation.w, *_xyz(m.orientation)], _xyz(m.angular_velocity)
     ),
     "wrench": lambda m: _xyz(m.wrench.force),
+    "ref": lambda m: _EXTRACT["odom"](m),
     "contact": lambda m: float(m.data),
     "low": lambda m: (
         [(s.q, s.dq, s.tau_est) for s in m.motor_state[:12]],
@@ -277,8 +283,25 @@ def _assemble(path, streams, mapping: ImportMapping, robot: str | None, meta_jso
         force = np.stack([get(f"wrench{i}", streams[f"wrench{i}"][1]) for i in range(4)], axis=1)
         fields["grf" if commands else "contact_force"] = force
     extra = {"t0_ns": ns0, "topics": {r: tp for r, (tp, _) in _roles(mapping).items()}}
-    raw = Raw(path, "rosbag", t, fields, names, body, commands, extra, meta_json)
+    columns = _reference_columns(streams["ref"][1], get) if "ref" in streams else {}
+    raw = Raw(path, "rosbag", t, fields, names, body, commands, extra, meta_json, columns)
     return build_log(raw, mapping, robot)
+
+
+def _reference_columns(ref: list, get) -> dict[str, np.ndarray]:
+    """``ctrl.mpc.ref.0.<roll..vz>`` from a reference Odometry stream (world frame)."""
+    from invopt.models import MPC_STATE_NAMES, REF_PREFIX
+
+    pos = get("ref", [o[0] for o in ref])
+    w, x, y, z = get("ref", [o[1] for o in ref], quaternion=True).T
+    rpy = np.stack([
+        np.arctan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y)),
+        np.arcsin(np.clip(2.0 * (w * y - z * x), -1.0, 1.0)),
+        np.unwrap(np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))),
+    ], axis=1)  # fmt: skip
+    twist = get("ref", [o[2] for o in ref])  # linear, angular
+    state = np.hstack([rpy, pos, twist[:, 3:], twist[:, :3]])
+    return {REF_PREFIX + name: state[:, k] for k, name in enumerate(MPC_STATE_NAMES)}
 
 
 def _base_fields(streams, mapping: ImportMapping, get) -> tuple[dict, set[str]]:

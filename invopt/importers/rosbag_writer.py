@@ -5,9 +5,12 @@ wrench topics defaulting to :data:`DEFAULT_WRENCH`): ``sensor_msgs/JointState``
 (or, with ``low_state=True``, ``unitree_go/msg/LowState`` in float32),
 ``nav_msgs/Odometry`` (twist in the body frame, :math:`v_b = R^T v_w`, as REP 105
 states), one ``geometry_msgs/WrenchStamped`` per foot holding ``grf``, one
-``std_msgs/Bool`` per foot holding ``contact`` (:data:`DEFAULT_CONTACT`), and one
-``std_msgs/String`` on ``/invopt/meta`` with the embedded metadata (JSON). Stamps
-are ``t0_ns + round(t * 1e9)`` in the header and as the receive time.
+``std_msgs/Bool`` per foot holding ``contact`` (:data:`DEFAULT_CONTACT`), one
+``std_msgs/String`` on ``/invopt/meta`` with the embedded metadata (JSON) and, when
+the log has the MPC reference columns ``ctrl.mpc.ref.0.<roll..vz>``, a
+``nav_msgs/Odometry`` of that reference (world-frame pose and twist) on
+``topics.reference`` (default :data:`DEFAULT_REFERENCE`). Stamps are
+``t0_ns + round(t * 1e9)`` in the header and as the receive time.
 """
 
 from __future__ import annotations
@@ -26,12 +29,14 @@ from invopt.importers.mapping import RosTopics
 from invopt.importers.robots import URDF_LEGS, quat_to_matrix
 from invopt.importers.rosbag import META_TOPIC, MSGTYPES, typestore
 from invopt.log import Log
+from invopt.models import MPC_STATE_NAMES, REF_PREFIX
 
-__all__ = ["DEFAULT_CONTACT", "DEFAULT_WRENCH", "STORAGES", "write_rosbag"]
+__all__ = ["DEFAULT_CONTACT", "DEFAULT_REFERENCE", "DEFAULT_WRENCH", "STORAGES", "write_rosbag"]
 
 STORAGES = ("mcap", "sqlite3", "ros1")
 DEFAULT_WRENCH = tuple(f"/{leg}_foot/wrench" for leg in URDF_LEGS)
 DEFAULT_CONTACT = tuple(f"/{leg}_foot/contact" for leg in URDF_LEGS)
+DEFAULT_REFERENCE = "/reference"
 
 
 def write_rosbag(
@@ -108,6 +113,8 @@ def _write(log: Log, target: Path, storage: str, topics: RosTopics, kinds, t0: i
              for f, c in enumerate(topics.contact or DEFAULT_CONTACT)]  # fmt: skip
     if imu:
         plan.append((topics.imu or "/imu", MSGTYPES["imu"], build.imu))
+    if build.ref is not None:
+        plan.append((topics.reference or DEFAULT_REFERENCE, MSGTYPES["odom"], build.reference))
     with writer:
         conns = [(writer.add_connection(topic, mt, typestore=store), mt, make)
                  for topic, mt, make in plan]  # fmt: skip
@@ -130,6 +137,9 @@ class _Messages:
         self.f = {k: log.field(k) for k in ("q", "dq", "tau", "base_pos", "base_quat", "grf")}
         self.names = list(log.meta.joint_names)
         self.contacts = log.columns("contact")
+        ref_cols = [REF_PREFIX + name for name in MPC_STATE_NAMES]
+        has_ref = all(c in log.frame.columns for c in ref_cols)
+        self.ref = log.frame[ref_cols].to_numpy(float) if has_ref else None
 
     def header(self, ns: int, frame: str = ""):
         stamp = self.t["builtin_interfaces/msg/Time"](sec=ns // 10**9, nanosec=ns % 10**9)
@@ -155,6 +165,25 @@ class _Messages:
                                              angular=self.vec(self.w_b[i]))  # fmt: skip
         return t[MSGTYPES["odom"]](
             header=self.header(ns, "odom"), child_frame_id="base",
+            pose=t["geometry_msgs/msg/PoseWithCovariance"](pose=pose, covariance=np.zeros(36)),
+            twist=t["geometry_msgs/msg/TwistWithCovariance"](twist=twist, covariance=np.zeros(36)),
+        )
+
+    def reference(self, i: int, ns: int):
+        """The reference base state as world-frame Odometry (ZYX Euler angles to a
+        quaternion; twist linear = (vx, vy, vz), angular = (wx, wy, wz))."""
+        t, r = self.t, self.ref[i]
+        cr, sr = np.cos(r[0] / 2), np.sin(r[0] / 2)
+        cp, sp = np.cos(r[1] / 2), np.sin(r[1] / 2)
+        cy, sy = np.cos(r[2] / 2), np.sin(r[2] / 2)
+        quat = t["geometry_msgs/msg/Quaternion"](
+            w=cr * cp * cy + sr * sp * sy, x=sr * cp * cy - cr * sp * sy,
+            y=cr * sp * cy + sr * cp * sy, z=cr * cp * sy - sr * sp * cy,
+        )  # fmt: skip
+        pose = t["geometry_msgs/msg/Pose"](position=self.vec(r[3:6], "Point"), orientation=quat)
+        twist = t["geometry_msgs/msg/Twist"](linear=self.vec(r[9:12]), angular=self.vec(r[6:9]))
+        return t[MSGTYPES["odom"]](
+            header=self.header(ns, "odom"), child_frame_id="",
             pose=t["geometry_msgs/msg/PoseWithCovariance"](pose=pose, covariance=np.zeros(36)),
             twist=t["geometry_msgs/msg/TwistWithCovariance"](twist=twist, covariance=np.zeros(36)),
         )

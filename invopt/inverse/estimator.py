@@ -318,6 +318,7 @@ class InverseLQR:
         res_fun = SRBResidual(stats, np.zeros(6))
         G, g, h, ssr_ls = regress_srb(res_fun, search_h=self.structure == "diagonal")
         res_fun.g0 = g
+        self._h_seed = h if self.structure == "diagonal" else None
         D = np.kron(np.eye(len(srb.feet)), np.diag(1.0 / h))
         K_bar = D @ lm.B[6:].T @ G
         res = self._solve(lm, K_bar, res_fun)
@@ -415,11 +416,18 @@ class InverseLQR:
         sdp = _sdp.WeightSDP(s, model.m * (model.n if W is None else W.shape[1]), norm)
         self._sdp = sdp
         tau, theta, _ = self._tau_search(model, K, sdp, W)
-        if s.nonnegative:
-            theta = np.maximum(theta, 1e-3 * theta.max())  # log-parameters need room to move
+        seeds = [theta]
+        h = getattr(self, "_h_seed", None) if isinstance(res_fun, SRBResidual) else None
+        if h is not None and s.nonnegative and len(s.force_terms) == len(h):
+            seeds.append(_regression_seed(_sdp.stationarity_matrix(model, s, K, tau, W), s, h))
+        if s.nonnegative:  # log-parameters need room to move
+            seeds = [np.maximum(th, 1e-3 * th.max()) for th in seeds]
         extra = res_fun.initial_extra()
-        if self.refine:
-            theta, tau, extra = self._refine(model, s, theta, tau, extra, res_fun)
+        if self.refine:  # from each seed; the lowest output error wins
+            runs = [self._refine(model, s, th, tau, extra, res_fun) for th in seeds]
+            theta, tau, extra = min(runs, key=lambda run: run[3])[:3]
+        else:
+            theta = seeds[0]
         normalised = s.normalise(theta)
         extra = extra * (normalised[0] / theta[0])  # the affine term scales with P
         theta = normalised
@@ -434,7 +442,7 @@ class InverseLQR:
         log_par = s.nonnegative
         tied = not isinstance(res_fun, SRBResidual) or _tied(s, model)
         if not tied:
-            return theta, tau, extra
+            return theta, tau, extra, 0.0
 
         def unpack(x):
             # log-weights are kept within 9 decades of the largest (the CARE needs H_F > 0)
@@ -465,9 +473,9 @@ class InverseLQR:
         x0 = np.concatenate(
             [np.log(theta) if log_par else theta, [np.log(tau)] if auto else [], extra]
         )
-        x, _ = levenberg_marquardt(fun, x0)
+        x, cost = levenberg_marquardt(fun, x0)
         th, t, ex = unpack(x)
-        return th, t, ex
+        return th, t, ex, cost
 
     def _finish(
         self, model, res: _Result, K_data, ssr, ssr_ls, sst, sigma2, n_reg, ident=None
@@ -489,14 +497,19 @@ class InverseLQR:
                 _sdp.stationarity_matrix(model, s, res.K, res.tau)
             )
             L, sdp = _sdp.stationarity_matrix(model, s, K_data, res.tau), self._sdp
-            _, best = sdp.solve(L, scale)
+            theta_best, best = sdp.solve(L, scale)
             best = min(best, float(np.linalg.norm(L @ theta)))
             eps = best * (1 + self.interval_rtol)
         else:  # subspace fit: the linearised output error (see _fit_subspace)
             L, eps, sdp = ident
             self.family_dimension_ = _sdp.family_dimension(L)
+            theta_best = theta
         eps = eps + self.interval_atol * np.linalg.norm(L * scale)
-        iv = sdp.intervals(L, eps, scale, theta)
+        # the intervals fix their thin directions at a point of the set: the estimate when
+        # it lies in it, else the SDP's minimiser (the refined estimate minimises the output
+        # error, which need not bring its stationarity residual within eps)
+        inside = float(np.linalg.norm(L @ theta)) <= eps
+        iv = sdp.intervals(L, eps, scale, theta if inside else theta_best)
         self.sdp_solves_ = dict(sdp.status_counts)
         if sdp is not self._sdp:
             for k, v in self._sdp.status_counts.items():
@@ -529,6 +542,23 @@ def _preload_cvxpy() -> None:
                 __import__(name)
 
     threading.Thread(target=load, daemon=True).start()
+
+
+def _regression_seed(L: np.ndarray, s: RewardStructure, h: np.ndarray) -> np.ndarray:
+    """Second seed of the SRB refinement: the force weights of the policy regression
+    (:func:`~invopt.inverse.policy.regress_srb`'s per-axis ``h``) and the state weights
+    minimising the stationarity residual for them, a non-negative least squares
+    :math:`\\min_{\\theta_X \\ge 0} \\|\\mathcal{L}_X \\theta_X + \\mathcal{L}_F h\\|`.
+
+    The weight SDP alone can drift to a nearly singular :math:`H_F` when no reward of
+    the class explains the gain well (an MPC's forces on base-state samples: its seed
+    then gave a policy with r2 of -7 after refinement, this one 0.03); fixing the force
+    weights at the regression's keeps :math:`H_F` where the data put it."""
+    from scipy.optimize import nnls
+
+    pX = len(s.state_terms)
+    theta_x, _ = nnls(L[:, :pX], -L[:, pX:] @ h)
+    return np.concatenate([theta_x, h])
 
 
 def _seed_norm(model, s: RewardStructure, K, W, tau, bounds) -> np.ndarray:

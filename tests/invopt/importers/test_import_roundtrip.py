@@ -78,10 +78,16 @@ def test_lowstate_round_trip_keeps_forces_as_measured_contact_force(trot, tmp_pa
 
 
 @pytest.fixture(scope="module")
-def mpc_trot():
-    """A simulated 2 s MPC trot, restricted to the schema columns every format carries."""
+def mpc_trot_full():
+    """A simulated 2 s MPC trot with every column it logs."""
     from controllers import scenario
-    log = scenario.simulate_command(controller="mpc", duration=2.0, seed=0).log
+    return scenario.simulate_command(controller="mpc", duration=2.0, seed=0).log
+
+
+@pytest.fixture(scope="module")
+def mpc_trot(mpc_trot_full):
+    """The MPC trot restricted to the schema columns every format carries."""
+    log = mpc_trot_full
     core = [c for c in log.frame.columns if not c.startswith(("ctrl.", "sim.", "com_"))]
     return Log(log.frame[core], log.meta)
 
@@ -186,6 +192,64 @@ def test_mpc_trot_statistics_survive_import(mpc_trot, tmp_path, ros_mapping):
             a, b = getattr(got, key), getattr(want, key)
             scale = np.abs(b).max()
             assert np.abs(a - b).max() <= (1e-6 if float32 else 1e-9) * scale, (case, key)
+
+
+@pytest.mark.parametrize("storage", ["mcap", "ros1"])
+def test_ros_reference_topic_carries_the_mpc_reference(storage, mpc_trot_full, tmp_path,
+                                                       ros_mapping):  # fmt: skip
+    """With the MPC's reference written as an Odometry topic and mapped back, the imported
+    ROS bag gives the SRB fit the same statistics as the log with its reference."""
+    from invopt.models import MPC_STATE_NAMES, REF_PREFIX, SRBModel
+    from invopt.streaming import stream
+
+    ref_cols = [REF_PREFIX + n for n in MPC_STATE_NAMES]
+    log = mpc_trot_full
+    keep = [c for c in log.frame.columns
+            if not c.startswith(("ctrl.", "sim.", "com_")) or c in ref_cols]  # fmt: skip
+    direct = Log(log.frame[keep], log.meta)
+    mapping = tmp_path / "ref.toml"
+    mapping.write_text(ros_mapping.read_text() + 'reference = "/reference"\n')
+    path = export_log(direct, tmp_path / ("bag" if storage == "mcap" else "log.bag"),
+                      "rosbag", storage=storage)  # fmt: skip
+    back = import_log(path, mapping=mapping, robot="go2")
+    a, b = back.frame[ref_cols].to_numpy(), direct.frame[ref_cols].to_numpy()
+    a[:, 2] += 2 * np.pi * np.round((b[:, 2] - a[:, 2]) / (2 * np.pi))  # yaw modulo 2 pi
+    np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)
+    model = SRBModel.from_meta(direct.meta)
+    got, want = stream(back.frame, model), stream(direct.frame, model)
+    for key in ("core", "W", "zz", "FF"):
+        diff = np.abs(getattr(got, key) - getattr(want, key)).max()
+        assert diff <= 1e-9 * np.abs(getattr(want, key)).max(), key
+    # the same bag without the reference mapped: the topic is ignored
+    plain = import_log(path, mapping=ros_mapping, robot="go2")
+    assert not any(c in plain.frame.columns for c in ref_cols)
+
+
+@pytest.mark.parametrize("tau", [0.2, 0.5])
+def test_reward_fit_of_base_state_samples_is_not_worse_than_no_feedback(tau, mpc_trot_full):
+    """The MPC trot with its reference and contact plan but without the MPC's own state
+    columns (an imported log): no reward explains it well (the MPC's x0 is the whole-body
+    CoM, the samples the base's), but the fitted reward's policy must not be worse than
+    its affine term alone (the weight SDP's seed drifted to a near-singular H_F here and
+    ended at r2 = -38419 for tau = 0.2 before the regression seed was added)."""
+    from invopt.inverse import InverseLQR
+    from invopt.models import CONTACT_PLAN_PREFIX, MPC_STATE_NAMES, REF_PREFIX
+
+    log = mpc_trot_full
+    extra = [REF_PREFIX + n for n in MPC_STATE_NAMES]
+    keep = [c for c in log.frame.columns if not c.startswith(("ctrl.", "sim.", "com_"))
+            or c in extra or c.startswith(CONTACT_PLAN_PREFIX)]  # fmt: skip
+    fit = InverseLQR(tau=tau).fit(Log(log.frame[keep], log.meta))
+    assert 0.3 < fit.r2_ < 0.9 and not fit.explained_
+
+
+def test_missing_reference_topic_is_named(trot, tmp_path, ros_mapping):
+    mapping = tmp_path / "ref.toml"
+    mapping.write_text(ros_mapping.read_text() + 'reference = "/desired_state"\n')
+    path = export_log(trot, tmp_path / "bag", "rosbag", storage="mcap")
+    with pytest.raises(ImportFormatError,
+                       match=r"no topic '/desired_state' \(nav_msgs/msg/Odometry\)"):
+        import_log(path, mapping=mapping, robot="go2")
 
 
 def test_linear_alignment_of_a_slower_topic(trot, tmp_path, ros_mapping):
