@@ -419,7 +419,11 @@ class InverseLQR:
         seeds = [theta]
         h = getattr(self, "_h_seed", None) if isinstance(res_fun, SRBResidual) else None
         if h is not None and s.nonnegative and len(s.force_terms) == len(h):
-            seeds.append(_regression_seed(_sdp.stationarity_matrix(model, s, K, tau, W), s, h))
+            f = theta[len(s.state_terms):] / max(theta[len(s.state_terms):].mean(), 1e-300)
+            if not np.all((f > 0.1 * h) & (f < 10.0 * h)):  # the SDP and the regression
+                # disagree on H_F by more than 10x (measured: a fz weight 500x too small)
+                L = _sdp.stationarity_matrix(model, s, K, tau, W)
+                seeds.append(_regression_seed(L, s, h))
         if s.nonnegative:  # log-parameters need room to move
             seeds = [np.maximum(th, 1e-3 * th.max()) for th in seeds]
         extra = res_fun.initial_extra()
