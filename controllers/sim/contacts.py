@@ -77,12 +77,6 @@ class FootContacts:
         r = np.asarray(rows, float).reshape(len(rows), -1, 4)
         return r[:, :, 0] > 0, -r[:, :, 1:]
 
-    def measure(self, model: Any, data: Any, flags: np.ndarray, forces: np.ndarray) -> None:
-        """Fill ``flags`` (4,) bool and ``forces`` (4, 3) N for the current ``data``."""
-        on, total = self.read(model, data)
-        flags[:] = on
-        forces.flat[:] = total
-
     def read(self, model: Any, data: Any) -> tuple[list[bool], list[float]]:
         """The flags (4 bools) and forces (12 floats, foot-major) of the current ``data``
         as Python lists (the harness keeps them and converts the whole run at its end)."""

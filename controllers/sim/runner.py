@@ -182,7 +182,7 @@ class Simulator:
         self._gains: tuple[Any, Any] = (None, None)  # gains loaded into biasprm
         self._targets: tuple[Any, Any] = (None, None)  # read-only finite q_des, dq_des
         self._ctrl, self._biasprm = d.ctrl, self.model.actuator_biasprm
-        self._zeros12 = np.zeros(self.model.nu)
+        self._zeros_nu = np.zeros(self.model.nu)
         hz, noise, tau = float(controller.control_hz), self.config.noise, rec.fields["tau"]
         read_state = robot.mujoco_state_reader(d, d.cvel[self.base_body, :3])  # after step1
         read_contacts = self.contacts.read
@@ -250,7 +250,7 @@ class Simulator:
             ctrl = cmd.tau_ff
         else:
             ctrl = cmd.tau_ff + kp * cmd.q_des + kd * cmd.dq_des
-        if math.isnan(ctrl @ self._zeros12):  # 0 x = NaN exactly when x is inf or NaN
+        if math.isnan(ctrl @ self._zeros_nu):  # 0 x = NaN exactly when x is inf or NaN
             raise InvoptError(
                 f"controller command at tick {k} (t = {state.t:.4f} s) is not finite; "
                 "check the controller for a division by zero or a failed solve"

@@ -36,7 +36,7 @@ from invopt.errors import ImportFormatError
 from invopt.importers.align import align, common_span
 from invopt.importers.assemble import Raw, build_log, embedded_meta
 from invopt.importers.mapping import ImportMapping
-from invopt.importers.robots import canonical_joints, quat_to_matrix
+from invopt.importers.robots import canonical_joints, quat_to_matrix, rpy_from_quat
 from invopt.log import Log, _atomic_write
 
 __all__ = [
@@ -268,7 +268,7 @@ def write_lcm(log: Log, path: str | Path, wbc: bool = True, t0_us: int = 0) -> P
             "p": np.einsum("nji,nfj->nfi", rot, rel).reshape(n, 12)}),
         "state_estimator": ("state_estimator_lcmt", {
             "p": log.field("base_pos"), "vWorld": log.field("base_lin_vel"),
-            "vBody": body(log.field("base_lin_vel")), "rpy": _rpy(log.field("base_quat")),
+            "vBody": body(log.field("base_lin_vel")), "rpy": rpy_from_quat(log.field("base_quat")),
             "omegaWorld": log.field("base_ang_vel"), "omegaBody": body(log.field("base_ang_vel")),
             "quat": log.field("base_quat")}),
     }  # fmt: skip
@@ -320,12 +320,3 @@ def _meta_text(event) -> str | None:
 def _meta_message(text: str) -> bytes:
     raw = text.encode() + b"\0"
     return _META_FP.to_bytes(8, "big") + len(raw).to_bytes(4, "big") + raw
-
-
-def _rpy(quat: np.ndarray) -> np.ndarray:
-    """Roll, pitch, yaw (Z-Y-X Euler angles) of quaternions (w, x, y, z)."""
-    w, x, y, z = quat.T
-    roll = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-    pitch = np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0))
-    yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-    return np.stack([roll, pitch, yaw], axis=1)

@@ -34,6 +34,9 @@ __all__ = [
     "canonical_joints",
     "foot_positions",
     "match_joints",
+    "quat_from_rpy",
+    "quat_to_matrix",
+    "rpy_from_quat",
     "urdf_path",
 ]
 
@@ -161,3 +164,22 @@ def quat_to_matrix(quat_wxyz: np.ndarray) -> np.ndarray:
         ],
         axis=1,
     )
+
+
+def rpy_from_quat(quat_wxyz: np.ndarray) -> np.ndarray:
+    """Roll, pitch, yaw ``(N, 3)`` (Z-Y-X Euler angles) of unit quaternions ``(N, 4)``
+    (w, x, y, z)."""
+    w, x, y, z = (quat_wxyz[:, i] for i in range(4))
+    roll = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    pitch = np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0))
+    yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    return np.stack([roll, pitch, yaw], axis=1)
+
+
+def quat_from_rpy(rpy: np.ndarray) -> np.ndarray:
+    """Unit quaternions ``(N, 4)`` (w, x, y, z) of Z-Y-X Euler angles ``(N, 3)``: the
+    inverse of :func:`rpy_from_quat` (for pitch within +-pi/2)."""
+    cr, cp, cy = (np.cos(0.5 * rpy[:, i]) for i in range(3))
+    sr, sp, sy = (np.sin(0.5 * rpy[:, i]) for i in range(3))
+    return np.stack([cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
+                     cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy], axis=1)

@@ -37,7 +37,7 @@ from invopt.errors import ImportFormatError
 from invopt.importers.align import align, common_span
 from invopt.importers.assemble import Raw, build_log
 from invopt.importers.mapping import ImportMapping
-from invopt.importers.robots import canonical_joints
+from invopt.importers.robots import canonical_joints, rpy_from_quat
 from invopt.log import Log
 
 __all__ = ["META_TOPIC", "MSGTYPES", "read_rosbag", "typestore"]
@@ -293,12 +293,8 @@ def _reference_columns(ref: list, get) -> dict[str, np.ndarray]:
     from invopt.models import MPC_STATE_NAMES, REF_PREFIX
 
     pos = get("ref", [o[0] for o in ref])
-    w, x, y, z = get("ref", [o[1] for o in ref], quaternion=True).T
-    rpy = np.stack([
-        np.arctan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y)),
-        np.arcsin(np.clip(2.0 * (w * y - z * x), -1.0, 1.0)),
-        np.unwrap(np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))),
-    ], axis=1)  # fmt: skip
+    rpy = rpy_from_quat(get("ref", [o[1] for o in ref], quaternion=True))
+    rpy[:, 2] = np.unwrap(rpy[:, 2])
     twist = get("ref", [o[2] for o in ref])  # linear, angular
     state = np.hstack([rpy, pos, twist[:, 3:], twist[:, :3]])
     return {REF_PREFIX + name: state[:, k] for k, name in enumerate(MPC_STATE_NAMES)}

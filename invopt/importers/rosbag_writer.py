@@ -26,7 +26,7 @@ import numpy as np
 from invopt.errors import ImportFormatError
 from invopt.importers.assemble import embedded_meta
 from invopt.importers.mapping import RosTopics
-from invopt.importers.robots import URDF_LEGS, quat_to_matrix
+from invopt.importers.robots import URDF_LEGS, quat_from_rpy, quat_to_matrix
 from invopt.importers.rosbag import META_TOPIC, MSGTYPES, typestore
 from invopt.log import Log
 from invopt.models import MPC_STATE_NAMES, REF_PREFIX
@@ -140,6 +140,7 @@ class _Messages:
         ref_cols = [REF_PREFIX + name for name in MPC_STATE_NAMES]
         has_ref = all(c in log.frame.columns for c in ref_cols)
         self.ref = log.frame[ref_cols].to_numpy(float) if has_ref else None
+        self.ref_quat = None if self.ref is None else quat_from_rpy(self.ref[:, :3]).tolist()
 
     def header(self, ns: int, frame: str = ""):
         stamp = self.t["builtin_interfaces/msg/Time"](sec=ns // 10**9, nanosec=ns % 10**9)
@@ -172,14 +173,8 @@ class _Messages:
     def reference(self, i: int, ns: int):
         """The reference base state as world-frame Odometry (ZYX Euler angles to a
         quaternion; twist linear = (vx, vy, vz), angular = (wx, wy, wz))."""
-        t, r = self.t, self.ref[i]
-        cr, sr = np.cos(r[0] / 2), np.sin(r[0] / 2)
-        cp, sp = np.cos(r[1] / 2), np.sin(r[1] / 2)
-        cy, sy = np.cos(r[2] / 2), np.sin(r[2] / 2)
-        quat = t["geometry_msgs/msg/Quaternion"](
-            w=cr * cp * cy + sr * sp * sy, x=sr * cp * cy - cr * sp * sy,
-            y=cr * sp * cy + sr * cp * sy, z=cr * cp * sy - sr * sp * cy,
-        )  # fmt: skip
+        t, r, (w, x, y, z) = self.t, self.ref[i], self.ref_quat[i]
+        quat = t["geometry_msgs/msg/Quaternion"](x=x, y=y, z=z, w=w)
         pose = t["geometry_msgs/msg/Pose"](position=self.vec(r[3:6], "Point"), orientation=quat)
         twist = t["geometry_msgs/msg/Twist"](linear=self.vec(r[9:12]), angular=self.vec(r[6:9]))
         return t[MSGTYPES["odom"]](

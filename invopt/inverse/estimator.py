@@ -167,7 +167,7 @@ class InverseLQR:
     def fit(self, log) -> InverseLQR:
         """Fit to a :class:`~invopt.log.Log` or a Parquet path (streamed)."""
         self._reset()
-        _preload_cvxpy()
+        _preload_solvers()
         stats, red = self._stats(log)
         return self.fit_stats(stats, red)
 
@@ -318,10 +318,10 @@ class InverseLQR:
         res_fun = SRBResidual(stats, np.zeros(6))
         G, g, h, ssr_ls = regress_srb(res_fun, search_h=self.structure == "diagonal")
         res_fun.g0 = g
-        self._h_seed = h if self.structure == "diagonal" else None
         D = np.kron(np.eye(len(srb.feet)), np.diag(1.0 / h))
         K_bar = D @ lm.B[6:].T @ G
-        res = self._solve(lm, K_bar, res_fun)
+        seed = h if self.structure == "diagonal" else None
+        res = self._solve(lm, K_bar, res_fun, force_seed=seed)
         self.g_ = res.extra
         H3 = self._struct.H_F(res.theta)[:3, :3]
         ssr = res_fun.ssr(res.P[6:], res.extra, np.linalg.inv(H3))
@@ -404,7 +404,11 @@ class InverseLQR:
         theta, r = sdp.solve(_sdp.stationarity_matrix(model, s, K, tau, W))
         return tau, theta, r
 
-    def _solve(self, model: LinearModel, K: np.ndarray, res_fun, W=None) -> _Result:
+    def _solve(self, model: LinearModel, K: np.ndarray, res_fun, W=None,
+               force_seed: np.ndarray | None = None) -> _Result:
+        """Weights, tau and value of the gain ``K``: tau search with the weight SDP, then the
+        output-error refinement (``force_seed``: the policy regression's per-axis force
+        weights, a second refinement seed where the SDP's disagree, :func:`_regression_seed`)."""
         sg = model.state_groups or None
         fg = model.force_groups or None
         # the SRB policy statistics need force weights shared by the feet: its "full"
@@ -417,7 +421,7 @@ class InverseLQR:
         self._sdp = sdp
         tau, theta, _ = self._tau_search(model, K, sdp, W)
         seeds = [theta]
-        h = getattr(self, "_h_seed", None) if isinstance(res_fun, SRBResidual) else None
+        h = force_seed
         if h is not None and s.nonnegative and len(s.force_terms) == len(h):
             f = theta[len(s.state_terms):] / max(theta[len(s.state_terms):].mean(), 1e-300)
             if not np.all((f > 0.1 * h) & (f < 10.0 * h)):  # the SDP and the regression
@@ -534,7 +538,7 @@ class InverseLQR:
         return self
 
 
-def _preload_cvxpy() -> None:
+def _preload_solvers() -> None:
     """Import the solvers' modules (cvxpy, scipy.linalg) in a background thread while
     the log streams: about 0.8 s of imports off a CLI fit's critical path."""
     import sys

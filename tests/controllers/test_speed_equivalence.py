@@ -134,6 +134,12 @@ def test_trot_matches_the_log_before_the_speed_up(trot_log):
     np.testing.assert_allclose(last, TROT_1S_FINAL, rtol=1e-9, atol=1e-9)
 
 
+def _read(sim, m, d) -> tuple[np.ndarray, np.ndarray]:
+    """The contact-list walk's flags (4,) and forces on the feet (4, 3) as arrays."""
+    on, total = sim.contacts.read(m, d)
+    return np.array(on), np.array(total).reshape(4, 3)
+
+
 def test_contact_forces_equal_matrix_rotated_mj_contact_force(go2):
     sim = Simulator(go2, SimConfig(initial="stand"))
     sim.reset()
@@ -142,10 +148,10 @@ def test_contact_forces_equal_matrix_rotated_mj_contact_force(go2):
     d.ctrl[:] = 80.0 * go2.nominal_q
     d.xfrc_applied[sim.base_body, :3] = [30.0, -20.0, 0.0]
     foot_geoms = {m.geom(foot_geom_name(f)).id: i for i, f in enumerate(go2.feet)}
-    flags, forces, f6 = np.zeros(4, bool), np.zeros((4, 3)), np.zeros(6)
+    f6 = np.zeros(6)
     for _ in range(100):
         mujoco.mj_step(m, d, 3)
-        sim.contacts.measure(m, d, flags, forces)
+        flags, forces = _read(sim, m, d)
         ref_flags, ref = np.zeros(4, bool), np.zeros((4, 3))
         for k in range(d.ncon):  # the floor is geom1, a foot sphere geom2
             foot = foot_geoms[int(d.contact.geom[k, 1])]
@@ -169,13 +175,13 @@ def test_contact_sensors_equal_the_contact_walk(go2):
         m, d = sim.model, sim.data
         assert sim.contacts.sensors is not None
         m.actuator_biasprm[:, 1], m.actuator_biasprm[:, 2] = -60.0, -1.5
-        flags, forces, seen = np.zeros(4, bool), np.zeros((4, 3)), set()
+        seen = set()
         for k in range(600):
             q = go2.nominal_q + 0.4 * np.sin(0.02 * k + np.arange(12)) * (k % 200 > 100)
             d.ctrl[:] = 60.0 * q + rng.normal(0, 2, 12)
             d.xfrc_applied[sim.base_body, :3] = [0.0, 40.0 * (k % 150 < 10), 0.0]
             mujoco.mj_step(m, d, 2)
-            sim.contacts.measure(m, d, flags, forces)
+            flags, forces = _read(sim, m, d)
             s_flags, s_forces = sim.contacts.from_sensor_rows(sim.contacts.sensor_view(d)[None])
             np.testing.assert_array_equal(s_flags[0], flags)
             np.testing.assert_allclose(s_forces[0], forces, rtol=0, atol=1e-9)

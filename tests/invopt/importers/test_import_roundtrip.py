@@ -84,12 +84,35 @@ def mpc_trot_full():
     return scenario.simulate_command(controller="mpc", duration=2.0, seed=0).log
 
 
+def _schema_part(log: Log, keep=()) -> Log:
+    """``log`` restricted to the schema columns every format carries, plus ``keep``
+    (column names or prefixes)."""
+    keep = tuple(keep)
+    cols = [c for c in log.frame.columns
+            if not c.startswith(("ctrl.", "sim.", "com_")) or c.startswith(keep)]  # fmt: skip
+    return Log(log.frame[cols], log.meta)
+
+
+def _rounded_to_float32(log: Log) -> Log:
+    """``log`` with every float column except ``t`` rounded to float32 (and back)."""
+    frame = log.frame.copy()
+    for col in frame.columns:
+        if col != "t" and frame[col].dtype.kind == "f":
+            frame[col] = frame[col].astype(np.float32).astype(np.float64)
+    return Log(frame, log.meta)
+
+
+def _physical_mapping(meta, path):
+    """A mapping file stating the physical metadata (CSV carries none); returns ``path``."""
+    path.write_text(f"mass = {meta.mass!r}\ninertia_body = {list(meta.inertia_body)!r}\n"
+                    f"com_offset_body = {list(meta.com_offset_body)!r}\n")  # fmt: skip
+    return path
+
+
 @pytest.fixture(scope="module")
 def mpc_trot(mpc_trot_full):
     """The MPC trot restricted to the schema columns every format carries."""
-    log = mpc_trot_full
-    core = [c for c in log.frame.columns if not c.startswith(("ctrl.", "sim.", "com_"))]
-    return Log(log.frame[core], log.meta)
+    return _schema_part(mpc_trot_full)
 
 
 @pytest.fixture(scope="module")
@@ -105,12 +128,8 @@ def known_reward(tmp_path_factory):
 
     log, truth = kinematic_srb_log(1500, seed=3, noise_scale=0.2)
     d = tmp_path_factory.mktemp("known_reward")
-    frame = log.frame.copy()
-    for col in frame.columns:
-        if col != "t" and frame[col].dtype.kind == "f":
-            frame[col] = frame[col].astype(np.float32).astype(np.float64)
     fits = {}
-    for key, lg in (("direct", log), ("float32", Log(frame, log.meta))):
+    for key, lg in (("direct", log), ("float32", _rounded_to_float32(log))):
         assert cli.main(["fit", str(lg.write(d / f"{key}.parquet")), "--out",
                          str(d / f"{key}.json")]) == 0  # fmt: skip
         fits[key] = json.loads((d / f"{key}.json").read_text())["weights"]
@@ -153,11 +172,7 @@ def test_fit_after_import_equals_the_direct_fit(case, known_reward, tmp_path, ro
     if ros:
         args += ["--mapping", str(ros_mapping)]
     elif fmt == "csv":  # CSV carries no metadata: the mapping states it
-        meta = log.meta
-        physical = tmp_path / "physical.toml"
-        physical.write_text(f"mass = {meta.mass!r}\ninertia_body = {list(meta.inertia_body)!r}\n"
-                            f"com_offset_body = {list(meta.com_offset_body)!r}\n")  # fmt: skip
-        args += ["--mapping", str(physical)]
+        args += ["--mapping", str(_physical_mapping(log.meta, tmp_path / "physical.toml"))]
     assert cli.main(args) == 0, capsys.readouterr().err
     assert cli.main(["fit", str(tmp_path / "imported.parquet"), "--out",
                      str(tmp_path / "fit.json")]) == 0  # fmt: skip
@@ -174,15 +189,9 @@ def test_mpc_trot_statistics_survive_import(mpc_trot, tmp_path, ros_mapping):
     from invopt.streaming import stream
 
     model = SRBModel.from_meta(mpc_trot.meta)
-    frame = mpc_trot.frame.copy()
-    for col in frame.columns:
-        if col != "t" and frame[col].dtype.kind == "f":
-            frame[col] = frame[col].astype(np.float32).astype(np.float64)
-    oracle = {False: stream(mpc_trot.frame, model), True: stream(frame, model)}
-    meta = mpc_trot.meta
-    physical = tmp_path / "physical.toml"
-    physical.write_text(f"mass = {meta.mass!r}\ninertia_body = {list(meta.inertia_body)!r}\n"
-                        f"com_offset_body = {list(meta.com_offset_body)!r}\n")  # fmt: skip
+    oracle = {False: stream(mpc_trot.frame, model),
+              True: stream(_rounded_to_float32(mpc_trot).frame, model)}  # fmt: skip
+    physical = _physical_mapping(mpc_trot.meta, tmp_path / "physical.toml")
     for case, (fmt, options, name, ros, _, float32) in CASES.items():
         path = export_log(mpc_trot, tmp_path / name, fmt, **options)
         back = import_log(path, mapping=ros_mapping if ros else physical if fmt == "csv"
@@ -203,10 +212,7 @@ def test_ros_reference_topic_carries_the_mpc_reference(storage, mpc_trot_full, t
     from invopt.streaming import stream
 
     ref_cols = [REF_PREFIX + n for n in MPC_STATE_NAMES]
-    log = mpc_trot_full
-    keep = [c for c in log.frame.columns
-            if not c.startswith(("ctrl.", "sim.", "com_")) or c in ref_cols]  # fmt: skip
-    direct = Log(log.frame[keep], log.meta)
+    direct = _schema_part(mpc_trot_full, keep=[REF_PREFIX])
     mapping = tmp_path / "ref.toml"
     mapping.write_text(ros_mapping.read_text() + 'reference = "/reference"\n')
     path = export_log(direct, tmp_path / ("bag" if storage == "mcap" else "log.bag"),
@@ -228,18 +234,15 @@ def test_ros_reference_topic_carries_the_mpc_reference(storage, mpc_trot_full, t
 @pytest.mark.parametrize("tau", [0.2, 0.5])
 def test_reward_fit_of_base_state_samples_is_not_worse_than_no_feedback(tau, mpc_trot_full):
     """The MPC trot with its reference and contact plan but without the MPC's own state
-    columns (an imported log): no reward explains it well (the MPC's x0 is the whole-body
-    CoM, the samples the base's), but the fitted reward's policy must not be worse than
-    its affine term alone (the weight SDP's seed drifted to a near-singular H_F here and
-    ended at r2 = -38419 for tau = 0.2 before the regression seed was added)."""
+    columns (an imported log): no reward explains it well (the MPC's force follows the
+    state at its last solve, every 13 ticks, not the tick's state), but the fitted reward's
+    policy must not be worse than its affine term alone (the weight SDP's seed drifted to a
+    near-singular H_F here and ended at r2 = -38419 for tau = 0.2 before the regression
+    seed was added)."""
     from invopt.inverse import InverseLQR
-    from invopt.models import CONTACT_PLAN_PREFIX, MPC_STATE_NAMES, REF_PREFIX
+    from invopt.models import CONTACT_PLAN_PREFIX, REF_PREFIX
 
-    log = mpc_trot_full
-    extra = [REF_PREFIX + n for n in MPC_STATE_NAMES]
-    keep = [c for c in log.frame.columns if not c.startswith(("ctrl.", "sim.", "com_"))
-            or c in extra or c.startswith(CONTACT_PLAN_PREFIX)]  # fmt: skip
-    fit = InverseLQR(tau=tau).fit(Log(log.frame[keep], log.meta))
+    fit = InverseLQR(tau=tau).fit(_schema_part(mpc_trot_full, [REF_PREFIX, CONTACT_PLAN_PREFIX]))
     assert 0.3 < fit.r2_ < 0.9 and not fit.explained_
 
 
