@@ -3,7 +3,9 @@
 1. Simulates a 1.0 m/s Go2 trot long enough for >= 1000 MPC solves and keeps its log.
 2. Rebuilds each logged QP exactly (:func:`controllers.convex_mpc.rebuild_qp`) and solves
    it, in the same run, with: DAQP on the stance-reduced condensed dense QP (the
-   controller's solver; timed with and without building the QP), OSQP and Clarabel on
+   controller's solver; timed with and without building the QP, built as the controller
+   does, by the compiled ``build_qp(full=False)``; the NumPy build ``full=True`` of the
+   inverse KKT timed beside it), OSQP and Clarabel on
    the same QP, and a straightforward cvxpy + Clarabel model (states as variables,
    dynamics as equalities, :class:`controllers.mpc.reference.ReferenceMPC`).
    DAQP runs three times per QP: the first run's times are the figures asked for; the
@@ -69,7 +71,7 @@ def main(n_solves: int = 1000) -> dict:
     w = np.asarray(cfg.state_weights)
     ref = ReferenceMPC(cfg.horizon, w, cfg.force_weight, cfg.mu)
     names = ("daqp_build_solve", "daqp_solve", "daqp_build_solve_min_of_3",
-             "daqp_solve_min_of_3", "osqp", "clarabel", "cvxpy_clarabel")
+             "daqp_solve_min_of_3", "build_numpy_full", "osqp", "clarabel", "cvxpy_clarabel")
     times: dict[str, list[float]] = {k: [] for k in names}
     max_force_diff = max_rel_obj = max_log_diff = 0.0
     for _, row in rows.iterrows():
@@ -77,7 +79,7 @@ def main(n_solves: int = 1000) -> dict:
         runs = []
         for _ in range(3):  # first run: the figure asked for; min of 3: without preemption
             t0 = time.perf_counter()
-            qp = build_qp(**inputs, weights=w, alpha=cfg.force_weight)
+            qp = build_qp(**inputs, weights=w, alpha=cfg.force_weight, full=False)
             t1 = time.perf_counter()
             sol = solve_qp(qp, "daqp", cfg.tol)
             runs.append((t1 - t0, time.perf_counter() - t1))
@@ -85,6 +87,9 @@ def main(n_solves: int = 1000) -> dict:
         times["daqp_build_solve"].append(sum(runs[0]))
         times["daqp_solve_min_of_3"].append(min(r[1] for r in runs))
         times["daqp_build_solve_min_of_3"].append(min(sum(r) for r in runs))
+        t = time.perf_counter()
+        build_qp(**inputs, weights=w, alpha=cfg.force_weight)
+        times["build_numpy_full"].append(time.perf_counter() - t)
         for name in ("osqp", "clarabel"):
             t = time.perf_counter()
             solve_qp(qp, name, 1e-8)

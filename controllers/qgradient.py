@@ -242,9 +242,9 @@ class QGradientController(LocomotionController):
         self._qg_refresh = mpc_tick or bool((~out[0] & self.prev_contact).any())
         return out
 
-    def _leg_forces(self, *args: Any) -> np.ndarray:
+    def _leg_torques(self, *args: Any) -> tuple[np.ndarray, np.ndarray]:
         self._refresh_footholds = self._qg_refresh  # as the MPC stack: MPC ticks, lift-offs
-        return super()._leg_forces(*args)
+        return super()._leg_torques(*args)
 
     def _centroidal_omega(self, s: Any, yaw: float) -> np.ndarray:
         return np.asarray(s.base_ang_vel, float)  # unused: the error uses the base's, as the fit

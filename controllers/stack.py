@@ -46,7 +46,7 @@ from controllers.convex_mpc import (
 from controllers.footstep import FootstepConfig, raibert_footholds
 from controllers.gait import GaitConfig, make_gait
 from controllers.leg_utility import LegUtilityConfig, UtilityScheduler, leg_utility
-from controllers.swing import SwingConfig, swing_point
+from controllers.swing import SwingConfig
 from invopt.srb import GRAVITY, inv3, rpy_from_quat
 
 __all__ = [
@@ -171,8 +171,11 @@ class LocomotionController:
             lateral_offset=c.footstep.lateral_offset + c.gait.shift())
         self.kp, self.kd = np.array(c.swing.kp), np.array(c.swing.kd)
         self.kd_stance = np.array(c.swing.stance_kd)
-        self._kp_list, self._kd_list = self.kp.tolist(), self.kd.tolist()
-        self._kd_stance_list = self.kd_stance.tolist()
+        self._gains = np.array([self.kp, self.kd, self.kd_stance], float)
+        self._swing_height = float(c.swing.height)
+        from controllers.leg_kernel import leg_torques  # compiled (Numba): imported here
+
+        self._leg_kernel = leg_torques
         self.tau_max = np.asarray(robot.torque_limits, float)
         import pinocchio
 
@@ -189,6 +192,7 @@ class LocomotionController:
         self._no_liftoff.flags.writeable = False
         self._init_log()
         self.reset(rest)
+        self._warm_up(rest)
 
     def _init_log(self) -> None:
         """Names of the per-tick :class:`~controllers.base.LogRow`: the plan columns (held:
@@ -201,6 +205,15 @@ class LocomotionController:
         self._log_index = {n: i for i, n in enumerate(names)}
         self._log_row = np.zeros(len(tick))
         self._plan_values = np.zeros(len(self.mpc.columns))
+
+    def _warm_up(self, rest: RobotState) -> None:
+        """Load (or, on a new machine, compile) the leg kernel with the closed loop's argument
+        types now, so that the first control tick is not late."""
+        kin = self.robot.kinematics(rest)
+        g = self._pin.computeGeneralizedGravity(self.robot.pin_model, self._pin_data, kin.q_pin)
+        self._leg_kernel(kin.base_rot, kin.foot_pos_w, kin.foot_vel_w, kin.J_leg_w,
+                         np.zeros((4, 3)), np.zeros(4, bool), np.zeros(4), self.p0, self.pf,
+                         1.0, self._swing_height, self._gains, g, self._leg_v, self.tau_max)
 
     # -- protocol --------------------------------------------------------------------
     def reset(self, state: RobotState) -> None:
@@ -216,7 +229,6 @@ class LocomotionController:
         self._prev_stance = [True] * 4
         self.liftoff = np.zeros(4, bool)
         self.pf = self.p0.copy()
-        self._p0_list, self._pf_list = self.p0.tolist(), self.pf.tolist()
         self._refresh_footholds = True
         # a dict of plan values set by a planner's _solve (e.g. the Q-gradient's); None: the
         # MPC's plan, written into the LogRow buffer on solve ticks
@@ -225,8 +237,9 @@ class LocomotionController:
     def step(self, state: RobotState) -> JointCommand:
         """One control tick (see the module docstring).
 
-        The per-tick arithmetic is in Python floats (a few legs and scalars: cheaper than
-        NumPy calls); arrays are made for the outputs, the hooks and the MPC solve ticks.
+        The per-tick scalars are Python floats and the legs' arithmetic one compiled call
+        (:mod:`controllers.leg_kernel`): for a few legs and scalars both are cheaper than
+        NumPy calls; arrays are made for the outputs, the hooks and the MPC solve ticks.
         """
         k = self.tick
         t = k * self.dt
@@ -249,7 +262,6 @@ class LocomotionController:
         if lifted:
             started = ~contact & self.prev_contact
             self.p0[started] = kin.foot_pos_w[started]
-            self._p0_list = self.p0.tolist()
         self._refresh_footholds = new_solve or lifted
         self.prev_contact, self._prev_stance = contact, stance
         if new_solve:
@@ -257,26 +269,10 @@ class LocomotionController:
             if self.config.angular_velocity == "centroidal":
                 x0[6:9] = self._centroidal_omega(s, x0[2])
             self._solve(t, x0, kin.foot_pos_w, v_des_w, yaw_rate, contact)
-        forces = self.mpc.plan.forces[0].tolist()
-        if not all(stance):
-            forces = [f if c else [0.0, 0.0, 0.0] for f, c in zip(forces, stance, strict=True)]
-        f_leg = self._leg_forces(s, R, kin, contact, swing_phase, swing_time, stance_time,
-                                 v_des_w, yaw_rate, forces)
+        tau, grf = self._leg_torques(s, R, kin, contact, stance, swing_phase, swing_time,
+                                     stance_time, v_des_w, yaw_rate)
         z = self._zeros
-        return JointCommand(self._torques(s, kin, f_leg), z, z, z, z, grf=np.array(forces),
-                            log=self._log(new_solve, cmd, stance))
-
-    def _torques(self, s: RobotState, kin: Any, f_leg: list) -> np.ndarray:
-        """:math:`\\tau = \\mathrm{clip}(J_{leg}^T f_{leg} + g_{leg}(q))` per leg, (12,)
-        (:math:`J^T f` in Python floats: 36 products, cheaper than building arrays for it)."""
-        jtf = []
-        for ((a0, a1, a2), (b0, b1, b2), (c0, c1, c2)), (fx, fy, fz) in zip(
-                kin.J_leg_w.tolist(), f_leg, strict=True):
-            jtf += (a0 * fx + b0 * fy + c0 * fz, a1 * fx + b1 * fy + c1 * fz,
-                    a2 * fx + b2 * fy + c2 * fz)
-        tau = self._leg_gravity(kin)
-        tau += jtf  # (J^T f) + g, as the sum's order of the array form
-        return np.minimum(np.maximum(tau, self._neg_tau_max), self.tau_max)
+        return JointCommand(tau, z, z, z, z, grf=grf, log=self._log(new_solve, cmd, stance))
 
     def _log(self, new_solve: bool, cmd: list[float], stance: list[bool]
              ) -> LogRow | dict[str, float]:
@@ -384,60 +380,36 @@ class LocomotionController:
         self.mpc.solve(x0, X_ref, contacts, feet_w - x0[3:6], x0[2])
         self._plan_values = self.mpc.plan_array()  # a new array: the LogRow holds it
 
-    def _leg_forces(self, s, R, kin, contact, swing_phase, swing_time, stance_time, v_des_w,
-                    yaw_rate, forces) -> list[tuple[float, float, float]]:
-        """Per-leg Cartesian force at the foot (world), four ``(x, y, z)`` tuples.
+    def _leg_torques(self, s: RobotState, R: np.ndarray, kin: Any, contact: np.ndarray,
+                     stance: list[bool], swing_phase: Any, swing_time: float,
+                     stance_time: float, v_des_w: np.ndarray, yaw_rate: float
+                     ) -> tuple[np.ndarray, np.ndarray]:
+        """Joint torques (12,) and the applied MPC forces (4, 3) (module docstring: stance
+        :math:`-f - R K_{d,st} R^T \\dot p`, swing impedance along the smoothstep to the
+        foothold, :math:`J^T` and the legs' gravity torques, clipped), by
+        :func:`controllers.leg_kernel.leg_torques`; footholds refreshed first (MPC ticks
+        and lift-offs, :meth:`_footholds`)."""
+        T = float(swing_time)
+        if not all(stance):
+            if not T > 0:
+                from invopt.errors import ConfigError
 
-        Stance: :math:`-f - R K_{d,st} R^T v`; swing: :math:`R (K_p R^T (p_d - p) + K_d
-        R^T (\\dot p_d - v))` (module docstring), per leg in Python floats (a few legs:
-        cheaper than array operations). ``forces``: the four planned forces ``(x, y, z)``
-        (zero on swing legs).
-        """
-        stance = contact.tolist()
-        if not all(stance) and self._refresh_footholds:  # MPC ticks and lift-offs
-            remaining = (1.0 - np.asarray(swing_phase)) * swing_time
-            self.pf = raibert_footholds(s.base_pos, R, self.hips_b, s.base_lin_vel, v_des_w,
-                                        yaw_rate, stance_time, remaining, self.footstep)
-            self._pf_list = self.pf.tolist()
-        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R.tolist()
-        p, v = kin.foot_pos_w.tolist(), kin.foot_vel_w.tolist()
-        p0, pf = self._p0_list, self._pf_list
-        phase = swing_phase.tolist() if isinstance(swing_phase, np.ndarray) else swing_phase
-        (kp0, kp1, kp2), (kd0, kd1, kd2) = self._kp_list, self._kd_list
-        ks0, ks1, ks2 = self._kd_stance_list
-        T, h = float(swing_time), self.config.swing.height
-        if not all(stance) and not T > 0:
-            from invopt.errors import ConfigError
-
-            raise ConfigError(f"swing duration must be positive (s), found {T}; check the "
-                              "gait's stance duration", key="swing.duration")
-        out = []
-        for i in range(4):
-            vx, vy, vz = v[i]
-            b0 = vx * r00 + vy * r10 + vz * r20  # v in the body frame (v @ R)
-            b1 = vx * r01 + vy * r11 + vz * r21
-            b2 = vx * r02 + vy * r12 + vz * r22
-            if stance[i]:
-                w0, w1, w2 = -b0 * ks0, -b1 * ks1, -b2 * ks2
-                fx, fy, fz = forces[i]
-            else:
-                px, py, pz, ux, uy, uz = swing_point(p0[i], pf[i], phase[i], T, h)
-                ex, ey, ez = px - p[i][0], py - p[i][1], pz - p[i][2]
-                ux, uy, uz = ux - vx, uy - vy, uz - vz
-                w0 = (ex * r00 + ey * r10 + ez * r20) * kp0 + (ux * r00 + uy * r10 + uz * r20) * kd0
-                w1 = (ex * r01 + ey * r11 + ez * r21) * kp1 + (ux * r01 + uy * r11 + uz * r21) * kd1
-                w2 = (ex * r02 + ey * r12 + ez * r22) * kp2 + (ux * r02 + uy * r12 + uz * r22) * kd2
-                fx = fy = fz = 0.0
-            out.append((w0 * r00 + w1 * r01 + w2 * r02 - fx,  # R w - f
-                        w0 * r10 + w1 * r11 + w2 * r12 - fy,
-                        w0 * r20 + w1 * r21 + w2 * r22 - fz))
-        return out
-
-    def _leg_gravity(self, kin: Any) -> np.ndarray:
-        """Gravity torques of the leg joints, :math:`g(q)` at the leg rows (canonical order),
-        at the configuration of ``kin`` (:class:`~controllers.robots.kinematics.Kinematics`)."""
+                raise ConfigError(f"swing duration must be positive (s), found {T}; check "
+                                  "the gait's stance duration", key="swing.duration")
+            if self._refresh_footholds:
+                self._footholds(s, R, swing_phase, T, stance_time, v_des_w, yaw_rate)
         g = self._pin.computeGeneralizedGravity(self.robot.pin_model, self._pin_data, kin.q_pin)
-        return g[self._leg_v]
+        return self._leg_kernel(R, kin.foot_pos_w, kin.foot_vel_w, kin.J_leg_w,
+                                self.mpc.plan.forces[0], contact, np.asarray(swing_phase, float),
+                                self.p0, self.pf, T, self._swing_height, self._gains, g,
+                                self._leg_v, self.tau_max)
+
+    def _footholds(self, s: RobotState, R: np.ndarray, swing_phase: Any, swing_time: float,
+                   stance_time: float, v_des_w: np.ndarray, yaw_rate: float) -> None:
+        """Raibert footholds ``self.pf`` of the swing legs' remaining swing time."""
+        remaining = (1.0 - np.asarray(swing_phase)) * swing_time
+        self.pf = raibert_footholds(s.base_pos, R, self.hips_b, s.base_lin_vel, v_des_w,
+                                    yaw_rate, stance_time, remaining, self.footstep)
 
     _TICK_KEYS = ("ctrl.cmd.vx", "ctrl.cmd.vy", "ctrl.cmd.yaw_rate",
                   *(f"ctrl.contact_plan.{leg}" for leg in LEGS))

@@ -74,8 +74,8 @@ class StanceQP:
     columns : ndarray (n,) of int
         Index of each variable in the full force vector ``(N, 4, 3)`` flattened.
     A_qp, B_qp : ndarray
-        Condensed prediction matrices (full, 12 N columns; ``B_qp`` is ``None`` when built
-        with ``build_qp(..., full=False)``).
+        Condensed prediction matrices (full, 12 N columns; both ``None`` when built with
+        ``build_qp(..., full=False)``).
     x0, X_ref : ndarray (13,), (N, 12)
         Initial state and reference.
     horizon : int
@@ -88,7 +88,7 @@ class StanceQP:
     lb: np.ndarray
     ub: np.ndarray
     columns: np.ndarray
-    A_qp: np.ndarray
+    A_qp: np.ndarray | None
     B_qp: np.ndarray | None
     x0: np.ndarray
     X_ref: np.ndarray
@@ -151,21 +151,23 @@ def build_qp(
     alpha, mu, f_max : float
         Force weight, friction coefficient, normal-force limit (N).
     full : bool
-        Also form the full :math:`B_{qp}` (``StanceQP.B_qp``); ``False`` leaves it ``None``
-        (the controller's solves need its stance columns only).
+        Form the problem with NumPy and keep the full :math:`A_{qp}`, :math:`B_{qp}`
+        (``StanceQP.A_qp``, ``B_qp``); ``False``: the compiled build of
+        :func:`invopt.mpc_qp_kernel.stance_qp` (the controller's solves, which need the
+        stance columns only), ``A_qp`` and ``B_qp`` left ``None``.
     """
-    X_ref = np.asarray(X_ref, float)
-    x0 = np.asarray(x0, float)
+    X_ref = np.ascontiguousarray(X_ref, float)
+    x0 = np.ascontiguousarray(x0, float)
     N = X_ref.shape[0]
+    if not full:
+        return _build_compiled(x0, X_ref, contacts, mass, inertia_w, r, yaw, dt, weights,
+                               alpha, mu, f_max)
     A_qp, G, Q, P = condensed_srb_parts(mass, inertia_w, r, yaw, dt, N)
     key = np.asarray(contacts, bool).tobytes()
     cols = _stance_columns(key)
     sw = _sqrt_weights(np.asarray(weights, float).tobytes(), N)
-    if full:
-        B_qp = G.reshape(-1)[_toeplitz_index(N)]
-        B_c = B_qp[:, cols]
-    else:  # the stance columns only, by one gather from the blocks
-        B_qp, B_c = None, G.reshape(-1)[_stance_block_index(key, N)]
+    B_qp = G.reshape(-1)[_toeplitz_index(N)]
+    B_c = B_qp[:, cols]
     ref = np.zeros((N, N_STATE))
     ref[:, :12] = X_ref
     free = A_qp @ x0
@@ -176,6 +178,24 @@ def build_qp(
     g = 2.0 * B_c.T @ (sw * e)
     C, lb, ub = _constraints(n // 3, float(mu), float(f_max))
     qp = StanceQP(H, g, float(e @ e), C, lb, ub, cols, A_qp, B_qp, x0, X_ref, N)
+    qp._free, qp._B_c = free, B_c
+    return qp
+
+
+def _build_compiled(x0: np.ndarray, X_ref: np.ndarray, contacts: np.ndarray, mass: float,
+                    inertia_w: np.ndarray, r: np.ndarray, yaw: float, dt: float,
+                    weights: np.ndarray, alpha: float, mu: float, f_max: float) -> StanceQP:
+    """:func:`build_qp` with ``full=False``: cost and prediction by the compiled kernel."""
+    from invopt.mpc_qp_kernel import stance_qp
+
+    cols = _stance_columns(np.asarray(contacts, bool).tobytes())
+    sw = _sqrt_weights(np.asarray(weights, float).tobytes(), 1)
+    H, g, c, free, B_c = stance_qp(x0, X_ref, cols, float(mass),
+                                   np.ascontiguousarray(inertia_w, float),
+                                   np.ascontiguousarray(r, float), float(yaw), float(dt), sw,
+                                   float(alpha))
+    C, lb, ub = _constraints(cols.size // 3, float(mu), float(f_max))
+    qp = StanceQP(H, g, c, C, lb, ub, cols, None, None, x0, X_ref, X_ref.shape[0])
     qp._free, qp._B_c = free, B_c
     return qp
 
@@ -221,15 +241,6 @@ def _hessian_layout(contacts: bytes, N: int, dt: float
     for a in out:
         a.flags.writeable = False
     return out
-
-
-@functools.lru_cache(maxsize=1024)
-def _stance_block_index(contacts: bytes, N: int) -> np.ndarray:
-    """Flat index into the blocks ``G`` of :func:`invopt.srb.condensed_srb_parts` of the
-    stance columns of :math:`B_{qp}` (13 N, n); shared, never modified."""
-    index = np.ascontiguousarray(_toeplitz_index(N)[:, _stance_columns(contacts)])
-    index.flags.writeable = False
-    return index
 
 
 @functools.lru_cache(maxsize=4096)

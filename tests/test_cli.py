@@ -21,7 +21,7 @@ def test_help_is_fast_and_imports_nothing_heavy():
         "with contextlib.redirect_stdout(io.StringIO()):\n"
         "    try: cli.main(['--help'])\n"
         "    except SystemExit: pass\n"
-        "heavy = [m for m in ('cvxpy', 'mujoco', 'pinocchio', 'pandas', 'scipy')\n"
+        "heavy = [m for m in ('cvxpy', 'mujoco', 'pinocchio', 'pandas', 'scipy', 'numba')\n"
         "         if m in sys.modules]\n"
         "print(time.perf_counter() - t, heavy)"
     )

@@ -67,29 +67,27 @@ class PinocchioKinematics:
     The last result is cached on the state's values (the harness and the
     controller evaluate the same tick's state): treat its arrays as read-only.
 
-    Per evaluation: the state's arrays are packed into one buffer (the cache key), Pinocchio's
-    ``q`` is one gather from it and ``v`` a gather and one product for the rotations
-    :math:`R^T \\dot p`, :math:`R^T \\omega` (the values of :meth:`Robot.pin_q_v` to
-    round-off); then one forward pass (placements and velocities), the joint Jacobians at
-    it, the four foot placements and frame Jacobians, and the CoM and its velocity from the
-    same pass: about 20 Python-level calls per control tick.
+    Per evaluation: the state's arrays are packed into one buffer (the cache key), from which
+    one compiled call (:func:`~controllers.robots.kinematics_kernel.pin_q_v`) gathers
+    Pinocchio's ``q`` and ``v`` with the rotations :math:`R^T \\dot p`, :math:`R^T \\omega`
+    (the values of :meth:`Robot.pin_q_v` to round-off); then one forward pass (placements
+    and velocities), the joint Jacobians at it, the four foot placements and frame
+    Jacobians, the CoM and its velocity from the same pass, and one compiled call for the
+    foot velocities and leg Jacobian blocks: about 20 Python-level calls per control tick.
     """
 
     def __init__(self, robot: Robot) -> None:
         import pinocchio as pin
 
-        from controllers.robots.robot import quat_to_rot
+        from controllers.robots.kinematics_kernel import foot_terms, pin_q_v
 
         self._pin = pin
-        self._quat_to_rot = quat_to_rot
+        self._pin_q_v, self._foot_terms = pin_q_v, foot_terms  # compiled (Numba)
         self._model = robot.pin_model
         self._data = self._model.createData()
         self._frames = [self._model.getFrameId(f) for f in robot.spec.foot_frames]
-        nv, n = self._model.nv, len(robot.joint_names)
-        leg_v = robot.pin_v_idx.reshape(4, 3)
-        # J_leg[i, r, j] = J_full[i, r, leg_v[i, j]] as one gather from the flat J_full
-        self._leg_flat = (np.arange(4)[:, None, None] * 6 * nv  # (4, 6, nv) Jacobians
-                          + np.arange(3)[None, :, None] * nv + leg_v[:, None, :])
+        n = len(robot.joint_names)
+        self._leg_v = np.ascontiguousarray(robot.pin_v_idx, np.int64)  # leg i: [3 i, 3 i + 3)
         self._lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
         self._velocity_level = pin.KinematicLevel.VELOCITY
         self._buffer = np.empty(13 + 2 * n)  # pose, twist, q, dq (the cache key)
@@ -112,12 +110,8 @@ class PinocchioKinematics:
         return self._last
 
     def _evaluate(self, buf: np.ndarray) -> Kinematics:
-        # (indexing with an index array, not np.take: a fraction of its call overhead)
         pin, model, data, lwa, frames = self._pin, self._model, self._data, self._lwa, self._frames
-        q, v = buf[self._q_src], buf[self._v_src]
-        R = self._quat_to_rot(buf[3:7])
-        twist = v[0:6].reshape(2, 3)  # rows: world linear and angular velocity
-        twist[:] = twist @ R  # rows R^T p', R^T w: the base-frame twist
+        q, v, R = self._pin_q_v(buf, self._q_src, self._v_src)
         pin.forwardKinematics(model, data, q, v)  # one pass: placements and velocities
         pin.computeJointJacobians(model, data)  # at those placements
         jacobian, update = pin.getFrameJacobian, pin.updateFramePlacement
@@ -126,7 +120,6 @@ class PinocchioKinematics:
                        jacobian(model, data, f2, lwa), jacobian(model, data, f3, lwa)])
         pos = np.array([update(model, data, f0).translation, update(model, data, f1).translation,
                         update(model, data, f2).translation, update(model, data, f3).translation])
-        J_full = J6[:, :3]
         com = pin.centerOfMass(model, data, self._velocity_level, False)  # a new array
-        return Kinematics(pos, J_full @ v, J6.reshape(-1)[self._leg_flat], J_full, com,
-                          data.vcom[0].copy(), q, v, R)
+        vel, J_leg = self._foot_terms(J6, v, self._leg_v)
+        return Kinematics(pos, vel, J_leg, J6[:, :3], com, data.vcom[0].copy(), q, v, R)

@@ -187,7 +187,7 @@ def test_importing_the_evaluation_and_terrains_loads_no_simulator():
     import sys
 
     code = ("import sys, controllers.evaluation, controllers.sim.terrain; "
-            "print(sorted(m for m in ('mujoco', 'pinocchio', 'scipy', 'cvxpy') "
+            "print(sorted(m for m in ('mujoco', 'pinocchio', 'scipy', 'cvxpy', 'numba') "
             "if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"

@@ -92,7 +92,8 @@ def test_unknown_names_are_answered_with_the_valid_names():
 
 def test_registry_and_scenario_import_no_heavy_module():
     code = ("import sys, controllers.registry, controllers.scenario; "
-            "print(sorted(m for m in ('mujoco', 'pinocchio', 'cvxpy') if m in sys.modules))")
+            "print(sorted(m for m in ('mujoco', 'pinocchio', 'cvxpy', 'numba') "
+            "if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
 

@@ -84,7 +84,7 @@ def test_help_does_not_import_heavy_modules():
 
     code = (
         "import sys, cli; cli.build_parser(); "
-        "print(any(m in sys.modules for m in ('cvxpy', 'mujoco', 'pinocchio', 'scipy')))"
+        "print(any(m in sys.modules for m in ('cvxpy', 'mujoco', 'pinocchio', 'scipy', 'numba')))"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"

@@ -1,0 +1,149 @@
+"""The Numba kernels of the control tick equal independent NumPy formulations.
+
+Oracles: the array formulas of the stance and swing leg laws (with
+:func:`controllers.swing.swing_trajectory`), the NumPy build of the MPC's QP
+(``build_qp(full=True)``), :meth:`Robot.pin_q_v` and :func:`quat_to_rot` for the
+Pinocchio inputs, and NumPy products for the foot velocities and Jacobian blocks.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from controllers.leg_kernel import leg_torques
+from controllers.robots import quat_to_rot
+from controllers.robots.kinematics_kernel import foot_terms, pin_q_v
+from controllers.swing import swing_trajectory
+from invopt.errors import ConfigError
+from invopt.mpc_qp import build_qp
+from invopt.srb import world_inertia
+
+GAINS = np.array([[1200.0, 1100.0, 250.0], [12.0, 11.0, 10.0], [9.0, 8.0, 7.0]])
+
+
+def _rotation(rng):
+    q = rng.normal(size=4)
+    return quat_to_rot(q / np.linalg.norm(q))
+
+
+def _leg_inputs(rng, stance):
+    R = _rotation(rng)
+    p, v, f, p0, pf = (rng.normal(size=(4, 3)) for _ in range(5))
+    J = rng.normal(size=(4, 3, 3))
+    phase = rng.uniform(-0.1, 1.1, 4)  # outside [0, 1] too: clipped
+    g = rng.normal(size=18)
+    leg_v = rng.permutation(np.arange(6, 18))
+    tau_max = np.full(12, 30.0)  # some torques clip
+    return R, p, v, J, f, np.array(stance), phase, p0, pf, 0.13, 0.08, GAINS, g, leg_v, tau_max
+
+
+def _leg_torques_numpy(R, p, v, J, f, stance, phase, p0, pf, T, h, gains, g, leg_v, tau_max):
+    kp, kd, kd_st = gains
+    p_d, v_d = swing_trajectory(p0, pf, phase, T, h)
+    body = lambda x: x @ R  # noqa: E731  (rows R^T x)
+    swing = (kp * body(p_d - p) + kd * body(v_d - v)) @ R.T
+    stand = (-kd_st * body(v)) @ R.T - f
+    force = np.where(stance[:, None], stand, swing)
+    tau = np.einsum("irj,ir->ij", J, force).reshape(-1) + g[leg_v]
+    return np.clip(tau, -tau_max, tau_max), np.where(stance[:, None], f, 0.0)
+
+
+@pytest.mark.parametrize("pattern", range(16))
+def test_leg_kernel_equals_the_array_formulas(pattern):
+    rng = np.random.default_rng(pattern)
+    stance = [bool(pattern >> i & 1) for i in range(4)]
+    for _ in range(5):
+        args = _leg_inputs(rng, stance)
+        tau, grf = leg_torques(*args)
+        tau_ref, grf_ref = _leg_torques_numpy(*args)
+        np.testing.assert_allclose(tau, tau_ref, rtol=1e-12, atol=1e-10)
+        np.testing.assert_array_equal(grf, grf_ref)
+        assert np.any(np.abs(tau) == 30.0) or np.all(np.abs(tau_ref) < 30.0)
+
+
+def test_leg_kernel_passes_nan_through_the_clip():
+    rng = np.random.default_rng(0)
+    args = list(_leg_inputs(rng, [True, False, True, True]))
+    args[1] = args[1].copy()
+    args[1][1, 0] = np.nan  # the swing foot's position
+    tau, _ = leg_torques(*args)
+    assert np.isnan(tau[3:6]).all() and np.isfinite(np.delete(tau, [3, 4, 5])).all()
+
+
+def test_stack_refuses_a_swing_leg_without_swing_time(go2):
+    from controllers.stack import LocomotionController
+
+    c = LocomotionController(go2)
+    s = go2.standing_state()
+    kin = go2.kinematics(s)
+    contact = np.array([True, False, True, True])
+    with pytest.raises(ConfigError, match="swing duration must be positive"):
+        c._leg_torques(s, kin.base_rot, kin, contact, contact.tolist(), [0.0, 0.5, 0.0, 0.0],
+                       0.0, 0.13, np.zeros(3), 0.0)
+
+
+def _qp_args(rng, contacts):
+    N, yaw = contacts.shape[0], rng.uniform(-3.0, 3.0)
+    x0 = rng.normal(size=13)
+    x0[12] = -9.81
+    inertia_w = world_inertia(np.diag([0.11, 0.35, 0.38]), yaw)
+    return (x0, rng.normal(size=(N, 12)), contacts, 16.0, inertia_w,
+            rng.normal(scale=0.2, size=(4, 3)), yaw, 0.026, rng.uniform(0.1, 50.0, 12),
+            1e-5, 0.4, 200.0)
+
+
+def _assert_same_qp(a, b, rng):
+    assert b.A_qp is None and b.B_qp is None
+    np.testing.assert_array_equal(a.columns, b.columns)
+    u = rng.normal(size=a.n)
+    for x, y in ((a.H, b.H), (a.g, b.g), (a._free, b._free), (a._B_c, b._B_c),
+                 (a.predict(u), b.predict(u))):
+        scale = max(np.max(np.abs(x), initial=0.0), 1e-300)
+        np.testing.assert_allclose(y, x, rtol=0, atol=1e-13 * scale)
+    assert b.c == pytest.approx(a.c, rel=1e-13)
+    assert b.objective(u) == pytest.approx(a.objective(u), rel=1e-12)
+
+
+def test_compiled_qp_equals_the_numpy_build_on_50_problems():
+    rng = np.random.default_rng(7)
+    for _ in range(50):
+        args = _qp_args(rng, rng.random((10, 4)) < 0.6)
+        _assert_same_qp(build_qp(*args), build_qp(*args, full=False), rng)
+
+
+@pytest.mark.parametrize("stance", [True, False])
+def test_compiled_qp_with_all_or_no_feet_in_stance(stance):
+    rng = np.random.default_rng(int(stance))
+    args = _qp_args(rng, np.full((10, 4), stance))
+    a, b = build_qp(*args), build_qp(*args, full=False)
+    assert b.n == (120 if stance else 0)
+    _assert_same_qp(a, b, rng)
+
+
+def test_pinocchio_inputs_equal_pin_q_v(go2):
+    rng = np.random.default_rng(3)
+    kin = go2._kin
+    for _ in range(20):
+        s = go2.standing_state()
+        quat = rng.normal(size=4)
+        s.base_quat = quat / np.linalg.norm(quat)
+        s.base_lin_vel, s.base_ang_vel = rng.normal(size=3), rng.normal(size=3)
+        s.q, s.dq = go2.nominal_q + 0.2 * rng.normal(size=12), rng.normal(size=12)
+        buf = np.concatenate((s.base_pos, s.base_quat, s.base_lin_vel, s.base_ang_vel,
+                              s.q, s.dq))
+        q, v, R = pin_q_v(buf, kin._q_src, kin._v_src)
+        q_ref, v_ref = go2.pin_q_v(s)
+        np.testing.assert_array_equal(q, q_ref)
+        np.testing.assert_allclose(v, v_ref, rtol=0, atol=1e-14)
+        np.testing.assert_array_equal(R, quat_to_rot(s.base_quat))
+
+
+def test_foot_terms_equal_numpy_products():
+    rng = np.random.default_rng(4)
+    J6, v = rng.normal(size=(4, 6, 18)), rng.normal(size=18)
+    leg_v = rng.permutation(np.arange(6, 18))
+    vel, J_leg = foot_terms(J6, v, leg_v)
+    np.testing.assert_allclose(vel, J6[:, :3] @ v, rtol=1e-13, atol=1e-13)
+    np.testing.assert_array_equal(J_leg, np.stack(
+        [J6[i, :3][:, leg_v[3 * i : 3 * i + 3]] for i in range(4)]))
