@@ -36,8 +36,9 @@ from invopt.errors import ImportFormatError
 from invopt.importers.align import align, common_span
 from invopt.importers.assemble import Raw, build_log, embedded_meta
 from invopt.importers.mapping import ImportMapping
-from invopt.importers.robots import canonical_joints, quat_to_matrix, rpy_from_quat
+from invopt.importers.robots import canonical_joints, rpy_from_quat
 from invopt.log import Log, _atomic_write
+from invopt.models import quat_to_rot
 
 __all__ = [
     "META_CHANNEL",
@@ -259,7 +260,7 @@ def write_lcm(log: Log, path: str | Path, wbc: bool = True, t0_us: int = 0) -> P
             f"LCM export needs 12 joints (leg_control_data_lcmt), the log has "
             f"{len(log.meta.joint_names)}; export another format"
         )
-    rot = quat_to_matrix(log.field("base_quat"))
+    rot = quat_to_rot(log.field("base_quat"))
     body = lambda v: np.einsum("nji,nj->ni", rot, v)  # noqa: E731  R^T v
     rel = log.field("foot_pos") - log.field("base_pos")[:, None, :]
     records = {

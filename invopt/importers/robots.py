@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from invopt.errors import ImportFormatError
+from invopt.models import quat_to_rot
 
 __all__ = [
     "FEET",
@@ -35,7 +36,6 @@ __all__ = [
     "foot_positions",
     "match_joints",
     "quat_from_rpy",
-    "quat_to_matrix",
     "rpy_from_quat",
     "urdf_path",
 ]
@@ -150,20 +150,7 @@ def foot_positions(
         pin.framesForwardKinematics(model, data, qpin)
         for i, fid in enumerate(frames):
             local[k, i] = data.oMf[fid].translation
-    return base_pos[:, None, :] + np.einsum("nij,nfj->nfi", quat_to_matrix(base_quat_wxyz), local)
-
-
-def quat_to_matrix(quat_wxyz: np.ndarray) -> np.ndarray:
-    """Rotation matrices ``(N, 3, 3)`` of unit quaternions ``(N, 4)`` (w, x, y, z)."""
-    w, x, y, z = (quat_wxyz[:, i] for i in range(4))
-    return np.stack(
-        [
-            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
-            np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
-            np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
-        ],
-        axis=1,
-    )
+    return base_pos[:, None, :] + np.einsum("nij,nfj->nfi", quat_to_rot(base_quat_wxyz), local)
 
 
 def rpy_from_quat(quat_wxyz: np.ndarray) -> np.ndarray:

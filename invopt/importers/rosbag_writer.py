@@ -26,10 +26,10 @@ import numpy as np
 from invopt.errors import ImportFormatError
 from invopt.importers.assemble import embedded_meta
 from invopt.importers.mapping import RosTopics
-from invopt.importers.robots import URDF_LEGS, quat_from_rpy, quat_to_matrix
+from invopt.importers.robots import URDF_LEGS, quat_from_rpy
 from invopt.importers.rosbag import META_TOPIC, MSGTYPES, typestore
 from invopt.log import Log
-from invopt.models import MPC_STATE_NAMES, REF_PREFIX
+from invopt.models import MPC_STATE_NAMES, REF_PREFIX, quat_to_rot
 
 __all__ = ["DEFAULT_CONTACT", "DEFAULT_REFERENCE", "DEFAULT_WRENCH", "STORAGES", "write_rosbag"]
 
@@ -131,7 +131,7 @@ class _Messages:
 
     def __init__(self, log: Log, store, ros1: bool, force_scale: float) -> None:
         self.log, self.t, self.ros1, self.scale = log, store.types, ros1, force_scale
-        rot = quat_to_matrix(log.field("base_quat"))
+        rot = quat_to_rot(log.field("base_quat"))
         self.v_b = np.einsum("nji,nj->ni", rot, log.field("base_lin_vel"))
         self.w_b = np.einsum("nji,nj->ni", rot, log.field("base_ang_vel"))
         self.f = {k: log.field(k) for k in ("q", "dq", "tau", "base_pos", "base_quat", "grf")}

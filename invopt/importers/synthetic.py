@@ -139,7 +139,8 @@ def feet_inverse_kinematics(
     import pinocchio as pin
 
     from invopt.errors import ImportFormatError
-    from invopt.importers.robots import URDF_LEGS, quat_to_matrix, urdf_path
+    from invopt.importers.robots import URDF_LEGS, urdf_path
+    from invopt.models import quat_to_rot
 
     model = pin.buildModelFromUrdf(str(urdf_path(robot)))
     data = model.createData()
@@ -147,7 +148,7 @@ def feet_inverse_kinematics(
     cols = np.array([model.joints[model.getJointId(n)].idx_q for n in names])
     vcols = np.array([model.joints[model.getJointId(n)].idx_v for n in names])
     frames = [model.getFrameId(f"{leg}_foot") for leg in URDF_LEGS]
-    local = np.einsum("nji,nfj->nfi", quat_to_matrix(base_quat_wxyz), feet_w - base_pos[:, None])
+    local = np.einsum("nji,nfj->nfi", quat_to_rot(base_quat_wxyz), feet_w - base_pos[:, None])
     out = np.empty((len(feet_w), 12))
     qpin = pin.neutral(model)
     qpin[cols] = q0

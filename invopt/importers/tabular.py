@@ -22,8 +22,9 @@ import numpy as np
 from invopt.errors import ImportFormatError
 from invopt.importers.assemble import Raw, build_log, embedded_meta
 from invopt.importers.mapping import FieldSpec, ImportMapping
-from invopt.importers.robots import FEET, quat_to_matrix
+from invopt.importers.robots import FEET
 from invopt.log import EXTRA_PREFIXES, FIELDS, Log, _atomic_write
+from invopt.models import quat_to_rot
 
 __all__ = ["column_names", "read_tabular", "write_tabular"]
 
@@ -198,7 +199,7 @@ def write_tabular(
     path, mapping = Path(path), mapping or ImportMapping()
     inverse = {v: k for k, v in mapping.rename.items()}
     joints = [inverse.get(j, j) for j in log.meta.joint_names]
-    rot = quat_to_matrix(log.field("base_quat"))
+    rot = quat_to_rot(log.field("base_quat"))
     data: dict[str, np.ndarray] = {}
     for field, (spec, _, feet) in _specs(mapping).items():
         if not log.has(field):

@@ -336,10 +336,10 @@ def test_foreign_d4rl_layout_through_a_mapping(trot, tmp_path):
     degrees, joint names from the mapping, no time dataset (dt)."""
     import h5py
 
-    from invopt.importers.robots import quat_to_matrix
+    from invopt.models import quat_to_rot
 
     n = len(trot)
-    rot = quat_to_matrix(trot.field("base_quat"))
+    rot = quat_to_rot(trot.field("base_quat"))
     v_body = np.einsum("nji,nj->ni", rot, trot.field("base_lin_vel"))
     obs = np.hstack([np.degrees(trot.field("q")), trot.field("dq"), trot.field("base_pos"),
                      trot.field("base_quat")[:, [1, 2, 3, 0]], v_body,
