@@ -1,0 +1,14 @@
+"""Forward solvers beyond the LQ oracles of :mod:`invopt.lqr`.
+
+* :class:`HJBPolicyIteration` (:mod:`invopt.forward.hjb`): policy iteration on the
+  discounted HJB PDE by collocation with a polynomial value function.
+* :func:`apex_map`, :func:`transition_table`, :func:`value_iteration`
+  (:mod:`invopt.forward.slip`): value iteration on the apex return map of a planar
+  spring-loaded inverted pendulum runner.
+
+Only numpy is imported here; scipy loads inside the functions that need it.
+"""
+
+from invopt.forward.hjb import ControlAffineSystem, HJBPolicyIteration, PolynomialFeatures
+
+__all__ = ["ControlAffineSystem", "HJBPolicyIteration", "PolynomialFeatures"]
