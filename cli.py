@@ -235,6 +235,8 @@ def _add_score(sub: argparse._SubParsersAction) -> None:
                    help="evaluation size: standard (8 pushes, 2 noise levels, 4 terrains, 4 s "
                    "trials), short (2 pushes, 1 noise level, flat and slope, 2.5 s), none")
     p.add_argument("--workers", type=int, default=1, help="processes for the evaluation trials")
+    p.add_argument("--dask", default=None, metavar="ADDRESS",
+                   help="run the evaluation trials on the Dask scheduler at ADDRESS")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
     p.set_defaults(run=_run_score)
 
@@ -243,7 +245,7 @@ def _run_score(args: argparse.Namespace) -> int:
     from controllers.scoring import score_controller, score_log, settings_for
     from reports.console import render_console
 
-    settings = settings_for(args.trials, args.workers)
+    settings = settings_for(args.trials, args.workers, args.dask)
     if args.log is not None:
         given = [f for f in ("duration", "config", "gait", "vx", "vy", "yaw_rate", "terrain")
                  if getattr(args, f) is not None]
@@ -262,6 +264,62 @@ def _run_score(args: argparse.Namespace) -> int:
     print(render_console(result.data), end="")
     for path in result.paths.values():
         print(f"written {path}")
+    return 0
+
+
+def _add_sweep(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "sweep",
+        help="run a controller over a grid of commands, terrains, seeds and config values",
+        description="Run a controller's standard scenario at every point of a grid (the "
+        "Cartesian product of the lists given) and write one table row per point: "
+        "survival, tracking errors, speed and, with --fit, the fitted weights. Runs in this "
+        "process by default, on a local process pool with --workers N, or on a Dask cluster "
+        "with --dask ADDRESS.",
+    )
+    p.add_argument("--controller", required=True, help="controller name (see `invopt config list`)")
+    p.add_argument("--robot", default="go2", help=ROBOT_HELP)
+    p.add_argument("--gait", default=None, metavar="G1,G2", help="gait names")
+    p.add_argument("--vx", default=None, metavar="V1,V2", help="forward velocities, m/s")
+    p.add_argument("--vy", default=None, metavar="V1,V2", help="lateral velocities, m/s")
+    p.add_argument("--yaw-rate", default=None, metavar="W1,W2", help="yaw rates, rad/s")
+    p.add_argument("--terrain", default=None, metavar="T1,T2", help="flat, slope, stairs, rough")
+    p.add_argument("--seed", default="0", metavar="S1,S2", help="seeds (default 0)")
+    p.add_argument("--duration", type=float, default=None, help="seconds (default: the scenario's)")
+    p.add_argument("--config", default=None, metavar="FILE.toml", help="config overrides")
+    p.add_argument("--grid", action="append", default=[], metavar="'KEY=[v1, v2]'",
+                   help="a config key and a TOML array of its values (repeatable)")
+    p.add_argument("--fit", choices=("none", "srb", "mpc"), default="none",
+                   help="fit each log: srb (reward class) or mpc (inverse KKT)")
+    p.add_argument("--workers", type=int, default=1, help="local processes (default 1)")
+    p.add_argument("--dask", default=None, metavar="ADDRESS",
+                   help="run on the Dask scheduler at ADDRESS (tcp://host:port)")
+    p.add_argument("--logs", default=None, metavar="DIR", help="also write each point's log")
+    p.add_argument("--out", required=True, metavar="TABLE.parquet", help=".parquet or .csv")
+    p.set_defaults(run=_run_sweep)
+
+
+def _run_sweep(args: argparse.Namespace) -> int:
+    from controllers import sweep
+    from invopt.parallel import make_executor
+
+    sweep.check_table_path(args.out)
+    executor = make_executor(args.workers, args.dask)
+    grid = sweep.parse_grid(args.grid)
+    points = sweep.sweep_points(
+        args.controller, args.robot, gaits=sweep.parse_values(args.gait, str, "--gait"),
+        vx=sweep.parse_values(args.vx, float, "--vx"),
+        vy=sweep.parse_values(args.vy, float, "--vy"),
+        yaw_rate=sweep.parse_values(args.yaw_rate, float, "--yaw-rate"),
+        terrains=sweep.parse_values(args.terrain, str, "--terrain"),
+        seeds=sweep.parse_values(args.seed, int, "--seed"), duration=args.duration,
+        config_path=args.config, grid=grid, fit=args.fit, logs=args.logs)
+    print(f"sweep: {len(points)} points on {type(executor).__name__}", file=sys.stderr)
+    rows = sweep.run_sweep(points, executor, progress=lambda done, total: print(
+        f"[{done}/{total}] points done", file=sys.stderr, flush=True))
+    path = sweep.write_table(rows, args.out)
+    print("\n".join(sweep.summary_lines(rows, list(grid))))
+    print(f"table written to {path}")
     return 0
 
 
@@ -300,6 +358,7 @@ COMMANDS: tuple[Callable[[argparse._SubParsersAction], None], ...] = (
     _add_import,
     _add_fit,
     _add_score,
+    _add_sweep,
     _add_report,
 )
 

@@ -20,8 +20,8 @@ three. :func:`evaluate_stability` and :func:`evaluate_adaptability` return froze
 results with per-trial records, aggregates and a ``how`` text for the scorecard.
 
 Trials are independent and seeded from ``EvaluationConfig.seed`` before any is
-run, so a :class:`ProcessExecutor` (``concurrent.futures``, 2 workers) gives the
-records of the :class:`SequentialExecutor` (wall times aside).
+run, so any executor of :mod:`invopt.parallel` (in this process, a local process pool, or
+Dask) gives the records of the sequential one (wall times aside).
 """
 
 from __future__ import annotations
@@ -30,13 +30,14 @@ import dataclasses
 import math
 import time
 from collections.abc import Callable, Iterable, Mapping
-from typing import Any, Literal, Protocol
+from typing import Any, Literal
 
 import numpy as np
 
 from controllers.registry import get_entry
 from controllers.sim.config import Push, SensorNoise, SimConfig
 from invopt.errors import ConfigError
+from invopt.parallel import Executor, ProcessExecutor, SequentialExecutor, make_executor
 
 __all__ = [
     "STANDARD_COMMAND",
@@ -216,49 +217,6 @@ class AdaptabilityResult:
     overall: Aggregate
     how: str
     wall_time: float
-
-
-class Executor(Protocol):
-    """Runs ``fn`` over ``items`` and returns the results in order."""
-
-    def map(self, fn: Callable[[Any], Any], items: Iterable[Any]) -> list[Any]: ...
-
-
-class SequentialExecutor:
-    """In this process, one after the other: ``[fn(item) for item in items]``."""
-
-    def map(self, fn: Callable[[Any], Any], items: Iterable[Any]) -> list[Any]:
-        return [fn(item) for item in items]
-
-
-class ProcessExecutor:
-    """A local :class:`concurrent.futures.ProcessPoolExecutor` (``max_workers`` processes).
-
-    Workers are spawned (not forked), so a script using it needs the usual
-    ``if __name__ == "__main__":`` guard.
-    """
-
-    def __init__(self, max_workers: int = 2) -> None:
-        if max_workers < 1:
-            raise ConfigError(f"executor: expected max_workers >= 1, found {max_workers!r}",
-                              key="max_workers")
-        self.max_workers = max_workers
-
-    def map(self, fn: Callable[[Any], Any], items: Iterable[Any]) -> list[Any]:
-        """Results of ``fn`` over ``items`` from the pool, in order."""
-        import multiprocessing
-        from concurrent.futures import ProcessPoolExecutor
-
-        # spawn: fresh workers that rebuild the MuJoCo and Pinocchio models from the pickled
-        # robot spec, rather than forking a process with those libraries' state.
-        context = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=self.max_workers, mp_context=context) as pool:
-            return list(pool.map(fn, items))
-
-
-def make_executor(workers: int = 1) -> Executor:
-    """Sequential for ``workers == 1``, else a :class:`ProcessExecutor` of that size."""
-    return SequentialExecutor() if workers == 1 else ProcessExecutor(workers)
 
 
 def push_set(config: EvaluationConfig) -> tuple[Push, ...]:

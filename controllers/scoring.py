@@ -76,6 +76,9 @@ class ScoreSettings:
         Discount time constant of the fit, s.
     workers : int
         Processes for the evaluation trials (1: sequential).
+    dask : str or None
+        A Dask scheduler address: run the evaluation trials on that cluster instead
+        (:mod:`invopt.parallel`).
     """
 
     evaluation: EvaluationConfig = dataclasses.field(default_factory=EvaluationConfig)
@@ -85,6 +88,7 @@ class ScoreSettings:
     structure: str = "diagonal"
     tau: str | float = "auto"
     workers: int = 1
+    dask: str | None = None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -113,7 +117,8 @@ class _Run:
     timings: dict[str, float] = dataclasses.field(default_factory=dict)
 
 
-def settings_for(trials: str = "standard", workers: int = 1) -> ScoreSettings:
+def settings_for(trials: str = "standard", workers: int = 1,
+                 dask: str | None = None) -> ScoreSettings:
     """Settings of the CLI's ``--trials`` (``standard``, ``short`` or ``none``).
 
     Raises
@@ -123,12 +128,15 @@ def settings_for(trials: str = "standard", workers: int = 1) -> ScoreSettings:
     """
     if workers < 1:
         raise ConfigError(f"--workers: expected >= 1, found {workers}", key="workers")
+    from invopt.parallel import make_executor
+
+    make_executor(workers, dask)  # refuses --workers N with --dask before anything runs
     if trials == "standard":
-        return ScoreSettings(workers=workers)
+        return ScoreSettings(workers=workers, dask=dask)
     if trials == "short":
-        return ScoreSettings(evaluation=SHORT_EVALUATION, workers=workers)
+        return ScoreSettings(evaluation=SHORT_EVALUATION, workers=workers, dask=dask)
     if trials == "none":
-        return ScoreSettings(evaluate=False, workers=workers)
+        return ScoreSettings(evaluate=False, workers=workers, dask=dask)
     raise ConfigError(f"trials: expected 'standard', 'short' or 'none', found {trials!r}",
                       key="trials")
 
@@ -265,7 +273,8 @@ def _score(run: _Run, out: Path, settings: ScoreSettings, progress: Progress) ->
 
 
 def _evaluate(run: _Run, settings: ScoreSettings, progress: Progress) -> dict[str, Any]:
-    from controllers.evaluation import evaluate_adaptability, evaluate_stability, make_executor
+    from controllers.evaluation import evaluate_adaptability, evaluate_stability
+    from invopt.parallel import make_executor
 
     if run.controller is None:
         progress(2, f"stability not measured: log only ({run.resim_reason})")
@@ -275,7 +284,7 @@ def _evaluate(run: _Run, settings: ScoreSettings, progress: Progress) -> dict[st
         progress(2, "stability skipped (evaluate = false)")
         progress(3, "adaptability skipped (evaluate = false)")
         return {"reason": "not measured: the evaluation was switched off for this run"}
-    executor = make_executor(settings.workers)
+    executor = make_executor(settings.workers, settings.dask)
     progress(2, f"evaluating stability ({settings.evaluation.pushes} pushes, "
                 f"{len(settings.evaluation.noise_levels)} noise levels) ...")
     start = time.perf_counter()

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 __all__ = [
     "ConfigError",
+    "ExecutorError",
     "ImportFormatError",
     "InfeasibleFitError",
     "InvoptError",
@@ -76,3 +77,7 @@ class InfeasibleFitError(InvoptError, RuntimeError):
 
 class ImportFormatError(InvoptError, ValueError):
     """A foreign log file could not be imported (names the file, the fault and the fix)."""
+
+
+class ExecutorError(InvoptError, RuntimeError):
+    """Jobs could not be dispatched (a missing optional dependency, an unreachable cluster)."""

@@ -57,6 +57,9 @@ def test_score_errors(tmp_path, capsys):
     assert main(["score", "--controller", "mpc", "--workers", "0",
                  "--out", str(tmp_path)]) == 2
     assert "--workers: expected >= 1" in capsys.readouterr().err
+    assert main(["score", "--controller", "mpc", "--workers", "2", "--dask",
+                 "tcp://127.0.0.1:8786", "--out", str(tmp_path)]) == 2
+    assert "the cluster's workers run the jobs; drop --workers" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         main(["score", "--controller", "mpc", "--log", "x.parquet", "--out", str(tmp_path)])
     assert "not allowed with argument" in capsys.readouterr().err

@@ -13,7 +13,8 @@ so a force :math:`f` at the foot (world frame) maps to the leg's joint torques
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, NamedTuple
+import threading
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
@@ -61,11 +62,24 @@ class Kinematics(NamedTuple):
     base_rot: np.ndarray
 
 
+class _Workspace:
+    """One thread's Pinocchio data, state buffer and last result."""
+
+    __slots__ = ("buffer", "data", "key", "last")
+
+    def __init__(self, data: Any, buffer: np.ndarray) -> None:
+        self.data, self.buffer = data, buffer
+        self.key: bytes = b""
+        self.last: Kinematics | None = None
+
+
 class PinocchioKinematics:
     """Callable ``state -> Kinematics`` bound to a robot's Pinocchio model.
 
     The last result is cached on the state's values (the harness and the
-    controller evaluate the same tick's state): treat its arrays as read-only.
+    controller evaluate the same tick's state): treat its arrays as read-only. The
+    Pinocchio data, the buffer and the cache are per thread (a robot is shared by the runs
+    of a process, which a threaded executor runs side by side).
 
     Per evaluation: the state's arrays are packed into one buffer (the cache key), from which
     one compiled call (:func:`~controllers.robots.kinematics_kernel.pin_q_v`) gathers
@@ -84,33 +98,35 @@ class PinocchioKinematics:
         self._pin = pin
         self._pin_q_v, self._foot_terms = pin_q_v, foot_terms  # compiled (Numba)
         self._model = robot.pin_model
-        self._data = self._model.createData()
+        self._local = threading.local()  # per thread: _Workspace
         self._frames = [self._model.getFrameId(f) for f in robot.spec.foot_frames]
         n = len(robot.joint_names)
         self._leg_v = np.ascontiguousarray(robot.pin_v_idx, np.int64)  # leg i: [3 i, 3 i + 3)
         self._lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
         self._velocity_level = pin.KinematicLevel.VELOCITY
-        self._buffer = np.empty(13 + 2 * n)  # pose, twist, q, dq (the cache key)
+        self._size = 13 + 2 * n  # the buffer: pose, twist, q, dq (the cache key)
         # Pinocchio q = (p, quat xyz, quat w, q in Pinocchio's joint order) gathered from it
         q_order, v_order = robot._pin_order
         self._q_src = np.concatenate(([0, 1, 2, 4, 5, 6, 3], 13 + q_order))
         self._v_src = np.concatenate((np.arange(7, 13), 13 + n + v_order))
-        self._key = b""
-        self._last: Kinematics | None = None
 
     def __call__(self, state: RobotState) -> Kinematics:
         """Evaluate all quantities at ``state`` (cached when the state repeats)."""
-        buf = self._buffer
+        try:
+            ws = self._local.ws
+        except AttributeError:
+            ws = self._local.ws = _Workspace(self._model.createData(), np.empty(self._size))
+        buf = ws.buffer
         np.concatenate((state.base_pos, state.base_quat, state.base_lin_vel,
                         state.base_ang_vel, state.q, state.dq), out=buf)
         key = buf.tobytes()  # the exact values (bit patterns)
-        if self._last is None or key != self._key:
-            self._last = self._evaluate(buf)
-            self._key = key
-        return self._last
+        if ws.last is None or key != ws.key:
+            ws.last = self._evaluate(buf, ws.data)
+            ws.key = key
+        return ws.last
 
-    def _evaluate(self, buf: np.ndarray) -> Kinematics:
-        pin, model, data, lwa, frames = self._pin, self._model, self._data, self._lwa, self._frames
+    def _evaluate(self, buf: np.ndarray, data: Any) -> Kinematics:
+        pin, model, lwa, frames = self._pin, self._model, self._lwa, self._frames
         q, v, R = self._pin_q_v(buf, self._q_src, self._v_src)
         pin.forwardKinematics(model, data, q, v)  # one pass: placements and velocities
         pin.computeJointJacobians(model, data)  # at those placements

@@ -26,6 +26,7 @@ from controllers.registry import default_config, make_controller
 from controllers.sim import SimConfig, run
 from controllers.sim.terrain import make_terrain
 from invopt.errors import ConfigError, UnknownNameError
+from invopt.parallel import DaskExecutor
 
 TINY = EvaluationConfig(duration=1.2, settle=0.4, pushes=2, push_time=(0.5, 0.7),
                         noise_levels=(2.0,), terrains=("flat", "slope"), seed=3)
@@ -132,6 +133,14 @@ def test_pooled_trials_equal_sequential_ones(go2):
     seq = evaluate_stability("impedance", go2, evaluation=ev, executor=SequentialExecutor())
     pool = evaluate_stability("impedance", go2, evaluation=ev, executor=ProcessExecutor(2))
     assert _strip(seq.trials) == _strip(pool.trials)
+    import distributed
+
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False,
+                                  protocol="tcp", host="127.0.0.1",
+                                  dashboard_address=None) as cluster:
+        dask = evaluate_stability("impedance", go2, evaluation=ev,
+                                  executor=DaskExecutor(cluster.scheduler_address))
+    assert _strip(seq.trials) == _strip(dask.trials)
     noisy = seq.trials[-1]
     assert noisy.kind == "noise" and noisy.vel_err_mean > 0
     again = evaluate_stability("impedance", go2, evaluation=dataclasses.replace(ev, seed=4))

@@ -237,3 +237,20 @@ def test_missing_urdf_is_reported():
     spec = RobotSpec("x", "nowhere/x.urdf", (0, 0, 0), (0, 0, 0), (1, 1, 1), (0, 0, 0), 0.02)
     with pytest.raises(InvoptError, match="URDF of robot 'x' not found"):
         read_urdf(spec)
+
+
+def test_kinematics_of_a_shared_robot_are_thread_safe(go2):
+    """Threads evaluating different states on one robot (as a threaded executor's runs do)
+    get each state's own kinematics."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    rng = np.random.default_rng(11)
+    states = [_random_state(go2, rng) for _ in range(8)]
+    expected = [go2.kinematics(s).foot_pos_w.copy() for s in states]
+
+    def run(i: int) -> bool:
+        return all(np.array_equal(go2.kinematics(states[(i + k) % 8]).foot_pos_w,
+                                  expected[(i + k) % 8]) for k in range(400))
+
+    with ThreadPoolExecutor(4) as pool:
+        assert all(pool.map(run, range(4)))
