@@ -76,39 +76,36 @@ class PolynomialFeatures:
                 key="degree",
             )
         self.n_states, self.degree, self.min_degree = int(n_states), int(degree), int(min_degree)
-        rows = []
-        for d in range(min_degree, degree + 1):
-            for combo in itertools.combinations_with_replacement(range(n_states), d):
-                rows.append(np.bincount(combo, minlength=n_states))
-        self.exponents_ = np.array(rows, dtype=int)
+        combos = [c for d in range(min_degree, degree + 1)
+                  for c in itertools.combinations_with_replacement(range(n_states), d)]
+        self.exponents_ = np.array([np.bincount(c, minlength=n_states) for c in combos])
+        # variable indices of each monomial, padded with index n (a column of ones)
+        self._combos = np.array([c + (n_states,) * (degree - len(c)) for c in combos])
 
     @property
     def n_features(self) -> int:
         """Number of monomials ``p``."""
         return len(self.exponents_)
 
-    def _powers(self, X: Array) -> Array:
+    def _factors(self, X: Array) -> Array:
         X = np.asarray(X, dtype=float)
         if X.ndim != 2 or X.shape[1] != self.n_states:
             raise ShapeError(f"expected (N, {self.n_states}), found {X.shape} for the states X")
-        return X[:, :, None] ** np.arange(self.degree + 1)  # (N, n, d + 1)
+        Xp = np.concatenate([X, np.ones((len(X), 1))], axis=1)
+        return Xp[:, self._combos]  # (N, p, degree): the factors of each monomial
 
     def transform(self, X: Array) -> Array:
         """Features :math:`\\phi(X)`, shape (N, p), of states ``X`` (N, n)."""
-        pw = self._powers(X)
-        cols = np.arange(self.n_states)
-        return np.prod(pw[:, cols, self.exponents_], axis=-1)
+        return self._factors(X).prod(axis=2)
 
     def gradient(self, X: Array) -> Array:
         """Jacobian :math:`\\partial \\phi / \\partial x`, shape (N, p, n)."""
-        pw = self._powers(X)
-        cols = np.arange(self.n_states)
-        out = np.empty((len(pw), self.n_features, self.n_states))
-        for i in range(self.n_states):
-            E = self.exponents_.copy()
-            E[:, i] = np.maximum(E[:, i] - 1, 0)
-            out[:, :, i] = self.exponents_[:, i] * np.prod(pw[:, cols, E], axis=-1)
-        return out
+        F = self._factors(X)
+        p = np.arange(self.n_features)
+        out = np.zeros((len(F), self.n_features, self.n_states + 1))
+        for k in range(self.degree):  # product rule over the factors of each monomial
+            out[:, p, self._combos[:, k]] += np.delete(F, k, axis=2).prod(axis=2)
+        return out[:, :, : self.n_states]
 
     def quadratic_part(self, theta: Array) -> Array:
         """Symmetric P (n, n) whose :math:`x^T P x` is the degree-2 part of :math:`V`."""
@@ -285,8 +282,9 @@ class HJBPolicyIteration:
         self._fitted()
         return self._improve(self.theta_, np.asarray(X, dtype=float))
 
-    def _improve(self, theta: Array, X: Array) -> Array:
-        G = np.einsum("npi,p->ni", self.features_.gradient(X), theta)
+    def _improve(self, theta: Array, X: Array, dPhi: Array | None = None) -> Array:
+        dPhi = self.features_.gradient(X) if dPhi is None else dPhi
+        G = np.einsum("npi,p->ni", dPhi, theta)
         BtG = np.einsum("nim,ni->nm", np.asarray(self._system.B(X)), G)
         return -0.5 * np.linalg.solve(self._system.H_F, BtG.T).T
 
@@ -381,7 +379,7 @@ class HJBPolicyIteration:
                 if change <= self.tol:
                     break
             theta_old = theta
-            F = self._improve(theta, X)
+            F = self._improve(theta, X, dPhi)
         else:
             raise InfeasibleFitError(
                 f"policy iteration did not converge in {self.max_iter} iterations (last relative "
