@@ -310,7 +310,8 @@ def transition_table(heights: np.ndarray, alphas: np.ndarray, energy: float,
     ShapeError
         If the grids are not increasing 1-D arrays of at least two points.
     ConfigError
-        If the energy is too low for the largest height.
+        If the energy is too low for the largest height, a height is not positive or an
+        angle is outside (0, pi/2).
     UnknownNameError
         On an unknown ``method``.
     """
@@ -322,6 +323,10 @@ def transition_table(heights: np.ndarray, alphas: np.ndarray, energy: float,
         if grid.ndim != 1 or len(grid) < 2 or np.any(np.diff(grid) <= 0):
             raise ShapeError(f"expected an increasing 1-D grid of >= 2 points, found shape "
                              f"{grid.shape} for {name}; use np.linspace")
+    if not (heights[0] > 0 and alphas[0] > 0 and alphas[-1] < np.pi / 2):
+        raise ConfigError(f"expected heights > 0 m and angles in (0, pi/2) rad, found heights "
+                          f"from {heights[0]:.4g} m, angles {alphas[0]:.4g}..{alphas[-1]:.4g} "
+                          "rad; convert degrees with np.radians", key="alphas")
     t0 = time.perf_counter()
     speeds = p.apex_speed(heights, energy)
     if method == "batch":

@@ -128,6 +128,8 @@ def test_configuration_errors(solved):
         apex_map((1.0, 5.0), 68.0)
     with pytest.raises(ConfigError, match="positive apex height and forward speed"):
         apex_map((1.0, -5.0), 0.4)
+    with pytest.raises(ConfigError, match=r"angles in \(0, pi/2\) rad"):
+        transition_table(np.array([0.9, 1.0]), np.array([20.0, 25.0]), E)
     with pytest.raises(ConfigError, match="too low for apex height"):
         P.apex_speed(3.0, E)
     with pytest.raises(ConfigError, match=r"gamma in \(0, 1\)"):
