@@ -45,6 +45,7 @@ from controllers.convex_mpc import (
 )
 from controllers.footstep import FootstepConfig, raibert_footholds
 from controllers.gait import GaitConfig, make_gait
+from controllers.ground import GroundConfig, GroundPlane
 from controllers.leg_utility import LegUtilityConfig, UtilityScheduler, leg_utility
 from controllers.swing import SwingConfig
 from invopt.srb import GRAVITY, inv3, rpy_from_quat
@@ -78,8 +79,9 @@ class LocomotionConfig(MPCConfig):
         The MPC's :math:`\\omega` in :math:`x_0`: the base's (MIT) or the whole body's,
         :math:`I_w^{-1} L_G` (default: the Go2's legs are half its mass, and their motion
         shakes the base's angular velocity).
-    gait, footstep, swing, leg_utility, command
-        Sub-configurations (TOML tables).
+    gait, footstep, swing, leg_utility, command, ground
+        Sub-configurations (TOML tables); ``ground``: the ground-plane estimate of
+        :mod:`controllers.ground` (height, footholds and body attitude on slopes and steps).
     """
 
     control_hz: float = 500.0
@@ -93,6 +95,7 @@ class LocomotionConfig(MPCConfig):
     swing: SwingConfig = dataclasses.field(default_factory=SwingConfig)
     leg_utility: LegUtilityConfig = dataclasses.field(default_factory=LegUtilityConfig)
     command: CommandConfig = dataclasses.field(default_factory=CommandConfig)
+    ground: GroundConfig = dataclasses.field(default_factory=GroundConfig)
 
     @classmethod
     def for_robot(cls, robot: Any) -> LocomotionConfig:
@@ -160,6 +163,7 @@ class LocomotionController:
         self._inertia_body_inv = inv3(robot.inertia_body).tolist()
         self.gait = make_gait(c.gait)
         self.utility = UtilityScheduler(c.leg_utility)
+        self.ground = GroundPlane(c.ground, robot.foot_radius)
         rest = robot.standing_state()
         self.hips_b = robot.foot_positions(rest) - rest.base_pos
         self.hips_b[:, 2] = 0.0
@@ -225,8 +229,11 @@ class LocomotionController:
         self.yaw = self.yaw_des = float(rpy_from_quat(state.base_quat)[2])
         self.pos_des = tuple(self.robot.com(state)[0][:2].tolist())
         self.p0 = self.robot.foot_positions(state).copy()
+        self.ground.reset(self.p0)
+        self._z_ground = float(self.ground.height(*self.pos_des))
         self.prev_contact = np.ones(4, bool)
         self._prev_stance = [True] * 4
+        self._stance_ticks = [self.iters + 1] * 4  # standing: every foot settled
         self.liftoff = np.zeros(4, bool)
         self.pf = self.p0.copy()
         self._refresh_footholds = True
@@ -264,7 +271,13 @@ class LocomotionController:
             self.p0[started] = kin.foot_pos_w[started]
         self._refresh_footholds = new_solve or lifted
         self.prev_contact, self._prev_stance = contact, stance
+        self._stance_ticks = [n + 1 if c else 0 for n, c in zip(self._stance_ticks, stance,
+                                                                strict=True)]
         if new_solve:
+            # where the feet stand: feet in stance for more than an MPC step now (a foot
+            # lands some 10-20 ms after its scheduled touchdown), the others at lift-off
+            settled = np.array(self._stance_ticks) > self.iters
+            self.ground.update(np.where(settled[:, None], kin.foot_pos_w, self.p0))
             x0 = self._srb_state(s, kin)
             if self.config.angular_velocity == "centroidal":
                 x0[6:9] = self._centroidal_omega(s, x0[2])
@@ -283,7 +296,7 @@ class LocomotionController:
             log["ctrl.mpc.new_solve"] = float(new_solve)
             self._tick_log(log, cmd, stance)
             return log
-        values = [float(new_solve), *cmd, *stance, self.z_base_ref]  # bools: 1.0 and 0.0
+        values = [float(new_solve), *cmd, *stance, self.z_base_ref + self._z_ground]  # bools 1, 0
         if self.config.stepping == "leg_utility":
             values += [*self.util.tolist(), *self.liftoff.tolist()]
         return LogRow(self._log_names, np.array(values), self._log_index,
@@ -338,9 +351,13 @@ class LocomotionController:
     def _reference(self, v_des_w: np.ndarray, yaw_rate: float) -> np.ndarray:
         """:math:`X_{ref}` (N, 12) of steps 1..N."""
         steps = self._ref_steps
-        X = self._ref_template.copy()  # z reference set, zeros elsewhere
+        X = self._ref_template.copy()  # z reference above the floor, zeros elsewhere
         X[:, 2] = self.yaw_des + yaw_rate * steps
         X[:, 3:5] = np.array(self.pos_des) + steps[:, None] * v_des_w[:2]
+        if self.ground.coef != (0.0, 0.0, 0.0):  # on the estimated ground plane
+            X[:, 5] += self.ground.height(X[:, 3], X[:, 4])
+            X[:, 0], X[:, 1] = self.ground.roll_pitch(self.yaw_des)
+        self._z_ground = float(self.ground.height(*self.pos_des))
         X[:, 8] = yaw_rate
         X[:, 9:11] = v_des_w[:2]
         return X
@@ -410,6 +427,8 @@ class LocomotionController:
         remaining = (1.0 - np.asarray(swing_phase)) * swing_time
         self.pf = raibert_footholds(s.base_pos, R, self.hips_b, s.base_lin_vel, v_des_w,
                                     yaw_rate, stance_time, remaining, self.footstep)
+        if self.ground.coef != (0.0, 0.0, 0.0):
+            self.pf[:, 2] += self.ground.height(self.pf[:, 0], self.pf[:, 1])
 
     _TICK_KEYS = ("ctrl.cmd.vx", "ctrl.cmd.vy", "ctrl.cmd.yaw_rate",
                   *(f"ctrl.contact_plan.{leg}" for leg in LEGS))
@@ -418,7 +437,7 @@ class LocomotionController:
 
     def _tick_log(self, log: dict[str, float], cmd: list[float], stance: list[bool]) -> None:
         log.update(zip(self._TICK_KEYS, [*cmd, *(float(c) for c in stance)], strict=True))
-        log["ctrl.ref.base_z"] = self.z_base_ref
+        log["ctrl.ref.base_z"] = self.z_base_ref + self._z_ground
         if self.config.stepping == "leg_utility":
             values = [*self.util.tolist(), *self.liftoff.astype(float).tolist()]
             log.update(zip(self._LU_KEYS, values, strict=True))

@@ -114,6 +114,13 @@ class RoughConfig:
     resolution, smoothing, margin : float
         Grid spacing, standard deviation of the Gaussian smoothing kernel, and width of
         the border over which heights taper to the floor, m.
+    contact_timeconst : float
+        MuJoCo ``solref`` time constant of the height field's contacts, s (the floor's is
+        MuJoCo's default 0.02). Small spheres landing fast on a height field with the
+        default sink into its prisms and are then held by the prisms' side walls
+        (MuJoCo issue 2883: a 0.02 m sphere "sucked into" a height field): measured with
+        the Go2's 0.022 m feet trotting at 0.5 m/s, feet 37 mm below the surface (1st
+        percentile) and a fall within 1.3 s at 0.02; 14 mm and no fall at 0.005.
     """
 
     amplitude: float = 0.025
@@ -123,6 +130,7 @@ class RoughConfig:
     resolution: float = 0.04
     smoothing: float = 0.08
     margin: float = 0.3
+    contact_timeconst: float = 0.005
 
 
 def _positive(config: Any, *keys: str) -> None:
@@ -339,7 +347,7 @@ class Rough(Terrain):
     def check(self) -> None:
         """Positive amplitude, sizes, resolution and smoothing; at least 3 x 3 vertices."""
         c = self.config
-        _positive(c, "amplitude", "resolution", "smoothing")
+        _positive(c, "amplitude", "resolution", "smoothing", "contact_timeconst")
         if len(c.size) != 2 or min(c.size) <= 2 * max(c.resolution, c.margin):
             raise ConfigError(
                 f"terrain key 'size': expected (x, y) extents larger than twice the margin "
@@ -372,7 +380,8 @@ class Rough(Terrain):
                       size=[c.size[0] / 2, c.size[1] / 2, c.amplitude, self.BASE_DEPTH],
                       userdata=self.grid.ravel().tolist())
         ms.worldbody.add_geom(name=_HFIELD, type=mujoco.mjtGeom.mjGEOM_HFIELD,
-                              hfieldname=_HFIELD, pos=[c.center_x, 0.0, 0.0], **_floor_props(ms))
+                              hfieldname=_HFIELD, pos=[c.center_x, 0.0, 0.0],
+                              **_floor_props(ms), solref=[c.contact_timeconst, 1.0])
 
     def height(self, x: Any, y: Any) -> np.ndarray:
         """Heights on MuJoCo's triangles, 0 off the field."""

@@ -1,0 +1,124 @@
+"""Ground-plane estimate from the feet: blind terrain adaptation of the locomotion stack.
+
+The ground under the robot is modelled as the plane :math:`z = a + b x + c y` (world)
+through the points where the feet stand: the current position of a stance foot and the
+lift-off point of a swing foot, minus the foot radius. Each update (every MPC solve)
+takes the least-squares plane of those four points and moves the estimate a fraction
+:math:`\\beta` towards it,
+
+.. math::
+
+    \\theta \\leftarrow \\theta + \\beta\\,(\\hat\\theta - \\theta) ,\\qquad
+    \\hat\\theta = \\arg\\min_\\theta \\sum_i (a + b x_i + c y_i - z_i)^2 ,
+
+with the slope :math:`(b, c)` clipped to ``max_slope_deg``. The stack uses it as MIT's
+Cheetah 3 does (Bledt et al., "Cheetah 3: design and control of a robust, dynamic
+quadruped robot", IROS 2018, terrain estimation): the height reference and the footholds
+follow the plane, and the body's roll and pitch references align with it. In the heading
+frame (yaw :math:`\\psi`) the slopes along and across the heading are
+:math:`s_f = b\\cos\\psi + c\\sin\\psi`, :math:`s_l = -b\\sin\\psi + c\\cos\\psi`, and
+the ZYX angles whose body z axis is the plane's normal :math:`(-b, -c, 1)` are
+:math:`\\theta_{ref} = -\\arctan s_f` (positive pitch is nose down) and
+:math:`\\phi_{ref} = \\arctan(s_l \\cos\\theta_{ref})`. On flat ground the estimate is
+the floor.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from invopt.errors import ConfigError
+
+__all__ = ["GroundConfig", "GroundPlane"]
+
+
+@dataclasses.dataclass(frozen=True)
+class GroundConfig:
+    """Ground-plane estimate.
+
+    Attributes
+    ----------
+    estimate : bool
+        Estimate the plane from the feet; ``False``: the floor :math:`z = 0` throughout.
+    filter : float
+        :math:`\\beta` in (0, 1], the fraction of each new fit taken (per MPC solve).
+    max_slope_deg : float
+        Largest slope of the estimate, degrees, in (0, 60).
+    align_body : bool
+        Roll and pitch references along the plane (else level, MIT's flat-ground default).
+    """
+
+    estimate: bool = True
+    filter: float = 0.5
+    max_slope_deg: float = 30.0
+    align_body: bool = True
+
+    def validate(self) -> GroundConfig:
+        """Return ``self``, or raise :class:`ConfigError` naming the key."""
+        if not 0.0 < self.filter <= 1.0:
+            raise ConfigError(f"ground.filter: expected a fraction in (0, 1], found "
+                              f"{self.filter}", key="ground.filter")
+        if not 0.0 < self.max_slope_deg < 60.0:
+            raise ConfigError(f"ground.max_slope_deg: expected degrees in (0, 60), found "
+                              f"{self.max_slope_deg}", key="ground.max_slope_deg")
+        return self
+
+
+class GroundPlane:
+    """The estimate :math:`(a, b, c)` of :math:`z = a + b x + c y` (module docstring).
+
+    Parameters
+    ----------
+    config : GroundConfig
+    foot_radius : float
+        Foot sphere radius, m: the feet's frames are their centres.
+    """
+
+    def __init__(self, config: GroundConfig, foot_radius: float) -> None:
+        self.config = config.validate()
+        self.foot_radius = float(foot_radius)
+        self._max_slope = math.tan(math.radians(config.max_slope_deg))
+        self.coef = (0.0, 0.0, 0.0)
+
+    def reset(self, points_w: np.ndarray | None = None) -> None:
+        """Start from the floor, or from the plane of ``points_w`` (4, 3) foot centres."""
+        self.coef = (0.0, 0.0, 0.0)
+        if points_w is not None and self.config.estimate:
+            self.coef = self._fit(points_w)
+
+    def update(self, points_w: np.ndarray) -> None:
+        """Move the estimate towards the plane of ``points_w`` (4, 3), foot centres, world."""
+        if not self.config.estimate:
+            return
+        beta = self.config.filter
+        self.coef = tuple(c + beta * (f - c) for c, f in zip(self.coef, self._fit(points_w),
+                                                              strict=True))
+
+    def _fit(self, points_w: np.ndarray) -> tuple[float, float, float]:
+        p = np.asarray(points_w, float)
+        M = np.column_stack([np.ones(len(p)), p[:, 0], p[:, 1]])
+        (a, b, c), *_ = np.linalg.lstsq(M, p[:, 2] - self.foot_radius, rcond=None)
+        s, m = math.hypot(b, c), self._max_slope
+        if s > m:  # clip the slope, keeping the plane through the points' centroid
+            cx, cy = p[:, 0].mean(), p[:, 1].mean()
+            z = a + b * cx + c * cy
+            b, c = b * m / s, c * m / s
+            a = z - b * cx - c * cy
+        return float(a), float(b), float(c)
+
+    def height(self, x: float | np.ndarray, y: float | np.ndarray) -> float | np.ndarray:
+        """Ground height :math:`a + b x + c y` at ``(x, y)``, m."""
+        a, b, c = self.coef
+        return a + b * x + c * y
+
+    def roll_pitch(self, yaw: float) -> tuple[float, float]:
+        """Roll and pitch references of a body aligned with the plane, heading ``yaw``."""
+        if not self.config.align_body:
+            return 0.0, 0.0
+        _, b, c = self.coef
+        cy, sy = math.cos(yaw), math.sin(yaw)
+        pitch = -math.atan(b * cy + c * sy)
+        return math.atan((-b * sy + c * cy) * math.cos(pitch)), pitch
