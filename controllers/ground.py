@@ -44,7 +44,11 @@ class GroundConfig:
     estimate : bool
         Estimate the plane from the feet; ``False``: the floor :math:`z = 0` throughout.
     filter : float
-        :math:`\\beta` in (0, 1], the fraction of each new fit taken (per MPC solve).
+        :math:`\\beta` in (0, 1], the fraction of each new fit taken (per MPC solve;
+        0.2: a time constant of about 5 MPC steps, 0.13 s). Measured with the standard
+        evaluation (8 pushes, terrains): the MPC trot is the same for 0.2 to 0.5; leg-utility
+        stepping survives all pushes at 0.2 (7 of 8 at 0.5) and tracks better than without
+        the estimate (flat velocity error 0.09 vs 0.16 m/s).
     max_slope_deg : float
         Largest slope of the estimate, degrees, in (0, 60).
     align_body : bool
@@ -52,7 +56,7 @@ class GroundConfig:
     """
 
     estimate: bool = True
-    filter: float = 0.5
+    filter: float = 0.2
     max_slope_deg: float = 30.0
     align_body: bool = True
 

@@ -7,16 +7,19 @@ Per control tick (500 Hz by default):
 2. every ``iterations_between_mpc`` ticks, one MPC solve from the SRB state
    :math:`x_0`: base roll-pitch-yaw (yaw unwrapped), the whole-body CoM position and
    velocity (Pinocchio), and the angular velocity (by default the centroidal one,
-   :math:`I_w^{-1} L_G`, see ``angular_velocity``); reference as MIT's: roll = pitch
-   = 0, yaw and x, y integrated from the rate-limited command (kept within
-   ``max_yaw_error`` / ``max_position_error`` of the state), z the nominal CoM
-   height, velocities the command; foot positions :math:`r_i` relative to the CoM;
+   :math:`I_w^{-1} L_G`, see ``angular_velocity``); reference as MIT's: yaw and x, y
+   integrated from the rate-limited command (kept within ``max_yaw_error`` /
+   ``max_position_error`` of the state), z the nominal CoM height above the ground-plane
+   estimate (:mod:`controllers.ground`; the floor with ``ground.estimate = False``), roll
+   and pitch along that plane (0 on flat ground), velocities the command; foot
+   positions :math:`r_i` relative to the CoM;
 3. stance legs: :math:`\\tau = J^T(-f + K_{d,st}(0 - \\dot p)) + g_{leg}(q)` (the MPC
    force :math:`f` acts on the robot, the leg pushes the ground with :math:`-f`;
    :math:`g_{leg}` is the legs' own gravity torque, without which the Go2's 2 kg legs
    add ~20 N to every stance force); swing legs:
    :math:`\\tau = J^T(K_p (p_d - p) + K_d (\\dot p_d - \\dot p)) + g_{leg}(q)` along the
-   smoothstep swing to the Raibert foothold (refreshed on MPC ticks and lift-offs),
+   smoothstep swing to the Raibert foothold on the ground plane (refreshed on MPC ticks
+   and lift-offs),
    gains given in the body frame (:math:`K_w = R K_b R^T`); torques clipped to the
    motor limits.
 
