@@ -102,16 +102,29 @@ class GroundPlane:
                                                               strict=True))
 
     def _fit(self, points_w: np.ndarray) -> tuple[float, float, float]:
-        p = np.asarray(points_w, float)
-        M = np.column_stack([np.ones(len(p)), p[:, 0], p[:, 1]])
-        (a, b, c), *_ = np.linalg.lstsq(M, p[:, 2] - self.foot_radius, rcond=None)
+        """Least-squares plane of the points by its normal equations, in Python floats (four
+        points: a fraction of ``numpy.linalg.lstsq``'s call cost); the current estimate when
+        the points' ground projections are collinear."""
+        pts = np.asarray(points_w, float).tolist()
+        n = float(len(pts))
+        sx = sy = sz = sxx = sxy = syy = sxz = syz = 0.0
+        for x, y, z in pts:
+            z -= self.foot_radius
+            sx, sy, sz = sx + x, sy + y, sz + z
+            sxx, sxy, syy = sxx + x * x, sxy + x * y, syy + y * y
+            sxz, syz = sxz + x * z, syz + y * z
+        # centred second moments: the slope solves a 2 x 2 system, the offset follows
+        cx, cy, cz = sx / n, sy / n, sz / n
+        vxx, vxy, vyy = sxx - n * cx * cx, sxy - n * cx * cy, syy - n * cy * cy
+        vxz, vyz = sxz - n * cx * cz, syz - n * cy * cz
+        det = vxx * vyy - vxy * vxy
+        if not det > 1e-12 * max(vxx * vyy, 1e-300):
+            return self.coef
+        b, c = (vyy * vxz - vxy * vyz) / det, (vxx * vyz - vxy * vxz) / det
         s, m = math.hypot(b, c), self._max_slope
         if s > m:  # clip the slope, keeping the plane through the points' centroid
-            cx, cy = p[:, 0].mean(), p[:, 1].mean()
-            z = a + b * cx + c * cy
             b, c = b * m / s, c * m / s
-            a = z - b * cx - c * cy
-        return float(a), float(b), float(c)
+        return cz - b * cx - c * cy, b, c
 
     def height(self, x: float | np.ndarray, y: float | np.ndarray) -> float | np.ndarray:
         """Ground height :math:`a + b x + c y` at ``(x, y)``, m."""

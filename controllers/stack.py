@@ -279,8 +279,9 @@ class LocomotionController:
         if new_solve:
             # where the feet stand: feet in stance for more than an MPC step now (a foot
             # lands some 10-20 ms after its scheduled touchdown), the others at lift-off
-            settled = np.array(self._stance_ticks) > self.iters
-            self.ground.update(np.where(settled[:, None], kin.foot_pos_w, self.p0))
+            now, lifted_at, it = kin.foot_pos_w, self.p0, self.iters
+            self.ground.update([now[i] if n > it else lifted_at[i]
+                                for i, n in enumerate(self._stance_ticks)])
             x0 = self._srb_state(s, kin)
             if self.config.angular_velocity == "centroidal":
                 x0[6:9] = self._centroidal_omega(s, x0[2])

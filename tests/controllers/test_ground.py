@@ -34,6 +34,25 @@ def test_the_fit_is_exact_on_a_plane_and_the_filter_moves_halfway():
     assert g.coef == pytest.approx((0.2, 0.1, 0.0), abs=1e-14)
 
 
+def test_the_fit_equals_numpy_least_squares_on_noisy_feet():
+    rng = np.random.default_rng(5)
+    g = GroundPlane(GroundConfig(filter=1.0), R_FOOT)
+    for _ in range(20):
+        pts = np.column_stack([rng.uniform(-1, 1, (4, 2)), rng.normal(0.1, 0.05, 4)])
+        g.update(pts)
+        M = np.column_stack([np.ones(4), pts[:, :2]])
+        expected = np.linalg.lstsq(M, pts[:, 2] - R_FOOT, rcond=None)[0]
+        np.testing.assert_allclose(g.coef, expected, rtol=1e-9, atol=1e-12)
+
+
+def test_collinear_feet_keep_the_estimate():
+    g = GroundPlane(GroundConfig(filter=1.0), R_FOOT)
+    g.reset(_feet_on(0.1, 0.2, 0.0))
+    line = np.column_stack([np.linspace(0, 1, 4), np.linspace(0, 1, 4), np.full(4, 0.5)])
+    g.update(line)  # a line of feet fixes no plane
+    assert g.coef == pytest.approx((0.1, 0.2, 0.0), abs=1e-14)
+
+
 def test_the_slope_is_clipped_through_the_feet_centroid():
     g = GroundPlane(GroundConfig(max_slope_deg=10.0), R_FOOT)
     g.reset(_feet_on(0.05, math.tan(math.radians(30.0)), 0.0))

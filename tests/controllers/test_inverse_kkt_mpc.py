@@ -67,9 +67,9 @@ def test_random_stable_weights_are_recovered_from_a_ten_second_trot(go2):
     assert est.source_ == "logged plans" and est.explained_
     assert np.median(est.residual_) < 1e-9 and est.r2_ > 0.999999
     assert_identified_match(est, truth(cfg), rtol=1e-4)
-    for j, k in enumerate(KKT_TERMS):  # the intervals contain the truth
-        lo, hi = est.intervals_[k]
-        assert lo - 1e-9 <= truth(cfg)[j] <= hi + 1e-9, k
+    for j, k in enumerate(KKT_TERMS):  # the intervals contain the truth, to the interval
+        lo, hi = est.intervals_[k]  # SOCPs' accuracy (Clarabel's default tolerance, 1e-8)
+        assert lo - 1e-8 <= truth(cfg)[j] <= hi + 1e-8, k
 
 
 def test_two_percent_noise_on_the_plans_within_three_percent(default_trot):
