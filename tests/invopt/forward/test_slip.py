@@ -6,16 +6,8 @@ from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
 from invopt.errors import ConfigError, InfeasibleFitError, ShapeError, UnknownNameError
-from invopt.forward.slip import (
-    SLIPParams,
-    apex_map,
-    apex_map_batch,
-    evaluate_policy,
-    fixed_point_angle,
-    rollout,
-    transition_table,
-    value_iteration,
-)
+from invopt.forward.slip import SLIPParams, apex_map, apex_map_batch, fixed_point_angle
+from invopt.forward.slip_vi import evaluate_policy, rollout, transition_table, value_iteration
 
 P = SLIPParams()
 E = P.energy(1.0, 5.0)  # apex 1 m at 5 m/s: 1784.8 J
