@@ -49,7 +49,7 @@ from controllers.convex_mpc import (
 from controllers.footstep import FootstepConfig, raibert_footholds
 from controllers.gait import GaitConfig, make_gait
 from controllers.ground import GroundConfig, GroundPlane
-from controllers.leg_utility import LegUtilityConfig, UtilityScheduler, leg_utility
+from controllers.leg_utility import LegUtilityConfig, UtilityScheduler
 from controllers.swing import SwingConfig
 from invopt.srb import GRAVITY, inv3, rpy_from_quat
 
@@ -170,6 +170,7 @@ class LocomotionController:
         rest = robot.standing_state()
         self.hips_b = robot.foot_positions(rest) - rest.base_pos
         self.hips_b[:, 2] = 0.0
+        self._hips_list = self.hips_b.tolist()
         self.com_b = np.asarray(robot.com_offset_body, float)
         self.z_base_ref = c.body_height if c.body_height > 0 else float(robot.nominal_height)
         self.z_com_ref = self.z_base_ref + self.com_b[2]
@@ -383,11 +384,30 @@ class LocomotionController:
         return (self.utility.contact.copy(), self.utility.swing_phase(t), lu.swing_time,
                 lu.swing_time)
 
-    def _utilities(self, s: RobotState, R: np.ndarray, kin: Any, v_des_w: np.ndarray):
-        ref = s.base_pos + self.hips_b @ R.T
-        d = v_des_w[:2] if np.linalg.norm(v_des_w[:2]) > 0.05 else R[:2, 0]
+    def _utilities(self, s: RobotState, R: np.ndarray, kin: Any, v_des_w: np.ndarray
+                   ) -> np.ndarray:
+        """:func:`controllers.leg_utility.leg_utility` of the four legs (reference points: the
+        hips on the ground, ``p_base + R h``; direction: the command, or the heading when the
+        command is below 0.05 m/s), in Python floats (a few legs: a fraction of the array
+        function's call cost; the tests hold the two to each other)."""
+        (r00, r01, r02), (r10, r11, r12), _ = R.tolist()
+        bx, by, _ = s.base_pos.tolist()
+        vx, vy, _ = v_des_w.tolist()
+        norm = math.hypot(vx, vy)
+        if not norm > 0.05:
+            vx, vy = r00, r10
+            norm = math.hypot(vx, vy)
+        dx, dy = vx / norm, vy / norm
         lu = self.config.leg_utility
-        return leg_utility(kin.foot_pos_w[:, :2], ref[:, :2], d, lu.l_par, lu.l_perp)
+        a, b = lu.l_par, lu.l_perp
+        out = []
+        for (hx, hy, hz), (fx, fy, _) in zip(self._hips_list, kin.foot_pos_w.tolist(),
+                                             strict=True):
+            rx = fx - (bx + (r00 * hx + r01 * hy + r02 * hz))
+            ry = fy - (by + (r10 * hx + r11 * hy + r12 * hz))
+            u = 1.0 - math.sqrt(((rx * dx + ry * dy) / a) ** 2 + ((ry * dx - rx * dy) / b) ** 2)
+            out.append(min(max(u, 0.0), 1.0))
+        return np.array(out)
 
     def _solve(self, t: float, x0: np.ndarray, feet_w: np.ndarray, v_des_w: np.ndarray,
                yaw_rate: float, contact: np.ndarray) -> None:

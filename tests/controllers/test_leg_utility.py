@@ -55,3 +55,28 @@ def test_config_errors():
         UtilityScheduler(LegUtilityConfig(threshold=1.5))
     with pytest.raises(ConfigError, match="leg_utility.l_par: expected a positive number"):
         LegUtilityConfig(l_par=0.0).validate()
+
+
+def test_stack_utilities_equal_the_array_function(go2):
+    """The stack's per-tick utilities (Python floats) against :func:`leg_utility` with the
+    hips on the ground as reference points, for commands above and below 0.05 m/s."""
+    from types import SimpleNamespace
+
+    from controllers.registry import default_config, make_controller
+    from invopt.models import quat_to_rot
+
+    ctrl = make_controller("leg-utility", go2, default_config("leg-utility", go2))
+    lu = ctrl.config.leg_utility
+    rng = np.random.default_rng(2)
+    for v in ([0.4, -0.2, 0.0], [0.01, 0.02, 0.0], [0.0, 0.0, 0.0]):
+        q = rng.normal(size=4)
+        R = quat_to_rot(q / np.linalg.norm(q))
+        state = SimpleNamespace(base_pos=rng.normal(size=3))
+        feet = state.base_pos + ctrl.hips_b @ R.T + 0.1 * rng.normal(size=(4, 3))
+        v_des = np.array(v)
+        got = ctrl._utilities(state, R, SimpleNamespace(foot_pos_w=feet), v_des)
+        ref = state.base_pos + ctrl.hips_b @ R.T
+        d = v_des[:2] if np.linalg.norm(v_des[:2]) > 0.05 else R[:2, 0]
+        expected = leg_utility(feet[:, :2], ref[:, :2], d, lu.l_par, lu.l_perp)
+        np.testing.assert_allclose(got, expected, rtol=0, atol=1e-14)
+        assert 0.0 < got.max() <= 1.0
