@@ -20,19 +20,20 @@ Why compiled: the stack spends a control tick on a few legs and scalars, where e
 NumPy call costs more than its arithmetic (about 18 us per tick in Python floats,
 2 us here, ``bench/sim_mpc.py``). The expressions keep the operation order of the
 Python-float implementation they replaced, so the closed loop is bit for bit the same.
-Compiled once per machine (Numba's on-disk cache next to this file, or in the user's
-cache directory when that is read-only).
+Compiled once per machine (:func:`invopt.jit.compiled`: Numba's on-disk cache next to
+this file, or in the user's cache directory when that is read-only).
 """
 
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+
+from invopt.jit import compiled
 
 __all__ = ["leg_torques"]
 
 
-@njit(cache=True, nogil=True)
+@compiled
 def _clip01(x):
     """``x`` clipped to [0, 1]; NaN stays NaN (as Python's ``min(max(x, 0.0), 1.0)``)."""
     if x < 0.0:
@@ -42,7 +43,7 @@ def _clip01(x):
     return x
 
 
-@njit(cache=True, nogil=True)
+@compiled
 def leg_torques(R, p, v, J, f_mpc, stance, phase, p0, pf, T, h, gains, g, leg_v, tau_max):
     """Joint torques of the four legs (module docstring) and the applied MPC forces.
 

@@ -21,12 +21,13 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+
+from invopt.jit import compiled
 
 __all__ = ["stance_qp"]
 
 
-@njit(cache=True, nogil=True)
+@compiled
 def stance_qp(x0, X_ref, cols, mass, inertia_w, r, yaw, dt, sw, alpha):
     """Cost and prediction of the stance-reduced QP.
 

@@ -14,12 +14,13 @@ tick, where the calls cost more than the arithmetic (``bench/sim_mpc.py``).
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+
+from invopt.jit import compiled
 
 __all__ = ["foot_terms", "pin_q_v"]
 
 
-@njit(cache=True, nogil=True)
+@compiled
 def pin_q_v(buf, q_src, v_src):
     """Pinocchio ``q`` (19,), ``v`` (18,) and the base rotation ``R`` (3, 3) of a state.
 
@@ -46,7 +47,7 @@ def pin_q_v(buf, q_src, v_src):
     return q, v, R
 
 
-@njit(cache=True, nogil=True)
+@compiled
 def foot_terms(J6, v, leg_v):
     """Foot velocities ``J6[i, :3] @ v`` (4, 3) and leg Jacobians (4, 3, 3),
     ``J_leg[i, r, j] = J6[i, r, leg_v[3 i + j]]``, of the frame Jacobians ``J6`` (4, 6, nv)."""

@@ -147,3 +147,32 @@ def test_foot_terms_equal_numpy_products():
     np.testing.assert_allclose(vel, J6[:, :3] @ v, rtol=1e-13, atol=1e-13)
     np.testing.assert_array_equal(J_leg, np.stack(
         [J6[i, :3][:, leg_v[3 * i : 3 * i + 3]] for i in range(4)]))
+
+
+def test_kernels_compile_without_a_writable_cache(tmp_path):
+    """Where Numba finds no cache directory it refuses cache=True ("cannot cache
+    function"); the kernels then compile uncached, with a warning naming NUMBA_CACHE_DIR."""
+    import subprocess
+    import sys
+
+    code = (
+        "import warnings, numpy as np\n"
+        "from numba.core import caching\n"
+        "caching.CacheImpl._locator_classes = []  # no cache directory anywhere\n"
+        "with warnings.catch_warnings(record=True) as seen:\n"
+        "    warnings.simplefilter('always')\n"
+        "    from controllers.leg_kernel import _clip01\n"
+        "print(_clip01(2.0), _clip01(-1.0), _clip01(0.25))\n"
+        "print(sorted({str(w.message).split(' (')[0] for w in seen}))\n"
+        "print(all('NUMBA_CACHE_DIR' in str(w.message) for w in seen), len(seen))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, cwd=tmp_path).stdout.splitlines()
+    assert out[0] == "1.0 0.0 0.25"
+    assert out[1] == ("['Numba cannot cache controllers.leg_kernel._clip01', "
+                      "'Numba cannot cache controllers.leg_kernel.leg_torques']")
+    assert out[2] == "True 2"
+    from invopt.jit import compiled
+
+    with pytest.raises(TypeError):  # other errors are not swallowed
+        compiled(42)
