@@ -177,9 +177,7 @@ class LocomotionController:
         self.footstep = dataclasses.replace(
             c.footstep, ground_height=c.footstep.ground_height + robot.foot_radius,
             lateral_offset=c.footstep.lateral_offset + c.gait.shift())
-        self.kp, self.kd = np.array(c.swing.kp), np.array(c.swing.kd)
-        self.kd_stance = np.array(c.swing.stance_kd)
-        self._gains = np.array([self.kp, self.kd, self.kd_stance], float)
+        self._gains = np.array([c.swing.kp, c.swing.kd, c.swing.stance_kd], float)  # rows
         self._swing_height = float(c.swing.height)
         from controllers.leg_kernel import leg_torques  # compiled (Numba): imported here
 
@@ -195,7 +193,6 @@ class LocomotionController:
         self._ref_steps = (np.arange(c.horizon) + 1.0) * self.dt_mpc  # times of steps 1..N
         self._ref_template = np.zeros((c.horizon, 12))
         self._ref_template[:, 5] = self.z_com_ref
-        self._neg_tau_max = -self.tau_max
         self._no_liftoff = np.zeros(4, bool)
         self._no_liftoff.flags.writeable = False
         self._init_log()
@@ -359,7 +356,7 @@ class LocomotionController:
         X = self._ref_template.copy()  # z reference above the floor, zeros elsewhere
         X[:, 2] = self.yaw_des + yaw_rate * steps
         X[:, 3:5] = np.array(self.pos_des) + steps[:, None] * v_des_w[:2]
-        if self.ground.coef != (0.0, 0.0, 0.0):  # on the estimated ground plane
+        if self.ground.config.estimate:  # on the estimated ground plane
             X[:, 5] += self.ground.height(X[:, 3], X[:, 4])
             X[:, 0], X[:, 1] = self.ground.roll_pitch(self.yaw_des)
         self._z_ground = float(self.ground.height(*self.pos_des))
@@ -451,7 +448,7 @@ class LocomotionController:
         remaining = (1.0 - np.asarray(swing_phase)) * swing_time
         self.pf = raibert_footholds(s.base_pos, R, self.hips_b, s.base_lin_vel, v_des_w,
                                     yaw_rate, stance_time, remaining, self.footstep)
-        if self.ground.coef != (0.0, 0.0, 0.0):
+        if self.ground.config.estimate:
             self.pf[:, 2] += self.ground.height(self.pf[:, 0], self.pf[:, 1])
 
     _TICK_KEYS = ("ctrl.cmd.vx", "ctrl.cmd.vy", "ctrl.cmd.yaw_rate",

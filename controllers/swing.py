@@ -27,7 +27,7 @@ import numpy as np
 
 from invopt.errors import ConfigError
 
-__all__ = ["SwingConfig", "smoothstep", "swing_point", "swing_trajectory"]
+__all__ = ["SwingConfig", "smoothstep", "swing_trajectory"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -94,47 +94,18 @@ def swing_trajectory(
             "stance duration (a stance of 10 segments has no swing)",
             key="swing.duration",
         )
-    p0 = np.asarray(p0, float)
-    pf = np.asarray(pf, float)
-    phase = np.asarray(phase, float)
-    if p0.shape == pf.shape and p0.shape[:-1] == phase.shape and duration.ndim == 0:
-        shape = p0.shape  # the stack's case: (4, 3), (4, 3), (4,), scalar
-        T = duration.item()
-        rows = [swing_point(a, b, phi, T, height) for a, b, phi in zip(
-            p0.reshape(-1, 3).tolist(), pf.reshape(-1, 3).tolist(),
-            phase.reshape(-1).tolist(), strict=True)]
-    else:
-        shape = np.broadcast_shapes(p0.shape, pf.shape, (*phase.shape, 3),
-                                    (*duration.shape, 3))
-        rows = [swing_point(a, b, phi, T, height) for a, b, phi, T in zip(
-            np.broadcast_to(p0, shape).reshape(-1, 3).tolist(),
-            np.broadcast_to(pf, shape).reshape(-1, 3).tolist(),
-            np.broadcast_to(phase, shape[:-1]).reshape(-1).tolist(),
-            np.broadcast_to(duration, shape[:-1]).reshape(-1).tolist(), strict=True)]
-    # a few legs per call: Python floats per row beat whole-array NumPy operations
-    out = np.array(rows).reshape(-1, 6)
-    return out[:, :3].reshape(shape), out[:, 3:].reshape(shape)
-
-
-def swing_point(p0: list[float], pf: list[float], phi: float, T: float, h: float
-                ) -> tuple[float, float, float, float, float, float]:
-    """:func:`swing_trajectory` of one foot in Python floats: ``(p_des, v_des)`` flattened.
-
-    ``p0``, ``pf`` are 3 floats (m), ``phi`` the phase, ``T`` > 0 the duration (s, not
-    checked here), ``h`` the apex height (m).
-    """
-    h = float(h)
-    x = min(max(phi, 0.0), 1.0)  # smoothstep in Python floats, inlined (two per leg)
-    s, ds = x * x * (3.0 - 2.0 * x), 6.0 * x * (1.0 - x)
-    dx, dy, dz = pf[0] - p0[0], pf[1] - p0[1], pf[2] - p0[2]
-    rate = ds / T
-    # z: first half rises by h from p0_z, second half falls from p0_z + h to pf_z.
-    if phi < 0.5:
-        x = min(max(2.0 * phi, 0.0), 1.0)
-        base, span = p0[2], h
-    else:
-        x = min(max(2.0 * phi - 1.0, 0.0), 1.0)
-        base, span = p0[2] + h, dz - h
-    sz, dsz = x * x * (3.0 - 2.0 * x), 6.0 * x * (1.0 - x)
-    return (p0[0] + s * dx, p0[1] + s * dy, base + sz * span,
-            rate * dx, rate * dy, 2.0 * dsz * span / T)
+    shape = np.broadcast_shapes(np.shape(p0), np.shape(pf), (*np.shape(phase), 3),
+                                (*duration.shape, 3))
+    p0 = np.broadcast_to(np.asarray(p0, float), shape)
+    d = np.broadcast_to(np.asarray(pf, float), shape) - p0
+    phase = np.broadcast_to(np.asarray(phase, float), shape[:-1])
+    T = np.broadcast_to(duration, shape[:-1])
+    s, ds = smoothstep(phase)
+    first = phase < 0.5  # z: rises by h from p0_z, then falls from p0_z + h to pf_z
+    sz, dsz = smoothstep(np.where(first, 2.0 * phase, 2.0 * phase - 1.0))
+    span = np.where(first, height, d[..., 2] - height)
+    p = p0 + s[..., None] * d
+    p[..., 2] = np.where(first, p0[..., 2], p0[..., 2] + height) + sz * span
+    v = (ds / T)[..., None] * d
+    v[..., 2] = 2.0 * dsz * span / T
+    return p, v
