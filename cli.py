@@ -147,9 +147,12 @@ def _add_fit(sub: argparse._SubParsersAction) -> None:
         "refinement; writes weights, identifiability intervals, tau and r2 to FIT.json.",
     )
     p.add_argument("log", metavar="LOG.parquet", help="log written by invopt (simulate or import)")
-    p.add_argument("--model", choices=("srb", "joint", "mpc"), default="srb",
-                   help="reduced model: single rigid body (default), joint space, or mpc "
-                   "(inverse KKT of the MPC's QP from its logged plans)")
+    p.add_argument("--model", choices=("srb", "joint", "linear", "mpc"), default="srb",
+                   help="reduced model: single rigid body (default), joint space, linear "
+                   "(any linear system given by --system), or mpc (the MPC's own weights)")
+    p.add_argument("--system", default=None, metavar="SYSTEM.toml",
+                   help="--model linear: A, B (optional T), state and input names and units, "
+                   "as TOML or .npz (see datasets/README.md)")
     p.add_argument("--structure", choices=("diagonal", "block", "full"), default="diagonal",
                    help="reward structure (default diagonal)")
     p.add_argument("--tau", type=_tau_arg, default="auto", metavar="auto|SECONDS",
@@ -163,28 +166,43 @@ def _run_fit(args: argparse.Namespace) -> int:
 
     if args.model == "mpc":
         return _run_fit_mpc(args)
-    pin_model = None
+    pin_model = system = None
+    if args.system is not None and args.model != "linear":
+        from invopt.errors import ConfigError
+
+        raise ConfigError("--system describes a linear system: use it with --model linear",
+                          key="system")
     if args.model == "joint":
         from controllers.robots import load_robot
         from invopt.log import read_meta
 
         pin_model = load_robot(read_meta(args.log).robot).pin_model
+    if args.model == "linear":
+        from invopt.linear_system import SystemModel
+
+        if args.system is None:
+            from invopt.errors import ConfigError
+
+            raise ConfigError("--model linear needs --system SYSTEM.toml (or .npz) with A, B "
+                              "and the state and input names; see datasets/README.md",
+                              key="system")
+        system = SystemModel.read(args.system)
     report = fit_log(args.log, args.out, model=args.model, structure=args.structure,
-                     tau=args.tau, pin_model=pin_model)
-    print(f"tau {report['tau']:.4g} s  r2 {report['r2']:.4f}  residual {report['residual']:.3g}  "
-          f"family dimension {report['family_dimension']}  ({report['normalisation']})")
-    _print_weights(report, args.out)
+                     tau=args.tau, pin_model=pin_model, system=system)
+    _print_fit(report, args.out)
     return 0
 
 
-def _print_weights(report: dict, out: str) -> None:
-    """Weights with their intervals (``None``/inf high ends as ``inf``) and the output path."""
-    identified = report.get("identified", {})
-    for term, value in report["weights"].items():
-        lo, hi = report["intervals"][term]
-        hi_text = "inf" if hi is None else f"{hi:.6g}"
-        flag = "  (not identified)" if identified.get(term) is False else ""
-        print(f"  {term:24s} {value:12.6g}   [{lo:.6g}, {hi_text}]{flag}")
+def _print_fit(report: dict, out: str) -> None:
+    """The fit as ``invopt report`` of the written file shows it (the same renderer of the
+    same JSON content), then the output path."""
+    import json
+
+    from invopt.io import dumps
+    from reports.console import render_console
+    from reports.load import from_fit
+
+    print(render_console(from_fit(json.loads(dumps(report)))), end="")
     print(f"fit written to {out}")
 
 
@@ -205,7 +223,7 @@ def _run_fit_mpc(args: argparse.Namespace) -> int:
     print(f"inverse KKT on {report['n_solves']} MPC solves ({report['source']}): "
           f"median KKT residual {report['kkt_residual_median']:.3g}, r2 {report['r2']:.4f}, "
           f"{'explained' if report['explained'] else 'NOT explained'} by an MPC QP of this form")
-    _print_weights(report, args.out)
+    _print_fit(report, args.out)
     return 0
 
 
@@ -339,8 +357,8 @@ def _add_report(sub: argparse._SubParsersAction) -> None:
 def _run_report(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from controllers.scoring_report import report_from_file
     from reports.console import render_console
+    from reports.load import report_from_file
 
     data = report_from_file(args.path)
     print(render_console(data), end="")

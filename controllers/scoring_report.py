@@ -11,7 +11,6 @@ excited subspace: its rank, the unexcited states, their description and the r2 t
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 from typing import Any
@@ -19,19 +18,21 @@ from typing import Any
 import numpy as np
 
 from invopt import score
+from reports.load import MODEL_NAMES, report_from_file
+
+__reexported__ = (report_from_file,)  # importers of this module read it here
 
 __all__ = ["report_from_file", "unexcited_sentence", "write_json", "write_reports"]
 
-MODEL_NAMES = {"srb": "single rigid body", "joint": "joint space"}
 
 
 def write_json(path: Path, content: dict[str, Any]) -> Path:
-    """Write ``content`` as JSON atomically (non-finite numbers become null)."""
-    from invopt.log import _atomic_write
+    """Write ``content`` as JSON atomically (non-finite numbers as the strings ``"inf"``,
+    ``"-inf"``, ``"nan"``: :mod:`invopt.io`)."""
+    from invopt.io import atomic_write, dumps
 
-    text = json.dumps(_clean(content), indent=2, allow_nan=False)
-    _atomic_write(path, lambda tmp: Path(tmp).write_text(text + "\n"))
-    return path
+    text = dumps(_clean(content), indent=2)
+    return atomic_write(path, lambda tmp: Path(tmp).write_text(text + "\n"))
 
 
 def _clean(obj: Any) -> Any:
@@ -41,8 +42,6 @@ def _clean(obj: Any) -> Any:
         return [_clean(v) for v in obj]
     if isinstance(obj, np.generic):
         obj = obj.item()
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return "inf" if obj == math.inf else None
     if isinstance(obj, Path):
         return str(obj)
     return obj
@@ -170,14 +169,15 @@ def _fitted(run: Any, est: Any, ev: dict[str, Any], qg: dict[str, Any]) -> dict[
     s = sa.samples(est, run.log)
     F_hat = sa.reproduced(est, s)
     rows = score.weight_rows(est.weights_, est.intervals_,
-                             (*est.model_.force_names, "fx", "fy", "fz"))
+                             (*est.model_.force_names, "fx", "fy", "fz"), est.identified_)
     model = MODEL_NAMES[est.model_.name]
     reward_class = _reward_class(est)
     entries = _closed_loop_entries(ev)
     hz = run.log.meta.control_hz
     span = float(run.log.t[-1] - run.log.t[0])
     entries.insert(1, score.horizon_entry(est.tau_, f"fitted on the {model} model",
-                                          1.0 / hz if hz else None, span))
+                                          1.0 / hz if hz else None, span, est.tau_interval_,
+                                          est.tau_identified_))
     entries.append(score.simplicity_entry(est.r2_, rows, est.explained_,
                                           est.family_dimension_))
     entries.append(_efficiency(run.log))
@@ -320,74 +320,3 @@ def _excitation(est: Any) -> dict[str, Any] | None:
             "constant": list(sub.constant), "unexcited": list(est.unexcited_),
             "description": sub.describe(), "r2_excited": est.r2_excited_}
 
-
-def _inf(value: Any) -> float:
-    return math.inf if value == "inf" else float(value)
-
-
-def _from_scorecard(card: dict[str, Any]) -> Any:
-    from reports.data import ReportData, ScoreEntry, Weight
-
-    weights = tuple(Weight(w["term"], float(w["value"]), None if w["low"] is None else
-                           _inf(w["low"]), None if w["high"] is None else _inf(w["high"]),
-                           bool(w["identified"]), w["group"]) for w in card["weights"])
-    entries = tuple(ScoreEntry(e["criterion"], e["value"], e["unit"], e["method"], e["passed"])
-                    for e in card["scorecard"])
-    return ReportData(card["title"], card["controller"], card["model"], card["reward_class"],
-                      tuple(card["verdict"]), weights, card["normalisation"], card["tau"],
-                      card["r2"], entries)
-
-
-def _from_fit(fit: dict[str, Any]) -> Any:
-    from reports.data import ReportData, ScoreEntry, Weight
-
-    ends = {k: [math.nan if v is None else v for v in iv] for k, iv in fit["intervals"].items()}
-    rows = score.weight_rows(fit["weights"], ends, (*fit["forces"], "fx", "fy", "fz"))
-    model = MODEL_NAMES.get(fit["model"], "single rigid body")
-    reward_class = f"{fit['structure']} H_X and H_F, no state-force cross term"
-    entries = [score.horizon_entry(fit["tau"], "from FIT.json"),
-               score.simplicity_entry(fit["r2"], rows, bool(fit["explained"]),
-                                      int(fit["family_dimension"]))]
-    controller = str(fit.get("provenance", {}).get("controller", "unknown"))
-    return ReportData(f"What does {controller} optimise?", controller, model, reward_class,
-                      score.verdict(rows, model, reward_class, float(fit["r2"])),
-                      tuple(Weight(r.term, r.value, r.low, r.high, r.identified, r.group)
-                            for r in rows), fit["normalisation"], fit["tau"],
-                      min(float(fit["r2"]), 1.0),
-                      tuple(ScoreEntry(e.criterion, e.value, e.unit, e.method, e.passed)
-                            for e in entries))
-
-
-def report_from_file(path: str | Path) -> Any:
-    """The :class:`~reports.data.ReportData` of a score folder (its ``scorecard.json``),
-    a ``scorecard.json`` or a ``FIT.json`` of ``invopt fit`` (verdict, weights, tau, r2;
-    no time series: those need the log).
-
-    Raises
-    ------
-    ConfigError
-        If the path does not exist or is neither file.
-    """
-    from invopt.errors import ConfigError
-
-    p = Path(path)
-    p = p / "scorecard.json" if p.is_dir() else p
-    if not p.is_file():
-        raise ConfigError(f"expected a score folder (with scorecard.json), a scorecard.json or "
-                          f"a FIT.json, found no file {p}; run `invopt score` or `invopt fit` "
-                          "first", key="path")
-    try:
-        content = json.loads(p.read_text())
-    except (ValueError, UnicodeDecodeError) as exc:
-        raise ConfigError(f"{p} is not JSON ({exc}); give a scorecard.json or a FIT.json",
-                          key="path") from None
-    try:
-        if isinstance(content, dict) and "scorecard" in content:
-            return _from_scorecard(content)
-        if isinstance(content, dict) and {"weights", "intervals", "forces"} <= set(content):
-            return _from_fit(content)
-    except (KeyError, TypeError) as exc:
-        raise ConfigError(f"{p} lacks the key {exc} of its format; regenerate it with the "
-                          "current invopt", key="path") from None
-    raise ConfigError(f"{p} is neither a scorecard.json (key 'scorecard') nor a FIT.json "
-                      "(keys 'weights', 'intervals', 'forces')", key="path")

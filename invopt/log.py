@@ -84,7 +84,13 @@ _OPTIONAL: dict[str, tuple[str, tuple[str, ...]]] = {
     "com_vel": ("base", XYZ),
     "contact_force": ("foot", XYZ),
 }
-FIELDS = {**_REQUIRED, **_OPTIONAL}
+# a log of a plain linear system (no floating base, no feet): states and inputs by name
+_SYSTEM: dict[str, tuple[str, tuple[str, ...]]] = {
+    "t": ("scalar", ()),
+    "x": ("state", ()),
+    "u": ("input", ()),
+}
+FIELDS = {**_REQUIRED, **_OPTIONAL, **_SYSTEM}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -124,6 +130,9 @@ class LogMeta:
         Version of the package that wrote the log.
     extra : dict
         Anything else (scenario, noise levels, importer provenance).
+    state_names, input_names : tuple of str
+        A log of a plain linear system: the names of its ``x.<s>`` state and ``u.<i>``
+        input columns (then only ``t``, ``x`` and ``u`` are required).
     """
 
     robot: str
@@ -143,6 +152,13 @@ class LogMeta:
     invopt_version: str = dataclasses.field(default_factory=lambda: _version())
     extra: Mapping[str, Any] = dataclasses.field(default_factory=dict)
     schema_version: int = SCHEMA_VERSION
+    state_names: tuple[str, ...] = ()
+    input_names: tuple[str, ...] = ()
+
+    @property
+    def is_system(self) -> bool:
+        """Whether this is a log of a plain linear system (states and inputs by name)."""
+        return bool(self.state_names)
 
     def to_json(self) -> str:
         """JSON text of the metadata (tuples as lists)."""
@@ -174,7 +190,8 @@ class LogMeta:
                 column="schema_version",
             )
         kwargs = {k: v for k, v in data.items() if k in names}
-        for key in ("joint_names", "feet", "inertia_body", "com_offset_body"):
+        for key in ("joint_names", "feet", "inertia_body", "com_offset_body", "state_names",
+                    "input_names"):
             if kwargs.get(key) is not None:
                 kwargs[key] = tuple(kwargs[key])
         extra = dict(kwargs.get("extra") or {})
@@ -220,6 +237,10 @@ def field_columns(field: str, meta: LogMeta) -> list[str]:
         return [f"{field}.{a}" for a in axes]
     if kind == "joint":
         return [f"{field}.{j}" for j in meta.joint_names]
+    if kind == "state":
+        return [f"x.{s}" for s in meta.state_names]
+    if kind == "input":
+        return [f"u.{i}" for i in meta.input_names]
     if axes:
         return [f"{field}.{f}.{a}" for f in meta.feet for a in axes]
     return [f"{field}.{f}" for f in meta.feet]
@@ -233,6 +254,10 @@ def _field_shape(field: str, meta: LogMeta) -> tuple[int, ...]:
         return (len(axes),)
     if kind == "joint":
         return (len(meta.joint_names),)
+    if kind == "state":
+        return (len(meta.state_names),)
+    if kind == "input":
+        return (len(meta.input_names),)
     return (len(meta.feet), len(axes)) if axes else (len(meta.feet),)
 
 
@@ -385,7 +410,11 @@ class Log:
         if len(frame) == 0:
             raise LogSchemaError("log has no rows; a log needs at least one tick", column="t")
         known: set[str] = set()
-        for name in _REQUIRED:
+        if meta.is_system and len(meta.input_names) == 0:
+            raise LogSchemaError("a system log (state_names set) needs input_names too",
+                                 column="input_names")
+        required = _SYSTEM if meta.is_system else _REQUIRED
+        for name in required:
             cols = field_columns(name, meta)
             for col in cols:
                 if col not in frame.columns:
@@ -395,7 +424,7 @@ class Log:
                         column=col,
                     )
             known.update(cols)
-        for name in _OPTIONAL:
+        for name in (*_OPTIONAL, *_REQUIRED, *_SYSTEM):
             known.update(field_columns(name, meta))
         for col in frame.columns:
             if col not in known and not col.startswith(EXTRA_PREFIXES):
@@ -433,6 +462,8 @@ class Log:
                 f"({t[row - 1]} then {t[row]}); sort the rows and drop duplicate stamps",
                 column="t",
             )
+        if meta.is_system and not self.has("base_quat"):
+            return self
         norm = np.linalg.norm(self.field("base_quat"), axis=1)
         if (np.abs(norm - 1.0) > 1e-3).any():
             row = int(np.argmax(np.abs(norm - 1.0) > 1e-3))

@@ -33,6 +33,7 @@ __all__ = [
     "controllability_rank",
     "kleinman",
     "lyap_batch",
+    "lyap_eig",
     "shifted",
     "stabilising_gain",
 ]
@@ -157,15 +158,28 @@ def lyap_batch(A: np.ndarray, C: np.ndarray) -> np.ndarray:
     single = C.ndim == 2
     Cs = C[None] if single else C
     lam, V = np.linalg.eig(A)
-    denom = -(lam[:, None] + lam[None, :])
-    if np.linalg.cond(V) < 1e6 and np.min(np.abs(denom)) > 1e-12 * max(1.0, np.abs(lam).max()):
-        Vinv = np.linalg.inv(V)
-        Ct = np.einsum("ai,kab,bj->kij", V, Cs, V, optimize=True)
-        X = np.einsum("ia,kab,bj->kij", Vinv.T, Ct / denom, Vinv, optimize=True).real
-    else:
+    X = lyap_eig(lam, V, Cs)
+    if X is None:
         X = np.stack([sla.solve_continuous_lyapunov(A.T, -c) for c in Cs])
-    X = 0.5 * (X + np.swapaxes(X, -1, -2))
+        X = 0.5 * (X + np.swapaxes(X, -1, -2))
     return X[0] if single else X
+
+
+def lyap_eig(lam: np.ndarray, V: np.ndarray, C: np.ndarray) -> np.ndarray | None:
+    """:func:`lyap_batch` from a given eigendecomposition :math:`A = V \\Lambda V^{-1}`
+    (stack ``C`` (k, n, n)); None when it is too ill-conditioned to use."""
+    denom = -(lam[:, None] + lam[None, :])
+    if not np.min(np.abs(denom)) > 1e-12 * max(1.0, float(np.abs(lam).max())):
+        return None
+    try:
+        Vinv = np.linalg.inv(V)
+    except np.linalg.LinAlgError:
+        return None
+    # 1-norm condition estimate (an SVD per call costs more than the solve)
+    if not np.linalg.norm(V, 1) * np.linalg.norm(Vinv, 1) < 1e6:
+        return None
+    X = (Vinv.T @ ((V.T @ C @ V) / denom) @ Vinv).real
+    return 0.5 * (X + np.swapaxes(X, -1, -2))
 
 
 def stabilising_gain(A: np.ndarray, B: np.ndarray) -> np.ndarray:

@@ -588,6 +588,10 @@ class JointModel:
             A, B, T, names, fn, sg, (Group("tau", (tuple(range(nj)),), fn),), "joint"
         )
 
+    def dimensions(self) -> tuple[int, int]:
+        """State and force dimensions (2 n_j, n_j)."""
+        return 2 * len(self.joint_names), len(self.joint_names)
+
     def columns(self) -> list[str]:
         """Log columns the model reads."""
         j = self.joint_names

@@ -79,6 +79,10 @@ class RewardStructure:
         Basis of :math:`H_X` in reported coordinates.
     force_basis : ndarray (p_F, m, m)
         Basis of :math:`H_F`.
+    blocks : tuple of ndarray
+        Symmetric blocks of the weight matrices, each a (k, k) array of parameter
+        indices (1 x 1 per term for the diagonal structure): a block is
+        :math:`\\succeq 0` for every reward of the class.
     """
 
     kind: str
@@ -87,6 +91,7 @@ class RewardStructure:
     state_basis: np.ndarray
     force_basis: np.ndarray
     force_kind: str = ""
+    blocks: tuple[np.ndarray, ...] = ()
 
     def __post_init__(self) -> None:
         if not self.force_kind:
@@ -174,15 +179,20 @@ def _sym(n: int, i: int, j: int) -> np.ndarray:
 
 
 def _side(kind: str, names: Sequence[str], groups: Sequence[Group]):
+    """Terms, basis matrices and blocks (k x k arrays of term indices: one symmetric
+    block per group for ``block``, one for ``full``, 1 x 1 per term for ``diagonal``)."""
     n = len(names)
     terms: list[str] = []
     basis: list[np.ndarray] = []
+    blocks: list[np.ndarray] = []
     if kind == "full":
+        idx = np.zeros((n, n), dtype=int)
         for i in range(n):
             for j in range(i, n):
+                idx[i, j] = idx[j, i] = len(terms)
                 terms.append(names[i] if i == j else f"{names[i]}*{names[j]}")
                 basis.append(_sym(n, i, j))
-        return terms, basis
+        return terms, basis, [idx]
     covered: set[int] = set()
     for g in groups:
         k = len(g.labels)
@@ -195,19 +205,25 @@ def _side(kind: str, names: Sequence[str], groups: Sequence[Group]):
             if kind == "diagonal"
             else [(a, b) for a in range(k) for b in range(a, k)]
         )
+        idx = np.zeros((k, k), dtype=int)
         for a, b in pairs:
             E = sum(_sym(n, c[a], c[b]) for c in g.copies)
+            idx[a, b] = idx[b, a] = len(terms)
+            if kind == "diagonal":
+                blocks.append(np.array([[len(terms)]]))
             terms.append(
                 g.labels[a] if kind == "diagonal" else f"{g.name}[{g.labels[a]},{g.labels[b]}]"
             )
             basis.append(E)
+        if kind != "diagonal":
+            blocks.append(idx)
     if covered != set(range(n)):
         missing = sorted(set(range(n)) - covered)
         raise ShapeError(
             f"groups leave coordinates {[names[i] for i in missing]} without a weight; "
             "add them to a group"
         )
-    return terms, basis
+    return terms, basis, blocks
 
 
 def make_structure(
@@ -244,6 +260,9 @@ def make_structure(
             raise UnknownNameError("reward structure", k, STRUCTURES)
     sg = state_groups or [Group("x", (tuple(range(len(state_names))),), tuple(state_names))]
     fg = force_groups or [Group("F", (tuple(range(len(force_names))),), tuple(force_names))]
-    st, sb = _side(kind, state_names, sg)
-    ft, fb = _side(force_kind, force_names, fg)
-    return RewardStructure(kind, tuple(st), tuple(ft), np.array(sb), np.array(fb), force_kind)
+    st, sb, sblk = _side(kind, state_names, sg)
+    ft, fb, fblk = _side(force_kind, force_names, fg)
+    blocks = tuple(sblk) + tuple(b + len(st) for b in fblk)
+    return RewardStructure(
+        kind, tuple(st), tuple(ft), np.array(sb), np.array(fb), force_kind, blocks
+    )

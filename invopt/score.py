@@ -76,7 +76,6 @@ TERM_WORDS = {
     "wz": "yaw rate", "vx": "forward velocity", "vy": "lateral velocity",
     "vz": "vertical velocity", "fx": "force x", "fy": "force y", "fz": "force z",
 }
-_ID_FACTOR = 3.0  # identified: the interval lies within a factor 3 of the estimate
 _ZERO = 1e-3  # "near zero": below this share of the group's largest weight
 
 
@@ -101,7 +100,7 @@ class Entry:
 
 @dataclasses.dataclass(frozen=True)
 class WeightRow:
-    """A normalised weight with its interval clipped to the PSD cone (``low >= 0``)."""
+    """A normalised weight, its confidence interval and whether it is identified."""
 
     term: str
     value: float
@@ -118,22 +117,31 @@ def not_measured(criterion: str, reason: str) -> Entry:
 
 
 def identified(value: float, low: float, high: float) -> bool:
-    """Whether the interval ``[low, high]`` lies within a factor 3 of ``value`` (> 0)."""
-    return bool(value > 0 and math.isfinite(high) and low >= value / _ID_FACTOR
-                and high <= value * _ID_FACTOR)
+    """The toolkit's one definition (:func:`invopt.inverse.confidence.identified`):
+    bounded and within a factor 1.5 of the estimate."""
+    from invopt.inverse.confidence import identified as _identified
+
+    return _identified(value, low, high)
 
 
 def weight_rows(weights: Mapping[str, float], intervals: Mapping[str, Sequence[float]],
-                force_terms: Sequence[str]) -> list[WeightRow]:
-    """Weights as rows: values clipped at 0, intervals clipped to ``[0, inf]`` and widened
-    to contain the estimate (solver tolerance), ``identified`` by :func:`identified`."""
+                force_terms: Sequence[str],
+                identified_: Mapping[str, bool] | None = None) -> list[WeightRow]:
+    """Weights as rows with their intervals as fitted (a missing end: unbounded) and the
+    fit's own ``identified`` flags (computed by :func:`identified` for files that do
+    not carry them)."""
+    from invopt.io import number
+
     rows = []
     for term, value in weights.items():
-        v = max(float(value), 0.0) if math.isfinite(float(value)) else 0.0
-        lo, hi = (float(x) for x in intervals.get(term, (math.nan, math.nan)))
-        lo = 0.0 if not math.isfinite(lo) else min(max(lo, 0.0), v)
-        hi = math.inf if math.isnan(hi) else max(hi, v)
-        rows.append(WeightRow(term, v, lo, hi, identified(v, lo, hi),
+        v = float(value)
+        lo, hi = intervals.get(term, (None, None))
+        lo = number(lo, -math.inf)
+        hi = number(hi, math.inf)
+        lo = -math.inf if lo is None or math.isnan(lo) else lo
+        hi = math.inf if hi is None or math.isnan(hi) else hi
+        flag = identified(v, lo, hi) if identified_ is None else bool(identified_.get(term))
+        rows.append(WeightRow(term, v, lo, hi, flag,
                               "force" if term in force_terms else "state"))
     return rows
 
@@ -203,24 +211,37 @@ def stability_entry(survival_rate: float, tracking_error: float, tracking: str,
 
 
 def horizon_entry(tau: float | None, how: str, dt: float | None = None,
-                  span: float | None = None) -> Entry:
-    """Long-term evaluation: the fitted discount time constant (``dt``: control period;
-    a tau below it is flagged as degenerate, the reward then only sees the next tick;
-    ``span``: the log's duration, beyond which a tau cannot be told from no discount)."""
-    if tau is None or not math.isfinite(tau):
-        return Entry("long-term evaluation", None, "s", f"tau not estimated; {how}")
+                  span: float | None = None, interval: Sequence[float] | None = None,
+                  tau_identified: bool | None = None) -> Entry:
+    """Long-term evaluation: the fitted discount time constant tau, s (``inf``: no
+    discount), with its confidence interval; ``dt`` is the control period (a tau below
+    it only sees the next tick), ``span`` the log's duration."""
+    crit = "long-term evaluation (discount time constant tau)"
+    iv = ""
+    if interval is not None:
+        lo, hi = (float(v) for v in interval)
+        iv = f"95 % interval [{lo:.3g}, {'inf' if math.isinf(hi) else f'{hi:.3g}'}] s; "
+    if tau is None:
+        return Entry(crit, None, "s", f"not measured: tau was not estimated; {how}")
+    if tau_identified is False:
+        return Entry(crit, None if math.isinf(tau) else float(tau), "s",
+                     f"not identified: {iv}the data do not pin the discount (best estimate "
+                     f"{tau:.3g} s); {how}")
+    if math.isinf(tau):
+        return Entry(crit, None, "s", f"no discount (tau = inf, the undiscounted problem) "
+                     f"explains the forces best; {iv}{how}")
     if span is not None and tau > span:
-        return Entry("long-term evaluation", float(tau), "s",
+        return Entry(crit, float(tau), "s",
                      f"not identified: tau exceeds the log's {span:.3g} s, so the data cannot "
-                     f"tell this reward from an undiscounted one; {how}")
+                     f"tell this reward from an undiscounted one; {iv}{how}")
     if dt is not None and tau < dt:
-        return Entry("long-term evaluation", float(tau), "s",
+        return Entry(crit, float(tau), "s",
                      f"degenerate: tau is below the {dt * 1e3:.3g} ms control period, so the "
-                     f"fit found no horizon (a failed or poorly excited fit); {how}",
+                     f"fit found no horizon (a failed or poorly excited fit); {iv}{how}",
                      passed=False)
-    return Entry("long-term evaluation", float(tau), "s",
+    return Entry(crit, float(tau), "s",
                  f"discount time constant tau (gamma = exp(-dt/tau)) that best explains the "
-                 f"forces; {how}")
+                 f"forces; {iv}{how}")
 
 
 def adaptability_entry(relative: Mapping[str, float], survived: Mapping[str, bool],
@@ -241,11 +262,11 @@ def simplicity_entry(r2: float, rows: Sequence[WeightRow], explained: bool,
     """Simplicity: :math:`R^2` of the reproduced forces and identified weights."""
     n_id = sum(r.identified for r in rows)
     return Entry("simplicity", round(float(r2), 4), "R^2",
-                 f"share of the stance-force variance the fitted quadratic-reward policy "
-                 f"explains; {n_id} of {len(rows)} weights identified (interval within a "
-                 f"factor {_ID_FACTOR:g} of the estimate); family dimension "
-                 f"{family_dimension}; misfit {'within' if explained else 'above'} noise",
-                 passed=bool(r2 >= 0.8))
+                 f"share of the force variance the fitted quadratic-reward policy explains; "
+                 f"{n_id} of {len(rows)} weights identified (95 % interval within a factor "
+                 f"1.5 of the estimate); {family_dimension} directions of exactly "
+                 f"equivalent rewards; {'explained' if explained else 'not explained'} by "
+                 "the class on held-out data", passed=bool(r2 >= 0.8 and explained))
 
 
 def efficiency_entry(compute_time: np.ndarray | None, control_hz: float | None) -> Entry:
@@ -307,8 +328,9 @@ def _words(term: str) -> str:
 
 
 def _span(r: WeightRow, scale: float) -> str:
+    lo = "-inf" if not math.isfinite(r.low) else f"{r.low / scale:.2g}"
     hi = "inf" if not math.isfinite(r.high) else f"{r.high / scale:.2g}"
-    return f"[{r.low / scale:.2g}, {hi}]"
+    return f"[{lo}, {hi}]"
 
 
 def verdict(rows: Sequence[WeightRow], model: str, reward_class: str, r2: float,

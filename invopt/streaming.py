@@ -14,7 +14,9 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from invopt.blocks import BlockAccumulator, BlockedStats, rows_per_block
 from invopt.models import SRBModel
+from invopt.saturation import ForceExtremes, ForceLimits
 from invopt.stats import AffineStats, SRBStats
 
 if TYPE_CHECKING:  # pandas loads on first use: the fit path streams Arrow batches
@@ -22,7 +24,7 @@ if TYPE_CHECKING:  # pandas loads on first use: the fit path streams Arrow batch
 
     from invopt.models import JointModel
 
-__all__ = ["stream"]
+__all__ = ["force_extremes", "stream", "stream_blocks"]
 
 
 def stream(
@@ -33,25 +35,86 @@ def stream(
     """Accumulate the model's statistics from a Parquet file, a frame or frames.
 
     Returns :class:`SRBStats` for an :class:`SRBModel`, :class:`AffineStats`
-    for a :class:`JointModel`.
+    for a :class:`JointModel` (or a linear model with ``samples``).
     """
+    return stream_blocks(source, model, batch_size).plain().total()
+
+
+def stream_blocks(
+    source: str | Path | pd.DataFrame | Iterable[pd.DataFrame],
+    model,
+    batch_size: int = 8192,
+    limits: ForceLimits | None = None,
+) -> BlockedStats:
+    """The model's statistics per time block (:mod:`invopt.blocks`), in one pass.
+
+    Parameters
+    ----------
+    limits : ForceLimits, optional
+        Affine models: samples with a force channel at one of these limits (a
+        saturated command) are left out (see :func:`invopt.saturation.detect`).
+    """
+    n_rows = _n_rows(source)
     if isinstance(source, str | Path):
         batches: Iterable[pd.DataFrame] = _parquet_batches(source, model, batch_size)
     elif _is_frame(source):
         batches = (source.iloc[i : i + batch_size] for i in range(0, len(source), batch_size))
     else:
         batches = source
+    rows = rows_per_block(n_rows)
     if isinstance(model, SRBModel):
-        stats = SRBStats.zeros(12, len(model.feet))
+        acc = BlockAccumulator(lambda: SRBStats.zeros(12, len(model.feet)), rows)
         for _, b in _checked(batches):
             s = model.sample_rows(b)
-            stats.update_rows(s.e, s.rho, s.F, s.contact, s.yaw)
-        return stats
-    nj = len(model.joint_names)
-    stats = AffineStats.zeros(2 * nj, nj)
+            acc.feed(s.e.shape[-1], lambda st, sl, s=s: st.update_rows(
+                s.e[:, sl], s.rho[..., sl], s.F[..., sl], s.contact[:, sl], s.yaw[sl]))
+        return acc.result()
+    n, m = model.dimensions()
+    acc = BlockAccumulator(lambda: AffineStats.zeros(2 * n, m), rows)
+    prev = None
+    for _, b in _checked(batches):  # stacked (x_t, x_{t-1}): see invopt.inverse.iv
+        x, F = model.samples(b)
+        if not len(x):
+            continue
+        lag = x[:-1] if prev is None else np.vstack([prev, x[:-1]])
+        cur, Fc = (x[1:], F[1:]) if prev is None else (x, F)
+        prev = x[-1:]
+        X = np.hstack([cur, lag])
+        if limits is not None:
+            keep = ~limits.at_limit(Fc)
+            X, Fc = X[keep], Fc[keep]
+        acc.feed(len(X), lambda st, sl, X=X, Fc=Fc: st.update(X[sl], Fc[sl]))
+    out = acc.result()
+    out.lag_n = n
+    return out
+
+
+def force_extremes(source, model, batch_size: int = 8192) -> ForceExtremes:
+    """Per force channel: the extreme values and how many samples sit on them (one
+    pass; the saturation test of :func:`invopt.saturation.detect`)."""
+    if isinstance(source, str | Path):
+        batches: Iterable = _parquet_batches(source, model, batch_size)
+    elif _is_frame(source):
+        batches = (source.iloc[i : i + batch_size] for i in range(0, len(source), batch_size))
+    else:
+        batches = source
+    ext = None
     for _, b in _checked(batches):
-        stats.update(*model.samples(b))
-    return stats
+        F = model.samples(b)[1]
+        ext = ForceExtremes.zeros(F.shape[1]) if ext is None else ext
+        ext.update(F)
+    return ext if ext is not None else ForceExtremes.zeros(0)
+
+
+def _n_rows(source) -> int | None:
+    """Rows of a Parquet file (from its footer) or a frame; None for an iterable."""
+    if isinstance(source, str | Path):
+        import pyarrow.parquet as pq
+
+        return int(pq.ParquetFile(source).metadata.num_rows)
+    if _is_frame(source):
+        return len(source)
+    return None
 
 
 def _is_frame(obj) -> bool:

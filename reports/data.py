@@ -50,7 +50,7 @@ __all__ = [
 ]
 
 #: The reduced models a verdict can be relative to (``theory.md`` sec. 1).
-MODELS = ("single rigid body", "joint space")
+MODELS = ("single rigid body", "joint space", "linear system", "convex MPC")
 
 #: Distributions whose versions go into the provenance section.
 PACKAGES = (
@@ -87,12 +87,13 @@ class Weight:
     term : str
         Name of the state or force term ("height", "yaw rate", "force").
     value : float
-        Point estimate, >= 0, relative to the normalisation of :class:`ReportData`.
+        Point estimate relative to the normalisation of :class:`ReportData` (>= 0 for a
+        diagonal entry; an off-diagonal entry of a block or full structure may be < 0).
     low, high : float or None
-        Interval of weights that explain the data within tolerance
-        (``low <= value <= high``; ``high`` may be ``inf``); ``None`` when not computed.
+        Confidence interval at the report's level (``low <= value <= high``; either end
+        may be infinite); ``None`` when not computed.
     identified : bool
-        Whether the data identify the weight (a narrow interval).
+        Whether the interval is bounded and within the stated factor of the estimate.
     group : str
         ``"state"`` (an entry of ``H_X``) or ``"force"`` (an entry of ``H_F``).
     """
@@ -106,19 +107,14 @@ class Weight:
 
     def __post_init__(self) -> None:
         _finite(f"weight {self.term!r} value", self.value, allow_none=False)
-        if self.value < 0:
-            raise ReportDataError(
-                f"weight {self.term!r}: expected a value >= 0 (weights of a PSD diagonal), "
-                f"found {self.value}"
-            )
         if (self.low is None) != (self.high is None):
             raise ReportDataError(
                 f"weight {self.term!r}: give both low and high of the interval, or neither"
             )
         if self.low is not None and self.high is not None:
-            if math.isnan(self.low) or math.isnan(self.high) or self.low < 0:
+            if math.isnan(self.low) or math.isnan(self.high) or self.low > self.high:
                 raise ReportDataError(
-                    f"weight {self.term!r}: expected 0 <= low <= high, found "
+                    f"weight {self.term!r}: expected low <= high, found "
                     f"[{self.low}, {self.high}]"
                 )
             tol = 1e-9 * max(1.0, abs(self.value))

@@ -65,6 +65,14 @@ def import_log(
     if path.is_file() and path.stat().st_size == 0:
         raise ImportFormatError(f"{path} is empty; there is nothing to import")
     fmt = detect_format(path) if format == "auto" else format
+    system = _system_mapping(mapping)
+    if system is not None:  # a plain state/input table: no robot, no feet
+        from invopt.importers.system_table import read_system_table
+
+        if fmt not in ("csv", "parquet"):
+            raise ImportFormatError(f"a state/input mapping ([fields] x, u) reads CSV or "
+                                    f"Parquet tables; {path} is {fmt}")
+        return read_system_table(path, fmt, system, Path(mapping))
     spec = load_mapping(mapping)
     try:
         return _READERS[fmt](path, fmt, spec, robot)
@@ -75,6 +83,22 @@ def import_log(
             f"{path}: the {fmt} file declares impossible sizes ({type(exc).__name__}); "
             "it is corrupt: re-export or re-record it"
         ) from exc
+
+
+def _system_mapping(mapping: str | Path | None) -> dict | None:
+    """The parsed mapping when it describes a state/input table, else None (the
+    ordinary mapping loader then reads and checks it)."""
+    import tomllib
+
+    from invopt.importers.system_table import is_system_mapping
+
+    if mapping is None:
+        return None
+    try:
+        data = tomllib.loads(Path(mapping).read_text())
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+        return None  # load_mapping gives the error
+    return data if is_system_mapping(data) else None
 
 
 def export_log(log: Log, path: str | Path, format: str, **options) -> Path:

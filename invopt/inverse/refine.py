@@ -30,8 +30,8 @@ from collections.abc import Callable
 import numpy as np
 
 from invopt.errors import InfeasibleFitError, ShapeError
-from invopt.inverse.sdp import lyapunov_terms
-from invopt.lqr import care, lyap_batch
+from invopt.inverse.sdp import model_basis
+from invopt.lqr import care, lyap_batch, lyap_eig
 from invopt.models import LinearModel, SRBModel
 from invopt.rewards import RewardStructure
 from invopt.stats import AffineStats, SRBStats
@@ -53,16 +53,54 @@ class GainMap:
     def gain(self, theta: np.ndarray, tau: float | None):
         """P, K and the derivatives dK/dtheta (p, m, n), dK/dkappa (m, n), dP/dtheta."""
         H_X, H_F = self.matrices(theta)
-        P, K = care(self.model.A, self.model.B, H_X, H_F, tau)
-        dP = lyapunov_terms(self.model, self.structure, K, tau)
+        P, K, lam, V = self._riccati(H_X, H_F, tau)
+        EX, EF = model_basis(self.model, self.structure)
+        C = np.concatenate([EX, K.T @ EF @ K, -P[None]])
+        X = lyap_eig(lam, V, C) if lam is not None else None
+        if X is None:
+            Acl = self._At(tau) - self.model.B @ K
+            X = lyap_batch(Acl, C)
+        dP, dP_kappa = X[:-1], X[-1]
         pX = len(self.structure.state_terms)
-        BdP = np.einsum("ai,kaj->kij", self.model.B, dP, optimize=True)
-        BdP[pX:] -= np.einsum("kab,bj->kaj", self.structure.force_basis, K, optimize=True)
-        dK = np.linalg.solve(H_F[None], BdP)
-        Acl = self.model.A - self.model.B @ K - (0 if tau is None else np.eye(len(P)) / (2 * tau))
-        dP_kappa = lyap_batch(Acl, -P)
-        dK_kappa = np.linalg.solve(H_F, self.model.B.T @ dP_kappa)
-        return P, K, dK, dK_kappa, dP, dP_kappa
+        BdP = self.model.B.T @ X
+        BdP[pX:-1] -= self.structure.force_basis @ K
+        dKall = np.linalg.solve(H_F, BdP)
+        return P, K, dKall[:-1], dKall[-1], dP, dP_kappa
+
+    def _At(self, tau: float | None) -> np.ndarray:
+        A = self.model.A
+        return A if tau is None else A - np.eye(len(A)) / (2.0 * tau)
+
+    def _riccati(self, H_X: np.ndarray, H_F: np.ndarray, tau: float | None):
+        """The discounted CARE, by Newton-Kleinman iterations warm-started from the last
+        gain (successive calls of a fit are close: 2-4 Lyapunov solves instead of a
+        Schur decomposition); the Schur method when that start does not stabilise or
+        the iteration does not converge. Also returns the eigendecomposition of the
+        closed loop (None after the Schur method)."""
+        B = self.model.B
+        At = self._At(tau)
+        K = getattr(self, "_warm", None)
+        if K is not None and K.shape == B.T.shape:
+            for _ in range(8):
+                Acl = At - B @ K
+                if not np.all(np.isfinite(Acl)):
+                    break
+                lam, V = np.linalg.eig(Acl)
+                if lam.real.max() >= 0:
+                    break
+                X = lyap_eig(lam, V, (H_X + K.T @ H_F @ K)[None])
+                if X is None:
+                    break
+                P = X[0]
+                K_new = np.linalg.solve(H_F, B.T @ P)
+                if np.linalg.norm(K_new - K) <= 1e-13 * max(np.linalg.norm(K_new), 1e-300):
+                    # the closed loop of K, which equals K_new to 1e-13, for the derivatives
+                    self._warm = K_new
+                    return P, K_new, lam, V
+                K = K_new
+        P, K = care(self.model.A, B, H_X, H_F, tau)
+        self._warm = K
+        return P, K, None, None
 
 
 class AffineResidual:

@@ -1,8 +1,13 @@
 """FIT.json: what ``invopt fit`` writes, from a fitted :class:`InverseLQR`.
 
 Keys: ``weights`` (term -> normalised value), ``intervals`` (term -> [low,
-high]), ``normalisation`` (text), ``tau`` (s), ``r2``, ``family_dimension``,
-``residual``, ``explained``, ``model``, ``structure``, ``states``, ``forces``,
+high] at ``level``), ``identified`` (term -> bool: bounded and within
+``identified_factor`` of the estimate), ``interval_method``, ``normalisation``
+(text), ``tau`` (s; ``"inf"``: undiscounted), ``tau_interval``, ``tau_identified``,
+``r2``, ``r2_heldout``, ``family_dimension``, ``residual`` (held-out excess error),
+``explained``, ``verdict`` (why, in words), ``heldout``, ``saturation`` (share of
+samples with a force on a limit, left out), ``certificate`` (one input: Kalman's
+return difference), ``model``, ``model_description``, ``structure``, ``states``, ``forces``,
 ``unexcited`` (states the log does not excite, empty when it excites them all; see
 :class:`~invopt.inverse.estimator.InverseLQR`), ``sdp_solves`` (accepted conic solves by
 status: ``optimal``, ``optimal_inaccurate``) and ``provenance`` (the log's robot,
@@ -12,7 +17,6 @@ Written atomically.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 
@@ -35,17 +39,34 @@ def fit_report(est, meta=None, path: str | Path | None = None) -> dict[str, Any]
         )
     if path is not None:
         prov["file"] = Path(path).name
+    tau_lo, tau_hi = est.tau_interval_
+    held = getattr(est, "heldout_", None)
     return {
+        "model": est.model_.name,
+        "model_description": MODEL_DESCRIPTIONS.get(est.model_.name, est.model_.name),
+        "method": "inverse LQR (output error of the discounted-LQR policy class)",
+        "structure": est.structure_.kind,
         "weights": est.weights_,
         "intervals": {k: [lo, hi] for k, (lo, hi) in est.intervals_.items()},
+        "identified": dict(est.identified_),
+        "level": est.level_,
+        "identified_factor": est.identified_factor,
+        "interval_method": est.interval_method_,
         "normalisation": est.normalisation_,
         "tau": est.tau_,
+        "tau_interval": [tau_lo, tau_hi],
+        "tau_identified": est.tau_identified_,
+        "tau_bounds": [float(v) for v in est.tau_bounds],
         "r2": est.r2_,
+        "r2_heldout": est.r2_heldout_,
         "family_dimension": est.family_dimension_,
         "residual": est.residual_,
         "explained": est.explained_,
-        "model": est.model_.name,
-        "structure": est.structure_.kind,
+        "verdict": est.verdict_,
+        "heldout": None if held is None else {
+            "excess": held.rho, "se": held.se, "folds": held.folds, "tolerance": held.tol},
+        "saturation": getattr(est, "saturation_", 0.0),
+        "certificate": getattr(est, "certificate_", None),
         "states": list(est.model_.state_names),
         "forces": list(est.model_.force_names),
         "unexcited": list(getattr(est, "unexcited_", [])),
@@ -54,22 +75,22 @@ def fit_report(est, meta=None, path: str | Path | None = None) -> dict[str, Any]
     }
 
 
+MODEL_DESCRIPTIONS = {
+    "srb": "single rigid body (ground-reaction forces)",
+    "joint": "joint space (joint torques)",
+    "linear": "linear system (given A, B)",
+    "mpc": "convex MPC (receding horizon)",
+}
+
+
 def write_fit(report: dict[str, Any], out: str | Path) -> Path:
-    """Write ``report`` as JSON to ``out`` atomically; return the path. Infinite interval
-    ends (weights the data leave unbounded) are written as ``null``."""
-    import math
+    """Write ``report`` as JSON to ``out`` atomically; return the path. Non-finite numbers
+    (an unbounded interval end, tau = inf) are written as the strings ``"inf"``,
+    ``"-inf"``, ``"nan"`` (:mod:`invopt.io`)."""
+    from invopt.io import atomic_write, dumps
 
-    from invopt.log import _atomic_write
-
-    out = Path(out)
-    ends = {
-        k: [None if v is None or not math.isfinite(float(v)) else v for v in iv]
-        for k, iv in report.get("intervals", {}).items()
-    }
-    text = json.dumps({**report, "intervals": ends} if ends else report, indent=2,
-                      sort_keys=False, allow_nan=False)
-    _atomic_write(out, lambda tmp: Path(tmp).write_text(text + "\n"))
-    return out
+    text = dumps(report, indent=2, sort_keys=False)
+    return atomic_write(out, lambda tmp: Path(tmp).write_text(text + "\n"))
 
 
 def fit_log(
@@ -79,13 +100,15 @@ def fit_log(
     structure: str = "diagonal",
     tau: str | float = "auto",
     pin_model=None,
+    system=None,
 ) -> dict[str, Any]:
     """Fit a Parquet log (streamed) and write FIT.json; return the report."""
     from invopt.inverse.estimator import InverseLQR
     from invopt.log import read_meta
 
     meta = read_meta(path)
-    est = InverseLQR(structure=structure, tau=tau, model=model, pin_model=pin_model).fit(path)
+    est = InverseLQR(structure=structure, tau=tau, model=model, pin_model=pin_model,
+                     system=system).fit(path)
     report = fit_report(est, meta, path)
     write_fit(report, out)
     return report

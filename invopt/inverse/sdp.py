@@ -53,8 +53,7 @@ __all__ = ["WeightSDP", "family_dimension", "model_basis", "stationarity_matrix"
 def model_basis(model: LinearModel, structure: RewardStructure) -> tuple[np.ndarray, np.ndarray]:
     """State basis :math:`T^T E_j T` (model coordinates) and force basis."""
     T = model.T
-    EX = np.einsum("ai,kab,bj->kij", T, structure.state_basis, T, optimize=True)
-    return EX, structure.force_basis
+    return T.T @ structure.state_basis @ T, structure.force_basis
 
 
 def lyapunov_terms(
@@ -66,7 +65,7 @@ def lyapunov_terms(
     Acl = model.A - model.B @ K
     if tau is not None:
         Acl = Acl - np.eye(n) / (2.0 * tau)
-    C = np.concatenate([EX, np.einsum("ai,kab,bj->kij", K, EF, K, optimize=True)])
+    C = np.concatenate([EX, K.T @ EF @ K])
     return lyap_batch(Acl, C)
 
 
@@ -85,8 +84,8 @@ def stationarity_matrix(
     shape (m r, p) (the gain is known from the data only on :math:`W`)."""
     P = lyapunov_terms(model, structure, K, tau)
     pX = len(structure.state_terms)
-    cols = -np.einsum("ai,kaj->kij", model.B, P, optimize=True)
-    cols[pX:] += np.einsum("kab,bj->kaj", structure.force_basis, K, optimize=True)
+    cols = -(model.B.T @ P)
+    cols[pX:] += structure.force_basis @ K
     if W is not None:
         cols = cols @ W
     return cols.reshape(len(cols), -1).T
@@ -96,7 +95,8 @@ def family_dimension(L: np.ndarray, rtol: float = 1e-7) -> int:
     """Dimension of the exact-solution family :math:`\\{\\theta: \\mathcal{L}\\theta = 0\\}`
     (scale included), from the singular values of the column-scaled matrix."""
     norms = np.linalg.norm(L, axis=0)
-    Ls = L / np.where(norms > 0, norms, 1.0)
+    live = norms > 1e-9 * max(float(norms.max(initial=0.0)), 1e-300)  # else a null column
+    Ls = np.where(live[None, :], L / np.where(live, norms, 1.0), 0.0)
     s = np.linalg.svd(Ls, compute_uv=False)
     full = np.zeros(L.shape[1])
     full[: len(s)] = s

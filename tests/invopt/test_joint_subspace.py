@@ -46,7 +46,7 @@ def locked():
     frame[f"q.{LOCKED}"] = 0.3
     frame[f"dq.{LOCKED}"] = 0.0
     frame[f"tau.{LOCKED}"] = float(frame[f"tau.{LOCKED}"].mean())
-    est = InverseLQR(model="joint", pin_model=model).fit(Log(frame, log.meta))
+    est = InverseLQR(model="joint", pin_model=model, tau=0.5).fit(Log(frame, log.meta))
     return model, Log(frame, log.meta), truth, est
 
 
@@ -58,7 +58,7 @@ def test_locked_joint_is_reported_unexcited_with_open_intervals(locked):
     for term in (f"q.{LOCKED}", f"dq.{LOCKED}", f"tau.{LOCKED}"):
         assert est.intervals_[term] == (0.0, np.inf), term
     assert f"tau.{LOCKED} left out" in est.normalisation_
-    # three free weights plus the scale
+    # three free weights plus the scale (the discount is fixed here)
     assert est.family_dimension_ == 4
 
 

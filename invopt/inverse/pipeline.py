@@ -1,0 +1,376 @@
+"""One fit of the inverse LQR: seeds, discount profile, confidence intervals.
+
+Given an output-error objective (:mod:`invopt.inverse.objective`) on a linear model
+and a reward structure:
+
+1. **Seeds**: the weight SDP of :mod:`invopt.inverse.sdp` on the regressed gain at
+   every few discounts of the grid (for very large structures, the diagonal
+   structure's fit embedded instead: the SDP would need tens of GB);
+2. **Profile** over :math:`\\kappa = 1/\\tau` (:mod:`invopt.inverse.profile`), or one
+   fixed discount;
+3. **Sandwich factors** from the per-block scores at the estimate
+   (:mod:`invopt.inverse.confidence`);
+4. **Intervals**: the discount's confidence set and every weight's interval over it.
+
+:class:`Problem` holds the inputs, :class:`Solution` the outputs.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from invopt.inverse import confidence as conf
+from invopt.inverse import profile as prof_mod
+from invopt.inverse import sdp as _sdp
+from invopt.inverse.objective import GainFamily
+from invopt.models import LinearModel
+from invopt.rewards import RewardStructure, make_structure
+
+__all__ = ["Problem", "Solution", "class_bounds", "solve"]
+
+SDP_MAX_PARAMS = 120
+SCAN_POINTS = 160
+
+
+def _kappa_bounds(tau_bounds: tuple[float, float]) -> tuple[float, float]:
+    lo, hi = float(tau_bounds[0]), float(tau_bounds[1])
+    return (0.0 if math.isinf(hi) else 1.0 / hi, 1.0 / lo)
+
+
+@dataclasses.dataclass(eq=False)
+class Problem:
+    """Inputs of :func:`solve`.
+
+    Attributes
+    ----------
+    model : LinearModel
+    structure : RewardStructure
+    objective : object
+        An objective of :mod:`invopt.inverse.objective` (its ``norm`` attribute, if
+        set, is the normalisation over the force terms).
+    K_seed : ndarray (m, n)
+        Regressed gain (model coordinates) for the SDP seeds.
+    extra0 : ndarray
+        Initial nuisance parameters.
+    W : ndarray (n, r), optional
+        Excited subspace basis (stationarity kept along it only).
+    sigma2 : float or callable
+        Residual variance in the objective's units (1 when whitened); a callable of the
+        best output error returns ``(sigma2, dof)`` (a known gain).
+    dof : float
+        Degrees of freedom of ``sigma2`` (inf: known).
+    blocks : bool
+        Whether the objective has per-block scores (sandwich factors).
+    force_seed : ndarray, optional
+        SRB: the regression's per-axis force weights (a second seed).
+    """
+
+    model: LinearModel
+    structure: RewardStructure
+    objective: object
+    K_seed: np.ndarray
+    extra0: np.ndarray
+    W: np.ndarray | None = None
+    sigma2: object = 1.0
+    dof: float = math.inf
+    blocks: bool = True
+    force_seed: np.ndarray | None = None
+
+
+@dataclasses.dataclass(eq=False)
+class Solution:
+    """Outputs of :func:`solve` (weights in reported coordinates, normalised)."""
+
+    theta: np.ndarray
+    kappa: float
+    extra: np.ndarray
+    ssr: float
+    P: np.ndarray
+    K: np.ndarray
+    intervals: np.ndarray
+    family: np.ndarray
+    kappa_set: tuple[float, float]
+    factors: np.ndarray
+    kappa_factor: float
+    dof: float
+    threshold: float
+    profile: prof_mod.Profile
+    sdp_solves: dict[str, int]
+    islands: list[tuple[float, float]]
+
+    @property
+    def tau(self) -> float:
+        return math.inf if self.kappa == 0 else 1.0 / self.kappa
+
+    @property
+    def tau_interval(self) -> tuple[float, float]:
+        lo, hi = self.kappa_set
+        return (1.0 / hi if hi > 0 else math.inf, 1.0 / lo if lo > 0 else math.inf)
+
+
+def class_bounds(s: RewardStructure, norm: np.ndarray) -> np.ndarray:
+    """(p, 2) bounds every reward of the class obeys under the normalisation
+    :math:`\\sum_k c_k \\theta_k = \\sum_k c_k` over the force terms (``norm``: the
+    :math:`c_k`): state diagonal entries :math:`[0, \\infty)`, force diagonal entries
+    :math:`[0, \\sum c / c_k]`, off-diagonal entries of :math:`H_F` within the largest
+    diagonal bound (:math:`|H_{ab}| \\le \\sqrt{H_{aa} H_{bb}}`), of :math:`H_X` free."""
+    pX = len(s.state_terms)
+    out = np.column_stack([np.full(s.n_params, -np.inf), np.full(s.n_params, np.inf)])
+    rhs = float(norm.sum())
+    diag_hi = []
+    for k, E in enumerate(s.force_basis):
+        if np.any(np.diag(E) != 0):
+            hi = rhs / norm[k] if norm[k] > 0 else np.inf
+            out[pX + k] = [0.0, hi]
+            diag_hi.append(hi)
+    big = max(diag_hi) if diag_hi else np.inf
+    for k, E in enumerate(s.force_basis):
+        if not np.any(np.diag(E) != 0):
+            out[pX + k] = [-big, big]
+    for j, E in enumerate(s.state_basis):
+        if np.any(np.diag(E) != 0):
+            out[j, 0] = 0.0
+    return out
+
+
+def lower_bounds(s: RewardStructure) -> np.ndarray:
+    """Lower bounds of the weights in the class (diagonal structure: 0; else none)."""
+    return np.zeros(s.n_params) if s.nonnegative else np.full(s.n_params, -np.inf)
+
+
+def _norm(problem: Problem) -> np.ndarray:
+    s = problem.structure
+    norm = getattr(problem.objective, "norm", None)
+    return np.array([np.trace(E) for E in s.force_basis]) if norm is None else norm
+
+
+def _unconstrained_seed(L: np.ndarray, norm: np.ndarray, pX: int) -> np.ndarray | None:
+    """The stationarity least squares without the cones,
+    :math:`\\min \\lVert \\mathcal{L}\\theta \\rVert` s.t. :math:`a^T\\theta = a^T 1`
+    (Jacobi-scaled), its negative entries raised to a small positive value: the exact
+    solution of a noisy gain where it is interior, which the cone-constrained SDP can
+    miss by ending on the boundary."""
+    a = np.concatenate([np.zeros(pX), norm])
+    d = np.linalg.norm(L, axis=0)
+    d = np.where(d > 0, d, 1.0)
+    Ls = L / d
+    M = Ls.T @ Ls
+    M += 1e-12 * np.trace(M) / len(M) * np.eye(len(M))
+    try:
+        y = np.linalg.solve(M, a / d)
+    except np.linalg.LinAlgError:
+        return None
+    theta = y / d
+    scale = float(a @ theta)
+    if not np.isfinite(scale) or scale == 0:
+        return None
+    theta = theta * (float(norm.sum()) / scale)
+    if not np.all(np.isfinite(theta)) or theta[pX:].max() <= 0:
+        return None
+    return np.maximum(theta, 1e-6 * np.abs(theta).max())
+
+
+class _StationarityScan:
+    """:math:`\\mathcal{L}(K, \\kappa)` for many discounts from one eigendecomposition of
+    :math:`A - B K = V \\Lambda V^{-1}` (the discount shifts the eigenvalues by
+    :math:`-\\kappa/2` and leaves the eigenvectors)."""
+
+    def __init__(self, model: LinearModel, s: RewardStructure, K: np.ndarray, W) -> None:
+        self.model, self.s, self.K, self.W = model, s, K, W
+        EX, EF = _sdp.model_basis(model, s)
+        self.C = np.concatenate([EX, K.T @ EF @ K])
+        self.lam, self.V = np.linalg.eig(model.A - model.B @ K)
+        try:
+            self.Vinv = np.linalg.inv(self.V)
+            self.Ct = self.V.T @ self.C @ self.V
+            ok = np.linalg.norm(self.V, 1) * np.linalg.norm(self.Vinv, 1) < 1e6
+        except np.linalg.LinAlgError:
+            ok = False
+        self.ok = ok
+        self.FK = s.force_basis @ K
+
+    def __call__(self, kappa: float) -> np.ndarray | None:
+        from invopt.lqr import lyap_batch
+
+        lam = self.lam - 0.5 * kappa
+        if lam.real.max() >= 0:
+            return None
+        if self.ok:
+            X = (self.Vinv.T @ (self.Ct / -(lam[:, None] + lam[None, :])) @ self.Vinv).real
+            X = 0.5 * (X + np.swapaxes(X, -1, -2))
+        else:
+            X = lyap_batch(self.model.A - self.model.B @ self.K - 0.5 * kappa * np.eye(
+                self.model.n), self.C)
+        pX = len(self.s.state_terms)
+        cols = -(self.model.B.T @ X)
+        cols[pX:] += self.FK
+        if self.W is not None:
+            cols = cols @ self.W
+        return cols.reshape(len(cols), -1).T
+
+
+class _Seeds:
+    """Start points at a discount: the weight SDP's (and the force-weight regression's)."""
+
+    def __init__(self, problem: Problem) -> None:
+        self.p = problem
+        s, m = problem.structure, problem.model
+        self.sdp = None
+        self.status: dict[str, int] = {}
+        if s.n_params <= SDP_MAX_PARAMS:
+            rows = m.m * (m.n if problem.W is None else problem.W.shape[1])
+            self.sdp = _sdp.WeightSDP(s, rows, _norm(problem))
+        else:
+            self.diag = make_structure("diagonal", m.state_names, m.force_names,
+                                       m.state_groups or None, m.force_groups or None)
+
+    def __call__(self, kappa: float) -> list[np.ndarray]:
+        p, s = self.p, self.p.structure
+        tau = None if kappa <= 0 else 1.0 / kappa
+        if self.sdp is None:
+            return [self._embedded(kappa)]
+        L = _sdp.stationarity_matrix(p.model, s, p.K_seed, tau, p.W)
+        try:
+            theta, _ = self.sdp.solve(L)
+        except Exception:  # an SDP that fails here leaves the warm starts
+            return []
+        self.status = dict(self.sdp.status_counts)
+        seeds = [theta]
+        free = _unconstrained_seed(L, _norm(p), len(s.state_terms))
+        if free is not None:
+            seeds.append(free)
+        h = p.force_seed
+        if h is not None and s.nonnegative and len(s.force_terms) == len(h):
+            pX = len(s.state_terms)
+            f = theta[pX:] / max(theta[pX:].mean(), 1e-300)
+            if not np.all((f > 0.1 * h) & (f < 10.0 * h)):
+                from scipy.optimize import nnls
+
+                theta_x, _ = nnls(L[:, :pX], -L[:, pX:] @ h)
+                seeds.append(np.concatenate([theta_x, h]))
+        if s.nonnegative:  # a seed on the boundary still has to move off it
+            seeds = [np.maximum(th, 1e-6 * th.max()) for th in seeds]
+        return seeds
+
+    def scan(self, kappas: np.ndarray, obj, fam, extra0, tol: float, keep: int = 6):
+        """Cheap starts on a fine grid: the unconstrained stationarity solution at each
+        discount (no fit), scored by its output error; the local minima of that score
+        (at most ``keep``: every range within ``tol`` of the best first, then the
+        lowest) with their solutions."""
+        p, s = self.p, self.p.structure
+        vals, thetas = [], []
+        stat = _StationarityScan(p.model, s, p.K_seed, p.W)
+        for k in kappas:
+            th, v = None, np.inf
+            L = stat(k)
+            if L is not None:
+                th = _unconstrained_seed(L, _norm(p), len(s.state_terms))
+            if th is not None:
+                v = prof_mod.value(obj, fam, th, k, extra0)
+            vals.append(v)
+            thetas.append(th)
+        vals = np.array(vals)
+        if not np.isfinite(vals).any():
+            return []
+        flat = vals <= float(np.min(vals)) + tol  # ranges as good as the best: one each
+        picks, i = [], 0
+        while i < len(vals):
+            if flat[i]:
+                j = i
+                while j + 1 < len(vals) and flat[j + 1]:
+                    j += 1
+                picks.append((i + j) // 2)
+                i = j + 1
+                continue
+            if np.isfinite(vals[i]) and (i == 0 or vals[i] <= vals[i - 1]) and (
+                    i + 1 == len(vals) or vals[i] <= vals[i + 1]):
+                picks.append(i)
+            i += 1
+        picks = sorted(picks, key=lambda i: (not flat[i], vals[i]))[:keep]
+        return [(kappas[i], thetas[i]) for i in picks]
+
+    def _embedded(self, kappa: float) -> np.ndarray:
+        """The diagonal structure's fit at this discount, as a start of a large one."""
+        p, d, s = self.p, self.diag, self.p.structure
+        sub = Problem(p.model, d, p.objective, p.K_seed, p.extra0, p.W, p.sigma2, p.dof,
+                      False, None)
+        seeds = _Seeds(sub)(kappa)
+        fam = GainFamily(p.model, d)
+        best = prof_mod.fixed_kappa(p.objective, fam, kappa, seeds, p.extra0).best
+        return s.theta_from(d.H_X(best.theta), d.H_F(best.theta))
+
+
+def _kappa_halfwidth(obj, best, norm: np.ndarray, thr: float) -> float:
+    """Quadratic estimate of the half-width of the discount's set (the weights profiled
+    out), the first trial of its ends."""
+    _, J, Jx = obj.residual(best.ev, best.extra)
+    Jf = np.hstack([J, Jx])
+    p = len(best.theta)
+    a = np.concatenate([np.zeros(p - len(norm)), norm, np.zeros(Jf.shape[1] - p)])
+    C = conf.Quadratic(np.zeros(Jf.shape[1]), Jf.T @ Jf, a).covariance()
+    v = float(C[p, p])
+    return math.sqrt(thr * v) if v > 0 and math.isfinite(v) else 0.0
+
+
+def solve(problem: Problem, tau: str | float, tau_bounds: tuple[float, float],
+          level: float = conf.LEVEL) -> Solution:
+    """Fit, profile the discount and compute the intervals (module docstring)."""
+    s = problem.structure
+    obj = problem.objective
+    fam = GainFamily(problem.model, s)
+    seeds = _Seeds(problem)
+    p = s.n_params
+    if tau == "auto":
+        kb = _kappa_bounds(tau_bounds)
+        n_seed = 7 if p <= 60 else (5 if p <= 400 else 3)
+        cands = [(k, th) for k in prof_mod.kappa_grid(tau_bounds, n_seed) for th in seeds(k)]
+        if seeds.sdp is not None:  # narrow ranges where the exact solution is in the cone
+            tol = 1e-18 if callable(problem.sigma2) else conf.threshold()
+            cands += seeds.scan(prof_mod.kappa_grid(tau_bounds, SCAN_POINTS), obj, fam,
+                                problem.extra0, tol)
+        prof = prof_mod.find_best(obj, fam, cands, problem.extra0, kb)
+    else:
+        kappa = 0.0 if math.isinf(float(tau)) else 1.0 / float(tau)
+        prof = prof_mod.find_best(obj, fam, [(kappa, th) for th in seeds(kappa)],
+                                  problem.extra0, None)
+    best = prof.best
+    norm = _norm(problem)
+    sigma2, dof = problem.sigma2, problem.dof
+    if callable(sigma2):  # a known gain: the misfit per degree of freedom
+        sigma2, dof = sigma2(best.ssr)
+    # sandwich factors (weights, kappa) at the estimate
+    factors, kf = np.ones(p), 1.0
+    if problem.blocks:
+        H = obj.full_hessian(best.ev, best.extra)
+        G = obj.scores(best.ev, best.extra)
+        keep = np.ones(len(H), bool)
+        keep[p] = tau == "auto"  # a fixed discount is not a parameter
+        H, G = H[np.ix_(keep, keep)], G[:, keep]
+        a = np.concatenate([np.zeros(len(s.state_terms)), norm, np.zeros(len(H) - p)])
+        quad = conf.Quadratic(np.zeros(len(H)), H, a)
+        c, dof = conf.sandwich_factors(quad, G, extra=len(H) - p - int(tau == "auto"))
+        factors = c[:p]
+        kf = float(c[p]) if tau == "auto" else 1.0
+    t2 = conf.threshold(level, dof)
+    thr_k = t2 * kf * sigma2
+    thr = t2 * factors * sigma2
+    if tau == "auto":  # walk to the widest threshold: the weights' profiles need it too
+        thr_w = max(thr_k, float(thr.max()))
+        ranges = [prof_mod.walk(obj, fam, prof, best, thr_w,
+                                _kappa_halfwidth(obj, best, norm, thr_k))]
+        for pt in sorted(prof.points, key=lambda q: q.ssr):  # other ranges inside the set
+            if pt.ssr - best.ssr <= thr_w and not any(a <= pt.kappa <= b for a, b in ranges):
+                full = prof_mod.polish(obj, fam, prof, pt)
+                if full is not None and full.ssr - best.ssr <= thr_w:
+                    ranges.append(prof_mod.walk(obj, fam, prof, full, thr_w, 0.0))
+        islands = prof_mod.level_set(prof, thr_k)
+    else:
+        islands = [(best.kappa, best.kappa)]
+    kset = (min(a for a, _ in islands), max(b for _, b in islands))
+    cb = class_bounds(s, norm)
+    iv, family = prof_mod.weight_intervals(obj, prof, thr, lower_bounds(s), norm, cb)
+    return Solution(best.theta, best.kappa, best.extra, best.ssr, best.ev.P, best.ev.K, iv,
+                    family, kset, factors, kf, dof, t2, prof, seeds.status, islands)

@@ -1,0 +1,206 @@
+"""Output-error fit of the weights inside the reward class (bounded Gauss-Newton).
+
+The weights stay in the class :math:`H_X \\succeq 0`, :math:`H_F \\succ 0` by their
+parametrisation (:class:`Parametrisation`):
+
+* **diagonal** structures: :math:`\\theta` itself with bounds, state weights
+  :math:`\\ge 0`, force weights :math:`\\ge 10^{-9}` (the normalisation makes that a
+  ratio); a weight can reach zero exactly (no logarithm that sticks there);
+* **block / full** structures: one Cholesky factor per symmetric block,
+  :math:`H_b = L_b L_b^T`, which is positive semidefinite for every value.
+
+:math:`\\kappa = 1/\\tau` is bounded by the ``tau_bounds`` (:math:`\\kappa = 0` is the
+undiscounted problem). The scale of the weights does not change the gain, so a
+residual row :math:`\\rho (a^T \\theta - a^T \\theta_0)` holds the normalisation.
+The solver is :func:`scipy.optimize.least_squares` (trust-region reflective, Jacobian
+scaling) with the analytic Jacobians of :mod:`invopt.inverse.objective`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from invopt.errors import InfeasibleFitError, ShapeError
+from invopt.inverse.objective import Evaluation, GainFamily
+from invopt.rewards import RewardStructure
+
+__all__ = ["FitPoint", "Parametrisation", "fit_point"]
+
+FORCE_FLOOR = 1e-9
+
+
+class Parametrisation:
+    """Unconstrained (or simply bounded) coordinates ``x`` of the weights ``theta``."""
+
+    def __init__(self, structure: RewardStructure) -> None:
+        self.s = structure
+        self.diagonal = structure.nonnegative
+        p = structure.n_params
+        self.pX = len(structure.state_terms)
+        if not self.diagonal:
+            self.blocks = [b for b in structure.blocks]
+            self.tri = [np.tril_indices(len(b)) for b in self.blocks]
+            self.nx = sum(len(i[0]) for i in self.tri)
+        else:
+            self.nx = p
+
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        lo = np.full(self.nx, -np.inf)
+        if self.diagonal:
+            lo[: self.pX] = 0.0
+            lo[self.pX :] = FORCE_FLOOR
+        return lo, np.full(self.nx, np.inf)
+
+    def to_x(self, theta: np.ndarray) -> np.ndarray:
+        theta = np.asarray(theta, float)
+        if self.diagonal:
+            lo, _ = self.bounds()
+            return np.maximum(theta, lo)
+        out = []
+        for b, (i, j) in zip(self.blocks, self.tri, strict=True):
+            H = theta[b]
+            lam, V = np.linalg.eigh(0.5 * (H + H.T))
+            floor = 1e-9 * max(lam.max(), 1e-300)
+            L = np.linalg.cholesky((V * np.maximum(lam, floor)) @ V.T)
+            out.append(L[i, j])
+        return np.concatenate(out)
+
+    def to_theta(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``theta`` and :math:`\\partial\\theta/\\partial x` (p, nx)."""
+        p = self.s.n_params
+        if self.diagonal:
+            return np.asarray(x, float).copy(), np.eye(p)
+        theta = np.zeros(p)
+        D = np.zeros((p, self.nx))
+        start = 0
+        for b, (i, j) in zip(self.blocks, self.tri, strict=True):
+            k = len(b)
+            nl = len(i)
+            L = np.zeros((k, k))
+            L[i, j] = x[start : start + nl]
+            H = L @ L.T
+            iu = np.triu_indices(k)
+            theta[b[iu]] = H[iu]
+            # d(L L^T)_ab / dL_cd = delta_ac L_bd + delta_bc L_ad
+            for t, (c, d) in enumerate(zip(i, j, strict=True)):
+                dH = np.zeros((k, k))
+                dH[c, :] += L[:, d]
+                dH[:, c] += L[:, d]
+                D[b[iu], start + t] = dH[iu]
+            start += nl
+        return theta, D
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class FitPoint:
+    """One fitted point: weights, kappa, nuisance, whitened output error ``ssr`` and
+    the gain family's evaluation there."""
+
+    theta: np.ndarray
+    kappa: float
+    extra: np.ndarray
+    ssr: float
+    ev: Evaluation
+    converged: bool = True
+
+
+def fit_point(
+    obj,
+    fam: GainFamily,
+    theta0: np.ndarray,
+    kappa0: float,
+    extra0: np.ndarray,
+    kappa_bounds: tuple[float, float] | None = None,
+    norm: np.ndarray | None = None,
+    max_nfev: int = 200,
+) -> FitPoint:
+    """Minimise the objective over the weights (and :math:`\\kappa` within
+    ``kappa_bounds`` when given; else it stays at ``kappa0``) from a start point.
+    ``norm`` (one coefficient per force term, default their traces) fixes the scale:
+    :math:`\\sum_k c_k \\theta_k` keeps its value at the start.
+
+    Raises
+    ------
+    InfeasibleFitError
+        When the gain family is undefined at the start point.
+    """
+    from scipy.optimize import least_squares
+
+    s = fam.structure
+    par = Parametrisation(s)
+    if norm is None:
+        norm = np.array([np.trace(E) for E in s.force_basis])
+    a = np.concatenate([np.zeros(par.pX), norm])
+    theta0 = np.asarray(theta0, float)
+    rhs = float(a @ theta0)
+    if not rhs > 0:
+        raise ShapeError(f"expected positive force weights at the start, found {theta0}")
+    free_k = kappa_bounds is not None
+    ne = len(extra0)
+    x0 = np.concatenate([par.to_x(theta0), [kappa0] if free_k else [], extra0])
+    lo, hi = par.bounds()
+    lo = np.concatenate([lo, [kappa_bounds[0]] if free_k else [], np.full(ne, -np.inf)])
+    hi = np.concatenate([hi, [kappa_bounds[1]] if free_k else [], np.full(ne, np.inf)])
+    x0 = np.clip(x0, lo, hi)
+    nx = par.nx
+    cache: dict[bytes, tuple] = {}
+
+    def unpack(x):
+        theta, D = par.to_theta(x[:nx])
+        kappa = float(x[nx]) if free_k else kappa0
+        return theta, D, kappa, x[nx + int(free_k) :]
+
+    def evaluate(x):
+        key = x.tobytes()
+        if key in cache:
+            return cache[key]
+        theta, D, kappa, extra = unpack(x)
+        ev = fam(theta, kappa)
+        r, J, Jx = obj.residual(ev, extra)
+        cache.clear()
+        cache[key] = (ev, r, J, Jx, D)
+        return cache[key]
+
+    try:
+        _, r0, J0, _, D0 = evaluate(x0)
+    except (InfeasibleFitError, np.linalg.LinAlgError) as exc:
+        raise InfeasibleFitError(
+            f"the start point of the weight fit is not feasible: {exc}") from exc
+    rho = 10.0 * max(float(np.linalg.norm(J0[:, : s.n_params] @ D0)), 1.0) / max(rhs, 1e-300)
+    big = 1e6 * max(float(np.linalg.norm(r0)), 1.0)
+    size = len(r0) + 1
+
+    def fun(x):
+        try:
+            _, r, _, _, _ = evaluate(x)
+        except (InfeasibleFitError, np.linalg.LinAlgError, FloatingPointError, ShapeError):
+            return np.full(size, big / np.sqrt(size))
+        theta = par.to_theta(x[:nx])[0]
+        return np.append(r, rho * (a @ theta - rhs))
+
+    def jac(x):
+        try:
+            _, _, J, Jx, D = evaluate(x)
+        except (InfeasibleFitError, np.linalg.LinAlgError, FloatingPointError, ShapeError):
+            return np.zeros((size, len(x)))
+        cols = [J[:, : s.n_params] @ D]
+        if free_k:
+            cols.append(J[:, s.n_params : s.n_params + 1])
+        cols.append(Jx)
+        top = np.hstack(cols)
+        bottom = np.concatenate([rho * (a @ D), np.zeros(len(x) - nx)])
+        return np.vstack([top, bottom])
+
+    with np.errstate(all="ignore"):
+        res = least_squares(fun, x0, jac=jac, bounds=(lo, hi), method="trf", x_scale="jac",
+                            ftol=1e-9, xtol=1e-9, gtol=1e-10, max_nfev=max_nfev)
+    x = res.x
+    theta, _, kappa, extra = unpack(x)
+    c = rhs / float(a @ theta)
+    theta, extra = theta * c, np.asarray(extra, float) * c  # exactly on the normalisation
+    ev = fam(theta, kappa)
+    r = obj.residual(ev, extra)[0]
+    ok = bool(res.status > 0 and res.nfev < max_nfev)
+    return FitPoint(theta, kappa, np.asarray(extra, float), float(r @ r) + obj.const, ev, ok)

@@ -1,0 +1,189 @@
+"""Whether a reward class explains a controller: held-out test and certificates.
+
+**Held-out test** (data fits). The blocks of the log are split into ``k``
+contiguous folds; on each, the reward class (weights refitted on the other folds at
+the fitted discount) and the unconstrained affine regression (also fitted on the
+other folds) predict the held-out forces. With :math:`d_f` the difference of their
+whitened held-out errors and :math:`e_f` the regression's,
+
+.. math::
+
+    \\rho = \\frac{\\sum_f d_f}{\\sum_f e_f} ,\\qquad
+    \\mathrm{se}(\\rho) = \\frac{\\sqrt{\\tfrac{k}{k-1} \\sum_f (d_f - \\bar d)^2}}{\\sum_f e_f} ,
+
+(:math:`\\sum_f e_f` floored at :math:`10^{-10}` of the held-out force variance: below
+that the errors are round-off), the class is **explained** when
+:math:`\\rho - 1.645\\,\\mathrm{se}(\\rho) \\le \\rho_{tol}`:
+its held-out error is not demonstrably more than :math:`\\rho_{tol}` (5 %) above that
+of a free linear policy. The noise level is the data's own (the whitening), so
+round-off or sensor noise does not reject a class, and a policy the class cannot
+reproduce (a non-optimal gain, a different controller) fails for that reason.
+
+**Known gain** (no data): explained when the best reward's gain matches to
+``gain_rtol`` (relative Frobenius norm: the precision a gain is given with).
+
+**Kalman's certificate** (one input). A stabilising single-input gain is optimal for
+some :math:`Q \\succeq 0`, :math:`R > 0` at discount :math:`\\kappa` if and only if the
+return difference of the shifted loop satisfies
+:math:`|1 + K (j\\omega I - A + \\tfrac{\\kappa}{2} I)^{-1} B| \\ge 1` for all
+:math:`\\omega` (Kalman 1964). :func:`return_difference` evaluates its minimum; below
+1 at every discount of the search, no reward of the LQ class (any structure) explains
+the gain.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+__all__ = ["Heldout", "heldout_affine", "heldout_srb", "return_difference"]
+
+RHO_TOL = 0.05
+Z_ONE_SIDED = 1.645
+
+
+@dataclasses.dataclass(frozen=True)
+class Heldout:
+    """Result of the held-out test: excess error ratio, its standard error, the
+    held-out :math:`R^2` of the class and of the free regression, the verdict."""
+
+    rho: float
+    se: float
+    r2_class: float
+    r2_free: float
+    folds: int
+    tol: float = RHO_TOL
+
+    @property
+    def explained(self) -> bool:
+        return bool(self.rho - Z_ONE_SIDED * self.se <= self.tol)
+
+    def describe(self) -> str:
+        if self.folds == 0:
+            return (f"in-sample force error {100 * self.rho:+.1f} % (se {100 * self.se:.1f} %) "
+                    "relative to an unconstrained linear policy, less its extra parameters "
+                    f"(no time blocks: no held-out test; tolerance {100 * self.tol:.0f} %)")
+        return (f"held-out force error {100 * self.rho:+.1f} % (se {100 * self.se:.1f} %) "
+                f"relative to an unconstrained linear policy over {self.folds} time folds "
+                f"(tolerance {100 * self.tol:.0f} %); held-out r2 {self.r2_class:.3f} vs "
+                f"{self.r2_free:.3f}")
+
+
+def _ratio(d: np.ndarray, e: np.ndarray, sst: np.ndarray, ssr_c, ssr_f, tol) -> Heldout:
+    k = len(d)
+    # errors below 1e-10 of the force variance are round-off (noise-free data)
+    base = max(float(e.sum()), 1e-10 * float(sst.sum()), 1e-300)
+    se = math.sqrt(k / max(k - 1, 1) * float(np.sum((d - d.mean()) ** 2))) / base
+    tot = max(float(sst.sum()), 1e-300)
+    return Heldout(float(d.sum()) / base, se, 1.0 - float(np.sum(ssr_c)) / tot,
+                   1.0 - float(np.sum(ssr_f)) / tot, k, tol)
+
+
+def heldout_affine(blocked, make, fam, theta, kappa, norm=None, folds: int = 5,
+                   tol: float = RHO_TOL) -> Heldout:
+    """The held-out test of a constant-B fit. ``make(blocked)`` builds the objective
+    (least squares or instrumental variables, with the fit's whitening) on a subset of
+    the blocks; both policies are scored by that objective on the held-out fold (the
+    intercept refitted there for both). With a single block (statistics without time
+    blocks) the in-sample test of :func:`insample`."""
+    from invopt.inverse.solve import fit_point
+
+    if len(blocked) < 2:
+        obj = make(blocked)
+        fp = fit_point(obj, fam, theta, kappa, np.zeros(0), norm=norm)
+        dof = obj.m * (obj.n + 1) - len(theta) + 1
+        return insample(fp.ssr - obj.ssr_ls, obj.ssr_ls, dof, obj, tol)
+    d, e, sst, sc, sf = [], [], [], [], []
+    for train, held in blocked.folds(folds):
+        tr = make(blocked.sub([train]))
+        ho = make(blocked.sub([held]))
+        fp = fit_point(tr, fam, theta, kappa, np.zeros(0), norm=norm)
+        K_free = np.linalg.solve(tr.Wh, tr.K_ls)
+        err_c = ho.value(None, fp.ev.K, None) + ho.const
+        err_f = ho.value(None, K_free, None) + ho.const
+        d.append(err_c - err_f)
+        e.append(err_f)
+        sc.append(err_c)
+        sf.append(err_f)
+        S, N, n = ho.stats.S, ho.stats.count, ho.n
+        mF = S[n, n + 1 :] / N
+        sst.append(float(np.trace(S[n + 1 :, n + 1 :]) - N * mF @ mF))
+    return _ratio(np.array(d), np.array(e), np.array(sst), sc, sf, tol)
+
+
+def heldout_srb(blocked, w, structure, fam, theta, kappa, extra, folds: int = 5,
+                tol: float = RHO_TOL) -> Heldout:
+    """The held-out test of an SRB fit (:class:`SRBObjective`; the free model is the
+    policy regression with its per-axis force weights)."""
+    from invopt.blocks import BlockedStats
+    from invopt.inverse.objective import SRBObjective
+    from invopt.inverse.policy import regress_srb
+    from invopt.inverse.refine import SRBResidual
+    from invopt.inverse.solve import fit_point
+
+    w2 = np.asarray(w, float) ** 2
+    if len(blocked) < 2:
+        obj = SRBObjective(blocked, w, extra, structure)
+        fp = fit_point(obj, fam, theta, kappa, extra)
+        G0, g0, h, _ = regress_srb(obj.res, search_h=True)
+        free = float(w2 @ obj.res.ssr_axes(obj.stats, G0, g0, np.diag(1.0 / h)))
+        dof = 6 * (obj.stats.n + 1) + 2 - len(theta) + 1
+        return insample(fp.ssr - free, free, dof, None, tol)
+    d, e, sst, sc, sf = [], [], [], [], []
+    for train, held in blocked.folds(folds):
+        tr = SRBObjective(BlockedStats([train]), w, extra, structure)
+        fp = fit_point(tr, fam, theta, kappa, extra)
+        D = np.linalg.inv(structure.H_F(fp.theta)[:3, :3])
+        G0, g0, h, _ = regress_srb(SRBResidual(train, np.zeros(6)), search_h=True)
+        res_h = SRBResidual(held, np.zeros(6))
+        err_c = float(w2 @ res_h.ssr_axes(held, fp.ev.P[6:], fp.extra, D))
+        err_f = float(w2 @ res_h.ssr_axes(held, G0, g0, np.diag(1.0 / h)))
+        d.append(err_c - err_f)
+        e.append(err_f)
+        cnt = np.maximum(held.n_stance, 1.0)[:, None]
+        per_axis = np.sum(held.FF - held.SF**2 / cnt, 0)
+        sst.append(float(w2 @ per_axis))
+        sc.append(err_c)
+        sf.append(err_f)
+    return _ratio(np.array(d), np.array(e), np.array(sst), sc, sf, tol)
+
+
+def insample(excess: float, free: float, dof: int, obj, tol: float = RHO_TOL) -> Heldout:
+    """Without time blocks: the in-sample excess of the class over the free regression,
+    whose standard error under the class is :math:`\\sqrt{2\\,\\nu}` (whitened
+    :math:`\\chi^2_\\nu`, :math:`\\nu` the free regression's extra parameters), less
+    its mean :math:`\\nu`."""
+    dof = max(int(dof), 1)
+    base = max(free, 1e-300)
+    r2 = float("nan")
+    return Heldout((excess - dof) / base, math.sqrt(2.0 * dof) / base, r2, r2, 0, tol)
+
+
+def return_difference(A: np.ndarray, B: np.ndarray, K: np.ndarray, kappa: float) -> float:
+    """:math:`\\min_\\omega |1 + K (j\\omega I - A_\\kappa)^{-1} B|` of a single-input
+    loop, :math:`A_\\kappa = A - \\kappa I / 2` (``inf`` when the loop is unstable there:
+    then no discount-``kappa`` reward explains the gain either, reported as 0)."""
+    from scipy.optimize import minimize_scalar
+
+    A, B, K = (np.asarray(M, float) for M in (A, B, K))
+    n = len(A)
+    Ak = A - 0.5 * kappa * np.eye(n)
+    if np.linalg.eigvals(Ak - B @ K).real.max() >= 0:
+        return 0.0
+    lam, V = np.linalg.eig(Ak)
+    KV, VB = K @ V, np.linalg.solve(V, B)
+
+    def mag(w: float) -> float:
+        return float(abs(1.0 + ((KV / (1j * w - lam)) @ VB).item()))
+
+    scale = max(float(np.abs(lam).max()), 1e-3)
+    ws = np.concatenate([[0.0], np.geomspace(1e-4 * scale, 1e4 * scale, 600)])
+    vals = np.array([mag(w) for w in ws])
+    i = int(np.argmin(vals))
+    lo, hi = ws[max(i - 1, 0)], ws[min(i + 1, len(ws) - 1)]
+    if hi > lo:
+        opt = minimize_scalar(mag, bounds=(lo, hi), method="bounded", options={"xatol": 1e-10})
+        return float(min(vals[i], opt.fun))
+    return float(vals[i])

@@ -1,0 +1,120 @@
+"""Reports from files: a score folder's ``scorecard.json`` or a FIT.json of ``invopt fit``.
+
+:func:`report_from_file` turns either into :class:`~reports.data.ReportData` (verdict,
+weights with their intervals and identified flags as fitted, tau, r2; no time series,
+which need the log), so ``invopt fit`` and ``invopt report`` of the same file print the
+same numbers: both render :func:`from_fit` of the same dictionary.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+from invopt import score
+from invopt.io import number
+
+__all__ = ["MODEL_NAMES", "from_fit", "from_scorecard", "report_from_file"]
+
+MODEL_NAMES = {"srb": "single rigid body", "joint": "joint space", "linear": "linear system",
+               "mpc": "convex MPC"}
+
+
+def _num(value: Any, none: float = math.nan) -> float:
+    out = number(value, none)
+    return none if out is None else out
+
+
+def from_scorecard(card: dict[str, Any]):
+    """ReportData of a ``scorecard.json``."""
+    from reports.data import ReportData, ScoreEntry, Weight
+
+    weights = tuple(Weight(w["term"], float(w["value"]),
+                           None if w["low"] is None else _num(w["low"], -math.inf),
+                           None if w["high"] is None else _num(w["high"], math.inf),
+                           bool(w["identified"]), w["group"]) for w in card["weights"])
+    entries = tuple(ScoreEntry(e["criterion"], e["value"], e["unit"], e["method"], e["passed"])
+                    for e in card["scorecard"])
+    tau = card.get("tau")
+    return ReportData(card["title"], card["controller"], card["model"], card["reward_class"],
+                      tuple(card["verdict"]), weights, card["normalisation"],
+                      None if tau is None else _num(tau), card["r2"], entries)
+
+
+def _fit_verdict(fit: dict[str, Any], rows, model: str, reward_class: str) -> tuple[str, ...]:
+    r2 = _num(fit.get("r2"))
+    out = list(score.verdict(rows, model, reward_class, r2))
+    if fit.get("verdict"):
+        out.append(str(fit["verdict"]))
+    return tuple(out)
+
+
+def from_fit(fit: dict[str, Any]):
+    """ReportData of a FIT.json (inverse LQR or inverse MPC)."""
+    from reports.data import ReportData, ScoreEntry, Weight
+
+    kind = str(fit.get("model", "srb"))
+    forces = (*fit.get("forces", ()), "fx", "fy", "fz", "force")
+    rows = score.weight_rows(fit["weights"], fit["intervals"], forces, fit.get("identified"))
+    model = MODEL_NAMES.get(kind, kind)
+    reward_class = (f"{fit.get('structure', 'diagonal')} H_X and H_F, no state-force cross "
+                    "term" if kind != "mpc" else "diagonal state weights and force weight of "
+                    "the MPC's QP over its own horizon")
+    tau = fit.get("tau")
+    tau_v = None if tau is None else _num(tau, math.inf)
+    entries = []
+    if kind != "mpc":
+        iv = fit.get("tau_interval")
+        entries.append(score.horizon_entry(
+            tau_v, "from FIT.json", interval=None if iv is None else
+            [_num(iv[0], math.inf), _num(iv[1], math.inf)],
+            tau_identified=fit.get("tau_identified")))
+    r2 = _num(fit.get("r2"))
+    entries.append(score.simplicity_entry(r2 if math.isfinite(r2) else 0.0, rows,
+                                          bool(fit.get("explained")),
+                                          int(fit.get("family_dimension") or 0)))
+    controller = str(fit.get("provenance", {}).get("controller", "unknown"))
+    return ReportData(
+        f"What does {controller} optimise?", controller, model, reward_class,
+        _fit_verdict(fit, rows, model, reward_class),
+        tuple(Weight(r.term, r.value, r.low, r.high, r.identified, r.group) for r in rows),
+        str(fit.get("normalisation", "")),
+        tau_v if tau_v is not None and math.isfinite(tau_v) else None,
+        min(r2, 1.0) if math.isfinite(r2) else None,
+        tuple(ScoreEntry(e.criterion, e.value, e.unit, e.method, e.passed) for e in entries))
+
+
+def report_from_file(path: str | Path):
+    """The :class:`~reports.data.ReportData` of a score folder (its ``scorecard.json``),
+    a ``scorecard.json`` or a FIT.json.
+
+    Raises
+    ------
+    ConfigError
+        If the path does not exist or is neither file.
+    """
+    from invopt.errors import ConfigError
+
+    p = Path(path)
+    p = p / "scorecard.json" if p.is_dir() else p
+    if not p.is_file():
+        raise ConfigError(f"expected a score folder (with scorecard.json), a scorecard.json or "
+                          f"a FIT.json, found no file {p}; run `invopt score` or `invopt fit` "
+                          "first", key="path")
+    try:
+        content = json.loads(p.read_text())
+    except (ValueError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"{p} is not JSON ({exc}); give a scorecard.json or a FIT.json",
+                          key="path") from None
+    try:
+        if isinstance(content, dict) and "scorecard" in content:
+            return from_scorecard(content)
+        if isinstance(content, dict) and {"weights", "intervals"} <= set(content):
+            return from_fit(content)
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ConfigError(f"{p} lacks a key or value of its format ({exc}); regenerate it "
+                          "with the current invopt", key="path") from None
+    raise ConfigError(f"{p} is neither a scorecard.json (key 'scorecard') nor a FIT.json "
+                      "(keys 'weights', 'intervals')", key="path")
