@@ -34,7 +34,6 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from invopt.blocks import BlockedStats  # noqa: E402
 from invopt.inverse import InverseLQR  # noqa: E402
 from invopt.io import atomic_write, dumps  # noqa: E402
 from invopt.models import LinearModel  # noqa: E402
@@ -152,7 +151,7 @@ def trial(case: Case, seed: int) -> dict:
             return trial(case, seed + 1000)  # the limit lost an unstable mode: another system
     est = InverseLQR(structure=case.structure, tau=case.fit_tau)
     start = time.perf_counter()
-    est.fit_stats(BlockedStats.from_arrays(x, F), _linear(s.A, s.B))
+    est.fit_arrays(x, F, _linear(s.A, s.B))
     wall = time.perf_counter() - start
     st = est.structure_
     truth = st.theta_from(H_X, H_F)

@@ -90,7 +90,8 @@ _SYSTEM: dict[str, tuple[str, tuple[str, ...]]] = {
     "x": ("state", ()),
     "u": ("input", ()),
 }
-FIELDS = {**_REQUIRED, **_OPTIONAL, **_SYSTEM}
+FIELDS = {**_REQUIRED, **_OPTIONAL}  # the robot fields (importers map these)
+_ALL_FIELDS = {**FIELDS, "x": _SYSTEM["x"], "u": _SYSTEM["u"]}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -226,10 +227,10 @@ def field_columns(field: str, meta: LogMeta) -> list[str]:
     ['grf.FR.x', 'grf.FR.y', 'grf.FR.z']
     """
     try:
-        kind, axes = FIELDS[field]
+        kind, axes = _ALL_FIELDS[field]
     except KeyError:
         raise LogSchemaError(
-            f"unknown log field {field!r}; fields: {', '.join(FIELDS)}", column=field
+            f"unknown log field {field!r}; fields: {', '.join(_ALL_FIELDS)}", column=field
         ) from None
     if kind == "scalar":
         return [field]
@@ -247,7 +248,7 @@ def field_columns(field: str, meta: LogMeta) -> list[str]:
 
 
 def _field_shape(field: str, meta: LogMeta) -> tuple[int, ...]:
-    kind, axes = FIELDS[field]
+    kind, axes = _ALL_FIELDS[field]
     if kind == "scalar":
         return ()
     if kind == "base":
@@ -309,7 +310,7 @@ class Log:
         n = None
         for name, values in fields.items():
             arr = np.asarray(values)
-            shape = _field_shape(name, meta) if name in FIELDS else None
+            shape = _field_shape(name, meta) if name in _ALL_FIELDS else None
             if shape is None:
                 raise LogSchemaError(
                     f"unknown log field {name!r}; fields: {', '.join(FIELDS)}; put "

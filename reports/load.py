@@ -113,8 +113,11 @@ def report_from_file(path: str | Path):
             return from_scorecard(content)
         if isinstance(content, dict) and {"weights", "intervals"} <= set(content):
             return from_fit(content)
-    except (KeyError, TypeError, ValueError) as exc:
-        raise ConfigError(f"{p} lacks a key or value of its format ({exc}); regenerate it "
-                          "with the current invopt", key="path") from None
+    except KeyError as exc:
+        raise ConfigError(f"{p} lacks the key {exc} of its format; regenerate it with the "
+                          "current invopt", key="path") from None
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"{p} has a value of the wrong type ({exc}); regenerate it with "
+                          "the current invopt", key="path") from None
     raise ConfigError(f"{p} is neither a scorecard.json (key 'scorecard') nor a FIT.json "
                       "(keys 'weights', 'intervals')", key="path")

@@ -34,7 +34,10 @@ factor is kept (batch means are biased low when the blocks are too short; the
 maximum is the conservative choice), never below 1. :math:`H^{+}` is taken in
 Jacobi-scaled coordinates :math:`u = \\theta / d`,
 :math:`d_j = \\sqrt{H_{jj}}` (an unscaled :math:`J^T J` of condition ~1e15 loses its
-weakest direction and shrinks the intervals), on the subspace of the normalisation.
+weakest direction and shrinks the intervals), on the subspace of the normalisation;
+for the weights' own intervals the weights are scaled by their magnitudes instead
+(:meth:`Quadratic.factors`), which is also what tells an exact-solution direction from
+a weak one.
 
 **Identified** (:func:`identified`): the interval is bounded and lies within a
 factor ``factor`` of the estimate on both sides (default 1.5): a claim that the data
@@ -98,17 +101,29 @@ class Quadratic:
     theta: np.ndarray
     H: np.ndarray
     a: np.ndarray | None = None
+    n_weights: int | None = None
+
+    def factors(self) -> np.ndarray:
+        """:math:`g` with :math:`\\theta = g \\odot u`: the weights in units of their own
+        magnitude (floored at 1e-6 of the largest), so that "a direction the data do not
+        see" means a relative change that barely moves the fit; other parameters (and
+        all of them when no centre is given) Jacobi-scaled, :math:`g_j = 1/\\sqrt{H_{jj}}`."""
+        d = np.sqrt(np.clip(np.diag(self.H), 0.0, None))
+        g = 1.0 / np.where(d > 1e-300, d, 1.0)
+        th = np.abs(np.asarray(self.theta, float))
+        p = len(th) if self.n_weights is None else self.n_weights
+        if p and th[:p].max() > 0:
+            g[:p] = np.maximum(th[:p], 1e-6 * th[:p].max())
+        return g
 
     def scale(self) -> np.ndarray:
-        """Jacobi scale :math:`d_j = \\sqrt{H_{jj}}` (1 where a column vanishes)."""
-        d = np.sqrt(np.clip(np.diag(self.H), 0.0, None))
-        return np.where(d > 1e-300, d, 1.0)
+        """:math:`1/g` (kept for the conic end points: :math:`u = \\theta / g`)."""
+        return 1.0 / self.factors()
 
     def inert(self) -> np.ndarray:
         """Parameters whose column barely moves the residual, :math:`\\sqrt{H_{jj}}
         |\\theta_j| < 10^{-9}` of the largest (magnitudes floored at 1e-6 of the
-        largest): they are exact-family directions, which Jacobi scaling would
-        otherwise blow up to unit columns of round-off."""
+        largest): exact-family directions whatever the scaling."""
         th = np.abs(np.asarray(self.theta, float))
         mag = np.maximum(th, 1e-6 * th.max()) if th.max() > 0 else np.ones_like(th)
         eff = np.sqrt(np.clip(np.diag(self.H), 0.0, None)) * mag
@@ -117,16 +132,16 @@ class Quadratic:
     def reduced(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Basis ``N`` (p, p-1) of the normalisation subspace in scaled coordinates,
         the reduced Hessian's eigenvalues ``lam`` and eigenvectors ``V``."""
-        d = self.scale()
-        Hs = self.H / np.outer(d, d)
+        g = self.factors()
+        Hs = self.H * np.outer(g, g)
         dead = self.inert()
         Hs[dead, :] = 0.0
         Hs[:, dead] = 0.0
-        p = len(d)
+        p = len(g)
         if self.a is None:
             N = np.eye(p)
         else:
-            a = self.a / d  # a^T theta = (a / d)^T u
+            a = self.a * g  # a^T theta = (a g)^T u
             Q, _ = np.linalg.qr(np.column_stack([a, np.eye(p)]))
             N = Q[:, 1:p]
         M = N.T @ Hs @ N
@@ -140,17 +155,17 @@ class Quadratic:
         if not null.any():
             return np.zeros(len(self.theta), bool)
         D = N @ V[:, null]
-        return np.linalg.norm(D, axis=1) > 1e-8
+        return np.linalg.norm(D, axis=1) > 1e-6
 
     def covariance(self) -> np.ndarray:
         """:math:`H^{+}` on the normalisation subspace (theta coordinates), without
         the null directions."""
-        d = self.scale()
+        g = self.factors()
         N, lam, V = self.reduced()
         keep = lam > NULL_RTOL * max(lam.max(initial=0.0), 1e-300)
         B = N @ V[:, keep]
         Cu = (B / lam[keep]) @ B.T
-        return Cu / np.outer(d, d)
+        return Cu * np.outer(g, g)
 
 
 def sandwich_factors(

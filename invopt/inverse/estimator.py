@@ -198,6 +198,23 @@ class InverseLQR:
         blocked = stats if isinstance(stats, BlockedStats) else BlockedStats([stats])
         return self._fit_blocked(blocked, model, None)
 
+    def fit_arrays(self, x: np.ndarray, F: np.ndarray, model: LinearModel) -> InverseLQR:
+        """Fit to time-ordered samples of states ``x`` (N, n) and forces ``F`` (N, m) of a
+        linear model: the same statistics as :meth:`fit` makes of a log (time blocks,
+        the previous sample for the state-noise test, forces on a limit left out)."""
+        from invopt.blocks import BlockedStats
+        from invopt.saturation import ForceExtremes, detect
+
+        self._reset()
+        self._check_params()
+        x, F = np.atleast_2d(np.asarray(x, float)), np.atleast_2d(np.asarray(F, float))
+        if len(x) != len(F):
+            raise ShapeError(f"expected as many force rows as states, found {len(F)} and "
+                             f"{len(x)}")
+        limits = detect(ForceExtremes.zeros(F.shape[1]).update(F)) if self.saturation else None
+        blocked = BlockedStats.from_arrays(x, F, lagged=True, exclude=limits)
+        return self._fit_blocked(blocked, model, limits)
+
     def fit_gain(
         self, K: np.ndarray, A: np.ndarray, B: np.ndarray, T: np.ndarray | None = None
     ) -> InverseLQR:
@@ -377,32 +394,48 @@ class InverseLQR:
 
     def _certify(self, model: LinearModel, K: np.ndarray, decide: bool = True) -> None:
         """Kalman's return difference for a single-input gain (``decide``: a failed
-        test makes the verdict; for a regressed gain it only accompanies it)."""
+        test makes the verdict; for a regressed gain it only accompanies it), then the
+        check of :meth:`_boundary`."""
         self.certificate_ = None
-        if model.m != 1:
-            return
-        from invopt.inverse.profile import kappa_grid
-        from invopt.inverse.verdict import return_difference
+        if model.m == 1:
+            from invopt.inverse.profile import kappa_grid
+            from invopt.inverse.verdict import certificate
 
-        if self.tau == "auto":
-            grid = kappa_grid(tuple(float(v) for v in self.tau_bounds), 21)
-        else:
-            grid = np.array([0.0 if math.isinf(float(self.tau)) else 1.0 / float(self.tau)])
-        mins = [return_difference(model.A, model.B, K, k) for k in grid]
-        worst = float(max(mins))
-        self.certificate_ = {
-            "test": "Kalman's return difference |1 + K (jw I - A + kappa I / 2)^-1 B| >= 1",
-            "tau": [math.inf if k == 0 else 1.0 / k for k in grid],
-            "min_return_difference": [float(v) for v in mins],
-            "optimal_for_some_reward": bool(worst >= 1.0 - 1e-6),
-        }
-        if worst < 1.0 - 1e-6 and decide:
+            if self.tau == "auto":
+                grid = kappa_grid(tuple(float(v) for v in self.tau_bounds), 41)
+            else:
+                grid = np.array([0.0 if math.isinf(float(self.tau)) else 1.0 / float(self.tau)])
+            cert = certificate(model.A, model.B, K, grid)
+            self.certificate_ = cert
+            if not cert["optimal_for_some_reward"] and decide:
+                self.explained_ = False
+                self.verdict_ = (
+                    f"not explained by any reward of the LQ class: the return difference "
+                    f"|1 + L(jw)| stays below 1 at every discount searched (down to "
+                    f"{min(cert['min_return_difference']):.3g}; Kalman 1964: a single-input "
+                    "gain is LQ-optimal only where it stays >= 1)")
+            elif cert["tau_max_optimal"] is not None and cert["undiscounted_min"] < 1 - 1e-6:
+                self.verdict_ += (
+                    f"; Kalman's test: LQ-optimal only for tau <= {cert['tau_max_optimal']:.3g}"
+                    f" s (undiscounted, the return difference falls to "
+                    f"{cert['undiscounted_min']:.3g} < 1)")
+        self._boundary()
+
+    def _boundary(self) -> None:
+        """A class that explains the controller only at the lower end of ``tau_bounds``
+        says little: as tau -> 0 the reward stops looking ahead and nearly every
+        stabilising gain becomes optimal. Then ``explained_`` is False and the verdict
+        says so."""
+        if self.tau != "auto" or not self.explained_:
+            return
+        lo_b = float(self.tau_bounds[0])
+        if self.tau_interval_[1] <= 1.5 * lo_b:
             self.explained_ = False
             self.verdict_ = (
-                f"not explained by any reward of the LQ class: the return difference "
-                f"|1 + L(jw)| falls to {worst:.3g} < 1 at every discount searched (Kalman "
-                "1964: a single-input gain is LQ-optimal only where it stays >= 1)")
-
+                f"not explained: only a reward discounted at the lower bound of the search "
+                f"(tau {self.tau_:.3g} s, bound {lo_b:g} s) reproduces the controller, and as "
+                "tau -> 0 nearly every stabilising gain becomes optimal; no reward that looks "
+                f"further ahead explains it ({self.verdict_})")
 
 def _gain_sigma2(dof: int):
     """Residual variance of a known gain: the best fit's misfit per degree of

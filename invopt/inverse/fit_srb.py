@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from invopt.excitation import excitation_check
-from invopt.inverse.objective import GainFamily, SRBObjective
+from invopt.inverse.objective import EXACT, NOISE_FLOOR, GainFamily, SRBObjective
 from invopt.inverse.pipeline import Problem
 from invopt.inverse.policy import regress_srb
 from invopt.inverse.refine import SRBResidual
@@ -36,7 +36,10 @@ def fit_srb(est, blocked, srb: SRBModel):
     axes = res.ssr_axes(stats, G, g, np.diag(1.0 / h))
     var = axes / max(float(stats.n_stance.sum()) - n_reg / 3, 1.0)
     spread = np.sum(stats.FF - stats.SF**2 / np.maximum(stats.n_stance, 1.0)[:, None], 0)
-    var = np.maximum(var, 1e-12 * spread / max(float(stats.n_stance.sum()), 1.0))
+    sig = spread / max(float(stats.n_stance.sum()), 1.0)  # per-axis force variance
+    if np.all(var <= EXACT * sig):  # exact to round-off: isotropic (see whitening)
+        var = np.full(3, max(float(var.mean()), NOISE_FLOOR * float(sig.mean()), 1e-300))
+    var = np.maximum(var, NOISE_FLOOR * sig)
     w = 1.0 / np.sqrt(np.maximum(var, 1e-300))
     D = np.kron(np.eye(len(srb.feet)), np.diag(1.0 / h))
     K_bar = D @ lm.B[6:].T @ G
@@ -57,4 +60,5 @@ def fit_srb(est, blocked, srb: SRBModel):
     est.verdict_ = ("explained by the class: " if held.explained
                     else "not explained by the class: ") + held.describe()
     est.certificate_ = None
+    est._boundary()
     return est

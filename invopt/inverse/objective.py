@@ -57,6 +57,7 @@ class Evaluation:
     dK_kappa: np.ndarray
     dP: np.ndarray
     dP_kappa: np.ndarray
+    structure: RewardStructure | None = None
 
 
 class GainFamily:
@@ -75,7 +76,8 @@ class GainFamily:
     def __call__(self, theta: np.ndarray, kappa: float) -> Evaluation:
         tau = None if kappa <= 0 else 1.0 / kappa
         P, K, dK, dKk, dP, dPk = self._map.gain(np.asarray(theta, float), tau)
-        return Evaluation(np.asarray(theta, float), float(kappa), P, K, dK, dKk, dP, dPk)
+        return Evaluation(np.asarray(theta, float), float(kappa), P, K, dK, dKk, dP, dPk,
+                          self.structure)
 
 
 def _sqrt_psd(M: np.ndarray) -> np.ndarray:
@@ -134,7 +136,7 @@ class AffineObjective:
         J = (self.Lc.T @ np.swapaxes(dKw, 1, 2)).reshape(len(dKw), -1).T
         return r, J, np.zeros((len(r), 0))
 
-    def value(self, P, K, theta, extra=None) -> float:
+    def value(self, P, K, theta, extra=None, structure=None) -> float:
         """:math:`\\lVert r \\rVert^2` of the compressed residual at a gain."""
         r = self.Lc.T @ (self.Wh @ K - self.K_ls).T
         return float(np.sum(r**2))
@@ -205,8 +207,8 @@ class SRBObjective:
         self.const = float(np.sum(self.w**2 * (ff - np.sum(Omega**2, 0))))
         self.k = self.stats.n + 1
 
-    def _D(self, theta: np.ndarray):
-        structure = self.structure
+    def _D(self, theta: np.ndarray, structure: RewardStructure | None = None):
+        structure = structure or self.structure
         H3 = structure.H_F(theta)[:3, :3]
         D = np.linalg.inv(H3)
         pX = len(structure.state_terms)
@@ -215,7 +217,7 @@ class SRBObjective:
 
     def residual(self, ev: Evaluation, extra: np.ndarray):
         """Compressed residual and Jacobians (weights then kappa; nuisance ``g``)."""
-        D, dD = self._D(ev.theta)
+        D, dD = self._D(ev.theta, ev.structure)
         Wd = np.diag(self.w)
         res = self.res
         m = np.concatenate([(-ev.P[6:]).ravel(order="F"), extra])
@@ -231,9 +233,9 @@ class SRBObjective:
         Jx = (res.Y(ext) @ (Wd @ D).T).reshape(6, -1).T
         return r, dY.reshape(len(dG), -1).T, Jx
 
-    def value(self, P, K, theta, extra) -> float:
+    def value(self, P, K, theta, extra, structure=None) -> float:
         """:math:`\\lVert r \\rVert^2` of the compressed residual."""
-        D, _ = self._D(theta)
+        D, _ = self._D(theta, structure)
         m = np.concatenate([(-P[6:]).ravel(order="F"), extra])
         r = self.res.Y(m) @ (np.diag(self.w) @ D).T - self.Omega_w
         return float(np.sum(r**2))
@@ -244,7 +246,7 @@ class SRBObjective:
         \\otimes \\rho_{if})`, :math:`g_m = \\sum_a w_a^2 \\sum_c D_{ac} (X_{ca} - \\sum_d
         D_{ad} G_{cd} m)` and :math:`g_{D_{ac}} = w_a^2 (X_{ca}^T m - \\sum_d D_{ad}
         m^T G_{cd} m)`, chained to the weights."""
-        D, dD = self._D(ev.theta)
+        D, dD = self._D(ev.theta, ev.structure)
         m = np.concatenate([(-ev.P[6:]).ravel(order="F"), extra])
         IJ = self.res.IJ  # (3, 6k, 4k)
         dG = np.concatenate([ev.dP[:, 6:], ev.dP_kappa[None, 6:]])
@@ -298,7 +300,7 @@ class GainObjective:
         J = (dK / self.s).reshape(len(dK), -1).T
         return r, J, np.zeros((len(r), 0))
 
-    def value(self, P, K, theta, extra=None) -> float:
+    def value(self, P, K, theta, extra=None, structure=None) -> float:
         return self.ssr_of(K)
 
     def ssr_of(self, K: np.ndarray) -> float:
@@ -308,12 +310,28 @@ class GainObjective:
         return float(self.K.size)
 
 
+#: Forces whose residual variance is below this share of their variance in every channel
+#: (noise under 0.1 % of the signal) are exact up to round-off, float32 storage or
+#: kinematics: the whitening is then isotropic (weighting one channel's round-off
+#: against another's would only chase round-off, and make the fit of a log and of its
+#: exported and re-imported copy differ).
+EXACT = 1e-6
+NOISE_FLOOR = 1e-12
+
+
 def whitening(cov: np.ndarray, scale: np.ndarray) -> np.ndarray:
     """:math:`W^{1/2}` with :math:`W = (\\Sigma + \\epsilon\\,\\mathrm{diag}(s^2))^{-1}`, a
-    symmetric inverse square root (``scale``: per-channel force spread; the floor
-    keeps an exactly fitted channel finite)."""
+    symmetric inverse square root (``scale``: per-channel force spread;
+    :math:`\\epsilon` = :data:`NOISE_FLOOR`), or :math:`I / \\bar\\sigma` when every
+    channel is exact to round-off (:data:`EXACT`)."""
     cov = 0.5 * (np.asarray(cov, float) + np.asarray(cov, float).T)
-    floor = 1e-12 * np.diag(np.asarray(scale, float) ** 2) + 1e-300 * np.eye(len(cov))
+    s2 = np.asarray(scale, float) ** 2
+    s2 = np.maximum(s2, 1e-12 * max(float(s2.max(initial=0.0)), 1e-300))  # constant channels
+    nv = np.clip(np.diag(cov), 0.0, None)
+    if np.all(nv <= EXACT * s2):
+        sigma2 = max(float(nv.mean()), NOISE_FLOOR * float(s2.mean()), 1e-300)
+        return np.eye(len(cov)) / np.sqrt(sigma2)
+    floor = NOISE_FLOOR * np.diag(s2) + 1e-300 * np.eye(len(cov))
     lam, V = np.linalg.eigh(cov + floor)
     lam = np.maximum(lam, 1e-300)
     return (V / np.sqrt(lam)) @ V.T

@@ -219,28 +219,27 @@ class _Seeds:
         self.p = problem
         s, m = problem.structure, problem.model
         self.sdp = None
+        self.diag = None
         self.status: dict[str, int] = {}
         if s.n_params <= SDP_MAX_PARAMS:
             rows = m.m * (m.n if problem.W is None else problem.W.shape[1])
             self.sdp = _sdp.WeightSDP(s, rows, _norm(problem))
-        else:
-            self.diag = make_structure("diagonal", m.state_names, m.force_names,
-                                       m.state_groups or None, m.force_groups or None)
 
     def __call__(self, kappa: float) -> list[np.ndarray]:
         p, s = self.p, self.p.structure
         tau = None if kappa <= 0 else 1.0 / kappa
+        seeds = [] if s.nonnegative else [self._embedded(kappa)]
         if self.sdp is None:
-            return [self._embedded(kappa)]
+            return seeds
         L = _sdp.stationarity_matrix(p.model, s, p.K_seed, tau, p.W)
         try:
             theta, _ = self.sdp.solve(L)
-        except Exception:  # an SDP that fails here leaves the warm starts
-            return []
+        except Exception:  # an SDP that fails here leaves the other starts
+            return seeds
         self.status = dict(self.sdp.status_counts)
-        seeds = [theta]
+        seeds.append(theta)
         free = _unconstrained_seed(L, _norm(p), len(s.state_terms))
-        if free is not None:
+        if free is not None and s.nonnegative:
             seeds.append(free)
         h = p.force_seed
         if h is not None and s.nonnegative and len(s.force_terms) == len(h):
@@ -293,13 +292,24 @@ class _Seeds:
         return [(kappas[i], thetas[i]) for i in picks]
 
     def _embedded(self, kappa: float) -> np.ndarray:
-        """The diagonal structure's fit at this discount, as a start of a large one."""
-        p, d, s = self.p, self.diag, self.p.structure
-        sub = Problem(p.model, d, p.objective, p.K_seed, p.extra0, p.W, p.sigma2, p.dof,
-                      False, None)
-        seeds = _Seeds(sub)(kappa)
-        fam = GainFamily(p.model, d)
-        best = prof_mod.fixed_kappa(p.objective, fam, kappa, seeds, p.extra0).best
+        """The diagonal structure's fit at this discount, as a start of a block or full
+        one (at least as good as the diagonal fit, which the larger class contains)."""
+        p, s = self.p, self.p.structure
+        if self.diag is None:
+            m = p.model
+            self.diag = make_structure("diagonal", m.state_names, m.force_names,
+                                       m.state_groups or None, m.force_groups or None)
+        d = self.diag
+        obj = p.objective
+        saved = getattr(obj, "norm", None)
+        obj.norm = None
+        try:
+            sub = Problem(p.model, d, obj, p.K_seed, p.extra0, p.W, p.sigma2, p.dof, False,
+                          p.force_seed)
+            cands = [(kappa, th) for th in _Seeds(sub)(kappa)]
+            best = prof_mod.find_best(obj, GainFamily(p.model, d), cands, p.extra0, None).best
+        finally:
+            obj.norm = saved
         return s.theta_from(d.H_X(best.theta), d.H_F(best.theta))
 
 
@@ -370,6 +380,7 @@ def solve(problem: Problem, tau: str | float, tau_bounds: tuple[float, float],
     else:
         islands = [(best.kappa, best.kappa)]
     kset = (min(a for a, _ in islands), max(b for _, b in islands))
+    best = prof.best  # the walk may have found a lower point than the search
     cb = class_bounds(s, norm)
     iv, family = prof_mod.weight_intervals(obj, prof, thr, lower_bounds(s), norm, cb)
     return Solution(best.theta, best.kappa, best.extra, best.ssr, best.ev.P, best.ev.K, iv,

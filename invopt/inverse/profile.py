@@ -77,10 +77,11 @@ class Profile:
         self.points.sort(key=lambda p: p.kappa)
 
 
-def _try(obj, fam, theta, kappa, extra, kb=None, max_nfev: int = 200) -> FitPoint | None:
+def _try(obj, fam, theta, kappa, extra, kb=None, max_nfev: int = 200,
+         tight: bool = False) -> FitPoint | None:
     try:
         return fit_point(obj, fam, theta, kappa, extra, kb, getattr(obj, "norm", None),
-                         max_nfev=max_nfev)
+                         max_nfev=max_nfev, tight=tight)
     except InfeasibleFitError:
         return None
 
@@ -89,7 +90,7 @@ def _value(obj, fam, theta, kappa, extra) -> float:
     """The output error at a start point, without a fit (``inf`` where undefined)."""
     try:
         P, K = fam.value(theta, kappa)
-        v = obj.value(P, K, theta, extra)
+        v = obj.value(P, K, theta, extra, fam.structure)
     except (InfeasibleFitError, np.linalg.LinAlgError, ValueError):
         return math.inf
     return v if math.isfinite(v) else math.inf
@@ -129,6 +130,12 @@ def find_best(obj, fam, candidates: list[tuple[float, np.ndarray]], extra0: np.n
         full = _try(obj, fam, fp.theta, fp.kappa, fp.extra, kb)
         if full is not None:
             prof.add(full)
+    best = prof.best  # the estimate at round-off accuracy (exact data need it)
+    kb = kappa_bounds if kappa_bounds is not None and kappa_bounds[1] > kappa_bounds[0] \
+        else None
+    tight = _try(obj, fam, best.theta, best.kappa, best.extra, kb, max_nfev=400, tight=True)
+    if tight is not None and tight.ssr <= best.ssr:
+        prof.add(tight)
     return prof
 
 
@@ -255,7 +262,7 @@ def weight_intervals(
         Jf = np.hstack([J[:, :p], Jx])
         ne = Jx.shape[1]
         a = np.concatenate([np.zeros(p - len(norm)), norm, np.zeros(ne)])
-        quad = Quadratic(np.concatenate([pt.theta, pt.extra]), Jf.T @ Jf, a)
+        quad = Quadratic(np.concatenate([pt.theta, pt.extra]), Jf.T @ Jf, a, p)
         iv = quadratic_intervals(quad, np.concatenate([thr - rise, np.full(ne, np.max(thr))]),
                                  np.concatenate([lower, np.full(ne, -np.inf)]))[:p]
         null = ~np.isfinite(iv).all(1) & ~np.isnan(iv).any(1)

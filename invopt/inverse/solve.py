@@ -62,7 +62,7 @@ class Parametrisation:
         for b, (i, j) in zip(self.blocks, self.tri, strict=True):
             H = theta[b]
             lam, V = np.linalg.eigh(0.5 * (H + H.T))
-            floor = 1e-9 * max(lam.max(), 1e-300)
+            floor = 1e-6 * max(lam.max(), 1e-300)  # room to move off a singular block
             L = np.linalg.cholesky((V * np.maximum(lam, floor)) @ V.T)
             out.append(L[i, j])
         return np.concatenate(out)
@@ -115,10 +115,13 @@ def fit_point(
     kappa_bounds: tuple[float, float] | None = None,
     norm: np.ndarray | None = None,
     max_nfev: int = 200,
+    tight: bool = False,
 ) -> FitPoint:
     """Minimise the objective over the weights (and :math:`\\kappa` within
     ``kappa_bounds`` when given; else it stays at ``kappa0``) from a start point.
-    ``norm`` (one coefficient per force term, default their traces) fixes the scale:
+    ``tight``: tolerances at round-off (the final estimate; else 1e-9, enough for the
+    profile's points). ``norm`` (one coefficient per force term, default their traces)
+    fixes the scale:
     :math:`\\sum_k c_k \\theta_k` keeps its value at the start.
 
     Raises
@@ -134,9 +137,12 @@ def fit_point(
         norm = np.array([np.trace(E) for E in s.force_basis])
     a = np.concatenate([np.zeros(par.pX), norm])
     theta0 = np.asarray(theta0, float)
-    rhs = float(a @ theta0)
-    if not rhs > 0:
+    rhs0 = float(a @ theta0)
+    if not rhs0 > 0:
         raise ShapeError(f"expected positive force weights at the start, found {theta0}")
+    rhs = float(norm.sum())  # the class's normalisation, sum_k c_k theta_k = sum_k c_k
+    theta0 = theta0 * (rhs / rhs0)
+    extra0 = np.asarray(extra0, float) * (rhs / rhs0)  # the affine term scales with P
     free_k = kappa_bounds is not None
     ne = len(extra0)
     x0 = np.concatenate([par.to_x(theta0), [kappa0] if free_k else [], extra0])
@@ -194,8 +200,9 @@ def fit_point(
         return np.vstack([top, bottom])
 
     with np.errstate(all="ignore"):
+        tol = 1e-15 if tight else 1e-9
         res = least_squares(fun, x0, jac=jac, bounds=(lo, hi), method="trf", x_scale="jac",
-                            ftol=1e-9, xtol=1e-9, gtol=1e-10, max_nfev=max_nfev)
+                            ftol=tol, xtol=tol, gtol=min(tol, 1e-10), max_nfev=max_nfev)
     x = res.x
     theta, _, kappa, extra = unpack(x)
     c = rhs / float(a @ theta)

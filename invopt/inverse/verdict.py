@@ -13,9 +13,10 @@ whitened held-out errors and :math:`e_f` the regression's,
 
 (:math:`\\sum_f e_f` floored at :math:`10^{-10}` of the held-out force variance: below
 that the errors are round-off), the class is **explained** when
-:math:`\\rho - 1.645\\,\\mathrm{se}(\\rho) \\le \\rho_{tol}`:
-its held-out error is not demonstrably more than :math:`\\rho_{tol}` (5 %) above that
-of a free linear policy. The noise level is the data's own (the whitening), so
+:math:`\\rho - 1.645\\,\\mathrm{se}(\\rho) \\le \\rho_{tol}` (its held-out error is not
+demonstrably more than :math:`\\rho_{tol}` = 5 % above that of a free linear policy) and
+its held-out :math:`R^2` is at least 0.8 (else even a free linear policy leaves most of
+the behaviour unexplained). The noise level is the data's own (the whitening), so
 round-off or sensor noise does not reject a class, and a policy the class cannot
 reproduce (a non-optimal gain, a different controller) fails for that reason.
 
@@ -38,9 +39,10 @@ import math
 
 import numpy as np
 
-__all__ = ["Heldout", "heldout_affine", "heldout_srb", "return_difference"]
+__all__ = ["Heldout", "certificate", "heldout_affine", "heldout_srb", "return_difference"]
 
 RHO_TOL = 0.05
+R2_MIN = 0.8
 Z_ONE_SIDED = 1.645
 
 
@@ -55,12 +57,32 @@ class Heldout:
     r2_free: float
     folds: int
     tol: float = RHO_TOL
+    r2_min: float = R2_MIN
+
+    @property
+    def as_good_as_free(self) -> bool:
+        """The class predicts held-out forces as well as the free linear policy."""
+        return bool(self.rho - Z_ONE_SIDED * self.se <= self.tol)
 
     @property
     def explained(self) -> bool:
-        return bool(self.rho - Z_ONE_SIDED * self.se <= self.tol)
+        """As good as the free policy, and that explains most of the force variance
+        (``r2_min``): a quadratic class that only matches a linear policy explaining
+        half the forces does not describe the controller."""
+        enough = not math.isfinite(self.r2_class) or self.r2_class >= self.r2_min
+        return self.as_good_as_free and enough
 
     def describe(self) -> str:
+        text = self._describe()
+        if self.as_good_as_free and math.isfinite(self.r2_class) and \
+                self.r2_class < self.r2_min:
+            text += (f"; but the class explains only {max(self.r2_class, 0.0):.0%} of the "
+                     f"held-out force variance (below {self.r2_min:.0%}), and so does any "
+                     "linear policy: the controller is not a linear feedback of this state "
+                     "(a finite horizon, event-based switching or held commands)")
+        return text
+
+    def _describe(self) -> str:
         if self.folds == 0:
             return (f"in-sample force error {100 * self.rho:+.1f} % (se {100 * self.se:.1f} %) "
                     "relative to an unconstrained linear policy, less its extra parameters "
@@ -163,8 +185,12 @@ def insample(excess: float, free: float, dof: int, obj, tol: float = RHO_TOL) ->
 
 def return_difference(A: np.ndarray, B: np.ndarray, K: np.ndarray, kappa: float) -> float:
     """:math:`\\min_\\omega |1 + K (j\\omega I - A_\\kappa)^{-1} B|` of a single-input
-    loop, :math:`A_\\kappa = A - \\kappa I / 2` (``inf`` when the loop is unstable there:
-    then no discount-``kappa`` reward explains the gain either, reported as 0)."""
+    loop, :math:`A_\\kappa = A - \\kappa I / 2` (0 when the discounted loop
+    :math:`A_\\kappa - B K` is unstable: no reward at that discount gives the gain).
+    Evaluated by linear solves on a log grid of frequencies (a defective :math:`A`, such
+    as a double integrator's, has no eigenvector basis), then refined by a bounded
+    scalar search around the grid's minimum; a pole of the loop on the axis
+    (:math:`j\\omega I - A_\\kappa` singular) counts as an infinite return difference."""
     from scipy.optimize import minimize_scalar
 
     A, B, K = (np.asarray(M, float) for M in (A, B, K))
@@ -172,18 +198,40 @@ def return_difference(A: np.ndarray, B: np.ndarray, K: np.ndarray, kappa: float)
     Ak = A - 0.5 * kappa * np.eye(n)
     if np.linalg.eigvals(Ak - B @ K).real.max() >= 0:
         return 0.0
-    lam, V = np.linalg.eig(Ak)
-    KV, VB = K @ V, np.linalg.solve(V, B)
 
     def mag(w: float) -> float:
-        return float(abs(1.0 + ((KV / (1j * w - lam)) @ VB).item()))
+        M = 1j * w * np.eye(n) - Ak
+        try:
+            x = np.linalg.solve(M, B)
+        except np.linalg.LinAlgError:
+            return math.inf
+        if np.linalg.cond(M) > 1e14:
+            return math.inf
+        return float(abs(1.0 + (K @ x).item()))
 
-    scale = max(float(np.abs(lam).max()), 1e-3)
-    ws = np.concatenate([[0.0], np.geomspace(1e-4 * scale, 1e4 * scale, 600)])
+    scale = max(float(np.abs(np.linalg.eigvals(Ak - B @ K)).max()), 1e-3)
+    ws = np.concatenate([[0.0], np.geomspace(1e-4 * scale, 1e4 * scale, 800)])
     vals = np.array([mag(w) for w in ws])
     i = int(np.argmin(vals))
     lo, hi = ws[max(i - 1, 0)], ws[min(i + 1, len(ws) - 1)]
+    best = float(vals[i])
     if hi > lo:
-        opt = minimize_scalar(mag, bounds=(lo, hi), method="bounded", options={"xatol": 1e-10})
-        return float(min(vals[i], opt.fun))
-    return float(vals[i])
+        opt = minimize_scalar(mag, bounds=(lo, hi), method="bounded", options={"xatol": 1e-12})
+        best = min(best, float(opt.fun))
+    return best
+
+
+def certificate(A, B, K, kappas: np.ndarray) -> dict:
+    """Kalman's test over the discounts of the search: the minimum return difference at
+    each, whether some discount passes it and the longest horizon that does."""
+    mins = np.array([return_difference(A, B, K, k) for k in kappas])
+    ok = mins >= 1.0 - 1e-6
+    taus = [math.inf if k == 0 else 1.0 / k for k in kappas]
+    return {
+        "test": "Kalman's return difference |1 + K (jw I - A + kappa I / 2)^-1 B| >= 1",
+        "tau": taus,
+        "min_return_difference": [float(v) for v in mins],
+        "optimal_for_some_reward": bool(ok.any()),
+        "tau_max_optimal": max((t for t, o in zip(taus, ok, strict=True) if o), default=None),
+        "undiscounted_min": float(mins[np.argmin(kappas)]),
+    }

@@ -14,7 +14,8 @@ from invopt.errors import ConfigError
 
 TINY = EvaluationConfig(duration=1.5, settle=0.5, pushes=1, push_time=(0.8, 1.0),
                         noise_levels=(), terrains=("flat", "slope"))
-CRITERIA = ("stability", "long-term evaluation", "adaptability", "simplicity", "efficiency",
+TAU = "long-term evaluation (discount time constant tau)"
+CRITERIA = ("stability", TAU, "adaptability", "simplicity", "efficiency",
             "optimality (simulation)", "optimality (linearised model)",
             "Q-gradient controller")
 
@@ -45,7 +46,7 @@ def test_score_mpc_writes_the_three_files(mpc_score):
     assert set(card["weights"][0]) >= {"term", "value", "low", "high", "identified"}
     by = {e["criterion"]: e for e in card["scorecard"]}
     assert by["stability"]["value"] == 1.0  # a gentle push at 0.5 m/s
-    assert by["long-term evaluation"]["value"] == pytest.approx(result.data.tau, rel=1e-3)
+    assert by[TAU]["value"] == pytest.approx(result.data.tau, rel=1e-3)
     assert "relative to flat" in by["adaptability"]["method"]
     assert 0 < by["efficiency"]["value"] < 1  # a tick computes within its 2 ms period
     assert "Q-gradient" in by["optimality (simulation)"]["method"]

@@ -174,8 +174,8 @@ def test_fit_report_names_the_unexcited_states(locked):
 
 
 def test_fit_json_of_open_intervals_reads_back(locked, tmp_path):
-    """FIT.json writes an open interval's infinite end as null; invopt report reads it
-    back as open (not identified)."""
+    """FIT.json writes an open interval's infinite end as the string "inf" (the one JSON
+    convention of invopt.io); invopt report reads it back as open (not identified)."""
     import json
 
     from controllers.scoring_report import report_from_file
@@ -183,7 +183,7 @@ def test_fit_json_of_open_intervals_reads_back(locked, tmp_path):
 
     path = write_fit(fit_report(locked[3], locked[1].meta), tmp_path / "fit.json")
     content = json.loads(path.read_text())
-    assert content["intervals"][f"q.{LOCKED}"] == [0.0, None]
+    assert content["intervals"][f"q.{LOCKED}"] == [0.0, "inf"]
     data = report_from_file(path)
     by = {w.term: w for w in data.weights}
     assert by[f"q.{LOCKED}"].high == np.inf and not by[f"q.{LOCKED}"].identified

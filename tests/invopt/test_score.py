@@ -61,16 +61,20 @@ def test_analytic_gap_discounted_and_unstable():
     assert entries[1].value is None and "does not stabilise" in entries[1].method
 
 
-def test_weight_rows_clip_and_identify():
-    rows = score.weight_rows({"z": 2.0, "vx": 1.0, "fz": 0.5, "bad": float("nan")},
-                             {"z": (1.0, 3.0), "vx": (-1e-6, 50.0), "fz": (0.45, 0.55)},
-                             ("fz",))
+def test_weight_rows_keep_the_fit_and_its_identified_flags():
+    rows = score.weight_rows({"z": 2.0, "vx": 1.0, "fz": 0.5, "xy": -0.3},
+                             {"z": (1.5, 2.5), "vx": (0.0, "inf"), "fz": (0.45, 0.55),
+                              "xy": (-0.4, None)}, ("fz",))
     by = {r.term: r for r in rows}
     assert by["z"].identified and not by["vx"].identified
-    assert by["vx"].low == 0.0 and by["fz"].group == "force" and by["z"].group == "state"
-    assert by["bad"].value == 0.0 and by["bad"].high == math.inf and not by["bad"].identified
-    assert score.identified(1.0, 0.4, 2.9) and not score.identified(1.0, 0.3, 2.0)
-    assert not score.identified(1.0, 0.5, math.inf)
+    assert by["vx"].high == math.inf and by["xy"].high == math.inf  # "inf" and null
+    assert by["xy"].value == -0.3 and by["xy"].low == -0.4  # an off-diagonal entry
+    assert by["fz"].group == "force" and by["z"].group == "state"
+    flagged = score.weight_rows({"z": 2.0}, {"z": (1.9, 2.1)}, (), {"z": False})
+    assert not flagged[0].identified  # the fit's own flag wins
+    # the one definition: bounded and within a factor 1.5 of the estimate
+    assert score.identified(1.0, 0.7, 1.4) and not score.identified(1.0, 0.6, 1.4)
+    assert not score.identified(1.0, 0.7, math.inf) and not score.identified(0.0, 0.0, 0.0)
 
 
 def test_verdict_names_leading_terms_ratios_and_ignored():

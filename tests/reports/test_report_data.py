@@ -40,11 +40,10 @@ def test_weight_accepts_an_interval_containing_the_estimate_and_an_open_upper_en
 @pytest.mark.parametrize(
     ("kwargs", "match"),
     [
-        ({"value": -1.0}, "expected a value >= 0"),
         ({"value": math.nan}, "expected a finite number"),
         ({"value": 1.0, "low": 0.5}, "give both low and high"),
         ({"value": 1.0, "low": 1.5, "high": 2.0}, "interval must contain"),
-        ({"value": 1.0, "low": -0.5, "high": 2.0}, "expected 0 <= low <= high"),
+        ({"value": 1.0, "low": 2.5, "high": 2.0}, "expected low <= high"),
         ({"value": 1.0, "group": "cost"}, "group must be 'state' or 'force'"),
     ],
 )

@@ -159,7 +159,9 @@ def test_fit_after_import_equals_the_direct_fit(case, known_reward, tmp_path, ro
                                                capsys):  # fmt: skip
     """`invopt import` then `invopt fit` equals `invopt fit` of the original log within
     1e-6 relative on every weight; for float32 formats, of the original rounded to
-    float32 (see the test above for why not the unrounded one)."""
+    float32 (see the test above for why not the unrounded one), within 1e-5: the
+    imported samples agree with the rounded ones to the float32 rounding, and the
+    weights of this nearly noise-free log move up to ~10x more."""
     import json
 
     import cli
@@ -177,7 +179,8 @@ def test_fit_after_import_equals_the_direct_fit(case, known_reward, tmp_path, ro
     assert cli.main(["fit", str(tmp_path / "imported.parquet"), "--out",
                      str(tmp_path / "fit.json")]) == 0  # fmt: skip
     weights = json.loads((tmp_path / "fit.json").read_text())["weights"]
-    assert _rel(weights, fits["float32" if float32 else "direct"]) <= 1e-6
+    assert _rel(weights, fits["float32" if float32 else "direct"]) <= (1e-5 if float32
+                                                                       else 1e-6)
 
 
 def test_mpc_trot_statistics_survive_import(mpc_trot, tmp_path, ros_mapping):

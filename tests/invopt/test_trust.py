@@ -1,0 +1,151 @@
+"""What "identified" and "explained" may claim: the reproducers of the trust issue.
+
+Oracles: closed-form and CARE gains of known rewards, Kalman's return-difference
+theorem, python-control's lqr, and the truth of simulated logs.
+"""
+
+import math
+
+import numpy as np
+import pytest
+from scipy.signal import place_poles
+
+from invopt.inverse import InverseLQR
+from invopt.lqr import care
+from invopt.models import LinearModel
+from invopt.synthetic import closed_loop, random_system
+
+DOUBLE_A = np.array([[0.0, 1.0], [0.0, 0.0]])
+DOUBLE_B = np.array([[0.0], [1.0]])
+
+
+def _linear(A, B):
+    n, m = B.shape
+    return LinearModel(A, B, np.eye(n), tuple(f"x{i}" for i in range(n)),
+                       tuple(f"u{i}" for i in range(m)))
+
+
+def test_double_integrator_tau_is_not_identified_and_the_intervals_hold_the_truth():
+    _, K = care(DOUBLE_A, DOUBLE_B, np.eye(2), np.eye(1), 1.0)
+    est = InverseLQR().fit_gain(K, DOUBLE_A, DOUBLE_B)
+    assert est.tau_identified_ is False
+    lo, hi = est.tau_interval_
+    assert lo <= 1.0 <= hi and hi > 10 * lo  # a curve of exact solutions over tau
+    for term in ("x0", "x1"):
+        a, b = est.intervals_[term]
+        assert a <= 1.0 <= b, (term, a, b)
+        assert not est.identified_[term]
+    assert est.explained_
+    assert est.certificate_["optimal_for_some_reward"]
+    assert est.family_dimension_ == 2  # the scale and the discount
+
+
+def test_lightly_damped_pole_placement_is_not_explained_and_says_why():
+    K = place_poles(DOUBLE_A, DOUBLE_B, [-0.05 + 2j, -0.05 - 2j]).gain_matrix
+    est = InverseLQR(structure="full").fit_gain(K, DOUBLE_A, DOUBLE_B)
+    assert est.explained_ is False
+    assert "return difference" in est.verdict_
+    cert = est.certificate_
+    assert cert["undiscounted_min"] < 1.0  # Kalman: no Q >= 0 undiscounted
+    # LQ-optimal only for a reward that barely looks ahead (the bound of the search)
+    assert cert["tau_max_optimal"] is not None and cert["tau_max_optimal"] < 0.2
+    assert np.linalg.eigvalsh(est.H_X_).min() >= -1e-9  # the reward class is kept
+    assert np.linalg.eigvalsh(est.H_F_).min() > 0
+
+
+def test_kalman_certificate_agrees_with_python_control_lqr():
+    import control
+
+    s = random_system(4, 1, tau=0.5, seed=7)
+    K, _, _ = control.lqr(s.A, s.B, s.H_X, s.H_F)
+    est = InverseLQR(tau=math.inf).fit_gain(np.asarray(K), s.A, s.B)
+    assert est.certificate_["optimal_for_some_reward"]
+    assert est.explained_
+
+
+def test_exact_undiscounted_gain_with_tau_auto_gives_exact_weights_and_tau_inf():
+    s = random_system(6, 2, tau=0.5, seed=3)
+    _, K = care(s.A, s.B, s.H_X, s.H_F, None)
+    est = InverseLQR().fit_gain(K, s.A, s.B)
+    truth = s.weights / s.weights[6:].mean()
+    w = np.array(list(est.weights_.values()))
+    assert np.abs(w / truth - 1).max() <= 1e-9
+    assert math.isinf(est.tau_interval_[1])
+    assert est.explained_
+
+
+def test_a_gain_rounded_to_four_figures_is_explained_and_its_weights_right():
+    s = random_system(6, 2, tau=0.5, seed=5)
+    K = np.array([[float(f"{v:.4g}") for v in row] for row in s.K])
+    est = InverseLQR(tau=0.5).fit_gain(K, s.A, s.B)
+    truth = s.weights / s.weights[6:].mean()
+    w = np.array(list(est.weights_.values()))
+    assert est.explained_, est.verdict_
+    assert np.abs(w / truth - 1).max() <= 5e-3
+    for term, t in zip(est.weights_, truth, strict=True):
+        a, b = est.intervals_[term]
+        assert a <= t * (1 + 1e-9) and t * (1 - 1e-9) <= b
+
+
+def test_a_non_optimal_gain_with_full_structure_returns_a_verdict():
+    s = random_system(4, 2, tau=0.5, seed=2)
+    K = -s.K  # destabilising even discounted: no reward of the class gives it
+    assert np.linalg.eigvals(s.A - s.B @ K - np.eye(4)).real.max() > 0
+    est = InverseLQR(structure="full", tau=0.5).fit_gain(K, s.A, s.B)
+    assert not est.explained_
+    assert "outside" in est.verdict_
+    assert np.linalg.eigvalsh(est.H_X_).min() >= -1e-9
+
+
+def test_tau_is_never_reported_outside_its_bounds():
+    s = random_system(4, 2, tau=0.2, seed=1)
+    x, F, _ = closed_loop(s, 4000, force_noise=0.05, seed=1)
+    est = InverseLQR(tau_bounds=(0.5, 5.0)).fit_arrays(x, F, _linear(s.A, s.B))
+    assert 0.5 <= est.tau_ <= 5.0
+    lo, hi = est.tau_interval_
+    assert 0.5 - 1e-12 <= lo <= hi <= 5.0 + 1e-12
+
+
+@pytest.mark.parametrize(("n", "m"), [(4, 1), (6, 2)])
+def test_every_estimate_lies_in_its_interval_and_the_truth_mostly_does(n, m):
+    inside = total = 0
+    for seed in range(3):
+        s = random_system(n, m, tau=0.5, seed=seed)
+        x, F, _ = closed_loop(s, 6000, force_noise=0.05, seed=seed)
+        est = InverseLQR().fit_arrays(x, F, _linear(s.A, s.B))
+        truth = s.weights / s.weights[s.A.shape[0]:].mean()
+        for (term, v), t in zip(est.weights_.items(), truth, strict=True):
+            lo, hi = est.intervals_[term]
+            assert lo <= v <= hi
+            inside += lo <= t <= hi
+            total += 1
+        assert est.tau_interval_[0] <= est.tau_ <= est.tau_interval_[1]
+    assert inside / total >= 0.8
+
+
+def test_a_saturated_policy_is_detected_and_the_rest_fitted():
+    s = random_system(4, 2, tau=0.5, seed=4)
+    x, F, _ = closed_loop(s, 6000, force_noise=0.0, seed=4)
+    limit = np.quantile(np.abs(F), 0.9, axis=0)
+    Fc = np.clip(F, -limit, limit)
+    est = InverseLQR(tau=0.5).fit_arrays(x, Fc, _linear(s.A, s.B))
+    assert 0.05 < est.saturation_ < 0.5
+    assert "saturated part" in est.verdict_
+    truth = s.weights / s.weights[4:].mean()
+    w = np.array(list(est.weights_.values()))
+    assert np.abs(w / truth - 1).max() <= 1e-4
+
+
+def test_noisy_logged_states_switch_to_instrumental_variables():
+    s = random_system(4, 2, tau=0.5, seed=6)
+    rng = np.random.default_rng(0)
+    x, F, _ = closed_loop(s, 20000, force_noise=0.02, seed=6, offset=False)
+    x_meas = x + 0.2 * x.std(0) * rng.standard_normal(x.shape)  # the log only
+    est = InverseLQR(tau=0.5).fit_arrays(x_meas, F, _linear(s.A, s.B))
+    assert est.state_noise_test_["iv"]
+    truth = s.weights / s.weights[4:].mean()
+    covered = [est.intervals_[t][0] <= v <= est.intervals_[t][1]
+               for t, v in zip(est.weights_, truth, strict=True)]
+    assert np.mean(covered) >= 0.75
+    plain = InverseLQR(tau=0.5).fit_arrays(x, F, _linear(s.A, s.B))  # noise-free states
+    assert not plain.state_noise_test_["iv"]
