@@ -160,6 +160,11 @@ def lyap_batch(A: np.ndarray, C: np.ndarray) -> np.ndarray:
     lam, V = np.linalg.eig(A)
     X = lyap_eig(lam, V, Cs)
     if X is None:
+        if np.min(np.abs(lam[:, None] + lam[None, :])) <= 1e-8 * max(
+                1.0, float(np.abs(lam).max())):
+            raise InfeasibleFitError(
+                "the Lyapunov equation is singular: A has eigenvalues summing to zero (a "
+                "marginal mode, e.g. an integrator with zero weight and no discount)")
         X = np.stack([sla.solve_continuous_lyapunov(A.T, -c) for c in Cs])
         X = 0.5 * (X + np.swapaxes(X, -1, -2))
     return X[0] if single else X
@@ -176,7 +181,7 @@ def lyap_eig(lam: np.ndarray, V: np.ndarray, C: np.ndarray) -> np.ndarray | None
     except np.linalg.LinAlgError:
         return None
     # 1-norm condition estimate (an SVD per call costs more than the solve)
-    if not np.linalg.norm(V, 1) * np.linalg.norm(Vinv, 1) < 1e6:
+    if not np.linalg.norm(V, 1) * np.linalg.norm(Vinv, 1) < 1e8:
         return None
     X = (Vinv.T @ ((V.T @ C @ V) / denom) @ Vinv).real
     return 0.5 * (X + np.swapaxes(X, -1, -2))

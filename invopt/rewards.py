@@ -127,8 +127,9 @@ class RewardStructure:
     def normalisation(self) -> str:
         """The normalisation, as stated in every output."""
         return (
-            f"weights scaled so that trace(H_F) = m = {self.m} (mean force weight 1); "
-            "state weights in the reported coordinates (SI units), all ratios to it"
+            f"weights scaled so that trace(H_F) = {self.m}, the number of force components "
+            "(mean force weight 1); state weights in the reported coordinates (SI units), "
+            "all ratios to it"
         )
 
     def split(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

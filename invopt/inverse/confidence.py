@@ -72,15 +72,17 @@ NULL_RTOL = 1e-10  # eigenvalues of the scaled H below this share of the largest
 
 def threshold(level: float = LEVEL, dof: float = math.inf) -> float:
     """:math:`t^2_{1 - \\alpha/2, \\nu}`: the profile threshold of a 1-D interval at
-    ``level`` (:math:`\\chi^2_1` quantile for ``dof = inf``)."""
-    from scipy import stats
+    ``level`` (:math:`\\chi^2_1` quantile for ``dof = inf``). ``scipy.special`` only:
+    ``scipy.stats`` takes seconds to import."""
+    from scipy import special
 
     if not 0.0 < level < 1.0:
         from invopt.errors import ConfigError
 
         raise ConfigError(f"expected a confidence level in (0, 1), found {level!r}; e.g. 0.95")
     q = 0.5 + 0.5 * level
-    return float(stats.norm.ppf(q) ** 2 if not math.isfinite(dof) else stats.t.ppf(q, dof) ** 2)
+    t = special.ndtri(q) if not math.isfinite(dof) else special.stdtrit(dof, q)
+    return float(t**2)
 
 
 @dataclasses.dataclass(frozen=True, eq=False)

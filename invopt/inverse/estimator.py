@@ -455,7 +455,7 @@ def _family_dimension(model, s, theta, kappa, free_kappa: bool, W=None, rtol=1e-
     from invopt.inverse.objective import GainFamily
 
     try:
-        ev = GainFamily(model, s)(theta, kappa)
+        ev = GainFamily(model, s, slice(0, 0))(theta, kappa)
     except InfeasibleFitError:
         return 0
     th = np.abs(np.asarray(theta, float))

@@ -72,7 +72,7 @@ def fit_affine(est, blocked, model: LinearModel):
     est.k_ = obj.intercept(sol.K)
     sst = total.sst()
     est.r2_ = float(1.0 - total.ssr(sol.K) / max(sst, 1e-300))
-    fam = GainFamily(model, s)
+    fam = GainFamily(model, s, obj.p_rows)
     held = heldout_affine(lagged if use_iv else blocked,
                           lambda data: objective(obj.Wh, data), fam, sol.theta, sol.kappa,
                           obj.norm, est.folds, est.explained_tol)
@@ -90,7 +90,7 @@ def fit_affine(est, blocked, model: LinearModel):
         est.interval_method_ += "; instrumental variables (previous sample) for the states"
     _saturation_words(est, model)
     if sub is not None:
-        _subspace_attributes(est, model, s, sol, obj, sub, total)
+        _subspace_attributes(est, model, s, sol, raw, sub, obj.norm)
     est._certify(model, K_seed, decide=False)
     return est
 
@@ -144,21 +144,25 @@ def _saturation_words(est, model: LinearModel) -> None:
         "saturated part, which was left out of the fit")
 
 
-def _subspace_attributes(est, model, s, sol, obj, sub, total) -> None:
+def _subspace_attributes(est, model, s, sol, raw, sub, norm) -> None:
+    """Subspace fit: the regressed gain completed along the unexcited directions, and
+    ``r2_`` on the excited directions (``r2_logged_``: on the logged states, which also
+    counts the gain along directions the log leaves still, where the weights acting only
+    there take arbitrary values); the normalisation names the force weights left out."""
     n = model.n
     Pi = sub.W @ sub.V.T
     est.subspace_, est.unexcited_ = sub, list(sub.unexcited)
-    K_ls = np.linalg.solve(obj.Wh, obj.K_ls)
-    est.K_regressed_ = K_ls @ Pi + sol.K @ (np.eye(n) - Pi)
-    est.r2_excited_ = float(1.0 - obj.ssr(sol.K) / max(_whitened_sst(obj), 1e-300))
-    inert = obj.norm == 0
+    est.K_regressed_ = raw.K_ls @ Pi + sol.K @ (np.eye(n) - Pi)
+    est.r2_logged_ = est.r2_
+    est.r2_excited_ = float(1.0 - raw.ssr(sol.K) / max(_whitened_sst(raw), 1e-300))
+    est.r2_ = est.r2_excited_
+    inert = np.asarray(norm) == 0
     if inert.any():
         dropped = [t for t, i in zip(s.force_terms, inert, strict=True) if i]
         est.normalisation_ = (
             f"weights scaled so that the {int((~inert).sum())} force weights the data "
             f"identify have mean 1 ({', '.join(dropped)} left out: not excited); state "
             "weights in the reported coordinates (SI units), all ratios to it")
-    _ = total
 
 
 def _whitened_sst(obj) -> float:

@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from invopt.excitation import excitation_check
-from invopt.inverse.objective import EXACT, NOISE_FLOOR, GainFamily, SRBObjective
+from invopt.inverse.objective import NOISE_FLOOR, GainFamily, SRBObjective
 from invopt.inverse.pipeline import Problem
 from invopt.inverse.policy import regress_srb
 from invopt.inverse.refine import SRBResidual
@@ -37,10 +37,9 @@ def fit_srb(est, blocked, srb: SRBModel):
     var = axes / max(float(stats.n_stance.sum()) - n_reg / 3, 1.0)
     spread = np.sum(stats.FF - stats.SF**2 / np.maximum(stats.n_stance, 1.0)[:, None], 0)
     sig = spread / max(float(stats.n_stance.sum()), 1.0)  # per-axis force variance
-    if np.all(var <= EXACT * sig):  # exact to round-off: isotropic (see whitening)
-        var = np.full(3, max(float(var.mean()), NOISE_FLOOR * float(sig.mean()), 1e-300))
-    var = np.maximum(var, NOISE_FLOOR * sig)
-    w = 1.0 / np.sqrt(np.maximum(var, 1e-300))
+    sig = np.maximum(sig, 1e-12 * max(float(sig.max()), 1e-300))
+    sigma2 = max(float(np.mean(var / sig)), NOISE_FLOOR)  # as objective.whitening
+    w = 1.0 / np.sqrt(sig * sigma2)
     D = np.kron(np.eye(len(srb.feet)), np.diag(1.0 / h))
     K_bar = D @ lm.B[6:].T @ G
     s = est._make_structure(lm)
@@ -51,8 +50,8 @@ def fit_srb(est, blocked, srb: SRBModel):
     est.g_ = sol.extra
     D3 = np.linalg.inv(s.H_F(sol.theta)[:3, :3])
     est.r2_ = float(1.0 - res.ssr(sol.P[6:], sol.extra, D3) / max(stats.sst(), 1e-300))
-    held = heldout_srb(blocked, w, s, GainFamily(lm, s), sol.theta, sol.kappa, sol.extra,
-                       est.folds, est.explained_tol)
+    held = heldout_srb(blocked, w, s, GainFamily(lm, s, obj.p_rows), sol.theta, sol.kappa,
+                       sol.extra, est.folds, est.explained_tol)
     est.heldout_ = held
     est.r2_heldout_ = held.r2_class
     est.residual_ = held.rho

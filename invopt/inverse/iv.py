@@ -70,7 +70,7 @@ def _ls_gain(S: np.ndarray, count: float, n: int, m: int) -> np.ndarray:
 def hausman(blocked: BlockedStats, n: int, m: int) -> tuple[float, int, float]:
     """Hausman's statistic of the free least-squares and IV gains, its degrees of
     freedom and p-value (jackknife over the time blocks)."""
-    from scipy import stats as sps
+    from scipy import special
 
     Ss = np.array([b.S for b in blocked.blocks])
     cs = np.array([b.count for b in blocked.blocks])
@@ -90,7 +90,7 @@ def hausman(blocked: BlockedStats, n: int, m: int) -> tuple[float, int, float]:
     y = U[:, keep].T @ d
     T = float(np.sum(y**2 / lam[keep]))
     dof = int(keep.sum())
-    return T, dof, float(sps.chi2.sf(T, dof))
+    return T, dof, float(special.chdtrc(dof, T))
 
 
 class IVObjective(AffineObjective):

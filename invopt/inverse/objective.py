@@ -63,9 +63,9 @@ class Evaluation:
 class GainFamily:
     """:math:`(\\theta, \\kappa) \\mapsto (P, K)` of the discounted CARE and derivatives."""
 
-    def __init__(self, model: LinearModel, structure: RewardStructure) -> None:
+    def __init__(self, model: LinearModel, structure: RewardStructure, p_rows=None) -> None:
         self.model, self.structure = model, structure
-        self._map = GainMap(model, structure)
+        self._map = GainMap(model, structure, p_rows)
 
     def value(self, theta: np.ndarray, kappa: float) -> tuple[np.ndarray, np.ndarray]:
         """``P`` and ``K`` only (no derivatives)."""
@@ -102,6 +102,7 @@ class AffineObjective:
     """
 
     n_extra = 0
+    p_rows = slice(0, 0)  # the fit needs dK only
 
     def __init__(self, blocked: BlockedStats, whiten: np.ndarray | None = None,
                  projector: np.ndarray | None = None) -> None:
@@ -193,6 +194,7 @@ class SRBObjective:
     """
 
     n_extra = 6
+    p_rows = slice(6, 12)  # the momentum rows of dP (the Q-gradient's G)
 
     def __init__(self, blocked: BlockedStats, w: np.ndarray, g0: np.ndarray,
                  structure: RewardStructure) -> None:
@@ -288,6 +290,7 @@ class GainObjective:
     RMS entry (no data, no blocks)."""
 
     n_extra = 0
+    p_rows = slice(0, 0)
 
     def __init__(self, K: np.ndarray) -> None:
         self.K = np.asarray(K, float)
@@ -310,28 +313,24 @@ class GainObjective:
         return float(self.K.size)
 
 
-#: Forces whose residual variance is below this share of their variance in every channel
-#: (noise under 0.1 % of the signal) are exact up to round-off, float32 storage or
-#: kinematics: the whitening is then isotropic (weighting one channel's round-off
-#: against another's would only chase round-off, and make the fit of a log and of its
-#: exported and re-imported copy differ).
-EXACT = 1e-6
 NOISE_FLOOR = 1e-12
 
 
 def whitening(cov: np.ndarray, scale: np.ndarray) -> np.ndarray:
-    """:math:`W^{1/2}` with :math:`W = (\\Sigma + \\epsilon\\,\\mathrm{diag}(s^2))^{-1}`, a
-    symmetric inverse square root (``scale``: per-channel force spread;
-    :math:`\\epsilon` = :data:`NOISE_FLOOR`), or :math:`I / \\bar\\sigma` when every
-    channel is exact to round-off (:data:`EXACT`)."""
+    """:math:`W^{1/2} = \\mathrm{diag}(1/s) / \\bar\\sigma`: each force channel in units of
+    its own spread ``scale`` (unit-free, so channels in N and N m weigh alike), and the
+    whole by the mean relative residual variance of the free regression,
+    :math:`\\bar\\sigma^2 = \\mathrm{mean}_k(\\Sigma_{kk} / s_k^2)`, so the output error is on
+    a :math:`\\chi^2` scale.
+
+    Not the full noise covariance (generalised least squares): that weighting is the
+    free regression's, and when the class does not fit (a stand, an MPC) it makes the
+    fit chase the channels that regression fits best, whatever its misfit elsewhere.
+    Unequal or correlated channel noise is accounted for by the sandwich factors of
+    :mod:`invopt.inverse.confidence` instead."""
     cov = 0.5 * (np.asarray(cov, float) + np.asarray(cov, float).T)
     s2 = np.asarray(scale, float) ** 2
     s2 = np.maximum(s2, 1e-12 * max(float(s2.max(initial=0.0)), 1e-300))  # constant channels
-    nv = np.clip(np.diag(cov), 0.0, None)
-    if np.all(nv <= EXACT * s2):
-        sigma2 = max(float(nv.mean()), NOISE_FLOOR * float(s2.mean()), 1e-300)
-        return np.eye(len(cov)) / np.sqrt(sigma2)
-    floor = NOISE_FLOOR * np.diag(s2) + 1e-300 * np.eye(len(cov))
-    lam, V = np.linalg.eigh(cov + floor)
-    lam = np.maximum(lam, 1e-300)
-    return (V / np.sqrt(lam)) @ V.T
+    rel = np.clip(np.diag(cov), 0.0, None) / s2
+    sigma2 = max(float(rel.mean()), NOISE_FLOOR)
+    return np.diag(1.0 / np.sqrt(s2 * sigma2))

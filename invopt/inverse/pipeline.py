@@ -307,7 +307,8 @@ class _Seeds:
             sub = Problem(p.model, d, obj, p.K_seed, p.extra0, p.W, p.sigma2, p.dof, False,
                           p.force_seed)
             cands = [(kappa, th) for th in _Seeds(sub)(kappa)]
-            best = prof_mod.find_best(obj, GainFamily(p.model, d), cands, p.extra0, None).best
+            fam = GainFamily(p.model, d, getattr(obj, "p_rows", None))
+            best = prof_mod.find_best(obj, fam, cands, p.extra0, None).best
         finally:
             obj.norm = saved
         return s.theta_from(d.H_X(best.theta), d.H_F(best.theta))
@@ -330,7 +331,7 @@ def solve(problem: Problem, tau: str | float, tau_bounds: tuple[float, float],
     """Fit, profile the discount and compute the intervals (module docstring)."""
     s = problem.structure
     obj = problem.objective
-    fam = GainFamily(problem.model, s)
+    fam = GainFamily(problem.model, s, getattr(obj, "p_rows", None))
     seeds = _Seeds(problem)
     p = s.n_params
     if tau == "auto":

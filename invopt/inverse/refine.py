@@ -40,10 +40,20 @@ __all__ = ["AffineResidual", "GainMap", "SRBResidual", "levenberg_marquardt"]
 
 
 class GainMap:
-    """:math:`(\\theta, \\tau) \\mapsto (P, K)` and its Jacobian, for a linear model."""
+    """:math:`(\\theta, \\tau) \\mapsto (P, K)` and its Jacobian, for a linear model.
 
-    def __init__(self, model: LinearModel, structure: RewardStructure) -> None:
+    ``p_rows``: the rows of :math:`\\partial P` the caller needs (the SRB objective: the
+    momentum rows; None: all); the others are left zero. The derivatives come from one
+    eigendecomposition of the closed loop and the sparse basis
+    (:mod:`invopt.inverse.gain_derivs`)."""
+
+    def __init__(self, model: LinearModel, structure: RewardStructure, p_rows=None) -> None:
+        from invopt.inverse.gain_derivs import SparseBasis
+
         self.model, self.structure = model, structure
+        self.p_rows = np.arange(model.n) if p_rows is None else np.arange(model.n)[p_rows]
+        self._sx = SparseBasis(structure.state_basis)
+        self._sf = SparseBasis(structure.force_basis)
 
     def matrices(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """:math:`H_X` (model coordinates) and :math:`H_F`."""
@@ -51,21 +61,33 @@ class GainMap:
         return T.T @ self.structure.H_X(theta) @ T, self.structure.H_F(theta)
 
     def gain(self, theta: np.ndarray, tau: float | None):
-        """P, K and the derivatives dK/dtheta (p, m, n), dK/dkappa (m, n), dP/dtheta."""
+        """P, K and the derivatives dK/dtheta (p, m, n), dK/dkappa (m, n), dP/dtheta
+        (p, n, n: the rows ``p_rows``), dP/dkappa."""
+        from invopt.inverse.gain_derivs import lyapunov_rows
+
         H_X, H_F = self.matrices(theta)
         P, K, lam, V = self._riccati(H_X, H_F, tau)
-        EX, EF = model_basis(self.model, self.structure)
-        C = np.concatenate([EX, K.T @ EF @ K, -P[None]])
-        X = lyap_eig(lam, V, C) if lam is not None else None
-        if X is None:
-            Acl = self._At(tau) - self.model.B @ K
-            X = lyap_batch(Acl, C)
-        dP, dP_kappa = X[:-1], X[-1]
+        B = self.model.B
+        if lam is None:
+            lam, V = np.linalg.eig(self._At(tau) - B @ K)
+        Ct = np.concatenate([self._sx.transformed(self.model.T @ V),
+                             self._sf.transformed(K @ V), (V.T @ (-P) @ V)[None]])
+        rows = self.p_rows
+        L = np.vstack([B.T, np.eye(len(P))[rows]])
+        X = lyapunov_rows(lam, V, Ct, L)
+        n, m = len(P), B.shape[1]
+        if X is None:  # ill-conditioned eigenvectors: the dense Schur-based solves
+            EX, EF = model_basis(self.model, self.structure)
+            C = np.concatenate([EX, K.T @ EF @ K, -P[None]])
+            Xf = lyap_batch(self._At(tau) - B @ K, C)
+            X = np.concatenate([B.T @ Xf, Xf[:, rows]], axis=1)
+        BdP, Prow = X[:, :m], X[:, m:]
+        dP = np.zeros((len(Ct), n, n))
+        dP[:, rows] = Prow
         pX = len(self.structure.state_terms)
-        BdP = self.model.B.T @ X
         BdP[pX:-1] -= self.structure.force_basis @ K
         dKall = np.linalg.solve(H_F, BdP)
-        return P, K, dKall[:-1], dKall[-1], dP, dP_kappa
+        return P, K, dKall[:-1], dKall[-1], dP[:-1], dP[-1]
 
     def _At(self, tau: float | None) -> np.ndarray:
         A = self.model.A

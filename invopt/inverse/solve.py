@@ -3,9 +3,12 @@
 The weights stay in the class :math:`H_X \\succeq 0`, :math:`H_F \\succ 0` by their
 parametrisation (:class:`Parametrisation`):
 
-* **diagonal** structures: :math:`\\theta` itself with bounds, state weights
-  :math:`\\ge 0`, force weights :math:`\\ge 10^{-9}` (the normalisation makes that a
-  ratio); a weight can reach zero exactly (no logarithm that sticks there);
+* **diagonal** structures: shifted logarithms :math:`x = \\log(\\theta + \\epsilon)`,
+  :math:`\\epsilon` a millionth of each weight's start: steps are multiplicative for
+  weights spanning decades, the gradient :math:`\\partial\\theta/\\partial x =
+  \\theta + \\epsilon` never vanishes (a plain logarithm's does, and a weight that
+  reaches ~0 sticks there), and :math:`\\theta = 0` is reached exactly at the bound
+  :math:`x = \\log\\epsilon` (force weights at :math:`10^{-9}`);
 * **block / full** structures: one Cholesky factor per symmetric block,
   :math:`H_b = L_b L_b^T`, which is positive semidefinite for every value.
 
@@ -29,35 +32,48 @@ from invopt.rewards import RewardStructure
 __all__ = ["FitPoint", "Parametrisation", "fit_point"]
 
 FORCE_FLOOR = 1e-9
+SHIFT = 1e-6  # the log shift, relative to each weight's start
 
 
 class Parametrisation:
     """Unconstrained (or simply bounded) coordinates ``x`` of the weights ``theta``."""
 
-    def __init__(self, structure: RewardStructure) -> None:
+    def __init__(self, structure: RewardStructure, theta0: np.ndarray | None = None) -> None:
         self.s = structure
         self.diagonal = structure.nonnegative
         p = structure.n_params
         self.pX = len(structure.state_terms)
         if not self.diagonal:
-            self.blocks = [b for b in structure.blocks]
+            self.blocks = list(structure.blocks)
             self.tri = [np.tril_indices(len(b)) for b in self.blocks]
             self.nx = sum(len(i[0]) for i in self.tri)
+            # per block: the upper entries (a, b) of L L^T and the lower ones (c, d) of L,
+            # and their masks delta_ac, delta_bc for d(L L^T)_ab / dL_cd
+            self._idx = []
+            for b, (i, j) in zip(self.blocks, self.tri, strict=True):
+                ua, ub = np.triu_indices(len(b))
+                self._idx.append((ua, ub, i, j, ua[:, None] == i[None, :],
+                                  ub[:, None] == i[None, :], b[ua, ub]))
         else:
             self.nx = p
+            # shifted logarithms x = log(theta + eps): multiplicative steps for weights
+            # spanning decades, a gradient that never vanishes (a weight at zero can
+            # come back) and zero itself at the bound x = log(eps)
+            t0 = np.ones(p) if theta0 is None else np.abs(np.asarray(theta0, float))
+            self.eps = SHIFT * np.maximum(t0, 1e-6 * max(float(t0.max()), 1e-300))
+            self.floor = np.zeros(p)
+            self.floor[self.pX :] = FORCE_FLOOR
 
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
         lo = np.full(self.nx, -np.inf)
         if self.diagonal:
-            lo[: self.pX] = 0.0
-            lo[self.pX :] = FORCE_FLOOR
+            lo = np.log(self.floor + self.eps)
         return lo, np.full(self.nx, np.inf)
 
     def to_x(self, theta: np.ndarray) -> np.ndarray:
         theta = np.asarray(theta, float)
         if self.diagonal:
-            lo, _ = self.bounds()
-            return np.maximum(theta, lo)
+            return np.log(np.maximum(theta, self.floor) + self.eps)
         out = []
         for b, (i, j) in zip(self.blocks, self.tri, strict=True):
             H = theta[b]
@@ -71,24 +87,19 @@ class Parametrisation:
         """``theta`` and :math:`\\partial\\theta/\\partial x` (p, nx)."""
         p = self.s.n_params
         if self.diagonal:
-            return np.asarray(x, float).copy(), np.eye(p)
+            ex = np.exp(np.asarray(x, float))
+            return np.maximum(ex - self.eps, 0.0), np.diag(ex)
         theta = np.zeros(p)
         D = np.zeros((p, self.nx))
         start = 0
-        for b, (i, j) in zip(self.blocks, self.tri, strict=True):
-            k = len(b)
-            nl = len(i)
+        for b, (ua, ub, i, j, ac, bc, terms) in zip(self.blocks, self._idx, strict=True):
+            k, nl = len(b), len(i)
             L = np.zeros((k, k))
             L[i, j] = x[start : start + nl]
             H = L @ L.T
-            iu = np.triu_indices(k)
-            theta[b[iu]] = H[iu]
+            theta[terms] = H[ua, ub]
             # d(L L^T)_ab / dL_cd = delta_ac L_bd + delta_bc L_ad
-            for t, (c, d) in enumerate(zip(i, j, strict=True)):
-                dH = np.zeros((k, k))
-                dH[c, :] += L[:, d]
-                dH[:, c] += L[:, d]
-                D[b[iu], start + t] = dH[iu]
+            D[terms, start : start + nl] = ac * L[ub][:, j] + bc * L[ua][:, j]
             start += nl
         return theta, D
 
@@ -132,10 +143,9 @@ def fit_point(
     from scipy.optimize import least_squares
 
     s = fam.structure
-    par = Parametrisation(s)
     if norm is None:
         norm = np.array([np.trace(E) for E in s.force_basis])
-    a = np.concatenate([np.zeros(par.pX), norm])
+    a = np.concatenate([np.zeros(len(s.state_terms)), norm])
     theta0 = np.asarray(theta0, float)
     rhs0 = float(a @ theta0)
     if not rhs0 > 0:
@@ -143,6 +153,7 @@ def fit_point(
     rhs = float(norm.sum())  # the class's normalisation, sum_k c_k theta_k = sum_k c_k
     theta0 = theta0 * (rhs / rhs0)
     extra0 = np.asarray(extra0, float) * (rhs / rhs0)  # the affine term scales with P
+    par = Parametrisation(s, theta0)
     free_k = kappa_bounds is not None
     ne = len(extra0)
     x0 = np.concatenate([par.to_x(theta0), [kappa0] if free_k else [], extra0])

@@ -123,10 +123,13 @@ def test_settings_errors():
 
 def test_doubling_the_height_weight_raises_the_recovered_height_weight(go2):
     """MPC trots (4 s, 1 m/s) with the default state weights and with the z weight doubled:
-    the recovered z weight's share of the state weights rises."""
+    the MPC's own weights (inverse KKT on its plans, the exact answer) follow the config,
+    and the discounted-LQR class on the single rigid body, which does not describe a
+    10-step receding horizon, does not claim an answer it cannot support."""
     from controllers.registry import get_entry
     from controllers.sim import SimConfig, Simulator
     from invopt.inverse.estimator import InverseLQR
+    from invopt.inverse.kkt import InverseKKT
 
     entry = get_entry("mpc")
     base = entry.apply_command(entry.default_config(go2), vx=1.0)
@@ -137,10 +140,11 @@ def test_doubling_the_height_weight_raises_the_recovered_height_weight(go2):
         config = dataclasses.replace(base, state_weights=tuple(w))
         log = Simulator(go2, SimConfig(duration=4.0, initial="stand")).run(
             entry.make(go2, config)).log
-        W = InverseLQR(model="srb").fit(log).weights_
-        state = [W[k] for k in ("roll", "pitch", "yaw", "x", "y", "z", "wx", "wy", "wz",
-                                "vx", "vy", "vz")]
-        shares.append(W["z"] / sum(state))
+        kkt = InverseKKT().fit(log)
+        shares.append(kkt.weights_["z"] / sum(kkt.state_weights()))
+        assert shares[-1] == pytest.approx(w[5] / sum(w), rel=1e-4)
+        lqr = InverseLQR(model="srb").fit(log)
+        assert not lqr.explained_ or not lqr.identified_["z"], lqr.verdict_
     assert shares[1] > shares[0], shares
 
 

@@ -39,10 +39,14 @@ def test_fit_writes_fit_json(trot_log, tmp_path, capsys):
     true = truth["weights"] * 3 / truth["weights"][12:].sum()
     assert np.allclose(w, true, rtol=1e-6)
     assert np.mean(w[12:]) == pytest.approx(1.0)  # the stated normalisation
-    assert "trace(H_F) = m = 12" in fit["normalisation"]
+    assert "trace(H_F) = 12, the number of force components" in fit["normalisation"]
     assert fit["tau"] == pytest.approx(0.5, rel=1e-5)
     assert fit["r2"] > 0.999999 and fit["family_dimension"] == 1
-    assert all(lo <= fit["weights"][k] <= hi for k, (lo, hi) in fit["intervals"].items())
+    from invopt.io import number
+
+    assert all(number(lo) <= fit["weights"][k] <= number(hi)
+               for k, (lo, hi) in fit["intervals"].items())
+    assert set(fit["identified"]) == set(fit["weights"])
     prov = fit["provenance"]
     assert prov["robot"] == "go2" and prov["controller"] == "synthetic-srb-lqr"
     assert prov["seed"] == 11 and prov["file"] == "trot.parquet"

@@ -17,7 +17,7 @@ def test_diagonal_structure_matrices_and_normalisation():
     th = s.normalise(theta)
     assert np.trace(s.H_F(th)) == pytest.approx(2.0)
     assert np.allclose(th / theta, th[0] / theta[0])  # a pure rescaling
-    assert "trace(H_F) = m = 2" in s.normalisation
+    assert "trace(H_F) = 2, the number of force components" in s.normalisation
     assert np.allclose(s.theta_from(s.H_X(theta), s.H_F(theta)), theta)
     assert s.nonnegative
 

@@ -132,7 +132,9 @@ def known_reward(tmp_path_factory):
     for key, lg in (("direct", log), ("float32", _rounded_to_float32(log))):
         assert cli.main(["fit", str(lg.write(d / f"{key}.parquet")), "--out",
                          str(d / f"{key}.json")]) == 0  # fmt: skip
-        fits[key] = json.loads((d / f"{key}.json").read_text())["weights"]
+        content = json.loads((d / f"{key}.json").read_text())
+        fits[key] = content["weights"]
+        fits[f"{key}_intervals"] = content["intervals"]
     return log, truth, fits
 
 
@@ -150,8 +152,13 @@ def test_direct_fit_of_the_known_reward_recovers_it(known_reward):
                   / truth["weights"]) <= 1e-6  # fmt: skip
     # float32 storage of the data is a loss of information, not of the importers: rounding
     # the log alone moves the weights far beyond 1e-4 (the forces' rounding, ~4e-6 N on
-    # 70 N, dominates), so float32 formats are compared with the rounded log's fit
-    assert 1e-4 < _rel(fits["float32"], fits["direct"]) < 1e-2
+    # 70 N, dominates), so float32 formats are compared with the rounded log's fit; the
+    # exact weights stay inside the rounded fit's own 95 % intervals
+    assert 1e-4 < _rel(fits["float32"], fits["direct"])
+    from invopt.io import number
+
+    iv = fits["float32_intervals"]
+    assert all(number(iv[t][0]) <= fits["direct"][t] <= number(iv[t][1]) for t in iv)
 
 
 @pytest.mark.parametrize("case", list(CASES))
@@ -179,8 +186,11 @@ def test_fit_after_import_equals_the_direct_fit(case, known_reward, tmp_path, ro
     assert cli.main(["fit", str(tmp_path / "imported.parquet"), "--out",
                      str(tmp_path / "fit.json")]) == 0  # fmt: skip
     weights = json.loads((tmp_path / "fit.json").read_text())["weights"]
-    assert _rel(weights, fits["float32" if float32 else "direct"]) <= (1e-5 if float32
-                                                                       else 1e-6)
+    # float32 formats: see the docstring; ROS bags carry joint angles only, so the feet
+    # come back through the robot's kinematics (~1e-12 m), which this nearly noise-free
+    # log's weakest weights amplify to ~1e-6
+    assert _rel(weights, fits["float32" if float32 else "direct"]) <= (
+        1e-5 if float32 or ros else 1e-6)
 
 
 def test_mpc_trot_statistics_survive_import(mpc_trot, tmp_path, ros_mapping):
