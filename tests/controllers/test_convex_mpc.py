@@ -148,6 +148,57 @@ def test_srb_momentum_rate_equals_pinocchio_centroidal_dynamics(go2):
     np.testing.assert_allclose(Iw @ xdot[6:9], dh_ang, rtol=1e-9, atol=1e-9)
 
 
+@pytest.mark.parametrize("seed", range(4))
+def test_srb_accelerations_equal_pinocchio_rigid_body_at_yaw_and_angular_velocity(seed):
+    """One free-flying rigid body (mass, body inertia) in Pinocchio, turned by a yaw
+    that is not a multiple of pi/2 and spinning about a tilted axis, pushed by four
+    foot forces: Pinocchio's forward dynamics (ABA) against the SRB's continuous model.
+
+    The SRB's angular acceleration is :math:`I_w^{-1} \\sum_i r_i \\times f_i`, the
+    Newton-Euler one without its gyroscopic term, which Euler's equations give in the
+    body frame from :math:`I_b` alone (no world inertia):
+    :math:`\\dot\\omega_{srb} - \\dot\\omega = R I_b^{-1} (\\omega_b \\times I_b \\omega_b)`.
+    The Euler-angle rates :math:`R_z^T \\omega` are exact at zero roll and pitch, checked
+    by central differences of Pinocchio's integrator."""
+    import pinocchio as pin
+
+    rng = np.random.default_rng(seed)
+    yaw = rng.uniform(0.3, 1.2) * rng.choice([-1.0, 1.0]) + rng.integers(-1, 2) * np.pi
+    omega_w = rng.normal(0.0, 2.0, 3)  # rad/s, world
+    v_w = rng.normal(0.0, 0.5, 3)
+    r = FEET + rng.normal(0.0, 0.04, (4, 3))  # feet relative to the CoM, world
+    f = np.column_stack([rng.normal(0, 15, 4), rng.normal(0, 15, 4), rng.uniform(20, 80, 4)])
+
+    model = pin.Model()
+    base = model.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), "base")
+    model.appendBodyToJoint(base, pin.Inertia(MASS, np.zeros(3), INERTIA_B), pin.SE3.Identity())
+    data = model.createData()
+    R = pin.rpy.rpyToMatrix(0.0, 0.0, yaw)
+    q = np.concatenate([[0.1, -0.2, 0.3], pin.Quaternion(R).coeffs()])  # x, y, z, w
+    v = np.concatenate([R.T @ v_w, R.T @ omega_w])  # free-flyer velocity: body frame
+    wrench_w = np.concatenate([f.sum(0), np.cross(r, f).sum(0)])  # about the CoM, world
+    fext = [pin.Force.Zero() for _ in range(model.njoints)]
+    fext[base] = pin.Force(R.T @ wrench_w[:3], R.T @ wrench_w[3:])  # body frame, at the CoM
+    a = pin.aba(model, data, q, v, np.zeros(6), fext)
+    omega_b = v[3:]
+    domega_pin = R @ a[3:]
+    acc_pin = R @ (a[:3] + np.cross(omega_b, v[:3]))  # classical acceleration of the CoM
+
+    A, B = continuous_srb(MASS, world_inertia(INERTIA_B, yaw), r, yaw)
+    x = np.concatenate([[0.0, 0.0, yaw], q[:3], omega_w, v_w, [-9.81]])
+    xdot = A @ x + B @ f.reshape(-1)
+    gyroscopic = R @ np.linalg.solve(INERTIA_B, np.cross(omega_b, INERTIA_B @ omega_b))
+    assert np.linalg.norm(gyroscopic) > 1e-3 * np.linalg.norm(domega_pin)  # really spinning
+    np.testing.assert_allclose(xdot[6:9], domega_pin + gyroscopic, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(xdot[9:12], acc_pin, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(xdot[3:6], v_w, rtol=1e-12)
+    h = 1e-6
+    rpy = [pin.rpy.matrixToRpy(pin.Quaternion(pin.integrate(model, q, s * h * v)[3:])
+                               .toRotationMatrix()) for s in (1.0, -1.0)]
+    rates = np.unwrap(np.array(rpy), axis=0)
+    np.testing.assert_allclose(xdot[0:3], (rates[0] - rates[1]) / (2 * h), atol=1e-6)
+
+
 def test_mass_and_inertia_come_from_pinocchio(go2):
     import pinocchio as pin
 
