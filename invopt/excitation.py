@@ -28,7 +28,7 @@ def excitation_check(zz: np.ndarray, count: float, names: tuple[str, ...], rtol:
     n = len(names)
     mean, cov = _state_covariance(zz, count, n)
     var = np.diag(cov).copy()
-    dead = [names[i] for i in range(n) if not var[i] > 1e-24 * max(1.0, np.abs(mean[i]) ** 2)]
+    dead = [names[i] for i in np.flatnonzero(_constant(mean, var))]
     if dead:
         raise InfeasibleFitError(
             f"the log does not excite the states {', '.join(dead)}: they are constant over "
@@ -114,6 +114,13 @@ class ExcitedSubspace:
                 + "; ".join(parts))
 
 
+def _constant(mean: np.ndarray, var: np.ndarray) -> np.ndarray:
+    """Which states are constant: variance at most 1e-12 of the squared mean (the variance
+    from the sums, :math:`\\overline{x^2} - \\bar x^2`, keeps a round-off of ~1e-16 of the
+    squared mean: a state held at 0.7 has a "variance" of 1.7e-16) or at most 1e-24."""
+    return ~(var > np.maximum(1e-24, 1e-12 * mean**2))
+
+
 def _state_covariance(zz: np.ndarray, count: float, n: int) -> tuple[np.ndarray, np.ndarray]:
     """Refuse non-finite or too few samples; return the state mean and covariance."""
     if not np.all(np.isfinite(zz)):
@@ -151,7 +158,7 @@ def excited_subspace(
     n = len(names)
     mean, cov = _state_covariance(zz, count, n)
     var = np.diag(cov).copy()
-    live = var > 1e-24 * np.maximum(1.0, np.abs(mean) ** 2)
+    live = ~_constant(mean, var)
     if not live.any():
         raise InfeasibleFitError(
             "no state varies over the log (every state is constant), so no feedback can be "
