@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -14,32 +13,30 @@ import cli
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def test_help_is_fast_and_imports_nothing_heavy():
+def test_help_imports_nothing_heavy():
+    """(Its start-up time is measured by bench/startup.py, target < 1 s.)"""
     code = (
-        "import sys, time; t = time.perf_counter(); import cli; "
+        "import sys; import cli; "
         "import contextlib, io\n"
         "with contextlib.redirect_stdout(io.StringIO()):\n"
         "    try: cli.main(['--help'])\n"
         "    except SystemExit: pass\n"
         "heavy = [m for m in ('cvxpy', 'mujoco', 'pinocchio', 'pandas', 'scipy', 'numba')\n"
         "         if m in sys.modules]\n"
-        "print(time.perf_counter() - t, heavy)"
+        "print(heavy)"
     )
     out = subprocess.run(
         [sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, check=True
-    ).stdout.split(maxsplit=1)
-    assert out[1].strip() == "[]"
-    assert float(out[0]) < 1.0
+    ).stdout
+    assert out.strip() == "[]"
 
 
-def test_console_script_help_answers_within_a_second():
+def test_console_script_answers_help():
     exe = Path(sys.executable).with_name("invopt")
     if not exe.exists():
         pytest.fail("the console command `invopt` is not installed: run `pip install -e .`")
-    t0 = time.perf_counter()
     res = subprocess.run([str(exe), "--help"], capture_output=True, text=True)
-    assert res.returncode == 0 and "simulate" in res.stdout
-    assert time.perf_counter() - t0 < 1.0
+    assert res.returncode == 0 and "simulate" in res.stdout and res.stderr == ""
 
 
 def test_user_errors_exit_2_with_a_message_and_no_traceback(capsys, monkeypatch):

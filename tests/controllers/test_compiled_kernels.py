@@ -34,7 +34,7 @@ def _leg_inputs(rng, stance):
     phase = rng.uniform(-0.1, 1.1, 4)  # outside [0, 1] too: clipped
     g = rng.normal(size=18)
     leg_v = rng.permutation(np.arange(6, 18))
-    tau_max = np.full(12, 30.0)  # some torques clip
+    tau_max = np.full(12, 30.0)
     return R, p, v, J, f, np.array(stance), phase, p0, pf, 0.13, 0.08, GAINS, g, leg_v, tau_max
 
 
@@ -51,15 +51,23 @@ def _leg_torques_numpy(R, p, v, J, f, stance, phase, p0, pf, T, h, gains, g, leg
 
 @pytest.mark.parametrize("pattern", range(16))
 def test_leg_kernel_equals_the_array_formulas(pattern):
+    """Every stance pattern; in each case half the joints (drawn at random) get a torque
+    limit at half their unclipped torque, so the kernel must clip them to exactly
+    +-tau_max with the torque's sign, and the other half a limit above it."""
     rng = np.random.default_rng(pattern)
     stance = [bool(pattern >> i & 1) for i in range(4)]
     for _ in range(5):
         args = _leg_inputs(rng, stance)
+        free, _ = _leg_torques_numpy(*args[:-1], np.full(12, np.inf))
+        clip = rng.permutation(12) < 6
+        tau_max = np.where(clip, 0.5 * np.abs(free), 2.0 * np.abs(free) + 1.0)
+        args = (*args[:-1], tau_max)
         tau, grf = leg_torques(*args)
         tau_ref, grf_ref = _leg_torques_numpy(*args)
         np.testing.assert_allclose(tau, tau_ref, rtol=1e-12, atol=1e-10)
         np.testing.assert_array_equal(grf, grf_ref)
-        assert np.any(np.abs(tau) == 30.0) or np.all(np.abs(tau_ref) < 30.0)
+        np.testing.assert_array_equal(tau[clip], np.sign(free[clip]) * tau_max[clip])
+        np.testing.assert_allclose(tau[~clip], free[~clip], rtol=1e-12, atol=1e-10)
 
 
 def test_leg_kernel_passes_nan_through_the_clip():

@@ -47,7 +47,12 @@ def test_score_mpc_writes_the_three_files(mpc_score):
     assert by["stability"]["value"] == 1.0  # a gentle push at 0.5 m/s
     assert by["long-term evaluation"]["value"] == pytest.approx(result.data.tau, rel=1e-3)
     assert "relative to flat" in by["adaptability"]["method"]
-    assert 0 < by["efficiency"]["value"] < 1  # a tick computes within its 2 ms period
+    # the median tick over the 2 ms period, from the logged per-tick times (its speed is
+    # measured by bench/sim_mpc.py, not asserted here)
+    ct = result.log.frame["sim.compute_time"].to_numpy()
+    hz = result.log.meta.control_hz
+    assert by["efficiency"]["value"] == round(float(np.median(ct)) * hz, 4) > 0
+    assert by["efficiency"]["passed"] is bool(np.percentile(ct, 99) <= 1.0 / hz)
     assert "Q-gradient" in by["optimality (simulation)"]["method"]
     html = (out / "report.html").read_text()
     assert "single rigid body" in html and "Q-gradient" in html
@@ -106,7 +111,10 @@ def test_score_log_of_an_unregistered_controller(tmp_path, mpc_score):
     assert "not a registered controller" in by["stability"].method
     assert by["Q-gradient controller"].value is None
     assert "log only" in by["optimality (simulation)"].method
-    assert by["simplicity"].value is not None or "not measured" in by["simplicity"].method
+    # the log's own fit stands without re-simulation: the same fit as the registered run's
+    assert res.estimator is not None
+    assert res.estimator.r2_ == pytest.approx(result.estimator.r2_, rel=1e-9)
+    assert by["simplicity"].value == round(res.estimator.r2_, 4)
     assert res.summary["resimulated"] is False
     assert (tmp_path / "out" / "report.html").exists()
 

@@ -99,11 +99,16 @@ def test_unexcited_log_names_the_states(tmp_path, capsys):
 
 
 def test_fit_prints_no_solver_warnings_and_reports_solve_statuses(tmp_path):
-    """Inaccurate conic solves (this noisy log has some) are counted in FIT.json, not
-    printed as raw warnings."""
+    """FIT.json counts the conic solves the fit accepted, by cvxpy status, exactly as the
+    estimator does in-process on the same log, and the command prints no solver warning:
+    an ``optimal_inaccurate`` solve (Clarabel meeting only its reduced tolerances, which
+    this noisy log gets from the Clarabel of this writing) is counted, not printed. Which
+    statuses occur is the solver's business; the counts and the silence are the command's."""
     import json
     import subprocess
     import sys
+
+    from invopt.inverse import InverseLQR
 
     log, _ = go2_srb_log(3000, gait="trot", seed=1, force_noise=0.05)
     path, out = log.write(tmp_path / "noisy.parquet"), tmp_path / "fit.json"
@@ -113,5 +118,5 @@ def test_fit_prints_no_solver_warnings_and_reports_solve_statuses(tmp_path):
     assert res.returncode == 0, res.stderr
     assert "Warning" not in res.stderr, res.stderr
     solves = json.loads(out.read_text())["sdp_solves"]
-    assert solves.get("optimal_inaccurate", 0) > 0 and solves.get("optimal", 0) > 0
-    assert set(solves) == {"optimal", "optimal_inaccurate"}
+    assert solves == InverseLQR().fit(path).sdp_solves_
+    assert set(solves) <= {"optimal", "optimal_inaccurate"} and sum(solves.values()) > 0

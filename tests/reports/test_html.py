@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import html.parser
-import time
+import re
 from pathlib import Path
 
 import pytest
@@ -90,30 +90,46 @@ def test_write_is_atomic_and_leaves_no_temporary_file(tmp_path: Path, example_re
     assert sorted(p.name for p in path.parent.iterdir()) == ["report.html"]
 
 
-def test_a_failed_write_keeps_the_previous_report(tmp_path: Path, example_report_data,
-                                                   monkeypatch):
+def test_a_write_that_fails_half_way_keeps_the_previous_report(tmp_path: Path,
+                                                               example_report_data):
+    """The disk fills up in the middle of the new report (a file-size limit, the kernel's
+    EFBIG after the bytes below it are written): the previous report stays whole and no
+    temporary file is left. A plain ``path.write_text`` leaves half a page."""
+    import errno
+    import resource
+    import signal
+
     path = write_html(tmp_path / "report.html", example_report_data)
     before = path.read_bytes()
-
-    def boom(self, *args, **kwargs):
-        raise OSError("disk full")
-
-    monkeypatch.setattr(Path, "write_text", boom)
-    with pytest.raises(OSError, match="disk full"):
-        write_html(path, dataclasses.replace(example_report_data, title="new"))
+    new = dataclasses.replace(example_report_data, title="new " * 5000)
+    size = len(render_html(new).encode("utf-8"))
+    assert size > len(before) + 4096
+    limit = (len(before) + size) // 2  # past the old report, inside the new one
+    soft, hard = resource.getrlimit(resource.RLIMIT_FSIZE)
+    handler = signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # EFBIG, not a signal
+    resource.setrlimit(resource.RLIMIT_FSIZE, (limit, hard))
+    try:
+        with pytest.raises(OSError) as exc:
+            write_html(path, new)
+    finally:
+        resource.setrlimit(resource.RLIMIT_FSIZE, (soft, hard))
+        signal.signal(signal.SIGXFSZ, handler)
+    assert exc.value.errno == errno.EFBIG
     assert path.read_bytes() == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["report.html"]
 
 
-def test_ten_seconds_at_500_hz_render_in_under_two_seconds():
+def test_ten_seconds_at_500_hz_render_decimated():
+    """5000 samples per line are decimated to at most ``MAX_POINTS`` points per polyline
+    (the render time is measured by bench/report_render.py, target < 2 s)."""
+    from reports.figures import MAX_POINTS
+
     log = make_trot_log(duration=10.0, hz=500.0)
-    data = make_report_data(log)
-    render_html(data)  # warm: imports matplotlib and jinja2 once
-    start = time.perf_counter()
-    text = render_html(data)
-    elapsed = time.perf_counter() - start
-    assert elapsed < 2.0, f"render took {elapsed:.2f} s"
-    assert len(text) < 1_000_000  # decimated figures, not 5000 points per line
+    text = render_html(make_report_data(log))
+    paths = re.findall(r'<path[^>]* d="(M[^"]*)"', text)
+    points = [len(re.findall(r"[ML] ", d)) for d in paths]  # moveto and lineto commands
+    assert len(paths) > 10 and max(points) <= MAX_POINTS < 5000
+    assert len(text) < 1_000_000
 
 
 def test_browser_tests_fail_with_the_install_command_when_chromium_is_missing(tmp_path):
