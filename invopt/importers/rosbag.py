@@ -132,6 +132,8 @@ def read_rosbag(path: str | Path, mapping: ImportMapping, robot: str | None = No
 def _meta(reader) -> str | None:
     conns = [c for c in reader.connections
              if c.topic == META_TOPIC and c.msgtype == "std_msgs/msg/String"]  # fmt: skip
+    if not conns:  # a bag from another writer: rosbags reads every topic for no connection
+        return None
     for conn, _, data in reader.messages(connections=conns):
         return str(reader.deserialize(data, conn.msgtype).data)
     return None
