@@ -11,6 +11,7 @@ import pytest
 from cli import main
 
 
+@pytest.mark.slow
 def test_score_controller_and_log(tmp_path, capsys):
     out = tmp_path / "score"
     assert main(["score", "--controller", "mpc", "--duration", "2", "--vx", "0.5",

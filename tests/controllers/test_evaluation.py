@@ -128,6 +128,7 @@ def test_adaptability_of_a_stand_on_the_slope_against_flat(go2):
     assert "one 2.5 s trial per terrain" in result.how
 
 
+@pytest.mark.slow
 def test_pooled_trials_equal_sequential_ones(go2):
     ev = dataclasses.replace(TINY, duration=0.8, pushes=1, push_time=(0.3, 0.3))
     seq = evaluate_stability("impedance", go2, evaluation=ev, executor=SequentialExecutor())

@@ -49,6 +49,7 @@ def default_trot(go2):
     return trot(go2)
 
 
+@pytest.mark.slow
 def test_random_stable_weights_are_recovered_from_a_ten_second_trot(go2):
     """Weights log-uniform within x10 of the defaults, two of them zero; unstable draws
     (the robot falls) are redrawn."""
@@ -72,6 +73,7 @@ def test_random_stable_weights_are_recovered_from_a_ten_second_trot(go2):
         assert lo - 1e-8 <= truth(cfg)[j] <= hi + 1e-8, k
 
 
+@pytest.mark.slow
 def test_two_percent_noise_on_the_plans_within_three_percent(default_trot):
     cfg, result = default_trot
     plans, forces, _ = plans_from_log(result.log)
@@ -84,6 +86,7 @@ def test_two_percent_noise_on_the_plans_within_three_percent(default_trot):
     assert_identified_match(est, truth(cfg), rtol=0.03, at_least=5)
 
 
+@pytest.mark.slow
 def test_a_log_without_plans_is_not_explained(go2, default_trot):
     """The Q-gradient controller, the impedance stand, and the MPC's own realised
     trajectory without its plans are not solutions of a QP of this form: the fit says so
@@ -112,6 +115,7 @@ def test_a_log_without_plans_is_not_explained(go2, default_trot):
     assert not est.explained_ and np.median(est.residual_) > 0.05
 
 
+@pytest.mark.slow
 def test_fitted_weights_through_config_reproduce_the_trajectory(go2, default_trot, tmp_path):
     """Both directions: the recovered (normalised) weights, written as a --config TOML and
     put back into the MPC, give the same closed loop (same seed)."""
@@ -132,6 +136,7 @@ def test_fitted_weights_through_config_reproduce_the_trajectory(go2, default_tro
     assert np.abs(a - b).max() < 1e-6
 
 
+@pytest.mark.slow
 def test_fit_cli_mpc_writes_fit_json(default_trot, tmp_path):
     import json
 

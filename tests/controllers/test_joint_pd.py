@@ -25,6 +25,7 @@ def stand(go2):
     return run(JointPositionController(go2), go2, SimConfig(duration=10.0, initial="crouch"))
 
 
+@pytest.mark.slow
 def test_stands_the_go2_from_a_crouch_to_its_nominal_height(stand, go2):
     log = stand.log
     z = log.field("base_pos")[:, 2]
@@ -37,6 +38,7 @@ def test_stands_the_go2_from_a_crouch_to_its_nominal_height(stand, go2):
     assert stand.real_time_factor * stand.wall_time == pytest.approx(10.0, rel=1e-9)
 
 
+@pytest.mark.slow
 def test_stand_log_validates_and_round_trips_bit_exactly(stand, go2, tmp_path):
     log = stand.log.validate()
     assert len(log) == 5000

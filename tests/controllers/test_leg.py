@@ -102,6 +102,7 @@ def pushed(go2):
     return run(ImpedanceStandController(go2), go2, SimConfig(duration=10.0, pushes=(push,)))
 
 
+@pytest.mark.slow
 def test_impedance_stands_up_and_rejects_a_30n_lateral_push(pushed, go2):
     log = pushed.log
     assert not pushed.fell and log.meta.fall is None
@@ -120,6 +121,7 @@ def test_impedance_stands_up_and_rejects_a_30n_lateral_push(pushed, go2):
     assert 0.01 < np.abs(roll).max() < 0.1
 
 
+@pytest.mark.slow
 def test_impedance_log_validates_and_round_trips(pushed, tmp_path):
     log = pushed.log.validate()
     back = Log.read(log.write(tmp_path / "imp.parquet"))

@@ -29,6 +29,7 @@ def mpc_score(tmp_path_factory):
     return out, result, lines
 
 
+@pytest.mark.slow
 def test_score_mpc_writes_the_three_files(mpc_score):
     out, result, lines = mpc_score
     for name in ("report.html", "recording.rrd", "scorecard.json"):
@@ -65,6 +66,7 @@ def test_score_mpc_writes_the_three_files(mpc_score):
     assert "MPC weights (inverse KKT)" in html
 
 
+@pytest.mark.slow
 def test_recording_verifies(mpc_score):
     from reports.rerun import recording_summary
 
@@ -75,6 +77,7 @@ def test_recording_verifies(mpc_score):
     assert len(reproduced) == 4 and all(summary.entities[p] > 10 for p in reproduced)
 
 
+@pytest.mark.slow
 def test_reproduced_forces_give_the_fit_r2(mpc_score):
     """The report's reproduced forces are the fitted policy: their R^2 on the logged
     stance forces, computed here per sample, equals the estimator's r2_ (computed from
@@ -94,6 +97,7 @@ def test_reproduced_forces_give_the_fit_r2(mpc_score):
     np.testing.assert_allclose(fz, F_hat[:, :, 2].T)
 
 
+@pytest.mark.slow
 def test_score_log_of_an_unregistered_controller(tmp_path, mpc_score):
     from invopt.log import Log
 
@@ -128,6 +132,7 @@ def test_settings_errors():
     assert settings_for("short").evaluation.pushes == 2
 
 
+@pytest.mark.slow
 def test_doubling_the_height_weight_raises_the_recovered_height_weight(go2):
     """MPC trots (4 s, 1 m/s) with the default state weights and with the z weight doubled:
     the recovered z weight's share of the state weights rises."""
@@ -151,6 +156,7 @@ def test_doubling_the_height_weight_raises_the_recovered_height_weight(go2):
     assert shares[1] > shares[0], shares
 
 
+@pytest.mark.slow
 def test_fitted_q_gradient_trots_at_half_and_full_speed(go2):
     """Issue 5 acceptance: fit the MPC's 10 s trot at 1 m/s; the fitted policy explains
     >= 80 % of the stance-force variance, and the Q-gradient controller of the fitted Q
@@ -180,6 +186,7 @@ def test_fitted_q_gradient_trots_at_half_and_full_speed(go2):
         assert e_q <= 1.5 * e_m, (vx, e_q, e_m)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("controller", ["position", "impedance"])
 def test_stand_controllers_get_a_joint_space_verdict(tmp_path, controller):
     """Issue 5: the stand logs do not excite the joints independently (the feet are

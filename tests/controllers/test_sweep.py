@@ -114,6 +114,7 @@ def test_each_point_recovers_its_own_force_weight(go2):
         assert row["fit.w.z"] == pytest.approx(weights[5] / weights.sum(), rel=1e-6)
 
 
+@pytest.mark.slow
 def test_the_table_does_not_depend_on_the_executor():
     import distributed
 

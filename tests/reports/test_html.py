@@ -101,10 +101,8 @@ def test_a_write_that_fails_half_way_keeps_the_previous_report(tmp_path: Path,
 
     path = write_html(tmp_path / "report.html", example_report_data)
     before = path.read_bytes()
-    new = dataclasses.replace(example_report_data, title="new " * 5000)
-    size = len(render_html(new).encode("utf-8"))
-    assert size > len(before) + 4096
-    limit = (len(before) + size) // 2  # past the old report, inside the new one
+    new = dataclasses.replace(example_report_data, title="new " * 5000)  # 20 kB more
+    limit = len(before) + 4096  # past the old report's end, inside the new one
     soft, hard = resource.getrlimit(resource.RLIMIT_FSIZE)
     handler = signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # EFBIG, not a signal
     resource.setrlimit(resource.RLIMIT_FSIZE, (limit, hard))

@@ -77,6 +77,7 @@ def _storage(root: Path) -> Path:
     return next(p for p in root.iterdir() if p.suffix in (".mcap", ".db3"))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("target", list(TARGETS))
 def test_corrupted_samples_give_an_import_error_or_a_valid_log(target):
     name, mapping = TARGETS[target]
