@@ -69,7 +69,9 @@ def fit_affine(est, blocked, model: LinearModel):
     est._W = W
     sol = est._solve(Problem(model, s, obj, K_seed, np.zeros(0), W=W))
     est._finish(model, s, sol, n_data=total.count)
-    est.k_ = obj.intercept(sol.K)
+    # the least-squares constant at the fitted gain on the logged states (not projected):
+    # F = -K x + k reproduces the forces with the states as logged
+    est.k_ = total.S[n, n + 1 :] / total.count + sol.K @ (total.S[:n, n] / total.count)
     sst = total.sst()
     est.r2_ = float(1.0 - total.ssr(sol.K) / max(sst, 1e-300))
     fam = GainFamily(model, s, obj.p_rows)
