@@ -16,6 +16,9 @@ from pathlib import Path
 __all__ = ["build_parser", "main"]
 
 ROBOT_HELP = "robot: go2 (default), go1, a1"
+TERRAIN_HELP = ("terrain: flat, slope, stairs, rough, gaps, mix, a preset (stairs8, stairs12, "
+                "stairs15, slope20, rough5, gaps10), or NAME:key=value, ... (e.g. "
+                "'stairs:rise=0.1, steps=4'); presets are drawn from --seed")
 Runner = Callable[[argparse.Namespace], int]
 
 
@@ -39,9 +42,7 @@ def _add_simulate(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--vx", type=float, default=None, help="forward velocity command, m/s")
     p.add_argument("--vy", type=float, default=None, help="lateral velocity command, m/s")
     p.add_argument("--yaw-rate", type=float, default=None, help="yaw-rate command, rad/s")
-    p.add_argument(
-        "--terrain", default=None, metavar="NAME", help="flat, slope, stairs or rough terrain"
-    )
+    p.add_argument("--terrain", default=None, metavar="SPEC", help=TERRAIN_HELP)
     p.add_argument("--out", required=True, metavar="LOG.parquet", help="where to write the log")
     p.set_defaults(run=_run_simulate)
 
@@ -230,7 +231,7 @@ def _add_score(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--vx", type=float, default=None, help="forward velocity command, m/s")
     p.add_argument("--vy", type=float, default=None, help="lateral velocity command, m/s")
     p.add_argument("--yaw-rate", type=float, default=None, help="yaw-rate command, rad/s")
-    p.add_argument("--terrain", default=None, metavar="NAME", help="flat, slope, stairs or rough")
+    p.add_argument("--terrain", default=None, metavar="SPEC", help=TERRAIN_HELP)
     p.add_argument("--trials", choices=("standard", "short", "none"), default="standard",
                    help="evaluation size: standard (8 pushes, 2 noise levels, 4 terrains, 4 s "
                    "trials), short (2 pushes, 1 noise level, flat and slope, 2.5 s), none")
@@ -283,7 +284,8 @@ def _add_sweep(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--vx", default=None, metavar="V1,V2", help="forward velocities, m/s")
     p.add_argument("--vy", default=None, metavar="V1,V2", help="lateral velocities, m/s")
     p.add_argument("--yaw-rate", default=None, metavar="W1,W2", help="yaw rates, rad/s")
-    p.add_argument("--terrain", default=None, metavar="T1,T2", help="flat, slope, stairs, rough")
+    p.add_argument("--terrain", default=None, metavar="T1,T2", help="terrain names or presets "
+                   "(comma-separated; see `invopt simulate --help`)")
     p.add_argument("--seed", default="0", metavar="S1,S2", help="seeds (default 0)")
     p.add_argument("--duration", type=float, default=None, help="seconds (default: the scenario's)")
     p.add_argument("--config", default=None, metavar="FILE.toml", help="config overrides")

@@ -7,10 +7,12 @@ the window :math:`t \\ge t_s` (``settle``; the whole run if it fell before):
 * velocity error :math:`e_v = \\lVert R_z(\\psi)^T v_{xy} - v^{cmd}_{xy} \\rVert` (heading
   frame, m/s) against the tracked command (the log's ``cmd_vel`` or ``ctrl.cmd``
   columns, else the config's ``command`` through its rate limiter, else zero);
-* height error :math:`e_z = |z - h(x, y) - z_{ref}|` (m), the base height above the
-  local ground (:meth:`controllers.sim.terrain.Terrain.height`) against the
-  controller's reference (``body_height``, the stand pose's height, else the
-  robot's nominal stance height);
+* height error :math:`e_z = |z - \bar h - z_{ref}|` (m), the base height above the
+  local ground, :math:`\bar h` the mean ground height under the four feet
+  (:meth:`controllers.sim.terrain.Terrain.height`; on a step edge the ground under the
+  base point jumps by the rise, under the feet it does not), against the controller's
+  reference (``body_height``, the stand pose's height, else the robot's nominal stance
+  height);
 * tilt :math:`\\theta = \\arccos(1 - 2(q_x^2 + q_y^2))` (rad), the angle between the
   base z axis and the vertical (an upright reference).
 
@@ -18,6 +20,9 @@ Tracking for locomotion controllers (those with a registry command hook) is the
 velocity error, for stands the height error and tilt; every record holds all
 three. :func:`evaluate_stability` and :func:`evaluate_adaptability` return frozen
 results with per-trial records, aggregates and a ``how`` text for the scorecard.
+Terrain trials meet their terrain (:mod:`controllers.evaluation_terrain`): locomotion
+controllers walk across the feature at ``terrain_vx``, stands stand on it, and every
+record says whether that happened (``feature``, ``feature_note``).
 
 Trials are independent and seeded from ``EvaluationConfig.seed`` before any is
 run, so any executor of :mod:`invopt.parallel` (in this process, a local process pool, or
@@ -82,9 +87,14 @@ class EvaluationConfig:
     noise_levels : tuple of float
         Multiples of :data:`NOISE_UNIT`, one trial each (no push).
     terrains : tuple of str
-        Terrain names (:data:`controllers.sim.terrain.TERRAINS`); ``flat`` is the baseline.
+        Terrain specs (:mod:`controllers.sim.terrain_spec`: names, presets such as
+        ``stairs12``, ``NAME:key=value``); ``flat`` is the baseline. ``slope``, ``stairs``,
+        ``rough`` and ``gaps`` take the forms of :mod:`controllers.evaluation_terrain`.
+    terrain_vx : float
+        Forward command of locomotion controllers on every terrain trial (flat included),
+        m/s: the features lie ahead along +x.
     seed : int
-        Seed of push draws, trial seeds and the rough terrain.
+        Seed of push draws, trial seeds and the random terrains.
     """
 
     duration: float = 4.0
@@ -96,6 +106,7 @@ class EvaluationConfig:
     push_time: tuple[float, float] = (1.5, 2.5)
     noise_levels: tuple[float, ...] = (1.0, 3.0)
     terrains: tuple[str, ...] = ("flat", "slope", "stairs", "rough")
+    terrain_vx: float = 0.5
     seed: int = 0
 
     def check(self) -> None:
@@ -114,6 +125,9 @@ class EvaluationConfig:
                 f"evaluation key 'push_time': pushes must end within the {self.duration:g} s "
                 f"trial, found pushes up to {self.push_time[1] + self.push_duration[1]:g} s; "
                 "lengthen 'duration' or move 'push_time' earlier", key="push_time")
+        if not (isinstance(self.terrain_vx, int | float) and 0.05 <= self.terrain_vx <= 3.0):
+            raise ConfigError(f"evaluation key 'terrain_vx': expected a forward speed in "
+                              f"[0.05, 3] m/s, found {self.terrain_vx!r}", key="terrain_vx")
         if self.pushes < 0 or min(self.noise_levels, default=0.0) < 0:
             raise ConfigError(
                 f"evaluation keys 'pushes', 'noise_levels': expected >= 0, found "
@@ -132,6 +146,7 @@ class Trial:
     sim: SimConfig
     terrain: Any = None  # a terrain config (FlatConfig...) or None
     settle: float = 1.0
+    check: Literal["cross", "stand"] | None = None  # what the trial must do on its terrain
 
 
 @dataclasses.dataclass(frozen=True)
@@ -141,7 +156,10 @@ class TrialRecord:
     ``kind`` (push / noise / terrain), ``label`` (what was done), ``seed`` (of the run),
     ``survived`` (else ``fall_time``, s, and ``fall_reason``), the mean and maximum of
     the velocity error (m/s), the height error (m) and the tilt (rad), ``distance`` (base
-    progress along x, m) and ``wall_time`` (s; the only field that differs between runs).
+    progress along x, m) and ``wall_time`` (s; the only field that differs between runs);
+    terrain trials: ``feature`` (:func:`controllers.evaluation_terrain.feature_status`:
+    crossed, stood on, not crossed, not reached, not on; empty without a feature) and
+    ``feature_note`` (where the feet were).
     """
 
     kind: str
@@ -158,6 +176,14 @@ class TrialRecord:
     tilt_max: float
     distance: float
     wall_time: float
+    feature: str = ""
+    feature_note: str = ""
+
+    @property
+    def measured(self) -> bool:
+        """Whether the trial measured its terrain: a fall, or the feature crossed (stood
+        on, for a stand) or reached; ``False`` when it never got to the feature."""
+        return self.feature not in ("not reached", "not on") or not self.survived
 
 
 @dataclasses.dataclass(frozen=True)
@@ -334,31 +360,58 @@ def evaluate_adaptability(controller: str, robot: Any = "go2", config: Any = Non
     """Survival and tracking on each terrain of ``evaluation.terrains``, and ratios to flat.
 
     Parameters and errors as :func:`evaluate_stability`; an unknown terrain name raises
-    :class:`~invopt.errors.UnknownNameError`. ``relative`` and ``excess`` hold, per
+    :class:`~invopt.errors.UnknownNameError`, a bad spec :class:`ConfigError`. Locomotion
+    controllers walk every terrain trial (flat too) at ``terrain_vx`` straight ahead, each
+    long enough to cross its feature; stands stand on it
+    (:mod:`controllers.evaluation_terrain`). ``relative`` and ``excess`` hold, per
     terrain, the ratios and differences of ``vel_err_mean``, ``height_err_mean``,
     ``tilt_mean`` and ``distance`` to flat's (``nan`` when flat's value is 0 or flat is
     not evaluated).
     """
-    from controllers.sim.terrain import make_terrain
+    from controllers import evaluation_terrain as et
 
     ev = EvaluationConfig() if evaluation is None else evaluation
     bot, config, tracking = _setup(controller, robot, config, command, ev)
-    terrains = [make_terrain(n, **({"seed": ev.seed} if n == "rough" else {}))
-                for n in ev.terrains]
+    locomotion = tracking == "velocity"
+    if locomotion:
+        cmd = dataclasses.replace(config.command, vx=float(ev.terrain_vx), vy=0.0,
+                                  yaw_rate=0.0, schedule=())
+        config = dataclasses.replace(config, command=cmd)
+    terrains = [et.trial_terrain(n, locomotion, ev.seed) for n in ev.terrains]
     seeds = _trial_seeds(ev.seed + 1, len(terrains))
-    trials = [Trial("terrain", t.name, controller, bot, config, _sim(ev, s), t.config,
-                    ev.settle) for t, s in zip(terrains, seeds, strict=True)]
+    trials = []
+    for name, t, s in zip(ev.terrains, terrains, seeds, strict=True):
+        duration = (et.trial_duration(t, bot, ev.terrain_vx, ev.duration, ev.settle,
+                                      config.command.max_accel) if locomotion else ev.duration)
+        sim = SimConfig(duration=duration, seed=s, initial=ev.initial)
+        trials.append(Trial("terrain", name, controller, bot, config, sim, t.config,
+                            ev.settle, "cross" if locomotion else "stand"))
     records, wall = _run(trials, executor)
-    by = {t.name: r for t, r in zip(terrains, records, strict=True)}
+    by = {name: r for name, r in zip(ev.terrains, records, strict=True)}
     flat = by.get("flat")
     relative = {name: _compare(r, flat, ratio=True) for name, r in by.items()}
     excess = {name: _compare(r, flat, ratio=False) for name, r in by.items()}
-    how = (f"one {ev.duration:g} s trial per terrain ({'; '.join(repr(t) for t in terrains)}), "
-           f"no push or noise; initial pose {ev.initial!r} placed on the terrain at the "
-           f"origin heading +x; errors from t = {ev.settle:g} s, height above the local "
-           f"ground; seed {ev.seed}; tracking = {tracking} error; ratios are terrain / flat")
     return AdaptabilityResult(controller, bot.name, tracking, records, by, relative, excess,
-                              Aggregate.of(records), how, wall)
+                              Aggregate.of(records), _adapt_how(ev, trials, terrains,
+                                                                locomotion, tracking), wall)
+
+
+def _adapt_how(ev: EvaluationConfig, trials: list[Trial], terrains: list[Any],
+               locomotion: bool, tracking: str) -> str:
+    from controllers.sim.terrain_text import describe
+
+    parts = [f"{tr.label}: {describe(t)}, {tr.sim.duration:g} s"
+             for tr, t in zip(trials, terrains, strict=True)]
+    task = (f"the robot walks straight ahead at a commanded {ev.terrain_vx:g} m/s on every "
+            "terrain (the scenario's own command is not used: the features lie ahead), each "
+            "trial long enough to cross its feature; a trial counts when its feet crossed the "
+            "feature" if locomotion else
+            "the robot stands on each terrain's feature (on the slope, front feet on the "
+            "first step, on the rough patch); a trial counts when its feet stood on it")
+    return (f"one trial per terrain ({'; '.join(parts)}); {task}; no push or noise; initial "
+            f"pose {ev.initial!r} placed at the origin heading +x; errors from t = "
+            f"{ev.settle:g} s, height above the mean ground under the feet; seed {ev.seed}; "
+            f"tracking = {tracking} error; ratios are terrain / flat")
 
 
 def _compare(r: TrialRecord, flat: TrialRecord | None, ratio: bool) -> dict[str, float]:
@@ -371,6 +424,7 @@ def _compare(r: TrialRecord, flat: TrialRecord | None, ratio: bool) -> dict[str,
 
 def run_trial(trial: Trial) -> TrialRecord:
     """Run one trial and reduce its log to a :class:`TrialRecord`."""
+    from controllers.evaluation_terrain import feature_status
     from controllers.sim.runner import Simulator
     from controllers.sim.terrain import terrain_from_config
 
@@ -381,9 +435,11 @@ def run_trial(trial: Trial) -> TrialRecord:
     wall = time.perf_counter() - start
     m = trial_metrics(result.log, trial.robot, trial.config, terrain, trial.settle)
     fall = result.log.meta.fall
+    status = ("", "") if trial.check is None else feature_status(
+        terrain, result.log.field("foot_pos"), trial.check == "cross", result.fell)
     return TrialRecord(trial.kind, trial.label, trial.sim.seed, not result.fell,
                        None if fall is None else float(fall["t"]),
-                       None if fall is None else str(fall["reason"]), *m, wall)
+                       None if fall is None else str(fall["reason"]), *m, wall, *status)
 
 
 def trial_metrics(log: Any, robot: Any, config: Any, terrain: Any,
@@ -397,7 +453,9 @@ def trial_metrics(log: Any, robot: Any, config: Any, terrain: Any,
     v_h = np.stack([np.cos(yaw) * v[:, 0] + np.sin(yaw) * v[:, 1],
                     -np.sin(yaw) * v[:, 0] + np.cos(yaw) * v[:, 1]], axis=1)
     e_v = np.linalg.norm(v_h - _commanded(log, config), axis=1)[window]
-    ground = 0.0 if terrain is None else terrain.height(p[:, 0], p[:, 1])
+    from controllers.evaluation_terrain import ground_under_feet
+
+    ground = ground_under_feet(terrain, log.field("foot_pos"))
     e_z = np.abs(p[:, 2] - ground - reference_height(robot, config))[window]
     tilt = np.arccos(np.clip(1 - 2 * (x * x + y * y), -1.0, 1.0))[window]
     return (float(e_v.mean()), float(e_v.max()), float(e_z.mean()), float(e_z.max()),

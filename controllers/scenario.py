@@ -55,15 +55,18 @@ def simulate_command(
     gait, vx, vy, yaw_rate : optional
         Locomotion command, for controllers that take one.
     terrain : str, optional
-        A terrain name of :data:`controllers.sim.terrain.TERRAINS` with its default config
-        (the robot is placed on it at the origin); ``None``: the flat floor alone.
+        A terrain spec (:mod:`controllers.sim.terrain_spec`: a name of
+        :data:`controllers.sim.terrain.TERRAINS` with its default config, a preset such as
+        ``stairs12`` drawn with ``seed``, or ``NAME:key=value, ...``); the robot is placed on
+        it at the origin. ``None``: the flat floor alone.
 
     Raises
     ------
     UnknownNameError
         On an unknown controller, robot or terrain.
     ConfigError
-        On a bad config file, key or value, or a command given to a controller without one.
+        On a bad config file, key or value, a bad terrain spec, or a command given to a
+        controller without one.
     """
     from controllers.robots import load_robot
 
@@ -87,7 +90,7 @@ def simulate_command(
     sim = scenario_config(controller, duration, seed)
     world = None
     if terrain is not None:
-        from controllers.sim.terrain import make_terrain
+        from controllers.sim.terrain_spec import parse_terrain
 
-        world = make_terrain(terrain)
+        world = parse_terrain(terrain, seed=seed)
     return Simulator(bot, sim, world).run(entry.make(bot, config))

@@ -64,9 +64,10 @@ def _closed_loop_entries(ev: dict[str, Any]) -> list[score.Entry]:
     key, unit = ("vel_err_mean", "m/s") if velocity else ("height_err_mean", "m")
     entries = [score.stability_entry(stab.overall.survival_rate, getattr(stab.overall, key),
                                      stab.tracking, unit, stab.overall.n, stab.how)]
-    rel = {name: adapt.relative[name][key] for name in adapt.relative}
-    survived = {name: r.survived for name, r in adapt.by_terrain.items()}
-    entries.append(score.adaptability_entry(rel, survived, stab.tracking, adapt.how))
+    rows = {name: score.TerrainRow(getattr(r, key), adapt.relative[name][key], r.survived,
+                                   r.feature, r.feature_note, r.fall_time)
+            for name, r in adapt.by_terrain.items()}
+    entries.append(score.adaptability_entry(rows, stab.tracking, adapt.how))
     return entries
 
 

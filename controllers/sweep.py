@@ -166,7 +166,7 @@ def sweep_points(
     """
     from controllers.robots import load_robot
     from controllers.scenario import scenario_config
-    from controllers.sim.terrain import TERRAINS
+    from controllers.sim.terrain_spec import parse_terrain
     from invopt.config import from_dict, load_toml
 
     if fit not in ("none", "srb", "mpc"):
@@ -177,10 +177,8 @@ def sweep_points(
     if config_path is not None:
         base = load_toml(config_path, entry.config_class, base=base)
     for name in terrains:
-        if name is not None and name not in TERRAINS:
-            from invopt.errors import UnknownNameError
-
-            raise UnknownNameError("terrain", name, list(TERRAINS))
+        if name is not None:
+            parse_terrain(name)  # refuses an unknown name or a bad spec before anything runs
     grid = dict(grid or {})
     axes = [list(gaits), list(vx), list(vy), list(yaw_rate), list(terrains), list(seeds),
             *grid.values()]
@@ -226,9 +224,9 @@ def run_point(point: SweepPoint) -> dict[str, Any]:
         bot = load_robot(point.robot)
         world = None
         if point.terrain is not None:
-            from controllers.sim.terrain import make_terrain
+            from controllers.sim.terrain_spec import parse_terrain
 
-            world = make_terrain(point.terrain)
+            world = parse_terrain(point.terrain, seed=point.sim.seed)
         entry = get_entry(point.controller)
         start = time.perf_counter()
         result = Simulator(bot, point.sim, world).run(entry.make(bot, point.config))

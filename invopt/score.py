@@ -6,7 +6,7 @@ One :class:`Entry` per criterion, each with its number and how it was measured:
 stability         survival rate and tracking error over seeded pushes and
                   sensor noise (measured in closed loop by the caller)
 long-term         the fitted discount time constant :math:`\\tau`
-adaptability      tracking on other terrains relative to flat ground
+adaptability      tracking on terrains crossed, absolute and relative to flat
 simplicity        :math:`R^2` of the reproduced forces and how many weights
                   the data identify
 efficiency        compute time per control tick against the control period
@@ -50,9 +50,11 @@ import numpy as np
 from invopt.errors import ShapeError
 
 __all__ = [
+    "ADAPTABILITY_BOUND",
     "NOT_MEASURED_LOG_ONLY",
     "TERM_WORDS",
     "Entry",
+    "TerrainRow",
     "WeightRow",
     "adaptability_entry",
     "analytic_gap",
@@ -223,17 +225,72 @@ def horizon_entry(tau: float | None, how: str, dt: float | None = None,
                  f"forces; {how}")
 
 
-def adaptability_entry(relative: Mapping[str, float], survived: Mapping[str, bool],
-                       metric: str, how: str) -> Entry:
-    """Adaptability: worst ratio of a terrain's tracking error to flat's (the value)."""
-    others = {k: v for k, v in relative.items() if k != "flat" and math.isfinite(v)}
-    parts = [f"{k} x{v:.2f}" + ("" if survived.get(k, True) else " (fell)")
-             for k, v in relative.items() if k != "flat"]
-    worst = max(others.values()) if others else None
-    return Entry("adaptability", None if worst is None else round(float(worst), 4),
-                 "x flat", f"mean {metric} error relative to flat ground: "
-                 f"{', '.join(parts) or 'no terrain'}; {how}",
-                 passed=all(survived.values()) if survived else None)
+@dataclasses.dataclass(frozen=True)
+class TerrainRow:
+    """One terrain trial for :func:`adaptability_entry`: the mean tracking ``error`` (the
+    entry's unit), its ``ratio`` to flat's, ``survived`` (else ``fall_time``, s),
+    ``status`` (``""`` for the flat baseline, ``crossed``/``stood on``: measured on the
+    feature, ``not crossed``: reached and not crossed, ``not reached``/``not on``: not
+    measured) and ``note`` (where the feet were)."""
+
+    error: float
+    ratio: float
+    survived: bool
+    status: str = ""
+    note: str = ""
+    fall_time: float | None = None
+
+
+#: Pass bound of the adaptability entry: mean tracking error on every terrain, by metric.
+ADAPTABILITY_BOUND = {"velocity": (0.15, "m/s"), "pose": (0.03, "m")}
+
+
+def _terrain_part(name: str, r: TerrainRow, unit: str, bound: float) -> tuple[str, bool | None]:
+    """The text of one terrain and its verdict (``None``: not measured)."""
+    ratio = f" (x{r.ratio:.2f} flat)" if math.isfinite(r.ratio) else ""
+    if not r.survived:
+        when = "" if r.fall_time is None else f" at {r.fall_time:.2f} s"
+        return f"{name} fell{when}" + (f" ({r.note})" if r.note else ""), False
+    if r.status in ("not reached", "not on"):
+        return f"{name} not measured ({r.note})", None
+    if r.status == "not crossed":
+        return f"{name} not crossed ({r.note})", False
+    ok = bool(math.isfinite(r.error) and r.error <= bound)
+    return f"{name} {r.error:.3g} {unit}{ratio}" + ("" if ok else f", above {bound:g}"), ok
+
+
+def adaptability_entry(terrains: Mapping[str, TerrainRow], metric: str, how: str) -> Entry:
+    """Adaptability: the worst mean tracking error over the terrains measured (the value, in
+    the metric's unit, :data:`ADAPTABILITY_BOUND`), each beside its ratio to flat's.
+
+    Pass: every terrain other than flat survived and crossed (stood on, for a stand), with
+    a mean error within the bound; a fall, a feature reached and not crossed, or an error
+    above the bound fails; a terrain whose feature the trial never reached is not
+    measured, and the entry is then neither pass nor fail.
+    """
+    bound, unit = ADAPTABILITY_BOUND[metric]
+    metric = {"pose": "height"}.get(metric, metric)
+    flat = terrains.get("flat")
+    parts = [] if flat is None else [f"flat {flat.error:.3g} {unit}"]
+    verdicts, errors, unmeasured = [], [], []
+    for name, r in terrains.items():
+        if name == "flat":
+            continue
+        text, ok = _terrain_part(name, r, unit, bound)
+        parts.append(text)
+        verdicts.append(ok)
+        if ok is None:
+            unmeasured.append(name)
+        elif r.survived and r.status != "not crossed":
+            errors.append(r.error)
+    passed = False if False in verdicts else None if (unmeasured or not verdicts) else True
+    worst = max(errors) if errors and all(math.isfinite(e) for e in errors) else None
+    lead = f"not measured on {', '.join(unmeasured)}; " if unmeasured else ""
+    return Entry("adaptability", None if worst is None else round(float(worst), 4), unit,
+                 f"{lead}mean {metric} error on each terrain, absolute and relative to flat "
+                 f"ground: {'; '.join(parts) or 'no terrain'}. Pass: every terrain survived "
+                 f"and crossed (a stand: stood on its feature) with a mean {metric} error "
+                 f"<= {bound:g} {unit}; {how}", passed=passed)
 
 
 def simplicity_entry(r2: float, rows: Sequence[WeightRow], explained: bool,

@@ -17,14 +17,23 @@ The robot starts at the origin, heading along :math:`+x`.
 =========  ===================================================================
 ``flat``   nothing but the floor
 ``slope``  an inclined box, :math:`h = \\tan(a)(x - x_0)` for
-           :math:`x_0 \\le x \\le x_0 + L`, uphill along :math:`+x`; the robot starts
-           on it (:math:`x_0 < 0`)
+           :math:`x_0 \\le x \\le x_0 + L`, uphill along :math:`+x`; by default the robot
+           starts on it (:math:`x_0 < 0`); ``top`` > 0 adds a plateau at its upper end
 ``stairs`` ``steps`` boxes of ``rise`` x ``run``, :math:`h = r \\lceil (x - x_0) / d \\rceil`,
-           the first edge at :math:`x_0` ahead of the robot, then a landing
+           the first edge at :math:`x_0` ahead of the robot, then a landing (and, with
+           ``descend``, as many steps down to the floor)
 ``rough``  a MuJoCo height field of seeded, Gaussian-smoothed white noise, heights
            in :math:`[0, A]` (:math:`A` the peak-to-peak amplitude), tapered to 0 at
            its border
+``gaps``   platforms with gaps between them (:mod:`controllers.sim.terrain_course`)
+``mix``    a seeded course of steps, ramps, gaps and rough patches (same module)
 =========  ===================================================================
+
+Each terrain names its *feature* (:meth:`Terrain.feature`): the x range a locomotion
+trial has to cross (first and last edge of the stairs, the incline of the slope, the
+untapered part of the rough field), which the evaluation checks
+(:mod:`controllers.evaluation`). Named presets with seeds (``stairs12``, ``slope20``...)
+are in :mod:`controllers.sim.terrain_spec`.
 
 >>> from controllers.sim.terrain import make_terrain      # doctest: +SKIP
 >>> run(controller, robot, config, make_terrain("slope", angle_deg=10.0))  # doctest: +SKIP
@@ -35,6 +44,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
+from collections.abc import Iterator, Mapping
 from typing import Any, ClassVar
 
 import numpy as np
@@ -68,12 +78,15 @@ class SlopeConfig:
     start_x, length, width : float
         Where it leaves the floor (negative: the robot starts on it), its horizontal
         length and its width (centred on y = 0), m.
+    top : float
+        Length of a level plateau at the upper end, m (0: none; the incline ends in a drop).
     """
 
     angle_deg: float = 10.0
     start_x: float = -1.0
     length: float = 6.0
     width: float = 3.0
+    top: float = 0.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -89,6 +102,8 @@ class StairsConfig:
     start_x, landing, width : float
         x of the first edge (ahead of the front feet), depth of the top step and
         width (centred on y = 0), m.
+    descend : bool
+        After the landing, ``steps`` steps of the same rise and run down to the floor.
     """
 
     rise: float = 0.08
@@ -97,6 +112,7 @@ class StairsConfig:
     start_x: float = 0.5
     landing: float = 2.0
     width: float = 3.0
+    descend: bool = False
 
 
 @dataclasses.dataclass(frozen=True)
@@ -141,6 +157,14 @@ def _positive(config: Any, *keys: str) -> None:
                 f"terrain key {key!r}: expected a positive finite number, found {value!r}",
                 key=key,
             )
+
+
+def _non_negative(config: Any, *keys: str) -> None:
+    for key in keys:
+        value = getattr(config, key)
+        if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0):
+            raise ConfigError(
+                f"terrain key {key!r}: expected a finite number >= 0, found {value!r}", key=key)
 
 
 class Terrain:
@@ -200,12 +224,39 @@ class Terrain:
         n = np.array([-float(hx), -float(hy), 1.0])
         return n / np.linalg.norm(n)
 
+    def feature(self) -> tuple[float, float] | None:
+        """The x range of the terrain's feature, m (``None``: no feature, the flat floor).
+
+        A locomotion trial has *reached* the feature when its front-most foot passes the
+        first value and *crossed* it when its rear-most foot passes the second.
+        """
+        return None
+
+    def stand_check(self, feet_xy: np.ndarray) -> str | None:
+        """Why feet at ``feet_xy`` (4, 2) do not stand on the feature (``None``: they do):
+        by default, all four feet within its x range."""
+        span = self.feature()
+        if span is None:
+            return "the terrain has no feature"
+        x = np.asarray(feet_xy, float)[:, 0]
+        if x.min() < span[0] or x.max() > span[1]:
+            return (f"the feet stand at x = {x.min():.2f}..{x.max():.2f} m, not all within "
+                    f"the {self.name}'s {span[0]:.2f}..{span[1]:.2f} m")
+        return None
+
+    def up(self, robot: Any, state: RobotState) -> np.ndarray:
+        """The direction :meth:`place` turns the base's z axis to: the normal under the
+        base (vertical unless :attr:`tilt_to_ground`)."""
+        if not self.tilt_to_ground:
+            return np.array([0.0, 0.0, 1.0])
+        return self.normal(float(state.base_pos[0]), float(state.base_pos[1]))
+
     def place(self, robot: Any, state: RobotState) -> RobotState:
         """Move a standing state (feet on :math:`z = 0`) onto this terrain.
 
         The configuration is rotated about the point under the base by the smallest
-        rotation taking :math:`e_z` to the ground normal :math:`n` there (unless
-        :attr:`tilt_to_ground` is false), then lifted by
+        rotation taking :math:`e_z` to :meth:`up` (the ground normal :math:`n` there,
+        unless :attr:`tilt_to_ground` is false), then lifted by
 
         .. math::
 
@@ -216,8 +267,7 @@ class Terrain:
         """
         s = state.copy()
         x, y = float(s.base_pos[0]), float(s.base_pos[1])
-        up = self.normal(x, y) if self.tilt_to_ground else np.array([0.0, 0.0, 1.0])
-        tilt = _quat_between(np.array([0.0, 0.0, 1.0]), up)
+        tilt = _quat_between(np.array([0.0, 0.0, 1.0]), self.up(robot, state))
         pivot = np.array([x, y, 0.0])
         s.base_pos = pivot + quat_to_rot(tilt) @ (s.base_pos - pivot)
         s.base_quat = _quat_mul(tilt, s.base_quat)
@@ -270,26 +320,44 @@ class Slope(Terrain):
         """Angle in (0, 45) degrees, positive length and width."""
         c = self.config
         _positive(c, "length", "width")
+        _non_negative(c, "top")
         if not 0 < c.angle_deg < 45:
             raise ConfigError(
                 f"terrain key 'angle_deg': expected an angle in (0, 45) degrees, found "
                 f"{c.angle_deg!r}", key="angle_deg")
 
     def _add(self, ms: Any) -> None:
-        """Add the inclined box."""
+        """Add the inclined box (and the plateau's box)."""
         c, a = self.config, math.radians(self.config.angle_deg)
         n = np.array([-math.sin(a), 0.0, math.cos(a)])
         top_mid = np.array([c.start_x + c.length / 2, 0.0, math.tan(a) * c.length / 2])
         half = (c.length / (2 * math.cos(a)), c.width / 2, self.THICKNESS / 2)
         _add_box(ms, "terrain_slope", top_mid - half[2] * n, half,
                  (math.cos(-a / 2), 0.0, math.sin(-a / 2), 0.0))
+        if c.top > 0:
+            z = math.tan(a) * c.length
+            _add_box(ms, "terrain_slope_top", (c.start_x + c.length + c.top / 2, 0.0, z / 2),
+                     (c.top / 2, c.width / 2, z / 2))
 
     def height(self, x: Any, y: Any) -> np.ndarray:
-        """:math:`\\tan(a)(x - x_0)` over the slope, 0 elsewhere."""
+        """:math:`\\tan(a)(x - x_0)` over the slope, its top height on the plateau, 0
+        elsewhere."""
         c = self.config
         x, y = np.broadcast_arrays(np.asarray(x, float), np.asarray(y, float))
-        on = (x >= c.start_x) & (x <= c.start_x + c.length) & (np.abs(y) <= c.width / 2)
-        return np.where(on, math.tan(math.radians(c.angle_deg)) * (x - c.start_x), 0.0)
+        end = c.start_x + c.length
+        wide = np.abs(y) <= c.width / 2
+        on = (x >= c.start_x) & (x <= end) & wide
+        plateau = (x > end) & (x <= end + c.top) & wide
+        a = math.radians(c.angle_deg)
+        slope, top = math.tan(a), math.tan(a) * c.length
+        # past the upper edge without a plateau: the box's end face, normal to the incline
+        face = (x > end) & (x <= end + self.THICKNESS * math.sin(a)) & wide
+        rest = np.where(face, np.maximum(top - (x - end) / slope, 0.0), 0.0)
+        return np.where(on, slope * (x - c.start_x), np.where(plateau, top, rest))
+
+    def feature(self) -> tuple[float, float]:
+        """The incline, :math:`[x_0, x_0 + L]`."""
+        return (self.config.start_x, self.config.start_x + self.config.length)
 
 
 class Stairs(Terrain):
@@ -311,22 +379,64 @@ class Stairs(Terrain):
                 f"terrain key 'steps': expected an integer >= 1, found {c.steps!r}", key="steps")
 
     def _add(self, ms: Any) -> None:
-        """Add one box per step (the last one extended by the landing)."""
+        """Add one box per step (the last one extended by the landing; with ``descend``,
+        one box per tread of the way down)."""
         c = self.config
         for i in range(1, c.steps + 1):
             x0 = c.start_x + (i - 1) * c.run
             depth = c.run + (c.landing if i == c.steps else 0.0)
             _add_box(ms, f"terrain_step{i}", (x0 + depth / 2, 0.0, i * c.rise / 2),
                      (depth / 2, c.width / 2, i * c.rise / 2))
+        end = self._landing_end()
+        for j in range(1, c.steps if c.descend else 0):
+            z = (c.steps - j) * c.rise
+            _add_box(ms, f"terrain_down{j}", (end + (j - 0.5) * c.run, 0.0, z / 2),
+                     (c.run / 2, c.width / 2, z / 2))
+
+    def _landing_end(self) -> float:
+        c = self.config
+        return c.start_x + c.steps * c.run + c.landing
 
     def height(self, x: Any, y: Any) -> np.ndarray:
         """Step height under ``(x, y)``, 0 off the flight."""
         c = self.config
         x, y = np.broadcast_arrays(np.asarray(x, float), np.asarray(y, float))
-        end = c.start_x + c.steps * c.run + c.landing
-        on = (x > c.start_x) & (x <= end) & (np.abs(y) <= c.width / 2)
+        end = self._landing_end()
+        wide = np.abs(y) <= c.width / 2
+        on = (x > c.start_x) & (x <= end) & wide
         step = np.clip(np.ceil((x - c.start_x) / c.run), 1, c.steps)
-        return np.where(on, c.rise * step, 0.0)
+        up = np.where(on, c.rise * step, 0.0)
+        if not c.descend:
+            return up
+        down = (x > end) & (x <= end + (c.steps - 1) * c.run) & wide
+        left = c.steps - np.clip(np.ceil((x - end) / c.run), 1, c.steps)
+        return np.where(down, c.rise * left, up)
+
+    def feature(self) -> tuple[float, float]:
+        """From the first riser to the last: the top riser, or the last riser down."""
+        c = self.config
+        last = (self._landing_end() + (c.steps - 1) * c.run if c.descend
+                else c.start_x + (c.steps - 1) * c.run)
+        return (c.start_x, last)
+
+    def stand_check(self, feet_xy: np.ndarray) -> str | None:
+        """A stand is on the stairs when its feet stand on two levels (across an edge)."""
+        xy = np.asarray(feet_xy, float)
+        h = self.height(xy[:, 0], xy[:, 1])
+        if np.ptp(h) < 0.5 * self.config.rise:
+            return (f"the feet stand on one level ({float(h.max()):.2f} m), not across a "
+                    "step edge")
+        return None
+
+    def up(self, robot: Any, state: RobotState) -> np.ndarray:
+        """The normal of the plane through the ground under the four feet: level on one
+        tread, pitched across an edge (front feet on a step, hind feet below)."""
+        feet = robot.foot_positions(state)
+        h = self.height(feet[:, 0], feet[:, 1])
+        A = np.column_stack([np.ones(4), feet[:, 0], feet[:, 1]])
+        _, b, c = np.linalg.lstsq(A, h, rcond=None)[0]
+        n = np.array([-b, -c, 1.0])
+        return n / np.linalg.norm(n)
 
 
 class Rough(Terrain):
@@ -343,6 +453,8 @@ class Rough(Terrain):
     config_class = RoughConfig
     tilt_to_ground = False  # the robot starts level, its highest foot touching
     BASE_DEPTH = 0.05  # m, thickness of the hfield's box below its lowest point
+    hfield_name: str = _HFIELD  # a course with several patches names each (terrain_course)
+    level: float = 0.0  # m, height of the field's zero (a patch on a tread of a course)
 
     def check(self) -> None:
         """Positive amplitude, sizes, resolution and smoothing; at least 3 x 3 vertices."""
@@ -376,12 +488,17 @@ class Rough(Terrain):
 
         c = self.config
         nrow, ncol = self.grid.shape
-        ms.add_hfield(name=_HFIELD, nrow=nrow, ncol=ncol,
+        ms.add_hfield(name=self.hfield_name, nrow=nrow, ncol=ncol,
                       size=[c.size[0] / 2, c.size[1] / 2, c.amplitude, self.BASE_DEPTH],
                       userdata=self.grid.ravel().tolist())
-        ms.worldbody.add_geom(name=_HFIELD, type=mujoco.mjtGeom.mjGEOM_HFIELD,
-                              hfieldname=_HFIELD, pos=[c.center_x, 0.0, 0.0],
+        ms.worldbody.add_geom(name=self.hfield_name, type=mujoco.mjtGeom.mjGEOM_HFIELD,
+                              hfieldname=self.hfield_name, pos=[c.center_x, 0.0, self.level],
                               **_floor_props(ms), solref=[c.contact_timeconst, 1.0])
+
+    def feature(self) -> tuple[float, float]:
+        """The field inside its tapered margin."""
+        c = self.config
+        return (c.center_x - c.size[0] / 2 + c.margin, c.center_x + c.size[0] / 2 - c.margin)
 
     def height(self, x: Any, y: Any) -> np.ndarray:
         """Heights on MuJoCo's triangles, 0 off the field."""
@@ -399,11 +516,37 @@ class Rough(Terrain):
         lower = h00 + fu * (h01 - h00) + fv * (h11 - h01)  # triangle (0,0) (0,1) (1,1)
         upper = h00 + fv * (h10 - h00) + fu * (h11 - h10)  # triangle (0,0) (1,0) (1,1)
         z = np.where(fu >= fv, lower, upper)
-        return np.where(on, c.amplitude * z, 0.0)
+        return np.where(on, self.level + c.amplitude * z, 0.0)
 
 
-TERRAINS: dict[str, type[Terrain]] = {"flat": Flat, "slope": Slope, "stairs": Stairs,
-                                      "rough": Rough}
+class _Registry(Mapping[str, type]):
+    """Terrain names -> classes; the course terrains (:mod:`controllers.sim.terrain_course`,
+    which builds on this module) are imported on first use."""
+
+    _BASIC: ClassVar[dict[str, type[Terrain]]] = {"flat": Flat, "slope": Slope,
+                                                   "stairs": Stairs, "rough": Rough}
+
+    def __init__(self) -> None:
+        self._all: dict[str, type[Terrain]] | None = None
+
+    def _load(self) -> dict[str, type[Terrain]]:
+        if self._all is None:
+            from controllers.sim.terrain_course import Gaps, Mix
+
+            self._all = {**self._BASIC, "gaps": Gaps, "mix": Mix}
+        return self._all
+
+    def __getitem__(self, name: str) -> type[Terrain]:
+        return self._load()[name]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._load())
+
+    def __len__(self) -> int:
+        return len(self._load())
+
+
+TERRAINS: Mapping[str, type[Terrain]] = _Registry()
 
 
 def make_terrain(name: str, **params: Any) -> Terrain:

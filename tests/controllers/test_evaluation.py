@@ -64,7 +64,9 @@ def test_metrics_match_closed_forms_on_a_doctored_log(go2):
         f[f"base_quat.{axis}"] = value
     f["base_lin_vel.x"], f["base_lin_vel.y"] = 0.3, 0.1
     f["base_pos.x"] = np.linspace(0.0, 0.2, n)
-    f["base_pos.z"] = slope.height(f["base_pos.x"].to_numpy(), 0.0) + go2.nominal_height + 0.01
+    feet_x = [f[f"foot_pos.{leg}.x"].to_numpy() for leg in go2.feet]
+    ground = np.mean([slope.height(x, 0.0) for x in feet_x], axis=0)  # under the feet
+    f["base_pos.z"] = ground + go2.nominal_height + 0.01
     config = default_config("position", go2)
     m = trial_metrics(log, go2, config, slope, settle=0.05)
     np.testing.assert_allclose(m[:6], [math.hypot(0.1, 0.3)] * 2 + [0.01] * 2 + [0.2] * 2,
@@ -110,22 +112,26 @@ def test_stability_of_the_impedance_stand(go2):
 
 
 def test_adaptability_of_a_stand_on_the_slope_against_flat(go2):
-    """Stand perpendicular to a 10 deg slope: tilt = a and height above ground
-    h_nom / cos a - s, with s the sag under gravity (about 1 mm, below the reference on
-    flat too): |e_z| on the slope plus |e_z| on flat is h_nom (1 / cos a - 1) = 4.9 mm."""
+    """Stand perpendicular to a 10 deg slope: tilt = a; the base is h_nom along the normal
+    above the feet's contact points, whose sphere centres (radius r) lie r sin a downhill
+    of them, so the base is h_nom cos a + r sin a tan a - s above the mean ground under the
+    feet, with s the sag under gravity (about 1 mm, below the reference on flat too):
+    |e_z| on the slope minus |e_z| on flat is h_nom (1 - cos a) - r sin a tan a = 4.2 mm."""
     ev = dataclasses.replace(TINY, duration=2.5, settle=1.5)
     result = evaluate_adaptability("position", go2, evaluation=ev)
     a = math.radians(10.0)
     flat, slope = result.by_terrain["flat"], result.by_terrain["slope"]
     assert flat.survived and slope.survived
     assert slope.tilt_mean == pytest.approx(a, abs=0.01) and flat.tilt_mean < 0.005
-    assert slope.height_err_mean + flat.height_err_mean == pytest.approx(
-        go2.nominal_height * (1 / math.cos(a) - 1), abs=3e-4)
+    assert slope.height_err_mean - flat.height_err_mean == pytest.approx(
+        go2.nominal_height * (1 - math.cos(a)) - go2.foot_radius * math.sin(a) * math.tan(a),
+        abs=3e-4)
+    assert (slope.feature, flat.feature) == ("stood on", "")
     assert result.excess["slope"]["height_err_mean"] == pytest.approx(
         slope.height_err_mean - flat.height_err_mean)
     assert result.relative["flat"]["tilt_mean"] == 1.0
     assert result.relative["slope"]["tilt_mean"] > 20
-    assert "one 2.5 s trial per terrain" in result.how
+    assert "flat: flat floor, 2.5 s; slope: 10 deg slope from x = -1 m" in result.how
 
 
 def test_pooled_trials_equal_sequential_ones(go2):
@@ -200,3 +206,48 @@ def test_importing_the_evaluation_and_terrains_loads_no_simulator():
             "if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
+
+
+def test_locomotion_terrain_trials_walk_across_the_feature(go2):
+    """An MPC whose own command is zero still walks the terrain trials at terrain_vx, long
+    enough to cross: every foot ends past the stairs' last edge."""
+    from controllers.evaluation_terrain import CROSS_MARGIN, trial_terrain
+
+    config = default_config("mpc", go2)  # command vx = 0: it would trot in place
+    assert config.command.vx == 0.0
+    ev = EvaluationConfig(settle=0.5, pushes=0, noise_levels=(), seed=0,
+                          terrains=("flat", "stairs:rise=0.04, steps=2, landing=1.0"))
+    result = evaluate_adaptability("mpc", go2, config, evaluation=ev)
+    stairs = result.by_terrain["stairs:rise=0.04, steps=2, landing=1.0"]
+    assert stairs.survived and stairs.feature == "crossed", stairs.feature_note
+    t = trial_terrain("stairs:rise=0.04, steps=2, landing=1.0", True, 0)
+    assert stairs.distance > t.feature()[1] + CROSS_MARGIN
+    assert result.by_terrain["flat"].vel_err_mean < 0.1  # tracked against 0.5 m/s
+    assert "walks straight ahead at a commanded 0.5 m/s" in result.how
+
+
+def test_a_trial_that_never_reaches_its_feature_is_not_measured(go2):
+    """The same check on a walk that stops short of the feature (far ahead) and on one that
+    crosses it, from the feet alone."""
+    from controllers.evaluation_terrain import feature_status
+    from controllers.sim.terrain_spec import parse_terrain
+
+    t = parse_terrain("stairs:start_x=3.0")
+    feet = np.zeros((10, 4, 3))
+    feet[:, :, 0] = np.linspace(0.0, 1.0, 10)[:, None] + np.array([0.19, 0.19, -0.19, -0.19])
+    status, note = feature_status(t, feet, True, fell=False)
+    assert status == "not reached" and "before the stairs at 3.00 m" in note
+    feet[:, :, 0] += 2.6
+    assert feature_status(t, feet, True, fell=False)[0] == "not crossed"
+    feet[:, :, 0] += 1.0
+    assert feature_status(t, feet, True, fell=False) == (
+        "crossed", "every foot past the stairs's 3.00..3.60 m")
+    assert feature_status(None, feet, True, False) == ("", "")
+
+
+def test_terrain_trial_errors(go2):
+    with pytest.raises(ConfigError, match=r"'terrain_vx': expected a forward speed"):
+        evaluate_adaptability("mpc", go2, evaluation=EvaluationConfig(terrain_vx=0.0))
+    with pytest.raises(ConfigError, match=r"'rise': expected a positive"):
+        evaluate_adaptability("mpc", go2, evaluation=EvaluationConfig(
+            terrains=("stairs:rise=-1",)))

@@ -51,12 +51,16 @@ def ray_height(model, data, x, y, top=3.0):
                                None, 1, -1, geomid)
 
 
-@pytest.mark.parametrize("name", ["flat", "slope", "stairs", "rough"])
-def test_height_is_the_surface_mujoco_collides_with(name):
-    terrain = make_terrain(name, **({"amplitude": 0.03, "seed": 3} if name == "rough" else {}))
+@pytest.mark.parametrize(("name", "params"), [
+    ("flat", {}), ("slope", {}), ("stairs", {}), ("rough", {"amplitude": 0.03, "seed": 3}),
+    ("slope", {"angle_deg": 20.0, "start_x": 0.5, "length": 2.0, "top": 1.5}),
+    ("stairs", {"rise": 0.15, "steps": 5, "landing": 1.0, "descend": True}),
+    ("gaps", {}), ("mix", {"seed": 1}), ("mix", {"seed": 2, "segments": 8})])
+def test_height_is_the_surface_mujoco_collides_with(name, params):
+    terrain = make_terrain(name, **params)
     model, data = world(terrain)
     mujoco.mj_forward(model, data)
-    pts = np.random.default_rng(0).uniform([-1.6, -1.7], [4.8, 1.7], (300, 2))
+    pts = np.random.default_rng(0).uniform([-1.6, -1.7], [9.0, 1.7], (600, 2))
     expected = np.array([ray_height(model, data, x, y) for x, y in pts])
     np.testing.assert_allclose(terrain.height(pts[:, 0], pts[:, 1]), expected, atol=1e-8)
     assert model.opt.noslip_iterations == NOSLIP_ITERATIONS
@@ -222,7 +226,7 @@ def test_fall_is_judged_by_height_above_the_local_ground(go2):
 
 
 def test_registry_names_and_configs_round_trip():
-    assert set(TERRAINS) == {"flat", "slope", "stairs", "rough"}
+    assert set(TERRAINS) == {"flat", "slope", "stairs", "rough", "gaps", "mix"}
     for name, cls in TERRAINS.items():
         t = make_terrain(name)
         assert isinstance(t, cls) and t.name == name

@@ -110,9 +110,14 @@ def test_entries_numbers_and_not_measured():
     assert nan.value is None and "not measured" in nan.method and nan.passed is None
     s = score.stability_entry(0.75, 0.05, "velocity", "m/s", 4, "pushes")
     assert s.value == 0.75 and s.passed is False and "75% of 4" in s.method
-    a = score.adaptability_entry({"flat": 1.0, "slope": 1.5, "stairs": 3.0},
-                                 {"flat": True, "slope": True, "stairs": False}, "velocity", "x")
-    assert a.value == 3.0 and a.passed is False and "stairs x3.00 (fell)" in a.method
+    T = score.TerrainRow
+    a = score.adaptability_entry({"flat": T(0.02, 1.0, True), "slope": T(0.03, 1.5, True,
+                                                                        "crossed"),
+                                  "stairs": T(0.3, 15.0, False, "not crossed", "", 1.6)},
+                                 "velocity", "x")
+    assert a.value == 0.03 and a.unit == "m/s" and a.passed is False
+    assert "slope 0.03 m/s (x1.50 flat); stairs fell at 1.60 s" in a.method
+    assert "error <= 0.15 m/s" in a.method
     opt = score.optimality_entries({"J_controller": -12.0, "J_optimal": -10.0}, "sim",
                                    {"stable": True, "relative": 0.1, "gap": 1.0,
                                     "value_opt": 10.0}, "lin")
@@ -132,3 +137,31 @@ def test_horizon_beyond_the_log_is_not_identified():
     e = horizon_entry(1.4e11, "fitted", dt=0.002, span=10.0)
     assert e.value == 1.4e11 and e.method.startswith("not identified: tau exceeds the log's 10 s")
     assert horizon_entry(0.3, "fitted", dt=0.002, span=10.0).method.startswith("discount")
+
+
+def test_adaptability_passes_only_on_terrains_crossed_within_the_bound():
+    """A trial that never reached its feature is not measured (never a pass); a ratio to a
+    tiny flat error does not fail a terrain whose absolute error is within the bound, and a
+    small ratio does not pass one above it."""
+    T = score.TerrainRow
+    flat = T(0.001, 1.0, True)
+    ok = score.adaptability_entry({"flat": flat, "slope": T(0.05, 50.0, True, "crossed")},
+                                  "velocity", "h")
+    assert ok.passed is True and ok.value == 0.05 and "slope 0.05 m/s (x50.00 flat)" in ok.method
+    above = score.adaptability_entry({"flat": T(0.2, 1.0, True),
+                                      "rough": T(0.21, 1.05, True, "crossed")}, "velocity", "h")
+    assert above.passed is False and "above 0.15" in above.method
+    idle = score.adaptability_entry(
+        {"flat": flat, "stairs": T(0.001, 1.0, True, "not reached", "got to x = 0.02 m")},
+        "velocity", "h")
+    assert idle.passed is None and idle.value is None
+    assert idle.method.startswith("not measured on stairs; ")
+    assert "stairs not measured (got to x = 0.02 m)" in idle.method
+    stuck = score.adaptability_entry(
+        {"flat": flat, "stairs": T(0.1, 100.0, True, "not crossed", "stopped short")},
+        "velocity", "h")
+    assert stuck.passed is False and "stairs not crossed (stopped short)" in stuck.method
+    stand = score.adaptability_entry({"flat": T(0.001, 1.0, True),
+                                      "stairs": T(0.007, 7.0, True, "stood on")}, "pose", "h")
+    assert stand.passed is True and stand.unit == "m" and "mean height error" in stand.method
+    assert score.adaptability_entry({"flat": flat}, "velocity", "h").passed is None
