@@ -50,6 +50,7 @@ from controllers.footstep import FootstepConfig, raibert_footholds
 from controllers.gait import GaitConfig, make_gait
 from controllers.ground import GroundConfig, GroundPlane
 from controllers.leg_utility import LegUtilityConfig, UtilityScheduler
+from controllers.perception.config import PerceptionConfig
 from controllers.swing import SwingConfig
 from invopt.srb import GRAVITY, inv3, rpy_from_quat
 
@@ -82,9 +83,11 @@ class LocomotionConfig(MPCConfig):
         The MPC's :math:`\\omega` in :math:`x_0`: the base's (MIT) or the whole body's,
         :math:`I_w^{-1} L_G` (default: the Go2's legs are half its mass, and their motion
         shakes the base's angular velocity).
-    gait, footstep, swing, leg_utility, command, ground
+    gait, footstep, swing, leg_utility, command, ground, perception
         Sub-configurations (TOML tables); ``ground``: the ground-plane estimate of
-        :mod:`controllers.ground` (height, footholds and body attitude on slopes and steps).
+        :mod:`controllers.ground` (height, footholds and body attitude on slopes and steps);
+        ``perception``: the height scanner and elevation map of
+        :mod:`controllers.perception` (off by default).
     """
 
     control_hz: float = 500.0
@@ -99,6 +102,7 @@ class LocomotionConfig(MPCConfig):
     leg_utility: LegUtilityConfig = dataclasses.field(default_factory=LegUtilityConfig)
     command: CommandConfig = dataclasses.field(default_factory=CommandConfig)
     ground: GroundConfig = dataclasses.field(default_factory=GroundConfig)
+    perception: PerceptionConfig = dataclasses.field(default_factory=PerceptionConfig)
 
     @classmethod
     def for_robot(cls, robot: Any) -> LocomotionConfig:
@@ -195,6 +199,12 @@ class LocomotionController:
         self._ref_template[:, 5] = self.z_com_ref
         self._no_liftoff = np.zeros(4, bool)
         self._no_liftoff.flags.writeable = False
+        self.terrain_map = None
+        if c.perception.enabled:
+            from controllers.perception.terrain_map import TerrainMap
+
+            self.terrain_map = TerrainMap(c.perception, self.control_hz,
+                                          float(robot.nominal_height))
         self._init_log()
         self.reset(rest)
         self._warm_up(rest)
@@ -205,11 +215,15 @@ class LocomotionController:
         tick = ["ctrl.mpc.new_solve", *self._TICK_KEYS, "ctrl.ref.base_z"]
         if self.config.stepping == "leg_utility":
             tick += self._LU_KEYS
-        names = [*self.mpc.columns, *tick]
+        held = [*self.mpc.columns]
+        if self.terrain_map is not None:  # the logged height map: held with the plan
+            held += self.terrain_map.log_names
+        names = [*held, *tick]
         self._log_names = tuple(names)
         self._log_index = {n: i for i, n in enumerate(names)}
         self._log_row = np.zeros(len(tick))
         self._plan_values = np.zeros(len(self.mpc.columns))
+        self._held: tuple[Any, Any, np.ndarray] = (None, None, self._plan_values)
 
     def _warm_up(self, rest: RobotState) -> None:
         """Load (or, on a new machine, compile) the leg kernel with the closed loop's argument
@@ -221,6 +235,12 @@ class LocomotionController:
                          1.0, self._swing_height, self._gains, g, self._leg_v, self.tau_max)
 
     # -- protocol --------------------------------------------------------------------
+    def attach_world(self, model: Any, data: Any, base_body: int, seed: int = 0) -> None:
+        """The simulated world to scan (:class:`controllers.sim.Simulator` calls this before
+        a run; nothing to do without perception)."""
+        if self.terrain_map is not None:
+            self.terrain_map.attach(model, data, base_body, seed)
+
     def reset(self, state: RobotState) -> None:
         """Clear all internal state; the gait clock starts at ``state``."""
         self.tick = 0
@@ -231,6 +251,8 @@ class LocomotionController:
         self.pos_des = tuple(self.robot.com(state)[0][:2].tolist())
         self.p0 = self.robot.foot_positions(state).copy()
         self.ground.reset(self.p0)
+        if self.terrain_map is not None:
+            self.terrain_map.reset()
         self._z_ground = float(self.ground.height(*self.pos_des))
         self.prev_contact = np.ones(4, bool)
         self._prev_stance = [True] * 4
@@ -255,6 +277,8 @@ class LocomotionController:
         s = state
         kin = self.robot.kinematics(s)
         R = kin.base_rot  # read-only here
+        if self.terrain_map is not None:
+            self.terrain_map.tick(k, s.base_pos, R)
         vx, vy, yaw_rate = cmd = self.cmd_filter.advance(t)
         self._track_yaw(R)
         cy, sy = math.cos(self.yaw), math.sin(self.yaw)
@@ -296,13 +320,22 @@ class LocomotionController:
         if self._plan_log is not None:
             log = dict(self._plan_log)
             log["ctrl.mpc.new_solve"] = float(new_solve)
+            if self.terrain_map is not None:
+                log.update(zip(self.terrain_map.log_names,
+                               self.terrain_map.log_values.tolist(), strict=True))
             self._tick_log(log, cmd, stance)
             return log
         values = [float(new_solve), *cmd, *stance, self.z_base_ref + self._z_ground]  # bools 1, 0
         if self.config.stepping == "leg_utility":
             values += [*self.util.tolist(), *self.liftoff.tolist()]
-        return LogRow(self._log_names, np.array(values), self._log_index,
-                      held=self._plan_values)
+        held = self._plan_values
+        if self.terrain_map is not None:  # a new held array when the plan or the map changed
+            plan, hmap, _ = self._held
+            if plan is not held or hmap is not self.terrain_map.log_values:
+                hmap = self.terrain_map.log_values
+                self._held = (held, hmap, np.concatenate((held, hmap)))
+            held = self._held[2]
+        return LogRow(self._log_names, np.array(values), self._log_index, held=held)
 
     # -- pieces ----------------------------------------------------------------------
     def _track_yaw(self, R: np.ndarray) -> None:

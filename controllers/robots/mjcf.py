@@ -112,6 +112,7 @@ def build_mj_model(
             contype=_ROBOT_CONTYPE,
             conaffinity=0,
             mass=0.0,
+            group=3,  # the robot's group: ray-cast sensors skip it
         )
     fields = mujoco.mjtConDataField
     data = (1 << int(fields.mjCONDATA_FOUND)) | (1 << int(fields.mjCONDATA_FORCE))

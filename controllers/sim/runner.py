@@ -137,13 +137,22 @@ class Simulator:
         return robot.state_from_mujoco(self.data, t=0.0)
 
     def run(self, controller: Controller) -> SimResult:
-        """Run ``controller`` for ``config.duration`` seconds (or until a fall)."""
+        """Run ``controller`` for ``config.duration`` seconds (or until a fall).
+
+        A controller with an ``attach_world(model, data, base_body, seed)`` method (one that
+        simulates its own sensors, e.g. the height scanner of
+        :mod:`controllers.perception`) gets this world first: ``data`` holds each tick's
+        positions when ``step`` is called.
+        """
         cfg = self.config
         nstep = cfg.check(controller.control_hz)
         n = round(cfg.duration * controller.control_hz)
         rec = Recorder(n)
         rng = np.random.default_rng(cfg.seed)
         state = self.reset()
+        attach = getattr(controller, "attach_world", None)
+        if attach is not None:  # a controller with simulated sensors (perception)
+            attach(self.model, self.data, self.base_body, cfg.seed)
         controller.reset(_noisy(state, cfg.noise, rng))
         start = time.perf_counter()
         rec.push[:] = self._push_schedule(n, controller.control_hz)

@@ -1,0 +1,90 @@
+"""``[perception]``: the height scanner and the elevation map of the locomotion stack."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+from invopt.errors import ConfigError
+
+__all__ = ["PerceptionConfig"]
+
+
+@dataclasses.dataclass(frozen=True)
+class PerceptionConfig:
+    """Height scanner, elevation map and terrain-aware stepping.
+
+    Attributes
+    ----------
+    enabled : bool
+        Scan, map and step on the map (else the blind stack, bit for bit).
+    sensor_pos : tuple of 3 float
+        Ray origin in the body frame, m (a depth sensor at the head).
+    scan_x, scan_y : tuple of 2 float
+        Extent of the ray targets in the body frame, m: a grid over
+        ``scan_x`` x ``scan_y`` at ``resolution`` on the plane of the feet at the nominal
+        stance (the rays go on to whatever they meet first).
+    resolution : float
+        Spacing of the ray targets, m.
+    range : float
+        Longest ray, m (farther surfaces are not seen).
+    noise : float
+        Standard deviation of the range noise along each ray, m.
+    update_hz : float
+        Scans per second (rounded to a whole number of control ticks).
+    map_resolution, map_size : float
+        Cell size and side of the square robot-centred elevation map, m.
+    map_drift : float
+        Variance added to every cell per scan, m^2 (old cells become uncertain, so new
+        measurements take over).
+    log_hz : float
+        Rate of the logged height map, Hz (``ctrl.hmap.*``, sampled on ``log_x`` x
+        ``log_y`` at ``log_resolution`` in the heading frame, heights relative to the base).
+    log_x, log_y : tuple of 2 float
+    log_resolution : float
+    """
+
+    enabled: bool = False
+    sensor_pos: tuple[float, float, float] = (0.30, 0.0, 0.05)
+    scan_x: tuple[float, float] = (0.05, 0.95)
+    scan_y: tuple[float, float] = (-0.33, 0.33)
+    resolution: float = 0.06
+    range: float = 2.0
+    noise: float = 0.004
+    update_hz: float = 25.0
+    map_resolution: float = 0.02
+    map_size: float = 3.2
+    map_drift: float = 1e-6
+    log_hz: float = 10.0
+    log_x: tuple[float, float] = (-0.4, 0.8)
+    log_y: tuple[float, float] = (-0.3, 0.3)
+    log_resolution: float = 0.1
+
+    def validate(self, control_hz: float) -> PerceptionConfig:
+        """Return ``self``, or raise :class:`ConfigError` naming the key."""
+        for key in ("resolution", "range", "update_hz", "map_resolution", "map_size",
+                    "log_hz", "log_resolution"):
+            value = getattr(self, key)
+            if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
+                raise ConfigError(f"perception.{key}: expected a positive number, found "
+                                  f"{value!r}", key=f"perception.{key}")
+        for key in ("noise", "map_drift"):
+            value = getattr(self, key)
+            if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0):
+                raise ConfigError(f"perception.{key}: expected a number >= 0, found {value!r}",
+                                  key=f"perception.{key}")
+        for key in ("scan_x", "scan_y", "log_x", "log_y"):
+            lo, hi = getattr(self, key)
+            if not lo < hi:
+                raise ConfigError(f"perception.{key}: expected (low, high) with low < high, "
+                                  f"found {(lo, hi)!r}", key=f"perception.{key}")
+        if self.update_hz > control_hz or self.log_hz > control_hz:
+            raise ConfigError(f"perception.update_hz / log_hz: expected at most the control "
+                              f"rate {control_hz:g} Hz, found {self.update_hz:g} / "
+                              f"{self.log_hz:g} Hz", key="perception.update_hz")
+        reach = max(abs(v) for v in (*self.scan_x, *self.scan_y, *self.log_x, *self.log_y))
+        if not self.map_size > 2 * reach + 4 * self.map_resolution:
+            raise ConfigError(f"perception.map_size: expected more than twice the scan and log "
+                              f"extent ({2 * reach:g} m), found {self.map_size:g} m",
+                              key="perception.map_size")
+        return self

@@ -1,0 +1,98 @@
+"""The perception of the locomotion stack: scans on their rate, the map, the logged height map.
+
+:class:`TerrainMap` owns a :class:`~controllers.perception.scanner.HeightScanner` (given
+the simulated world by :meth:`attach`, which :class:`controllers.sim.Simulator` calls
+before a run) and an :class:`~controllers.perception.elevation.ElevationMap`. Every
+``round(control_hz / update_hz)`` ticks (tick 0 included) it scans and fuses the scan
+with the pose the controller sees. Every ``round(control_hz / log_hz)`` ticks it samples
+the map on the log grid (heading frame around the base: ``log_x`` x ``log_y`` at
+``log_resolution``), heights relative to the base: ``ctrl.hmap.<k>`` (x-major), with
+``ctrl.hmap.t`` the time of the sample (the values hold in between).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from controllers.perception.config import PerceptionConfig
+from controllers.perception.elevation import ElevationMap
+from invopt.errors import ConfigError
+
+__all__ = ["TerrainMap", "log_grid"]
+
+
+def log_grid(config: PerceptionConfig) -> tuple[np.ndarray, np.ndarray]:
+    """The log grid's points in the heading frame, x-major: ``(x, y)`` arrays, m."""
+    c = config
+    gx = np.arange(c.log_x[0], c.log_x[1] + 1e-9, c.log_resolution)
+    gy = np.arange(c.log_y[0], c.log_y[1] + 1e-9, c.log_resolution)
+    X, Y = np.meshgrid(gx, gy, indexing="ij")
+    return X.ravel(), Y.ravel()
+
+
+class TerrainMap:
+    """Scanner, elevation map and logged height map (module docstring).
+
+    Parameters
+    ----------
+    config : PerceptionConfig
+    control_hz : float
+    nominal_height : float
+        Base height of the robot's nominal stance, m.
+    """
+
+    def __init__(self, config: PerceptionConfig, control_hz: float,
+                 nominal_height: float) -> None:
+        self.config = config.validate(control_hz)
+        self.every = max(1, round(control_hz / config.update_hz))
+        self.log_every = max(1, round(control_hz / config.log_hz))
+        self.dt = 1.0 / control_hz
+        self.nominal_height = float(nominal_height)
+        self.map = ElevationMap(config.map_resolution, config.map_size, config.noise,
+                                config.map_drift)
+        self._gx, self._gy = log_grid(config)
+        self.log_names = (*(f"ctrl.hmap.{k}" for k in range(self._gx.size)), "ctrl.hmap.t")
+        self._xs, self._ys = np.empty(self._gx.size), np.empty(self._gx.size)
+        self.scanner: Any = None
+        self.log_values = np.full(len(self.log_names), np.nan)
+
+    def attach(self, model: Any, data: Any, base_body: int, seed: int = 0) -> None:
+        """Scan in this MuJoCo world (the simulator's; ``base_body`` the robot's base)."""
+        from controllers.perception.scanner import HeightScanner
+
+        self.scanner = HeightScanner(model, data, base_body, self.config, self.nominal_height,
+                                     seed)
+
+    def reset(self) -> None:
+        """Forget the map and the logged sample."""
+        self.map.reset()
+        self.log_values = np.full(len(self.log_names), np.nan)
+
+    def tick(self, k: int, base_pos: np.ndarray, R: np.ndarray) -> bool:
+        """Scan and fuse on scan ticks; sample the log grid on log ticks (then a new
+        :attr:`log_values` array, and ``True``). ``base_pos``, ``R``: the pose estimate."""
+        if k % self.every == 0:
+            if self.scanner is None:
+                raise ConfigError(
+                    "perception.enabled: the height scanner has no world to scan; run the "
+                    "controller in controllers.sim.Simulator (which attaches its MuJoCo "
+                    "world), or set perception.enabled = false", key="perception.enabled")
+            self.map.fuse(self.scanner.scan(), R, base_pos)
+        if k % self.log_every:
+            return False
+        yaw = math.atan2(R[1, 0], R[0, 0])
+        c, s = math.cos(yaw), math.sin(yaw)
+        bx, by, bz = base_pos.tolist()
+        np.multiply(self._gx, c, out=self._xs)
+        self._xs += bx - s * self._gy
+        np.multiply(self._gx, s, out=self._ys)
+        self._ys += by + c * self._gy
+        values = np.empty(len(self.log_names))
+        self.map.heights(self._xs, self._ys, values[:-1])
+        values[:-1] -= bz
+        values[-1] = k * self.dt
+        self.log_values = values
+        return True
