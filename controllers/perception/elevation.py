@@ -54,7 +54,7 @@ def fuse_scan(pts, R, p, h, var, ki, kj, stamp, scan, res, var_m, drift):
         wx = p[0] + R[0, 0] * bx + R[0, 1] * by + R[0, 2] * bz
         wy = p[1] + R[1, 0] * bx + R[1, 1] * by + R[1, 2] * bz
         wz = p[2] + R[2, 0] * bx + R[2, 1] * by + R[2, 2] * bz
-        i, j = int(wx // res), int(wy // res)
+        i, j = math.floor(wx / res), math.floor(wy / res)
         a, b = i % N, j % N
         used += 1
         if ki[a, b] != i or kj[a, b] != j:
@@ -79,7 +79,7 @@ def sample_heights(h, ki, kj, res, xs, ys, out):
     unknown)."""
     N = h.shape[0]
     for k in range(xs.shape[0]):
-        i, j = int(xs[k] // res), int(ys[k] // res)
+        i, j = math.floor(xs[k] / res), math.floor(ys[k] / res)
         a, b = i % N, j % N
         out[k] = h[a, b] if (ki[a, b] == i and kj[a, b] == j) else np.nan
     return out
