@@ -101,6 +101,19 @@ class GroundPlane:
         self.coef = tuple(c + beta * (f - c) for c, f in zip(self.coef, self._fit(points_w),
                                                               strict=True))
 
+    def update_plane(self, coef: tuple[float, float, float]) -> None:
+        """Move the estimate towards the plane ``coef`` = (a, b, c) (a plane measured by other
+        means, e.g. the elevation map of :mod:`controllers.perception`), slope clipped as
+        :meth:`update`'s fits."""
+        if not self.config.estimate:
+            return
+        a, b, c = coef
+        s, m = math.hypot(b, c), self._max_slope
+        if s > m:
+            b, c = b * m / s, c * m / s
+        beta = self.config.filter
+        self.coef = tuple(x + beta * (f - x) for x, f in zip(self.coef, (a, b, c), strict=True))
+
     def _fit(self, points_w: np.ndarray) -> tuple[float, float, float]:
         """Least-squares plane of the points by its normal equations, in Python floats (four
         points: a fraction of ``numpy.linalg.lstsq``'s call cost); the current estimate when

@@ -7,14 +7,18 @@ For leg :math:`i` with base rotation :math:`R`, foot position :math:`p_i` and ve
 
     f_i = \\begin{cases}
         R\\, (-K_{d,st} R^T v_i) - f^{mpc}_i & \\text{stance} \\\\
-        R\\, (K_p R^T (p_{d,i} - p_i) + K_d R^T (\\dot p_{d,i} - v_i)) & \\text{swing}
+        R\\, (K_p R^T (p_{d,i} - p_i) + K_d R^T (\\dot p_{d,i} - v_i)
+              + \\Lambda_i R^T \\ddot p_{d,i}) & \\text{swing}
     \\end{cases}
     \\qquad
     \\tau_i = \\mathrm{clip}(J_i^T f_i + g_i, -\\tau_{max}, \\tau_{max})
 
 with :math:`(p_{d,i}, \\dot p_{d,i})` the smoothstep swing of :mod:`controllers.swing`
 (:func:`~controllers.swing.swing_trajectory` is the array form; the test suite holds
-the two to each other). The gains :math:`K` are diagonal in the body frame.
+the two to each other), each leg with its own apex height and the shared lift fraction.
+The gains :math:`K` are diagonal in the body frame; :math:`\\Lambda_i` (body frame) is the
+swing feedforward's inertia (:attr:`controllers.swing.SwingConfig.feedforward`; zero: none,
+and the term is skipped).
 
 Why compiled: the stack spends a control tick on a few legs and scalars, where each
 NumPy call costs more than its arithmetic (about 18 us per tick in Python floats,
@@ -44,7 +48,8 @@ def _clip01(x):
 
 
 @compiled
-def leg_torques(R, p, v, J, f_mpc, stance, phase, p0, pf, T, h, gains, g, leg_v, tau_max):
+def leg_torques(R, p, v, J, f_mpc, stance, phase, p0, pf, T, h, lift, gains, g, leg_v,
+                tau_max, inertia):
     """Joint torques of the four legs (module docstring) and the applied MPC forces.
 
     Parameters
@@ -62,8 +67,12 @@ def leg_torques(R, p, v, J, f_mpc, stance, phase, p0, pf, T, h, gains, g, leg_v,
         Swing phases in [0, 1] (read on swing legs only).
     p0, pf : ndarray (4, 3)
         Lift-off and touchdown points, m.
-    T, h : float
-        Swing duration (s, positive; not checked here) and apex height (m).
+    T : float
+        Swing duration (s, positive; not checked here).
+    h : ndarray (4,)
+        Apex heights above the lift-off points, m.
+    lift : float
+        Fraction of the swing before the foot moves in x, y (in [0, 1); 0: from the start).
     gains : ndarray (3, 3)
         Rows :math:`K_p`, :math:`K_d`, :math:`K_{d,st}` (body x, y, z).
     g : ndarray (nv,)
@@ -71,6 +80,8 @@ def leg_torques(R, p, v, J, f_mpc, stance, phase, p0, pf, T, h, gains, g, leg_v,
     leg_v : ndarray (12,) of int
     tau_max : ndarray (12,)
         Motor torque limits, N m.
+    inertia : ndarray (4, 3, 3) or (0, 3, 3)
+        Swing feedforward inertias :math:`\\Lambda_i`, body frame, kg (empty: none).
 
     Returns
     -------
@@ -82,6 +93,7 @@ def leg_torques(R, p, v, J, f_mpc, stance, phase, p0, pf, T, h, gains, g, leg_v,
     tau = np.empty(12)
     grf = np.zeros((4, 3))
     w = np.empty(3)
+    acc = np.empty(3)
     for i in range(4):
         vx, vy, vz = v[i, 0], v[i, 1], v[i, 2]
         if stance[i]:
@@ -91,16 +103,17 @@ def leg_torques(R, p, v, J, f_mpc, stance, phase, p0, pf, T, h, gains, g, leg_v,
                 grf[i, a] = f_mpc[i, a]
         else:
             phi = phase[i]
-            x = _clip01(phi)
+            x = _clip01((phi - lift) / (1.0 - lift))  # x, y: after the lift fraction
             s, ds = x * x * (3.0 - 2.0 * x), 6.0 * x * (1.0 - x)
             dx, dy, dz = pf[i, 0] - p0[i, 0], pf[i, 1] - p0[i, 1], pf[i, 2] - p0[i, 2]
-            rate = ds / T
+            rate = ds / ((1.0 - lift) * T)
+            hi = h[i]
             if phi < 0.5:  # z rises by h from p0_z, then falls from p0_z + h to pf_z
                 x = _clip01(2.0 * phi)
-                base, span = p0[i, 2], h
+                base, span = p0[i, 2], hi
             else:
                 x = _clip01(2.0 * phi - 1.0)
-                base, span = p0[i, 2] + h, dz - h
+                base, span = p0[i, 2] + hi, dz - hi
             sz, dsz = x * x * (3.0 - 2.0 * x), 6.0 * x * (1.0 - x)
             ex = (p0[i, 0] + s * dx) - p[i, 0]
             ey = (p0[i, 1] + s * dy) - p[i, 1]
@@ -109,6 +122,15 @@ def leg_torques(R, p, v, J, f_mpc, stance, phase, p0, pf, T, h, gains, g, leg_v,
             for a in range(3):
                 w[a] = ((ex * R[0, a] + ey * R[1, a] + ez * R[2, a]) * gains[0, a]
                         + (ux * R[0, a] + uy * R[1, a] + uz * R[2, a]) * gains[1, a])
+            if inertia.shape[0]:  # feedforward: Lambda R^T a_d (smoothstep s'' = 6 - 12 u)
+                u = _clip01((phi - lift) / (1.0 - lift))
+                axy = (6.0 - 12.0 * u) / ((1.0 - lift) * T) ** 2 if 0.0 < u < 1.0 else 0.0
+                az = (6.0 - 12.0 * x) * 4.0 * span / (T * T) if 0.0 < x < 1.0 else 0.0
+                for a in range(3):
+                    acc[a] = axy * dx * R[0, a] + axy * dy * R[1, a] + az * R[2, a]
+                for a in range(3):
+                    w[a] += (inertia[i, a, 0] * acc[0] + inertia[i, a, 1] * acc[1]
+                             + inertia[i, a, 2] * acc[2])
         fx = w[0] * R[0, 0] + w[1] * R[0, 1] + w[2] * R[0, 2] - grf[i, 0]  # R w - f
         fy = w[0] * R[1, 0] + w[1] * R[1, 1] + w[2] * R[1, 2] - grf[i, 1]
         fz = w[0] * R[2, 0] + w[1] * R[2, 1] + w[2] * R[2, 2] - grf[i, 2]

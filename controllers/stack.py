@@ -39,6 +39,7 @@ import numpy as np
 
 from controllers.base import JointCommand, LogRow, RobotState
 from controllers.commands import CommandConfig, CommandFilter
+from controllers.contact import EARLY, SEARCH, ContactDetectionConfig
 from controllers.convex_mpc import (
     LEGS,
     MINI_CHEETAH_MASS,
@@ -51,7 +52,7 @@ from controllers.gait import GaitConfig, make_gait
 from controllers.ground import GroundConfig, GroundPlane
 from controllers.leg_utility import LegUtilityConfig, UtilityScheduler
 from controllers.perception.config import PerceptionConfig
-from controllers.swing import SwingConfig
+from controllers.swing import SwingConfig, leg_inertias
 from invopt.srb import GRAVITY, inv3, rpy_from_quat
 
 __all__ = [
@@ -87,7 +88,9 @@ class LocomotionConfig(MPCConfig):
         Sub-configurations (TOML tables); ``ground``: the ground-plane estimate of
         :mod:`controllers.ground` (height, footholds and body attitude on slopes and steps);
         ``perception``: the height scanner and elevation map of
-        :mod:`controllers.perception` (off by default).
+        :mod:`controllers.perception` (off by default); ``contact_detection``: early and
+        late touchdowns and the stumble reflex of :mod:`controllers.contact` (off by
+        default).
     """
 
     control_hz: float = 500.0
@@ -103,6 +106,8 @@ class LocomotionConfig(MPCConfig):
     command: CommandConfig = dataclasses.field(default_factory=CommandConfig)
     ground: GroundConfig = dataclasses.field(default_factory=GroundConfig)
     perception: PerceptionConfig = dataclasses.field(default_factory=PerceptionConfig)
+    contact_detection: ContactDetectionConfig = dataclasses.field(
+        default_factory=ContactDetectionConfig)
 
     @classmethod
     def for_robot(cls, robot: Any) -> LocomotionConfig:
@@ -182,11 +187,16 @@ class LocomotionController:
             c.footstep, ground_height=c.footstep.ground_height + robot.foot_radius,
             lateral_offset=c.footstep.lateral_offset + c.gait.shift())
         self._gains = np.array([c.swing.kp, c.swing.kd, c.swing.stance_kd], float)  # rows
-        self._swing_height = float(c.swing.height)
+        from controllers.swing import check_lift
+
+        self._swing_h = np.full(4, float(c.swing.height))  # per-leg apex heights
+        self._lift = check_lift(c.swing.lift)
         from controllers.leg_kernel import leg_torques  # compiled (Numba): imported here
 
         self._leg_kernel = leg_torques
         self.tau_max = np.asarray(robot.torque_limits, float)
+        self._swing_inertia = (leg_inertias(robot) if c.swing.feedforward
+                               else np.zeros((0, 3, 3)))
         import pinocchio
 
         self._pin, self._pin_data = pinocchio, robot.pin_model.createData()
@@ -199,6 +209,11 @@ class LocomotionController:
         self._ref_template[:, 5] = self.z_com_ref
         self._no_liftoff = np.zeros(4, bool)
         self._no_liftoff.flags.writeable = False
+        self.contacts = None
+        if c.contact_detection.enabled:
+            from controllers.contact import ContactDetector
+
+            self.contacts = ContactDetector(c.contact_detection, self.dt, self._lift)
         self.terrain_map = None
         if c.perception.enabled:
             from controllers.perception.terrain_map import TerrainMap
@@ -232,7 +247,8 @@ class LocomotionController:
         g = self._pin.computeGeneralizedGravity(self.robot.pin_model, self._pin_data, kin.q_pin)
         self._leg_kernel(kin.base_rot, kin.foot_pos_w, kin.foot_vel_w, kin.J_leg_w,
                          np.zeros((4, 3)), np.zeros(4, bool), np.zeros(4), self.p0, self.pf,
-                         1.0, self._swing_height, self._gains, g, self._leg_v, self.tau_max)
+                         1.0, self._swing_h, self._lift, self._gains, g, self._leg_v,
+                         self.tau_max, self._swing_inertia)
 
     # -- protocol --------------------------------------------------------------------
     def attach_world(self, model: Any, data: Any, base_body: int, seed: int = 0) -> None:
@@ -253,6 +269,9 @@ class LocomotionController:
         self.ground.reset(self.p0)
         if self.terrain_map is not None:
             self.terrain_map.reset()
+        if self.contacts is not None:
+            self.contacts.reset()
+        self._swing_h[:] = self.config.swing.height
         self._z_ground = float(self.ground.height(*self.pos_des))
         self.prev_contact = np.ones(4, bool)
         self._prev_stance = [True] * 4
@@ -289,11 +308,19 @@ class LocomotionController:
         contact, swing_phase, swing_time, stance_time = self._schedule(t, s, R, kin, v_des_w,
                                                                        new_solve)
         stance = contact.tolist()
+        if self.contacts is not None:  # follow the detected contacts (controllers.contact)
+            stance, event = self.contacts.update(stance, list(swing_phase), kin.foot_pos_w,
+                                                 kin.foot_vel_w, self.p0, self.pf,
+                                                 float(swing_time), self._swing_h)
+            contact = np.array(stance)
+            new_solve = new_solve or (event and self.contacts.config.resolve)
         lifted = stance != self._prev_stance and any(
             p and not c for p, c in zip(self._prev_stance, stance, strict=True))
         if lifted:
             started = ~contact & self.prev_contact
             self.p0[started] = kin.foot_pos_w[started]
+            if self.contacts is not None or self.terrain_map is not None:
+                self._swing_h[started] = self.config.swing.height  # a new swing's apex
         self._refresh_footholds = new_solve or lifted
         self.prev_contact, self._prev_stance = contact, stance
         self._stance_ticks = [n + 1 if c else 0 for n, c in zip(self._stance_ticks, stance,
@@ -302,8 +329,12 @@ class LocomotionController:
             # where the feet stand: feet in stance for more than an MPC step now (a foot
             # lands some 10-20 ms after its scheduled touchdown), the others at lift-off
             now, lifted_at, it = kin.foot_pos_w, self.p0, self.iters
-            self.ground.update([now[i] if n > it else lifted_at[i]
-                                for i, n in enumerate(self._stance_ticks)])
+            plane = self._map_plane(s)
+            if plane is None:
+                self.ground.update([now[i] if n > it else lifted_at[i]
+                                    for i, n in enumerate(self._stance_ticks)])
+            else:
+                self.ground.update_plane(plane)
             x0 = self._srb_state(s, kin)
             if self.config.angular_velocity == "centroidal":
                 x0[6:9] = self._centroidal_omega(s, x0[2])
@@ -447,6 +478,11 @@ class LocomotionController:
         else:
             contacts = self.utility.horizon(t, self.dt_mpc, N)
         contacts[0] = contact
+        if self.contacts is not None:  # an early stance lasts until the scheduled stance
+            for i, mode in enumerate(self.contacts.mode):
+                if mode == EARLY:
+                    first = np.flatnonzero(contacts[1:, i])
+                    contacts[1 : 1 + (first[0] if first.size else N - 1), i] = True
         X_ref = self._reference(v_des_w, yaw_rate)
         self.mpc.solve(x0, X_ref, contacts, feet_w - x0[3:6], x0[2])
         self._plan_values = self.mpc.plan_array()  # a new array: the LogRow holds it
@@ -469,11 +505,33 @@ class LocomotionController:
                                   "the gait's stance duration", key="swing.duration")
             if self._refresh_footholds:
                 self._footholds(s, R, swing_phase, T, stance_time, v_des_w, yaw_rate)
+            if self.contacts is not None and SEARCH in self.contacts.mode:
+                swing_phase = self._search_targets(swing_phase)
         g = self._pin.computeGeneralizedGravity(self.robot.pin_model, self._pin_data, kin.q_pin)
         return self._leg_kernel(R, kin.foot_pos_w, kin.foot_vel_w, kin.J_leg_w,
                                 self.mpc.plan.forces[0], contact, np.asarray(swing_phase, float),
-                                self.p0, self.pf, T, self._swing_height, self._gains, g,
-                                self._leg_v, self.tau_max)
+                                self.p0, self.pf, T, self._swing_h, self._lift, self._gains,
+                                g, self._leg_v, self.tau_max, self._swing_inertia)
+
+    def _map_plane(self, s: RobotState) -> tuple[float, float, float] | None:
+        """The elevation map's plane around the base (perception with ``plane``), else
+        ``None`` (the feet's plane)."""
+        tm = self.terrain_map
+        if tm is None or not tm.config.plane:
+            return None
+        bx, by, _ = s.base_pos.tolist()
+        return tm.plane(bx, by, self.yaw)
+
+    def _search_targets(self, swing_phase: Any) -> list[float]:
+        """Searching legs (a late touchdown): the end of the swing (phase 1) at the target
+        going down from where the search began."""
+        phase = list(swing_phase)
+        cd = self.contacts
+        for i, mode in enumerate(cd.mode):
+            if mode == SEARCH:
+                phase[i] = 1.0
+                self.pf[i] = (*cd.search_xy[i], cd.search_z[i])
+        return phase
 
     def _footholds(self, s: RobotState, R: np.ndarray, swing_phase: Any, swing_time: float,
                    stance_time: float, v_des_w: np.ndarray, yaw_rate: float) -> None:
@@ -483,6 +541,15 @@ class LocomotionController:
                                     yaw_rate, stance_time, remaining, self.footstep)
         if self.ground.config.estimate:
             self.pf[:, 2] += self.ground.height(self.pf[:, 0], self.pf[:, 1])
+        tm = self.terrain_map
+        if tm is not None:  # terrain-aware: safe cells, apex over the path
+            swing = [not c for c in self._prev_stance]
+            if tm.config.footholds:
+                tm.footholds(self.pf, swing, list(swing_phase), self.robot.foot_radius)
+            if tm.config.apex:
+                tm.apex(self.p0, self.pf, swing, list(swing_phase), self.config.swing.height,
+                        self._lift, self.robot.foot_radius, float(s.base_pos[2]),
+                        self._swing_h)
 
     _TICK_KEYS = ("ctrl.cmd.vx", "ctrl.cmd.vy", "ctrl.cmd.yaw_rate",
                   *(f"ctrl.contact_plan.{leg}" for leg in LEGS))

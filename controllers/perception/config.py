@@ -42,6 +42,25 @@ class PerceptionConfig:
         ``log_y`` at ``log_resolution`` in the heading frame, heights relative to the base).
     log_x, log_y : tuple of 2 float
     log_resolution : float
+    footholds : bool
+        Move footholds to safe cells (:mod:`controllers.perception.stepping`).
+    search_radius, edge_margin, max_roughness, hold_weight : float
+        Foothold search radius around the Raibert point (m), half-width of the patch that
+        must be level (m), its largest height spread (m), and the weight of the previous
+        choice.
+    freeze_phase : float
+        Swing phase after which a leg's foothold is kept (no late jumps before touchdown).
+    apex : bool
+        Raise each swing's apex over the map heights on its path.
+    clearance, taper, max_apex, hip_clearance : float
+        Height of the foot sphere above the path's highest cell, the distance from the
+        lift-off and touchdown points over which it tapers to 0, the largest apex above
+        the lift-off point, and the least distance of the apex below the base (the leg's
+        reach), m.
+    plane : bool
+        Body height and attitude from the plane of the map around the base (``plane_x`` x
+        ``plane_y``, heading frame, m) instead of the feet's plane.
+    plane_x, plane_y : tuple of 2 float
     """
 
     enabled: bool = False
@@ -59,21 +78,39 @@ class PerceptionConfig:
     log_x: tuple[float, float] = (-0.4, 0.8)
     log_y: tuple[float, float] = (-0.3, 0.3)
     log_resolution: float = 0.1
+    footholds: bool = True
+    search_radius: float = 0.10
+    edge_margin: float = 0.04
+    max_roughness: float = 0.02
+    hold_weight: float = 1.0
+    freeze_phase: float = 0.6
+    apex: bool = True
+    clearance: float = 0.04
+    taper: float = 0.06
+    max_apex: float = 0.22
+    hip_clearance: float = 0.14
+    plane: bool = True
+    plane_x: tuple[float, float] = (-0.35, 0.45)
+    plane_y: tuple[float, float] = (-0.15, 0.15)
 
     def validate(self, control_hz: float) -> PerceptionConfig:
         """Return ``self``, or raise :class:`ConfigError` naming the key."""
         for key in ("resolution", "range", "update_hz", "map_resolution", "map_size",
-                    "log_hz", "log_resolution"):
+                    "log_hz", "log_resolution", "search_radius", "edge_margin",
+                    "max_roughness", "max_apex", "taper", "hip_clearance"):
             value = getattr(self, key)
             if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
                 raise ConfigError(f"perception.{key}: expected a positive number, found "
                                   f"{value!r}", key=f"perception.{key}")
-        for key in ("noise", "map_drift"):
+        for key in ("noise", "map_drift", "hold_weight", "clearance"):
             value = getattr(self, key)
             if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0):
                 raise ConfigError(f"perception.{key}: expected a number >= 0, found {value!r}",
                                   key=f"perception.{key}")
-        for key in ("scan_x", "scan_y", "log_x", "log_y"):
+        if not 0.0 <= self.freeze_phase <= 1.0:
+            raise ConfigError(f"perception.freeze_phase: expected a swing phase in [0, 1], "
+                              f"found {self.freeze_phase!r}", key="perception.freeze_phase")
+        for key in ("scan_x", "scan_y", "log_x", "log_y", "plane_x", "plane_y"):
             lo, hi = getattr(self, key)
             if not lo < hi:
                 raise ConfigError(f"perception.{key}: expected (low, high) with low < high, "

@@ -7,7 +7,9 @@ before a run) and an :class:`~controllers.perception.elevation.ElevationMap`. Ev
 with the pose the controller sees. Every ``round(control_hz / log_hz)`` ticks it samples
 the map on the log grid (heading frame around the base: ``log_x`` x ``log_y`` at
 ``log_resolution``), heights relative to the base: ``ctrl.hmap.<k>`` (x-major), with
-``ctrl.hmap.t`` the time of the sample (the values hold in between).
+``ctrl.hmap.t`` the time of the sample (the values hold in between). :meth:`footholds`,
+:meth:`apex` and :meth:`plane` are the queries of terrain-aware stepping
+(:mod:`controllers.perception.stepping`).
 """
 
 from __future__ import annotations
@@ -58,6 +60,8 @@ class TerrainMap:
         self._xs, self._ys = np.empty(self._gx.size), np.empty(self._gx.size)
         self.scanner: Any = None
         self.log_values = np.full(len(self.log_names), np.nan)
+        self._chosen = [(math.nan, math.nan, math.nan)] * 4  # footholds of the swings
+        self._apex = np.empty(4)
 
     def attach(self, model: Any, data: Any, base_body: int, seed: int = 0) -> None:
         """Scan in this MuJoCo world (the simulator's; ``base_body`` the robot's base)."""
@@ -70,6 +74,7 @@ class TerrainMap:
         """Forget the map and the logged sample."""
         self.map.reset()
         self.log_values = np.full(len(self.log_names), np.nan)
+        self._chosen = [(math.nan, math.nan, math.nan)] * 4
 
     def tick(self, k: int, base_pos: np.ndarray, R: np.ndarray) -> bool:
         """Scan and fuse on scan ticks; sample the log grid on log ticks (then a new
@@ -96,3 +101,52 @@ class TerrainMap:
         values[-1] = k * self.dt
         self.log_values = values
         return True
+
+    def footholds(self, pf: np.ndarray, swing: list[bool], phase: list[float],
+                  foot_radius: float) -> None:
+        """Move the swing legs' footholds ``pf`` (4, 3, Raibert points on the ground
+        estimate) to safe cells, in place (:func:`~controllers.perception.stepping.
+        select_foothold`); a leg past ``freeze_phase`` keeps the foothold it had."""
+        from controllers.perception.stepping import select_foothold
+
+        c, m = self.config, self.map
+        for i in range(4):
+            if not swing[i]:
+                self._chosen[i] = (math.nan, math.nan, math.nan)
+                continue
+            px, py, pz = self._chosen[i]
+            if phase[i] >= c.freeze_phase and px == px:
+                pf[i] = (px, py, pz)
+                continue
+            x, y, z, _ = select_foothold(m.h, m.ki, m.kj, m.res, float(pf[i, 0]),
+                                         float(pf[i, 1]), px, py, c.search_radius,
+                                         c.edge_margin, c.max_roughness, c.hold_weight)
+            if z == z:
+                pf[i] = (x, y, z + foot_radius)
+                self._chosen[i] = (x, y, z + foot_radius)
+
+    def apex(self, p0: np.ndarray, pf: np.ndarray, swing: list[bool], phase: list[float],
+             h_nom: float, lift: float, foot_radius: float, base_z: float,
+             out: np.ndarray) -> None:
+        """Raise the swing legs' apex heights ``out`` (this swing's so far) over the map, in
+        place: only upwards and only in the first half of a swing (the descent keeps its
+        apex), capped at ``max_apex`` above the lift-off point and ``hip_clearance`` below
+        the base."""
+        from controllers.perception.stepping import apex_heights
+
+        c, m = self.config, self.map
+        need = apex_heights(m.h, m.ki, m.kj, m.res, p0, pf, np.array(swing), h_nom, lift,
+                            foot_radius, c.clearance, c.taper, c.max_apex, 16, self._apex)
+        for i in range(4):
+            if swing[i] and phase[i] < 0.5:
+                cap = max(base_z - c.hip_clearance - float(p0[i, 2]), h_nom)
+                out[i] = max(out[i], min(float(need[i]), cap))
+
+    def plane(self, bx: float, by: float, yaw: float) -> tuple[float, float, float] | None:
+        """The map's plane around the base (``None`` with fewer than 10 known cells)."""
+        from controllers.perception.stepping import ground_plane
+
+        c, m = self.config, self.map
+        a, b, cc, _ = ground_plane(m.h, m.ki, m.kj, m.res, bx, by, yaw, c.plane_x[0],
+                                   c.plane_x[1], c.plane_y[0], c.plane_y[1])
+        return None if a != a else (a, b, cc)

@@ -308,6 +308,19 @@ def _add_box(ms: Any, name: str, centre: Any, half: Any, quat: Any = (1.0, 0, 0,
                           size=list(half), quat=list(quat), **_floor_props(ms))
 
 
+BURY = 0.05  # m: level boxes reach this far below the floor
+
+
+def _add_column(ms: Any, name: str, x0: float, x1: float, top: float, width: float) -> None:
+    """A level box over ``x0 <= x <= x1`` (centred on y = 0) from ``BURY`` below the floor
+    up to ``top``. A box resting on the floor would share its bottom face with it: a foot
+    pressed into the floor at a riser is then pushed down out of that face while the floor
+    pushes it up, and wedges under the step (measured: 5 cm into the floor); buried, the
+    box's side pushes it back out."""
+    _add_box(ms, name, ((x0 + x1) / 2, 0.0, (top - BURY) / 2),
+             ((x1 - x0) / 2, width / 2, (top + BURY) / 2))
+
+
 class Slope(Terrain):
     """An inclined box whose top face is :math:`z = \\tan(a)(x - x_0)`, normal
     :math:`(-\\sin a, 0, \\cos a)`."""
@@ -336,8 +349,8 @@ class Slope(Terrain):
                  (math.cos(-a / 2), 0.0, math.sin(-a / 2), 0.0))
         if c.top > 0:
             z = math.tan(a) * c.length
-            _add_box(ms, "terrain_slope_top", (c.start_x + c.length + c.top / 2, 0.0, z / 2),
-                     (c.top / 2, c.width / 2, z / 2))
+            end = c.start_x + c.length
+            _add_column(ms, "terrain_slope_top", end, end + c.top, z, c.width)
 
     def height(self, x: Any, y: Any) -> np.ndarray:
         """:math:`\\tan(a)(x - x_0)` over the slope, its top height on the plateau, 0
@@ -385,13 +398,12 @@ class Stairs(Terrain):
         for i in range(1, c.steps + 1):
             x0 = c.start_x + (i - 1) * c.run
             depth = c.run + (c.landing if i == c.steps else 0.0)
-            _add_box(ms, f"terrain_step{i}", (x0 + depth / 2, 0.0, i * c.rise / 2),
-                     (depth / 2, c.width / 2, i * c.rise / 2))
+            _add_column(ms, f"terrain_step{i}", x0, x0 + depth, i * c.rise, c.width)
         end = self._landing_end()
         for j in range(1, c.steps if c.descend else 0):
             z = (c.steps - j) * c.rise
-            _add_box(ms, f"terrain_down{j}", (end + (j - 0.5) * c.run, 0.0, z / 2),
-                     (c.run / 2, c.width / 2, z / 2))
+            _add_column(ms, f"terrain_down{j}", end + (j - 1) * c.run, end + j * c.run, z,
+                        c.width)
 
     def _landing_end(self) -> float:
         c = self.config

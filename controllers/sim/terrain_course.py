@@ -29,6 +29,7 @@ from controllers.sim.terrain import (
     RoughConfig,
     Terrain,
     _add_box,
+    _add_column,
     _non_negative,
     _positive,
 )
@@ -138,8 +139,7 @@ class Course(Terrain):
         for i, p in enumerate(self.profile):
             low = min(p.z0, p.z1)
             if low > 0:
-                _add_box(ms, f"terrain_piece{i}", ((p.x0 + p.x1) / 2, 0.0, low / 2),
-                         ((p.x1 - p.x0) / 2, width / 2, low / 2))
+                _add_column(ms, f"terrain_piece{i}", p.x0, p.x1, low, width)
             if p.z1 != p.z0:
                 _add_incline(ms, f"terrain_incline{i}", p, width)
         for r in self._roughs():

@@ -35,14 +35,30 @@ def _leg_inputs(rng, stance):
     g = rng.normal(size=18)
     leg_v = rng.permutation(np.arange(6, 18))
     tau_max = np.full(12, 30.0)  # some torques clip
-    return R, p, v, J, f, np.array(stance), phase, p0, pf, 0.13, 0.08, GAINS, g, leg_v, tau_max
+    h = rng.uniform(0.04, 0.2, 4)  # per-leg apex heights
+    lift = [0.0, 0.3][int(rng.integers(2))]
+    inertia = (rng.normal(size=(4, 3, 3)) if rng.integers(2) else np.zeros((0, 3, 3)))
+    return (R, p, v, J, f, np.array(stance), phase, p0, pf, 0.13, h, lift, GAINS, g, leg_v,
+            tau_max, inertia)
 
 
-def _leg_torques_numpy(R, p, v, J, f, stance, phase, p0, pf, T, h, gains, g, leg_v, tau_max):
+def _acceleration(p0, pf, phase, T, h, lift, eps=1e-6):
+    """Second derivative in time of swing_trajectory by central differences of its velocity."""
+    dphi = eps / T
+    v1 = swing_trajectory(p0, pf, phase + dphi, T, h, lift)[1]
+    v0 = swing_trajectory(p0, pf, phase - dphi, T, h, lift)[1]
+    return (v1 - v0) / (2 * eps)
+
+
+def _leg_torques_numpy(R, p, v, J, f, stance, phase, p0, pf, T, h, lift, gains, g, leg_v,
+                       tau_max, inertia):
     kp, kd, kd_st = gains
-    p_d, v_d = swing_trajectory(p0, pf, phase, T, h)
+    p_d, v_d = swing_trajectory(p0, pf, phase, T, h, lift)
     body = lambda x: x @ R  # noqa: E731  (rows R^T x)
-    swing = (kp * body(p_d - p) + kd * body(v_d - v)) @ R.T
+    w = kp * body(p_d - p) + kd * body(v_d - v)
+    if len(inertia):
+        w = w + np.einsum("iab,ib->ia", inertia, body(_acceleration(p0, pf, phase, T, h, lift)))
+    swing = w @ R.T
     stand = (-kd_st * body(v)) @ R.T - f
     force = np.where(stance[:, None], stand, swing)
     tau = np.einsum("irj,ir->ij", J, force).reshape(-1) + g[leg_v]
@@ -57,7 +73,9 @@ def test_leg_kernel_equals_the_array_formulas(pattern):
         args = _leg_inputs(rng, stance)
         tau, grf = leg_torques(*args)
         tau_ref, grf_ref = _leg_torques_numpy(*args)
-        np.testing.assert_allclose(tau, tau_ref, rtol=1e-12, atol=1e-10)
+        # the feedforward's acceleration by finite differences: 1e-6 relative
+        tol = 1e-6 if len(args[-1]) else 1e-12
+        np.testing.assert_allclose(tau, tau_ref, rtol=tol, atol=tol * 100)
         np.testing.assert_array_equal(grf, grf_ref)
         assert np.any(np.abs(tau) == 30.0) or np.all(np.abs(tau_ref) < 30.0)
 

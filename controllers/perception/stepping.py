@@ -1,0 +1,216 @@
+"""Terrain-aware stepping on the elevation map: footholds, swing apex, ground plane.
+
+**Footholds.** From the Raibert point :math:`r` of a swing leg, every map cell :math:`c`
+within ``search_radius`` is a candidate; it is *safe* when every cell within
+``edge_margin`` of it is known and their heights differ by at most ``max_roughness``
+(no edge, no gap, no steep slope under the foot: the foot sphere stands on a patch of
+level-enough ground). The foothold is the safe cell of least cost
+
+.. math::
+
+    J(c) = \\lVert c - r \\rVert^2 + w_p \\lVert c - c_{prev} \\rVert^2 ,
+
+(:math:`c_{prev}` the leg's foothold of the last refresh of the same swing, which keeps
+the choice steady) at the median height of its patch plus the foot radius; with no safe
+cell the Raibert point stays, at the map height there.
+
+**Swing apex.** The swing of :mod:`controllers.swing` (apex :math:`h` above the lift-off
+point, lift fraction :math:`\\lambda`) must pass every obstacle on its path: with the
+path sampled at fractions :math:`d_k` of its length (map height :math:`H_k`, the highest
+cell within the foot radius of the sample) and :math:`\\phi_k` the phase at which the
+swing's x, y progress :math:`s(u)` reaches :math:`d_k`, the smallest apex height that
+keeps the foot :math:`c_k` above :math:`H_k + \\rho` is, per sample (``clearance``
+:math:`c`, tapered to 0 within ``taper`` of the lift-off and touchdown points, where the
+foot rests on the ground it leaves or reaches: :math:`c_k = c \\min(1, \\ell_0 / \\tau,
+\\ell_f / \\tau)` with :math:`\\ell_0, \\ell_f` the distances along the path),
+
+.. math::
+
+    h_k = \\frac{H_k + \\rho + c_k - z_0}{s(2\\phi_k)}\\ (\\phi_k < \\tfrac12) ,\\qquad
+    h_k = \\frac{H_k + \\rho + c_k - z_0 - s(2\\phi_k - 1)(z_f - z_0)}{1 - s(2\\phi_k - 1)}
+    \\ (\\phi_k \\ge \\tfrac12) ,
+
+and the apex is :math:`\\max(h_{nom}, \\max_k h_k)`, capped at ``max_apex``.
+
+**Ground plane.** The least-squares plane :math:`z = a + b x + c y` of the known cells
+within a rectangle around the base (heading frame), which replaces the feet's plane of
+:mod:`controllers.ground` as the target of its filter: body height and pitch follow the
+terrain under and ahead of the robot, not only where its feet have been.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from invopt.jit import compiled
+
+__all__ = ["apex_heights", "ground_plane", "select_foothold"]
+
+
+@compiled
+def _cell(h, ki, kj, i, j):
+    """Height of world cell (i, j), NaN when unknown."""
+    N = h.shape[0]
+    a, b = i % N, j % N
+    if ki[a, b] == i and kj[a, b] == j:
+        return h[a, b]
+    return np.nan
+
+
+@compiled
+def _patch(h, ki, kj, i, j, m, buf):
+    """Heights of the cells within ``m`` cells of (i, j) into ``buf``; the count, or -1 when
+    one is unknown."""
+    n = 0
+    for di in range(-m, m + 1):
+        for dj in range(-m, m + 1):
+            if di * di + dj * dj > m * m:
+                continue
+            z = _cell(h, ki, kj, i + di, j + dj)
+            if z != z:
+                return -1
+            buf[n] = z
+            n += 1
+    return n
+
+
+@compiled
+def select_foothold(h, ki, kj, res, x, y, px, py, radius, margin, roughness, w_prev):
+    """The foothold near the Raibert point ``(x, y)`` (module docstring): ``(x, y, z,
+    safe)``; ``(px, py)`` the previous foothold (NaN: none). ``z`` is the patch median
+    (NaN when no cell near the Raibert point is known)."""
+    r, m = math.ceil(radius / res), max(math.ceil(margin / res), 1)
+    buf = np.empty((2 * m + 1) * (2 * m + 1))
+    i0, j0 = math.floor(x / res), math.floor(y / res)
+    best, bx, by, bz = np.inf, x, y, np.nan
+    for di in range(-r, r + 1):
+        for dj in range(-r, r + 1):
+            cx, cy = (i0 + di + 0.5) * res, (j0 + dj + 0.5) * res
+            d2 = (cx - x) ** 2 + (cy - y) ** 2
+            if d2 > radius * radius:
+                continue
+            n = _patch(h, ki, kj, i0 + di, j0 + dj, m, buf)
+            if n <= 0:
+                continue
+            lo, hi = buf[:n].min(), buf[:n].max()
+            if hi - lo > roughness:
+                continue
+            cost = d2
+            if px == px:
+                cost += w_prev * ((cx - px) ** 2 + (cy - py) ** 2)
+            if cost < best:
+                best, bx, by, bz = cost, cx, cy, np.median(buf[:n])
+    if best < np.inf:
+        return bx, by, bz, True
+    return x, y, _cell(h, ki, kj, i0, j0), False
+
+
+@compiled
+def _smoothstep(x):
+    x = min(max(x, 0.0), 1.0)
+    return x * x * (3.0 - 2.0 * x)
+
+
+@compiled
+def _inverse_smoothstep(d):
+    """u in [0, 1] with s(u) = d (s is increasing; bisection to 1e-9)."""
+    lo, hi = 0.0, 1.0
+    for _ in range(32):
+        mid = 0.5 * (lo + hi)
+        if _smoothstep(mid) < d:
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
+
+
+@compiled
+def apex_heights(h, ki, kj, res, p0, pf, swing, h_nom, lift, foot_radius, clearance, taper,
+                 max_apex, samples, out):
+    """Apex heights (4,) of the swing legs into ``out`` (module docstring); stance legs and
+    legs with no known cell on their path keep ``h_nom``."""
+    m = math.ceil(foot_radius / res)
+    for leg in range(4):
+        out[leg] = h_nom
+        if not swing[leg]:
+            continue
+        z0, zf = p0[leg, 2], pf[leg, 2]
+        best = h_nom
+        for k in range(1, samples):
+            d = k / samples
+            x = p0[leg, 0] + d * (pf[leg, 0] - p0[leg, 0])
+            y = p0[leg, 1] + d * (pf[leg, 1] - p0[leg, 1])
+            i0, j0 = math.floor(x / res), math.floor(y / res)
+            top = -np.inf
+            for di in range(-m, m + 1):  # the cells under the foot sphere's footprint
+                for dj in range(-m, m + 1):
+                    cx, cy = (i0 + di + 0.5) * res - x, (j0 + dj + 0.5) * res - y
+                    if cx * cx + cy * cy > foot_radius * foot_radius:
+                        continue
+                    z = _cell(h, ki, kj, i0 + di, j0 + dj)
+                    if z == z and z > top:
+                        top = z
+            if top == -np.inf:
+                continue
+            # the clearance tapers to 0 within `taper` of the lift-off and touchdown points,
+            # where the foot rests on the ground it leaves or reaches
+            length = d * math.hypot(pf[leg, 0] - p0[leg, 0], pf[leg, 1] - p0[leg, 1])
+            rest = (1.0 - d) / d * length if d > 0 else 0.0
+            margin = clearance * min(1.0, length / taper, rest / taper)
+            need = top + foot_radius + margin - z0
+            phi = lift + _inverse_smoothstep(d) * (1.0 - lift)
+            if phi < 0.5:
+                sz = _smoothstep(2.0 * phi)
+                hk = need / sz if sz > 1e-6 else max_apex
+            else:
+                sz = _smoothstep(2.0 * phi - 1.0)
+                hk = (need - sz * (zf - z0)) / (1.0 - sz) if sz < 1.0 - 1e-6 else h_nom
+            if hk > best:
+                best = hk
+        out[leg] = min(best, max_apex)
+    return out
+
+
+@compiled
+def ground_plane(h, ki, kj, res, bx, by, yaw, x_lo, x_hi, y_lo, y_hi):
+    """Least-squares plane ``(a, b, c, n)`` of the known cells in the heading-frame
+    rectangle ``[x_lo, x_hi] x [y_lo, y_hi]`` around ``(bx, by)``; ``n`` cells (the plane
+    is NaN below 10)."""
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    reach = max(abs(x_lo), abs(x_hi)) + max(abs(y_lo), abs(y_hi))
+    r = math.ceil(reach / res)
+    i0, j0 = math.floor(bx / res), math.floor(by / res)
+    n = 0
+    sx = sy_ = sz = sxx = sxy = syy = sxz = syz = 0.0
+    for di in range(-r, r + 1):
+        for dj in range(-r, r + 1):
+            x, y = (i0 + di + 0.5) * res, (j0 + dj + 0.5) * res
+            u = cy * (x - bx) + sy * (y - by)
+            v = -sy * (x - bx) + cy * (y - by)
+            if u < x_lo or u > x_hi or v < y_lo or v > y_hi:
+                continue
+            z = _cell(h, ki, kj, i0 + di, j0 + dj)
+            if z != z:
+                continue
+            n += 1
+            sx += x
+            sy_ += y
+            sz += z
+            sxx += x * x
+            sxy += x * y
+            syy += y * y
+            sxz += x * z
+            syz += y * z
+    if n < 10:
+        return np.nan, np.nan, np.nan, n
+    mx, my, mz = sx / n, sy_ / n, sz / n
+    vxx, vxy, vyy = sxx - n * mx * mx, sxy - n * mx * my, syy - n * my * my
+    vxz, vyz = sxz - n * mx * mz, syz - n * my * mz
+    det = vxx * vyy - vxy * vxy
+    if not det > 1e-12 * max(vxx * vyy, 1e-300):
+        return np.nan, np.nan, np.nan, n
+    b = (vyy * vxz - vxy * vyz) / det
+    c = (vxx * vyz - vxy * vxz) / det
+    return mz - b * mx - c * my, b, c, n
