@@ -325,6 +325,71 @@ def _run_sweep(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_tune(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "tune",
+        help="find the config that works best on given terrains (Bayesian optimisation)",
+        description="Optimise config keys (of `invopt config show NAME`) for survival, then "
+        "tracking, cost of transport and peak torque on the given terrains and seeds (Optuna, "
+        "resumable from its journal file), then compare the best config with the base one on "
+        "held-out seeds. Writes DIR/best.toml, DIR/trials.parquet, DIR/summary.json and "
+        "DIR/tune.html.",
+    )
+    p.add_argument("--controller", required=True, help="locomotion controller: mpc, leg-utility")
+    p.add_argument("--robot", default="go2", help=ROBOT_HELP)
+    p.add_argument("--terrain", required=True, metavar="T1,T2", help="terrain names or presets")
+    p.add_argument("--vx", default="0.5", metavar="V1,V2", help="forward speeds, m/s (0.5)")
+    p.add_argument("--param", action="append", default=[], metavar="KEY=RANGE",
+                   help="a key and its range: LOW:HIGH, log:LOW:HIGH, A|B, xLOW:HIGH (factors "
+                   "of an array key); repeatable (default: the controller's space)")
+    p.add_argument("--objective", default=None, metavar="'survival=10, tracking=1, ...'",
+                   help="weights of survival, tracking, cot and torque")
+    p.add_argument("--budget", type=int, default=60, help="trials (default 60)")
+    p.add_argument("--timeout", type=float, default=None, help="stop after SECONDS")
+    p.add_argument("--seeds", type=int, default=3, help="seeds per terrain in each trial (3)")
+    p.add_argument("--holdout", type=int, default=10, help="held-out seeds at the end (10)")
+    p.add_argument("--sampler", default="tpe", help="tpe (default), cmaes or random")
+    p.add_argument("--seed", type=int, default=0, help="sampler seed (default 0)")
+    p.add_argument("--config", default=None, metavar="FILE.toml", help="base config overrides")
+    p.add_argument("--storage", default=None, metavar="STUDY.journal",
+                   help="Optuna journal file; run again to resume (default DIR/study.journal)")
+    p.add_argument("--study", default="invopt-tune", help="study name in the storage")
+    p.add_argument("--workers", type=int, default=1, help="local processes (default 1)")
+    p.add_argument("--dask", default=None, metavar="ADDRESS", help="run on a Dask scheduler")
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    p.set_defaults(run=_run_tune)
+
+
+def _run_tune(args: argparse.Namespace) -> int:
+    from controllers import sweep, tune
+    from controllers.sim.terrain_spec import split_specs
+    from invopt.parallel import make_executor
+
+    out = tune.check_out_dir(args.out)
+    executor = make_executor(args.workers, args.dask)
+    plan = tune.plan_tune(
+        args.controller, split_specs(args.terrain), robot=args.robot,
+        vx=sweep.parse_values(args.vx, float, "--vx"), params=args.param,
+        objective=args.objective, config_path=args.config, seeds=args.seeds,
+        holdout=args.holdout, budget=args.budget, timeout=args.timeout, sampler=args.sampler,
+        seed=args.seed, study=args.study)
+    storage = args.storage or out / "study.journal"
+    print(f"tune: {len(plan.params)} keys, budget {plan.budget} trials, storage {storage}",
+          file=sys.stderr)
+    summary = tune.run_tune(plan, storage, executor,
+                            progress=lambda text: print(text, file=sys.stderr, flush=True))
+    for name, path in tune.write_outputs(summary, out).items():
+        print(f"{name:8s} written to {path}")
+    b, h = summary["best"], summary["holdout"]
+    print(f"best trial {b['trial']} of {summary['trials']}: objective {b['objective']:.4g}")
+    for name in ("best", "base"):
+        if name in h:
+            r = h[name]
+            print(f"  held-out {name}: survived and crossed {r['survival']:.0%} of {r['runs']}, "
+                  f"tracking {r['tracking']:.4g} m/s, cost of transport {r['cot']:.4g}")
+    return 0
+
+
 def _add_report(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "report",
@@ -361,6 +426,7 @@ COMMANDS: tuple[Callable[[argparse._SubParsersAction], None], ...] = (
     _add_fit,
     _add_score,
     _add_sweep,
+    _add_tune,
     _add_report,
 )
 

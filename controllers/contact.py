@@ -7,20 +7,30 @@ lagging their soft swing impedance, land 10-20 ms after the schedule. As on MIT'
 (Bledt et al., "Contact model fusion for event-based locomotion in unstructured terrains",
 ICRA 2018), the controller then follows the contacts it detects, not the schedule.
 
-A foot has **touched down** when it stopped after descending: its vertical speed was
-below :math:`-v_d` (``descend_speed``) within the last ``memory`` ticks, is now above
-:math:`-v_s` (``blocked_speed``), and it stands more than ``blocked_height`` above its
-target (the swing's, or the search's), all for ``debounce`` ticks. A foot that reaches
-its target in the air (a hover) stops *at* the target, and one at the top of its swing has
-not been descending, so neither counts. Then:
+A foot *touches* when the ground pushes it: from the foot dynamics
+:math:`\\Lambda \\dot v = f + f_g` (:math:`\\Lambda` the leg's operational-space
+inertia at the nominal stance, world frame; :math:`f` the force the leg exerted at the foot
+over the last tick, :mod:`controllers.leg_kernel`; :math:`\\dot v` the foot's acceleration
+over that tick from its velocity, the controller's state estimate), the ground's vertical
+force is estimated as
 
-* **early touchdown**: a swing foot past ``early_phase`` of its swing that touches down
+.. math::
+
+    \\hat f_{g,z} = e_z^T (\\Lambda \\dot v - f) ,
+
+and a foot touches while :math:`\\hat f_{g,z}` > ``touch_force`` (``debounce`` ticks in a
+row; it lets go below half of it). A foot in the air accelerates as the leg pushes it
+(:math:`\\hat f_{g,z} \\approx 0`, up to the model's error: the base's acceleration and
+the inertia's change with the pose, a few newtons); a foot on the ground does not. Then:
+
+* **early touchdown**: a swing foot past ``early_phase`` of its swing that touches
   becomes a stance leg until its next scheduled lift-off (in the MPC's horizon too);
-* **late touchdown**: a foot whose scheduled stance begins before it touched down, or a
-  stance foot that sinks faster than ``slip_speed`` for ``debounce`` ticks (off an
-  edge), keeps swinging with no force planned, its target going down from the planned
-  touchdown height at ``search_speed``, until it touches down (or ``search_depth`` is
-  reached), and then stands;
+* **late touchdown**: a foot in its scheduled stance that has pushed down (the leg's
+  force below :math:`-` ``touch_force``) for ``late_grace`` ticks without a touch, or a
+  stance foot that stops touching while it sinks faster than
+  ``slip_speed`` (off an edge), keeps swinging with no force planned, its target going
+  down from the planned touchdown height at ``search_speed``, until it touches (or
+  ``search_depth`` is reached), and then stands;
 * **stumble**: a swing foot in the first ``stumble_phase`` of its swing that lags its
   trajectory horizontally by more than ``stumble_error`` has hit an obstacle (a riser):
   its apex is raised by ``stumble_lift`` for the rest of the swing.
@@ -40,7 +50,7 @@ import numpy as np
 
 from invopt.errors import ConfigError
 
-__all__ = ["ContactDetectionConfig", "ContactDetector", "swing_z"]
+__all__ = ["ContactDetectionConfig", "ContactDetector"]
 
 SCHEDULED, EARLY, SEARCH = 0, 1, 2  # a leg's mode
 
@@ -53,19 +63,18 @@ class ContactDetectionConfig:
     ----------
     enabled : bool
         Follow detected contacts (else the schedule alone, bit for bit).
+    touch_force : float
+        Estimated vertical ground force of a touching foot, N.
     early_phase : float
-        Swing phase after which a blocked foot is an early touchdown.
-    descend_speed, blocked_speed, slip_speed : float
-        Descent before a stop, the speed below which a foot has stopped, and the sinking
-        speed of a stance foot without ground, m/s.
-    blocked_height : float
-        Height above its target of a stopped foot that touched down, m.
-    memory : int
-        Ticks a descent is remembered.
+        Swing phase after which a touching foot is an early touchdown.
+    late_grace : int
+        Ticks a stance foot pushes without a touch before it searches.
+    slip_speed : float
+        Sinking speed of a stance foot that lost the ground, m/s.
     search_speed, search_depth : float
         Descent of a late foot's target (m/s) and how far it searches (m).
     debounce : int
-        Ticks a condition must hold.
+        Ticks a touch must hold.
     stumble : bool
         Raise the swing of a foot that hits an obstacle.
     stumble_phase, stumble_error, stumble_lift : float
@@ -75,11 +84,9 @@ class ContactDetectionConfig:
     """
 
     enabled: bool = False
-    early_phase: float = 0.55
-    descend_speed: float = 0.25
-    blocked_speed: float = 0.1
-    blocked_height: float = 0.005
-    memory: int = 10
+    touch_force: float = 20.0
+    early_phase: float = 0.5
+    late_grace: int = 8
     slip_speed: float = 0.3
     search_speed: float = 0.5
     search_depth: float = 0.25
@@ -96,44 +103,40 @@ class ContactDetectionConfig:
             if not 0.0 <= getattr(self, key) <= 1.0:
                 raise ConfigError(f"contact_detection.{key}: expected a swing phase in [0, 1], "
                                   f"found {getattr(self, key)!r}", key=f"contact_detection.{key}")
-        for key in ("descend_speed", "blocked_speed", "blocked_height", "slip_speed",
-                    "search_speed", "search_depth", "stumble_error", "stumble_lift"):
+        for key in ("touch_force", "slip_speed", "search_speed", "search_depth",
+                    "stumble_error", "stumble_lift"):
             value = getattr(self, key)
             if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
                 raise ConfigError(f"contact_detection.{key}: expected a positive number, found "
                                   f"{value!r}", key=f"contact_detection.{key}")
-        for key in ("debounce", "memory"):
+        for key, low in (("debounce", 1), ("late_grace", 0)):
             value = getattr(self, key)
-            if not (isinstance(value, int) and value >= 1):
-                raise ConfigError(f"contact_detection.{key}: expected an integer >= 1, found "
+            if not (isinstance(value, int) and value >= low):
+                raise ConfigError(f"contact_detection.{key}: expected an integer >= {low}, found "
                                   f"{value!r}", key=f"contact_detection.{key}")
         return self
 
 
-def swing_z(phase: float, p0z: float, pfz: float, h: float) -> float:
-    """Commanded height of the swing at ``phase`` (:mod:`controllers.swing`), m."""
-    if phase < 0.5:
-        x = min(max(2.0 * phase, 0.0), 1.0)
-        return p0z + x * x * (3.0 - 2.0 * x) * h
-    x = min(max(2.0 * phase - 1.0, 0.0), 1.0)
-    return p0z + h + x * x * (3.0 - 2.0 * x) * (pfz - p0z - h)
-
-
 class ContactDetector:
-    """Per-leg modes and counters (module docstring).
+    """Per-leg touch estimates, modes and counters (module docstring).
 
     Parameters
     ----------
     config : ContactDetectionConfig
     dt : float
         Control period, s.
+    inertia : ndarray (4, 3, 3)
+        The legs' operational-space inertias, body frame
+        (:func:`controllers.swing.leg_inertias`).
     lift : float
         The swing's lift fraction (:class:`controllers.swing.SwingConfig`).
     """
 
-    def __init__(self, config: ContactDetectionConfig, dt: float, lift: float = 0.0) -> None:
+    def __init__(self, config: ContactDetectionConfig, dt: float, inertia: np.ndarray,
+                 lift: float = 0.0) -> None:
         self.config = config.validate()
         self.dt = float(dt)
+        self.inertia = np.asarray(inertia, float)
         self.lift = float(lift)
         self.reset()
 
@@ -141,49 +144,60 @@ class ContactDetector:
         """Every leg as scheduled, standing."""
         self.mode = [SCHEDULED] * 4
         self.landed = [True] * 4
+        self.touch = [True] * 4
+        self.force = [0.0] * 4  # estimated vertical ground forces, N
         self._count = [0] * 4
-        self._since_descent = [10**9] * 4
+        self._pushed = [0] * 4  # ticks a stance foot pushed without a touch
         self._stumbled = [False] * 4
         self._was_stance = [True] * 4
+        self._v_prev: np.ndarray | None = None
         self.search_z = [0.0] * 4  # current target height of a searching foot
         self._search_end = [0.0] * 4
         self.search_xy = [(0.0, 0.0)] * 4
         self.events = 0
 
+    def estimate(self, R: np.ndarray, vel: np.ndarray, force: np.ndarray) -> list[float]:
+        """Vertical ground forces on the feet (module docstring), N: ``vel`` this tick's foot
+        velocities, ``force`` the legs' forces of the last tick (world)."""
+        if self._v_prev is None:
+            self._v_prev = vel.copy()
+        acc = (vel - self._v_prev) / self.dt
+        self._v_prev = vel.copy()
+        row = R[2] @ self.inertia @ R.T  # e_z^T R Lambda R^T, per leg: (4, 3)
+        return (np.einsum("ij,ij->i", row, acc) - force[:, 2]).tolist()
+
     def update(self, scheduled: list[bool], phase: list[float], feet: np.ndarray,
-               vel: np.ndarray, p0: np.ndarray, pf: np.ndarray, T: float,
-               h: np.ndarray) -> tuple[list[bool], bool]:
+               vel: np.ndarray, p0: np.ndarray, pf: np.ndarray, h: np.ndarray,
+               R: np.ndarray, force: np.ndarray) -> tuple[list[bool], bool]:
         """The contacts to follow this tick and whether a touchdown event occurred.
 
         ``scheduled``: the schedule's stance flags; ``phase``: swing phases; ``feet``,
         ``vel``: foot positions and velocities (4, 3), world; ``p0``, ``pf``: lift-off and
-        touchdown points; ``T``: swing time (unused by the tests here, kept for the
-        signature of trajectory-based detectors); ``h``: apex heights (raised in place by
-        a stumble).
+        touchdown points; ``h``: apex heights (raised in place by a stumble); ``R``: base
+        rotation; ``force``: the legs' forces at the feet of the last tick.
         """
         c = self.config
+        self.force = self.estimate(R, vel, force)
         out, event = [], False
         z, vz = feet[:, 2].tolist(), vel[:, 2].tolist()
         for i in range(4):
-            mode, v = self.mode[i], vz[i]
-            self._since_descent[i] = 0 if v < -c.descend_speed else self._since_descent[i] + 1
+            f = self.force[i]
+            self._count[i] = self._count[i] + 1 if f > c.touch_force else 0
+            if self._count[i] >= c.debounce:
+                self.touch[i] = True
+            elif f < 0.5 * c.touch_force:
+                self.touch[i] = False
             if scheduled[i]:
-                mode, e = self._stance(i, mode, z[i], v, feet, pf)
+                pushing = force[i, 2] < -c.touch_force and not self.touch[i]
+                self._pushed[i] = self._pushed[i] + 1 if pushing else 0
+                mode, e = self._stance(i, self.mode[i], z[i], vz[i], feet, pf)
             else:
-                mode, e = self._swing(i, mode, z[i], v, phase[i], feet, p0, pf, h)
+                mode, e = self._swing(i, self.mode[i], phase[i], feet, p0, pf, h)
             event |= e
-            if mode != self.mode[i]:
-                self._count[i] = 0
             self.mode[i], self._was_stance[i] = mode, scheduled[i]
             out.append(mode == EARLY or (scheduled[i] and mode != SEARCH))
         self.events += event
         return out, event
-
-    def _touched(self, i: int, z: float, v: float, target: float) -> bool:
-        """Leg ``i`` stopped after descending, above its target (module docstring)."""
-        c = self.config
-        return self._held(i, self._since_descent[i] <= c.memory and v > -c.blocked_speed
-                          and z - target > c.blocked_height)
 
     def _stance(self, i: int, mode: int, z: float, v: float, feet: np.ndarray,
                 pf: np.ndarray) -> tuple[int, bool]:
@@ -191,39 +205,38 @@ class ContactDetector:
         if mode == EARLY:
             mode = SCHEDULED  # the schedule's stance took over
         if mode == SCHEDULED:
-            slip = self.landed[i] and self._held(i, v < -c.slip_speed)
-            if self.landed[i] and not slip:
+            if self.touch[i]:
+                self.landed[i] = True
                 return mode, False
-            self.search_z[i] = min(float(pf[i, 2]), z) if not slip else z
+            late = not self.landed[i] and self._pushed[i] >= max(c.late_grace, 1)
+            slip = self.landed[i] and v < -c.slip_speed
+            if not (late or slip):
+                return mode, False
+            self.search_z[i] = min(float(pf[i, 2]), z) if late else z
             self._search_end[i] = self.search_z[i] - c.search_depth
             self.search_xy[i] = (float(feet[i, 0]), float(feet[i, 1]))
             self.landed[i] = False
             return SEARCH, True
         self.search_z[i] = max(self.search_z[i] - c.search_speed * self.dt, self._search_end[i])
-        if self._touched(i, z, v, self.search_z[i]) or self.search_z[i] <= self._search_end[i]:
+        if self.touch[i] or self.search_z[i] <= self._search_end[i]:
             self.landed[i] = True
             return SCHEDULED, True
         return mode, False
 
-    def _swing(self, i: int, mode: int, z: float, v: float, phi: float, feet: np.ndarray,
-               p0: np.ndarray, pf: np.ndarray, h: np.ndarray) -> tuple[int, bool]:
+    def _swing(self, i: int, mode: int, phi: float, feet: np.ndarray, p0: np.ndarray,
+               pf: np.ndarray, h: np.ndarray) -> tuple[int, bool]:
         c = self.config
         if self._was_stance[i]:  # lifted by the schedule: a new swing
             mode, self.landed[i], self._stumbled[i] = SCHEDULED, False, False
+            self.touch[i] = False
         if mode != SCHEDULED:
             return mode, False
         if c.stumble and not self._stumbled[i] and phi < c.stumble_phase:
             self._stumble(i, phi, feet, p0, pf, h)
-        if phi >= c.early_phase and self._touched(
-                i, z, v, swing_z(phi, float(p0[i, 2]), float(pf[i, 2]), float(h[i]))):
+        if phi >= c.early_phase and self.touch[i]:
             self.landed[i] = True
             return EARLY, True
         return mode, False
-
-    def _held(self, i: int, condition: bool) -> bool:
-        """Count ticks of ``condition`` for leg ``i``; whether it has held ``debounce``."""
-        self._count[i] = self._count[i] + 1 if condition else 0
-        return self._count[i] >= self.config.debounce
 
     def _stumble(self, i: int, phi: float, feet: np.ndarray, p0: np.ndarray, pf: np.ndarray,
                  h: np.ndarray) -> None:

@@ -49,7 +49,7 @@ def _clip01(x):
 
 @compiled
 def leg_torques(R, p, v, J, f_mpc, stance, phase, p0, pf, T, h, lift, gains, g, leg_v,
-                tau_max, inertia):
+                tau_max, inertia, f_out):
     """Joint torques of the four legs (module docstring) and the applied MPC forces.
 
     Parameters
@@ -82,6 +82,9 @@ def leg_torques(R, p, v, J, f_mpc, stance, phase, p0, pf, T, h, lift, gains, g, 
         Motor torque limits, N m.
     inertia : ndarray (4, 3, 3) or (0, 3, 3)
         Swing feedforward inertias :math:`\\Lambda_i`, body frame, kg (empty: none).
+    f_out : ndarray (4, 3)
+        Filled with :math:`f_i`, the force each leg exerts at its foot, world, N (before the
+        torque clip; read by contact detection, :mod:`controllers.contact`).
 
     Returns
     -------
@@ -134,6 +137,7 @@ def leg_torques(R, p, v, J, f_mpc, stance, phase, p0, pf, T, h, lift, gains, g, 
         fx = w[0] * R[0, 0] + w[1] * R[0, 1] + w[2] * R[0, 2] - grf[i, 0]  # R w - f
         fy = w[0] * R[1, 0] + w[1] * R[1, 1] + w[2] * R[1, 2] - grf[i, 1]
         fz = w[0] * R[2, 0] + w[1] * R[2, 1] + w[2] * R[2, 2] - grf[i, 2]
+        f_out[i, 0], f_out[i, 1], f_out[i, 2] = fx, fy, fz
         for j in range(3):
             k = 3 * i + j
             t = g[leg_v[k]] + (J[i, 0, j] * fx + J[i, 1, j] * fy + J[i, 2, j] * fz)

@@ -197,6 +197,7 @@ class LocomotionController:
         self.tau_max = np.asarray(robot.torque_limits, float)
         self._swing_inertia = (leg_inertias(robot) if c.swing.feedforward
                                else np.zeros((0, 3, 3)))
+        self.leg_force = np.zeros((4, 3))  # the legs' forces at the feet of the last tick
         import pinocchio
 
         self._pin, self._pin_data = pinocchio, robot.pin_model.createData()
@@ -213,7 +214,8 @@ class LocomotionController:
         if c.contact_detection.enabled:
             from controllers.contact import ContactDetector
 
-            self.contacts = ContactDetector(c.contact_detection, self.dt, self._lift)
+            self.contacts = ContactDetector(c.contact_detection, self.dt, leg_inertias(robot),
+                                            self._lift)
         self.terrain_map = None
         if c.perception.enabled:
             from controllers.perception.terrain_map import TerrainMap
@@ -248,7 +250,7 @@ class LocomotionController:
         self._leg_kernel(kin.base_rot, kin.foot_pos_w, kin.foot_vel_w, kin.J_leg_w,
                          np.zeros((4, 3)), np.zeros(4, bool), np.zeros(4), self.p0, self.pf,
                          1.0, self._swing_h, self._lift, self._gains, g, self._leg_v,
-                         self.tau_max, self._swing_inertia)
+                         self.tau_max, self._swing_inertia, self.leg_force)
 
     # -- protocol --------------------------------------------------------------------
     def attach_world(self, model: Any, data: Any, base_body: int, seed: int = 0) -> None:
@@ -311,7 +313,7 @@ class LocomotionController:
         if self.contacts is not None:  # follow the detected contacts (controllers.contact)
             stance, event = self.contacts.update(stance, list(swing_phase), kin.foot_pos_w,
                                                  kin.foot_vel_w, self.p0, self.pf,
-                                                 float(swing_time), self._swing_h)
+                                                 self._swing_h, R, self.leg_force)
             contact = np.array(stance)
             new_solve = new_solve or (event and self.contacts.config.resolve)
         lifted = stance != self._prev_stance and any(
@@ -511,7 +513,8 @@ class LocomotionController:
         return self._leg_kernel(R, kin.foot_pos_w, kin.foot_vel_w, kin.J_leg_w,
                                 self.mpc.plan.forces[0], contact, np.asarray(swing_phase, float),
                                 self.p0, self.pf, T, self._swing_h, self._lift, self._gains,
-                                g, self._leg_v, self.tau_max, self._swing_inertia)
+                                g, self._leg_v, self.tau_max, self._swing_inertia,
+                                self.leg_force)
 
     def _map_plane(self, s: RobotState) -> tuple[float, float, float] | None:
         """The elevation map's plane around the base (perception with ``plane``), else
@@ -547,9 +550,9 @@ class LocomotionController:
             if tm.config.footholds:
                 tm.footholds(self.pf, swing, list(swing_phase), self.robot.foot_radius)
             if tm.config.apex:
+                hip_z = (s.base_pos[2] + self.hips_b @ R[2]).tolist()
                 tm.apex(self.p0, self.pf, swing, list(swing_phase), self.config.swing.height,
-                        self._lift, self.robot.foot_radius, float(s.base_pos[2]),
-                        self._swing_h)
+                        self._lift, self.robot.foot_radius, hip_z, self._swing_h)
 
     _TICK_KEYS = ("ctrl.cmd.vx", "ctrl.cmd.vy", "ctrl.cmd.yaw_rate",
                   *(f"ctrl.contact_plan.{leg}" for leg in LEGS))

@@ -50,13 +50,16 @@ class PerceptionConfig:
         choice.
     freeze_phase : float
         Swing phase after which a leg's foothold is kept (no late jumps before touchdown).
+    touchdown_depth : float
+        How far below the perceived surface the swing ends, m: a foot lagging its descent
+        still lands on time instead of hovering into its stance.
     apex : bool
         Raise each swing's apex over the map heights on its path.
     clearance, taper, max_apex, hip_clearance : float
         Height of the foot sphere above the path's highest cell, the distance from the
         lift-off and touchdown points over which it tapers to 0, the largest apex above
-        the lift-off point, and the least distance of the apex below the base (the leg's
-        reach), m.
+        the lift-off point, and the least distance of the apex below the leg's hip (its reach:
+        the Go2's folded leg reaches 0.09 m), m.
     plane : bool
         Body height and attitude from the plane of the map around the base (``plane_x`` x
         ``plane_y``, heading frame, m) instead of the feet's plane.
@@ -84,11 +87,12 @@ class PerceptionConfig:
     max_roughness: float = 0.02
     hold_weight: float = 1.0
     freeze_phase: float = 0.6
+    touchdown_depth: float = 0.02
     apex: bool = True
     clearance: float = 0.04
     taper: float = 0.06
     max_apex: float = 0.22
-    hip_clearance: float = 0.14
+    hip_clearance: float = 0.12
     plane: bool = True
     plane_x: tuple[float, float] = (-0.35, 0.45)
     plane_y: tuple[float, float] = (-0.15, 0.15)
@@ -102,7 +106,7 @@ class PerceptionConfig:
             if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
                 raise ConfigError(f"perception.{key}: expected a positive number, found "
                                   f"{value!r}", key=f"perception.{key}")
-        for key in ("noise", "map_drift", "hold_weight", "clearance"):
+        for key in ("noise", "map_drift", "hold_weight", "clearance", "touchdown_depth"):
             value = getattr(self, key)
             if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0):
                 raise ConfigError(f"perception.{key}: expected a number >= 0, found {value!r}",

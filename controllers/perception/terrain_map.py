@@ -122,16 +122,17 @@ class TerrainMap:
                                          float(pf[i, 1]), px, py, c.search_radius,
                                          c.edge_margin, c.max_roughness, c.hold_weight)
             if z == z:
-                pf[i] = (x, y, z + foot_radius)
-                self._chosen[i] = (x, y, z + foot_radius)
+                z += foot_radius - c.touchdown_depth
+                pf[i] = (x, y, z)
+                self._chosen[i] = (x, y, z)
 
     def apex(self, p0: np.ndarray, pf: np.ndarray, swing: list[bool], phase: list[float],
-             h_nom: float, lift: float, foot_radius: float, base_z: float,
+             h_nom: float, lift: float, foot_radius: float, hip_z: list[float],
              out: np.ndarray) -> None:
         """Raise the swing legs' apex heights ``out`` (this swing's so far) over the map, in
         place: only upwards and only in the first half of a swing (the descent keeps its
         apex), capped at ``max_apex`` above the lift-off point and ``hip_clearance`` below
-        the base."""
+        the leg's hip (at height ``hip_z``, world)."""
         from controllers.perception.stepping import apex_heights
 
         c, m = self.config, self.map
@@ -139,7 +140,7 @@ class TerrainMap:
                             foot_radius, c.clearance, c.taper, c.max_apex, 16, self._apex)
         for i in range(4):
             if swing[i] and phase[i] < 0.5:
-                cap = max(base_z - c.hip_clearance - float(p0[i, 2]), h_nom)
+                cap = max(hip_z[i] - c.hip_clearance - float(p0[i, 2]), h_nom)
                 out[i] = max(out[i], min(float(need[i]), cap))
 
     def plane(self, bx: float, by: float, yaw: float) -> tuple[float, float, float] | None:

@@ -33,7 +33,7 @@ import numpy as np
 from controllers.sim.terrain import TERRAINS, Terrain, make_terrain
 from invopt.errors import ConfigError, UnknownNameError
 
-__all__ = ["PRESETS", "parse_terrain", "terrain_names"]
+__all__ = ["PRESETS", "parse_terrain", "split_specs", "terrain_names"]
 
 _STAIRS = {"run": 0.30, "steps": 5, "landing": 1.0, "descend": True, "start_x": 0.5}
 #: Preset name -> (terrain name, config keys).
@@ -54,6 +54,19 @@ _JITTER = {"stairs": ("start_x", "run"), "gaps": ("start_x", "platform"),
 def terrain_names() -> list[str]:
     """Every name a spec may start with: the terrains, then the presets."""
     return [*TERRAINS, *(p for p in PRESETS if p not in TERRAINS)]
+
+
+def split_specs(text: str) -> list[str]:
+    """A comma-separated list of specs: ``"flat,stairs:rise=0.1, steps=4,gaps10"`` ->
+    ``["flat", "stairs:rise=0.1, steps=4", "gaps10"]`` (an item with ``=`` and no ``:``
+    continues the spec before it)."""
+    out: list[str] = []
+    for item in str(text).split(","):
+        if out and "=" in item and ":" not in item:
+            out[-1] += "," + item
+        else:
+            out.append(item.strip())
+    return out
 
 
 def _params(spec: str, text: str) -> dict[str, Any]:

@@ -39,7 +39,7 @@ def _leg_inputs(rng, stance):
     lift = [0.0, 0.3][int(rng.integers(2))]
     inertia = (rng.normal(size=(4, 3, 3)) if rng.integers(2) else np.zeros((0, 3, 3)))
     return (R, p, v, J, f, np.array(stance), phase, p0, pf, 0.13, h, lift, GAINS, g, leg_v,
-            tau_max, inertia)
+            tau_max, inertia, np.zeros((4, 3)))
 
 
 def _acceleration(p0, pf, phase, T, h, lift, eps=1e-6):
@@ -51,7 +51,7 @@ def _acceleration(p0, pf, phase, T, h, lift, eps=1e-6):
 
 
 def _leg_torques_numpy(R, p, v, J, f, stance, phase, p0, pf, T, h, lift, gains, g, leg_v,
-                       tau_max, inertia):
+                       tau_max, inertia, f_out):
     kp, kd, kd_st = gains
     p_d, v_d = swing_trajectory(p0, pf, phase, T, h, lift)
     body = lambda x: x @ R  # noqa: E731  (rows R^T x)
@@ -61,6 +61,7 @@ def _leg_torques_numpy(R, p, v, J, f, stance, phase, p0, pf, T, h, lift, gains, 
     swing = w @ R.T
     stand = (-kd_st * body(v)) @ R.T - f
     force = np.where(stance[:, None], stand, swing)
+    f_out[:] = force
     tau = np.einsum("irj,ir->ij", J, force).reshape(-1) + g[leg_v]
     return np.clip(tau, -tau_max, tau_max), np.where(stance[:, None], f, 0.0)
 
@@ -72,7 +73,9 @@ def test_leg_kernel_equals_the_array_formulas(pattern):
     for _ in range(5):
         args = _leg_inputs(rng, stance)
         tau, grf = leg_torques(*args)
+        force = args[-1].copy()
         tau_ref, grf_ref = _leg_torques_numpy(*args)
+        np.testing.assert_allclose(force, args[-1], rtol=1e-6, atol=1e-4)  # the feet's forces
         # the feedforward's acceleration by finite differences: 1e-6 relative
         tol = 1e-6 if len(args[-1]) else 1e-12
         np.testing.assert_allclose(tau, tau_ref, rtol=tol, atol=tol * 100)
