@@ -33,7 +33,10 @@ the inertia's change with the pose, a few newtons); a foot on the ground does no
   ``search_depth`` is reached), and then stands;
 * **stumble**: a swing foot in the first ``stumble_phase`` of its swing that lags its
   trajectory horizontally by more than ``stumble_error`` has hit an obstacle (a riser):
-  its apex is raised by ``stumble_lift`` for the rest of the swing.
+  it backs off ``stumble_back`` from where it hit and rises ``stumble_lift`` above it
+  before it moves on (its x, y wait ``stumble_delay`` of the swing; its apex is raised),
+  and it cannot touch down early until it is past where it hit (a foot pressed against
+  a riser is held up by friction, not by a tread).
 
 Each event can trigger an MPC solve (``resolve``) so that the forces follow the new
 contacts at once. The signals are the controller's own: the feet's positions and
@@ -77,8 +80,9 @@ class ContactDetectionConfig:
         Ticks a touch must hold.
     stumble : bool
         Raise the swing of a foot that hits an obstacle.
-    stumble_phase, stumble_error, stumble_lift : float
-        Part of the swing watched, horizontal lag that is a hit (m), apex raise (m).
+    stumble_phase, stumble_error, stumble_lift, stumble_back, stumble_delay : float
+        Part of the swing watched, horizontal lag that is a hit (m), rise above the hit
+        (m), back-off (m), and the share of the swing x, y wait.
     resolve : bool
         Solve the MPC on the tick of a touchdown event.
     """
@@ -95,16 +99,18 @@ class ContactDetectionConfig:
     stumble_phase: float = 0.6
     stumble_error: float = 0.03
     stumble_lift: float = 0.06
+    stumble_back: float = 0.02
+    stumble_delay: float = 0.25
     resolve: bool = True
 
     def validate(self) -> ContactDetectionConfig:
         """Return ``self``, or raise :class:`ConfigError` naming the key."""
-        for key in ("early_phase", "stumble_phase"):
+        for key in ("early_phase", "stumble_phase", "stumble_delay"):
             if not 0.0 <= getattr(self, key) <= 1.0:
                 raise ConfigError(f"contact_detection.{key}: expected a swing phase in [0, 1], "
                                   f"found {getattr(self, key)!r}", key=f"contact_detection.{key}")
         for key in ("touch_force", "slip_speed", "search_speed", "search_depth",
-                    "stumble_error", "stumble_lift"):
+                    "stumble_error", "stumble_lift", "stumble_back"):
             value = getattr(self, key)
             if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
                 raise ConfigError(f"contact_detection.{key}: expected a positive number, found "
@@ -151,6 +157,8 @@ class ContactDetector:
         self._stumbled = [False] * 4
         self._was_stance = [True] * 4
         self._v_prev: np.ndarray | None = None
+        self._lifts = np.zeros(4)
+        self._hit = [(0.0, 0.0)] * 4  # where a stumbling foot hit
         self.search_z = [0.0] * 4  # current target height of a searching foot
         self._search_end = [0.0] * 4
         self.search_xy = [(0.0, 0.0)] * 4
@@ -168,14 +176,17 @@ class ContactDetector:
 
     def update(self, scheduled: list[bool], phase: list[float], feet: np.ndarray,
                vel: np.ndarray, p0: np.ndarray, pf: np.ndarray, h: np.ndarray,
-               R: np.ndarray, force: np.ndarray) -> tuple[list[bool], bool]:
+               lifts: np.ndarray, R: np.ndarray, force: np.ndarray
+               ) -> tuple[list[bool], bool]:
         """The contacts to follow this tick and whether a touchdown event occurred.
 
         ``scheduled``: the schedule's stance flags; ``phase``: swing phases; ``feet``,
         ``vel``: foot positions and velocities (4, 3), world; ``p0``, ``pf``: lift-off and
-        touchdown points; ``h``: apex heights (raised in place by a stumble); ``R``: base
-        rotation; ``force``: the legs' forces at the feet of the last tick.
+        touchdown points; ``h``, ``lifts``: the swings' apex heights and lift fractions;
+        ``R``: base rotation; ``force``: the legs' forces at the feet of the last tick. A
+        stumble changes ``p0``, ``h`` and ``lifts`` of its leg in place.
         """
+        self._lifts = lifts
         c = self.config
         self.force = self.estimate(R, vel, force)
         out, event = [], False
@@ -231,23 +242,44 @@ class ContactDetector:
             self.touch[i] = False
         if mode != SCHEDULED:
             return mode, False
-        if c.stumble and not self._stumbled[i] and phi < c.stumble_phase:
+        lag = self._lag(i, phi, feet, p0, pf)
+        if c.stumble and not self._stumbled[i] and phi < c.stumble_phase and (
+                lag > c.stumble_error):
             self._stumble(i, phi, feet, p0, pf, h)
-        if phi >= c.early_phase and self.touch[i]:
+        blocked = self._stumbled[i] and self._past_hit(i, feet, p0, pf) < 0.01
+        if phi >= c.early_phase and self.touch[i] and not blocked:
             self.landed[i] = True
             return EARLY, True
         return mode, False
 
-    def _stumble(self, i: int, phi: float, feet: np.ndarray, p0: np.ndarray, pf: np.ndarray,
-                 h: np.ndarray) -> None:
-        """Raise leg ``i``'s apex when its foot lags the swing horizontally (a hit)."""
+    def _lag(self, i: int, phi: float, feet: np.ndarray, p0: np.ndarray,
+             pf: np.ndarray) -> float:
+        """How far leg ``i``'s foot lags its swing along the swing's direction, m."""
         dx, dy = pf[i, 0] - p0[i, 0], pf[i, 1] - p0[i, 1]
         length = math.hypot(dx, dy)
         if length < 1e-6:
-            return
-        x = min(max((phi - self.lift) / (1.0 - self.lift), 0.0), 1.0)
+            return 0.0
+        li = float(self._lifts[i])
+        x = min(max((phi - li) / (1.0 - li), 0.0), 1.0)
         s = x * x * (3.0 - 2.0 * x)  # the trajectory's progress along x, y
-        lag = s * length - ((feet[i, 0] - p0[i, 0]) * dx + (feet[i, 1] - p0[i, 1]) * dy) / length
-        if lag > self.config.stumble_error:
-            h[i] += self.config.stumble_lift
-            self._stumbled[i] = True
+        return s * length - ((feet[i, 0] - p0[i, 0]) * dx + (feet[i, 1] - p0[i, 1]) * dy) / length
+
+    def _past_hit(self, i: int, feet: np.ndarray, p0: np.ndarray, pf: np.ndarray) -> float:
+        """How far leg ``i``'s foot is past where it hit, along the swing, m."""
+        dx, dy = pf[i, 0] - p0[i, 0], pf[i, 1] - p0[i, 1]
+        length = max(math.hypot(dx, dy), 1e-9)
+        hx, hy = self._hit[i]
+        return ((feet[i, 0] - hx) * dx + (feet[i, 1] - hy) * dy) / length
+
+    def _stumble(self, i: int, phi: float, feet: np.ndarray, p0: np.ndarray, pf: np.ndarray,
+                 h: np.ndarray) -> None:
+        """Leg ``i`` hit an obstacle: back off, rise above the hit, then move on."""
+        c = self.config
+        dx, dy = pf[i, 0] - p0[i, 0], pf[i, 1] - p0[i, 1]
+        length = math.hypot(dx, dy)
+        self._hit[i] = (float(feet[i, 0]), float(feet[i, 1]))
+        p0[i, 0] = feet[i, 0] - c.stumble_back * dx / length
+        p0[i, 1] = feet[i, 1] - c.stumble_back * dy / length
+        h[i] = max(h[i], float(feet[i, 2] - p0[i, 2]) + c.stumble_lift)
+        self._lifts[i] = min(phi + c.stumble_delay, 0.8)
+        self._stumbled[i] = True

@@ -15,7 +15,7 @@ For leg :math:`i` with base rotation :math:`R`, foot position :math:`p_i` and ve
 
 with :math:`(p_{d,i}, \\dot p_{d,i})` the smoothstep swing of :mod:`controllers.swing`
 (:func:`~controllers.swing.swing_trajectory` is the array form; the test suite holds
-the two to each other), each leg with its own apex height and the shared lift fraction.
+the two to each other), each leg with its own apex height and lift fraction.
 The gains :math:`K` are diagonal in the body frame; :math:`\\Lambda_i` (body frame) is the
 swing feedforward's inertia (:attr:`controllers.swing.SwingConfig.feedforward`; zero: none,
 and the term is skipped).
@@ -71,8 +71,8 @@ def leg_torques(R, p, v, J, f_mpc, stance, phase, p0, pf, T, h, lift, gains, g, 
         Swing duration (s, positive; not checked here).
     h : ndarray (4,)
         Apex heights above the lift-off points, m.
-    lift : float
-        Fraction of the swing before the foot moves in x, y (in [0, 1); 0: from the start).
+    lift : ndarray (4,)
+        Fractions of the swings before the feet move in x, y (in [0, 1); 0: from the start).
     gains : ndarray (3, 3)
         Rows :math:`K_p`, :math:`K_d`, :math:`K_{d,st}` (body x, y, z).
     g : ndarray (nv,)
@@ -105,11 +105,11 @@ def leg_torques(R, p, v, J, f_mpc, stance, phase, p0, pf, T, h, lift, gains, g, 
                 w[a] = -b * gains[2, a]
                 grf[i, a] = f_mpc[i, a]
         else:
-            phi = phase[i]
-            x = _clip01((phi - lift) / (1.0 - lift))  # x, y: after the lift fraction
+            phi, li = phase[i], lift[i]
+            x = _clip01((phi - li) / (1.0 - li))  # x, y: after the lift fraction
             s, ds = x * x * (3.0 - 2.0 * x), 6.0 * x * (1.0 - x)
             dx, dy, dz = pf[i, 0] - p0[i, 0], pf[i, 1] - p0[i, 1], pf[i, 2] - p0[i, 2]
-            rate = ds / ((1.0 - lift) * T)
+            rate = ds / ((1.0 - li) * T)
             hi = h[i]
             if phi < 0.5:  # z rises by h from p0_z, then falls from p0_z + h to pf_z
                 x = _clip01(2.0 * phi)
@@ -126,8 +126,8 @@ def leg_torques(R, p, v, J, f_mpc, stance, phase, p0, pf, T, h, lift, gains, g, 
                 w[a] = ((ex * R[0, a] + ey * R[1, a] + ez * R[2, a]) * gains[0, a]
                         + (ux * R[0, a] + uy * R[1, a] + uz * R[2, a]) * gains[1, a])
             if inertia.shape[0]:  # feedforward: Lambda R^T a_d (smoothstep s'' = 6 - 12 u)
-                u = _clip01((phi - lift) / (1.0 - lift))
-                axy = (6.0 - 12.0 * u) / ((1.0 - lift) * T) ** 2 if 0.0 < u < 1.0 else 0.0
+                u = _clip01((phi - li) / (1.0 - li))
+                axy = (6.0 - 12.0 * u) / ((1.0 - li) * T) ** 2 if 0.0 < u < 1.0 else 0.0
                 az = (6.0 - 12.0 * x) * 4.0 * span / (T * T) if 0.0 < x < 1.0 else 0.0
                 for a in range(3):
                     acc[a] = axy * dx * R[0, a] + axy * dy * R[1, a] + az * R[2, a]

@@ -191,6 +191,7 @@ class LocomotionController:
 
         self._swing_h = np.full(4, float(c.swing.height))  # per-leg apex heights
         self._lift = check_lift(c.swing.lift)
+        self._lifts = np.full(4, self._lift)  # per-leg lift fractions (a stumble delays one)
         from controllers.leg_kernel import leg_torques  # compiled (Numba): imported here
 
         self._leg_kernel = leg_torques
@@ -249,7 +250,7 @@ class LocomotionController:
         g = self._pin.computeGeneralizedGravity(self.robot.pin_model, self._pin_data, kin.q_pin)
         self._leg_kernel(kin.base_rot, kin.foot_pos_w, kin.foot_vel_w, kin.J_leg_w,
                          np.zeros((4, 3)), np.zeros(4, bool), np.zeros(4), self.p0, self.pf,
-                         1.0, self._swing_h, self._lift, self._gains, g, self._leg_v,
+                         1.0, self._swing_h, self._lifts, self._gains, g, self._leg_v,
                          self.tau_max, self._swing_inertia, self.leg_force)
 
     # -- protocol --------------------------------------------------------------------
@@ -274,6 +275,7 @@ class LocomotionController:
         if self.contacts is not None:
             self.contacts.reset()
         self._swing_h[:] = self.config.swing.height
+        self._lifts[:] = self._lift
         self._z_ground = float(self.ground.height(*self.pos_des))
         self.prev_contact = np.ones(4, bool)
         self._prev_stance = [True] * 4
@@ -313,7 +315,8 @@ class LocomotionController:
         if self.contacts is not None:  # follow the detected contacts (controllers.contact)
             stance, event = self.contacts.update(stance, list(swing_phase), kin.foot_pos_w,
                                                  kin.foot_vel_w, self.p0, self.pf,
-                                                 self._swing_h, R, self.leg_force)
+                                                 self._swing_h, self._lifts, R,
+                                                 self.leg_force)
             contact = np.array(stance)
             new_solve = new_solve or (event and self.contacts.config.resolve)
         lifted = stance != self._prev_stance and any(
@@ -323,6 +326,7 @@ class LocomotionController:
             self.p0[started] = kin.foot_pos_w[started]
             if self.contacts is not None or self.terrain_map is not None:
                 self._swing_h[started] = self.config.swing.height  # a new swing's apex
+                self._lifts[started] = self._lift
         self._refresh_footholds = new_solve or lifted
         self.prev_contact, self._prev_stance = contact, stance
         self._stance_ticks = [n + 1 if c else 0 for n, c in zip(self._stance_ticks, stance,
@@ -512,7 +516,7 @@ class LocomotionController:
         g = self._pin.computeGeneralizedGravity(self.robot.pin_model, self._pin_data, kin.q_pin)
         return self._leg_kernel(R, kin.foot_pos_w, kin.foot_vel_w, kin.J_leg_w,
                                 self.mpc.plan.forces[0], contact, np.asarray(swing_phase, float),
-                                self.p0, self.pf, T, self._swing_h, self._lift, self._gains,
+                                self.p0, self.pf, T, self._swing_h, self._lifts, self._gains,
                                 g, self._leg_v, self.tau_max, self._swing_inertia,
                                 self.leg_force)
 

@@ -84,7 +84,7 @@ def smoothstep(phi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def swing_trajectory(
     p0: np.ndarray, pf: np.ndarray, phase: np.ndarray, duration: float | np.ndarray,
-    height: float | np.ndarray, lift: float = 0.0,
+    height: float | np.ndarray, lift: float | np.ndarray = 0.0,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Desired foot position and velocity along the swing.
 
@@ -98,7 +98,7 @@ def swing_trajectory(
         Swing duration :math:`T`, s, positive.
     height : float or ndarray (...)
         Apex height :math:`h`, m.
-    lift : float
+    lift : float or ndarray (...)
         Lift fraction :math:`\\lambda` in [0, 1).
 
     Returns
@@ -118,7 +118,9 @@ def swing_trajectory(
             "stance duration (a stance of 10 segments has no swing)",
             key="swing.duration",
         )
-    check_lift(lift)
+    lift = np.asarray(lift, float)
+    if not ((lift >= 0.0) & (lift < 1.0)).all():
+        check_lift(float(lift.ravel()[np.argmax((lift < 0) | (lift >= 1))]))
     shape = np.broadcast_shapes(np.shape(p0), np.shape(pf), (*np.shape(phase), 3),
                                 (*duration.shape, 3))
     p0 = np.broadcast_to(np.asarray(p0, float), shape)
@@ -126,6 +128,7 @@ def swing_trajectory(
     phase = np.broadcast_to(np.asarray(phase, float), shape[:-1])
     T = np.broadcast_to(duration, shape[:-1])
     height = np.broadcast_to(np.asarray(height, float), shape[:-1])
+    lift = np.broadcast_to(lift, shape[:-1])
     s, ds = smoothstep((phase - lift) / (1.0 - lift))
     first = phase < 0.5  # z: rises by h from p0_z, then falls from p0_z + h to pf_z
     sz, dsz = smoothstep(np.where(first, 2.0 * phase, 2.0 * phase - 1.0))

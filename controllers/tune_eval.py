@@ -37,8 +37,9 @@ class TuneJob:
 def run_job(job: TuneJob) -> dict[str, Any]:
     """The run's ``survived``, ``crossed``, ``progress`` (share of the way across the
     feature, 1 when crossed), ``tracking`` (mean velocity error, m/s), ``cot`` (cost of
-    transport), ``torque`` (peak torque over the limit) and ``error`` (a toolkit error's
-    message: the config could not run)."""
+    transport), ``torque`` (peak torque over the limit), ``error`` (a toolkit error's
+    message: the config could not run), ``fall_time`` (s), ``tick_s`` (mean controller
+    time per tick, s) and ``rtf`` (real-time factor)."""
     from controllers.evaluation import trial_metrics
     from controllers.evaluation_terrain import CROSS_MARGIN, feature_status, trial_duration
     from controllers.registry import get_entry
@@ -60,7 +61,8 @@ def run_job(job: TuneJob) -> dict[str, Any]:
     except InvoptError as exc:
         return {**out, "survived": False, "crossed": False, "progress": 0.0,
                 "tracking": math.nan, "cot": math.nan, "torque": math.nan,
-                "error": f"{type(exc).__name__}: {exc}"}
+                "error": f"{type(exc).__name__}: {exc}", "fall_time": None,
+                "tick_s": math.nan, "rtf": math.nan}
     log = result.log
     feet = log.field("foot_pos")
     status, _ = feature_status(terrain, feet, True, result.fell)
@@ -73,9 +75,13 @@ def run_job(job: TuneJob) -> dict[str, Any]:
         progress = float(np.clip((feet[-1, :, 0].min() - rear0) / need, 0.0, 1.0))
     crossed = status == "crossed" or (span is None and not result.fell)
     metrics = trial_metrics(log, bot, config, terrain, SETTLE)
+    fall = log.meta.fall
     return {**out, "survived": not result.fell, "crossed": bool(crossed),
             "progress": 1.0 if crossed else progress, "tracking": metrics[0],
-            **_energy(log, bot, SETTLE), "error": None}
+            **_energy(log, bot, SETTLE), "error": None,
+            "fall_time": None if fall is None else float(fall["t"]),
+            "tick_s": float(np.mean(log.frame["sim.compute_time"])),
+            "rtf": result.real_time_factor}
 
 
 def _energy(log: Any, robot: Any, settle: float) -> dict[str, float]:

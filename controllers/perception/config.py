@@ -83,7 +83,7 @@ class PerceptionConfig:
     log_resolution: float = 0.1
     footholds: bool = True
     search_radius: float = 0.10
-    edge_margin: float = 0.04
+    edge_margin: float = 0.06
     max_roughness: float = 0.02
     hold_weight: float = 1.0
     freeze_phase: float = 0.6

@@ -17,9 +17,9 @@ cell the Raibert point stays, at the map height there.
 **Swing apex.** The swing of :mod:`controllers.swing` (apex :math:`h` above the lift-off
 point, lift fraction :math:`\\lambda`) must pass every obstacle on its path: with the
 path sampled at fractions :math:`d_k` of its length (map height :math:`H_k`, the highest
-cell within the foot radius of the sample) and :math:`\\phi_k` the phase at which the
-swing's x, y progress :math:`s(u)` reaches :math:`d_k`, the smallest apex height that
-keeps the foot :math:`c_k` above :math:`H_k + \\rho` is, per sample (``clearance``
+cell any part of which lies within the foot radius of the sample) and :math:`\\phi_k` the
+phase at which the swing's x, y progress :math:`s(u)` reaches :math:`d_k`, the smallest
+apex height that keeps the foot :math:`c_k` above :math:`H_k + \\rho` is, per sample (``clearance``
 :math:`c`, tapered to 0 within ``taper`` of the lift-off and touchdown points, where the
 foot rests on the ground it leaves or reaches: :math:`c_k = c \\min(1, \\ell_0 / \\tau,
 \\ell_f / \\tau)` with :math:`\\ell_0, \\ell_f` the distances along the path),
@@ -130,23 +130,28 @@ def _inverse_smoothstep(d):
 def apex_heights(h, ki, kj, res, p0, pf, swing, h_nom, lift, foot_radius, clearance, taper,
                  max_apex, samples, out):
     """Apex heights (4,) of the swing legs into ``out`` (module docstring); stance legs and
-    legs with no known cell on their path keep ``h_nom``."""
-    m = math.ceil(foot_radius / res)
+    legs with no known cell on their path keep ``h_nom``. The path is sampled at least
+    ``samples`` times and every half cell."""
+    m = math.ceil(foot_radius / res + 0.5)
     for leg in range(4):
         out[leg] = h_nom
         if not swing[leg]:
             continue
         z0, zf = p0[leg, 2], pf[leg, 2]
         best = h_nom
-        for k in range(1, samples):
-            d = k / samples
+        n = max(samples, math.ceil(math.hypot(pf[leg, 0] - p0[leg, 0],
+                                              pf[leg, 1] - p0[leg, 1]) / (0.5 * res)))
+        for k in range(1, n):
+            d = k / n
             x = p0[leg, 0] + d * (pf[leg, 0] - p0[leg, 0])
             y = p0[leg, 1] + d * (pf[leg, 1] - p0[leg, 1])
             i0, j0 = math.floor(x / res), math.floor(y / res)
             top = -np.inf
             for di in range(-m, m + 1):  # the cells under the foot sphere's footprint
                 for dj in range(-m, m + 1):
-                    cx, cy = (i0 + di + 0.5) * res - x, (j0 + dj + 0.5) * res - y
+                    # the cell counts when any of it lies under the sphere's footprint
+                    cx = max(abs((i0 + di + 0.5) * res - x) - 0.5 * res, 0.0)
+                    cy = max(abs((j0 + dj + 0.5) * res - y) - 0.5 * res, 0.0)
                     if cx * cx + cy * cy > foot_radius * foot_radius:
                         continue
                     z = _cell(h, ki, kj, i0 + di, j0 + dj)

@@ -36,7 +36,7 @@ def _leg_inputs(rng, stance):
     leg_v = rng.permutation(np.arange(6, 18))
     tau_max = np.full(12, 30.0)  # some torques clip
     h = rng.uniform(0.04, 0.2, 4)  # per-leg apex heights
-    lift = [0.0, 0.3][int(rng.integers(2))]
+    lift = rng.choice([0.0, 0.3], 4)  # per-leg lift fractions
     inertia = (rng.normal(size=(4, 3, 3)) if rng.integers(2) else np.zeros((0, 3, 3)))
     return (R, p, v, J, f, np.array(stance), phase, p0, pf, 0.13, h, lift, GAINS, g, leg_v,
             tau_max, inertia, np.zeros((4, 3)))

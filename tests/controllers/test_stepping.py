@@ -1,0 +1,108 @@
+"""Terrain-aware stepping on hand-made elevation maps: footholds away from an edge, the apex
+that clears a step on the real swing trajectory, the least-squares ground plane, and a
+perception walk over the 12 cm stairs."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from controllers.perception.elevation import ElevationMap
+from controllers.perception.stepping import apex_heights, ground_plane, select_foothold
+from controllers.swing import swing_trajectory
+
+RES, RADIUS = 0.02, 0.022
+
+
+def _map(height, x=(-1.0, 1.5), y=(-0.6, 0.6)):
+    """An elevation map with every cell of the box set to ``height(x, y)`` (cell centres)."""
+    m = ElevationMap(RES, 3.2, noise=0.001, drift=0.0)
+    xs = (np.arange(round(x[0] / RES), round(x[1] / RES)) + 0.5) * RES
+    ys = (np.arange(round(y[0] / RES), round(y[1] / RES)) + 0.5) * RES
+    X, Y = np.meshgrid(xs, ys, indexing="ij")
+    pts = np.stack([X.ravel(), Y.ravel(), height(X.ravel(), Y.ravel())], axis=1)
+    m.fuse(pts, np.eye(3), np.zeros(3))
+    return m
+
+
+def _step(edge=0.5, rise=0.12):
+    return lambda x, y: np.where(x > edge, rise, 0.0)
+
+
+def test_a_foothold_at_an_edge_moves_to_level_ground_beyond_the_margin():
+    m = _map(_step())
+    args = (m.h, m.ki, m.kj, m.res)
+    for raibert in (0.49, 0.51, 0.53):  # on, just before and just past the edge
+        x, y, z, safe = select_foothold(*args, raibert, 0.1, np.nan, np.nan, 0.10, 0.06,
+                                        0.02, 1.0)
+        assert safe and abs(x - 0.5) >= 0.06 - 1e-9 and abs(x - raibert) <= 0.10 + 1e-9
+        assert z == (0.12 if x > 0.5 else 0.0)
+    x, y, _, safe = select_foothold(*args, 0.3, 0.1, np.nan, np.nan, 0.10, 0.06, 0.02, 1.0)
+    assert safe and abs(x - 0.3) < RES and abs(y - 0.1) < RES  # level: the nearest cell
+    empty = ElevationMap(RES, 3.2, 0.001, 0.0)
+    x, y, z, safe = select_foothold(empty.h, empty.ki, empty.kj, RES, 0.3, 0.1, np.nan, np.nan,
+                                    0.10, 0.06, 0.02, 1.0)
+    assert (x, y, safe) == (0.3, 0.1, False) and math.isnan(z)
+
+
+def test_the_previous_foothold_wins_a_near_tie():
+    m = _map(lambda x, y: np.zeros_like(x))
+    args = (m.h, m.ki, m.kj, m.res, 0.30, 0.0)
+    free = select_foothold(*args, np.nan, np.nan, 0.10, 0.04, 0.02, 1.0)
+    held = select_foothold(*args, 0.35, 0.0, 0.10, 0.04, 0.02, 1.0)
+    assert abs(free[0] - 0.30) < RES and 0.30 < held[0] < 0.35
+
+
+@pytest.mark.parametrize(("x0", "lift"), [(0.40, 0.0), (0.42, 0.2), (0.30, 0.0)])
+def test_the_apex_clears_the_step_on_the_swing_trajectory(x0, lift):
+    """The desired foot path with the computed apex stays clearance above the step edge
+    (sampled finely, except where the clearance tapers at the touchdown)."""
+    rise, clearance, taper = 0.12, 0.04, 0.06
+    m = _map(_step(0.5, rise))
+    p0 = np.tile([x0, 0.0, RADIUS], (4, 1))
+    pf = np.tile([0.65, 0.0, rise + RADIUS], (4, 1))
+    out = np.empty(4)
+    apex_heights(m.h, m.ki, m.kj, m.res, p0, pf, np.ones(4, bool), 0.08, lift, RADIUS,
+                 clearance, taper, 0.5, 64, out)
+    assert (out > 0.08).all()
+    phase = np.linspace(0.0, 1.0, 2001)
+    p, _ = swing_trajectory(p0[0], pf[0], phase, 0.2, out[0], lift)
+    over = (p[:, 0] > 0.5 - RADIUS) & (p[:, 0] < pf[0, 0] - taper)  # over the step, off taper
+    assert over.any()
+    # within 3 mm: the path is checked at 64 samples, the map in 2 cm cells
+    assert (p[over, 2] >= rise + RADIUS + clearance - 3e-3).all()
+    flat = _map(lambda x, y: np.zeros_like(x))
+    apex_heights(flat.h, flat.ki, flat.kj, flat.res, p0, np.tile([0.6, 0.0, RADIUS], (4, 1)),
+                 np.ones(4, bool), 0.08, lift, RADIUS, clearance, taper, 0.5, 64, out)
+    np.testing.assert_allclose(out, 0.08)  # nothing to clear: the nominal apex
+
+
+def test_the_ground_plane_of_a_planar_map_is_that_plane():
+    m = _map(lambda x, y: 0.1 + 0.2 * x - 0.1 * y)
+    a, b, c, n = ground_plane(m.h, m.ki, m.kj, m.res, 0.2, 0.05, 0.3, -0.35, 0.45, -0.15, 0.15)
+    assert n > 100
+    np.testing.assert_allclose([a, b, c], [0.1, 0.2, -0.1], atol=1e-9)
+    empty = ElevationMap(RES, 3.2, 0.001, 0.0)
+    assert math.isnan(ground_plane(empty.h, empty.ki, empty.kj, RES, 0, 0, 0, -0.3, 0.3, -0.1,
+                                   0.1)[0])
+
+
+@pytest.mark.slow
+def test_perception_walks_up_and_down_the_12_cm_stairs(go2):
+    from controllers.registry import get_entry, make_controller
+    from controllers.sim import SimConfig, Simulator
+    from controllers.sim.terrain_spec import parse_terrain
+    from invopt.config import load_toml
+
+    entry = get_entry("mpc")
+    cfg = load_toml("bench/configs/perception.toml", entry.config_class,
+                    base=entry.default_config(go2))
+    cfg = dataclasses.replace(entry.apply_command(cfg, vx=0.5), max_solve_time=1e3)
+    terrain = parse_terrain("stairs12", seed=0)
+    result = Simulator(go2, SimConfig(duration=12.0, initial="stand"), terrain).run(
+        make_controller("mpc", go2, cfg))
+    assert not result.fell
+    assert result.log.field("foot_pos")[-1, :, 0].min() > terrain.feature()[1]
