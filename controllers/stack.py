@@ -39,7 +39,7 @@ import numpy as np
 
 from controllers.base import JointCommand, LogRow, RobotState
 from controllers.commands import CommandConfig, CommandFilter
-from controllers.contact import EARLY, SEARCH, ContactDetectionConfig
+from controllers.contact import SEARCH, ContactDetectionConfig
 from controllers.convex_mpc import (
     LEGS,
     MINI_CHEETAH_MASS,
@@ -52,6 +52,7 @@ from controllers.gait import GaitConfig, make_gait
 from controllers.ground import GroundConfig, GroundPlane
 from controllers.leg_utility import LegUtilityConfig, UtilityScheduler
 from controllers.perception.config import PerceptionConfig
+from controllers.stack_terrain import TerrainAware
 from controllers.swing import SwingConfig, leg_inertias
 from invopt.srb import GRAVITY, inv3, rpy_from_quat
 
@@ -153,8 +154,11 @@ def mpc_config(config: LocomotionConfig) -> MPCConfig:
     return MPCConfig(**{f.name: getattr(config, f.name) for f in dataclasses.fields(MPCConfig)})
 
 
-class LocomotionController:
+class LocomotionController(TerrainAware):
     """MIT-style convex-MPC locomotion (the ``mpc`` and ``leg-utility`` controllers).
+
+    Perception and contact detection (off by default) are the methods of
+    :class:`controllers.stack_terrain.TerrainAware`.
 
     Parameters
     ----------
@@ -211,18 +215,7 @@ class LocomotionController:
         self._ref_template[:, 5] = self.z_com_ref
         self._no_liftoff = np.zeros(4, bool)
         self._no_liftoff.flags.writeable = False
-        self.contacts = None
-        if c.contact_detection.enabled:
-            from controllers.contact import ContactDetector
-
-            self.contacts = ContactDetector(c.contact_detection, self.dt, leg_inertias(robot),
-                                            self._lift)
-        self.terrain_map = None
-        if c.perception.enabled:
-            from controllers.perception.terrain_map import TerrainMap
-
-            self.terrain_map = TerrainMap(c.perception, self.control_hz,
-                                          float(robot.nominal_height))
+        self._init_terrain()
         self._init_log()
         self.reset(rest)
         self._warm_up(rest)
@@ -254,12 +247,6 @@ class LocomotionController:
                          self.tau_max, self._swing_inertia, self.leg_force)
 
     # -- protocol --------------------------------------------------------------------
-    def attach_world(self, model: Any, data: Any, base_body: int, seed: int = 0) -> None:
-        """The simulated world to scan (:class:`controllers.sim.Simulator` calls this before
-        a run; nothing to do without perception)."""
-        if self.terrain_map is not None:
-            self.terrain_map.attach(model, data, base_body, seed)
-
     def reset(self, state: RobotState) -> None:
         """Clear all internal state; the gait clock starts at ``state``."""
         self.tick = 0
@@ -270,12 +257,7 @@ class LocomotionController:
         self.pos_des = tuple(self.robot.com(state)[0][:2].tolist())
         self.p0 = self.robot.foot_positions(state).copy()
         self.ground.reset(self.p0)
-        if self.terrain_map is not None:
-            self.terrain_map.reset()
-        if self.contacts is not None:
-            self.contacts.reset()
-        self._swing_h[:] = self.config.swing.height
-        self._lifts[:] = self._lift
+        self._reset_terrain()
         self._z_ground = float(self.ground.height(*self.pos_des))
         self.prev_contact = np.ones(4, bool)
         self._prev_stance = [True] * 4
@@ -301,7 +283,7 @@ class LocomotionController:
         kin = self.robot.kinematics(s)
         R = kin.base_rot  # read-only here
         if self.terrain_map is not None:
-            self.terrain_map.tick(k, s.base_pos, R)
+            self.terrain_map.tick(k, s.base_pos, R, self.ground.coef)
         vx, vy, yaw_rate = cmd = self.cmd_filter.advance(t)
         self._track_yaw(R)
         cy, sy = math.cos(self.yaw), math.sin(self.yaw)
@@ -313,12 +295,8 @@ class LocomotionController:
                                                                        new_solve)
         stance = contact.tolist()
         if self.contacts is not None:  # follow the detected contacts (controllers.contact)
-            stance, event = self.contacts.update(stance, list(swing_phase), kin.foot_pos_w,
-                                                 kin.foot_vel_w, self.p0, self.pf,
-                                                 self._swing_h, self._lifts, R,
-                                                 self.leg_force)
-            contact = np.array(stance)
-            new_solve = new_solve or (event and self.contacts.config.resolve)
+            contact, stance, new_solve = self._follow_contacts(stance, swing_phase, kin, R,
+                                                               new_solve)
         lifted = stance != self._prev_stance and any(
             p and not c for p, c in zip(self._prev_stance, stance, strict=True))
         if lifted:
@@ -484,11 +462,8 @@ class LocomotionController:
         else:
             contacts = self.utility.horizon(t, self.dt_mpc, N)
         contacts[0] = contact
-        if self.contacts is not None:  # an early stance lasts until the scheduled stance
-            for i, mode in enumerate(self.contacts.mode):
-                if mode == EARLY:
-                    first = np.flatnonzero(contacts[1:, i])
-                    contacts[1 : 1 + (first[0] if first.size else N - 1), i] = True
+        if self.contacts is not None:
+            self._early_horizon(contacts)
         X_ref = self._reference(v_des_w, yaw_rate)
         self.mpc.solve(x0, X_ref, contacts, feet_w - x0[3:6], x0[2])
         self._plan_values = self.mpc.plan_array()  # a new array: the LogRow holds it
@@ -520,26 +495,6 @@ class LocomotionController:
                                 g, self._leg_v, self.tau_max, self._swing_inertia,
                                 self.leg_force)
 
-    def _map_plane(self, s: RobotState) -> tuple[float, float, float] | None:
-        """The elevation map's plane around the base (perception with ``plane``), else
-        ``None`` (the feet's plane)."""
-        tm = self.terrain_map
-        if tm is None or not tm.config.plane:
-            return None
-        bx, by, _ = s.base_pos.tolist()
-        return tm.plane(bx, by, self.yaw)
-
-    def _search_targets(self, swing_phase: Any) -> list[float]:
-        """Searching legs (a late touchdown): the end of the swing (phase 1) at the target
-        going down from where the search began."""
-        phase = list(swing_phase)
-        cd = self.contacts
-        for i, mode in enumerate(cd.mode):
-            if mode == SEARCH:
-                phase[i] = 1.0
-                self.pf[i] = (*cd.search_xy[i], cd.search_z[i])
-        return phase
-
     def _footholds(self, s: RobotState, R: np.ndarray, swing_phase: Any, swing_time: float,
                    stance_time: float, v_des_w: np.ndarray, yaw_rate: float) -> None:
         """Raibert footholds ``self.pf`` of the swing legs' remaining swing time."""
@@ -548,15 +503,8 @@ class LocomotionController:
                                     yaw_rate, stance_time, remaining, self.footstep)
         if self.ground.config.estimate:
             self.pf[:, 2] += self.ground.height(self.pf[:, 0], self.pf[:, 1])
-        tm = self.terrain_map
-        if tm is not None:  # terrain-aware: safe cells, apex over the path
-            swing = [not c for c in self._prev_stance]
-            if tm.config.footholds:
-                tm.footholds(self.pf, swing, list(swing_phase), self.robot.foot_radius)
-            if tm.config.apex:
-                hip_z = (s.base_pos[2] + self.hips_b @ R[2]).tolist()
-                tm.apex(self.p0, self.pf, swing, list(swing_phase), self.config.swing.height,
-                        self._lift, self.robot.foot_radius, hip_z, self._swing_h)
+        if self.terrain_map is not None:
+            self._terrain_footholds(s, R, swing_phase)
 
     _TICK_KEYS = ("ctrl.cmd.vx", "ctrl.cmd.vy", "ctrl.cmd.yaw_rate",
                   *(f"ctrl.contact_plan.{leg}" for leg in LEGS))

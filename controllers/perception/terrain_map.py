@@ -7,7 +7,9 @@ before a run) and an :class:`~controllers.perception.elevation.ElevationMap`. Ev
 with the pose the controller sees. Every ``round(control_hz / log_hz)`` ticks it samples
 the map on the log grid (heading frame around the base: ``log_x`` x ``log_y`` at
 ``log_resolution``), heights relative to the base: ``ctrl.hmap.<k>`` (x-major), with
-``ctrl.hmap.t`` the time of the sample (the values hold in between). :meth:`footholds`,
+``ctrl.hmap.t`` the time of the sample (the values hold in between). Cells the map has
+not seen (logs hold no NaN) read the controller's ground-plane estimate there, and
+``ctrl.hmap.unseen`` counts them. :meth:`footholds`,
 :meth:`apex` and :meth:`plane` are the queries of terrain-aware stepping
 (:mod:`controllers.perception.stepping`).
 """
@@ -56,10 +58,11 @@ class TerrainMap:
         self.map = ElevationMap(config.map_resolution, config.map_size, config.noise,
                                 config.map_drift)
         self._gx, self._gy = log_grid(config)
-        self.log_names = (*(f"ctrl.hmap.{k}" for k in range(self._gx.size)), "ctrl.hmap.t")
+        self.log_names = (*(f"ctrl.hmap.{k}" for k in range(self._gx.size)), "ctrl.hmap.unseen",
+                          "ctrl.hmap.t")
         self._xs, self._ys = np.empty(self._gx.size), np.empty(self._gx.size)
         self.scanner: Any = None
-        self.log_values = np.full(len(self.log_names), np.nan)
+        self.log_values = self._blank()
         self._chosen = [(math.nan, math.nan, math.nan)] * 4  # footholds of the swings
         self._apex = np.empty(4)
 
@@ -73,12 +76,20 @@ class TerrainMap:
     def reset(self) -> None:
         """Forget the map and the logged sample."""
         self.map.reset()
-        self.log_values = np.full(len(self.log_names), np.nan)
+        self.log_values = self._blank()
         self._chosen = [(math.nan, math.nan, math.nan)] * 4
 
-    def tick(self, k: int, base_pos: np.ndarray, R: np.ndarray) -> bool:
+    def _blank(self) -> np.ndarray:
+        """The logged values before the first sample: nothing seen, at the base's height."""
+        values = np.zeros(len(self.log_names))
+        values[-2] = self._gx.size
+        return values
+
+    def tick(self, k: int, base_pos: np.ndarray, R: np.ndarray,
+             ground: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> bool:
         """Scan and fuse on scan ticks; sample the log grid on log ticks (then a new
-        :attr:`log_values` array, and ``True``). ``base_pos``, ``R``: the pose estimate."""
+        :attr:`log_values` array, and ``True``). ``base_pos``, ``R``: the pose estimate;
+        ``ground``: the ground-plane estimate ``(a, b, c)`` for the cells not seen."""
         if k % self.every == 0:
             if self.scanner is None:
                 raise ConfigError(
@@ -96,9 +107,12 @@ class TerrainMap:
         np.multiply(self._gx, s, out=self._ys)
         self._ys += by + c * self._gy
         values = np.empty(len(self.log_names))
-        self.map.heights(self._xs, self._ys, values[:-1])
-        values[:-1] -= bz
-        values[-1] = k * self.dt
+        z = self.map.heights(self._xs, self._ys, values[:-2])
+        unseen = np.isnan(z)
+        a, b, c = ground
+        z[unseen] = a + b * self._xs[unseen] + c * self._ys[unseen]
+        z -= bz
+        values[-2], values[-1] = unseen.sum(), k * self.dt
         self.log_values = values
         return True
 

@@ -162,12 +162,13 @@ def test_the_logged_height_map_is_the_map_under_the_log_grid(stairs_walk, go2):
     gx, gy = log_grid(c)
     cols = [f"ctrl.hmap.{k}" for k in range(gx.size)]
     assert set(cols) <= set(f.columns) and "ctrl.hmap.t" in f.columns
+    assert np.isfinite(f[cols].to_numpy()).all()  # logs hold no NaN: unseen cells filled
     stamps = np.unique(f["ctrl.hmap.t"].to_numpy())
     np.testing.assert_allclose(np.diff(stamps), 1 / c.log_hz)  # decimated to log_hz
     row = f.iloc[-1]
     z = row[cols].to_numpy(float)
-    seen = ~np.isnan(z)
-    assert seen.mean() > 0.5
+    assert row["ctrl.hmap.unseen"] < 0.5 * len(cols)
+    seen = np.ones(len(cols), bool)  # the filled cells hold the ground plane: close too
     p = result.log.field("base_pos")[f.index[f["ctrl.hmap.t"] == row["ctrl.hmap.t"]][0]]
     quat = result.log.field("base_quat")[f.index[f["ctrl.hmap.t"] == row["ctrl.hmap.t"]][0]]
     w, qx, qy, qz = quat
@@ -176,6 +177,14 @@ def test_the_logged_height_map_is_the_map_under_the_log_grid(stairs_walk, go2):
     Y = p[1] + np.sin(yaw) * gx + np.cos(yaw) * gy
     truth = terrain.height(X, Y) - p[2]
     assert np.median(np.abs(z[seen] - truth[seen])) < 0.01
+
+
+def test_a_perception_log_reads_back(stairs_walk, tmp_path):
+    from invopt.log import Log
+
+    _, _, result = stairs_walk
+    back = Log.read(result.log.write(tmp_path / "seen.parquet"))
+    assert "ctrl.hmap.unseen" in back.frame.columns
 
 
 def test_perception_needs_a_world_and_valid_settings(go2):
