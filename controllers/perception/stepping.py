@@ -17,7 +17,7 @@ cell the Raibert point stays, at the map height there.
 **Swing apex.** The swing of :mod:`controllers.swing` (apex :math:`h` above the lift-off
 point, lift fraction :math:`\\lambda`) must pass every obstacle on its path: with the
 path sampled at fractions :math:`d_k` of its length (map height :math:`H_k`, the highest
-cell any part of which lies within the foot radius of the sample) and :math:`\\phi_k` the
+cell whose centre lies within the foot radius of the sample) and :math:`\\phi_k` the
 phase at which the swing's x, y progress :math:`s(u)` reaches :math:`d_k`, the smallest
 apex height that keeps the foot :math:`c_k` above :math:`H_k + \\rho` is, per sample (``clearance``
 :math:`c`, tapered to 0 within ``taper`` of the lift-off and touchdown points, where the
@@ -149,9 +149,11 @@ def apex_heights(h, ki, kj, res, p0, pf, swing, h_nom, lift, foot_radius, cleara
             top = -np.inf
             for di in range(-m, m + 1):  # the cells under the foot sphere's footprint
                 for dj in range(-m, m + 1):
-                    # the cell counts when any of it lies under the sphere's footprint
-                    cx = max(abs((i0 + di + 0.5) * res - x) - 0.5 * res, 0.0)
-                    cy = max(abs((j0 + dj + 0.5) * res - y) - 0.5 * res, 0.0)
+                    # the cells whose centres lie under the sphere's footprint (a cell
+                    # straddling its rim may be missed: up to half a cell, which the
+                    # clearance covers; counting every cell touched was measured worse:
+                    # stairs12 12 of 20 seeds instead of 17, the higher swings land late)
+                    cx, cy = (i0 + di + 0.5) * res - x, (j0 + dj + 0.5) * res - y
                     if cx * cx + cy * cy > foot_radius * foot_radius:
                         continue
                     z = _cell(h, ki, kj, i0 + di, j0 + dj)
