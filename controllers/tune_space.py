@@ -73,7 +73,7 @@ class Objective:
 
 DEFAULT_OBJECTIVE = Objective()
 _LOCOMOTION = ("perception.enabled=true|false", "swing.feedforward=true|false",
-               "swing.height=0.06:0.2", "swing.lift=0:0.4", "swing.kp=x0.5:2",
+               "swing.height=0.06:0.2", "swing.lift=0:0.4", "swing.kp=x0.5:8",
                "state_weights=x0.2:5", "force_weight=x0.2:5")
 #: The space tuned when no ``--param`` is given, per controller.
 DEFAULT_SPACES: Mapping[str, tuple[str, ...]] = {
