@@ -303,6 +303,7 @@ def _add_sweep(sub: argparse._SubParsersAction) -> None:
 
 def _run_sweep(args: argparse.Namespace) -> int:
     from controllers import sweep
+    from controllers.sim.terrain_spec import split_specs
     from invopt.parallel import make_executor
 
     sweep.check_table_path(args.out)
@@ -313,7 +314,7 @@ def _run_sweep(args: argparse.Namespace) -> int:
         vx=sweep.parse_values(args.vx, float, "--vx"),
         vy=sweep.parse_values(args.vy, float, "--vy"),
         yaw_rate=sweep.parse_values(args.yaw_rate, float, "--yaw-rate"),
-        terrains=sweep.parse_values(args.terrain, str, "--terrain"),
+        terrains=[None] if args.terrain is None else split_specs(args.terrain),
         seeds=sweep.parse_values(args.seed, int, "--seed"), duration=args.duration,
         config_path=args.config, grid=grid, fit=args.fit, logs=args.logs)
     print(f"sweep: {len(points)} points on {type(executor).__name__}", file=sys.stderr)

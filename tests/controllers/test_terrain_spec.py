@@ -127,3 +127,11 @@ def test_simulate_takes_a_preset_drawn_from_its_seed(tmp_path):
     assert ta["name"] == "stairs" and ta["rise"] == 0.12 and ta["start_x"] != tb["start_x"]
     assert make_terrain("stairs", **{k: v for k, v in ta.items() if k != "name"}).config == \
         parse_terrain("stairs12", seed=1).config
+
+
+def test_a_list_of_specs_keeps_each_specs_keys():
+    from controllers.sim.terrain_spec import split_specs
+
+    assert split_specs("flat,stairs:rise=0.1, steps=4,gaps10") == [
+        "flat", "stairs:rise=0.1, steps=4", "gaps10"]
+    assert split_specs("stairs12") == ["stairs12"]
