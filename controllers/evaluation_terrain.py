@@ -30,10 +30,10 @@ __all__ = ["CROSSING_TERRAINS", "CROSS_MARGIN", "REACH_MARGIN", "STANDING_TERRAI
 #: Specs (:mod:`controllers.sim.terrain_spec`) of the standard names for locomotion trials:
 #: the feature ahead of the robot, ending within a few metres, then level ground.
 CROSSING_TERRAINS = {
-    "slope": "slope:start_x=0.4, length=1.5, top=1.5",
-    "stairs": "stairs:start_x=0.5, landing=1.0",
+    "slope": "slope:start_x=0.4, length=1.5, top=4.0",
+    "stairs": "stairs:start_x=0.5",
     "rough": "rough:center_x=1.7, size=[2.6, 3.0]",
-    "gaps": "gaps",
+    "gaps": "gaps:landing=4.0",
 }
 #: Specs of the standard names for stands: the robot placed on the feature.
 STANDING_TERRAINS = {

@@ -44,10 +44,11 @@ class PerceptionConfig:
     log_resolution : float
     footholds : bool
         Move footholds to safe cells (:mod:`controllers.perception.stepping`).
-    search_radius, edge_margin, max_roughness, hold_weight : float
-        Foothold search radius around the Raibert point (m), half-width of the patch that
-        must be level (m), its largest height spread (m), and the weight of the previous
-        choice.
+    search_radius, edge_margin, max_roughness, hold_weight, roughness_weight : float
+        Foothold search radius around the Raibert point (m), half-width of the patch under
+        the foot (m), the height spread of a level patch (m), the weight of the previous
+        choice and of the spread above the level one (m^-2 ... see
+        :mod:`controllers.perception.stepping`).
     freeze_phase : float
         Swing phase after which a leg's foothold is kept (no late jumps before touchdown).
     touchdown_depth : float
@@ -86,6 +87,7 @@ class PerceptionConfig:
     edge_margin: float = 0.06
     max_roughness: float = 0.02
     hold_weight: float = 1.0
+    roughness_weight: float = 4.0
     freeze_phase: float = 0.6
     touchdown_depth: float = 0.02
     apex: bool = True
@@ -106,7 +108,8 @@ class PerceptionConfig:
             if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
                 raise ConfigError(f"perception.{key}: expected a positive number, found "
                                   f"{value!r}", key=f"perception.{key}")
-        for key in ("noise", "map_drift", "hold_weight", "clearance", "touchdown_depth"):
+        for key in ("noise", "map_drift", "hold_weight", "clearance", "touchdown_depth",
+                    "roughness_weight"):
             value = getattr(self, key)
             if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0):
                 raise ConfigError(f"perception.{key}: expected a number >= 0, found {value!r}",

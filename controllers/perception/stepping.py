@@ -1,18 +1,21 @@
 """Terrain-aware stepping on the elevation map: footholds, swing apex, ground plane.
 
 **Footholds.** From the Raibert point :math:`r` of a swing leg, every map cell :math:`c`
-within ``search_radius`` is a candidate; it is *safe* when every cell within
-``edge_margin`` of it is known and their heights differ by at most ``max_roughness``
-(no edge, no gap, no steep slope under the foot: the foot sphere stands on a patch of
-level-enough ground). The foothold is the safe cell of least cost
+within ``search_radius`` whose patch (the cells within ``edge_margin``) is known is a
+candidate; the spread :math:`\\delta(c)` of its patch's heights measures an edge, a gap or
+a steep slope under the foot, and the patch is *safe* when :math:`\\delta \\le`
+``max_roughness``. The foothold is the candidate of least cost
 
 .. math::
 
-    J(c) = \\lVert c - r \\rVert^2 + w_p \\lVert c - c_{prev} \\rVert^2 ,
+    J(c) = \\lVert c - r \\rVert^2 + w_p \\lVert c - c_{prev} \\rVert^2
+           + w_\\delta \\max(0, \\delta(c) - \\delta_{max})^2 ,
 
 (:math:`c_{prev}` the leg's foothold of the last refresh of the same swing, which keeps
-the choice steady) at the median height of its patch plus the foot radius; with no safe
-cell the Raibert point stays, at the map height there.
+the choice steady; :math:`w_\\delta` = ``roughness_weight``: an edge of 12 cm costs as
+much as a 20 cm move, a bump of 4 cm on rough ground a 4 cm one), at the height of the
+highest cell under the foot sphere there (where the sphere first touches) plus the foot
+radius; with no candidate the Raibert point stays, at the map height there.
 
 **Swing apex.** The swing of :mod:`controllers.swing` (apex :math:`h` above the lift-off
 point, lift fraction :math:`\\lambda`) must pass every obstacle on its path: with the
@@ -77,14 +80,16 @@ def _patch(h, ki, kj, i, j, m, buf):
 
 
 @compiled
-def select_foothold(h, ki, kj, res, x, y, px, py, radius, margin, roughness, w_prev):
+def select_foothold(h, ki, kj, res, x, y, px, py, radius, margin, roughness, w_prev,
+                    w_spread, foot):
     """The foothold near the Raibert point ``(x, y)`` (module docstring): ``(x, y, z,
-    safe)``; ``(px, py)`` the previous foothold (NaN: none). ``z`` is the patch median
-    (NaN when no cell near the Raibert point is known)."""
+    safe)``; ``(px, py)`` the previous foothold (NaN: none). ``z`` is the highest cell under
+    the foot sphere (radius ``foot``) there (NaN when no cell near the Raibert point is
+    known)."""
     r, m = math.ceil(radius / res), max(math.ceil(margin / res), 1)
     buf = np.empty((2 * m + 1) * (2 * m + 1))
     i0, j0 = math.floor(x / res), math.floor(y / res)
-    best, bx, by, bz = np.inf, x, y, np.nan
+    best, bx, by, bs = np.inf, x, y, np.inf
     for di in range(-r, r + 1):
         for dj in range(-r, r + 1):
             cx, cy = (i0 + di + 0.5) * res, (j0 + dj + 0.5) * res
@@ -94,17 +99,32 @@ def select_foothold(h, ki, kj, res, x, y, px, py, radius, margin, roughness, w_p
             n = _patch(h, ki, kj, i0 + di, j0 + dj, m, buf)
             if n <= 0:
                 continue
-            lo, hi = buf[:n].min(), buf[:n].max()
-            if hi - lo > roughness:
-                continue
-            cost = d2
+            spread = buf[:n].max() - buf[:n].min()
+            cost = d2 + w_spread * max(spread - roughness, 0.0) ** 2
             if px == px:
                 cost += w_prev * ((cx - px) ** 2 + (cy - py) ** 2)
             if cost < best:
-                best, bx, by, bz = cost, cx, cy, np.median(buf[:n])
+                best, bx, by, bs = cost, cx, cy, spread
     if best < np.inf:
-        return bx, by, bz, True
+        return bx, by, _top(h, ki, kj, res, bx, by, foot), bs <= roughness
     return x, y, _cell(h, ki, kj, i0, j0), False
+
+
+@compiled
+def _top(h, ki, kj, res, x, y, radius):
+    """Highest known cell whose centre lies within ``radius`` of ``(x, y)`` (where a sphere
+    of that radius resting there touches)."""
+    m = math.ceil(radius / res)
+    i0, j0 = math.floor(x / res), math.floor(y / res)
+    top = -np.inf
+    for di in range(-m, m + 1):
+        for dj in range(-m, m + 1):
+            cx, cy = (i0 + di + 0.5) * res - x, (j0 + dj + 0.5) * res - y
+            if cx * cx + cy * cy <= radius * radius:
+                z = _cell(h, ki, kj, i0 + di, j0 + dj)
+                if z == z and z > top:
+                    top = z
+    return top if top > -np.inf else _cell(h, ki, kj, i0, j0)
 
 
 @compiled

@@ -134,7 +134,8 @@ class TerrainMap:
                 continue
             x, y, z, _ = select_foothold(m.h, m.ki, m.kj, m.res, float(pf[i, 0]),
                                          float(pf[i, 1]), px, py, c.search_radius,
-                                         c.edge_margin, c.max_roughness, c.hold_weight)
+                                         c.edge_margin, c.max_roughness, c.hold_weight,
+                                         c.roughness_weight, foot_radius)
             if z == z:
                 z += foot_radius - c.touchdown_depth
                 pf[i] = (x, y, z)

@@ -247,7 +247,7 @@ class Mix(Course):
             out += new
             out.append(Piece(x, x + 2 * c.run, z, z))  # a level run after each feature
             x += 2 * c.run
-        out.append(Piece(x, x + 1.5, z, z))
+        out.append(Piece(x, x + 4.0, z, z))  # level ground to walk on past the course
         return out
 
     def _segment(self, kind: str, x: float, z: float, rng: np.random.Generator

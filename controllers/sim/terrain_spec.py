@@ -9,16 +9,19 @@ over the preset's.
 ``stairs8``  5 steps up, a 1 m landing, 5 steps down; rise 8 cm, run 0.3 m
 ``stairs12`` the same with a 12 cm rise
 ``stairs15`` the same with a 15 cm rise
-``slope20``  a 20 degree incline 2 m long from the floor to a 1.5 m plateau
+``slope20``  a 20 degree incline 2 m long from the floor to a 4 m plateau
 ``rough5``   a 5 cm rough patch from 0.5 to 4.1 m
-``gaps10``   four 10 cm gaps between 0.5 m platforms 0.2 m high
+``gaps10``   four 10 cm gaps between 0.5 m platforms 0.2 m high, a 4 m landing
 ``mix``      a random course of 4 segments (steps, inclines, gaps, rough patches)
 ===========  ==============================================================
 
-A preset drawn with a seed (:func:`parse_terrain` with ``seed``) moves its feature by a
-uniform offset (stairs: up to one run ahead, gaps: one platform, slope: 0.3 m), so that
-the feet meet the edges at a different gait phase for every seed, and seeds its random
-terrains (``rough``, ``mix``) with it; keys given in the spec are kept as given.
+The level ground after each feature (the stairs' floor, the plateau, the landing) is long
+enough for a run that walks 1.3 times the way across at its speed
+(:func:`controllers.evaluation_terrain.trial_duration`). A preset drawn with a seed
+(:func:`parse_terrain` with ``seed``) moves its feature by a uniform offset (stairs: up to
+one run ahead, gaps: one platform, slope: 0.3 m), so that the feet meet the edges at a
+different gait phase for every seed, and seeds its random terrains (``rough``, ``mix``)
+with it; keys given in the spec are kept as given.
 """
 
 from __future__ import annotations
@@ -41,9 +44,9 @@ PRESETS: Mapping[str, tuple[str, Mapping[str, Any]]] = {
     "stairs8": ("stairs", {**_STAIRS, "rise": 0.08}),
     "stairs12": ("stairs", {**_STAIRS, "rise": 0.12}),
     "stairs15": ("stairs", {**_STAIRS, "rise": 0.15}),
-    "slope20": ("slope", {"angle_deg": 20.0, "start_x": 0.5, "length": 2.0, "top": 1.5}),
+    "slope20": ("slope", {"angle_deg": 20.0, "start_x": 0.5, "length": 2.0, "top": 4.0}),
     "rough5": ("rough", {"amplitude": 0.05, "size": (3.6, 3.0), "center_x": 2.3}),
-    "gaps10": ("gaps", {"gap": 0.10}),
+    "gaps10": ("gaps", {"gap": 0.10, "landing": 4.0}),
     "mix": ("mix", {"segments": 4}),
 }
 # Preset seeds draw the start of the feature within [start, start + jitter).

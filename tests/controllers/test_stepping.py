@@ -37,22 +37,23 @@ def test_a_foothold_at_an_edge_moves_to_level_ground_beyond_the_margin():
     args = (m.h, m.ki, m.kj, m.res)
     for raibert in (0.49, 0.51, 0.53):  # on, just before and just past the edge
         x, y, z, safe = select_foothold(*args, raibert, 0.1, np.nan, np.nan, 0.10, 0.06,
-                                        0.02, 1.0)
+                                        0.02, 1.0, 4.0, RADIUS)
         assert safe and abs(x - 0.5) >= 0.06 - 1e-9 and abs(x - raibert) <= 0.10 + 1e-9
         assert z == (0.12 if x > 0.5 else 0.0)
-    x, y, _, safe = select_foothold(*args, 0.3, 0.1, np.nan, np.nan, 0.10, 0.06, 0.02, 1.0)
+    x, y, _, safe = select_foothold(*args, 0.3, 0.1, np.nan, np.nan, 0.10, 0.06, 0.02, 1.0,
+                                    4.0, RADIUS)
     assert safe and abs(x - 0.3) < RES and abs(y - 0.1) < RES  # level: the nearest cell
     empty = ElevationMap(RES, 3.2, 0.001, 0.0)
     x, y, z, safe = select_foothold(empty.h, empty.ki, empty.kj, RES, 0.3, 0.1, np.nan, np.nan,
-                                    0.10, 0.06, 0.02, 1.0)
+                                    0.10, 0.06, 0.02, 1.0, 4.0, RADIUS)
     assert (x, y, safe) == (0.3, 0.1, False) and math.isnan(z)
 
 
 def test_the_previous_foothold_wins_a_near_tie():
     m = _map(lambda x, y: np.zeros_like(x))
     args = (m.h, m.ki, m.kj, m.res, 0.30, 0.0)
-    free = select_foothold(*args, np.nan, np.nan, 0.10, 0.04, 0.02, 1.0)
-    held = select_foothold(*args, 0.35, 0.0, 0.10, 0.04, 0.02, 1.0)
+    free = select_foothold(*args, np.nan, np.nan, 0.10, 0.04, 0.02, 1.0, 4.0, RADIUS)
+    held = select_foothold(*args, 0.35, 0.0, 0.10, 0.04, 0.02, 1.0, 4.0, RADIUS)
     assert abs(free[0] - 0.30) < RES and 0.30 < held[0] < 0.35
 
 
