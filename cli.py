@@ -9,6 +9,7 @@ with exit status 2, never as a traceback.
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -19,6 +20,72 @@ ROBOT_HELP = "robot: go2 (default), go1, a1"
 Runner = Callable[[argparse.Namespace], int]
 
 
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose subcommands refuse unknown arguments themselves, with
+    their own usage and the nearest valid option ("did you mean --controller?"), instead
+    of the top-level usage."""
+
+    def parse_known_args(self, args=None, namespace=None):
+        leaf = not any(isinstance(a, argparse._SubParsersAction) for a in self._actions)
+        if leaf:  # before argparse's own checks (a missing --controller would mask the typo)
+            unknown = [a for a in _flags(args or []) if not self._knows(a)]
+            if unknown:
+                self.error(_unrecognised(self, unknown))
+        namespace, extras = super().parse_known_args(args, namespace)
+        if extras and leaf:
+            self.error(_unrecognised(self, extras))
+        return namespace, extras
+
+    def _knows(self, flag: str) -> bool:
+        """An option of this parser, or an unambiguous abbreviation of one."""
+        options = self._option_string_actions
+        return flag in options or len([o for o in options if o.startswith(flag)]) == 1
+
+
+def _flags(args: Sequence[str]) -> list[str]:
+    """The long options in ``args`` (up to ``--``), without ``=value``."""
+    out = []
+    for a in args:
+        if a == "--":
+            break
+        if a.startswith("--"):
+            out.append(a.split("=", 1)[0])
+    return out
+
+
+def _unrecognised(parser: argparse.ArgumentParser, extras: list[str]) -> str:
+    import difflib
+
+    text = f"unrecognized arguments: {' '.join(extras)}"
+    flags = [f for f in parser._option_string_actions if f.startswith("--")]
+    for extra in extras:
+        if extra.startswith("-"):
+            near = difflib.get_close_matches(extra.split("=", 1)[0], flags, n=1, cutoff=0.6)
+            if near:
+                return f"{text}; did you mean {near[0]}?"
+    return text
+
+
+def _duration_arg(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = -1.0
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"expected a positive number of seconds, found {text!r}")
+    return value
+
+
+def _seed_arg(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = -1
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, found {text!r}")
+    return value
+
+
 def _add_simulate(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "simulate",
@@ -26,12 +93,13 @@ def _add_simulate(sub: argparse._SubParsersAction) -> None:
         description="Run a controller in closed loop in MuJoCo (physics 1 kHz, controller at "
         "its own rate) and write every control tick to a Parquet log.",
     )
-    p.add_argument(
-        "--controller", default="position", help="controller name (see `invopt config list`)"
-    )
+    p.add_argument("--controller", required=True,
+                   help="controller name: position, impedance, mpc, leg-utility "
+                   "(see `invopt config list`)")
     p.add_argument("--robot", default="go2", help=ROBOT_HELP)
-    p.add_argument("--duration", type=float, default=None, help="seconds (default: the scenario's)")
-    p.add_argument("--seed", type=int, default=0, help="seed of all randomness (default 0)")
+    p.add_argument("--duration", type=_duration_arg, default=None,
+                   help="seconds (default: the scenario's)")
+    p.add_argument("--seed", type=_seed_arg, default=0, help="seed of all randomness (default 0)")
     p.add_argument(
         "--config", default=None, metavar="FILE.toml", help="controller config overrides"
     )
@@ -48,7 +116,9 @@ def _add_simulate(sub: argparse._SubParsersAction) -> None:
 
 def _run_simulate(args: argparse.Namespace) -> int:
     from controllers.scenario import simulate_command
+    from invopt.outputs import check_file
 
+    check_file(args.out, inputs=[args.config])
     result = simulate_command(
         controller=args.controller,
         robot=args.robot,
@@ -117,7 +187,9 @@ def _add_import(sub: argparse._SubParsersAction) -> None:
 
 def _run_import(args: argparse.Namespace) -> int:
     from invopt.importers import import_log
+    from invopt.outputs import check_file
 
+    check_file(args.out, inputs=[args.path, args.mapping])
     log = import_log(args.path, format=args.format, mapping=args.mapping, robot=args.robot)
     path = log.write(args.out)
     print(f"{log!r} imported from {args.path} ({log.meta.source_format})")
@@ -160,7 +232,9 @@ def _add_fit(sub: argparse._SubParsersAction) -> None:
 
 def _run_fit(args: argparse.Namespace) -> int:
     from invopt.inverse.report import fit_log
+    from invopt.outputs import check_file
 
+    check_file(args.out, inputs=[args.log])
     if args.model == "mpc":
         return _run_fit_mpc(args)
     pin_model = None
@@ -222,8 +296,9 @@ def _add_score(sub: argparse._SubParsersAction) -> None:
     src.add_argument("--controller", help="controller name (see `invopt config list`)")
     src.add_argument("--log", metavar="LOG.parquet", help="score this log instead")
     p.add_argument("--robot", default="go2", help=ROBOT_HELP)
-    p.add_argument("--duration", type=float, default=None, help="seconds (default: the scenario's)")
-    p.add_argument("--seed", type=int, default=0, help="seed of all randomness (default 0)")
+    p.add_argument("--duration", type=_duration_arg, default=None,
+                   help="seconds (default: the scenario's)")
+    p.add_argument("--seed", type=_seed_arg, default=0, help="seed of all randomness (default 0)")
     p.add_argument("--config", default=None, metavar="FILE.toml",
                    help="controller config overrides")
     p.add_argument("--gait", default=None, help="gait name for locomotion controllers")
@@ -285,7 +360,8 @@ def _add_sweep(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--yaw-rate", default=None, metavar="W1,W2", help="yaw rates, rad/s")
     p.add_argument("--terrain", default=None, metavar="T1,T2", help="flat, slope, stairs, rough")
     p.add_argument("--seed", default="0", metavar="S1,S2", help="seeds (default 0)")
-    p.add_argument("--duration", type=float, default=None, help="seconds (default: the scenario's)")
+    p.add_argument("--duration", type=_duration_arg, default=None,
+                   help="seconds (default: the scenario's)")
     p.add_argument("--config", default=None, metavar="FILE.toml", help="config overrides")
     p.add_argument("--grid", action="append", default=[], metavar="'KEY=[v1, v2]'",
                    help="a config key and a TOML array of its values (repeatable)")
@@ -294,6 +370,8 @@ def _add_sweep(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--workers", type=int, default=1, help="local processes (default 1)")
     p.add_argument("--dask", default=None, metavar="ADDRESS",
                    help="run on the Dask scheduler at ADDRESS (tcp://host:port)")
+    p.add_argument("--max-points", type=int, default=None, metavar="N",
+                   help="allow a grid of more than 10000 points (up to N)")
     p.add_argument("--logs", default=None, metavar="DIR", help="also write each point's log")
     p.add_argument("--out", required=True, metavar="TABLE.parquet", help=".parquet or .csv")
     p.set_defaults(run=_run_sweep)
@@ -301,9 +379,13 @@ def _add_sweep(sub: argparse._SubParsersAction) -> None:
 
 def _run_sweep(args: argparse.Namespace) -> int:
     from controllers import sweep
+    from invopt.outputs import check_file, check_folder
     from invopt.parallel import make_executor
 
     sweep.check_table_path(args.out)
+    check_file(args.out, inputs=[args.config])
+    if args.logs is not None:
+        check_folder(args.logs, flag="--logs", owned=None)
     executor = make_executor(args.workers, args.dask)
     grid = sweep.parse_grid(args.grid)
     points = sweep.sweep_points(
@@ -313,7 +395,9 @@ def _run_sweep(args: argparse.Namespace) -> int:
         yaw_rate=sweep.parse_values(args.yaw_rate, float, "--yaw-rate"),
         terrains=sweep.parse_values(args.terrain, str, "--terrain"),
         seeds=sweep.parse_values(args.seed, int, "--seed"), duration=args.duration,
-        config_path=args.config, grid=grid, fit=args.fit, logs=args.logs)
+        config_path=args.config, grid=grid, fit=args.fit, logs=args.logs,
+        max_points=args.max_points, progress=lambda text: print(text, file=sys.stderr,
+                                                                flush=True))
     print(f"sweep: {len(points)} points on {type(executor).__name__}", file=sys.stderr)
     rows = sweep.run_sweep(points, executor, progress=lambda done, total: print(
         f"[{done}/{total}] points done", file=sys.stderr, flush=True))
@@ -340,8 +424,14 @@ def _run_report(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from controllers.scoring_report import report_from_file
+    from invopt.outputs import check_file, check_folder
     from reports.console import render_console
 
+    if args.out is not None:
+        check_folder(args.out, owned=None)
+        given = Path(args.path)
+        check_file(Path(args.out) / "report.html",
+                   inputs=[given, given / "scorecard.json", given / "report.html"])
     data = report_from_file(args.path)
     print(render_console(data), end="")
     if args.out is not None:
@@ -367,7 +457,7 @@ def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``invopt`` command."""
     from invopt import __version__
 
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="invopt",
         description="What is this legged-robot controller optimising, and how well? "
         "Simulate Cheetah-style controllers, fit the reward and Q function they optimise, "
@@ -394,6 +484,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     except BrokenPipeError:  # output piped into `head` and the like
         sys.stderr.close()
         return 0
+    except OSError as exc:  # the system's (a file that vanished, a full disk): one line
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"invopt {args.command}: error: {where}{exc.strerror or exc} [Errno {exc.errno}]",
+              file=sys.stderr)
+        return 1
+    except MemoryError:
+        print(f"invopt {args.command}: error: out of memory; give a shorter run or a smaller "
+              "input", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print(f"invopt {args.command}: interrupted; no output was written", file=sys.stderr)
         return 130

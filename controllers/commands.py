@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
+import math
 
 import numpy as np
 
@@ -49,7 +50,15 @@ class CommandConfig:
     max_yaw_accel: float = 2.0
 
     def validate(self) -> CommandConfig:
-        """Check the schedule is sorted and the rate limits positive; return ``self``."""
+        """Check the command is finite, the schedule sorted and the rate limits positive;
+        return ``self``."""
+        values = [("command.vx", self.vx), ("command.vy", self.vy),
+                  ("command.yaw_rate", self.yaw_rate)]
+        values += [(f"command.schedule[{i}]", v) for i, row in enumerate(self.schedule)
+                   for v in row]
+        for key, value in values:
+            if not math.isfinite(value):
+                raise ConfigError(f"{key}: expected a finite number, found {value!r}", key=key)
         starts = [row[0] for row in self.schedule]
         if any(b < a for a, b in itertools.pairwise(starts)):
             raise ConfigError(

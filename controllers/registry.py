@@ -68,9 +68,12 @@ class ControllerEntry:
         return cls.for_robot(robot) if hasattr(cls, "for_robot") else cls()
 
     def make(self, robot: Any, config: Any = None) -> Any:
-        """Build the controller (``config=None``: the robot's defaults)."""
-        return _resolve(self.factory)(robot, self.default_config(robot) if config is None
-                                      else config)
+        """Build the controller (``config=None``: the robot's defaults), after
+        :func:`controllers.limits.check_config` of the config."""
+        from controllers.limits import check_config
+
+        config = self.default_config(robot) if config is None else config
+        return _resolve(self.factory)(robot, check_config(config))
 
     def apply_command(self, config: Any, **command: Any) -> Any:
         """Fold a locomotion command into ``config`` (see :attr:`command`)."""

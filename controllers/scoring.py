@@ -29,6 +29,7 @@ controller and a config that loads (a simulated log); otherwise those entries sa
 from __future__ import annotations
 
 import dataclasses
+import os
 import sys
 import time
 from collections.abc import Callable
@@ -38,12 +39,14 @@ from typing import Any
 from controllers.evaluation import EvaluationConfig
 from invopt.errors import ConfigError
 
-__all__ = ["MODEL_OF", "SHORT_EVALUATION", "ScoreResult", "ScoreSettings", "score_controller",
-           "score_log", "settings_for", "stderr_progress"]
+__all__ = ["MODEL_OF", "SCORE_FILES", "SHORT_EVALUATION", "ScoreResult", "ScoreSettings",
+           "score_controller", "score_log", "settings_for", "stderr_progress"]
 
 #: Reduced model of each registered controller (issue 5).
 MODEL_OF = {"mpc": "srb", "leg-utility": "srb", "position": "joint", "impedance": "joint"}
 STEPS = 6
+#: The files of a score folder (the folder is written as a whole: nothing else may be there).
+SCORE_FILES = ("report.html", "recording.rrd", "scorecard.json")
 #: The ``--trials short`` evaluation: 2 pushes, 1 noise level, flat and slope, 2.5 s trials.
 SHORT_EVALUATION = EvaluationConfig(duration=2.5, settle=0.5, pushes=2, push_time=(1.0, 1.5),
                                     noise_levels=(1.0,), terrains=("flat", "slope"))
@@ -158,7 +161,9 @@ def score_controller(controller: str, out: str | Path, robot: str = "go2",
         On a bad config file or command, or bad settings.
     """
     from controllers.scenario import simulate_command
+    from invopt.outputs import check_folder
 
+    check_folder(out, inputs=[config_path], owned=SCORE_FILES)
     progress(1, f"simulating {controller} on {robot} ...")
     start = time.perf_counter()
     result = simulate_command(controller=controller, robot=robot, duration=duration, seed=seed,
@@ -179,7 +184,9 @@ def score_log(path: str | Path, out: str | Path, settings: ScoreSettings | None 
         If the file is not a valid invopt log.
     """
     from invopt.log import Log
+    from invopt.outputs import check_folder
 
+    check_folder(out, inputs=[path], owned=SCORE_FILES)
     progress(1, f"reading {path} ...")
     start = time.perf_counter()
     run = _rerun_setup(Log.read(path))
@@ -235,6 +242,7 @@ def _model_of(run: _Run) -> str:
 def _score(run: _Run, out: Path, settings: ScoreSettings, progress: Progress) -> ScoreResult:
     from controllers import scoring_report
     from invopt.errors import InvoptError
+    from invopt.outputs import atomic_folder
 
     if settings.workers < 1:
         raise ConfigError(f"workers: expected >= 1, found {settings.workers}", key="workers")
@@ -265,11 +273,13 @@ def _score(run: _Run, out: Path, settings: ScoreSettings, progress: Progress) ->
     run.timings["qgradient"] = time.perf_counter() - start
     progress(6, f"writing the reports to {out} ...")
     start = time.perf_counter()
-    result = scoring_report.write_reports(run, est, ev, qg, out, model_key, fit_error, kkt)
-    run.timings["reports"] = time.perf_counter() - start
-    result.summary["timings_s"] = dict(run.timings)
-    scoring_report.write_json(result.paths["scorecard"], result.summary)
-    return result
+    with atomic_folder(out) as tmp:  # the folder appears whole, or the old one stays
+        result = scoring_report.write_reports(run, est, ev, qg, tmp, model_key, fit_error, kkt)
+        run.timings["reports"] = time.perf_counter() - start
+        result.summary["timings_s"] = dict(run.timings)
+        scoring_report.write_json(result.paths["scorecard"], result.summary)
+    paths = {k: Path(os.path.realpath(out)) / p.name for k, p in result.paths.items()}
+    return dataclasses.replace(result, paths=paths)
 
 
 def _evaluate(run: _Run, settings: ScoreSettings, progress: Progress) -> dict[str, Any]:

@@ -23,9 +23,11 @@ from typing import Any, Literal, TypeVar, get_args, get_origin, get_type_hints
 
 from invopt.errors import ConfigError
 
-__all__ = ["from_dict", "load_toml", "to_dict", "to_toml"]
+__all__ = ["MAX_TOML_BYTES", "from_dict", "load_toml", "read_toml", "to_dict", "to_toml"]
 
 T = TypeVar("T")
+#: Largest TOML file read (config and mapping files are a few kilobytes).
+MAX_TOML_BYTES = 1 << 20
 
 
 def to_dict(config: Any) -> dict[str, Any]:
@@ -62,18 +64,41 @@ def load_toml(path: str | Path, cls: type[T], base: T | None = None) -> T:
     ConfigError
         If the file is missing or not TOML, or a key or value is invalid.
     """
+    return from_dict(read_toml(path), cls, base=base)
+
+
+def read_toml(path: str | Path, what: str = "config file") -> dict[str, Any]:
+    """Parse a TOML file of at most :data:`MAX_TOML_BYTES` bytes.
+
+    Raises
+    ------
+    ConfigError
+        If the file is missing, too large, not UTF-8 text (a binary file), not TOML, or
+        nested too deeply for the parser.
+    """
     path = Path(path)
     try:
-        text = path.read_text()
+        size = path.stat().st_size
+        if size > MAX_TOML_BYTES:
+            raise ConfigError(f"{what} {path} has {size} bytes; a TOML {what} is a few "
+                              f"kilobytes (at most {MAX_TOML_BYTES} bytes): pass the right file")
+        raw = path.read_bytes()
     except OSError as exc:
         raise ConfigError(
-            f"cannot read config file {path}: {exc.strerror}; pass an existing TOML file"
+            f"cannot read {what} {path}: {exc.strerror}; pass an existing TOML file"
         ) from exc
     try:
-        data = tomllib.loads(text)
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{what} {path} is not text (byte {exc.start} is not UTF-8: a "
+                          "binary file?); pass a TOML file") from None
+    try:
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"config file {path} is not valid TOML: {exc}") from exc
-    return from_dict(data, cls, base=base)
+        raise ConfigError(f"{what} {path} is not valid TOML: {exc}") from exc
+    except RecursionError:
+        raise ConfigError(f"{what} {path} nests arrays or tables too deeply for a config; "
+                          "flatten it") from None
 
 
 def from_dict(data: dict[str, Any], cls: type[T], base: T | None = None, prefix: str = "") -> T:

@@ -15,6 +15,7 @@ __all__ = [
     "InvoptError",
     "LogSchemaError",
     "NotFittedError",
+    "OutputError",
     "ShapeError",
     "UnknownNameError",
 ]
@@ -81,3 +82,17 @@ class ImportFormatError(InvoptError, ValueError):
 
 class ExecutorError(InvoptError, RuntimeError):
     """Jobs could not be dispatched (a missing optional dependency, an unreachable cluster)."""
+
+
+class OutputError(InvoptError):
+    """An output path cannot be written, or writing it would destroy an input.
+
+    Attributes
+    ----------
+    path : str or None
+        The output path.
+    """
+
+    def __init__(self, message: str, path: str | None = None) -> None:
+        super().__init__(message)
+        self.path = path

@@ -54,6 +54,7 @@ __all__ = [
 ]
 
 TIMELINE = "time"
+FLUSH_TIMEOUT_S = 120.0  # bound on encoding the recording in memory
 _FOOT_COLORS = np.array([[230, 57, 70], [69, 123, 157], [244, 162, 97], [42, 157, 143]])
 
 
@@ -246,19 +247,23 @@ def write_recording(
     rows = _frame_rows(log.t, hz)
     poses = link_poses(log, rows, urdf_path)  # fails before anything is written
     path = Path(path)
-    _atomic_write(path, lambda tmp: _record(tmp, data, log, rows, poses, reproduced_grf))
+    blob = _record(data, log, rows, poses, reproduced_grf)
+    _atomic_write(path, lambda tmp: Path(tmp).write_bytes(blob))
     return path
 
 
 def _record(
-    tmp: str, data: ReportData, log: Log, rows: np.ndarray, poses: Poses,
+    data: ReportData, log: Log, rows: np.ndarray, poses: Poses,
     reproduced_grf: np.ndarray | None,
-) -> None:
-    """Stream everything to the file ``tmp`` and close it."""
+) -> bytes:
+    """The recording's bytes (RRD), encoded in memory: Rerun's file sink blocks without
+    bound on a full disk, so the file is written by :func:`invopt.outputs.atomic_write`,
+    whose errors are one line."""
     import rerun as rr
 
     rec = rr.RecordingStream(f"invopt_{slug(data.controller)}")
-    rec.save(tmp, default_blueprint=_blueprint(data))
+    stream = rec.binary_stream()
+    rec.send_blueprint(_blueprint(data), make_active=False, make_default=True)
     rec.log("/world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
     _log_robot(rec, log.t[rows], poses)
     _log_contacts(rec, log, rows, reproduced_grf)
@@ -268,8 +273,14 @@ def _record(
                       f"model: {data.model}; reward class: {data.reward_class}", "",
                       *data.verdict])
     rec.log("/report/verdict", rr.TextDocument(text, media_type=rr.MediaType.TEXT), static=True)
-    rec.flush()
-    rec.disconnect()
+    try:
+        blob = stream.read(flush=True, flush_timeout_sec=FLUSH_TIMEOUT_S)
+    except Exception as exc:  # Rerun raises its own error type on a timeout
+        raise RecordingError(f"encoding the recording did not finish within "
+                             f"{FLUSH_TIMEOUT_S:g} s ({exc})") from exc
+    finally:
+        rec.disconnect()
+    return blob or b""
 
 
 @dataclasses.dataclass(frozen=True)

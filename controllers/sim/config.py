@@ -8,7 +8,14 @@ from typing import Literal
 
 from invopt.errors import ConfigError
 
-__all__ = ["Push", "SensorNoise", "SimConfig"]
+__all__ = ["MAX_DURATION_S", "MAX_SEED", "Push", "SensorNoise", "SimConfig"]
+
+#: Longest run, s (one hour: 1.8e6 ticks at 500 Hz; longer runs are split).
+MAX_DURATION_S = 3600.0
+#: Highest physics rate, Hz.
+MAX_PHYSICS_HZ = 100_000.0
+#: Largest seed (``numpy.random.default_rng`` takes non-negative integers).
+MAX_SEED = 2**63 - 1
 
 
 @dataclasses.dataclass(frozen=True)
@@ -94,19 +101,27 @@ class SimConfig:
         Raises
         ------
         ConfigError
-            Naming the key, on a non-positive duration or rate, a physics rate that is not
+            Naming the key, on a duration that is not in (0, 1 h] or a seed not in
+            [0, 2**63), a non-positive rate, a physics rate that is not
             an integer multiple of the control rate, an unknown initial pose, fall limits
             out of range, a negative noise level or an empty push window.
         """
-        if not self.duration > 0:
+        if not (isinstance(self.duration, int | float) and 0 < self.duration <= MAX_DURATION_S):
             raise ConfigError(
-                f"config key 'duration': expected a positive number of seconds, found "
-                f"{self.duration!r}",
+                f"config key 'duration': expected a positive number of seconds up to "
+                f"{MAX_DURATION_S:g} (one hour), found {self.duration!r}; split longer runs",
                 key="duration",
             )
-        if not (self.physics_hz > 0 and control_hz > 0):
+        if isinstance(self.seed, bool) or not (isinstance(self.seed, int)
+                                               and 0 <= self.seed <= MAX_SEED):
             raise ConfigError(
-                f"config key 'physics_hz': expected positive rates, found physics "
+                f"config key 'seed': expected an integer in [0, 2**63 - 1], found {self.seed!r}",
+                key="seed",
+            )
+        if not (0 < self.physics_hz <= MAX_PHYSICS_HZ and 0 < control_hz <= self.physics_hz):
+            raise ConfigError(
+                f"config key 'physics_hz': expected a physics rate in (0, {MAX_PHYSICS_HZ:g}] "
+                f"Hz and a control rate in (0, physics rate], found physics "
                 f"{self.physics_hz!r} Hz and control {control_hz!r} Hz",
                 key="physics_hz",
             )

@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from controllers.base import JointCommand, LogRow, RobotState
-from invopt.errors import InvoptError
+from invopt.errors import ConfigError, InvoptError
 from invopt.log import Log, LogMeta
 
 __all__ = ["Recorder"]
@@ -39,6 +39,32 @@ _SHAPES = {
 }
 # Fields stored as one row per tick, in this order (RobotState's arrays).
 _STATE = ("base_pos", "base_quat", "base_lin_vel", "base_ang_vel", "q", "dq")
+# Values per tick besides the controller's: the fields, the push, the compute time.
+_BASE_WIDTH = sum(int(np.prod(s)) for s in _SHAPES.values()) + 4
+
+
+def _available_memory() -> int | None:
+    """Bytes of memory available to new allocations (Linux ``MemAvailable``), else None."""
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        return None
+    return None
+
+
+def _check_memory(n: int, width: int) -> None:
+    """Refuse a run whose log would not fit in memory: ``n`` ticks of ``width`` float64
+    values, held twice (the buffers, then the log's frame)."""
+    need = 2 * 8 * n * width
+    available = _available_memory()
+    if available is not None and need > available:
+        raise ConfigError(
+            f"a run of {n} control ticks needs about {need / 1e9:.1f} GB for its log "
+            f"({width} values per tick), but {available / 1e9:.1f} GB of memory is "
+            "available; shorten the duration (or split the run)", key="duration")
 
 
 class Recorder:
@@ -53,6 +79,7 @@ class Recorder:
     def __init__(self, n: int) -> None:
         self.n = n
         self.count = 0
+        _check_memory(n, _BASE_WIDTH)
         widths = [int(np.prod(_SHAPES[k])) for k in _STATE]
         self._state_rows = np.zeros((n, sum(widths)))
         views, start = {}, 0
@@ -140,6 +167,7 @@ class Recorder:
             )
         # One (n, keys) buffer filled a row per tick; held values (the MPC's ~500 plan
         # values, new every 13 ticks) stored once per change and expanded by finish().
+        _check_memory(self.n, _BASE_WIDTH + len(keys))
         self._ctrl_keys, self._held_size = keys, p
         self._ctrl_rows = np.zeros((self.n, len(keys) - p))
         self.ctrl = {name: self._ctrl_rows[:, j] for j, name in enumerate(keys[p:])}

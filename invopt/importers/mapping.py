@@ -33,13 +33,16 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import tomllib
+import re
 from pathlib import Path
 from typing import Literal
 
 from invopt.errors import ConfigError, ImportFormatError
 
 __all__ = [
+    "FIELD_UNITS",
+    "MAX_HDF5_TIMEOUT_S",
+    "PLACEHOLDERS",
     "UNITS",
     "FieldSpec",
     "Fields",
@@ -48,6 +51,7 @@ __all__ = [
     "Joints",
     "LcmChannels",
     "RosTopics",
+    "fill_template",
     "load_mapping",
 ]
 
@@ -56,6 +60,65 @@ UNITS: dict[str, float] = {
     "s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9, "N": 1.0, "kN": 1e3, "Nm": 1.0,
     "rad/s": 1.0, "deg/s": math.pi / 180, "m/s": 1.0, "mm/s": 1e-3,
 }  # fmt: skip
+_TIME, _LENGTH, _ANGLE = ("s", "ms", "us", "ns"), ("m", "cm", "mm"), ("rad", "deg")
+_SPEED, _TURN, _FORCE = ("m/s", "mm/s"), ("rad/s", "deg/s"), ("N", "kN")
+#: Units each field accepts besides ``si`` (a unit of another quantity is refused).
+FIELD_UNITS: dict[str, tuple[str, ...]] = {
+    "t": _TIME, "base_pos": _LENGTH, "base_quat": (), "base_lin_vel": _SPEED,
+    "base_ang_vel": _TURN, "q": _ANGLE, "dq": _TURN, "tau": ("Nm",), "foot_pos": _LENGTH,
+    "contact": (), "grf": _FORCE, "contact_force": _FORCE, "cmd_vel": ("m/s", "rad/s"),
+    "com_pos": _LENGTH, "com_vel": _SPEED,
+}  # fmt: skip
+#: The placeholders of ``template`` (and ``{{``, ``}}`` for literal braces).
+PLACEHOLDERS = ("joint", "foot", "axis")
+_BRACES = re.compile(r"\{\{|\}\}|\{([^{}]*)\}|[{}]")
+#: Longest ``[hdf5] timeout``, s.
+MAX_HDF5_TIMEOUT_S = 3600.0
+
+
+def fill_template(template: str, **values: str) -> str:
+    """``template`` with each ``{name}`` replaced by ``values[name]`` (``{{``/``}}``:
+    literal braces). Only the names given are substituted: nothing is evaluated.
+
+    Raises
+    ------
+    ConfigError
+        On another placeholder or an unmatched brace.
+
+    Examples
+    --------
+    >>> fill_template("pos_{joint}", joint="FR_hip")
+    'pos_FR_hip'
+    """
+    def one(m: re.Match) -> str:
+        text = m.group(0)
+        if text in ("{{", "}}"):
+            return text[0]
+        name = m.group(1)
+        if name is None:
+            raise ConfigError(f"template {template!r}: unmatched {text!r}; write {text * 2!r} "
+                              "for a literal brace")
+        if name not in values:
+            valid = ", ".join("{" + v + "}" for v in values) or "none"
+            raise ConfigError(f"template {template!r}: unknown placeholder {{{name}}}; this "
+                              f"field's placeholders: {valid}")
+        return values[name]
+
+    return _BRACES.sub(one, template)
+
+
+def template_names(field: str) -> tuple[str, ...]:
+    """The placeholders a template of ``field`` must hold (its components' names)."""
+    from invopt.log import FIELDS
+
+    kind, axes = FIELDS[field]
+    if kind == "scalar":
+        return ()
+    if kind == "base":
+        return ("axis",)
+    if kind == "joint":
+        return ("joint",)
+    return ("foot", "axis") if axes else ("foot",)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -221,15 +284,13 @@ def load_mapping(path: str | Path | None) -> ImportMapping:
 
     if path is None:
         return ImportMapping()
+    from invopt.config import read_toml
+
     path = Path(path)
     try:
-        data = tomllib.loads(path.read_text())
-    except OSError as exc:
-        raise ImportFormatError(
-            f"cannot read mapping file {path}: {exc.strerror}; pass an existing TOML file"
-        ) from exc
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise ImportFormatError(f"mapping file {path} is not valid TOML: {exc}") from exc
+        data = read_toml(path, "mapping file")
+    except ConfigError as exc:
+        raise ImportFormatError(str(exc)) from None
     joints = data.get("joints")
     if isinstance(joints, dict) and isinstance(joints.get("rename"), dict):
         joints["rename"] = [[k, v] for k, v in joints["rename"].items()]
@@ -245,9 +306,42 @@ def load_mapping(path: str | Path | None) -> ImportMapping:
             )
     for name in (f.name for f in dataclasses.fields(Fields)):
         spec = getattr(mapping.fields, name)
-        if spec is not None and spec.unit not in UNITS:
-            raise ImportFormatError(
-                f"mapping file {path}: fields.{name}.unit {spec.unit!r} is unknown; "
-                f"units: {', '.join(UNITS)}"
-            )
+        if spec is not None:
+            _check_spec(path, name, spec)
+    timeout = mapping.hdf5.timeout
+    if not 0 < timeout <= MAX_HDF5_TIMEOUT_S:
+        raise ImportFormatError(
+            f"mapping file {path}: hdf5.timeout: expected a time limit in (0, "
+            f"{MAX_HDF5_TIMEOUT_S:g}] s, found {timeout!r}")
     return mapping
+
+
+def _check_spec(path: Path, name: str, spec: FieldSpec) -> None:
+    """The unit fits the field's quantity; the template holds its placeholders only."""
+    if spec.unit not in UNITS:
+        raise ImportFormatError(
+            f"mapping file {path}: fields.{name}.unit {spec.unit!r} is unknown; "
+            f"units: {', '.join(UNITS)}"
+        )
+    allowed = ("si", *FIELD_UNITS[name])
+    if spec.unit not in allowed:
+        raise ImportFormatError(
+            f"mapping file {path}: fields.{name}.unit {spec.unit!r} is not a unit of this "
+            f"field; expected one of {', '.join(allowed)}")
+    if not math.isfinite(spec.scale) or spec.scale == 0:
+        raise ImportFormatError(
+            f"mapping file {path}: fields.{name}.scale: expected a finite non-zero factor, "
+            f"found {spec.scale!r}")
+    if spec.template is None:
+        return
+    needed = template_names(name)
+    try:
+        fill_template(spec.template, **dict.fromkeys(needed, "x"))
+    except ConfigError as exc:
+        raise ImportFormatError(f"mapping file {path}: fields.{name}.{exc}") from None
+    missing = [n for n in needed if "{" + n + "}" not in spec.template.replace("{{", "")]
+    if missing:
+        raise ImportFormatError(
+            f"mapping file {path}: fields.{name}.template {spec.template!r} lacks "
+            f"{', '.join('{' + n + '}' for n in missing)}: without it every component maps "
+            "to the same column")

@@ -19,9 +19,9 @@ from pathlib import Path
 
 import numpy as np
 
-from invopt.errors import ImportFormatError
+from invopt.errors import ConfigError, ImportFormatError
 from invopt.importers.assemble import Raw, build_log, embedded_meta
-from invopt.importers.mapping import FieldSpec, ImportMapping
+from invopt.importers.mapping import FieldSpec, ImportMapping, fill_template
 from invopt.importers.robots import FEET
 from invopt.log import EXTRA_PREFIXES, FIELDS, Log, _atomic_write
 from invopt.models import quat_to_rot
@@ -53,15 +53,34 @@ def column_names(
     kind, axes = FIELDS[field]
     if field == "base_quat":
         axes = tuple(spec.order)
-    if kind == "scalar":
-        return [spec.template]
-    if kind == "base":
-        return [spec.template.format(axis=a) for a in axes]
-    if kind == "joint":
-        return [spec.template.format(joint=j) for j in joints]
-    if axes:
-        return [spec.template.format(foot=f, axis=a) for f in feet for a in axes]
-    return [spec.template.format(foot=f) for f in feet]
+    fill = spec.template
+    try:
+        if kind == "scalar":
+            return [fill_template(fill)]
+        if kind == "base":
+            return [fill_template(fill, axis=a) for a in axes]
+        if kind == "joint":
+            return [fill_template(fill, joint=j) for j in joints]
+        if axes:
+            return [fill_template(fill, foot=f, axis=a) for f in feet for a in axes]
+        return [fill_template(fill, foot=f) for f in feet]
+    except ConfigError as exc:
+        raise ImportFormatError(f"mapping: fields.{field}.{exc}") from None
+
+
+def _check_distinct(path: Path, names: dict[str, list[str]]) -> None:
+    """Refuse a source column mapped to two fields or components (e.g. the time column
+    reused as a field): the import would silently duplicate it."""
+    seen: dict[str, str] = {}
+    for field, cols in names.items():
+        for col in cols:
+            if col in seen:
+                where = (f"twice in fields.{field}" if seen[col] == field else
+                         f"to both fields.{seen[col]} and fields.{field}")
+                raise ImportFormatError(
+                    f"{path}: column {col!r} is mapped {where}; map each source column to "
+                    "one field component (fix the mapping file)")
+            seen[col] = field
 
 
 def _specs(mapping: ImportMapping) -> dict[str, tuple[FieldSpec, bool, tuple[str, ...]]]:
@@ -130,8 +149,12 @@ def read_tabular(
     present = set(frame.columns)
     fields: dict[str, np.ndarray] = {}
     body: set[str] = set()
-    for field, (spec, explicit, feet) in specs.items():
-        cols = column_names(field, spec, joints, feet)
+    names = {field: column_names(field, spec, joints, feet)
+             for field, (spec, _, feet) in specs.items()}
+    _check_distinct(path, {f: c for f, c in names.items()
+                           if specs[f][1] or all(x in present for x in c)})
+    for field, (spec, explicit, _) in specs.items():
+        cols = names[field]
         absent = [c for c in cols if c not in present]
         if (absent and (explicit or field in ("t", "q"))) or 0 < len(absent) < len(cols):
             raise ImportFormatError(
