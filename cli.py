@@ -140,7 +140,7 @@ def _run_simulate(args: argparse.Namespace) -> int:
 def _add_config(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("config", help="show controllers' default configurations as TOML")
     csub = p.add_subparsers(dest="config_command", required=True, metavar="{show,list}")
-    show = csub.add_parser("show", help="print a controller's default config as TOML")
+    show = csub.add_parser("show", help="print a controller's default config as commented TOML")
     show.add_argument("name", help="controller name")
     show.add_argument("--robot", default="go2", help=ROBOT_HELP)
     show.set_defaults(run=_run_config_show)
@@ -149,10 +149,14 @@ def _add_config(sub: argparse._SubParsersAction) -> None:
 
 
 def _run_config_show(args: argparse.Namespace) -> int:
-    from controllers.registry import default_config
-    from invopt.config import to_toml
+    from controllers.config_doc import commented_toml
+    from controllers.registry import default_config, get_entry
 
-    print(to_toml(default_config(args.name, robot=args.robot)), end="")
+    summary = get_entry(args.name).summary
+    config = default_config(args.name, robot=args.robot)
+    print(commented_toml(config, f"invopt config show {args.name} --robot {args.robot}: the "
+                                 f"default config of {args.name} ({summary}). Every key is "
+                                 "optional in a --config file."), end="")
     return 0
 
 

@@ -215,7 +215,8 @@ def _rerun_setup(log: Any) -> _Run:
                            base=entry.default_config(bot))
         sim = from_dict(dict(meta.extra.get("sim", {})), SimConfig)
         terrain = _terrain(meta.extra.get("terrain"))
-    except InvoptError as exc:
+    except (InvoptError, TypeError, ValueError, AttributeError, KeyError) as exc:
+        # a config or terrain of another version or tool: scored as a log only
         run.resim_reason = f"the log's metadata do not give a runnable setup ({exc})"
         return run
     run.robot, run.controller, run.config, run.sim, run.terrain = bot, meta.controller, \

@@ -36,6 +36,7 @@ from controllers.sim.config import SimConfig
 from invopt.errors import ConfigError, InvoptError
 
 __all__ = [
+    "MAX_POINTS",
     "SweepPoint",
     "check_table_path",
     "parse_grid",
@@ -49,6 +50,8 @@ __all__ = [
 
 FitModel = Literal["none", "srb", "mpc"]
 TABLE_SUFFIXES = (".parquet", ".csv")
+#: Largest grid run without ``max_points`` (``--max-points``).
+MAX_POINTS = 10_000
 
 
 @dataclasses.dataclass(frozen=True)
@@ -153,8 +156,22 @@ def sweep_points(
     fit: FitModel = "none",
     logs: str | Path | None = None,
     settle: float = 1.0,
+    max_points: int | None = None,
+    progress: Callable[[str], None] | None = None,
 ) -> list[SweepPoint]:
-    """The points of a sweep, every config built and validated.
+    """The points of a sweep, every config built and validated before any runs.
+
+    Each point's config goes through :func:`controllers.limits.check_config` (every check
+    the controller's constructor runs, and the limits) and its run settings through
+    :meth:`SimConfig.check`, so that a bad value at any point fails here, naming the point.
+
+    Parameters
+    ----------
+    max_points : int, optional
+        Largest grid accepted (default :data:`MAX_POINTS`); the size is checked before
+        any point is built.
+    progress : callable, optional
+        Called with a line of text while a large grid is validated.
 
     Raises
     ------
@@ -162,7 +179,8 @@ def sweep_points(
         On an unknown controller, robot, gait or terrain.
     ConfigError
         On a bad config file, grid key or value, a command for a controller without one,
-        or an unknown ``fit``.
+        an unknown ``fit``, a grid larger than ``max_points``, or a point that fails its
+        checks.
     """
     from controllers.robots import load_robot
     from controllers.scenario import scenario_config
@@ -184,7 +202,11 @@ def sweep_points(
     grid = dict(grid or {})
     axes = [list(gaits), list(vx), list(vy), list(yaw_rate), list(terrains), list(seeds),
             *grid.values()]
+    total = _check_size(axes, max_points)
+    if progress is not None and total > 100:
+        progress(f"sweep: validating {total} points ...")
     points = []
+    checked: set[Any] = set()
     for index, combo in enumerate(itertools.product(*axes)):
         gait, vx_i, vy_i, w_i, terrain, seed, *values = combo
         config = base
@@ -207,10 +229,49 @@ def sweep_points(
                   "terrain": terrain or "flat floor",
                   "seed": int(seed), "duration": sim.duration,
                   **{key: _label(v) for key, v in zip(grid, values, strict=True)}}
+        _check_point(index, labels, config, sim, checked)
+        if progress is not None and total > 100 and (index + 1) % 10000 == 0:
+            progress(f"sweep: {index + 1} of {total} points validated")
         log_path = None if logs is None else str(Path(logs) / f"point_{index:04d}.parquet")
         points.append(SweepPoint(labels, controller, robot, config, sim, terrain, fit,
                                  log_path, float(settle)))
     return points
+
+
+def _check_size(axes: Sequence[Sequence[Any]], max_points: int | None) -> int:
+    """The number of points of the grid ``axes``, refused above ``max_points``."""
+    total = math.prod(len(a) for a in axes)
+    limit = MAX_POINTS if max_points is None else int(max_points)
+    if total > limit:
+        sizes = " x ".join(str(len(a)) for a in axes if len(a) > 1)
+        hint = ("pass --max-points " + str(total) + " to run it"
+                if max_points is None else f"raise --max-points to {total} or shrink the grid")
+        raise ConfigError(f"the sweep has {total} points ({sizes}), more than {limit}; {hint}",
+                          key="max_points")
+    return total
+
+
+def _check_point(index: int, labels: dict[str, Any], config: Any, sim: SimConfig,
+                 checked: set[Any]) -> None:
+    """Every check of a run of ``config`` and ``sim``, naming the point on a failure."""
+    from controllers.limits import check_config
+
+    try:
+        key = hash((config, sim))
+    except TypeError:  # an unhashable value: check every time
+        key = None
+    if key is not None and key in checked:
+        return
+    try:
+        check_config(config)
+        sim.check(getattr(config, "control_hz", 500.0))
+    except InvoptError as exc:
+        shown = {k: v for k, v in labels.items()
+                 if k not in ("point", "controller", "robot") and v is not None}
+        raise ConfigError(f"sweep point {index} ({', '.join(f'{k}={v}' for k, v in shown.items())})"
+                          f": {exc}; nothing was run", key=getattr(exc, "key", None)) from None
+    if key is not None:
+        checked.add(key)
 
 
 def run_point(point: SweepPoint) -> dict[str, Any]:

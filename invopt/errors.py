@@ -84,7 +84,7 @@ class ExecutorError(InvoptError, RuntimeError):
     """Jobs could not be dispatched (a missing optional dependency, an unreachable cluster)."""
 
 
-class OutputError(InvoptError):
+class OutputError(InvoptError, OSError):
     """An output path cannot be written, or writing it would destroy an input.
 
     Attributes

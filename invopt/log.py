@@ -49,6 +49,7 @@ if TYPE_CHECKING:  # pandas loads on first use: the fit path streams Arrow batch
 
 __all__ = [
     "EXTRA_PREFIXES",
+    "NUMERIC_PREFIXES",
     "SCHEMA_VERSION",
     "Log",
     "LogMeta",
@@ -59,6 +60,9 @@ __all__ = [
 
 SCHEMA_VERSION = 1
 EXTRA_PREFIXES = ("ctrl.", "sim.")
+#: Extra columns the toolkit reads as numbers (the MPC's plans, the command, the simulator's
+#: truth): text there is refused; other ``ctrl.`` columns may hold free text.
+NUMERIC_PREFIXES = ("ctrl.mpc.", "ctrl.cmd.", "ctrl.qg.", "sim.")
 _META_KEY = b"invopt"
 XYZ = ("x", "y", "z")
 
@@ -148,29 +152,19 @@ class LogMeta:
 
     @classmethod
     def from_json(cls, text: str | bytes) -> LogMeta:
-        """Parse metadata written by :meth:`to_json`."""
-        try:
-            data = json.loads(text)
-        except json.JSONDecodeError as exc:
-            raise LogSchemaError(
-                f"log metadata is not valid JSON ({exc}); rewrite the file with Log.write",
-                column="invopt",
-            ) from exc
-        if not isinstance(data, dict):
-            raise LogSchemaError("log metadata must be a JSON object", column="invopt")
+        """Parse metadata written by :meth:`to_json`, every key's type checked
+        (:func:`invopt.meta_schema.parse_meta`).
+
+        Raises
+        ------
+        LogSchemaError
+            Naming the key, on invalid JSON, a missing or mistyped key, or another
+            schema version.
+        """
+        from invopt.meta_schema import parse_meta
+
+        data = parse_meta(text, SCHEMA_VERSION)
         names = {f.name for f in dataclasses.fields(cls)}
-        for key in ("robot", "joint_names"):
-            if key not in data:
-                raise LogSchemaError(
-                    f"log metadata lacks {key!r}; add it (see datasets/README.md)", column=key
-                )
-        version = data.get("schema_version", SCHEMA_VERSION)
-        if version != SCHEMA_VERSION:
-            raise LogSchemaError(
-                f"log schema version {version} is not supported (expected {SCHEMA_VERSION}); "
-                "re-import or re-simulate the log with this version",
-                column="schema_version",
-            )
         kwargs = {k: v for k, v in data.items() if k in names}
         for key in ("joint_names", "feet", "inertia_body", "com_offset_body"):
             if kwargs.get(key) is not None:
@@ -179,6 +173,16 @@ class LogMeta:
         extra.update({k: v for k, v in data.items() if k not in names})
         kwargs["extra"] = extra
         return cls(**kwargs)
+
+
+def _first_text(values: np.ndarray) -> int:
+    """Row of the first value that does not read as a number."""
+    for i, v in enumerate(values):
+        try:
+            float(v)
+        except (TypeError, ValueError):
+            return i
+    return 0
 
 
 def _json_default(obj: Any) -> Any:
@@ -407,8 +411,16 @@ class Log:
             if col.startswith("contact.") and values.dtype == bool:
                 continue
             if values.dtype.kind not in "fiub":
-                if col.startswith(EXTRA_PREFIXES) and values.dtype.kind in "OSU":
+                if (col.startswith(EXTRA_PREFIXES) and not col.startswith(NUMERIC_PREFIXES)
+                        and values.dtype.kind in "OSU"):
                     continue  # free-form controller text (e.g. a solver status)
+                if values.dtype.kind in "OSU":
+                    row = _first_text(values)
+                    raise LogSchemaError(
+                        f"column {col!r} holds text ({values[row]!r} at row {row}) where "
+                        "numbers are expected; write numbers (or drop the column)",
+                        column=col,
+                    )
                 raise LogSchemaError(
                     f"column {col!r} has dtype {values.dtype}, expected float64", column=col
                 )

@@ -55,9 +55,10 @@ def _fix(exc: OSError) -> str:
 
 def output_error(path: PathLike, exc: OSError, flag: str = "--out") -> OutputError:
     """One-line :class:`OutputError` of an ``OSError`` raised writing ``path``."""
-    reason = exc.strerror or type(exc).__name__
-    return OutputError(f"{flag} {os.fspath(path)}: cannot write: {reason} [Errno {exc.errno}]; "
-                       f"{_fix(exc)}", path=os.fspath(path))
+    reason = exc.strerror or str(exc) or type(exc).__name__
+    code = f" [Errno {exc.errno}]" if exc.errno else ""
+    return OutputError(f"{flag} {os.fspath(path)}: cannot write: {reason}{code}; {_fix(exc)}",
+                       path=os.fspath(path))
 
 
 def _kind(mode: int) -> str:

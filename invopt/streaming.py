@@ -46,12 +46,42 @@ def stream(
         for _, b in _checked(batches):
             s = model.sample_rows(b)
             stats.update_rows(s.e, s.rho, s.F, s.contact, s.yaw)
+        var = stats.FF - np.divide(stats.SF**2, stats.n_stance[:, None],
+                                   out=np.zeros_like(stats.SF), where=stats.n_stance[:, None] > 0)
+        _check_variance(var.sum(), stats.FF.sum(), stats.count,
+                        "stance ground-reaction forces (grf)",
+                        " (a log without commanded forces has grf zeros: fit it with the "
+                        "joint-space model, --model joint)")
         return stats
     nj = len(model.joint_names)
     stats = AffineStats.zeros(2 * nj, nj)
     for _, b in _checked(batches):
         stats.update(*model.samples(b))
+    n, S = stats.n, stats.S
+    count = S[n, n]
+    ff, sf = np.diag(S)[n + 1 :], S[n, n + 1 :]
+    var = ff - (sf**2 / count if count > 0 else 0.0)
+    _check_variance(var.sum(), ff.sum(), count, "joint torques (tau)", "")
     return stats
+
+
+def _check_variance(var: float, square: float, count: float, what: str, hint: str) -> None:
+    """Refuse forces that never vary: no reward explains a constant command.
+
+    Raises
+    ------
+    InfeasibleFitError
+        When the summed variance of the forces is zero up to round-off.
+    """
+    from invopt.errors import InfeasibleFitError
+
+    if count > 0 and var > 1e-12 * max(square, 1.0):
+        return
+    state = "all zero" if square == 0 else "constant"
+    raise InfeasibleFitError(
+        f"no force variance: nothing to fit; the log's {what} are {state} over its "
+        f"{int(count)} samples, and no reward weights explain a command that never responds "
+        f"to the state; fit a log in which the controller acts{hint}")
 
 
 def _is_frame(obj) -> bool:
@@ -128,7 +158,7 @@ class _ArrowBatch:
         self.columns = list(batch.schema.names)
         self.arr = np.empty((batch.num_columns, batch.num_rows))
         for i in range(batch.num_columns):
-            self.arr[i] = _float_values(batch.column(i))
+            self.arr[i] = _float_values(batch.column(i), self.columns[i])
         self._idx = {c: i for i, c in enumerate(self.columns)}
         self.finite = bool(np.isfinite(self.arr).all())  # checked in the decoding thread
 
@@ -142,13 +172,25 @@ class _ArrowBatch:
         return self.arr[[self._idx[c] for c in cols]]
 
 
-def _float_values(column) -> np.ndarray:
-    """An Arrow array's values as float64 (nulls as NaN), without pandas."""
+def _float_values(column, name: str = "?") -> np.ndarray:
+    """An Arrow array's values as float64 (nulls as NaN), without pandas.
+
+    Raises
+    ------
+    LogSchemaError
+        Naming the column, when it holds values that are not numbers (text).
+    """
     import pyarrow as pa
     import pyarrow.compute as pc
 
     if column.type != pa.float64():
-        column = pc.cast(column, pa.float64())
+        try:
+            column = pc.cast(column, pa.float64())
+        except (pa.ArrowInvalid, pa.ArrowNotImplementedError) as exc:
+            from invopt.errors import LogSchemaError
+
+            raise LogSchemaError(f"column {name!r} holds {column.type} values where numbers "
+                                 f"are expected ({exc}); write numbers", column=name) from None
     if column.null_count:
         column = pc.fill_null(column, np.nan)
     return np.frombuffer(column.buffers()[1], np.float64, len(column), 8 * column.offset)

@@ -224,8 +224,9 @@ def write_recording(
         ``reproduced_grf`` has the wrong shape.
     PoseError
         If the log's joints are not joints of the URDF.
-    UnknownNameError
-        If no URDF is given and the robot is not one of :data:`ROBOT_URDFS`.
+
+    A robot that is not one of :data:`ROBOT_URDFS` (and no ``urdf``) is recorded without
+    its body: feet, forces, base path and plots, with a note in the verdict text.
     """
     from invopt.log import _atomic_write
 
@@ -241,11 +242,13 @@ def write_recording(
                 f"reproduced_grf: expected shape {expected} like the log's grf, found "
                 f"{reproduced_grf.shape}"
             )
-    urdf_path = Path(urdf) if urdf is not None else robot_urdf(log.meta.robot)
-    if not urdf_path.is_file():
-        raise RecordingError(f"URDF {urdf_path} does not exist; pass an existing file")
     rows = _frame_rows(log.t, hz)
-    poses = link_poses(log, rows, urdf_path)  # fails before anything is written
+    poses = None  # a robot without a known URDF: forces, feet and plots without its model
+    if urdf is not None or log.meta.robot in ROBOT_URDFS:
+        urdf_path = Path(urdf) if urdf is not None else robot_urdf(log.meta.robot)
+        if not urdf_path.is_file():
+            raise RecordingError(f"URDF {urdf_path} does not exist; pass an existing file")
+        poses = link_poses(log, rows, urdf_path)  # fails before anything is written
     path = Path(path)
     blob = _record(data, log, rows, poses, reproduced_grf)
     _atomic_write(path, lambda tmp: Path(tmp).write_bytes(blob))
@@ -253,7 +256,7 @@ def write_recording(
 
 
 def _record(
-    data: ReportData, log: Log, rows: np.ndarray, poses: Poses,
+    data: ReportData, log: Log, rows: np.ndarray, poses: Poses | None,
     reproduced_grf: np.ndarray | None,
 ) -> bytes:
     """The recording's bytes (RRD), encoded in memory: Rerun's file sink blocks without
@@ -265,13 +268,17 @@ def _record(
     stream = rec.binary_stream()
     rec.send_blueprint(_blueprint(data), make_active=False, make_default=True)
     rec.log("/world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-    _log_robot(rec, log.t[rows], poses)
+    if poses is not None:
+        _log_robot(rec, log.t[rows], poses)
     _log_contacts(rec, log, rows, reproduced_grf)
     _log_traces(rec, "forces", data.forces)
     _log_traces(rec, "tracking", data.tracking)
+    note = [] if poses is not None else [
+        f"(robot {log.meta.robot!r} has no known URDF ({', '.join(ROBOT_URDFS)}): its "
+        "body is not drawn, only feet, forces and base path)", ""]
     text = "\n".join([data.title, f"controller: {data.controller}",
                       f"model: {data.model}; reward class: {data.reward_class}", "",
-                      *data.verdict])
+                      *note, *data.verdict])
     rec.log("/report/verdict", rr.TextDocument(text, media_type=rr.MediaType.TEXT), static=True)
     try:
         blob = stream.read(flush=True, flush_timeout_sec=FLUSH_TIMEOUT_S)

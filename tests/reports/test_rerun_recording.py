@@ -10,7 +10,6 @@ import pytest
 from conftest import FEET, make_trot_log
 from scipy.spatial.transform import Rotation
 
-from invopt.errors import UnknownNameError
 from invopt.log import Log
 from reports.rerun import (
     PoseError,
@@ -149,10 +148,14 @@ def test_bad_rate_is_refused(tmp_path, trot_log, example_report_data, hz):
         write_recording(tmp_path / "r.rrd", example_report_data, trot_log, hz=hz)
 
 
-def test_unknown_robot_without_urdf_names_the_fix(tmp_path, trot_log, example_report_data):
+def test_unknown_robot_is_recorded_without_its_body(tmp_path, trot_log, example_report_data):
+    """A robot without a known URDF (an imported log of another robot) still gets its
+    recording (feet, forces, plots), with a note; a URDF given that does not exist is
+    refused."""
     log = Log(trot_log.frame, dataclasses.replace(trot_log.meta, robot="spot"))
-    with pytest.raises(UnknownNameError, match="pass urdf=PATH.*'spot'; valid names: go2"):
-        write_recording(tmp_path / "r.rrd", example_report_data, log)
+    summary = recording_summary(write_recording(tmp_path / "r.rrd", example_report_data, log))
+    assert not [e for e in summary.entities if e.startswith("/world/robot")]
+    assert "/world/grf/FR" in summary.entities and "/world/feet" in summary.entities
     with pytest.raises(RecordingError, match="does not exist"):
         write_recording(tmp_path / "r.rrd", example_report_data, log, urdf=tmp_path / "x.urdf")
 
