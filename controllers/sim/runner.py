@@ -89,9 +89,38 @@ class SimResult:
             f"base height: final {z[-1]:.4f} m, last {tail.size} ticks mean {tail.mean():.4f} m, "
             f"range {np.ptp(tail) * 1000:.2f} mm",
         ]
+        lines.append(self.tracking_line())
         if self.fell:
             lines.append(f"FELL at t = {log.meta.fall['t']:.3f} s: {log.meta.fall['reason']}")
         return "\n".join(lines)
+
+    def tracking_line(self) -> str:
+        """Mean measured velocity (heading frame) and yaw rate against the command, from
+        t = 1 s (or the second half of a shorter run): the command comes from the log's
+        ``cmd_vel`` or ``ctrl.cmd`` columns; a controller without one holds still."""
+        log = self.log
+        t = log.t
+        window = t >= min(1.0, t[-1] / 2)
+        w, x, y, z = log.field("base_quat")[window].T
+        yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+        v = log.field("base_lin_vel")[window]
+        measured = (float(np.mean(np.cos(yaw) * v[:, 0] + np.sin(yaw) * v[:, 1])),
+                    float(np.mean(-np.sin(yaw) * v[:, 0] + np.cos(yaw) * v[:, 1])),
+                    float(np.mean(log.field("base_ang_vel")[window, 2])))
+        cols = log.frame.columns
+        command = None
+        for names in (("cmd_vel.x", "cmd_vel.y", "cmd_vel.yaw"),
+                      ("ctrl.cmd.vx", "ctrl.cmd.vy", "ctrl.cmd.yaw_rate")):
+            if all(n in cols for n in names):
+                command = log.frame.loc[window, list(names)].to_numpy(float).mean(axis=0)
+        start = float(t[window][0])
+        if command is None:
+            return (f"tracking (from t = {start:.2g} s; no velocity command: holds still): mean "
+                    f"vx {measured[0]:+.3f} m/s, vy {measured[1]:+.3f} m/s, yaw rate "
+                    f"{measured[2]:+.3f} rad/s")
+        return (f"tracking (from t = {start:.2g} s, measured vs command): mean vx "
+                f"{measured[0]:+.3f} vs {command[0]:+.3f} m/s, vy {measured[1]:+.3f} vs "
+                f"{command[1]:+.3f} m/s, yaw rate {measured[2]:+.3f} vs {command[2]:+.3f} rad/s")
 
 
 class Simulator:

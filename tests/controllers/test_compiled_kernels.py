@@ -152,6 +152,7 @@ def test_foot_terms_equal_numpy_products():
 def test_kernels_compile_without_a_writable_cache(tmp_path):
     """Where Numba finds no cache directory it refuses cache=True ("cannot cache
     function"); the kernels then compile uncached, with a warning naming NUMBA_CACHE_DIR."""
+    import os
     import subprocess
     import sys
 
@@ -166,8 +167,12 @@ def test_kernels_compile_without_a_writable_cache(tmp_path):
         "print(sorted({str(w.message).split(' (')[0] for w in seen}))\n"
         "print(all('NUMBA_CACHE_DIR' in str(w.message) for w in seen), len(seen))\n"
     )
+    blocked = tmp_path / "a_file"  # a cache directory below a file cannot be created
+    blocked.write_text("")
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+    env["XDG_CACHE_HOME"] = str(blocked / "cache")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         check=True, cwd=tmp_path).stdout.splitlines()
+                         check=True, cwd=tmp_path, env=env).stdout.splitlines()
     assert out[0] == "1.0 0.0 0.25"
     assert out[1] == ("['Numba cannot cache controllers.leg_kernel._clip01', "
                       "'Numba cannot cache controllers.leg_kernel.leg_torques']")
