@@ -64,8 +64,8 @@ def import_log(
         raise ImportFormatError(f"{path} does not exist; pass the path of a log file")
     if path.is_file() and path.stat().st_size == 0:
         raise ImportFormatError(f"{path} is empty; there is nothing to import")
+    spec = load_mapping(mapping)  # a bad mapping fails first, whatever the file
     fmt = detect_format(path) if format == "auto" else format
-    spec = load_mapping(mapping)
     try:
         return _READERS[fmt](path, fmt, spec, robot)
     except ImportFormatError:
