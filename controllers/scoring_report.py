@@ -236,8 +236,12 @@ def _unfitted(run: Any, model_key: str, ev: dict[str, Any], reason: str) -> dict
 
 
 def _efficiency(log: Any) -> score.Entry:
-    ct = log.frame["sim.compute_time"].to_numpy() if "sim.compute_time" in log.frame else None
-    return score.efficiency_entry(ct, log.meta.control_hz)
+    from invopt.efficiency import tick_columns
+
+    cols = tick_columns(log.frame)
+    return score.efficiency_entry(cols["wall"], log.meta.control_hz, cpu_time=cols["cpu"],
+                                  jit=cols["jit"], solve=cols["solve"],
+                                  machine=log.meta.extra.get("machine"))
 
 
 def _kkt_parts(kkt: dict[str, Any]) -> tuple[score.Entry, str]:

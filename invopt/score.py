@@ -10,6 +10,7 @@ adaptability      tracking on other terrains relative to flat ground
 simplicity        :math:`R^2` of the reproduced forces and how many weights
                   the data identify
 efficiency        compute time per control tick against the control period
+                  (thread CPU time, compilation excluded: :mod:`invopt.efficiency`)
 optimality        the gap between the controller's discounted return and
                   the optimal controller's under the recovered reward, in
                   simulation and analytically on the linearised model
@@ -248,20 +249,12 @@ def simplicity_entry(r2: float, rows: Sequence[WeightRow], explained: bool,
                  passed=bool(r2 >= 0.8))
 
 
-def efficiency_entry(compute_time: np.ndarray | None, control_hz: float | None) -> Entry:
-    """Efficiency: median compute time per control tick over the control period."""
-    if compute_time is None or control_hz is None or len(compute_time) == 0:
-        return not_measured("efficiency", "the log has no sim.compute_time column "
-                            "(per-tick controller time); only simulated logs have it")
-    ct = np.asarray(compute_time, float)
-    period = 1.0 / control_hz
-    med, p99 = float(np.median(ct)), float(np.percentile(ct, 99))
-    over = float(np.mean(ct > period))
-    return Entry("efficiency", round(med / period, 4), "x period",
-                 f"median controller compute time {med * 1e6:.0f} us per tick (99th percentile "
-                 f"{p99 * 1e6:.0f} us) against the {period * 1e3:.3g} ms control period "
-                 f"({control_hz:g} Hz); {over:.1%} of ticks over the period; measured in "
-                 "the simulated run (Python, this machine)", passed=bool(p99 <= period))
+def efficiency_entry(*args, **kwargs) -> Entry:
+    """Efficiency: compute time per control tick over the control period
+    (:func:`invopt.efficiency.efficiency_entry`)."""
+    from invopt.efficiency import efficiency_entry as entry
+
+    return entry(*args, **kwargs)
 
 
 def optimality_entries(simulated: Mapping[str, float] | None, sim_how: str,

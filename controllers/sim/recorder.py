@@ -40,7 +40,7 @@ _SHAPES = {
 # Fields stored as one row per tick, in this order (RobotState's arrays).
 _STATE = ("base_pos", "base_quat", "base_lin_vel", "base_ang_vel", "q", "dq")
 # Values per tick besides the controller's: the fields, the push, the compute time.
-_BASE_WIDTH = sum(int(np.prod(s)) for s in _SHAPES.values()) + 4
+_BASE_WIDTH = sum(int(np.prod(s)) for s in _SHAPES.values()) + 7
 
 
 def _available_memory() -> int | None:
@@ -92,7 +92,10 @@ class Recorder:
             for k, s in _SHAPES.items()
         }
         self.push = np.zeros((n, 3))
-        self.compute_time = np.zeros(n)
+        self.compute_time = np.zeros(n)  # wall time of controller.step, s
+        self.compute_cpu_time = np.zeros(n)  # thread CPU time of controller.step, s
+        self.tick_start = np.zeros(n)  # time.perf_counter() at the start of the step
+        self.jit = np.zeros(n)  # 1: Numba compiled or loaded a kernel during the step
         self.ctrl: dict[str, np.ndarray] = {}
         self._ctrl_keys: tuple[str, ...] = ()
         self._held_size = 0
@@ -205,6 +208,8 @@ class Recorder:
             "sim.push.y": self.push[:n, 1],
             "sim.push.z": self.push[:n, 2],
             "sim.compute_time": self.compute_time[:n],
+            "sim.compute_cpu_time": self.compute_cpu_time[:n],
+            "sim.jit": self.jit[:n],
         }
         extra.update({name: values[:n] for name, values in self.ctrl.items()})
         return Log.from_arrays(meta, fields, extra)

@@ -29,6 +29,9 @@ the same physics as one ``mj_step`` call, and the logged foot positions
 kinematics pass. A fall (base height below ``fall_height_min`` or tilt above
 ``fall_tilt_max``) is logged at the tick where it is detected, recorded in
 ``meta.fall`` and ends the run (that tick's command is logged, not applied).
+
+Each ``controller.step`` is timed in wall time and in thread CPU time, and ticks with
+Numba compilation are flagged (:mod:`controllers.sim.timing`).
 """
 
 from __future__ import annotations
@@ -46,6 +49,7 @@ from controllers.robots.mjcf import foot_site_name
 from controllers.sim.config import SensorNoise, SimConfig
 from controllers.sim.contacts import FootContacts
 from controllers.sim.recorder import Recorder
+from controllers.sim.timing import JitWatch, machine
 from invopt.config import to_dict
 from invopt.errors import InvoptError, ShapeError
 from invopt.log import Log, LogMeta
@@ -176,7 +180,10 @@ class Simulator:
         controller.reset(_noisy(state, cfg.noise, rng))
         start = time.perf_counter()
         rec.push[:] = self._push_schedule(n, controller.control_hz)
-        fall = self._loop(controller, rec, nstep, rng)
+        self._machine = machine()  # where and under which load the compute time is measured
+        with JitWatch() as jit:
+            fall = self._loop(controller, rec, nstep, rng)
+        rec.jit = jit.flags(rec.tick_start, rec.compute_time)
         rec.finish()  # held log values to one row per tick: part of the run's cost
         wall = time.perf_counter() - start
         sim_time = rec.count / controller.control_hz
@@ -217,6 +224,7 @@ class Simulator:
         read_contacts = self.contacts.read
         force, push, xfrc = d.actuator_force, rec.push, d.xfrc_applied[self.base_body, :3]
         clock, noisy, concatenate = time.perf_counter, noise.any, np.concatenate
+        cpu, cpu_time, tick_start = time.thread_time, rec.compute_cpu_time, rec.tick_start
         append = None if contacts is None else contacts.append
         step1, step2, step, subtree_vel = mj.mj_step1, mj.mj_step2, mj.mj_step, mj.mj_subtreeVel
         record_row, record_command, compute_time = (rec.record_state_row, rec.record_command,
@@ -233,8 +241,11 @@ class Simulator:
             concatenate(sources, out=mj_rows[k])
             seen = _noisy(state, noise, rng) if noisy else state
             t0 = clock()
+            c0 = cpu()
             cmd = controller.step(seen)
+            cpu_time[k] = cpu() - c0
             compute_time[k] = clock() - t0
+            tick_start[k] = t0
             if k == 0:
                 _check_command(cmd)
             record_command(k, cmd)
@@ -342,6 +353,7 @@ class Simulator:
             commands_grf=rec.commands_grf,
             fall=fall,
             extra={"sim": to_dict(cfg), "tau_sample": TAU_SAMPLE,
+                   "machine": getattr(self, "_machine", None) or machine(),
                    "state": "true state; the controller saw it with config sim.noise added",
                    **_terrain_meta(self.terrain)},
         )
