@@ -190,14 +190,15 @@ def _add_import(sub: argparse._SubParsersAction) -> None:
 
 
 def _run_import(args: argparse.Namespace) -> int:
-    from invopt.importers import import_log
+    from invopt.importers import import_to_parquet
     from invopt.outputs import check_file
 
-    check_file(args.out, inputs=[args.path, args.mapping])
-    log = import_log(args.path, format=args.format, mapping=args.mapping, robot=args.robot)
-    path = log.write(args.out)
-    print(f"{log!r} imported from {args.path} ({log.meta.source_format})")
-    print(f"log written to {path.resolve()}")
+    path = check_file(args.out, inputs=[args.path, args.mapping])
+    rows, meta = import_to_parquet(args.path, args.out, format=args.format,
+                                   mapping=args.mapping, robot=args.robot)
+    print(f"{rows} ticks of {meta.robot} ({meta.controller}) imported from {args.path} "
+          f"({meta.source_format})")
+    print(f"log written to {path}")
     return 0
 
 

@@ -118,6 +118,7 @@ class _Run:
     terrain: Any = None
     resim_reason: str = ""
     timings: dict[str, float] = dataclasses.field(default_factory=dict)
+    source: Any = None  # a score --log input (controllers.score_input.ScoreInput)
 
 
 def settings_for(trials: str = "standard", workers: int = 1,
@@ -183,13 +184,19 @@ def score_log(path: str | Path, out: str | Path, settings: ScoreSettings | None 
     LogSchemaError
         If the file is not a valid invopt log.
     """
-    from invopt.log import Log
+    from controllers.score_input import read_for_score
     from invopt.outputs import check_folder
 
     check_folder(out, inputs=[path], owned=SCORE_FILES)
     progress(1, f"reading {path} ...")
     start = time.perf_counter()
-    run = _rerun_setup(Log.read(path))
+    source = read_for_score(path)  # bounded memory: the fit streams the file itself
+    if source.stride > 1:
+        progress(1, f"{source.n_rows} ticks: the fit uses all, the report every "
+                    f"{source.stride}th, the inverse KKT {len(source.solves or ())} of "
+                    f"{source.n_solves} MPC solves")
+    run = _rerun_setup(source.log)
+    run.source = source
     run.timings["read"] = time.perf_counter() - start
     return _score(run, Path(out), settings or ScoreSettings(), progress)
 
@@ -278,6 +285,7 @@ def _score(run: _Run, out: Path, settings: ScoreSettings, progress: Progress) ->
         result = scoring_report.write_reports(run, est, ev, qg, tmp, model_key, fit_error, kkt)
         run.timings["reports"] = time.perf_counter() - start
         result.summary["timings_s"] = dict(run.timings)
+        result.summary["log_rows"] = None if run.source is None else run.source.describe()
         scoring_report.write_json(result.paths["scorecard"], result.summary)
     paths = {k: Path(os.path.realpath(out)) / p.name for k, p in result.paths.items()}
     return dataclasses.replace(result, paths=paths)
@@ -319,8 +327,9 @@ def _fit(run: _Run, settings: ScoreSettings) -> Any:
         from controllers.robots import load_robot
 
         pin_model = (run.robot or load_robot(run.log.meta.robot)).pin_model
+    data = run.log if run.source is None else run.source.path  # a log file: streamed
     return InverseLQR(structure=settings.structure, tau=settings.tau, model=model,
-                      pin_model=pin_model).fit(run.log)
+                      pin_model=pin_model).fit(data)
 
 
 def _fit_kkt(run: _Run, progress: Progress) -> dict[str, Any] | None:
@@ -330,12 +339,13 @@ def _fit_kkt(run: _Run, progress: Progress) -> dict[str, Any] | None:
     from invopt.inverse.kkt import InverseKKT
     from invopt.inverse.kkt_log import has_plans
 
-    if not has_plans(run.log):
+    log = run.log if run.source is None else run.source.solves
+    if log is None or not has_plans(log):
         return None
     progress(4, "fitting the MPC's QP weights from its logged plans (inverse KKT) ...")
     start = time.perf_counter()
     try:
-        summary = InverseKKT().fit(run.log).summary()
+        summary = InverseKKT().fit(log).summary()
     except InvoptError as exc:
         summary = {"error": f"{type(exc).__name__}: {exc}"}
     run.timings["fit_kkt"] = time.perf_counter() - start

@@ -180,7 +180,7 @@ def _fitted(run: Any, est: Any, ev: dict[str, Any], qg: dict[str, Any]) -> dict[
                                           1.0 / hz if hz else None, span))
     entries.append(score.simplicity_entry(est.r2_, rows, est.explained_,
                                           est.family_dimension_))
-    entries.append(_efficiency(run.log))
+    entries.append(_efficiency(run.log, getattr(run, "source", None)))
     opt, gap = _optimality(est, run, qg, s)
     entries += [*opt, *_qgradient_entries(qg)]
     forces, tracking = _traces(est, run, s, F_hat, qg)
@@ -222,7 +222,8 @@ def _unfitted(run: Any, model_key: str, ev: dict[str, Any], reason: str) -> dict
     why = "not measured: no reward was fitted (the verdict says why)"
     entries = _closed_loop_entries(ev)
     entries.insert(1, score.Entry("long-term evaluation", None, "s", why))
-    entries += [score.Entry("simplicity", None, "R^2", why), _efficiency(run.log),
+    entries += [score.Entry("simplicity", None, "R^2", why),
+                _efficiency(run.log, getattr(run, "source", None)),
                 score.Entry("optimality (simulation)", None, "", why),
                 score.Entry("optimality (linearised model)", None, "", why),
                 score.Entry("Q-gradient controller", None, "", why)]
@@ -235,10 +236,16 @@ def _unfitted(run: Any, model_key: str, ev: dict[str, Any], reason: str) -> dict
     return {"fields": fields, "gap": {"reason": why}, "grf": None}
 
 
-def _efficiency(log: Any) -> score.Entry:
+def _efficiency(log: Any, source: Any = None) -> score.Entry:
+    """The efficiency entry from the log's timing columns (``source``: a score --log
+    input, whose full-rate columns are used when the report log is decimated)."""
     from invopt.efficiency import tick_columns
 
     cols = tick_columns(log.frame)
+    if source is not None:
+        names = {"wall": "sim.compute_time", "cpu": "sim.compute_cpu_time", "jit": "sim.jit",
+                 "solve": "ctrl.mpc.new_solve"}
+        cols = {k: source.timing.get(c) for k, c in names.items()}
     return score.efficiency_entry(cols["wall"], log.meta.control_hz, cpu_time=cols["cpu"],
                                   jit=cols["jit"], solve=cols["solve"],
                                   machine=log.meta.extra.get("machine"))

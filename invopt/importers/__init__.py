@@ -20,9 +20,9 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
-    from invopt.log import Log
+    from invopt.log import Log, LogMeta
 
-__all__ = ["FORMATS", "export_log", "import_log"]
+__all__ = ["FORMATS", "export_log", "import_log", "import_to_parquet"]
 
 FORMATS = ("csv", "parquet", "rosbag", "lcm", "hdf5")
 
@@ -75,6 +75,48 @@ def import_log(
             f"{path}: the {fmt} file declares impossible sizes ({type(exc).__name__}); "
             "it is corrupt: re-export or re-record it"
         ) from exc
+
+
+def import_to_parquet(
+    path: str | Path,
+    out: str | Path,
+    format: str = "auto",
+    mapping: str | Path | None = None,
+    robot: str | None = None,
+    batch_size: int = 16384,
+) -> tuple[int, LogMeta]:
+    """Import a foreign log file straight into the invopt Parquet log ``out``.
+
+    CSV and Parquet sources are streamed ``batch_size`` rows at a time
+    (:func:`invopt.importers.tabular.stream_tabular`), so memory does not grow with the
+    file; the other formats are read whole (:func:`import_log`), then written. The file
+    ``out`` is written atomically. Returns the number of rows and the log's metadata.
+
+    Raises
+    ------
+    ImportFormatError
+        As :func:`import_log`.
+    """
+    from invopt.errors import ImportFormatError, UnknownNameError
+    from invopt.importers.detect import detect_format
+    from invopt.importers.mapping import load_mapping
+
+    path = Path(path)
+    if format != "auto" and format not in FORMATS:
+        raise UnknownNameError("import format", format, ("auto", *FORMATS))
+    if not path.exists():
+        raise ImportFormatError(f"{path} does not exist; pass the path of a log file")
+    spec = load_mapping(mapping)
+    fmt = detect_format(path) if format == "auto" else format
+    if fmt not in ("csv", "parquet"):
+        log = import_log(path, fmt, mapping, robot)
+        log.write(out)
+        return len(log), log.meta
+    from invopt.importers.tabular import stream_tabular
+
+    if path.is_file() and path.stat().st_size == 0:
+        raise ImportFormatError(f"{path} is empty; there is nothing to import")
+    return stream_tabular(path, fmt, spec, out, robot, batch_size)
 
 
 def export_log(log: Log, path: str | Path, format: str, **options) -> Path:

@@ -187,9 +187,13 @@ def _finite(raw: Raw, fields: dict[str, np.ndarray]) -> None:
             )
 
 
-def _rate(t: np.ndarray) -> float | None:
+def measured_rate(t: np.ndarray) -> float | None:
+    """Control rate of time stamps ``t``: one over the median step, Hz (None: unknown)."""
     step = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
     return 1.0 / step if step > 0 else None
+
+
+_rate = measured_rate
 
 
 def embedded_meta(log: Log) -> str:

@@ -13,6 +13,8 @@ columns (``ctrl.``, ``sim.``) pass through both ways under their own names.
 
 from __future__ import annotations
 
+import dataclasses
+import itertools
 import re
 from collections.abc import Sequence
 from pathlib import Path
@@ -23,10 +25,10 @@ from invopt.errors import ConfigError, ImportFormatError
 from invopt.importers.assemble import Raw, build_log, embedded_meta
 from invopt.importers.mapping import FieldSpec, ImportMapping, fill_template
 from invopt.importers.robots import FEET
-from invopt.log import EXTRA_PREFIXES, FIELDS, Log, _atomic_write
+from invopt.log import EXTRA_PREFIXES, FIELDS, Log, LogMeta, _atomic_write
 from invopt.models import quat_to_rot
 
-__all__ = ["column_names", "read_tabular", "write_tabular"]
+__all__ = ["column_names", "read_tabular", "stream_tabular", "write_tabular"]
 
 _META_KEY = b"invopt_meta"  # Parquet schema metadata: the embedded metadata (JSON)
 
@@ -130,6 +132,54 @@ def _read_frame(path: Path, fmt: str):
         ) from exc
 
 
+@dataclasses.dataclass(frozen=True)
+class _Plan:
+    """Which source columns make which field (from the header and the mapping)."""
+
+    joints: tuple[str, ...]
+    columns: dict[str, list[str]]  # field -> source columns (present fields only)
+    specs: dict[str, FieldSpec]
+    body: frozenset[str]
+    n_columns: int
+
+
+def _plan(path: Path, fmt: str, header: list[str], mapping: ImportMapping) -> _Plan:
+    specs = _specs(mapping)
+    joints = mapping.joints.names or _infer_joints(header, specs["q"][0], path)
+    present = set(header)
+    names = {field: column_names(field, spec, joints, feet)
+             for field, (spec, _, feet) in specs.items()}
+    _check_distinct(path, {f: c for f, c in names.items()
+                           if specs[f][1] or all(x in present for x in c)})
+    columns, body = {}, set()
+    for field, (spec, explicit, _) in specs.items():
+        cols = names[field]
+        absent = [c for c in cols if c not in present]
+        if (absent and (explicit or field in ("t", "q"))) or 0 < len(absent) < len(cols):
+            raise ImportFormatError(
+                f"{path}: field {field!r} needs columns {absent[:6]} which the {fmt} file lacks; "
+                "rename the columns or fix the mapping file"
+            )
+        if absent:
+            continue
+        columns[field] = cols
+        if spec.frame == "body":
+            body.add(field)
+    return _Plan(tuple(joints), columns, {f: s for f, (s, _, _) in specs.items()},
+                 frozenset(body), len(header))
+
+
+def _raw(path: Path, fmt: str, frame, plan: _Plan, meta_json: str | None) -> Raw:
+    """What a reader decoded from the rows of ``frame``."""
+    fields = {field: _values(frame, cols, field, plan.specs[field], path)
+              for field, cols in plan.columns.items()}
+    t = fields.pop("t")
+    extras = {c: frame[c].to_numpy() for c in frame.columns
+              if c.startswith(EXTRA_PREFIXES) and frame[c].dtype.kind in "biuf"}  # fmt: skip
+    return Raw(path, fmt, t, fields, plan.joints, set(plan.body), commands_grf="grf" in fields,
+               extra={"columns": plan.n_columns}, meta_json=meta_json, columns=extras)
+
+
 def read_tabular(
     path: str | Path, fmt: str, mapping: ImportMapping, robot: str | None = None
 ) -> Log:
@@ -144,37 +194,130 @@ def read_tabular(
     frame, meta_json = _read_frame(path, fmt)
     if len(frame) == 0:
         raise ImportFormatError(f"{path}: the {fmt} file has no rows; export a non-empty log")
-    specs = _specs(mapping)
-    joints = mapping.joints.names or _infer_joints(list(frame.columns), specs["q"][0], path)
-    present = set(frame.columns)
-    fields: dict[str, np.ndarray] = {}
-    body: set[str] = set()
-    names = {field: column_names(field, spec, joints, feet)
-             for field, (spec, _, feet) in specs.items()}
-    _check_distinct(path, {f: c for f, c in names.items()
-                           if specs[f][1] or all(x in present for x in c)})
-    for field, (spec, explicit, _) in specs.items():
-        cols = names[field]
-        absent = [c for c in cols if c not in present]
-        if (absent and (explicit or field in ("t", "q"))) or 0 < len(absent) < len(cols):
-            raise ImportFormatError(
-                f"{path}: field {field!r} needs columns {absent[:6]} which the {fmt} file lacks; "
-                "rename the columns or fix the mapping file"
-            )
-        if absent:
-            continue
-        fields[field] = _values(frame, cols, field, spec, path)
-        if spec.frame == "body":
-            body.add(field)
-    t = fields.pop("t")
-    extras = {c: frame[c].to_numpy() for c in frame.columns
-              if c.startswith(EXTRA_PREFIXES) and frame[c].dtype.kind in "biuf"}  # fmt: skip
-    return build_log(
-        Raw(path, fmt, t, fields, tuple(joints), body, commands_grf="grf" in fields,
-            extra={"columns": len(frame.columns)}, meta_json=meta_json, columns=extras),
-        mapping,
-        robot,
-    )
+    plan = _plan(path, fmt, list(frame.columns), mapping)
+    return build_log(_raw(path, fmt, frame, plan, meta_json), mapping, robot)
+
+
+def _batches(path: Path, fmt: str, batch_size: int):
+    """(frames of ``batch_size`` rows, embedded metadata JSON or None), read lazily."""
+    import pandas as pd
+
+    if fmt == "csv":
+        return pd.read_csv(path, engine="c", chunksize=batch_size), None
+    import pyarrow.parquet as pq
+
+    pf = pq.ParquetFile(path, pre_buffer=False)
+    meta = (pf.schema_arrow.metadata or {}).get(_META_KEY)
+    frames = (b.to_pandas() for b in pf.iter_batches(batch_size=batch_size))
+    return frames, meta.decode("utf-8", "replace") if meta else None
+
+
+def _time_column(path: Path, fmt: str, mapping: ImportMapping) -> np.ndarray:
+    """The time column alone, SI (first pass: the measured rate needs all of it)."""
+    spec = _specs(mapping)["t"][0]
+    col = column_names("t", spec, (), ())[0]
+    try:
+        if fmt == "csv":
+            import pandas as pd
+
+            t = pd.read_csv(path, engine="c", usecols=[col])[col].to_numpy(np.float64)
+        else:
+            import pyarrow.parquet as pq
+
+            t = pq.read_table(path, columns=[col]).column(0).to_numpy().astype(np.float64)
+    except (KeyError, ValueError) as exc:
+        raise ImportFormatError(f"{path}: field 't' needs column {col!r} ({exc}); rename the "
+                                "column or fix the mapping file") from None
+    return t * spec.factor
+
+
+def stream_tabular(path: str | Path, fmt: str, mapping: ImportMapping, out: str | Path,
+                   robot: str | None = None, batch_size: int = 16384) -> tuple[int, LogMeta]:
+    """Import a CSV or Parquet file straight into the Parquet log ``out``, ``batch_size``
+    rows at a time, so that memory does not grow with the file; the same log as
+    ``read_tabular(...).write(out)`` (every batch validated, time increasing across
+    batches). Returns the number of rows and the metadata.
+
+    Raises
+    ------
+    ImportFormatError
+        As :func:`read_tabular`, naming the rows of the batch at fault.
+    """
+    import pyarrow.parquet as pq
+
+    from invopt.importers.assemble import measured_rate
+    from invopt.outputs import atomic_write
+
+    path = Path(path)
+    try:
+        rate = measured_rate(_time_column(path, fmt, mapping))
+        frames, meta_json = _batches(path, fmt, batch_size)
+        first = next(iter(frames), None)
+    except ImportFormatError:
+        raise
+    except Exception as exc:  # pandas/pyarrow raise many types on corrupt files
+        raise ImportFormatError(
+            f"{path}: cannot read as {fmt.upper()} ({type(exc).__name__}: {exc}); check that "
+            f"the file is a complete {fmt.upper()} file") from exc
+    if first is None or len(first) == 0:
+        raise ImportFormatError(f"{path}: the {fmt} file has no rows; export a non-empty log")
+    plan = _plan(path, fmt, list(first.columns), mapping)
+    state: dict = {"rows": 0, "meta": None}
+
+    def write(tmp: str) -> None:
+        writer, last_t = None, -np.inf
+        try:
+            for frame in itertools.chain([first], frames):
+                if len(frame) == 0:
+                    continue
+                start = state["rows"]
+                try:
+                    log = build_log(_raw(path, fmt, frame, plan, meta_json), mapping, robot)
+                except ImportFormatError as exc:
+                    raise ImportFormatError(f"{exc} (in rows {start} to "
+                                            f"{start + len(frame) - 1} of the file)") from None
+                if not log.t[0] > last_t:
+                    raise ImportFormatError(
+                        f"{path}: column 't' is not strictly increasing at row {start} "
+                        f"({last_t} then {log.t[0]}); sort the rows and drop duplicate stamps")
+                last_t = float(log.t[-1])
+                if writer is None:
+                    meta = log.meta if rate is None or not _rate_measured(log, meta_json,
+                                                                          mapping) else \
+                        dataclasses.replace(log.meta, control_hz=rate)
+                    state["meta"] = meta
+                    table = Log(log.frame, meta).to_table()
+                    writer = pq.ParquetWriter(tmp, table.schema, compression="zstd")
+                else:
+                    table = Log(log.frame, state["meta"]).to_table().cast(writer.schema)
+                writer.write_table(table)
+                state["rows"] += len(frame)
+        except ImportFormatError:
+            raise
+        except (ValueError, TypeError) as exc:  # a later chunk that does not parse alike
+            raise ImportFormatError(f"{path}: rows from {state['rows']} on do not read like the "
+                                    f"first ones ({type(exc).__name__}: {exc}); check that the "
+                                    "file is complete and consistent") from None
+        finally:
+            if writer is not None:
+                writer.close()
+
+    atomic_write(out, write)
+    return state["rows"], state["meta"]
+
+
+def _rate_measured(log: Log, meta_json: str | None, mapping: ImportMapping) -> bool:
+    """Whether the log's control rate is the measured one (not embedded or mapped)."""
+    if mapping.control_hz is not None:
+        return False
+    if meta_json:
+        import json
+
+        try:
+            return json.loads(meta_json).get("control_hz") is None
+        except (ValueError, AttributeError):
+            return True
+    return True
 
 
 def _values(frame, cols: list[str], field: str, spec: FieldSpec, path: Path) -> np.ndarray:
