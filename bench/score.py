@@ -13,10 +13,18 @@
    the MPC (same scenario and seed): survival, mean velocity error from t = 1 s, and
    the ratio to the MPC's (target <= 1.5), with the fit's r2 (target >= 0.8) and tau.
 
+3. **Cold and warm kernel cache** (issue 14). ``invopt score --controller mpc`` twice in
+   the same run, first with an empty Numba cache (a fresh ``XDG_CACHE_HOME``: every
+   kernel compiles, as on a machine's first run after ``pip install``), then with the
+   cache it filled (every later run): wall times, the first simulation's timing and the
+   difference (what compiling costs); target: cold <= 15 s.
+
 Prints and writes ``bench/results/score.json``. Single runs (the simulations are
 deterministic; wall times vary with the machine's load, recorded beside them).
 
-Run: ``OPENBLAS_NUM_THREADS=1 .venv/bin/python bench/score.py [--controllers mpc,position]``
+Run: ``OPENBLAS_NUM_THREADS=1 .venv/bin/python bench/score.py [--controllers mpc,position]
+[--parts wall,qgradient,cold_warm]`` (a subset of parts updates only those keys of the
+result file).
 """
 
 from __future__ import annotations
@@ -41,10 +49,43 @@ INVOPT = [sys.executable, "-c", "import sys; from cli import main; sys.exit(main
 TARGET_S = 120.0
 
 
-def _timed(args: list[str]) -> tuple[float, int, str]:
+COLD_TARGET_S = 15.0
+
+
+def _timed(args: list[str], env: dict | None = None) -> tuple[float, int, str]:
+    """Wall time, exit status and stderr tail of ``invopt ARGS`` (``env``: the whole
+    environment of the process, default this one's)."""
     start = time.perf_counter()
-    done = subprocess.run(INVOPT + args, capture_output=True, text=True)
+    done = subprocess.run(INVOPT + args, capture_output=True, text=True, env=env)
     return time.perf_counter() - start, done.returncode, done.stderr[-2000:]
+
+
+def _cold_warm(tmp: Path) -> dict:
+    """``invopt score --controller mpc`` with an empty kernel cache, then with it filled."""
+    import matplotlib
+
+    cache = tmp / "cache"  # a fresh user cache directory: no compiled kernel in it
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+    env.update(XDG_CACHE_HOME=str(cache), MPLCONFIGDIR=matplotlib.get_configdir())
+    out = {}
+    for label in ("cold", "warm"):
+        folder = tmp / f"score_{label}"
+        wall, rc, err = _timed(["score", "--controller", "mpc", "--out", str(folder)], env)
+        row = {"wall_s": wall, "exit_status": rc}
+        if rc == 0:
+            row["timings_s"] = json.loads((folder / "scorecard.json").read_text())["timings_s"]
+        else:
+            row["stderr_tail"] = err
+        out[label] = row
+        print(f"score --controller mpc, {label} kernel cache: {wall:5.1f} s (first simulation "
+              f"{row.get('timings_s', {}).get('simulate', float('nan')):.1f} s)")
+    out["compile_s"] = out["cold"]["wall_s"] - out["warm"]["wall_s"]
+    out["cold_target_s"] = COLD_TARGET_S
+    out["cold_under_target"] = out["cold"]["wall_s"] <= COLD_TARGET_S
+    out["load_average_after"] = os.getloadavg()[0]
+    print(f"compiling costs {out['compile_s']:.1f} s; cold {out['cold']['wall_s']:.1f} s "
+          f"(target {COLD_TARGET_S:g} s)")
+    return out
 
 
 def _wall_times(controllers: list[str], tmp: Path) -> dict:
@@ -136,17 +177,25 @@ def _qgradient() -> dict:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--controllers", default="mpc,leg-utility,impedance,position")
+    parser.add_argument("--parts", default="wall,qgradient,cold_warm")
     args = parser.parse_args()
     controllers = [c for c in args.controllers.split(",") if c]
+    parts = set(args.parts.split(","))
+    result = json.loads(RESULT.read_text()) if RESULT.exists() and parts != {
+        "wall", "qgradient", "cold_warm"} else {}
     with tempfile.TemporaryDirectory() as tmp:
-        walls = _wall_times(controllers, Path(tmp))
-    qg = _qgradient()
-    result = {
+        if "cold_warm" in parts:
+            result["cold_warm"] = _cold_warm(Path(tmp))
+        if "wall" in parts:
+            result["score"] = _wall_times(controllers, Path(tmp))
+    if "qgradient" in parts:
+        result["qgradient_vs_mpc"] = _qgradient()
+    result.update({
         "command": "OPENBLAS_NUM_THREADS=1 .venv/bin/python bench/score.py",
         "machine": {"python": platform.python_version(), "cpus": os.cpu_count(),
                     "load_average": os.getloadavg()[0]},
-        "target_s": TARGET_S, "score": walls, "qgradient_vs_mpc": qg,
-    }
+        "target_s": TARGET_S,
+    })
     write_json(RESULT, result)
     print(f"written {RESULT}")
 

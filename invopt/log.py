@@ -414,7 +414,7 @@ class Log:
                 if (col.startswith(EXTRA_PREFIXES) and not col.startswith(NUMERIC_PREFIXES)
                         and values.dtype.kind in "OSU"):
                     continue  # free-form controller text (e.g. a solver status)
-                if values.dtype.kind in "OSU":
+                if col.startswith(NUMERIC_PREFIXES) and values.dtype.kind in "OSU":
                     row = _first_text(values)
                     raise LogSchemaError(
                         f"column {col!r} holds text ({values[row]!r} at row {row}) where "

@@ -48,10 +48,11 @@ def stream(
             stats.update_rows(s.e, s.rho, s.F, s.contact, s.yaw)
         var = stats.FF - np.divide(stats.SF**2, stats.n_stance[:, None],
                                    out=np.zeros_like(stats.SF), where=stats.n_stance[:, None] > 0)
-        _check_variance(var.sum(), stats.FF.sum(), stats.count,
-                        "stance ground-reaction forces (grf)",
-                        " (a log without commanded forces has grf zeros: fit it with the "
-                        "joint-space model, --model joint)")
+        if _state_moves(stats.zz, stats.n):
+            _check_variance(var.sum(), stats.FF.sum(), stats.count,
+                            "stance ground-reaction forces (grf)",
+                            " (a log without commanded forces has grf zeros: fit it with the "
+                            "joint-space model, --model joint)")
         return stats
     nj = len(model.joint_names)
     stats = AffineStats.zeros(2 * nj, nj)
@@ -61,8 +62,20 @@ def stream(
     count = S[n, n]
     ff, sf = np.diag(S)[n + 1 :], S[n, n + 1 :]
     var = ff - (sf**2 / count if count > 0 else 0.0)
-    _check_variance(var.sum(), ff.sum(), count, "joint torques (tau)", "")
+    if _state_moves(S[: n + 1, : n + 1], n):
+        _check_variance(var.sum(), ff.sum(), count, "joint torques (tau)", "")
     return stats
+
+
+def _state_moves(zz: np.ndarray, n: int) -> bool:
+    """Whether the states vary at all (``zz``: sums of z z^T, z = (x, 1)); a log whose
+    state never moves is named by the estimator's excitation check instead."""
+    count = zz[n, n]
+    if count <= 0:
+        return False
+    mean = zz[n, :n] / count
+    var = np.diag(zz[:n, :n]) / count - mean**2
+    return bool((var > 1e-12 * np.maximum(mean**2, 1.0)).any())
 
 
 def _check_variance(var: float, square: float, count: float, what: str, hint: str) -> None:
