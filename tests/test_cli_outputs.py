@@ -121,7 +121,7 @@ def test_a_disk_full_at_the_end_fails_in_one_line_and_leaves_nothing(tmp_path):
     (Rerun's file sink used to block for more than 10 minutes), no temporary file stays."""
     mount = tmp_path / "mnt"
     res, left = invopt_on_tmpfs(mount, "true", "score", "--controller", "position",
-                                *SCORE_FAST, "--out", mount / "score", size="96k", timeout=900)
+                                *SCORE_FAST, "--out", mount / "score", size="96k", timeout=300)
     assert "[6/6] writing the reports" in res.stderr
     assert "No space left on device" in error_line(res, "cannot write")
     assert left == []

@@ -64,8 +64,16 @@ def import_log(
         raise ImportFormatError(f"{path} does not exist; pass the path of a log file")
     if path.is_file() and path.stat().st_size == 0:
         raise ImportFormatError(f"{path} is empty; there is nothing to import")
-    spec = load_mapping(mapping)  # a bad mapping fails first, whatever the file
+    system = _system_mapping(mapping)
+    spec = None if system is not None else load_mapping(mapping)  # a bad mapping fails first
     fmt = detect_format(path) if format == "auto" else format
+    if system is not None:  # a plain state/input table: no robot, no feet
+        from invopt.importers.system_table import read_system_table
+
+        if fmt not in ("csv", "parquet"):
+            raise ImportFormatError(f"a state/input mapping ([fields] x, u) reads CSV or "
+                                    f"Parquet tables; {path} is {fmt}")
+        return read_system_table(path, fmt, system, Path(mapping))
     try:
         return _READERS[fmt](path, fmt, spec, robot)
     except ImportFormatError:
@@ -106,9 +114,10 @@ def import_to_parquet(
         raise UnknownNameError("import format", format, ("auto", *FORMATS))
     if not path.exists():
         raise ImportFormatError(f"{path} does not exist; pass the path of a log file")
-    spec = load_mapping(mapping)
+    system = _system_mapping(mapping) is not None
+    spec = None if system else load_mapping(mapping)
     fmt = detect_format(path) if format == "auto" else format
-    if fmt not in ("csv", "parquet"):
+    if system or fmt not in ("csv", "parquet"):
         log = import_log(path, fmt, mapping, robot)
         log.write(out)
         return len(log), log.meta
@@ -117,6 +126,22 @@ def import_to_parquet(
     if path.is_file() and path.stat().st_size == 0:
         raise ImportFormatError(f"{path} is empty; there is nothing to import")
     return stream_tabular(path, fmt, spec, out, robot, batch_size)
+
+
+def _system_mapping(mapping: str | Path | None) -> dict | None:
+    """The parsed mapping when it describes a state/input table, else None (the
+    ordinary mapping loader then reads and checks it)."""
+    import tomllib
+
+    from invopt.importers.system_table import is_system_mapping
+
+    if mapping is None:
+        return None
+    try:
+        data = tomllib.loads(Path(mapping).read_text())
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError, RecursionError):
+        return None  # load_mapping gives the error
+    return data if is_system_mapping(data) else None
 
 
 def export_log(log: Log, path: str | Path, format: str, **options) -> Path:
