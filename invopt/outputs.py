@@ -220,7 +220,9 @@ def check_folder(out: PathLike, inputs: Iterable[PathLike | None] = (), flag: st
 
 
 def _alive(pid: int) -> bool:
-    if pid == os.getpid():
+    """Whether process ``pid`` runs (where that cannot be asked safely, assume it does:
+    on Windows ``os.kill`` would terminate it)."""
+    if pid == os.getpid() or os.name == "nt":
         return True
     try:
         os.kill(pid, 0)

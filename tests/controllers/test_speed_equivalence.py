@@ -230,7 +230,8 @@ class _Logging:
 def test_log_row_logs_what_a_dict_logs(go2):
     cfg = SimConfig(duration=0.2, initial="stand")
     a = run(_Logging(go2, "dict"), go2, cfg).log.frame
-    cols = [c for c in a.columns if c != "sim.compute_time"]
+    timing = ("sim.compute_time", "sim.compute_cpu_time", "sim.jit")  # the machine's
+    cols = [c for c in a.columns if c not in timing]
     for mode in ("row", "held"):
         b = run(_Logging(go2, mode), go2, cfg).log.frame
         assert list(a.columns) == list(b.columns)

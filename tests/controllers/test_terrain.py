@@ -273,7 +273,8 @@ def test_simulate_command_and_cli_take_a_terrain(tmp_path, capsys):
     with pytest.raises(UnknownNameError, match=r"unknown terrain 'lava'"):
         simulate_command("position", duration=0.1, terrain="lava")
     out = tmp_path / "log.parquet"
-    assert main(["simulate", "--terrain", "lava", "--out", str(out)]) == 2
+    assert main(["simulate", "--controller", "position", "--terrain", "lava",
+                 "--out", str(out)]) == 2
     assert "unknown terrain 'lava'" in capsys.readouterr().err and not out.exists()
 
 
