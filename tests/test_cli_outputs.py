@@ -17,7 +17,7 @@ from pathlib import Path
 import pytest
 from cli_helpers import error_line, invopt, invopt_on_tmpfs, needs_namespace
 
-SCORE_FAST = ("--trials", "none", "--duration", "1")
+SCORE_FAST = ("--trials", "none", "--duration", "1")  # the MPC's score is the quickest
 
 
 @pytest.fixture(scope="module")
@@ -120,7 +120,7 @@ def test_a_disk_full_at_the_end_fails_in_one_line_and_leaves_nothing(tmp_path):
     """The score fits the probe but not its files: the write fails quickly with one line
     (Rerun's file sink used to block for more than 10 minutes), no temporary file stays."""
     mount = tmp_path / "mnt"
-    res, left = invopt_on_tmpfs(mount, "true", "score", "--controller", "position",
+    res, left = invopt_on_tmpfs(mount, "true", "score", "--controller", "mpc",
                                 *SCORE_FAST, "--out", mount / "score", size="96k", timeout=300)
     assert "[6/6] writing the reports" in res.stderr
     assert "No space left on device" in error_line(res, "cannot write")
@@ -131,14 +131,14 @@ def test_a_killed_score_leaves_the_old_folder_whole_and_is_cleaned_next_time(tmp
     from cli import main
 
     out = tmp_path / "score"
-    assert main(["score", "--controller", "position", *SCORE_FAST, "--out", str(out)]) == 0
+    assert main(["score", "--controller", "mpc", *SCORE_FAST, "--out", str(out)]) == 0
     before = {p.name: p.read_bytes() for p in out.iterdir()}
     assert sorted(before) == ["recording.rrd", "report.html", "scorecard.json"]
     # kill -9 once report.html of the new run is written, while the recording is written
     code = ("import os, signal, sys\nimport reports.rerun as rr\n"
             "rr.write_recording = lambda *a, **k: os.kill(os.getpid(), signal.SIGKILL)\n"
             "from cli import main\nsys.exit(main(sys.argv[1:]))\n")
-    done = subprocess.run([sys.executable, "-c", code, "score", "--controller", "position",
+    done = subprocess.run([sys.executable, "-c", code, "score", "--controller", "mpc",
                            *SCORE_FAST, "--seed", "1", "--out", str(out)],
                           capture_output=True, text=True, timeout=600)
     assert done.returncode == -signal.SIGKILL
@@ -161,6 +161,6 @@ def test_a_killed_score_leaves_the_old_folder_whole_and_is_cleaned_next_time(tmp
     assert main(["simulate", "--controller", "position", "--duration", "0.2",
                  "--out", str(log)]) == 0
     assert log.is_file() and not list(tmp_path.glob(".run.parquet.*"))
-    assert main(["score", "--controller", "position", *SCORE_FAST, "--out", str(out)]) == 0
+    assert main(["score", "--controller", "mpc", *SCORE_FAST, "--out", str(out)]) == 0
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".score.")]
     assert sorted(p.name for p in out.iterdir()) == sorted(before)
