@@ -16,8 +16,10 @@
 3. **Cold and warm kernel cache** (issue 14). ``invopt score --controller mpc`` twice in
    the same run, first with an empty Numba cache (a fresh ``XDG_CACHE_HOME``: every
    kernel compiles, as on a machine's first run after ``pip install``), then with the
-   cache it filled (every later run): wall times, the first simulation's timing and the
-   difference (what compiling costs); target: cold <= 15 s.
+   cache it filled (every later run), three times in alternation: medians of the wall
+   time, of the CPU time of the process (what the load of a shared machine does not
+   inflate) and of the first simulation, and the CPU-time difference (what compiling
+   costs); target: cold <= 15 s.
 
 Prints and writes ``bench/results/score.json``. Single runs (the simulations are
 deterministic; wall times vary with the machine's load, recorded beside them).
@@ -60,31 +62,59 @@ def _timed(args: list[str], env: dict | None = None) -> tuple[float, int, str]:
     return time.perf_counter() - start, done.returncode, done.stderr[-2000:]
 
 
-def _cold_warm(tmp: Path) -> dict:
-    """``invopt score --controller mpc`` with an empty kernel cache, then with it filled."""
+def _cpu_timed(args: list[str], env: dict) -> tuple[float, float, int, str]:
+    """:func:`_timed` plus the CPU time (user + system) of the process: on a shared
+    machine the CPU time is the figure its load does not inflate."""
+    import resource
+
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    wall, rc, err = _timed(args, env)
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return wall, cpu, rc, err
+
+
+def _cold_warm(tmp: Path, repeats: int = 3) -> dict:
+    """``invopt score --controller mpc`` with an empty kernel cache, then with the cache it
+    filled, ``repeats`` times in alternation (medians: single runs vary with the load)."""
+    import statistics
+
     import matplotlib
 
-    cache = tmp / "cache"  # a fresh user cache directory: no compiled kernel in it
-    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
-    env.update(XDG_CACHE_HOME=str(cache), MPLCONFIGDIR=matplotlib.get_configdir())
-    out = {}
+    runs: dict[str, list[dict]] = {"cold": [], "warm": []}
+    for i in range(repeats):
+        env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+        env.update(XDG_CACHE_HOME=str(tmp / f"cache{i}"),  # fresh: no compiled kernel in it
+                   MPLCONFIGDIR=matplotlib.get_cachedir())
+        for label in ("cold", "warm"):
+            folder = tmp / f"score_{label}{i}"
+            wall, cpu, rc, err = _cpu_timed(["score", "--controller", "mpc", "--out",
+                                             str(folder)], env)
+            row = {"wall_s": wall, "cpu_s": cpu, "exit_status": rc,
+                   "load_average": os.getloadavg()[0]}
+            if rc == 0:
+                row["timings_s"] = json.loads((folder / "scorecard.json").read_text())[
+                    "timings_s"]
+            else:
+                row["stderr_tail"] = err
+            runs[label].append(row)
+            first = row.get("timings_s", {}).get("simulate", 0.0)
+            print(f"score --controller mpc, {label} kernel cache: wall {wall:5.1f} s, CPU "
+                  f"{cpu:5.1f} s, first simulation {first:.1f} s (load "
+                  f"{row['load_average']:.1f})")
+    out: dict = {"runs": runs, "repeats": repeats, "cold_target_s": COLD_TARGET_S}
     for label in ("cold", "warm"):
-        folder = tmp / f"score_{label}"
-        wall, rc, err = _timed(["score", "--controller", "mpc", "--out", str(folder)], env)
-        row = {"wall_s": wall, "exit_status": rc}
-        if rc == 0:
-            row["timings_s"] = json.loads((folder / "scorecard.json").read_text())["timings_s"]
-        else:
-            row["stderr_tail"] = err
-        out[label] = row
-        print(f"score --controller mpc, {label} kernel cache: {wall:5.1f} s (first simulation "
-              f"{row.get('timings_s', {}).get('simulate', float('nan')):.1f} s)")
-    out["compile_s"] = out["cold"]["wall_s"] - out["warm"]["wall_s"]
-    out["cold_target_s"] = COLD_TARGET_S
-    out["cold_under_target"] = out["cold"]["wall_s"] <= COLD_TARGET_S
-    out["load_average_after"] = os.getloadavg()[0]
-    print(f"compiling costs {out['compile_s']:.1f} s; cold {out['cold']['wall_s']:.1f} s "
-          f"(target {COLD_TARGET_S:g} s)")
+        for key in ("wall_s", "cpu_s"):
+            out[f"{label}_{key}_median"] = statistics.median(r[key] for r in runs[label])
+        out[f"{label}_first_simulation_s_median"] = statistics.median(
+            r["timings_s"]["simulate"] for r in runs[label] if "timings_s" in r)
+    out["compile_cpu_s"] = out["cold_cpu_s_median"] - out["warm_cpu_s_median"]
+    out["cold_under_target"] = out["cold_wall_s_median"] <= COLD_TARGET_S
+    print(f"medians: cold wall {out['cold_wall_s_median']:.1f} s, CPU "
+          f"{out['cold_cpu_s_median']:.1f} s; warm wall {out['warm_wall_s_median']:.1f} s, CPU "
+          f"{out['warm_cpu_s_median']:.1f} s; "
+          f"compiling costs {out['compile_cpu_s']:.1f} s of CPU (target: cold <= "
+          f"{COLD_TARGET_S:g} s)")
     return out
 
 
