@@ -86,12 +86,9 @@ def _check_distinct(path: Path, names: dict[str, list[str]]) -> None:
 
 
 def _specs(mapping: ImportMapping) -> dict[str, tuple[FieldSpec, bool, tuple[str, ...]]]:
-    """Field -> (spec, given explicitly, foot labels) of a robot's log (the state and
-    input fields of a plain linear system are read by :mod:`invopt.importers.system_table`)."""
+    """Field -> (spec, given explicitly, foot labels)."""
     out = {}
     for field in FIELDS:
-        if FIELDS[field][0] in ("state", "input"):
-            continue
         spec = getattr(mapping.fields, field, None)
         if spec is None:
             out[field] = (_default_spec(field), False, FEET)
