@@ -72,6 +72,7 @@ def test_deeply_nested_metadata_and_schema_version_text(mpc_log, tmp_path):
     assert 'expected the integer 1, found "1"' in line and "version 1 is not" not in line
 
 
+@pytest.mark.slow
 def test_a_log_of_an_unknown_robot_is_scored_without_its_body(mpc_log, tmp_path):
     other = rewrite(mpc_log, tmp_path / "spot.parquet", robot="spot", controller="unknown")
     res = invopt("score", "--log", other, "--trials", "none", "--out", tmp_path / "s")

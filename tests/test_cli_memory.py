@@ -42,6 +42,7 @@ def tiled(log, path: Path, repeats: int, table=None) -> Path:
     return path
 
 
+@pytest.mark.slow
 def test_import_streams_parquet_in_batches(tmp_path):
     import pyarrow as pa
 
@@ -63,6 +64,7 @@ def test_import_streams_parquet_in_batches(tmp_path):
     assert len(back) == 400_000 and back.meta.control_hz == pytest.approx(500.0)
 
 
+@pytest.mark.slow
 def test_score_log_streams_and_decimates_the_recording(tmp_path):
     from controllers.scenario import simulate_command
     from controllers.score_input import MAX_REPORT_ROWS

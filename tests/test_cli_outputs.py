@@ -115,6 +115,7 @@ def test_read_only_and_full_disks_fail_before_the_work(tmp_path):
     assert "[1/6]" not in res.stderr
 
 
+@pytest.mark.slow
 @needs_namespace
 def test_a_disk_full_at_the_end_fails_in_one_line_and_leaves_nothing(tmp_path):
     """The score fits the probe but not its files: the write fails quickly with one line
@@ -127,6 +128,7 @@ def test_a_disk_full_at_the_end_fails_in_one_line_and_leaves_nothing(tmp_path):
     assert left == []
 
 
+@pytest.mark.slow
 def test_a_killed_score_leaves_the_old_folder_whole_and_is_cleaned_next_time(tmp_path):
     from cli import main
 

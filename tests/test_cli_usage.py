@@ -59,6 +59,7 @@ def test_config_show_prints_commented_toml(name):
         assert "# x, N/m" in text and "# calf (knee), N m s/rad" in text
 
 
+@pytest.mark.slow
 def test_simulate_summary_reports_tracking(tmp_path):
     res = invopt("simulate", "--controller", "mpc", "--vx", "0.5", "--duration", "2",
                  "--out", tmp_path / "x.parquet")
