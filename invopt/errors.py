@@ -85,7 +85,8 @@ class ExecutorError(InvoptError, RuntimeError):
 
 
 class OutputError(InvoptError, OSError):
-    """An output path cannot be written, or writing it would destroy an input.
+    """An output path cannot be written, or writing it would destroy an input (an
+    :class:`OSError` too, with the ``errno`` of the system's error when there is one).
 
     Attributes
     ----------
@@ -96,3 +97,6 @@ class OutputError(InvoptError, OSError):
     def __init__(self, message: str, path: str | None = None) -> None:
         super().__init__(message)
         self.path = path
+
+    def __str__(self) -> str:  # OSError's would show errno and strerror instead
+        return str(self.args[0])

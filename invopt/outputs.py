@@ -46,6 +46,7 @@ _FIXES = {
     errno.ENOTDIR: "a component of the path is a file, not a folder: fix the path",
     errno.EISDIR: "it is a folder: give a file path",
     errno.ENAMETOOLONG: "shorten the path",
+    errno.EFBIG: "the file exceeds the file-size limit (ulimit -f): raise it or write less",
 }
 
 
@@ -57,8 +58,10 @@ def output_error(path: PathLike, exc: OSError, flag: str = "--out") -> OutputErr
     """One-line :class:`OutputError` of an ``OSError`` raised writing ``path``."""
     reason = exc.strerror or str(exc) or type(exc).__name__
     code = f" [Errno {exc.errno}]" if exc.errno else ""
-    return OutputError(f"{flag} {os.fspath(path)}: cannot write: {reason}{code}; {_fix(exc)}",
-                       path=os.fspath(path))
+    err = OutputError(f"{flag} {os.fspath(path)}: cannot write: {reason}{code}; {_fix(exc)}",
+                      path=os.fspath(path))
+    err.errno, err.strerror, err.filename = exc.errno, exc.strerror, os.fspath(path)
+    return err
 
 
 def _kind(mode: int) -> str:

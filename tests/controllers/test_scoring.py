@@ -51,9 +51,11 @@ def test_score_mpc_writes_the_three_files(mpc_score):
     assert "relative to flat" in by["adaptability"]["method"]
     # the median tick over the 2 ms period, from the logged per-tick times (its speed is
     # measured by bench/sim_mpc.py, not asserted here)
-    ct = result.log.frame["sim.compute_time"].to_numpy()
+    # the 99th percentile of the thread CPU time per tick, Numba's compiling ticks excluded
+    frame = result.log.frame
+    ct = frame["sim.compute_cpu_time"].to_numpy()[frame["sim.jit"].to_numpy() == 0]
     hz = result.log.meta.control_hz
-    assert by["efficiency"]["value"] == round(float(np.median(ct)) * hz, 4) > 0
+    assert by["efficiency"]["value"] == round(float(np.percentile(ct, 99)) * hz, 4) > 0
     assert by["efficiency"]["passed"] is bool(np.percentile(ct, 99) <= 1.0 / hz)
     assert "Q-gradient" in by["optimality (simulation)"]["method"]
     html = (out / "report.html").read_text()
