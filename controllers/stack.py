@@ -39,6 +39,7 @@ import numpy as np
 
 from controllers.base import JointCommand, LogRow, RobotState
 from controllers.commands import CommandConfig, CommandFilter
+from controllers.contact import SEARCH, ContactDetectionConfig
 from controllers.convex_mpc import (
     LEGS,
     MINI_CHEETAH_MASS,
@@ -50,7 +51,9 @@ from controllers.footstep import FootstepConfig, raibert_footholds
 from controllers.gait import GaitConfig, make_gait
 from controllers.ground import GroundConfig, GroundPlane
 from controllers.leg_utility import LegUtilityConfig, UtilityScheduler
-from controllers.swing import SwingConfig
+from controllers.perception.config import PerceptionConfig
+from controllers.stack_terrain import TerrainAware
+from controllers.swing import SwingConfig, leg_inertias
 from invopt.srb import GRAVITY, inv3, rpy_from_quat
 
 __all__ = [
@@ -82,9 +85,13 @@ class LocomotionConfig(MPCConfig):
         The MPC's :math:`\\omega` in :math:`x_0`: the base's (MIT) or the whole body's,
         :math:`I_w^{-1} L_G` (default: the Go2's legs are half its mass, and their motion
         shakes the base's angular velocity).
-    gait, footstep, swing, leg_utility, command, ground
+    gait, footstep, swing, leg_utility, command, ground, perception
         Sub-configurations (TOML tables); ``ground``: the ground-plane estimate of
-        :mod:`controllers.ground` (height, footholds and body attitude on slopes and steps).
+        :mod:`controllers.ground` (height, footholds and body attitude on slopes and steps);
+        ``perception``: the height scanner and elevation map of
+        :mod:`controllers.perception` (off by default); ``contact_detection``: early and
+        late touchdowns and the stumble reflex of :mod:`controllers.contact` (off by
+        default).
     """
 
     control_hz: float = 500.0
@@ -99,6 +106,9 @@ class LocomotionConfig(MPCConfig):
     leg_utility: LegUtilityConfig = dataclasses.field(default_factory=LegUtilityConfig)
     command: CommandConfig = dataclasses.field(default_factory=CommandConfig)
     ground: GroundConfig = dataclasses.field(default_factory=GroundConfig)
+    perception: PerceptionConfig = dataclasses.field(default_factory=PerceptionConfig)
+    contact_detection: ContactDetectionConfig = dataclasses.field(
+        default_factory=ContactDetectionConfig)
 
     @classmethod
     def for_robot(cls, robot: Any) -> LocomotionConfig:
@@ -144,8 +154,11 @@ def mpc_config(config: LocomotionConfig) -> MPCConfig:
     return MPCConfig(**{f.name: getattr(config, f.name) for f in dataclasses.fields(MPCConfig)})
 
 
-class LocomotionController:
+class LocomotionController(TerrainAware):
     """MIT-style convex-MPC locomotion (the ``mpc`` and ``leg-utility`` controllers).
+
+    Perception and contact detection (off by default) are the methods of
+    :class:`controllers.stack_terrain.TerrainAware`.
 
     Parameters
     ----------
@@ -178,11 +191,18 @@ class LocomotionController:
             c.footstep, ground_height=c.footstep.ground_height + robot.foot_radius,
             lateral_offset=c.footstep.lateral_offset + c.gait.shift())
         self._gains = np.array([c.swing.kp, c.swing.kd, c.swing.stance_kd], float)  # rows
-        self._swing_height = float(c.swing.height)
+        from controllers.swing import check_lift
+
+        self._swing_h = np.full(4, float(c.swing.height))  # per-leg apex heights
+        self._lift = check_lift(c.swing.lift)
+        self._lifts = np.full(4, self._lift)  # per-leg lift fractions (a stumble delays one)
         from controllers.leg_kernel import leg_torques  # compiled (Numba): imported here
 
         self._leg_kernel = leg_torques
         self.tau_max = np.asarray(robot.torque_limits, float)
+        self._swing_inertia = (leg_inertias(robot) if c.swing.feedforward
+                               else np.zeros((0, 3, 3)))
+        self.leg_force = np.zeros((4, 3))  # the legs' forces at the feet of the last tick
         import pinocchio
 
         self._pin, self._pin_data = pinocchio, robot.pin_model.createData()
@@ -195,6 +215,7 @@ class LocomotionController:
         self._ref_template[:, 5] = self.z_com_ref
         self._no_liftoff = np.zeros(4, bool)
         self._no_liftoff.flags.writeable = False
+        self._init_terrain()
         self._init_log()
         self.reset(rest)
         self._warm_up(rest)
@@ -205,11 +226,15 @@ class LocomotionController:
         tick = ["ctrl.mpc.new_solve", *self._TICK_KEYS, "ctrl.ref.base_z"]
         if self.config.stepping == "leg_utility":
             tick += self._LU_KEYS
-        names = [*self.mpc.columns, *tick]
+        held = [*self.mpc.columns]
+        if self.terrain_map is not None:  # the logged height map: held with the plan
+            held += self.terrain_map.log_names
+        names = [*held, *tick]
         self._log_names = tuple(names)
         self._log_index = {n: i for i, n in enumerate(names)}
         self._log_row = np.zeros(len(tick))
         self._plan_values = np.zeros(len(self.mpc.columns))
+        self._held: tuple[Any, Any, np.ndarray] = (None, None, self._plan_values)
 
     def _warm_up(self, rest: RobotState) -> None:
         """Load (or, on a new machine, compile) the leg kernel with the closed loop's argument
@@ -218,7 +243,8 @@ class LocomotionController:
         g = self._pin.computeGeneralizedGravity(self.robot.pin_model, self._pin_data, kin.q_pin)
         self._leg_kernel(kin.base_rot, kin.foot_pos_w, kin.foot_vel_w, kin.J_leg_w,
                          np.zeros((4, 3)), np.zeros(4, bool), np.zeros(4), self.p0, self.pf,
-                         1.0, self._swing_height, self._gains, g, self._leg_v, self.tau_max)
+                         1.0, self._swing_h, self._lifts, self._gains, g, self._leg_v,
+                         self.tau_max, self._swing_inertia, self.leg_force)
 
     # -- protocol --------------------------------------------------------------------
     def reset(self, state: RobotState) -> None:
@@ -231,6 +257,7 @@ class LocomotionController:
         self.pos_des = tuple(self.robot.com(state)[0][:2].tolist())
         self.p0 = self.robot.foot_positions(state).copy()
         self.ground.reset(self.p0)
+        self._reset_terrain()
         self._z_ground = float(self.ground.height(*self.pos_des))
         self.prev_contact = np.ones(4, bool)
         self._prev_stance = [True] * 4
@@ -255,6 +282,8 @@ class LocomotionController:
         s = state
         kin = self.robot.kinematics(s)
         R = kin.base_rot  # read-only here
+        if self.terrain_map is not None:
+            self.terrain_map.tick(k, s.base_pos, R, self.ground.coef)
         vx, vy, yaw_rate = cmd = self.cmd_filter.advance(t)
         self._track_yaw(R)
         cy, sy = math.cos(self.yaw), math.sin(self.yaw)
@@ -265,11 +294,17 @@ class LocomotionController:
         contact, swing_phase, swing_time, stance_time = self._schedule(t, s, R, kin, v_des_w,
                                                                        new_solve)
         stance = contact.tolist()
+        if self.contacts is not None:  # follow the detected contacts (controllers.contact)
+            contact, stance, new_solve = self._follow_contacts(stance, swing_phase, kin, R,
+                                                               new_solve)
         lifted = stance != self._prev_stance and any(
             p and not c for p, c in zip(self._prev_stance, stance, strict=True))
         if lifted:
             started = ~contact & self.prev_contact
             self.p0[started] = kin.foot_pos_w[started]
+            if self.contacts is not None or self.terrain_map is not None:
+                self._swing_h[started] = self.config.swing.height  # a new swing's apex
+                self._lifts[started] = self._lift
         self._refresh_footholds = new_solve or lifted
         self.prev_contact, self._prev_stance = contact, stance
         self._stance_ticks = [n + 1 if c else 0 for n, c in zip(self._stance_ticks, stance,
@@ -278,8 +313,12 @@ class LocomotionController:
             # where the feet stand: feet in stance for more than an MPC step now (a foot
             # lands some 10-20 ms after its scheduled touchdown), the others at lift-off
             now, lifted_at, it = kin.foot_pos_w, self.p0, self.iters
-            self.ground.update([now[i] if n > it else lifted_at[i]
-                                for i, n in enumerate(self._stance_ticks)])
+            plane = self._map_plane(s)
+            if plane is None:
+                self.ground.update([now[i] if n > it else lifted_at[i]
+                                    for i, n in enumerate(self._stance_ticks)])
+            else:
+                self.ground.update_plane(plane)
             x0 = self._srb_state(s, kin)
             if self.config.angular_velocity == "centroidal":
                 x0[6:9] = self._centroidal_omega(s, x0[2])
@@ -296,13 +335,22 @@ class LocomotionController:
         if self._plan_log is not None:
             log = dict(self._plan_log)
             log["ctrl.mpc.new_solve"] = float(new_solve)
+            if self.terrain_map is not None:
+                log.update(zip(self.terrain_map.log_names,
+                               self.terrain_map.log_values.tolist(), strict=True))
             self._tick_log(log, cmd, stance)
             return log
         values = [float(new_solve), *cmd, *stance, self.z_base_ref + self._z_ground]  # bools 1, 0
         if self.config.stepping == "leg_utility":
             values += [*self.util.tolist(), *self.liftoff.tolist()]
-        return LogRow(self._log_names, np.array(values), self._log_index,
-                      held=self._plan_values)
+        held = self._plan_values
+        if self.terrain_map is not None:  # a new held array when the plan or the map changed
+            plan, hmap, _ = self._held
+            if plan is not held or hmap is not self.terrain_map.log_values:
+                hmap = self.terrain_map.log_values
+                self._held = (held, hmap, np.concatenate((held, hmap)))
+            held = self._held[2]
+        return LogRow(self._log_names, np.array(values), self._log_index, held=held)
 
     # -- pieces ----------------------------------------------------------------------
     def _track_yaw(self, R: np.ndarray) -> None:
@@ -414,6 +462,8 @@ class LocomotionController:
         else:
             contacts = self.utility.horizon(t, self.dt_mpc, N)
         contacts[0] = contact
+        if self.contacts is not None:
+            self._early_horizon(contacts)
         X_ref = self._reference(v_des_w, yaw_rate)
         self.mpc.solve(x0, X_ref, contacts, feet_w - x0[3:6], x0[2])
         self._plan_values = self.mpc.plan_array()  # a new array: the LogRow holds it
@@ -436,11 +486,14 @@ class LocomotionController:
                                   "the gait's stance duration", key="swing.duration")
             if self._refresh_footholds:
                 self._footholds(s, R, swing_phase, T, stance_time, v_des_w, yaw_rate)
+            if self.contacts is not None and SEARCH in self.contacts.mode:
+                swing_phase = self._search_targets(swing_phase)
         g = self._pin.computeGeneralizedGravity(self.robot.pin_model, self._pin_data, kin.q_pin)
         return self._leg_kernel(R, kin.foot_pos_w, kin.foot_vel_w, kin.J_leg_w,
                                 self.mpc.plan.forces[0], contact, np.asarray(swing_phase, float),
-                                self.p0, self.pf, T, self._swing_height, self._gains, g,
-                                self._leg_v, self.tau_max)
+                                self.p0, self.pf, T, self._swing_h, self._lifts, self._gains,
+                                g, self._leg_v, self.tau_max, self._swing_inertia,
+                                self.leg_force)
 
     def _footholds(self, s: RobotState, R: np.ndarray, swing_phase: Any, swing_time: float,
                    stance_time: float, v_des_w: np.ndarray, yaw_rate: float) -> None:
@@ -450,6 +503,8 @@ class LocomotionController:
                                     yaw_rate, stance_time, remaining, self.footstep)
         if self.ground.config.estimate:
             self.pf[:, 2] += self.ground.height(self.pf[:, 0], self.pf[:, 1])
+        if self.terrain_map is not None:
+            self._terrain_footholds(s, R, swing_phase)
 
     _TICK_KEYS = ("ctrl.cmd.vx", "ctrl.cmd.vy", "ctrl.cmd.yaw_rate",
                   *(f"ctrl.contact_plan.{leg}" for leg in LEGS))
