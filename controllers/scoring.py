@@ -29,6 +29,7 @@ controller and a config that loads (a simulated log); otherwise those entries sa
 from __future__ import annotations
 
 import dataclasses
+import os
 import sys
 import time
 from collections.abc import Callable
@@ -38,12 +39,14 @@ from typing import Any
 from controllers.evaluation import EvaluationConfig
 from invopt.errors import ConfigError
 
-__all__ = ["MODEL_OF", "SHORT_EVALUATION", "ScoreResult", "ScoreSettings", "score_controller",
-           "score_log", "settings_for", "stderr_progress"]
+__all__ = ["MODEL_OF", "SCORE_FILES", "SHORT_EVALUATION", "ScoreResult", "ScoreSettings",
+           "score_controller", "score_log", "settings_for", "stderr_progress"]
 
 #: Reduced model of each registered controller (issue 5).
 MODEL_OF = {"mpc": "srb", "leg-utility": "srb", "position": "joint", "impedance": "joint"}
 STEPS = 6
+#: The files of a score folder (the folder is written as a whole: nothing else may be there).
+SCORE_FILES = ("report.html", "recording.rrd", "scorecard.json")
 #: The ``--trials short`` evaluation: 2 pushes, 1 noise level, flat and slope, 2.5 s trials.
 SHORT_EVALUATION = EvaluationConfig(duration=2.5, settle=0.5, pushes=2, push_time=(1.0, 1.5),
                                     noise_levels=(1.0,), terrains=("flat", "slope"))
@@ -115,6 +118,7 @@ class _Run:
     terrain: Any = None
     resim_reason: str = ""
     timings: dict[str, float] = dataclasses.field(default_factory=dict)
+    source: Any = None  # a score --log input (controllers.score_input.ScoreInput)
 
 
 def settings_for(trials: str = "standard", workers: int = 1,
@@ -158,7 +162,9 @@ def score_controller(controller: str, out: str | Path, robot: str = "go2",
         On a bad config file or command, or bad settings.
     """
     from controllers.scenario import simulate_command
+    from invopt.outputs import check_folder
 
+    check_folder(out, inputs=[config_path], owned=SCORE_FILES)
     progress(1, f"simulating {controller} on {robot} ...")
     start = time.perf_counter()
     result = simulate_command(controller=controller, robot=robot, duration=duration, seed=seed,
@@ -178,11 +184,19 @@ def score_log(path: str | Path, out: str | Path, settings: ScoreSettings | None 
     LogSchemaError
         If the file is not a valid invopt log.
     """
-    from invopt.log import Log
+    from controllers.score_input import read_for_score
+    from invopt.outputs import check_folder
 
+    check_folder(out, inputs=[path], owned=SCORE_FILES)
     progress(1, f"reading {path} ...")
     start = time.perf_counter()
-    run = _rerun_setup(Log.read(path))
+    source = read_for_score(path)  # bounded memory: the fit streams the file itself
+    if source.stride > 1:
+        progress(1, f"{source.n_rows} ticks: the fit uses all, the report every "
+                    f"{source.stride}th, the inverse KKT {len(source.solves or ())} of "
+                    f"{source.n_solves} MPC solves")
+    run = _rerun_setup(source.log)
+    run.source = source
     run.timings["read"] = time.perf_counter() - start
     return _score(run, Path(out), settings or ScoreSettings(), progress)
 
@@ -208,7 +222,8 @@ def _rerun_setup(log: Any) -> _Run:
                            base=entry.default_config(bot))
         sim = from_dict(dict(meta.extra.get("sim", {})), SimConfig)
         terrain = _terrain(meta.extra.get("terrain"))
-    except InvoptError as exc:
+    except (InvoptError, TypeError, ValueError, AttributeError, KeyError) as exc:
+        # a config or terrain of another version or tool: scored as a log only
         run.resim_reason = f"the log's metadata do not give a runnable setup ({exc})"
         return run
     run.robot, run.controller, run.config, run.sim, run.terrain = bot, meta.controller, \
@@ -235,6 +250,7 @@ def _model_of(run: _Run) -> str:
 def _score(run: _Run, out: Path, settings: ScoreSettings, progress: Progress) -> ScoreResult:
     from controllers import scoring_report
     from invopt.errors import InvoptError
+    from invopt.outputs import atomic_folder
 
     if settings.workers < 1:
         raise ConfigError(f"workers: expected >= 1, found {settings.workers}", key="workers")
@@ -265,11 +281,14 @@ def _score(run: _Run, out: Path, settings: ScoreSettings, progress: Progress) ->
     run.timings["qgradient"] = time.perf_counter() - start
     progress(6, f"writing the reports to {out} ...")
     start = time.perf_counter()
-    result = scoring_report.write_reports(run, est, ev, qg, out, model_key, fit_error, kkt)
-    run.timings["reports"] = time.perf_counter() - start
-    result.summary["timings_s"] = dict(run.timings)
-    scoring_report.write_json(result.paths["scorecard"], result.summary)
-    return result
+    with atomic_folder(out) as tmp:  # the folder appears whole, or the old one stays
+        result = scoring_report.write_reports(run, est, ev, qg, tmp, model_key, fit_error, kkt)
+        run.timings["reports"] = time.perf_counter() - start
+        result.summary["timings_s"] = dict(run.timings)
+        result.summary["log_rows"] = None if run.source is None else run.source.describe()
+        scoring_report.write_json(result.paths["scorecard"], result.summary)
+    paths = {k: Path(os.path.realpath(out)) / p.name for k, p in result.paths.items()}
+    return dataclasses.replace(result, paths=paths)
 
 
 def _evaluate(run: _Run, settings: ScoreSettings, progress: Progress) -> dict[str, Any]:
@@ -308,8 +327,9 @@ def _fit(run: _Run, settings: ScoreSettings) -> Any:
         from controllers.robots import load_robot
 
         pin_model = (run.robot or load_robot(run.log.meta.robot)).pin_model
+    data = run.log if run.source is None else run.source.path  # a log file: streamed
     return InverseLQR(structure=settings.structure, tau=settings.tau, model=model,
-                      pin_model=pin_model).fit(run.log)
+                      pin_model=pin_model).fit(data)
 
 
 def _fit_kkt(run: _Run, progress: Progress) -> dict[str, Any] | None:
@@ -319,12 +339,13 @@ def _fit_kkt(run: _Run, progress: Progress) -> dict[str, Any] | None:
     from invopt.inverse.kkt import InverseKKT
     from invopt.inverse.kkt_log import has_plans
 
-    if not has_plans(run.log):
+    log = run.log if run.source is None else run.source.solves
+    if log is None or not has_plans(log):
         return None
     progress(4, "fitting the MPC's QP weights from its logged plans (inverse KKT) ...")
     start = time.perf_counter()
     try:
-        summary = InverseKKT().fit(run.log).summary()
+        summary = InverseKKT().fit(log).summary()
     except InvoptError as exc:
         summary = {"error": f"{type(exc).__name__}: {exc}"}
     run.timings["fit_kkt"] = time.perf_counter() - start

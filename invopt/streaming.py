@@ -68,7 +68,11 @@ def stream_blocks(
             s = model.sample_rows(b)
             acc.feed(s.e.shape[-1], lambda st, sl, s=s: st.update_rows(
                 s.e[:, sl], s.rho[..., sl], s.F[..., sl], s.contact[:, sl], s.yaw[sl]))
-        return acc.result()
+        out = acc.result()
+        _check_forces(out, "stance ground-reaction forces (grf)",
+                      " (a log without commanded forces has grf zeros: fit it with the "
+                      "joint-space model, --model joint)")
+        return out
     n, m = model.dimensions()
     acc = BlockAccumulator(lambda: AffineStats.zeros(2 * n, m), rows)
     prev = None
@@ -86,6 +90,8 @@ def stream_blocks(
         acc.feed(len(X), lambda st, sl, X=X, Fc=Fc: st.update(X[sl], Fc[sl]))
     out = acc.result()
     out.lag_n = n
+    what = "joint torques (tau)" if hasattr(model, "joint_names") else "inputs (u)"
+    _check_forces(out, what, "")
     return out
 
 
@@ -115,6 +121,56 @@ def _n_rows(source) -> int | None:
     if _is_frame(source):
         return len(source)
     return None
+
+
+def _state_moves(zz: np.ndarray, n: int) -> bool:
+    """Whether the states vary at all (``zz``: sums of z z^T, z = (x, 1)); a log whose
+    state never moves is named by the estimator's excitation check instead."""
+    count = zz[n, n]
+    if count <= 0:
+        return False
+    mean = zz[n, :n] / count
+    var = np.diag(zz[:n, :n]) / count - mean**2
+    return bool((var > 1e-12 * np.maximum(mean**2, 1.0)).any())
+
+
+def _check_forces(blocked: BlockedStats, what: str, hint: str) -> None:
+    """Refuse, through :func:`_check_variance`, forces that never vary while the state
+    moves (the statistics of all blocks together)."""
+    if not blocked.blocks:
+        return
+    stats = blocked.plain().total()
+    if isinstance(stats, SRBStats):
+        var = stats.FF - np.divide(stats.SF**2, stats.n_stance[:, None],
+                                   out=np.zeros_like(stats.SF), where=stats.n_stance[:, None] > 0)
+        if _state_moves(stats.zz, stats.n):
+            _check_variance(var.sum(), stats.FF.sum(), stats.count, what, hint)
+        return
+    n, S = stats.n, stats.S
+    count = S[n, n]
+    ff, sf = np.diag(S)[n + 1 :], S[n, n + 1 :]
+    var = ff - (sf**2 / count if count > 0 else 0.0)
+    if _state_moves(S[: n + 1, : n + 1], n):
+        _check_variance(var.sum(), ff.sum(), count, what, hint)
+
+
+def _check_variance(var: float, square: float, count: float, what: str, hint: str) -> None:
+    """Refuse forces that never vary: no reward explains a constant command.
+
+    Raises
+    ------
+    InfeasibleFitError
+        When the summed variance of the forces is zero up to round-off.
+    """
+    from invopt.errors import InfeasibleFitError
+
+    if count > 0 and var > 1e-12 * max(square, 1.0):
+        return
+    state = "all zero" if square == 0 else "constant"
+    raise InfeasibleFitError(
+        f"no force variance: nothing to fit; the log's {what} are {state} over its "
+        f"{int(count)} samples, and no reward weights explain a command that never responds "
+        f"to the state; fit a log in which the controller acts{hint}")
 
 
 def _is_frame(obj) -> bool:
@@ -191,7 +247,7 @@ class _ArrowBatch:
         self.columns = list(batch.schema.names)
         self.arr = np.empty((batch.num_columns, batch.num_rows))
         for i in range(batch.num_columns):
-            self.arr[i] = _float_values(batch.column(i))
+            self.arr[i] = _float_values(batch.column(i), self.columns[i])
         self._idx = {c: i for i, c in enumerate(self.columns)}
         self.finite = bool(np.isfinite(self.arr).all())  # checked in the decoding thread
 
@@ -205,13 +261,25 @@ class _ArrowBatch:
         return self.arr[[self._idx[c] for c in cols]]
 
 
-def _float_values(column) -> np.ndarray:
-    """An Arrow array's values as float64 (nulls as NaN), without pandas."""
+def _float_values(column, name: str = "?") -> np.ndarray:
+    """An Arrow array's values as float64 (nulls as NaN), without pandas.
+
+    Raises
+    ------
+    LogSchemaError
+        Naming the column, when it holds values that are not numbers (text).
+    """
     import pyarrow as pa
     import pyarrow.compute as pc
 
     if column.type != pa.float64():
-        column = pc.cast(column, pa.float64())
+        try:
+            column = pc.cast(column, pa.float64())
+        except (pa.ArrowInvalid, pa.ArrowNotImplementedError) as exc:
+            from invopt.errors import LogSchemaError
+
+            raise LogSchemaError(f"column {name!r} holds {column.type} values where numbers "
+                                 f"are expected ({exc}); write numbers", column=name) from None
     if column.null_count:
         column = pc.fill_null(column, np.nan)
     return np.frombuffer(column.buffers()[1], np.float64, len(column), 8 * column.offset)

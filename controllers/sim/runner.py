@@ -29,6 +29,9 @@ the same physics as one ``mj_step`` call, and the logged foot positions
 kinematics pass. A fall (base height below ``fall_height_min`` or tilt above
 ``fall_tilt_max``) is logged at the tick where it is detected, recorded in
 ``meta.fall`` and ends the run (that tick's command is logged, not applied).
+
+Each ``controller.step`` is timed in wall time and in thread CPU time, and ticks with
+Numba compilation are flagged (:mod:`controllers.sim.timing`).
 """
 
 from __future__ import annotations
@@ -46,6 +49,7 @@ from controllers.robots.mjcf import foot_site_name
 from controllers.sim.config import SensorNoise, SimConfig
 from controllers.sim.contacts import FootContacts
 from controllers.sim.recorder import Recorder
+from controllers.sim.timing import JitWatch, machine
 from invopt.config import to_dict
 from invopt.errors import InvoptError, ShapeError
 from invopt.log import Log, LogMeta
@@ -89,9 +93,38 @@ class SimResult:
             f"base height: final {z[-1]:.4f} m, last {tail.size} ticks mean {tail.mean():.4f} m, "
             f"range {np.ptp(tail) * 1000:.2f} mm",
         ]
+        lines.append(self.tracking_line())
         if self.fell:
             lines.append(f"FELL at t = {log.meta.fall['t']:.3f} s: {log.meta.fall['reason']}")
         return "\n".join(lines)
+
+    def tracking_line(self) -> str:
+        """Mean measured velocity (heading frame) and yaw rate against the command, from
+        t = 1 s (or the second half of a shorter run): the command comes from the log's
+        ``cmd_vel`` or ``ctrl.cmd`` columns; a controller without one holds still."""
+        log = self.log
+        t = log.t
+        window = t >= min(1.0, t[-1] / 2)
+        w, x, y, z = log.field("base_quat")[window].T
+        yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+        v = log.field("base_lin_vel")[window]
+        measured = (float(np.mean(np.cos(yaw) * v[:, 0] + np.sin(yaw) * v[:, 1])),
+                    float(np.mean(-np.sin(yaw) * v[:, 0] + np.cos(yaw) * v[:, 1])),
+                    float(np.mean(log.field("base_ang_vel")[window, 2])))
+        cols = log.frame.columns
+        command = None
+        for names in (("cmd_vel.x", "cmd_vel.y", "cmd_vel.yaw"),
+                      ("ctrl.cmd.vx", "ctrl.cmd.vy", "ctrl.cmd.yaw_rate")):
+            if all(n in cols for n in names):
+                command = log.frame.loc[window, list(names)].to_numpy(float).mean(axis=0)
+        start = float(t[window][0])
+        if command is None:
+            return (f"tracking (from t = {start:.2g} s; no velocity command: holds still): mean "
+                    f"vx {measured[0]:+.3f} m/s, vy {measured[1]:+.3f} m/s, yaw rate "
+                    f"{measured[2]:+.3f} rad/s")
+        return (f"tracking (from t = {start:.2g} s, measured vs command): mean vx "
+                f"{measured[0]:+.3f} vs {command[0]:+.3f} m/s, vy {measured[1]:+.3f} vs "
+                f"{command[1]:+.3f} m/s, yaw rate {measured[2]:+.3f} vs {command[2]:+.3f} rad/s")
 
 
 class Simulator:
@@ -156,7 +189,10 @@ class Simulator:
         controller.reset(_noisy(state, cfg.noise, rng))
         start = time.perf_counter()
         rec.push[:] = self._push_schedule(n, controller.control_hz)
-        fall = self._loop(controller, rec, nstep, rng)
+        self._machine = machine()  # where and under which load the compute time is measured
+        with JitWatch() as jit:
+            fall = self._loop(controller, rec, nstep, rng)
+        rec.jit = jit.flags(rec.tick_start, rec.compute_time)
         rec.finish()  # held log values to one row per tick: part of the run's cost
         wall = time.perf_counter() - start
         sim_time = rec.count / controller.control_hz
@@ -197,6 +233,7 @@ class Simulator:
         read_contacts = self.contacts.read
         force, push, xfrc = d.actuator_force, rec.push, d.xfrc_applied[self.base_body, :3]
         clock, noisy, concatenate = time.perf_counter, noise.any, np.concatenate
+        cpu, cpu_time, tick_start = time.thread_time, rec.compute_cpu_time, rec.tick_start
         append = None if contacts is None else contacts.append
         step1, step2, step, subtree_vel = mj.mj_step1, mj.mj_step2, mj.mj_step, mj.mj_subtreeVel
         record_row, record_command, compute_time = (rec.record_state_row, rec.record_command,
@@ -213,8 +250,11 @@ class Simulator:
             concatenate(sources, out=mj_rows[k])
             seen = _noisy(state, noise, rng) if noisy else state
             t0 = clock()
+            c0 = cpu()
             cmd = controller.step(seen)
+            cpu_time[k] = cpu() - c0
             compute_time[k] = clock() - t0
+            tick_start[k] = t0
             if k == 0:
                 _check_command(cmd)
             record_command(k, cmd)
@@ -322,6 +362,7 @@ class Simulator:
             commands_grf=rec.commands_grf,
             fall=fall,
             extra={"sim": to_dict(cfg), "tau_sample": TAU_SAMPLE,
+                   "machine": getattr(self, "_machine", None) or machine(),
                    "state": "true state; the controller saw it with config sim.noise added",
                    **_terrain_meta(self.terrain)},
         )
