@@ -1,0 +1,362 @@
+"""Inverse MPC from closed-loop data: the MPC class fitted to the forces a robot was given.
+
+A log from a real robot (or any log without the MPC's plans) has states, contacts, foot
+positions, commands and the applied forces. :class:`InverseMPC` finds the stage weights
+:math:`w` (12, MPC state order), the force weight :math:`\\alpha`, the horizon
+:math:`N` and the MPC step :math:`\\Delta t` for which the MPC's *first-step* forces,
+re-solved from the logged inputs, match the applied ones:
+
+.. math::
+
+    \\min_{w \\ge 0,\\, N,\\, \\Delta t} \\sum_i \\lVert f_i - u^\\star_{0}(x_{0,i},
+    X_{ref,i}, c_i, r_i;\\, w / \\alpha, N, \\Delta t) \\rVert^2
+
+(:mod:`invopt.inverse.mpc_output`: the QP of :mod:`invopt.mpc_qp` solved by DAQP, the
+Jacobian by the implicit function theorem on its active set). Non-convex: multi-start
+and a hill climb over :math:`(N, \\Delta t)` (:mod:`invopt.inverse.mpc_fit`). The
+inputs come from the log's ``ctrl.mpc.*`` columns when it has them, else from a replay
+of the controller's conventions (``replay``; for this project's stack
+:class:`controllers.mpc.replay.StackReplay`, which ``invopt fit --model mpc`` passes).
+
+Weights are reported normalised like :class:`~invopt.inverse.kkt.InverseKKT`'s (state
+weights sum to one, the force weight on the same scale) with 95 % confidence intervals
+from the Jacobi-scaled sandwich covariance (:mod:`invopt.inverse.sandwich`, noise level
+from the residuals, blocks of one solve) and "identified" when an interval is bounded,
+above zero and narrower than ``identified_width`` of its estimate.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from invopt.errors import ConfigError, NotFittedError
+from invopt.inverse.mpc_inputs import MPCInputs, inputs_from_plans, solve_period
+from invopt.inverse.mpc_output import FirstStep
+from invopt.log import Log
+
+__all__ = ["MPC_TERMS", "InverseMPC"]
+
+MPC_TERMS = ("roll", "pitch", "yaw", "x", "y", "z", "wx", "wy", "wz", "vx", "vy", "vz",
+             "force")
+
+
+class _PlanSource:
+    """The logged inputs of a log with plans: one structure, the logged one."""
+
+    def __init__(self, log: Log) -> None:
+        from invopt.inverse.mpc_inputs import applied_forces
+
+        self._inputs = inputs_from_plans(log)
+        i = self._inputs
+        self.period, self.control_hz = i.period, i.control_hz
+        forces, self.force_source = applied_forces(log)
+        self.period_support = solve_period(forces)
+        self.command_source = "logged MPC reference (ctrl.mpc.ref.*)"
+
+    def inputs(self, horizon: int, dt_ticks: int | None = None) -> MPCInputs:
+        return self._inputs
+
+
+class InverseMPC:
+    """Fit the MPC class (weights, horizon, step) to closed-loop data by first-step output error.
+
+    Parameters
+    ----------
+    replay : callable, optional
+        ``replay(log)`` returns the inputs' source for a log without plans: an object with
+        ``inputs(horizon, dt_ticks) -> MPCInputs``, ``period``, ``control_hz``,
+        ``period_support``, ``force_source`` and ``command_source``
+        (e.g. :class:`controllers.mpc.replay.StackReplay`).
+    horizons : range
+        Horizons :math:`N` searched.
+    steps : range, optional
+        MPC steps searched, control ticks (default: half to twice the solve period).
+    start : (int, int), optional
+        Start of the search (default: ``N = 10`` and the solve period).
+    n_random : int
+        Random start points besides equal weights and the inverse KKT of pseudo-plans.
+    screen_solves, search_solves : int
+        Solves used by the multi-start and by the structure search.
+    max_solves : int, optional
+        Solves of the final fit (default: all).
+    level : float
+        Confidence level of the intervals.
+    identified_width : float
+        Largest interval width, as a fraction of the estimate, of an identified weight.
+    r2_explained : float
+        Share of the applied force variance the fitted class must reproduce.
+    resolution : float
+        Numerical resolution of the re-solved forces, N (solver tolerances): the floor of
+        the residuals' noise in the intervals and in the multi-start's acceptance.
+    random_state : int
+
+    Attributes
+    ----------
+    weights_, intervals_, identified_ : dict
+        Term (:data:`MPC_TERMS`) -> normalised weight, ``[low, high]``, bool.
+    theta_ : ndarray (13,)
+        The normalised weights.
+    horizon_, dt_, dt_ticks_ : int, float, int
+    structure_support_ : dict
+        ``"N,ticks"`` -> rms first-step residual (N) of every structure tried.
+    r2_, rms_ : float
+        On the first-step forces of the final fit.
+    noise_rms_ : float
+        Force noise estimated from the forces between solves (N, ``nan`` if unknown).
+    explained_ : bool
+    starts_ : list of dict
+    source_, method_ : str
+    n_solves_ : int
+    P_, g_, H_F_, reduced_
+        The receding-horizon Q function (:mod:`invopt.inverse.mpc_value`), in the form
+        :meth:`controllers.qgradient.QFunction.from_estimator` reads.
+    """
+
+    def __init__(self, replay: Callable[[Log], Any] | None = None,
+                 horizons: range = range(3, 21), steps: range | None = None,
+                 start: tuple[int, int] | None = None, n_random: int = 2,
+                 screen_solves: int = 60, search_solves: int = 120,
+                 max_solves: int | None = None, level: float = 0.95,
+                 identified_width: float = 0.1, r2_explained: float = 0.95,
+                 resolution: float = 1e-6, random_state: int = 0) -> None:
+        self.replay = replay
+        self.horizons = horizons
+        self.steps = steps
+        self.start = start
+        self.n_random = n_random
+        self.screen_solves = screen_solves
+        self.search_solves = search_solves
+        self.max_solves = max_solves
+        self.level = level
+        self.identified_width = identified_width
+        self.r2_explained = r2_explained
+        self.resolution = resolution
+        self.random_state = random_state
+
+    def get_params(self, deep: bool = True) -> dict[str, Any]:
+        """The constructor's arguments (scikit-learn convention)."""
+        names = ("replay", "horizons", "steps", "start", "n_random", "screen_solves",
+                 "search_solves", "max_solves", "level", "identified_width", "r2_explained",
+                 "resolution", "random_state")
+        return {k: getattr(self, k) for k in names}
+
+    def set_params(self, **params: Any) -> InverseMPC:
+        """Set constructor arguments; returns ``self``."""
+        for k, v in params.items():
+            if k not in self.get_params():
+                raise ConfigError(f"InverseMPC has no parameter {k!r}; parameters: "
+                                  f"{', '.join(self.get_params())}", key=k)
+            setattr(self, k, v)
+        return self
+
+    # -- fitting ---------------------------------------------------------------------
+    def _source(self, log: Log) -> Any:
+        from invopt.inverse.kkt_log import has_plans
+
+        if has_plans(log):
+            return _PlanSource(log)
+        if self.replay is None:
+            raise ConfigError(
+                "the log carries no MPC plans, so the MPC's inputs must be rebuilt from it: pass "
+                "replay= (for this project's locomotion stack "
+                "controllers.mpc.replay.StackReplay; `invopt fit --model mpc` does)",
+                key="replay")
+        return self.replay(log)
+
+    def fit(self, log: Log | str) -> InverseMPC:
+        """Fit to a :class:`~invopt.log.Log` (or a Parquet path)."""
+        import time
+
+        from invopt.inverse.mpc_fit import multi_start, search_structure, start_points
+
+        clock = [time.perf_counter()]
+        log = log if isinstance(log, Log) else Log.read(log)
+        src = self._source(log)
+        clock.append(time.perf_counter())
+        horizons, steps, start = self._ranges(src)
+        common = src.inputs(max(horizons), max(steps)).ticks
+        if common.size < 4:
+            raise ConfigError(f"the log has {common.size} MPC solves with a complete future "
+                              f"horizon; the fit needs at least 4 (a longer log)", key="log")
+        problems: dict[tuple[int, int, int], FirstStep] = {}
+
+        def problem(st: tuple[int, int], n: int | None) -> FirstStep:
+            key = (*st, -1 if n is None else n)
+            if key not in problems:
+                inp = src.inputs(*st)
+                ticks = common if n is None else _spread(common, n)
+                problems[key] = FirstStep(inp.subset(np.isin(inp.ticks, ticks)))
+            return problems[key]
+
+        screen = problem(start, self.screen_solves)
+        starts = start_points(screen, self.n_random, self.random_state)
+        noise = float(np.sqrt(src.period_support.get("sigma2", 0.0)))
+        w, results = multi_start(screen, starts, noise_rms=noise, resolution=self.resolution)
+        clock.append(time.perf_counter())
+
+        def evaluate(st: tuple[int, int], w0: np.ndarray) -> tuple[float, np.ndarray]:
+            from invopt.inverse.mpc_fit import gauss_newton
+
+            w1, cost, _ = gauss_newton(problem(st, self.search_solves), w0, max_nfev=8)
+            return cost, w1
+
+        best, w, costs = search_structure(evaluate, start, w, horizons, steps)
+        clock.append(time.perf_counter())
+        self._finish(src, best, w, results, costs, problem, screen.m)
+        clock.append(time.perf_counter())
+        self.timings_ = dict(zip(("inputs", "starts", "structure", "final"),
+                                 np.diff(clock).tolist(), strict=True))
+        self.meta_ = log.meta
+        return self
+
+    def _ranges(self, src: Any) -> tuple[range, range, tuple[int, int]]:
+        if isinstance(src, _PlanSource):
+            i = src.inputs(0)
+            return range(i.horizon, i.horizon + 1), range(i.dt_ticks, i.dt_ticks + 1), (
+                i.horizon, i.dt_ticks)
+        p = int(src.period)
+        steps = self.steps or range(max(1, p // 2), 2 * p + 1)
+        horizons = self.horizons
+        start = self.start or (10 if 10 in horizons else horizons[len(horizons) // 2], p)
+        if start[0] not in horizons or start[1] not in steps:
+            raise ConfigError(f"start {start} is outside the searched horizons "
+                              f"{horizons} and steps {steps}", key="start")
+        return horizons, steps, start
+
+    def _finish(self, src: Any, best: tuple[int, int], w: np.ndarray, results: list,
+                costs: dict, problem: Callable, screen_m: int) -> None:
+        from invopt.inverse.mpc_fit import gauss_newton
+
+        final = problem(best, self.max_solves)
+        w, _, _ = gauss_newton(final, w, max_nfev=24, target_rms=0.1 * self.resolution)
+        self.w_ = w
+        self.horizon_, self.dt_ticks_ = int(best[0]), int(best[1])
+        self.dt_ = best[1] / float(src.control_hz)
+        self.period_ = int(src.period)
+        n_search = problem(best, self.search_solves).m
+        self.structure_support_ = {f"{N},{d}": float(np.sqrt(2.0 * c / max(n_search, 1)))
+                                   for (N, d), c in sorted(costs.items())}
+        self.starts_ = [{"start": r.name, "rms": float(np.sqrt(2.0 * r.cost / max(screen_m, 1))),
+                         "accepted": r.accepted} for r in results]
+        self.inputs_ = final.inputs
+        self._intervals(final, w)
+        r = final.residuals(w)
+        y = final.y
+        sst = float(np.sum((y - y.mean()) ** 2))
+        self.rms_ = float(np.sqrt(np.mean(r ** 2)))
+        self.r2_ = float(1.0 - np.sum(r ** 2) / sst) if sst > 0 else float("nan")
+        sup = dict(src.period_support)
+        self.period_support_ = sup
+        self.noise_rms_ = float(np.sqrt(sup["sigma2"])) if "sigma2" in sup else float("nan")
+        self.explained_ = bool(self.r2_ >= self.r2_explained)
+        self.n_solves_ = len(final.inputs)
+        self.source_ = final.inputs.source
+        self.force_source_ = src.force_source
+        self.command_source_ = src.command_source
+        self.method_ = ("first-step output error (re-solved MPC QPs match the applied forces; "
+                        "horizon and step searched)")
+        self._q_function(final.inputs)
+
+    def _intervals(self, final: FirstStep, w: np.ndarray) -> None:
+        from invopt.inverse.sandwich import (
+            delta_method,
+            identified,
+            sandwich_covariance,
+            wald_intervals,
+        )
+
+        J = final.jacobian(w)
+        r = final.residuals(w)
+        cov = sandwich_covariance(J, r, final.blocks, floor=self.resolution)
+        total = float(w.sum())
+        theta = np.append(w, 1.0) / total
+        T = np.zeros((13, 12))
+        T[:12] = (np.eye(12) - np.outer(theta[:12], np.ones(12))) / total
+        T[12] = -theta[12] / total
+        var = np.diag(delta_method(cov, T))
+        low, high = wald_intervals(theta, var, self.level)
+        ident = identified(theta, low, high, self.identified_width)
+        self.theta_ = theta
+        self.weights_ = dict(zip(MPC_TERMS, theta.tolist(), strict=True))
+        self.intervals_ = {k: [float(a), float(b)] for k, a, b in zip(MPC_TERMS, low, high,
+                                                                      strict=True)}
+        self.identified_ = dict(zip(MPC_TERMS, ident.tolist(), strict=True))
+        self.std_ = dict(zip(MPC_TERMS, np.sqrt(np.maximum(var, 0.0)).tolist(), strict=True))
+
+    def _q_function(self, inputs: MPCInputs) -> None:
+        from invopt.inverse.mpc_value import receding_horizon_q
+        from invopt.models import SRBModel
+
+        meta_I = getattr(inputs, "inertia_w", None)
+        yaw = inputs.yaw
+        c, s = np.cos(yaw), np.sin(yaw)
+        # lever arms and inertia in the heading frame, averaged over the solves
+        Rt = np.zeros((yaw.size, 3, 3))
+        Rt[:, 0, 0], Rt[:, 0, 1], Rt[:, 1, 0], Rt[:, 1, 1], Rt[:, 2, 2] = c, s, -s, c, 1.0
+        r_h = np.einsum("sij,sfj->sfi", Rt, inputs.r).mean(axis=0)
+        I_b = np.einsum("sij,sjk,slk->sil", Rt, meta_I, Rt).mean(axis=0)
+        model = SRBModel(float(inputs.mass), 0.5 * (I_b + I_b.T), np.zeros(3))
+        stance = inputs.contacts[:, 0, :].mean(axis=0)
+        q = receding_horizon_q(model, self.theta_[:12], self.theta_[12], self.horizon_,
+                               self.dt_, r_h, stance)
+        self.P_, self.g_, self.H_F_, self.reduced_ = q.P, q.g, q.H_F, q.model
+        self.K_ = q.K
+
+    # -- results ---------------------------------------------------------------------
+    def _check(self) -> None:
+        if not hasattr(self, "theta_"):
+            raise NotFittedError("this InverseMPC is not fitted yet; call fit(log) first")
+
+    def predict(self, log: Log | str) -> np.ndarray:
+        """First-step forces the fitted MPC gives at the solves of ``log``, (S, 4, 3)
+        (solve rows in :attr:`predict_ticks_`)."""
+        self._check()
+        log = log if isinstance(log, Log) else Log.read(log)
+        inputs = self._source(log).inputs(self.horizon_, self.dt_ticks_)
+        self.predict_ticks_ = inputs.ticks
+        return FirstStep(inputs).predict(self.w_)
+
+    def score(self, log: Log | str) -> float:
+        """:math:`R^2` of the first-step forces on ``log``'s solves."""
+        self._check()
+        log = log if isinstance(log, Log) else Log.read(log)
+        inputs = self._source(log).inputs(self.horizon_, self.dt_ticks_)
+        fs = FirstStep(inputs)
+        r = fs.residuals(self.w_)
+        sst = float(np.sum((fs.y - fs.y.mean()) ** 2))
+        return float(1.0 - np.sum(r ** 2) / sst) if sst > 0 else float("nan")
+
+    def summary(self) -> dict[str, Any]:
+        """FIT.json-ready results."""
+        self._check()
+        meta = getattr(self, "meta_", None)
+        provenance = {} if meta is None else {
+            "robot": meta.robot, "controller": meta.controller,
+            "source_format": meta.source_format, "seed": meta.seed,
+            "invopt_version": meta.invopt_version}
+        return {
+            "model": "mpc", "structure": "diagonal", "method": self.method_,
+            "weights": self.weights_,
+            "intervals": {k: [lo, None if not np.isfinite(hi) else hi]
+                          for k, (lo, hi) in self.intervals_.items()},
+            "interval_level": self.level, "identified": self.identified_,
+            "identified_rule": f"bounded {self.level:.0%} interval above zero, narrower than "
+                               f"{self.identified_width:g} of the estimate",
+            "normalisation": "state weights sum to 1; force weight on the same scale",
+            "horizon": self.horizon_, "dt": self.dt_, "horizon_s": self.horizon_ * self.dt_,
+            "solve_period_ticks": self.period_, "structure_support": self.structure_support_,
+            "r2": self.r2_, "rms": self.rms_, "noise_rms": self.noise_rms_,
+            "explained": self.explained_, "n_solves": self.n_solves_, "source": self.source_,
+            "force_source": self.force_source_, "command_source": self.command_source_,
+            "starts": self.starts_, "tau": None, "provenance": provenance,
+        }
+
+
+def _spread(ticks: np.ndarray, n: int) -> np.ndarray:
+    """At most ``n`` of ``ticks``, evenly spaced."""
+    if ticks.size <= n:
+        return ticks
+    return ticks[np.unique(np.linspace(0, ticks.size - 1, n).astype(int))]
