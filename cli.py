@@ -189,8 +189,9 @@ def _print_weights(report: dict, out: str) -> None:
 
 
 def _run_fit_mpc(args: argparse.Namespace) -> int:
-    from invopt.inverse.kkt import InverseKKT
+    from invopt.inverse.kkt_log import has_plans
     from invopt.inverse.report import write_fit
+    from invopt.log import Log
 
     if args.structure != "diagonal" or args.tau != "auto":
         from invopt.errors import ConfigError
@@ -199,12 +200,29 @@ def _run_fit_mpc(args: argparse.Namespace) -> int:
             "--model mpc fits the MPC's diagonal state_weights and force_weight over its own "
             "finite horizon: drop --structure and --tau"
         )
-    report = InverseKKT().fit(args.log).summary()
+    log = Log.read(args.log)
+    if has_plans(log):
+        from invopt.inverse.kkt import InverseKKT
+
+        report = InverseKKT().fit(log).summary()
+        report["method"] = "inverse KKT: " + report["method"]
+        head = (f"inverse KKT on {report['n_solves']} MPC solves ({report['source']}): "
+                f"median KKT residual {report['kkt_residual_median']:.3g}, "
+                f"r2 {report['r2']:.4f}")
+    else:
+        from controllers.mpc.replay import StackReplay
+        from invopt.inverse.mpc import InverseMPC
+
+        report = InverseMPC(replay=StackReplay).fit(log).summary()
+        report["method"] = "inverse MPC: " + report["method"]
+        head = (f"inverse MPC (the log has no plans: first-step output error, inputs "
+                f"{report['source']}) on {report['n_solves']} solves, horizon "
+                f"{report['horizon']} x {report['dt'] * 1e3:.4g} ms")
     report["provenance"]["file"] = Path(args.log).name
     write_fit(report, args.out)
-    print(f"inverse KKT on {report['n_solves']} MPC solves ({report['source']}): "
-          f"median KKT residual {report['kkt_residual_median']:.3g}, r2 {report['r2']:.4f}, "
-          f"{'explained' if report['explained'] else 'NOT explained'} by an MPC QP of this form")
+    verdict = report.get("verdict") or (
+        f"{'explained' if report['explained'] else 'not explained'} by the MPC class")
+    print(f"{head}: {verdict}")
     _print_weights(report, args.out)
     return 0
 

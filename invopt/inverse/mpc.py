@@ -81,13 +81,19 @@ class InverseMPC:
     screen_solves, search_solves : int
         Solves used by the multi-start and by the structure search.
     max_solves : int, optional
-        Solves of the final fit (default: all).
+        Solves of the final fit, evenly spaced (``None``: all).
     level : float
         Confidence level of the intervals.
     identified_width : float
         Largest interval width, as a fraction of the estimate, of an identified weight.
     r2_explained : float
         Share of the applied force variance the fitted class must reproduce.
+    max_autocorrelation : float
+        The log is explained by the class when, besides ``r2_explained``, the misfit is
+        noise: at the force noise measured between solves, or uncorrelated from one solve
+        to the next (lag-one correlation of the residuals at most this; a systematic misfit
+        of another controller is correlated over the solves), and the structure found is
+        not at an edge of the searched ranges.
     resolution : float
         Numerical resolution of the re-solved forces, N (solver tolerances): the floor of
         the residuals' noise in the intervals and in the multi-start's acceptance.
@@ -119,9 +125,10 @@ class InverseMPC:
                  horizons: range = range(3, 21), steps: range | None = None,
                  start: tuple[int, int] | None = None, n_random: int = 2,
                  screen_solves: int = 60, search_solves: int = 120,
-                 max_solves: int | None = None, level: float = 0.95,
+                 max_solves: int | None = 800, level: float = 0.95,
                  identified_width: float = 0.1, r2_explained: float = 0.95,
-                 resolution: float = 1e-6, random_state: int = 0) -> None:
+                 max_autocorrelation: float = 0.3, resolution: float = 1e-4,
+                 random_state: int = 0) -> None:
         self.replay = replay
         self.horizons = horizons
         self.steps = steps
@@ -133,6 +140,7 @@ class InverseMPC:
         self.level = level
         self.identified_width = identified_width
         self.r2_explained = r2_explained
+        self.max_autocorrelation = max_autocorrelation
         self.resolution = resolution
         self.random_state = random_state
 
@@ -140,7 +148,7 @@ class InverseMPC:
         """The constructor's arguments (scikit-learn convention)."""
         names = ("replay", "horizons", "steps", "start", "n_random", "screen_solves",
                  "search_solves", "max_solves", "level", "identified_width", "r2_explained",
-                 "resolution", "random_state")
+                 "max_autocorrelation", "resolution", "random_state")
         return {k: getattr(self, k) for k in names}
 
     def set_params(self, **params: Any) -> InverseMPC:
@@ -170,13 +178,19 @@ class InverseMPC:
         """Fit to a :class:`~invopt.log.Log` (or a Parquet path)."""
         import time
 
-        from invopt.inverse.mpc_fit import multi_start, search_structure, start_points
+        from invopt.inverse.mpc_fit import (
+            gauss_newton,
+            multi_start,
+            search_structure,
+            start_points,
+        )
 
         clock = [time.perf_counter()]
         log = log if isinstance(log, Log) else Log.read(log)
         src = self._source(log)
         clock.append(time.perf_counter())
         horizons, steps, start = self._ranges(src)
+        self._horizons, self._steps = horizons, steps
         common = src.inputs(max(horizons), max(steps)).ticks
         if common.size < 4:
             raise ConfigError(f"the log has {common.size} MPC solves with a complete future "
@@ -191,21 +205,39 @@ class InverseMPC:
                 problems[key] = FirstStep(inp.subset(np.isin(inp.ticks, ticks)))
             return problems[key]
 
-        screen = problem(start, self.screen_solves)
-        starts = start_points(screen, self.n_random, self.random_state)
         noise = float(np.sqrt(src.period_support.get("sigma2", 0.0)))
-        w, results = multi_start(screen, starts, noise_rms=noise, resolution=self.resolution)
-        clock.append(time.perf_counter())
+        if not np.isfinite(noise):
+            noise = 0.0
+
+        def starts(st: tuple[int, int], first: tuple[str, np.ndarray] | None = None):
+            screen = problem(st, self.screen_solves)
+            points = start_points(screen, self.n_random, self.random_state)
+            return screen, ([first] if first else []) + list(points)
 
         def evaluate(st: tuple[int, int], w0: np.ndarray) -> tuple[float, np.ndarray]:
-            from invopt.inverse.mpc_fit import gauss_newton
-
             w1, cost, _ = gauss_newton(problem(st, self.search_solves), w0, max_nfev=8)
             return cost, w1
 
-        best, w, costs = search_structure(evaluate, start, w, horizons, steps)
+        # equal weights at the start structure, then the structure search from there
+        screen, points = starts(start)
+        w, results = multi_start(screen, points[:1], noise_rms=noise,
+                                 resolution=self.resolution)
         clock.append(time.perf_counter())
-        self._finish(src, best, w, results, costs, problem, screen.m)
+        best, w, costs = search_structure(evaluate, start, w, horizons, steps)
+        # at the structure found: the other starts, unless the fit is at the noise level
+        screen, points = starts(best, ("structure search", w))
+        r = screen.residuals(w)
+        if np.sqrt(np.mean(r ** 2)) > 1.5 * noise + self.resolution:
+            w_ms, results = multi_start(screen, points, noise_rms=noise,
+                                        resolution=self.resolution)
+            if results[0].name != "structure search":
+                best, w, more = search_structure(evaluate, best, w_ms, horizons, steps)
+                costs.update(more)
+            else:
+                w = w_ms
+        screen_m = screen.m
+        clock.append(time.perf_counter())
+        self._finish(src, best, w, results, costs, problem, screen_m)
         clock.append(time.perf_counter())
         self.timings_ = dict(zip(("inputs", "starts", "structure", "final"),
                                  np.diff(clock).tolist(), strict=True))
@@ -231,7 +263,7 @@ class InverseMPC:
         from invopt.inverse.mpc_fit import gauss_newton
 
         final = problem(best, self.max_solves)
-        w, _, _ = gauss_newton(final, w, max_nfev=24, target_rms=0.1 * self.resolution)
+        w, _, _ = gauss_newton(final, w, max_nfev=30, target_rms=0.01 * self.resolution)
         self.w_ = w
         self.horizon_, self.dt_ticks_ = int(best[0]), int(best[1])
         self.dt_ = best[1] / float(src.control_hz)
@@ -251,7 +283,16 @@ class InverseMPC:
         sup = dict(src.period_support)
         self.period_support_ = sup
         self.noise_rms_ = float(np.sqrt(sup["sigma2"])) if "sigma2" in sup else float("nan")
-        self.explained_ = bool(self.r2_ >= self.r2_explained)
+        self.residual_autocorrelation_ = _lag_correlation(final, r)
+        at_noise = self.rms_ <= 1.5 * np.nan_to_num(self.noise_rms_) + 10.0 * self.resolution
+        white = self.residual_autocorrelation_ <= self.max_autocorrelation
+        edge = [name for name, v, rng in (("horizon", best[0], self._horizons),
+                                         ("step", best[1], self._steps))
+                if len(rng) > 1 and v in (rng[0], rng[-1])]
+        self.at_search_edge_ = edge
+        self.explained_ = bool(self.r2_ >= self.r2_explained and (at_noise or white)
+                               and not edge)
+        self.verdict_ = self._verdict(at_noise, white, edge)
         self.n_solves_ = len(final.inputs)
         self.source_ = final.inputs.source
         self.force_source_ = src.force_source
@@ -259,6 +300,25 @@ class InverseMPC:
         self.method_ = ("first-step output error (re-solved MPC QPs match the applied forces; "
                         "horizon and step searched)")
         self._q_function(final.inputs)
+
+    def _verdict(self, at_noise: bool, white: bool, edge: list[str]) -> str:
+        """One sentence: explained or not, and the misfit."""
+        misfit = (f"first-step misfit rms {self.rms_:.3g} N, r2 {self.r2_:.4f}"
+                  + ("" if not np.isfinite(self.noise_rms_) else
+                     f", force noise between solves {self.noise_rms_:.3g} N"))
+        if self.explained_:
+            return f"explained by the MPC class ({misfit})"
+        why = []
+        if self.r2_ < self.r2_explained:
+            why.append(f"r2 below {self.r2_explained:g}")
+        if not (at_noise or white):
+            why.append("the misfit is systematic (residuals of consecutive solves correlate "
+                       f"{self.residual_autocorrelation_:.2f})")
+        if edge:
+            why.append(f"the best {' and '.join(edge)} lie at the edge of the searched range")
+        if self.period_ == 1:
+            why.append("the applied forces are not held between solves (no solve period)")
+        return f"not explained by the MPC class ({misfit}): {'; '.join(why)}"
 
     def _intervals(self, final: FirstStep, w: np.ndarray) -> None:
         from invopt.inverse.sandwich import (
@@ -337,7 +397,7 @@ class InverseMPC:
             "robot": meta.robot, "controller": meta.controller,
             "source_format": meta.source_format, "seed": meta.seed,
             "invopt_version": meta.invopt_version}
-        return {
+        out = {
             "model": "mpc", "structure": "diagonal", "method": self.method_,
             "weights": self.weights_,
             "intervals": {k: [lo, None if not np.isfinite(hi) else hi]
@@ -349,10 +409,36 @@ class InverseMPC:
             "horizon": self.horizon_, "dt": self.dt_, "horizon_s": self.horizon_ * self.dt_,
             "solve_period_ticks": self.period_, "structure_support": self.structure_support_,
             "r2": self.r2_, "rms": self.rms_, "noise_rms": self.noise_rms_,
-            "explained": self.explained_, "n_solves": self.n_solves_, "source": self.source_,
+            "residual_autocorrelation": self.residual_autocorrelation_,
+            "at_search_edge": self.at_search_edge_,
+            "explained": self.explained_, "verdict": self.verdict_,
+            "n_solves": self.n_solves_, "source": self.source_,
             "force_source": self.force_source_, "command_source": self.command_source_,
             "starts": self.starts_, "tau": None, "provenance": provenance,
         }
+        return {k: _json_safe(v) for k, v in out.items()}
+
+
+def _lag_correlation(problem: FirstStep, r: np.ndarray) -> float:
+    """Correlation of the residuals of consecutive solves (components in stance at both)."""
+    S = len(problem.inputs)
+    R = np.zeros((S, 12))
+    R[problem.mask] = r
+    both = problem.mask[1:] & problem.mask[:-1]
+    a, b = R[1:][both], R[:-1][both]
+    den = float(np.sqrt(np.sum(a * a) * np.sum(b * b)))
+    return float(np.sum(a * b) / den) if den > 0 else 0.0
+
+
+def _json_safe(value: Any) -> Any:
+    """``value`` with non-finite floats as ``None`` (FIT.json is strict JSON)."""
+    if isinstance(value, dict):
+        return {k: _json_safe(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_json_safe(v) for v in value]
+    if isinstance(value, float) and not np.isfinite(value):
+        return None
+    return value
 
 
 def _spread(ticks: np.ndarray, n: int) -> np.ndarray:

@@ -32,7 +32,12 @@ from invopt.errors import InfeasibleFitError
 from invopt.inverse.mpc_inputs import MPCInputs
 from invopt.inverse.mpc_output import FirstStep
 
-__all__ = ["StartResult", "gauss_newton", "kkt_start", "multi_start", "scale_scan",
+#: Upper bound of a state weight over the force weight: beyond it the force cost is lost in
+#: the round-off of the QP's Hessian (which must stay positive definite), and the force
+#: weight is as good as zero.
+W_MAX = 1e12
+
+__all__ = ["W_MAX", "StartResult", "gauss_newton", "kkt_start", "multi_start", "scale_scan",
            "search_structure", "start_points"]
 
 
@@ -59,16 +64,16 @@ def gauss_newton(problem: FirstStep, w0: np.ndarray, max_nfev: int = 30,
     """
     from scipy.optimize import least_squares
 
-    w = np.maximum(np.asarray(w0, float), 0.0)
+    w = np.clip(np.asarray(w0, float), 0.0, W_MAX)
     r = problem.residuals(w)
     cost, used, m = 0.5 * float(r @ r), 0, max(problem.m, 1)
     while used < max_nfev and np.sqrt(2.0 * cost / m) > target_rms:
         n = min(chunk, max_nfev - used)
         res = least_squares(problem.residuals, w, jac=problem.jacobian,
-                            bounds=(0.0, np.inf), method="trf", x_scale="jac", max_nfev=n,
+                            bounds=(0.0, W_MAX), method="trf", x_scale="jac", max_nfev=n,
                             ftol=tol, xtol=tol, gtol=tol)
         used += int(res.nfev)
-        w_new = np.maximum(res.x, 0.0)
+        w_new = np.clip(res.x, 0.0, W_MAX)
         r = problem.residuals(w_new)
         new = 0.5 * float(r @ r)
         if new < cost:
@@ -163,26 +168,43 @@ Structure = tuple[int, int]  # (horizon N, MPC step in control ticks)
 
 def search_structure(evaluate: Callable[[Structure, np.ndarray], tuple[float, np.ndarray]],
                      start: Structure, w0: np.ndarray, horizons: range, steps: range,
-                     max_moves: int = 12) -> tuple[Structure, np.ndarray,
-                                                    dict[Structure, float]]:
-    """Hill climb over (horizon, step) from ``start`` (module docstring).
+                     max_rounds: int = 3) -> tuple[Structure, np.ndarray, dict[Structure, float]]:
+    """Coordinate hill climb over (horizon, step) from ``start`` (module docstring).
 
+    Each round climbs the horizon at the current step (moving to a better neighbour
+    :math:`N \\pm 1` until none is), then the step at that horizon; rounds repeat while
+    the step moved. The horizon first: at the solve period (the MIT convention:
+    :math:`\\Delta t` is the solve period) the cost is unimodal in :math:`N` near its
+    minimum, while along :math:`N \\Delta t \\approx` const it is not.
     ``evaluate(structure, w_start)`` returns ``(cost, w)`` on a common set of solves.
     Returns the best structure, its weights and the cost of every structure tried.
     """
     costs: dict[Structure, float] = {}
     weights: dict[Structure, np.ndarray] = {}
-    cost, w = evaluate(start, w0)
-    costs[start], weights[start] = cost, w
+    costs[start], weights[start] = evaluate(start, w0)
+
+    def climb(current: Structure, axis: int, allowed: range) -> Structure:
+        while True:
+            moved = False
+            for delta in (-1, 1):
+                cand = list(current)
+                cand[axis] += delta
+                c = (cand[0], cand[1])
+                if c[axis] not in allowed:
+                    continue
+                if c not in costs:
+                    costs[c], weights[c] = evaluate(c, weights[current])
+                if costs[c] < costs[current]:
+                    current, moved = c, True
+                    break
+            if not moved:
+                return current
+
     current = start
-    for _ in range(max_moves):
-        N, d = current
-        for cand in ((N - 1, d), (N + 1, d), (N, d - 1), (N, d + 1)):
-            if cand in costs or cand[0] not in horizons or cand[1] not in steps:
-                continue
-            costs[cand], weights[cand] = evaluate(cand, weights[current])
-        best = min(costs, key=costs.__getitem__)
-        if best == current:
+    for _ in range(max_rounds):
+        current = climb(current, 0, horizons)
+        step_before = current[1]
+        current = climb(current, 1, steps)
+        if current[1] == step_before:
             break
-        current = best
     return current, weights[current], costs

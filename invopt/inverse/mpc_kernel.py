@@ -22,20 +22,26 @@ __all__ = ["first_step_batch"]
 
 @compiled
 def _cholesky_solve(L, b):
-    """:math:`x = (L L^T)^{-1} b` for ``b`` (n, k), by two triangular substitutions."""
+    """:math:`x = (L L^T)^{-1} b` for ``b`` (n, k), by two triangular substitutions (the
+    right-hand sides innermost: contiguous rows)."""
     n, k = b.shape
-    y = np.empty((n, k))
-    for c in range(k):
-        for i in range(n):
-            acc = b[i, c]
-            for j in range(i):
-                acc -= L[i, j] * y[j, c]
-            y[i, c] = acc / L[i, i]
-        for i in range(n - 1, -1, -1):
-            acc = y[i, c]
-            for j in range(i + 1, n):
-                acc -= L[j, i] * y[j, c]
-            y[i, c] = acc / L[i, i]
+    y = b.copy()
+    for i in range(n):
+        for j in range(i):
+            lij = L[i, j]
+            for c in range(k):
+                y[i, c] -= lij * y[j, c]
+        d = L[i, i]
+        for c in range(k):
+            y[i, c] /= d
+    for i in range(n - 1, -1, -1):
+        for j in range(i + 1, n):
+            lji = L[j, i]
+            for c in range(k):
+                y[i, c] -= lji * y[j, c]
+        d = L[i, i]
+        for c in range(k):
+            y[i, c] /= d
     return y
 
 
@@ -107,17 +113,36 @@ def first_step_batch(x0, X_ref, cols, counts, mass, inertia_w, r, yaw, dt, sw, m
         for k in range(N):
             for q in range(12):
                 e[13 * k + q] -= X_ref[s, k, q]
-        for i in range(n):
-            for row in range(13 * N):
-                e[row] += B_c[row, i] * u[i]
+        for row in range(13 * N):
+            acc = 0.0
+            for i in range(n):
+                acc += B_c[row, i] * u[i]
+            e[row] += acc
         D = np.zeros((n, 12))
+        for k in range(N):
+            for q in range(12):
+                ek = 2.0 * e[13 * k + q]
+                for i in range(n):
+                    D[i, q] += B_c[13 * k + q, i] * ek
+        # first-step rows of H^{-1} D: (H^{-1})_{first,:} = solve(H, E_first)^T
+        nf = 0
         for i in range(n):
-            for k in range(N):
-                for q in range(12):
-                    D[i, q] += 2.0 * B_c[13 * k + q, i] * e[13 * k + q]
-        Y = _cholesky_solve(L, D)
+            if c[i] < 12:
+                nf += 1
+        E = np.zeros((n, nf))
+        j = 0
+        for i in range(n):
+            if c[i] < 12:
+                E[i, j] = 1.0
+                j += 1
+        Z = _cholesky_solve(L, E)
+        j = 0
         for i in range(n):
             if c[i] < 12:
                 for q in range(12):
-                    du0[s, c[i], q] = -Y[i, q]
+                    acc = 0.0
+                    for l_ in range(n):
+                        acc += Z[l_, j] * D[l_, q]
+                    du0[s, c[i], q] = -acc
+                j += 1
     return u0, feasible, du0
