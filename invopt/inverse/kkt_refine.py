@@ -12,18 +12,19 @@ treats the plan as an *output*:
     \\qquad U_i^\\star(\\theta) = \\arg\\min_{G U \\le h}
     \\tfrac12 U^T H_i(\\theta) U + g_i(\\theta)^T U ,
 
-solved by bounded Gauss-Newton (``scipy.optimize.least_squares``) from the KKT
-estimate. With the active set :math:`G_a` of :math:`U^\\star` fixed and
-:math:`Z` a basis of its null space, implicit differentiation of the KKT system
-gives the Jacobian
+solved by bounded Gauss-Newton (:func:`invopt.inverse.mpc_fit.gauss_newton`) from the
+KKT estimate, in the state weights over the force weight (the scale of
+:math:`\\theta` does not change :math:`U^\\star`, so the force weight is held at one
+and the result normalised), the QPs re-solved by DAQP. With the active set :math:`G_a` of
+:math:`U^\\star` fixed and :math:`Z` a basis of its null space, implicit differentiation
+of the KKT system gives the Jacobian
 
 .. math::
 
     \\frac{\\partial U^\\star}{\\partial \\theta} = -Z (Z^T H Z)^{-1} Z^T D(U^\\star) ,
 
-with :math:`D` the same matrix as in the KKT fit (evaluated at :math:`U^\\star`).
-The scale of :math:`\\theta` does not change :math:`U^\\star`; a residual row
-holds the state weights' sum at one.
+with :math:`D` the same matrix as in the KKT fit (evaluated at :math:`U^\\star`;
+computed in its range-space form by :mod:`invopt.inverse.mpc_output`).
 """
 
 from __future__ import annotations
@@ -32,7 +33,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from invopt.inverse.kkt import _BIG, N_W, KKTPlan, kkt_matrix
+from invopt.inverse.kkt import _BIG, N_W, KKTPlan
+from invopt.mpc_qp import _INF
 
 __all__ = ["refine_weights", "resolve", "resolve_r2"]
 
@@ -73,37 +75,70 @@ def resolve(plan: KKTPlan, theta: np.ndarray) -> np.ndarray:
     return np.asarray(solver.solve().x, float)
 
 
-def _sensitivity(plan: KKTPlan, theta: np.ndarray, u: np.ndarray, tol: float) -> np.ndarray:
-    """:math:`\\partial U^\\star / \\partial \\theta` with the active set of ``u`` fixed."""
-    H, _, _, _ = _qp_data(plan, theta)
-    D, Ga = kkt_matrix(plan, u, tol)
-    if Ga.shape[0]:
-        _, s, vt = np.linalg.svd(Ga)
-        rank = int(np.sum(s > 1e-10 * max(s.max(), 1.0)))
-        Z = vt[rank:].T
-    else:
-        Z = np.eye(u.size)
-    if Z.shape[1] == 0:
-        return np.zeros((u.size, theta.size))
-    return -Z @ np.linalg.solve(Z.T @ H @ Z, Z.T @ D)
+class _PlanProblem:
+    """Output error of whole plans for state weights :math:`w` over the force weight (one):
+    residuals :math:`(U^\\star(w) - U) / s` of every plan, concatenated, and their
+    Jacobian (the re-solve and the active-set sensitivity of
+    :mod:`invopt.inverse.mpc_output`; DAQP where a constraint is active)."""
+
+    def __init__(self, plans: Sequence[KKTPlan], forces: Sequence[np.ndarray]) -> None:
+        self.U = [np.asarray(u, float) for u in forces]
+        self.scale = max(float(np.std(np.concatenate(self.U))), 1e-12)
+        self.plans, self.parts = list(plans), []
+        for p in self.plans:
+            N = p.horizon
+            B = np.ascontiguousarray(p.B_qp[:, p.columns])
+            free = p.A_qp @ p.x0
+            ref = np.hstack([p.X_ref, np.zeros((N, 1))]).reshape(-1)
+            self.parts.append((B, free, free - ref))
+        self.blocks = np.repeat(np.arange(len(self.U)), [u.size for u in self.U])
+        self.m = int(self.blocks.size)
+        self._cache: tuple[bytes, list] | None = None
+
+    def solve(self, w: np.ndarray) -> list:
+        from invopt.inverse.mpc_output import solve_stance_qp
+        from invopt.mpc_qp import StanceQP
+
+        key = np.asarray(w, float).tobytes()
+        if self._cache is None or self._cache[0] != key:
+            s_w = np.append(w, 0.0)
+            sols = []
+            for p, (B, free, e0) in zip(self.plans, self.parts, strict=True):
+                s = np.tile(s_w, p.horizon)
+                Bs = B * np.sqrt(s)[:, None]
+                H = 2.0 * (Bs.T @ Bs + np.eye(B.shape[1]))
+                g = 2.0 * B.T @ (s * e0)
+                lb = np.where(np.asarray(p.lb) > -_BIG, p.lb, -_INF)
+                ub = np.where(np.asarray(p.ub) < _BIG, p.ub, _INF)
+                qp = StanceQP(H, g, 0.0, np.asarray(p.C, float), lb, ub, np.asarray(p.columns),
+                              p.A_qp, p.B_qp, p.x0, p.X_ref, p.horizon, free, B)
+                sols.append(solve_stance_qp(qp))
+            self._cache = (key, sols)
+        return self._cache[1]
+
+    def residuals(self, w: np.ndarray) -> np.ndarray:
+        return np.concatenate([(s.u - u) / self.scale
+                               for s, u in zip(self.solve(w), self.U, strict=True)])
+
+    def jacobian(self, w: np.ndarray) -> np.ndarray:
+        from invopt.inverse.mpc_output import _sensitivity
+
+        return np.vstack([_sensitivity(s) / self.scale for s in self.solve(w)])
 
 
 def refine_weights(
     plans: Sequence[KKTPlan],
     forces: Sequence[np.ndarray],
     theta0: np.ndarray,
-    max_solves: int = 120,
-    active_tol: float = 1e-6,
+    max_solves: int = 400,
     max_nfev: int = 30,
     z: float = 1.96,
 ) -> tuple[np.ndarray, float, np.ndarray]:
     """Output-error fit of the normalised weights; returns ``(theta, r2, half_width)``.
 
-    ``half_width`` is the profile interval half-width of each weight,
-    :math:`z \\sqrt{\\hat\\sigma^2 [(J^T J)^{-1}]_{jj}}` with
-    :math:`\\hat\\sigma^2 = f^\\star / (n_{res} - n_\\theta)`: the set where the
-    residual exceeds its best by at most :math:`z^2 \\hat\\sigma^2` (95 % for
-    :math:`z = 1.96`), to first order.
+    ``half_width`` is :math:`z \\hat\\sigma_j` (95 % for :math:`z = 1.96`) of each weight
+    from the Jacobi-scaled sandwich covariance with the noise level taken from the
+    residuals (:func:`_half_widths`; ``inf`` for a direction the plans leave undetermined).
 
     Parameters
     ----------
@@ -113,58 +148,44 @@ def refine_weights(
         Start (the KKT estimate), state weights summing to one.
     max_solves : int
         Evenly spaced solves used (each iteration re-solves them all).
-    active_tol : float
-        Slack (N) below which a constraint is active at a re-solved plan.
     max_nfev : int
         Gauss-Newton iterations.
     """
-    from scipy.optimize import least_squares
+    from invopt.inverse.mpc_fit import gauss_newton, scale_scan
 
     pick = np.unique(np.linspace(0, len(plans) - 1, min(max_solves, len(plans))).astype(int))
-    P = [plans[i] for i in pick]
-    U = [np.asarray(forces[i], float) for i in pick]
-    scale = max(float(np.std(np.concatenate(U))), 1e-12)
-    weight_row = 10.0
-    cache: dict[bytes, tuple[np.ndarray, list[np.ndarray]]] = {}
-
-    def solve_all(theta: np.ndarray) -> tuple[np.ndarray, list[np.ndarray]]:
-        key = theta.tobytes()
-        if key not in cache:
-            cache.clear()
-            sols = [resolve(p, theta) for p in P]
-            r = np.concatenate([(s - u) / scale for s, u in zip(sols, U, strict=True)])
-            cache[key] = (np.append(r, weight_row * (theta[:N_W].sum() - 1.0)), sols)
-        return cache[key]
-
-    def fun(theta: np.ndarray) -> np.ndarray:
-        return solve_all(theta)[0]
-
-    def jac(theta: np.ndarray) -> np.ndarray:
-        sols = solve_all(theta)[1]
-        J = np.vstack(
-            [_sensitivity(p, theta, s, active_tol) / scale for p, s in zip(P, sols, strict=True)]
-        )
-        norm = np.zeros(theta.size)
-        norm[:N_W] = weight_row
-        return np.vstack([J, norm])
-
-    x0 = np.maximum(np.asarray(theta0, float), 1e-12)
-    res = least_squares(
-        fun, x0, jac=jac, bounds=(0.0, np.inf), method="trf", x_scale="jac", max_nfev=max_nfev
-    )
-    theta = np.maximum(res.x, 0.0)
-    theta /= theta[:N_W].sum()
-    full = solve_all(theta)[0]
-    J = jac(theta)
-    dof = max(full.size - theta.size, 1)
-    sigma2 = float(full[:-1] @ full[:-1]) / dof
-    cov = np.linalg.pinv(J.T @ J)
-    half = z * np.sqrt(np.maximum(np.diag(cov), 0.0) * sigma2)
-    r = full[:-1] * scale
-    f = np.concatenate(U)
+    problem = _PlanProblem([plans[i] for i in pick], [forces[i] for i in pick])
+    theta0 = np.asarray(theta0, float)
+    if theta0[N_W] > 0 and np.all(np.isfinite(theta0)):
+        w0 = np.maximum(theta0[:N_W], 0.0) / theta0[N_W]
+    else:
+        w0 = np.full(N_W, scale_scan(problem, np.ones(N_W)))
+    w, _, _ = gauss_newton(problem, w0, max_nfev=max_nfev)
+    r = problem.residuals(w)
+    theta = np.append(w, 1.0) / w.sum()
+    half = _half_widths(problem.jacobian(w), r, problem.blocks, w, z)
+    f = np.concatenate(problem.U)
     sst = float(np.sum((f - f.mean()) ** 2))
-    r2 = float(1.0 - np.sum(r**2) / sst) if sst > 0 else float("nan")
+    r2 = float(1.0 - np.sum((r * problem.scale) ** 2) / sst) if sst > 0 else float("nan")
     return theta, r2, half
+
+
+def _half_widths(J: np.ndarray, r: np.ndarray, blocks: np.ndarray, w: np.ndarray,
+                 z: float) -> np.ndarray:
+    """:math:`z \\hat\\sigma_j` of each normalised weight :math:`\\theta = (w, 1) /
+    \\sum w`: the Jacobi-scaled sandwich covariance of :math:`w`
+    (:func:`invopt.inverse.sandwich.sandwich_covariance`, noise level from the residuals,
+    one block per plan) through the normalisation (delta method); ``inf`` where the plans
+    leave a direction undetermined."""
+    from invopt.inverse.sandwich import delta_method, sandwich_covariance
+
+    total = float(w.sum())
+    theta = np.append(w, 1.0) / total
+    T = np.zeros((N_W + 1, N_W))
+    T[:N_W] = (np.eye(N_W) - np.outer(theta[:N_W], np.ones(N_W))) / total
+    T[N_W] = -theta[N_W] / total
+    cov = delta_method(sandwich_covariance(J, r, blocks), T)
+    return z * np.sqrt(np.maximum(np.diag(cov), 0.0))
 
 
 def resolve_r2(

@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 
 from invopt.errors import ConfigError, NotFittedError
-from invopt.inverse.mpc_inputs import MPCInputs, inputs_from_plans, solve_period
+from invopt.inverse.mpc_inputs import MPCInputs, PlanSource
 from invopt.inverse.mpc_output import FirstStep
 from invopt.log import Log
 
@@ -41,23 +41,6 @@ __all__ = ["MPC_TERMS", "InverseMPC"]
 
 MPC_TERMS = ("roll", "pitch", "yaw", "x", "y", "z", "wx", "wy", "wz", "vx", "vy", "vz",
              "force")
-
-
-class _PlanSource:
-    """The logged inputs of a log with plans: one structure, the logged one."""
-
-    def __init__(self, log: Log) -> None:
-        from invopt.inverse.mpc_inputs import applied_forces
-
-        self._inputs = inputs_from_plans(log)
-        i = self._inputs
-        self.period, self.control_hz = i.period, i.control_hz
-        forces, self.force_source = applied_forces(log)
-        self.period_support = solve_period(forces)
-        self.command_source = "logged MPC reference (ctrl.mpc.ref.*)"
-
-    def inputs(self, horizon: int, dt_ticks: int | None = None) -> MPCInputs:
-        return self._inputs
 
 
 class InverseMPC:
@@ -165,7 +148,7 @@ class InverseMPC:
         from invopt.inverse.kkt_log import has_plans
 
         if has_plans(log):
-            return _PlanSource(log)
+            return PlanSource(log)
         if self.replay is None:
             raise ConfigError(
                 "the log carries no MPC plans, so the MPC's inputs must be rebuilt from it: pass "
@@ -245,7 +228,7 @@ class InverseMPC:
         return self
 
     def _ranges(self, src: Any) -> tuple[range, range, tuple[int, int]]:
-        if isinstance(src, _PlanSource):
+        if isinstance(src, PlanSource):
             i = src.inputs(0)
             return range(i.horizon, i.horizon + 1), range(i.dt_ticks, i.dt_ticks + 1), (
                 i.horizon, i.dt_ticks)
@@ -283,7 +266,7 @@ class InverseMPC:
         sup = dict(src.period_support)
         self.period_support_ = sup
         self.noise_rms_ = float(np.sqrt(sup["sigma2"])) if "sigma2" in sup else float("nan")
-        self.residual_autocorrelation_ = _lag_correlation(final, r)
+        self.residual_autocorrelation_ = final.lag_correlation(r)
         at_noise = self.rms_ <= 1.5 * np.nan_to_num(self.noise_rms_) + 10.0 * self.resolution
         white = self.residual_autocorrelation_ <= self.max_autocorrelation
         edge = [name for name, v, rng in (("horizon", best[0], self._horizons),
@@ -347,23 +330,10 @@ class InverseMPC:
         self.std_ = dict(zip(MPC_TERMS, np.sqrt(np.maximum(var, 0.0)).tolist(), strict=True))
 
     def _q_function(self, inputs: MPCInputs) -> None:
-        from invopt.inverse.mpc_value import receding_horizon_q
-        from invopt.models import SRBModel
+        from invopt.inverse.mpc_value import q_function_of
 
-        meta_I = getattr(inputs, "inertia_w", None)
-        yaw = inputs.yaw
-        c, s = np.cos(yaw), np.sin(yaw)
-        # lever arms and inertia in the heading frame, averaged over the solves
-        Rt = np.zeros((yaw.size, 3, 3))
-        Rt[:, 0, 0], Rt[:, 0, 1], Rt[:, 1, 0], Rt[:, 1, 1], Rt[:, 2, 2] = c, s, -s, c, 1.0
-        r_h = np.einsum("sij,sfj->sfi", Rt, inputs.r).mean(axis=0)
-        I_b = np.einsum("sij,sjk,slk->sil", Rt, meta_I, Rt).mean(axis=0)
-        model = SRBModel(float(inputs.mass), 0.5 * (I_b + I_b.T), np.zeros(3))
-        stance = inputs.contacts[:, 0, :].mean(axis=0)
-        q = receding_horizon_q(model, self.theta_[:12], self.theta_[12], self.horizon_,
-                               self.dt_, r_h, stance)
-        self.P_, self.g_, self.H_F_, self.reduced_ = q.P, q.g, q.H_F, q.model
-        self.K_ = q.K
+        q = q_function_of(inputs, self.theta_, self.horizon_, self.dt_)
+        self.P_, self.g_, self.H_F_, self.reduced_, self.K_ = q.P, q.g, q.H_F, q.model, q.K
 
     # -- results ---------------------------------------------------------------------
     def _check(self) -> None:
@@ -417,17 +387,6 @@ class InverseMPC:
             "starts": self.starts_, "tau": None, "provenance": provenance,
         }
         return {k: _json_safe(v) for k, v in out.items()}
-
-
-def _lag_correlation(problem: FirstStep, r: np.ndarray) -> float:
-    """Correlation of the residuals of consecutive solves (components in stance at both)."""
-    S = len(problem.inputs)
-    R = np.zeros((S, 12))
-    R[problem.mask] = r
-    both = problem.mask[1:] & problem.mask[:-1]
-    a, b = R[1:][both], R[:-1][both]
-    den = float(np.sqrt(np.sum(a * a) * np.sum(b * b)))
-    return float(np.sum(a * b) / den) if den > 0 else 0.0
 
 
 def _json_safe(value: Any) -> Any:

@@ -33,6 +33,7 @@ from invopt.log import Log
 
 __all__ = [
     "MPCInputs",
+    "PlanSource",
     "applied_forces",
     "future_contacts",
     "inputs_from_plans",
@@ -269,3 +270,18 @@ def inputs_from_plans(log: Log) -> MPCInputs:
         horizon=N, dt_ticks=dt_ticks, period=dt_ticks, control_hz=hz,
         source="logged MPC inputs (ctrl.mpc.*)",
     )
+
+
+class PlanSource:
+    """The logged inputs of a log with plans: one structure, the logged one."""
+
+    def __init__(self, log: Log) -> None:
+        self._inputs = inputs_from_plans(log)
+        i = self._inputs
+        self.period, self.control_hz = i.period, i.control_hz
+        forces, self.force_source = applied_forces(log)
+        self.period_support = solve_period(forces)
+        self.command_source = "logged MPC reference (ctrl.mpc.ref.*)"
+
+    def inputs(self, horizon: int, dt_ticks: int | None = None) -> MPCInputs:
+        return self._inputs

@@ -176,6 +176,16 @@ class FirstStep:
         """Re-solved first-step forces of every solve, (S, 4, 3) (zero on swing feet)."""
         return self._batch(w, False)[0].reshape(-1, 4, 3).copy()
 
+    def lag_correlation(self, r: np.ndarray) -> float:
+        """Correlation of the residuals ``r`` of consecutive solves (components in stance at
+        both): about 0 for measurement noise, near 1 for a systematic misfit."""
+        R = np.zeros(self.mask.shape)
+        R[self.mask] = r
+        both = self.mask[1:] & self.mask[:-1]
+        a, b = R[1:][both], R[:-1][both]
+        den = float(np.sqrt(np.sum(a * a) * np.sum(b * b)))
+        return float(np.sum(a * b) / den) if den > 0 else 0.0
+
 
 def cost_gradient(qp: StanceQP, u: np.ndarray) -> np.ndarray:
     """:math:`D = \\partial (H U + g) / \\partial w`, (n, 12), at ``u`` (module docstring)."""

@@ -29,12 +29,13 @@ stance fraction) makes the unconstrained maximiser carry the weight at zero erro
 from __future__ import annotations
 
 import dataclasses
+from typing import Any
 
 import numpy as np
 
 from invopt.models import SRBModel
 
-__all__ = ["RecedingHorizonQ", "receding_horizon_q", "riccati_steps", "zoh"]
+__all__ = ["RecedingHorizonQ", "q_function_of", "receding_horizon_q", "riccati_steps", "zoh"]
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -118,3 +119,19 @@ def receding_horizon_q(model: SRBModel, state_weights: np.ndarray, force_weight:
     c = float(np.mean(stance)) if np.mean(stance) > 0 else 1.0
     g[5] = model.mass * GRAVITY * h_f / (4.0 * c)
     return RecedingHorizonQ(P, g, h_f * np.eye(lm.B.shape[1]), K, model)
+
+
+def q_function_of(inputs: Any, theta: np.ndarray, horizon: int, dt: float) -> RecedingHorizonQ:
+    """:func:`receding_horizon_q` of fitted weights ``theta`` (13: state weights, force
+    weight) on the nominal stance of ``inputs`` (:class:`invopt.inverse.mpc_inputs.MPCInputs`):
+    lever arms and world inertia rotated into the heading frame and averaged over the
+    solves, the mean stance fraction of each foot."""
+    yaw = np.asarray(inputs.yaw, float)
+    c, s = np.cos(yaw), np.sin(yaw)
+    Rt = np.zeros((yaw.size, 3, 3))  # R_z(yaw)^T
+    Rt[:, 0, 0], Rt[:, 0, 1], Rt[:, 1, 0], Rt[:, 1, 1], Rt[:, 2, 2] = c, s, -s, c, 1.0
+    r = np.einsum("sij,sfj->sfi", Rt, inputs.r).mean(axis=0)
+    I_b = np.einsum("sij,sjk,slk->sil", Rt, inputs.inertia_w, Rt).mean(axis=0)
+    model = SRBModel(float(inputs.mass), 0.5 * (I_b + I_b.T), np.zeros(3))
+    stance = np.asarray(inputs.contacts[:, 0, :], float).mean(axis=0)
+    return receding_horizon_q(model, theta[:12], float(theta[12]), horizon, dt, r, stance)
