@@ -360,7 +360,7 @@ class InverseMPC:
         return float(1.0 - np.sum(r ** 2) / sst) if sst > 0 else float("nan")
 
     def summary(self) -> dict[str, Any]:
-        """FIT.json-ready results."""
+        """FIT.json-ready results (non-finite numbers are written by :mod:`invopt.io`)."""
         self._check()
         meta = getattr(self, "meta_", None)
         provenance = {} if meta is None else {
@@ -370,8 +370,7 @@ class InverseMPC:
         out = {
             "model": "mpc", "structure": "diagonal", "method": self.method_,
             "weights": self.weights_,
-            "intervals": {k: [lo, None if not np.isfinite(hi) else hi]
-                          for k, (lo, hi) in self.intervals_.items()},
+            "intervals": {k: [lo, hi] for k, (lo, hi) in self.intervals_.items()},
             "interval_level": self.level, "identified": self.identified_,
             "identified_rule": f"bounded {self.level:.0%} interval above zero, narrower than "
                                f"{self.identified_width:g} of the estimate",
@@ -386,18 +385,7 @@ class InverseMPC:
             "force_source": self.force_source_, "command_source": self.command_source_,
             "starts": self.starts_, "tau": None, "provenance": provenance,
         }
-        return {k: _json_safe(v) for k, v in out.items()}
-
-
-def _json_safe(value: Any) -> Any:
-    """``value`` with non-finite floats as ``None`` (FIT.json is strict JSON)."""
-    if isinstance(value, dict):
-        return {k: _json_safe(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_json_safe(v) for v in value]
-    if isinstance(value, float) and not np.isfinite(value):
-        return None
-    return value
+        return out
 
 
 def _spread(ticks: np.ndarray, n: int) -> np.ndarray:
