@@ -206,9 +206,9 @@ class InverseKKT:
         When the KKT residual is above ``residual_tol`` (noisy plans, or another
         controller), refine by output error (:mod:`invopt.inverse.kkt_refine`):
         re-solve the QPs and match the logged plans; intervals then are 95 % confidence
-        intervals (Jacobi-scaled sandwich covariance, :mod:`invopt.inverse.sandwich`) and a
-        weight is identified when its interval is above zero and narrower than
-        ``identified_width`` of the estimate.
+        intervals (:mod:`invopt.inverse.mpc_intervals`, the toolkit's
+        :mod:`invopt.inverse.confidence`) and a weight is identified when its interval lies
+        within a factor ``1 + identified_width`` of the estimate.
     r2_explained : float
         After refinement, the log counts as explained by this class when the
         re-solved plans reproduce this share of the logged plans' variance.
@@ -312,21 +312,21 @@ class InverseKKT:
 
     def _refine(self, plans: Sequence[KKTPlan], forces: Sequence[np.ndarray]) -> None:
         """Output-error refinement (noisy plans); 95 % confidence intervals."""
+        from invopt.inverse.confidence import identified
         from invopt.inverse.kkt_refine import refine_weights
 
-        theta, r2, half = refine_weights(plans, forces, self.theta_)
+        theta, r2, intervals = refine_weights(plans, forces, self.theta_)
         self.theta_ = theta
         self.r2_refit_ = r2
-        from invopt.inverse.sandwich import identified
-
-        low, high = np.maximum(theta - half, 0.0), theta + half
-        ident = identified(theta, low, high, self.identified_width)
         for j, k in enumerate(KKT_TERMS):
             if k in self.unexcited_:
                 continue
+            low, high = (float(v) for v in intervals[j])
             self.weights_[k] = float(theta[j])
-            self.intervals_[k] = [float(low[j]), float(high[j])]
-            self.identified_[k] = bool(ident[j])
+            self.intervals_[k] = [low, high]
+            # the 95 % interval within +-identified_width of the estimate
+            ident = identified(float(theta[j]), low, high, 1.0 + self.identified_width)
+            self.identified_[k] = bool(ident)
         self.explained_ = bool(r2 >= self.r2_explained)
         self.method_ = "inverse KKT, then output error (re-solved plans match the logged ones)"
 

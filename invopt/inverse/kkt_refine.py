@@ -132,13 +132,14 @@ def refine_weights(
     theta0: np.ndarray,
     max_solves: int = 400,
     max_nfev: int = 30,
-    z: float = 1.96,
+    level: float = 0.95,
 ) -> tuple[np.ndarray, float, np.ndarray]:
-    """Output-error fit of the normalised weights; returns ``(theta, r2, half_width)``.
+    """Output-error fit of the normalised weights; returns ``(theta, r2, intervals)``.
 
-    ``half_width`` is :math:`z \\hat\\sigma_j` (95 % for :math:`z = 1.96`) of each weight
-    from the Jacobi-scaled sandwich covariance with the noise level taken from the
-    residuals (:func:`_half_widths`; ``inf`` for a direction the plans leave undetermined).
+    ``intervals`` (13, 2) are confidence intervals at ``level``
+    (:func:`invopt.inverse.mpc_intervals.normalised_intervals`: the toolkit's profile
+    intervals with a sandwich-adjusted threshold, noise level from the residuals, one
+    score block per plan).
 
     Parameters
     ----------
@@ -150,8 +151,11 @@ def refine_weights(
         Evenly spaced solves used (each iteration re-solves them all).
     max_nfev : int
         Gauss-Newton iterations.
+    level : float
+        Confidence level of the intervals.
     """
     from invopt.inverse.mpc_fit import gauss_newton, scale_scan
+    from invopt.inverse.mpc_intervals import normalised_intervals
 
     pick = np.unique(np.linspace(0, len(plans) - 1, min(max_solves, len(plans))).astype(int))
     problem = _PlanProblem([plans[i] for i in pick], [forces[i] for i in pick])
@@ -162,30 +166,12 @@ def refine_weights(
         w0 = np.full(N_W, scale_scan(problem, np.ones(N_W)))
     w, _, _ = gauss_newton(problem, w0, max_nfev=max_nfev)
     r = problem.residuals(w)
-    theta = np.append(w, 1.0) / w.sum()
-    half = _half_widths(problem.jacobian(w), r, problem.blocks, w, z)
+    theta, intervals, _ = normalised_intervals(problem.jacobian(w), r, w, problem.blocks,
+                                               level)
     f = np.concatenate(problem.U)
     sst = float(np.sum((f - f.mean()) ** 2))
     r2 = float(1.0 - np.sum((r * problem.scale) ** 2) / sst) if sst > 0 else float("nan")
-    return theta, r2, half
-
-
-def _half_widths(J: np.ndarray, r: np.ndarray, blocks: np.ndarray, w: np.ndarray,
-                 z: float) -> np.ndarray:
-    """:math:`z \\hat\\sigma_j` of each normalised weight :math:`\\theta = (w, 1) /
-    \\sum w`: the Jacobi-scaled sandwich covariance of :math:`w`
-    (:func:`invopt.inverse.sandwich.sandwich_covariance`, noise level from the residuals,
-    one block per plan) through the normalisation (delta method); ``inf`` where the plans
-    leave a direction undetermined."""
-    from invopt.inverse.sandwich import delta_method, sandwich_covariance
-
-    total = float(w.sum())
-    theta = np.append(w, 1.0) / total
-    T = np.zeros((N_W + 1, N_W))
-    T[:N_W] = (np.eye(N_W) - np.outer(theta[:N_W], np.ones(N_W))) / total
-    T[N_W] = -theta[N_W] / total
-    cov = delta_method(sandwich_covariance(J, r, blocks), T)
-    return z * np.sqrt(np.maximum(np.diag(cov), 0.0))
+    return theta, r2, intervals
 
 
 def resolve_r2(

@@ -20,9 +20,10 @@ of the controller's conventions (``replay``; for this project's stack
 
 Weights are reported normalised like :class:`~invopt.inverse.kkt.InverseKKT`'s (state
 weights sum to one, the force weight on the same scale) with 95 % confidence intervals
-from the Jacobi-scaled sandwich covariance (:mod:`invopt.inverse.sandwich`, noise level
-from the residuals, blocks of one solve) and "identified" when an interval is bounded,
-above zero and narrower than ``identified_width`` of its estimate.
+(:mod:`invopt.inverse.mpc_intervals`, through the toolkit's
+:mod:`invopt.inverse.confidence`: profile intervals on the Gauss-Newton quadratic, noise
+level from the residuals, a sandwich-adjusted threshold over blocks of solves) and
+"identified" when an interval lies within ``identified_factor`` of its estimate.
 """
 
 from __future__ import annotations
@@ -67,8 +68,9 @@ class InverseMPC:
         Solves of the final fit, evenly spaced (``None``: all).
     level : float
         Confidence level of the intervals.
-    identified_width : float
-        Largest interval width, as a fraction of the estimate, of an identified weight.
+    identified_factor : float
+        An identified weight's interval lies within this factor of the estimate on both
+        sides (:func:`invopt.inverse.confidence.identified`).
     r2_explained : float
         Share of the applied force variance the fitted class must reproduce.
     max_autocorrelation : float
@@ -109,7 +111,7 @@ class InverseMPC:
                  start: tuple[int, int] | None = None, n_random: int = 2,
                  screen_solves: int = 60, search_solves: int = 120,
                  max_solves: int | None = 800, level: float = 0.95,
-                 identified_width: float = 0.1, r2_explained: float = 0.95,
+                 identified_factor: float = 1.1, r2_explained: float = 0.95,
                  max_autocorrelation: float = 0.3, resolution: float = 1e-4,
                  random_state: int = 0) -> None:
         self.replay = replay
@@ -121,7 +123,7 @@ class InverseMPC:
         self.search_solves = search_solves
         self.max_solves = max_solves
         self.level = level
-        self.identified_width = identified_width
+        self.identified_factor = identified_factor
         self.r2_explained = r2_explained
         self.max_autocorrelation = max_autocorrelation
         self.resolution = resolution
@@ -130,7 +132,7 @@ class InverseMPC:
     def get_params(self, deep: bool = True) -> dict[str, Any]:
         """The constructor's arguments (scikit-learn convention)."""
         names = ("replay", "horizons", "steps", "start", "n_random", "screen_solves",
-                 "search_solves", "max_solves", "level", "identified_width", "r2_explained",
+                 "search_solves", "max_solves", "level", "identified_factor", "r2_explained",
                  "max_autocorrelation", "resolution", "random_state")
         return {k: getattr(self, k) for k in names}
 
@@ -304,30 +306,16 @@ class InverseMPC:
         return f"not explained by the MPC class ({misfit}): {'; '.join(why)}"
 
     def _intervals(self, final: FirstStep, w: np.ndarray) -> None:
-        from invopt.inverse.sandwich import (
-            delta_method,
-            identified,
-            sandwich_covariance,
-            wald_intervals,
-        )
+        from invopt.inverse.mpc_intervals import normalised_intervals
 
-        J = final.jacobian(w)
-        r = final.residuals(w)
-        cov = sandwich_covariance(J, r, final.blocks, floor=self.resolution)
-        total = float(w.sum())
-        theta = np.append(w, 1.0) / total
-        T = np.zeros((13, 12))
-        T[:12] = (np.eye(12) - np.outer(theta[:12], np.ones(12))) / total
-        T[12] = -theta[12] / total
-        var = np.diag(delta_method(cov, T))
-        low, high = wald_intervals(theta, var, self.level)
-        ident = identified(theta, low, high, self.identified_width)
+        theta, out, ident = normalised_intervals(
+            final.jacobian(w), final.residuals(w), w, final.blocks, self.level,
+            floor=self.resolution, factor=self.identified_factor)
         self.theta_ = theta
         self.weights_ = dict(zip(MPC_TERMS, theta.tolist(), strict=True))
-        self.intervals_ = {k: [float(a), float(b)] for k, a, b in zip(MPC_TERMS, low, high,
-                                                                      strict=True)}
+        self.intervals_ = {k: [float(lo), float(hi)] for k, (lo, hi) in zip(MPC_TERMS, out,
+                                                                            strict=True)}
         self.identified_ = dict(zip(MPC_TERMS, ident.tolist(), strict=True))
-        self.std_ = dict(zip(MPC_TERMS, np.sqrt(np.maximum(var, 0.0)).tolist(), strict=True))
 
     def _q_function(self, inputs: MPCInputs) -> None:
         from invopt.inverse.mpc_value import q_function_of
@@ -372,8 +360,8 @@ class InverseMPC:
             "weights": self.weights_,
             "intervals": {k: [lo, hi] for k, (lo, hi) in self.intervals_.items()},
             "interval_level": self.level, "identified": self.identified_,
-            "identified_rule": f"bounded {self.level:.0%} interval above zero, narrower than "
-                               f"{self.identified_width:g} of the estimate",
+            "identified_rule": f"the {self.level:.0%} interval within a factor "
+                               f"{self.identified_factor:g} of the estimate",
             "normalisation": "state weights sum to 1; force weight on the same scale",
             "horizon": self.horizon_, "dt": self.dt_, "horizon_s": self.horizon_ * self.dt_,
             "solve_period_ticks": self.period_, "structure_support": self.structure_support_,
