@@ -64,6 +64,10 @@ class InverseMPC:
         Random start points besides equal weights and the inverse KKT of pseudo-plans.
     screen_solves, search_solves : int
         Solves used by the multi-start and by the structure search.
+    max_structures : int
+        Structures (horizon, step) the search may evaluate (half as many for a log whose
+        forces are not held between solves); a search that stops at this budget leaves the
+        log unexplained.
     max_solves : int, optional
         Solves of the final fit, evenly spaced (``None``: all).
     level : float
@@ -110,6 +114,7 @@ class InverseMPC:
                  horizons: range = range(3, 21), steps: range | None = None,
                  start: tuple[int, int] | None = None, n_random: int = 2,
                  screen_solves: int = 60, search_solves: int = 120,
+                 max_structures: int = 16,
                  max_solves: int | None = 800, level: float = 0.95,
                  identified_factor: float = 1.1, r2_explained: float = 0.95,
                  max_autocorrelation: float = 0.3, resolution: float = 1e-4,
@@ -121,6 +126,7 @@ class InverseMPC:
         self.n_random = n_random
         self.screen_solves = screen_solves
         self.search_solves = search_solves
+        self.max_structures = max_structures
         self.max_solves = max_solves
         self.level = level
         self.identified_factor = identified_factor
@@ -132,8 +138,8 @@ class InverseMPC:
     def get_params(self, deep: bool = True) -> dict[str, Any]:
         """The constructor's arguments (scikit-learn convention)."""
         names = ("replay", "horizons", "steps", "start", "n_random", "screen_solves",
-                 "search_solves", "max_solves", "level", "identified_factor", "r2_explained",
-                 "max_autocorrelation", "resolution", "random_state")
+                 "search_solves", "max_structures", "max_solves", "level", "identified_factor",
+                 "r2_explained", "max_autocorrelation", "resolution", "random_state")
         return {k: getattr(self, k) for k in names}
 
     def set_params(self, **params: Any) -> InverseMPC:
@@ -208,7 +214,11 @@ class InverseMPC:
         w, results = multi_start(screen, points[:1], noise_rms=noise,
                                  resolution=self.resolution)
         clock.append(time.perf_counter())
-        best, w, costs = search_structure(evaluate, start, w, horizons, steps)
+        # a log whose forces are not held (no solve period) gets half the budget
+        budget = self.max_structures if src.period > 1 else max(self.max_structures // 2, 1)
+        self._budget = budget
+        best, w, costs = search_structure(evaluate, start, w, horizons, steps,
+                                          max_evaluations=budget)
         # at the structure found: the other starts, unless the fit is at the noise level
         screen, points = starts(best, ("structure search", w))
         r = screen.residuals(w)
@@ -216,7 +226,8 @@ class InverseMPC:
             w_ms, results = multi_start(screen, points, noise_rms=noise,
                                         resolution=self.resolution)
             if results[0].name != "structure search":
-                best, w, more = search_structure(evaluate, best, w_ms, horizons, steps)
+                best, w, more = search_structure(evaluate, best, w_ms, horizons, steps,
+                                                 max_evaluations=max(budget - len(costs), 1))
                 costs.update(more)
             else:
                 w = w_ms
@@ -235,9 +246,14 @@ class InverseMPC:
             return range(i.horizon, i.horizon + 1), range(i.dt_ticks, i.dt_ticks + 1), (
                 i.horizon, i.dt_ticks)
         p = int(src.period)
-        steps = self.steps or range(max(1, p // 2), 2 * p + 1)
+        # no solve period (forces not held): a solve every tick, the MPC step unknown:
+        # steps up to twice MIT's 26 ms, from MIT's
+        mit = max(round(0.026 * float(src.control_hz)), 1)
+        steps = self.steps or (range(max(1, p // 2), 2 * p + 1) if p > 1 else
+                               range(1, 2 * mit + 1))
         horizons = self.horizons
-        start = self.start or (10 if 10 in horizons else horizons[len(horizons) // 2], p)
+        start = self.start or (10 if 10 in horizons else horizons[len(horizons) // 2],
+                               p if p > 1 else mit)
         if start[0] not in horizons or start[1] not in steps:
             raise ConfigError(f"start {start} is outside the searched horizons "
                               f"{horizons} and steps {steps}", key="start")
@@ -274,9 +290,10 @@ class InverseMPC:
         edge = [name for name, v, rng in (("horizon", best[0], self._horizons),
                                          ("step", best[1], self._steps))
                 if len(rng) > 1 and v in (rng[0], rng[-1])]
+        self.budget_exhausted_ = len(costs) >= self._budget
         self.at_search_edge_ = edge
         self.explained_ = bool(self.r2_ >= self.r2_explained and (at_noise or white)
-                               and not edge)
+                               and not edge and not self.budget_exhausted_)
         self.verdict_ = self._verdict(at_noise, white, edge)
         self.n_solves_ = len(final.inputs)
         self.source_ = final.inputs.source
@@ -301,6 +318,9 @@ class InverseMPC:
                        f"{self.residual_autocorrelation_:.2f})")
         if edge:
             why.append(f"the best {' and '.join(edge)} lie at the edge of the searched range")
+        if self.budget_exhausted_:
+            why.append(f"the structure search stopped at its budget ({self._budget} "
+                       "structures) still improving")
         if self.period_ == 1:
             why.append("the applied forces are not held between solves (no solve period)")
         return f"not explained by the MPC class ({misfit}): {'; '.join(why)}"

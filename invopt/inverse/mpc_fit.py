@@ -168,7 +168,8 @@ Structure = tuple[int, int]  # (horizon N, MPC step in control ticks)
 
 def search_structure(evaluate: Callable[[Structure, np.ndarray], tuple[float, np.ndarray]],
                      start: Structure, w0: np.ndarray, horizons: range, steps: range,
-                     max_rounds: int = 3) -> tuple[Structure, np.ndarray, dict[Structure, float]]:
+                     max_rounds: int = 3, max_evaluations: int = 1000
+                     ) -> tuple[Structure, np.ndarray, dict[Structure, float]]:
     """Coordinate hill climb over (horizon, step) from ``start`` (module docstring).
 
     Each round climbs the horizon at the current step (moving to a better neighbour
@@ -177,7 +178,8 @@ def search_structure(evaluate: Callable[[Structure, np.ndarray], tuple[float, np
     :math:`\\Delta t` is the solve period) the cost is unimodal in :math:`N` near its
     minimum, while along :math:`N \\Delta t \\approx` const it is not.
     ``evaluate(structure, w_start)`` returns ``(cost, w)`` on a common set of solves.
-    Returns the best structure, its weights and the cost of every structure tried.
+    At most ``max_evaluations`` structures are evaluated. Returns the best structure, its
+    weights and the cost of every structure tried.
     """
     costs: dict[Structure, float] = {}
     weights: dict[Structure, np.ndarray] = {}
@@ -192,6 +194,8 @@ def search_structure(evaluate: Callable[[Structure, np.ndarray], tuple[float, np
                 c = (cand[0], cand[1])
                 if c[axis] not in allowed:
                     continue
+                if c not in costs and len(costs) >= max_evaluations:
+                    return current
                 if c not in costs:
                     costs[c], weights[c] = evaluate(c, weights[current])
                 if costs[c] < costs[current]:
