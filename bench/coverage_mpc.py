@@ -30,12 +30,16 @@ import dataclasses
 import functools
 import json
 import os
+import sys
 import time
 from pathlib import Path
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-
 import numpy as np
+
+# ``python bench/X.py`` puts this folder first on sys.path, where bench/coverage.py shadows
+# the installed ``coverage`` package that Numba probes at import: drop the folder.
+sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__).resolve().parent]
 
 RESULTS = Path(__file__).with_name("results") / "coverage_mpc.json"
 TERMS = ("roll", "pitch", "yaw", "x", "y", "z", "wx", "wy", "wz", "vx", "vy", "vz", "force")
@@ -199,10 +203,10 @@ def main(argv: list[str] | None = None) -> dict:
     result = {"level": 0.95, "noise": NOISE, "seed": args.seed, "summary": summarise(records),
               "wall_s": {"mpc_plans_2pct": t1 - t0, "mpc_closed_loop_2pct": t2 - t1},
               "records": records}
-    RESULTS.parent.mkdir(exist_ok=True)
-    tmp = RESULTS.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(result, indent=1) + "\n")
-    tmp.replace(RESULTS)
+    from invopt.io import atomic_write, dumps
+
+    text = dumps(result, indent=1)
+    atomic_write(RESULTS, lambda tmp: Path(tmp).write_text(text + "\n"))
     print(json.dumps(result["summary"], indent=1))
     return result
 

@@ -116,7 +116,7 @@ class InverseMPC:
                  screen_solves: int = 60, search_solves: int = 120,
                  max_structures: int = 16,
                  max_solves: int | None = 800, level: float = 0.95,
-                 identified_factor: float = 1.1, r2_explained: float = 0.95,
+                 identified_factor: float = 1.05, r2_explained: float = 0.95,
                  max_autocorrelation: float = 0.3, resolution: float = 1e-4,
                  random_state: int = 0) -> None:
         self.replay = replay
@@ -169,12 +169,7 @@ class InverseMPC:
         """Fit to a :class:`~invopt.log.Log` (or a Parquet path)."""
         import time
 
-        from invopt.inverse.mpc_fit import (
-            gauss_newton,
-            multi_start,
-            search_structure,
-            start_points,
-        )
+        from invopt.inverse.mpc_fit import FitSettings, fit_class
 
         clock = [time.perf_counter()]
         log = log if isinstance(log, Log) else Log.read(log)
@@ -188,54 +183,30 @@ class InverseMPC:
                               f"horizon; the fit needs at least 4 (a longer log)", key="log")
         problems: dict[tuple[int, int, int], FirstStep] = {}
 
-        def problem(st: tuple[int, int], n: int | None) -> FirstStep:
-            key = (*st, -1 if n is None else n)
+        def problem(st: tuple[int, int], n: int | None, final: bool = False) -> FirstStep:
+            """``n`` solves (all: ``None``) of the solves every structure has (the final
+            fit: of all the solves this structure has)."""
+            key = (*st, -1 if n is None else n, final)
             if key not in problems:
                 inp = src.inputs(*st)
-                ticks = common if n is None else _spread(common, n)
+                pool = inp.ticks if final else common
+                ticks = pool if n is None else _spread(pool, n)
                 problems[key] = FirstStep(inp.subset(np.isin(inp.ticks, ticks)))
             return problems[key]
 
-        noise = float(np.sqrt(src.period_support.get("sigma2", 0.0)))
-        if not np.isfinite(noise):
-            noise = 0.0
-
-        def starts(st: tuple[int, int], first: tuple[str, np.ndarray] | None = None):
-            screen = problem(st, self.screen_solves)
-            points = start_points(screen, self.n_random, self.random_state)
-            return screen, ([first] if first else []) + list(points)
-
-        def evaluate(st: tuple[int, int], w0: np.ndarray) -> tuple[float, np.ndarray]:
-            w1, cost, _ = gauss_newton(problem(st, self.search_solves), w0, max_nfev=8)
-            return cost, w1
-
-        # equal weights at the start structure, then the structure search from there
-        screen, points = starts(start)
-        w, results = multi_start(screen, points[:1], noise_rms=noise,
-                                 resolution=self.resolution)
+        noise = float(np.nan_to_num(np.sqrt(src.period_support.get("sigma2", 0.0))))
         clock.append(time.perf_counter())
         # a log whose forces are not held (no solve period) gets half the budget
-        budget = self.max_structures if src.period > 1 else max(self.max_structures // 2, 1)
-        self._budget = budget
-        best, w, costs = search_structure(evaluate, start, w, horizons, steps,
-                                          max_evaluations=budget)
-        # at the structure found: the other starts, unless the fit is at the noise level
-        screen, points = starts(best, ("structure search", w))
-        r = screen.residuals(w)
-        if np.sqrt(np.mean(r ** 2)) > 1.5 * noise + self.resolution:
-            w_ms, results = multi_start(screen, points, noise_rms=noise,
-                                        resolution=self.resolution)
-            if results[0].name != "structure search":
-                best, w, more = search_structure(evaluate, best, w_ms, horizons, steps,
-                                                 max_evaluations=max(budget - len(costs), 1))
-                costs.update(more)
-            else:
-                w = w_ms
-        screen_m = screen.m
+        self._budget = (self.max_structures if src.period > 1 else
+                        max(self.max_structures // 2, 1))
+        best, w, results, costs, screen_m = fit_class(
+            problem, start, horizons, steps, noise, self._budget,
+            FitSettings(self.screen_solves, self.search_solves, self.n_random,
+                        self.random_state, self.resolution))
         clock.append(time.perf_counter())
         self._finish(src, best, w, results, costs, problem, screen_m)
         clock.append(time.perf_counter())
-        self.timings_ = dict(zip(("inputs", "starts", "structure", "final"),
+        self.timings_ = dict(zip(("inputs", "setup", "search", "final"),
                                  np.diff(clock).tolist(), strict=True))
         self.meta_ = log.meta
         return self
@@ -263,7 +234,7 @@ class InverseMPC:
                 costs: dict, problem: Callable, screen_m: int) -> None:
         from invopt.inverse.mpc_fit import gauss_newton
 
-        final = problem(best, self.max_solves)
+        final = problem(best, self.max_solves, final=True)
         w, _, _ = gauss_newton(final, w, max_nfev=30, target_rms=0.01 * self.resolution)
         self.w_ = w
         self.horizon_, self.dt_ticks_ = int(best[0]), int(best[1])

@@ -37,8 +37,8 @@ from invopt.inverse.mpc_output import FirstStep
 #: weight is as good as zero.
 W_MAX = 1e12
 
-__all__ = ["W_MAX", "StartResult", "gauss_newton", "kkt_start", "multi_start", "scale_scan",
-           "search_structure", "start_points"]
+__all__ = ["W_MAX", "FitSettings", "StartResult", "fit_class", "gauss_newton", "kkt_start",
+           "multi_start", "scale_scan", "search_structure", "start_points"]
 
 
 @dataclasses.dataclass
@@ -212,3 +212,55 @@ def search_structure(evaluate: Callable[[Structure, np.ndarray], tuple[float, np
         if current[1] == step_before:
             break
     return current, weights[current], costs
+
+
+@dataclasses.dataclass(frozen=True)
+class FitSettings:
+    """Sizes of the stages of :func:`fit_class` (see :class:`invopt.inverse.mpc.InverseMPC`)."""
+
+    screen_solves: int = 60
+    search_solves: int = 120
+    n_random: int = 2
+    seed: int = 0
+    resolution: float = 1e-4
+
+
+def fit_class(problem: Callable[[Structure, int | None], FirstStep], start: Structure,
+              horizons: range, steps: range, noise_rms: float, budget: int,
+              settings: FitSettings) -> tuple[Structure, np.ndarray, list[StartResult],
+                                              dict[Structure, float], int]:
+    """The search of the module docstring: equal weights at the start structure, the
+    structure search from there, then (unless that fit is at the noise level) the other
+    starts at the structure found, and the search again if one of them wins.
+
+    ``problem(structure, n)`` is the output-error problem of ``n`` solves (evenly spaced,
+    the same solves for every structure). Returns the structure, its weights, the starts'
+    results, the cost of every structure tried and the screening problem's size.
+    """
+    cfg = settings
+
+    def evaluate(st: Structure, w0: np.ndarray) -> tuple[float, np.ndarray]:
+        w1, cost, _ = gauss_newton(problem(st, cfg.search_solves), w0, max_nfev=8)
+        return cost, w1
+
+    screen = problem(start, cfg.screen_solves)
+    first = next(iter(start_points(screen, 0, cfg.seed, kkt=False)))
+    w, results = multi_start(screen, [first], noise_rms=noise_rms, resolution=cfg.resolution)
+    best, w, costs = search_structure(evaluate, start, w, horizons, steps,
+                                      max_evaluations=budget)
+    screen = problem(best, cfg.screen_solves)
+    r = screen.residuals(w)
+    if np.sqrt(np.mean(r ** 2)) > 1.5 * noise_rms + cfg.resolution:
+        points = [("structure search", w),
+                  *start_points(screen, cfg.n_random, cfg.seed)]
+        w_ms, results = multi_start(screen, points, noise_rms=noise_rms,
+                                    resolution=cfg.resolution)
+        if results[0].name != "structure search":
+            best, w, more = search_structure(evaluate, best, w_ms, horizons, steps,
+                                             max_evaluations=max(budget - len(costs), 1))
+            costs.update(more)
+        else:
+            w = w_ms
+    else:
+        results = [StartResult("structure search", w, w, 0.5 * float(r @ r), 0, True)]
+    return best, w, results, costs, screen.m
