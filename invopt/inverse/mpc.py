@@ -177,10 +177,14 @@ class InverseMPC:
         clock.append(time.perf_counter())
         horizons, steps, start = self._ranges(src)
         self._horizons, self._steps = horizons, steps
+        future = (max(horizons) - 1) * max(steps)
+        if len(log) < future + 4 * max(int(src.period), 1):
+            raise ConfigError(
+                f"the log has {len(log)} ticks; the MPC structures searched (horizons up to "
+                f"{max(horizons)} steps of up to {max(steps)} ticks) need {future} ticks of "
+                "the log's own future after each solve and at least 4 solves: fit a longer "
+                "log (10 s or more)", key="log")
         common = src.inputs(max(horizons), max(steps)).ticks
-        if common.size < 4:
-            raise ConfigError(f"the log has {common.size} MPC solves with a complete future "
-                              f"horizon; the fit needs at least 4 (a longer log)", key="log")
         problems: dict[tuple[int, int, int], FirstStep] = {}
 
         def problem(st: tuple[int, int], n: int | None, final: bool = False) -> FirstStep:

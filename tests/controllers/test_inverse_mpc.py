@@ -251,3 +251,39 @@ def test_receding_horizon_q_function_runs_the_qgradient_controller(go2):
     # same with the CARE Q function of the true weights): within 2 cm
     z = qg.log.field("base_pos")[late, 2]
     assert abs(z.mean() - mpc.log.field("base_pos")[mpc.log.t > 2.0, 2].mean()) < 0.02
+
+
+@pytest.mark.parametrize("case, message", [
+    ("short", "need 494 ticks of the log's own future"),
+    ("no_forces", "the log has no applied forces"),
+])
+def test_cli_fit_mpc_errors_are_one_line(case, message, tmp_path):
+    """A log too short for the searched horizons, and one without applied forces: the CLI
+    names the fault and the fix in one line, writes nothing, prints no traceback."""
+    from invopt.importers.synthetic import synthetic_trot
+
+    log = synthetic_trot(n=300 if case == "short" else 60)
+    if case == "no_forces":
+        log = Log(log.frame, dataclasses.replace(log.meta, commands_grf=False))
+    path = log.write(tmp_path / "log.parquet")
+    out = tmp_path / "FIT.json"
+    res = subprocess.run([sys.executable, "-m", "cli", "fit", str(path), "--model", "mpc",
+                          "--out", str(out)], capture_output=True, text=True)
+    assert res.returncode != 0 and not out.exists()
+    assert "Traceback" not in res.stderr and len(res.stderr.strip().splitlines()) == 1
+    assert message in res.stderr, res.stderr
+
+
+def test_estimator_argument_errors(go2, draw):
+    from controllers.mpc.replay import StackReplay
+    from invopt.errors import ConfigError
+    from invopt.inverse.mpc import InverseMPC
+
+    bare = without_plans(draw[1])
+    replay = StackReplay(bare, go2)
+    with pytest.raises(ConfigError, match="at least 1"):
+        replay.inputs(0)
+    with pytest.raises(ConfigError, match="shorter than one MPC horizon"):
+        replay.inputs(2000)
+    with pytest.raises(ConfigError, match=r"start \(30, 13\) is outside"):
+        InverseMPC(replay=lambda lg: replay, start=(30, 13)).fit(bare)
