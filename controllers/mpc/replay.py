@@ -46,9 +46,6 @@ from invopt.srb import world_inertia
 
 __all__ = ["StackReplay", "replay_config"]
 
-_LOCOMOTION = ("mpc", "leg-utility", "qgradient")
-
-
 def replay_config(log: Log, robot: Any) -> LocomotionConfig:
     """The stack's conventions for ``log``: its logged locomotion config (weights set to
     one, never used), else the defaults of :meth:`LocomotionConfig.for_robot`."""

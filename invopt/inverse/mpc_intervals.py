@@ -78,7 +78,11 @@ def normalised_intervals(J_w: np.ndarray, r: np.ndarray, w: np.ndarray, blocks: 
     J = (np.asarray(J_w, float) @ M) / np.sqrt(sigma2)
     rt = np.asarray(r, float) / np.sqrt(sigma2)
     a = np.append(np.ones(N_W), 0.0)
-    quad = Quadratic(theta, J.T @ J, a)
+    # Jacobi scaling for every parameter (n_weights=0): scaled by their magnitudes, the
+    # weights an MPC fit puts at zero (exactly zero in truth) become "inert", and the null
+    # direction that leaves, spread by the normalisation over every weight, would turn all
+    # intervals into the class bounds (measured: an exact fit with four zero weights)
+    quad = Quadratic(theta, J.T @ J, a, n_weights=0)
     _, idx = np.unique(np.asarray(blocks), return_inverse=True)
     scores = np.zeros((int(idx.max()) + 1 if idx.size else 0, N_W + 1))
     np.add.at(scores, idx, J * rt[:, None])
