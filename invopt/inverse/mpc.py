@@ -236,7 +236,7 @@ class InverseMPC:
 
     def _finish(self, src: Any, best: tuple[int, int], w: np.ndarray, results: list,
                 costs: dict, problem: Callable, screen_m: int) -> None:
-        from invopt.inverse.mpc_fit import gauss_newton
+        from invopt.inverse.mpc_fit import at_noise_level, gauss_newton
 
         final = problem(best, self.max_solves, final=True)
         w, _, _ = gauss_newton(final, w, max_nfev=30, target_rms=0.01 * self.resolution)
@@ -260,7 +260,8 @@ class InverseMPC:
         self.period_support_ = sup
         self.noise_rms_ = float(np.sqrt(sup["sigma2"])) if "sigma2" in sup else float("nan")
         self.residual_autocorrelation_ = final.lag_correlation(r)
-        at_noise = self.rms_ <= 1.5 * np.nan_to_num(self.noise_rms_) + 10.0 * self.resolution
+        at_noise = at_noise_level(self.rms_, float(np.nan_to_num(self.noise_rms_)), final.m,
+                                  10.0 * self.resolution)
         white = self.residual_autocorrelation_ <= self.max_autocorrelation
         edge = [name for name, v, rng in (("horizon", best[0], self._horizons),
                                          ("step", best[1], self._steps))

@@ -9,11 +9,12 @@ in local minima whose residual is well above the noise. So:
   (a one-dimensional scan, :func:`scale_scan`), the inverse KKT fit of *pseudo-plans*
   (the applied forces of the solve's next :math:`N` steps taken as its plan; linear,
   :mod:`invopt.inverse.kkt`) and log-uniform random draws;
-* **multi-start** (:func:`multi_start`): a short bounded Gauss-Newton
+* **multi-start** (:func:`multi_start`): bounded Gauss-Newton
   (``scipy.optimize.least_squares``, trust-region reflective, :math:`w \\ge 0`: a weight
-  can reach zero and leave it, which a log parametrisation cannot) from each start,
-  then the best ones to convergence; the minima above the best by more than the noise
-  allows are reported as rejected local minima;
+  can reach zero and leave it, which a log parametrisation cannot) from each start until
+  one ends at the noise level measured between solves, then basin hops from the best
+  while none does; the minima above the best by more than the noise allows are reported
+  as rejected local minima;
 * **structure** (:func:`search_structure`): horizon :math:`N` and MPC step
   :math:`\\Delta t` (in control ticks) are discrete; from a start structure the search
   moves to the best neighbour (:math:`N \\pm 1`, :math:`\\Delta t \\pm 1` tick),
@@ -37,7 +38,8 @@ from invopt.inverse.mpc_output import FirstStep
 #: weight is as good as zero.
 W_MAX = 1e12
 
-__all__ = ["W_MAX", "FitSettings", "StartResult", "fit_class", "gauss_newton", "kkt_start",
+__all__ = ["W_MAX", "FitSettings", "StartResult", "at_noise_level", "fit_class",
+           "gauss_newton", "kkt_start",
            "multi_start", "scale_scan", "search_structure", "start_points"]
 
 
@@ -135,26 +137,45 @@ def start_points(problem: FirstStep, n_random: int = 2, seed: int = 0, kkt: bool
         yield f"random {k + 1}", scale_scan(problem, shape, points=11) * shape
 
 
-def multi_start(problem: FirstStep, starts: Iterable[tuple[str, np.ndarray]],
-                max_nfev: int = 40, noise_rms: float = 0.0, resolution: float = 1e-6
-                ) -> tuple[np.ndarray, list[StartResult]]:
-    """Fits from the starts in turn until one ends at the noise level.
+def at_noise_level(rms: float, noise_rms: float, m: int, resolution: float) -> bool:
+    """Whether an rms residual of ``m`` residuals is the force noise alone: the chi-square
+    bound :math:`\\mathrm{rms}^2 \\le \\sigma^2 (1 + 3 \\sqrt{2 / m}) + r^2` with
+    :math:`\\sigma` the noise measured between solves and :math:`r` the resolution."""
+    return bool(rms ** 2 <= noise_rms ** 2 * (1.0 + 3.0 * np.sqrt(2.0 / max(m, 1)))
+                + resolution ** 2)
 
-    A fit ends at the noise level when its rms residual is at most
-    :math:`1.5\\,\\sigma_{noise} +` ``resolution`` (:math:`\\sigma_{noise}` the force noise
-    measured between solves, :func:`invopt.inverse.mpc_inputs.solve_period`); minima
-    above the best by more than the noise allows
-    (:math:`c > c_{best} (1 + 3 \\sqrt{2 / m})`, ``m`` residuals) are rejected local
-    minima. Returns the best weights and every start's result.
+
+def multi_start(problem: FirstStep, starts: Iterable[tuple[str, np.ndarray]],
+                max_nfev: int = 40, noise_rms: float = 0.0, resolution: float = 1e-6,
+                hops: int = 8, seed: int = 0) -> tuple[np.ndarray, list[StartResult]]:
+    """Fits from the starts in turn until one ends at the noise level
+    (:func:`at_noise_level`); if none does, up to ``hops`` basin hops: the best minimum's
+    non-zero weights scaled by :math:`e^{\\xi}`, :math:`\\xi \\sim N(0, 1)`, refitted
+    (a minimum above the noise is a local one: measured, z and vz traded against each
+    other at 1.4 times the noise from every start, left by 2 of 8 hops). Minima above the
+    best by more than the noise allows (:math:`c > c_{best} (1 + 3 \\sqrt{2 / m})`,
+    ``m`` residuals) are rejected local minima. Returns the best weights and every
+    start's result.
     """
-    level = 1.5 * noise_rms + resolution
     m = max(problem.m, 1)
     results: list[StartResult] = []
+
+    def done(cost: float) -> bool:
+        return at_noise_level(np.sqrt(2.0 * cost / m), noise_rms, m, resolution)
+
     for name, w0 in starts:
         w, cost, nfev = gauss_newton(problem, w0, max_nfev=max_nfev)
         results.append(StartResult(name, np.asarray(w0, float), w, cost, nfev))
-        if np.sqrt(2.0 * cost / m) <= level:
+        if done(cost):
             break
+    rng = np.random.default_rng(seed)
+    for k in range(hops):
+        best = min(results, key=lambda r: r.cost)
+        if done(best.cost):
+            break
+        w0 = best.w * np.exp(rng.standard_normal(best.w.size))
+        w, cost, nfev = gauss_newton(problem, w0, max_nfev=max_nfev)
+        results.append(StartResult(f"hop {k + 1}", w0, w, cost, nfev))
     results.sort(key=lambda r: r.cost)
     best = results[0]
     limit = best.cost * (1.0 + 3.0 * np.sqrt(2.0 / m)) + 0.5 * m * resolution ** 2
@@ -223,15 +244,17 @@ class FitSettings:
     n_random: int = 2
     seed: int = 0
     resolution: float = 1e-4
+    hops: int = 8
 
 
 def fit_class(problem: Callable[[Structure, int | None], FirstStep], start: Structure,
               horizons: range, steps: range, noise_rms: float, budget: int,
               settings: FitSettings) -> tuple[Structure, np.ndarray, list[StartResult],
                                               dict[Structure, float], int]:
-    """The search of the module docstring: equal weights at the start structure, the
-    structure search from there, then (unless that fit is at the noise level) the other
-    starts at the structure found, and the search again if one of them wins.
+    """The search of the module docstring: the starts at the start structure (until one
+    ends at the noise level), the structure search from the best, then (unless the fit
+    there is at the noise level) the starts again at the structure found, and the search
+    again if one of them wins.
 
     ``problem(structure, n)`` is the output-error problem of ``n`` solves (evenly spaced,
     the same solves for every structure). Returns the structure, its weights, the starts'
@@ -243,24 +266,26 @@ def fit_class(problem: Callable[[Structure, int | None], FirstStep], start: Stru
         w1, cost, _ = gauss_newton(problem(st, cfg.search_solves), w0, max_nfev=8)
         return cost, w1
 
+    # the starts at the start structure (until one is at the noise level), the structure
+    # search from the best, then the starts again where the search ended unless it is there
     screen = problem(start, cfg.screen_solves)
-    first = next(iter(start_points(screen, 0, cfg.seed, kkt=False)))
-    w, results = multi_start(screen, [first], noise_rms=noise_rms, resolution=cfg.resolution)
+    w, results = multi_start(screen, start_points(screen, cfg.n_random, cfg.seed),
+                             noise_rms=noise_rms, resolution=cfg.resolution,
+                             hops=cfg.hops, seed=cfg.seed)
     best, w, costs = search_structure(evaluate, start, w, horizons, steps,
                                       max_evaluations=budget)
     screen = problem(best, cfg.screen_solves)
     r = screen.residuals(w)
-    if np.sqrt(np.mean(r ** 2)) > 1.5 * noise_rms + cfg.resolution:
+    if best != start and not at_noise_level(float(np.sqrt(np.mean(r ** 2))), noise_rms,
+                                            screen.m, cfg.resolution):
         points = [("structure search", w),
                   *start_points(screen, cfg.n_random, cfg.seed)]
         w_ms, results = multi_start(screen, points, noise_rms=noise_rms,
-                                    resolution=cfg.resolution)
+                                    resolution=cfg.resolution, hops=cfg.hops, seed=cfg.seed)
         if results[0].name != "structure search":
             best, w, more = search_structure(evaluate, best, w_ms, horizons, steps,
                                              max_evaluations=max(budget - len(costs), 1))
             costs.update(more)
         else:
             w = w_ms
-    else:
-        results = [StartResult("structure search", w, w, 0.5 * float(r @ r), 0, True)]
     return best, w, results, costs, screen.m
