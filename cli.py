@@ -16,6 +16,9 @@ from pathlib import Path
 __all__ = ["build_parser", "main"]
 
 ROBOT_HELP = "robot: go2 (default), go1, a1"
+TERRAIN_HELP = ("terrain: flat, slope, stairs, rough, gaps, mix, a preset (stairs8, stairs12, "
+                "stairs15, slope20, rough5, gaps10), or NAME:key=value, ... (e.g. "
+                "'stairs:rise=0.1, steps=4'); presets are drawn from --seed")
 Runner = Callable[[argparse.Namespace], int]
 
 
@@ -39,9 +42,7 @@ def _add_simulate(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--vx", type=float, default=None, help="forward velocity command, m/s")
     p.add_argument("--vy", type=float, default=None, help="lateral velocity command, m/s")
     p.add_argument("--yaw-rate", type=float, default=None, help="yaw-rate command, rad/s")
-    p.add_argument(
-        "--terrain", default=None, metavar="NAME", help="flat, slope, stairs or rough terrain"
-    )
+    p.add_argument("--terrain", default=None, metavar="SPEC", help=TERRAIN_HELP)
     p.add_argument("--out", required=True, metavar="LOG.parquet", help="where to write the log")
     p.set_defaults(run=_run_simulate)
 
@@ -266,7 +267,7 @@ def _add_score(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--vx", type=float, default=None, help="forward velocity command, m/s")
     p.add_argument("--vy", type=float, default=None, help="lateral velocity command, m/s")
     p.add_argument("--yaw-rate", type=float, default=None, help="yaw-rate command, rad/s")
-    p.add_argument("--terrain", default=None, metavar="NAME", help="flat, slope, stairs or rough")
+    p.add_argument("--terrain", default=None, metavar="SPEC", help=TERRAIN_HELP)
     p.add_argument("--trials", choices=("standard", "short", "none"), default="standard",
                    help="evaluation size: standard (8 pushes, 2 noise levels, 4 terrains, 4 s "
                    "trials), short (2 pushes, 1 noise level, flat and slope, 2.5 s), none")
@@ -319,7 +320,8 @@ def _add_sweep(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--vx", default=None, metavar="V1,V2", help="forward velocities, m/s")
     p.add_argument("--vy", default=None, metavar="V1,V2", help="lateral velocities, m/s")
     p.add_argument("--yaw-rate", default=None, metavar="W1,W2", help="yaw rates, rad/s")
-    p.add_argument("--terrain", default=None, metavar="T1,T2", help="flat, slope, stairs, rough")
+    p.add_argument("--terrain", default=None, metavar="T1,T2", help="terrain names or presets "
+                   "(comma-separated; see `invopt simulate --help`)")
     p.add_argument("--seed", default="0", metavar="S1,S2", help="seeds (default 0)")
     p.add_argument("--duration", type=float, default=None, help="seconds (default: the scenario's)")
     p.add_argument("--config", default=None, metavar="FILE.toml", help="config overrides")
@@ -337,6 +339,7 @@ def _add_sweep(sub: argparse._SubParsersAction) -> None:
 
 def _run_sweep(args: argparse.Namespace) -> int:
     from controllers import sweep
+    from controllers.sim.terrain_spec import split_specs
     from invopt.parallel import make_executor
 
     sweep.check_table_path(args.out)
@@ -347,7 +350,7 @@ def _run_sweep(args: argparse.Namespace) -> int:
         vx=sweep.parse_values(args.vx, float, "--vx"),
         vy=sweep.parse_values(args.vy, float, "--vy"),
         yaw_rate=sweep.parse_values(args.yaw_rate, float, "--yaw-rate"),
-        terrains=sweep.parse_values(args.terrain, str, "--terrain"),
+        terrains=[None] if args.terrain is None else split_specs(args.terrain),
         seeds=sweep.parse_values(args.seed, int, "--seed"), duration=args.duration,
         config_path=args.config, grid=grid, fit=args.fit, logs=args.logs)
     print(f"sweep: {len(points)} points on {type(executor).__name__}", file=sys.stderr)
@@ -356,6 +359,71 @@ def _run_sweep(args: argparse.Namespace) -> int:
     path = sweep.write_table(rows, args.out)
     print("\n".join(sweep.summary_lines(rows, list(grid))))
     print(f"table written to {path}")
+    return 0
+
+
+def _add_tune(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "tune",
+        help="find the config that works best on given terrains (Bayesian optimisation)",
+        description="Optimise config keys (of `invopt config show NAME`) for survival, then "
+        "tracking, cost of transport and peak torque on the given terrains and seeds (Optuna, "
+        "resumable from its journal file), then compare the best config with the base one on "
+        "held-out seeds. Writes DIR/best.toml, DIR/trials.parquet, DIR/summary.json and "
+        "DIR/tune.html.",
+    )
+    p.add_argument("--controller", required=True, help="locomotion controller: mpc, leg-utility")
+    p.add_argument("--robot", default="go2", help=ROBOT_HELP)
+    p.add_argument("--terrain", required=True, metavar="T1,T2", help="terrain names or presets")
+    p.add_argument("--vx", default="0.5", metavar="V1,V2", help="forward speeds, m/s (0.5)")
+    p.add_argument("--param", action="append", default=[], metavar="KEY=RANGE",
+                   help="a key and its range: LOW:HIGH, log:LOW:HIGH, A|B, xLOW:HIGH (factors "
+                   "of an array key); repeatable (default: the controller's space)")
+    p.add_argument("--objective", default=None, metavar="'survival=10, tracking=1, ...'",
+                   help="weights of survival, tracking, cot and torque")
+    p.add_argument("--budget", type=int, default=60, help="trials (default 60)")
+    p.add_argument("--timeout", type=float, default=None, help="stop after SECONDS")
+    p.add_argument("--seeds", type=int, default=3, help="seeds per terrain in each trial (3)")
+    p.add_argument("--holdout", type=int, default=10, help="held-out seeds at the end (10)")
+    p.add_argument("--sampler", default="tpe", help="tpe (default), cmaes or random")
+    p.add_argument("--seed", type=int, default=0, help="sampler seed (default 0)")
+    p.add_argument("--config", default=None, metavar="FILE.toml", help="base config overrides")
+    p.add_argument("--storage", default=None, metavar="STUDY.journal",
+                   help="Optuna journal file; run again to resume (default DIR/study.journal)")
+    p.add_argument("--study", default="invopt-tune", help="study name in the storage")
+    p.add_argument("--workers", type=int, default=1, help="local processes (default 1)")
+    p.add_argument("--dask", default=None, metavar="ADDRESS", help="run on a Dask scheduler")
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    p.set_defaults(run=_run_tune)
+
+
+def _run_tune(args: argparse.Namespace) -> int:
+    from controllers import sweep, tune
+    from controllers.sim.terrain_spec import split_specs
+    from invopt.parallel import make_executor
+
+    out = tune.check_out_dir(args.out)
+    executor = make_executor(args.workers, args.dask)
+    plan = tune.plan_tune(
+        args.controller, split_specs(args.terrain), robot=args.robot,
+        vx=sweep.parse_values(args.vx, float, "--vx"), params=args.param,
+        objective=args.objective, config_path=args.config, seeds=args.seeds,
+        holdout=args.holdout, budget=args.budget, timeout=args.timeout, sampler=args.sampler,
+        seed=args.seed, study=args.study)
+    storage = args.storage or out / "study.journal"
+    print(f"tune: {len(plan.params)} keys, budget {plan.budget} trials, storage {storage}",
+          file=sys.stderr)
+    summary = tune.run_tune(plan, storage, executor,
+                            progress=lambda text: print(text, file=sys.stderr, flush=True))
+    for name, path in tune.write_outputs(summary, out).items():
+        print(f"{name:8s} written to {path}")
+    b, h = summary["best"], summary["holdout"]
+    print(f"best trial {b['trial']} of {summary['trials']}: objective {b['objective']:.4g}")
+    for name in ("best", "base"):
+        if name in h:
+            r = h[name]
+            print(f"  held-out {name}: survived and crossed {r['survival']:.0%} of {r['runs']}, "
+                  f"tracking {r['tracking']:.4g} m/s, cost of transport {r['cot']:.4g}")
     return 0
 
 
@@ -395,6 +463,7 @@ COMMANDS: tuple[Callable[[argparse._SubParsersAction], None], ...] = (
     _add_fit,
     _add_score,
     _add_sweep,
+    _add_tune,
     _add_report,
 )
 

@@ -30,6 +30,7 @@ def mpc_score(tmp_path_factory):
     return out, result, lines
 
 
+@pytest.mark.slow
 def test_score_mpc_writes_the_three_files(mpc_score):
     out, result, lines = mpc_score
     for name in ("report.html", "recording.rrd", "scorecard.json"):
@@ -48,7 +49,12 @@ def test_score_mpc_writes_the_three_files(mpc_score):
     assert by["stability"]["value"] == 1.0  # a gentle push at 0.5 m/s
     assert by[TAU]["value"] == pytest.approx(result.data.tau, rel=1e-3)
     assert "relative to flat" in by["adaptability"]["method"]
-    assert 0 < by["efficiency"]["value"] < 1  # a tick computes within its 2 ms period
+    # the median tick over the 2 ms period, from the logged per-tick times (its speed is
+    # measured by bench/sim_mpc.py, not asserted here)
+    ct = result.log.frame["sim.compute_time"].to_numpy()
+    hz = result.log.meta.control_hz
+    assert by["efficiency"]["value"] == round(float(np.median(ct)) * hz, 4) > 0
+    assert by["efficiency"]["passed"] is bool(np.percentile(ct, 99) <= 1.0 / hz)
     assert "Q-gradient" in by["optimality (simulation)"]["method"]
     html = (out / "report.html").read_text()
     assert "single rigid body" in html and "Q-gradient" in html
@@ -61,6 +67,7 @@ def test_score_mpc_writes_the_three_files(mpc_score):
     assert "MPC weights (inverse KKT)" in html
 
 
+@pytest.mark.slow
 def test_recording_verifies(mpc_score):
     from reports.rerun import recording_summary
 
@@ -71,6 +78,7 @@ def test_recording_verifies(mpc_score):
     assert len(reproduced) == 4 and all(summary.entities[p] > 10 for p in reproduced)
 
 
+@pytest.mark.slow
 def test_reproduced_forces_give_the_fit_r2(mpc_score):
     """The report's reproduced forces are the fitted policy: their R^2 on the logged
     stance forces, computed here per sample, equals the estimator's r2_ (computed from
@@ -90,6 +98,7 @@ def test_reproduced_forces_give_the_fit_r2(mpc_score):
     np.testing.assert_allclose(fz, F_hat[:, :, 2].T)
 
 
+@pytest.mark.slow
 def test_score_log_of_an_unregistered_controller(tmp_path, mpc_score):
     from invopt.log import Log
 
@@ -107,7 +116,10 @@ def test_score_log_of_an_unregistered_controller(tmp_path, mpc_score):
     assert "not a registered controller" in by["stability"].method
     assert by["Q-gradient controller"].value is None
     assert "log only" in by["optimality (simulation)"].method
-    assert by["simplicity"].value is not None or "not measured" in by["simplicity"].method
+    # the log's own fit stands without re-simulation: the same fit as the registered run's
+    assert res.estimator is not None
+    assert res.estimator.r2_ == pytest.approx(result.estimator.r2_, rel=1e-9)
+    assert by["simplicity"].value == round(res.estimator.r2_, 4)
     assert res.summary["resimulated"] is False
     assert (tmp_path / "out" / "report.html").exists()
 
@@ -121,12 +133,16 @@ def test_settings_errors():
     assert settings_for("short").evaluation.pushes == 2
 
 
+@pytest.mark.slow
 def test_doubling_the_height_weight_raises_the_recovered_height_weight(go2):
     """MPC trots (4 s, 1 m/s) with the default state weights and with the z weight doubled:
-    the recovered z weight's share of the state weights rises."""
+    the MPC's own weights (inverse KKT on its plans, the exact answer) follow the config,
+    and the discounted-LQR class on the single rigid body, which does not describe a
+    10-step receding horizon, does not claim an answer it cannot support."""
     from controllers.registry import get_entry
     from controllers.sim import SimConfig, Simulator
     from invopt.inverse.estimator import InverseLQR
+    from invopt.inverse.kkt import InverseKKT
 
     entry = get_entry("mpc")
     base = entry.apply_command(entry.default_config(go2), vx=1.0)
@@ -137,13 +153,15 @@ def test_doubling_the_height_weight_raises_the_recovered_height_weight(go2):
         config = dataclasses.replace(base, state_weights=tuple(w))
         log = Simulator(go2, SimConfig(duration=4.0, initial="stand")).run(
             entry.make(go2, config)).log
-        W = InverseLQR(model="srb").fit(log).weights_
-        state = [W[k] for k in ("roll", "pitch", "yaw", "x", "y", "z", "wx", "wy", "wz",
-                                "vx", "vy", "vz")]
-        shares.append(W["z"] / sum(state))
+        kkt = InverseKKT().fit(log)
+        shares.append(kkt.weights_["z"] / sum(kkt.state_weights()))
+        assert shares[-1] == pytest.approx(w[5] / sum(w), rel=1e-4)
+        lqr = InverseLQR(model="srb").fit(log)
+        assert not lqr.explained_ or not lqr.identified_["z"], lqr.verdict_
     assert shares[1] > shares[0], shares
 
 
+@pytest.mark.slow
 def test_fitted_q_gradient_trots_at_half_and_full_speed(go2):
     """Issue 5 acceptance: fit the MPC's 10 s trot at 1 m/s; the fitted policy explains
     >= 80 % of the stance-force variance, and the Q-gradient controller of the fitted Q
@@ -173,6 +191,7 @@ def test_fitted_q_gradient_trots_at_half_and_full_speed(go2):
         assert e_q <= 1.5 * e_m, (vx, e_q, e_m)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("controller", ["position", "impedance"])
 def test_stand_controllers_get_a_joint_space_verdict(tmp_path, controller):
     """Issue 5: the stand logs do not excite the joints independently (the feet are
