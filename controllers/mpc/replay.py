@@ -48,7 +48,8 @@ __all__ = ["StackReplay", "replay_config"]
 
 def replay_config(log: Log, robot: Any) -> LocomotionConfig:
     """The stack's conventions for ``log``: its logged locomotion config (weights set to
-    one, never used), else the defaults of :meth:`LocomotionConfig.for_robot`."""
+    one, never used; contact detection and perception off), else the defaults of
+    :meth:`LocomotionConfig.for_robot`."""
     from invopt.config import from_dict
 
     raw = dict(log.meta.controller_config or {})
@@ -59,8 +60,12 @@ def replay_config(log: Log, robot: Any) -> LocomotionConfig:
         cfg = from_dict(raw, LocomotionConfig, base=LocomotionConfig.for_robot(robot))
     else:
         cfg = LocomotionConfig.for_robot(robot)
-    return dataclasses.replace(cfg, state_weights=(1.0,) * 12, force_weight=1.0,
-                               max_solve_time=1e9)
+    # the contacts come from the log, and a replay has no height scanner: contact
+    # detection and perception off (a log made with them follows other conventions)
+    return dataclasses.replace(
+        cfg, state_weights=(1.0,) * 12, force_weight=1.0, max_solve_time=1e9,
+        perception=dataclasses.replace(cfg.perception, enabled=False),
+        contact_detection=dataclasses.replace(cfg.contact_detection, enabled=False))
 
 
 @dataclasses.dataclass
@@ -96,13 +101,13 @@ class _ReplayController(LocomotionController):
     def __init__(self, robot: Any, config: LocomotionConfig) -> None:
         super().__init__(robot, config)
         self.snapshots: list[_Snapshot] = []
-        self.contacts: np.ndarray = np.ones((1, 4), bool)
+        self._replay_contacts: np.ndarray = np.ones((1, 4), bool)
         self.offset = 0
 
     def _schedule(self, t: float, s: Any, R: np.ndarray, kin: Any, v_des_w: np.ndarray,
                   mpc_tick: bool) -> tuple[np.ndarray, np.ndarray, float, float]:
         row = self.tick - 1 - self.offset
-        return self.contacts[row].copy(), np.zeros(4), 1.0, 1.0
+        return self._replay_contacts[row].copy(), np.zeros(4), 1.0, 1.0
 
     def _solve(self, t: float, x0: np.ndarray, feet_w: np.ndarray, v_des_w: np.ndarray,
                yaw_rate: float, contact: np.ndarray) -> None:
@@ -192,7 +197,7 @@ class StackReplay:
             ctrl.cmd_filter = _LoggedCommand(values, self.control_hz)
         log = self.log
         n = len(log)
-        ctrl.contacts = self.contacts
+        ctrl._replay_contacts = self.contacts
         fields = [log.field(k) for k in ("base_pos", "base_quat", "base_lin_vel",
                                          "base_ang_vel", "q", "dq")]
         start = (-self.phase) % self.period  # the stack's tick of the log's first row
