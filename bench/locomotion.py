@@ -44,13 +44,10 @@ SETTLE = 2.0  # the errors are over the last 8 s
 
 def heading_velocity(log) -> np.ndarray:
     """Base velocity in the heading (yaw) frame (vx, vy) and yaw rate, shape (N, 3)."""
-    from invopt.srb import rpy_from_quat
+    from invopt.rotations import heading_velocity as heading
 
-    v = log.field("base_lin_vel")
-    yaw = np.array([rpy_from_quat(q)[2] for q in log.field("base_quat")])
-    c, s = np.cos(yaw), np.sin(yaw)
-    return np.stack([c * v[:, 0] + s * v[:, 1], -s * v[:, 0] + c * v[:, 1],
-                     log.field("base_ang_vel")[:, 2]], axis=1)
+    vh = heading(log.field("base_lin_vel"), log.field("base_quat"))
+    return np.column_stack([vh, log.field("base_ang_vel")[:, 2]])
 
 
 def measure(name: str, duration: float = DURATION, seed: int = 0) -> dict:

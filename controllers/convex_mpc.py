@@ -40,6 +40,7 @@ import numpy as np
 from controllers.mpc.qp import solve_qp
 from invopt.errors import ConfigError
 from invopt.mpc_qp import LEGS, STATE_NAMES, build_qp, logged_inputs, plan_columns, rebuild_qp
+from invopt.rotations import GRAVITY
 from invopt.srb import world_inertia
 
 __all__ = [
@@ -203,7 +204,7 @@ class ConvexMPC:
         r = np.array([[0.2, -0.15, -0.3], [0.2, 0.15, -0.3], [-0.2, -0.15, -0.3],
                       [-0.2, 0.15, -0.3]])
         x0 = np.zeros(13)
-        x0[12] = -9.81
+        x0[12] = -GRAVITY
         self.solve(x0, np.zeros((N, 12)), np.ones((N, 4), bool), r, 0.0)
 
     def reset(self) -> None:

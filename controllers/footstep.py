@@ -29,9 +29,9 @@ import math
 
 import numpy as np
 
-__all__ = ["FootstepConfig", "raibert_footholds", "rot_z"]
+from invopt.rotations import GRAVITY
 
-G = 9.81
+__all__ = ["FootstepConfig", "raibert_footholds"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -57,12 +57,6 @@ class FootstepConfig:
     k_vel: float = 0.03
     max_offset: float = 0.3
     ground_height: float = 0.0
-
-
-def rot_z(angle: float) -> np.ndarray:
-    """Rotation about z by ``angle`` (rad), shape (3, 3)."""
-    c, s = np.cos(angle), np.sin(angle)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
 def raibert_footholds(
@@ -107,7 +101,7 @@ def raibert_footholds(
     vb = dvx * r01 + dvy * r11 + dvz * r21
     angle = 0.5 * yaw_rate_des * stance_time
     c, s = math.cos(angle), math.sin(angle)
-    k, kv, w, m = 0.5 * bz / G, config.k_vel, yaw_rate_des, config.max_offset
+    k, kv, w, m = 0.5 * bz / GRAVITY, config.k_vel, yaw_rate_des, config.max_offset
     dx = 0.5 * vx * stance_time + kv * (vx - dvx) + k * vy * w
     dy = 0.5 * vy * stance_time + kv * (vy - dvy) - k * vx * w
     dx, dy, off = min(max(dx, -m), m), min(max(dy, -m), m), config.lateral_offset

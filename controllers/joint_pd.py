@@ -15,7 +15,7 @@ physics rate. The target moves from the measured initial joint angles
 
 The optional feed-forward (``gravity_ff``, on by default; MIT's JointPD has none)
 holds the static ground reactions :math:`f^{stat}` of
-:func:`controllers.leg.static_foot_forces` through the Pinocchio leg Jacobians
+:func:`controllers.statics.static_foot_forces` through the Pinocchio leg Jacobians
 :math:`J_i`: without it the Go2 sags 1.0 cm below its nominal height under the
 scaled gains (measured), with it by less than 2 mm.
 
@@ -35,6 +35,7 @@ import numpy as np
 
 from controllers.base import JointCommand, RobotState
 from controllers.robots import Robot
+from controllers.statics import static_foot_forces
 from invopt.errors import ConfigError
 
 __all__ = [
@@ -155,8 +156,6 @@ class JointPositionController:
         delta = self._q_stand - self._q0
         tau_ff, grf = np.zeros(12), None
         if self.config.gravity_ff:
-            from controllers.leg import static_foot_forces
-
             kin = self.robot.kinematics(state)
             grf = static_foot_forces(kin.foot_pos_w, kin.com_pos_w, self.robot.mass)
             tau_ff = -np.einsum("lji,lj->li", kin.J_leg_w, grf).ravel()

@@ -44,11 +44,12 @@ import numpy as np
 
 from controllers.stack import LocomotionConfig, LocomotionController
 from invopt.errors import NotFittedError, ShapeError
+from invopt.robot_data import MPC_STATE_NAMES
+from invopt.rotations import skew
 
 __all__ = ["QFunction", "QGradientController", "care_q_function", "qgradient_forces"]
 
 _INF = 1e30
-_STATE_NAMES = ("roll", "pitch", "yaw", "x", "y", "z", "wx", "wy", "wz", "vx", "vy", "vz")
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -122,7 +123,8 @@ def care_q_function(robot: Any, config: Any, tau: float | None = 0.26,
     a Q function known to be right for the MPC's reward, independent of any fit.
     """
     from invopt.lqr import care
-    from invopt.models import GRAVITY, SRBModel
+    from invopt.models import SRBModel
+    from invopt.rotations import GRAVITY
 
     srb = SRBModel(robot.mass, np.asarray(robot.inertia_body), np.asarray(robot.com_offset_body))
     rest = robot.standing_state()
@@ -134,10 +136,6 @@ def care_q_function(robot: Any, config: Any, tau: float | None = 0.26,
     g = np.zeros(6)
     g[5] = robot.mass * GRAVITY * alpha / (4 * stance_fraction)
     return QFunction(P[6:], g, alpha * np.eye(3), robot.mass, np.asarray(robot.inertia_body))
-
-
-def _skew(v: np.ndarray) -> np.ndarray:
-    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
 
 
 def qgradient_forces(qf: QFunction, e: np.ndarray, r: np.ndarray, contact: np.ndarray,
@@ -172,7 +170,7 @@ def qgradient_forces(qf: QFunction, e: np.ndarray, r: np.ndarray, contact: np.nd
     w = qf.momentum_gradient(e)
     k = stance.size
     H = np.kron(np.eye(k), 2.0 * qf.H3)
-    f_lin = np.concatenate([-2.0 * (_skew(r[i]).T @ w[:3] + w[3:]) for i in stance])
+    f_lin = np.concatenate([-2.0 * (skew(r[i]).T @ w[:3] + w[3:]) for i in stance])
     C = np.zeros((4 * k, 3 * k))
     rows = np.array([[1.0, 0.0, -mu], [-1.0, 0.0, -mu], [0.0, 1.0, -mu], [0.0, -1.0, -mu]])
     for j in range(k):
@@ -251,12 +249,12 @@ class QGradientController(LocomotionController):
 
     def error(self, x_ref: np.ndarray) -> np.ndarray:
         """State error :math:`e` (12,) of the current state against ``x_ref`` (12, MPC order)."""
-        from invopt.models import euler_zyx, quat_to_rot
+        from invopt.rotations import quat_to_rot, rpy_from_rot
 
         s, kin, qf = self._state, self._kin, self.q_function
         R = quat_to_rot(np.asarray(s.base_quat, float))
         I_w = R @ qf.inertia_body @ R.T
-        x = np.concatenate([euler_zyx(R), kin.com_pos_w, I_w @ s.base_ang_vel,
+        x = np.concatenate([rpy_from_rot(R), kin.com_pos_w, I_w @ s.base_ang_vel,
                             qf.mass * kin.com_vel_w])
         x_d = np.concatenate([x_ref[:6], I_w @ x_ref[6:9], qf.mass * x_ref[9:12]])
         e = x - x_d
@@ -271,7 +269,7 @@ class QGradientController(LocomotionController):
                                           feet_w - self._kin.com_pos_w, contact,
                                           self.config.mu, self.config.f_max)
         self.mpc.plan.forces[0] = forces
-        log = {f"ctrl.mpc.ref.0.{n}": float(v) for n, v in zip(_STATE_NAMES, x_ref,
+        log = {f"ctrl.mpc.ref.0.{n}": float(v) for n, v in zip(MPC_STATE_NAMES, x_ref,
                                                                 strict=True)}
         log["ctrl.qg.status"] = float(status)
         log["ctrl.qg.solve_time"] = time.perf_counter() - start

@@ -37,6 +37,7 @@ from pathlib import Path
 from typing import Any
 
 from controllers.evaluation import EvaluationConfig
+from controllers.score_result import ScoreResult
 from invopt.errors import ConfigError
 
 __all__ = ["MODEL_OF", "SCORE_FILES", "SHORT_EVALUATION", "ScoreResult", "ScoreSettings",
@@ -92,18 +93,6 @@ class ScoreSettings:
     tau: str | float = "auto"
     workers: int = 1
     dask: str | None = None
-
-
-@dataclasses.dataclass(frozen=True)
-class ScoreResult:
-    """``data`` (the ReportData), ``summary`` (scorecard.json content), ``paths``, the
-    scored ``log`` and the fitted ``estimator`` (``None`` when the fit failed)."""
-
-    data: Any
-    summary: dict[str, Any]
-    paths: dict[str, Path]
-    log: Any = None
-    estimator: Any = None
 
 
 @dataclasses.dataclass

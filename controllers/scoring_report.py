@@ -240,16 +240,16 @@ def _unfitted(run: Any, model_key: str, ev: dict[str, Any], reason: str) -> dict
 def _efficiency(log: Any, source: Any = None) -> score.Entry:
     """The efficiency entry from the log's timing columns (``source``: a score --log
     input, whose full-rate columns are used when the report log is decimated)."""
-    from invopt.efficiency import tick_columns
+    from invopt.efficiency import efficiency_entry, tick_columns
 
     cols = tick_columns(log.frame)
     if source is not None:
         names = {"wall": "sim.compute_time", "cpu": "sim.compute_cpu_time", "jit": "sim.jit",
                  "solve": "ctrl.mpc.new_solve"}
         cols = {k: source.timing.get(c) for k, c in names.items()}
-    return score.efficiency_entry(cols["wall"], log.meta.control_hz, cpu_time=cols["cpu"],
-                                  jit=cols["jit"], solve=cols["solve"],
-                                  machine=log.meta.extra.get("machine"))
+    return efficiency_entry(cols["wall"], log.meta.control_hz, cpu_time=cols["cpu"],
+                            jit=cols["jit"], solve=cols["solve"],
+                            machine=log.meta.extra.get("machine"))
 
 
 def _kkt_parts(kkt: dict[str, Any]) -> tuple[score.Entry, str]:
@@ -287,7 +287,7 @@ def write_reports(run: Any, est: Any, ev: dict[str, Any], qg: dict[str, Any], ou
     says why; the report then holds the closed-loop entries only). ``kkt`` is the
     inverse-KKT summary of an MPC log with plans (shown beside the Q-function fit).
     """
-    from controllers.scoring import ScoreResult
+    from controllers.score_result import ScoreResult
     from reports.data import ReportData, ScoreEntry, provenance_from_log
     from reports.html import write_html
     from reports.rerun import write_recording

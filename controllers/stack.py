@@ -54,7 +54,8 @@ from controllers.leg_utility import LegUtilityConfig, UtilityScheduler
 from controllers.perception.config import PerceptionConfig
 from controllers.stack_terrain import TerrainAware
 from controllers.swing import SwingConfig, leg_inertias
-from invopt.srb import GRAVITY, inv3, rpy_from_quat
+from invopt.rotations import GRAVITY, rpy_from_quat
+from invopt.srb import inv3
 
 __all__ = [
     "LegUtilityLocomotionConfig",
@@ -364,7 +365,7 @@ class LocomotionController(TerrainAware):
         roll, pitch, _ = rpy_from_quat(s.base_quat).tolist()
         x0 = np.empty(13)
         x0[0], x0[1], x0[2] = roll, pitch, self.yaw
-        x0[3:6], x0[6:9], x0[9:12], x0[12] = kin.com_pos_w, s.base_ang_vel, kin.com_vel_w, GRAVITY
+        x0[3:6], x0[6:9], x0[9:12], x0[12] = kin.com_pos_w, s.base_ang_vel, kin.com_vel_w, -GRAVITY
         return x0
 
     def _centroidal_omega(self, s: RobotState, yaw: float) -> np.ndarray:

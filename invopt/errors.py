@@ -16,6 +16,7 @@ __all__ = [
     "LogSchemaError",
     "NotFittedError",
     "OutputError",
+    "RobotDataError",
     "ShapeError",
     "UnknownNameError",
 ]
@@ -100,3 +101,8 @@ class OutputError(InvoptError, OSError):
 
     def __str__(self) -> str:  # OSError's would show errno and strerror instead
         return str(self.args[0])
+
+
+class RobotDataError(InvoptError, FileNotFoundError):
+    """A robot's data (its URDF in example-robot-data) is not installed or not where the
+    distribution says (names the file expected and the reinstall command)."""

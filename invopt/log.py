@@ -43,6 +43,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from invopt.errors import LogSchemaError
+from invopt.robot_data import FEET
 
 if TYPE_CHECKING:  # pandas loads on first use: the fit path streams Arrow batches
     import pandas as pd
@@ -140,7 +141,7 @@ class LogMeta:
 
     robot: str
     joint_names: tuple[str, ...]
-    feet: tuple[str, ...] = ("FR", "FL", "HR", "HL")
+    feet: tuple[str, ...] = FEET
     controller: str = "unknown"
     controller_config: Mapping[str, Any] = dataclasses.field(default_factory=dict)
     control_hz: float | None = None

@@ -43,26 +43,22 @@ import numpy as np
 from invopt.errors import LogSchemaError, ShapeError
 from invopt.log import LogMeta, field_columns
 from invopt.rewards import Group
+from invopt.robot_data import FEET, MPC_STATE_NAMES
+from invopt.rotations import rot_z, skew
 
 if TYPE_CHECKING:  # pandas loads on first use: the fit path streams Arrow batches
     import pandas as pd
 
 __all__ = [
     "CONTACT_PLAN_PREFIX",
-    "GRAVITY",
     "MPC_PREFIX",
     "MPC_STATE_NAMES",
     "REF_PREFIX",
     "JointModel",
     "LinearModel",
     "SRBModel",
-    "euler_zyx",
-    "quat_to_rot",
-    "skew",
 ]
 
-GRAVITY = 9.81
-MPC_STATE_NAMES = ("roll", "pitch", "yaw", "x", "y", "z", "wx", "wy", "wz", "vx", "vy", "vz")
 FORCE_AXES = ("fx", "fy", "fz")
 CONTACT_PLAN_PREFIX = "ctrl.contact_plan."  # + foot: the controller's planned stance (0/1)
 MPC_PREFIX = "ctrl.mpc."  # convex-MPC solve inputs: x0.<s>, r.<foot>.<a>, contact.0.<foot>, ...
@@ -114,42 +110,6 @@ class LinearModel:
     def m(self) -> int:
         """Force dimension."""
         return self.B.shape[1]
-
-
-def skew(v: np.ndarray) -> np.ndarray:
-    """:math:`[v]_\\times` for ``v`` of shape (..., 3)."""
-    v = np.asarray(v, dtype=float)
-    S = np.zeros((*v.shape, 3))
-    S[..., 0, 1], S[..., 0, 2] = -v[..., 2], v[..., 1]
-    S[..., 1, 0], S[..., 1, 2] = v[..., 2], -v[..., 0]
-    S[..., 2, 0], S[..., 2, 1] = -v[..., 1], v[..., 0]
-    return S
-
-
-def quat_to_rot(quat: np.ndarray) -> np.ndarray:
-    """Rotation matrices (..., 3, 3) of unit quaternions (..., 4), scalar first."""
-    w, x, y, z = np.moveaxis(np.asarray(quat, dtype=float), -1, 0)
-    return np.stack(
-        [
-            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
-            np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
-            np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
-        ],
-        -2,
-    )
-
-
-def euler_zyx(R: np.ndarray) -> np.ndarray:
-    """Roll, pitch, yaw (..., 3) of rotations :math:`R = R_z(\\psi) R_y(\\theta) R_x(\\phi)`."""
-    roll = np.arctan2(R[..., 2, 1], R[..., 2, 2])
-    pitch = -np.arcsin(np.clip(R[..., 2, 0], -1.0, 1.0))
-    yaw = np.arctan2(R[..., 1, 0], R[..., 0, 0])
-    return np.stack([roll, pitch, yaw], -1)
-
-
-def _rot_z(yaw: float) -> np.ndarray:
-    c, s = np.cos(yaw), np.sin(yaw)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
 def _cols(frame, cols: Sequence[str]) -> np.ndarray:
@@ -266,7 +226,7 @@ class SRBModel:
     mass: float
     inertia_body: np.ndarray
     com_offset_body: np.ndarray
-    feet: tuple[str, ...] = ("FR", "FL", "HR", "HL")
+    feet: tuple[str, ...] = FEET
 
     @classmethod
     def from_meta(cls, meta: LogMeta) -> SRBModel:
@@ -486,7 +446,7 @@ class SRBModel:
         yaw : float
             Nominal yaw, rad.
         """
-        Rz = _rot_z(yaw)
+        Rz = rot_z(yaw)
         I_w = Rz @ self.inertia_body @ Rz.T
         I_w_inv = np.linalg.inv(I_w)
         A0 = np.zeros((6, 6))

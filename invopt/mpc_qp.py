@@ -42,6 +42,8 @@ from typing import Any
 import numpy as np
 
 from invopt.errors import ConfigError
+from invopt.robot_data import FEET as LEGS
+from invopt.robot_data import MPC_STATE_NAMES as STATE_NAMES
 from invopt.srb import N_STATE, _toeplitz_index, condensed_srb_parts
 
 __all__ = [
@@ -54,8 +56,6 @@ __all__ = [
     "rebuild_qp",
 ]
 
-STATE_NAMES = ("roll", "pitch", "yaw", "x", "y", "z", "wx", "wy", "wz", "vx", "vy", "vz")
-LEGS = ("FR", "FL", "HR", "HL")
 _INF = 1e30
 
 

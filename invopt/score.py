@@ -60,7 +60,6 @@ __all__ = [
     "adaptability_entry",
     "analytic_gap",
     "discounted_return",
-    "efficiency_entry",
     "horizon_entry",
     "identified",
     "not_measured",
@@ -325,14 +324,6 @@ def simplicity_entry(r2: float, rows: Sequence[WeightRow], explained: bool,
                  f"1.5 of the estimate); {family_dimension} directions of exactly "
                  f"equivalent rewards; {'explained' if explained else 'not explained'} by "
                  "the class on held-out data", passed=bool(r2 >= 0.8 and explained))
-
-
-def efficiency_entry(*args, **kwargs) -> Entry:
-    """Efficiency: compute time per control tick over the control period
-    (:func:`invopt.efficiency.efficiency_entry`)."""
-    from invopt.efficiency import efficiency_entry as entry
-
-    return entry(*args, **kwargs)
 
 
 def optimality_entries(simulated: Mapping[str, float] | None, sim_how: str,

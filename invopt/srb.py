@@ -54,8 +54,9 @@ import math
 
 import numpy as np
 
+from invopt.rotations import rot_z
+
 __all__ = [
-    "GRAVITY",
     "N_STATE",
     "condensed",
     "condensed_srb",
@@ -63,37 +64,15 @@ __all__ = [
     "continuous_srb",
     "discrete_srb",
     "inv3",
-    "rpy_from_quat",
-    "skew",
     "world_inertia",
 ]
 
 N_STATE = 13
-GRAVITY = -9.81
-
-
-def skew(r: np.ndarray) -> np.ndarray:
-    """Cross-product matrix :math:`[r]_\\times`, shape (3, 3)."""
-    return np.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]])
-
-
-def rpy_from_quat(quat_wxyz: np.ndarray) -> np.ndarray:
-    """Roll, pitch, yaw (ZYX Euler angles, rad) of a unit quaternion (w, x, y, z)."""
-    w, x, y, z = np.asarray(quat_wxyz, float).tolist()
-    roll = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
-    pitch = math.asin(min(max(2.0 * (w * y - z * x), -1.0), 1.0))
-    yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-    return np.array([roll, pitch, yaw])
-
-
-def _rz(psi: float) -> np.ndarray:
-    c, s = np.cos(psi), np.sin(psi)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
 def world_inertia(inertia_body: np.ndarray, yaw: float) -> np.ndarray:
     """:math:`I_w = R_z(\\psi) I_b R_z(\\psi)^T`, shape (3, 3), kg m^2."""
-    R = _rz(yaw)
+    R = rot_z(yaw)
     return R @ np.asarray(inertia_body, float) @ R.T
 
 
@@ -114,7 +93,7 @@ def continuous_srb(
         Linearisation yaw :math:`\\psi`, rad.
     """
     A = np.zeros((N_STATE, N_STATE))
-    A[0:3, 6:9] = _rz(yaw).T
+    A[0:3, 6:9] = rot_z(yaw).T
     A[3:6, 9:12] = np.eye(3)
     A[11, 12] = 1.0
     B = np.zeros((N_STATE, 12))

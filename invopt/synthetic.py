@@ -30,7 +30,9 @@ import numpy as np
 
 from invopt.errors import ShapeError
 from invopt.lqr import care, controllability_rank
-from invopt.models import GRAVITY, MPC_STATE_NAMES, REF_PREFIX, SRBModel, skew
+from invopt.models import MPC_STATE_NAMES, REF_PREFIX, SRBModel
+from invopt.robot_data import ROBOT_JOINTS, URDF_LEGS, urdf_path
+from invopt.rotations import GRAVITY, quat_from_rot, rot_from_rpy, skew
 
 __all__ = [
     "GO2_JOINTS",
@@ -43,9 +45,7 @@ __all__ = [
     "true_weights",
 ]
 
-GO2_JOINTS = tuple(
-    f"{leg}_{j}_joint" for leg in ("FR", "FL", "RR", "RL") for j in ("hip", "thigh", "calf")
-)
+GO2_JOINTS = ROBOT_JOINTS["go2"]
 GO2_STAND = (0.0, 0.8, -1.5)  # rad per leg (hip, thigh, calf), a standing pose of the Go2 URDF
 
 
@@ -190,7 +190,7 @@ def go2_srb() -> tuple[SRBModel, np.ndarray, float]:
 
     from invopt.errors import LogSchemaError
 
-    path = _go2_urdf()
+    path = str(urdf_path("go2"))
     model = pin.buildModelFromUrdf(path, pin.JointModelFreeFlyer())
     data = model.createData()
     q = pin.neutral(model)
@@ -204,7 +204,7 @@ def go2_srb() -> tuple[SRBModel, np.ndarray, float]:
         np.array(
             [
                 data.oMf[model.getFrameId(f"{leg}_foot")].translation
-                for leg in ("FR", "FL", "RR", "RL")
+                for leg in URDF_LEGS
             ]
         )
         - com
@@ -213,50 +213,6 @@ def go2_srb() -> tuple[SRBModel, np.ndarray, float]:
         raise LogSchemaError("Go2 URDF gave non-finite foot positions", column=None)
     srb = SRBModel(float(data.Ig.mass), np.array(data.Ig.inertia), com.copy())
     return srb, feet, float(-feet[:, 2].mean())
-
-
-def _go2_urdf() -> str:
-    import glob
-    import sys
-    from pathlib import Path
-
-    cands = []
-    for base in sys.path:
-        if base:
-            cands += glob.glob(
-                str(
-                    Path(base) / "cmeel.prefix/share/example-robot-data/robots/"
-                    "go2_description/urdf/go2.urdf"
-                )
-            )
-    if not cands:
-        raise ShapeError(
-            "the Go2 URDF of example-robot-data is not installed; pip install example-robot-data"
-        )
-    return cands[0]
-
-
-def _rot_zyx(Theta: np.ndarray) -> np.ndarray:
-    r, p, y = Theta.T
-    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
-    return np.stack(
-        [
-            np.stack([cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr], -1),
-            np.stack([sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr], -1),
-            np.stack([-sp, cp * sr, cp * cr], -1),
-        ],
-        -2,
-    )
-
-
-def _quat(R: np.ndarray) -> np.ndarray:
-    """Unit quaternions (w, x, y, z) of rotations close to identity (w > 0)."""
-    w = 0.5 * np.sqrt(np.clip(1.0 + R[:, 0, 0] + R[:, 1, 1] + R[:, 2, 2], 1e-12, None))
-    x = (R[:, 2, 1] - R[:, 1, 2]) / (4 * w)
-    y = (R[:, 0, 2] - R[:, 2, 0]) / (4 * w)
-    z = (R[:, 1, 0] - R[:, 0, 1]) / (4 * w)
-    q = np.stack([w, x, y, z], -1)
-    return q / np.linalg.norm(q, axis=1, keepdims=True)
 
 
 def go2_srb_log(
@@ -370,7 +326,7 @@ def _srb_fields(srb, e, com, feet_w, contact, F, dt):
     from invopt.log import LogMeta
 
     n = len(e)
-    R = _rot_zyx(e[:, :3])
+    R = rot_from_rpy(e[:, :3])
     I_w = R @ srb.inertia_body @ np.swapaxes(R, 1, 2)
     omega = np.linalg.solve(I_w, e[:, 6:9][..., None])[..., 0]
     v = e[:, 9:] / srb.mass
@@ -390,7 +346,7 @@ def _srb_fields(srb, e, com, feet_w, contact, F, dt):
     fields = {
         "t": np.arange(n) * dt,
         "base_pos": com - off_w,
-        "base_quat": _quat(R),
+        "base_quat": quat_from_rot(R),
         "base_lin_vel": v - np.cross(omega, off_w),
         "base_ang_vel": omega,
         "q": zeros + np.tile(GO2_STAND, 4),

@@ -22,38 +22,21 @@ import numpy as np
 
 from invopt.errors import InvoptError, UnknownNameError
 from invopt.log import Log
+from invopt.robot_data import ROBOT_URDFS, urdf_path
 
 __all__ = ["ROBOT_URDFS", "PoseError", "Poses", "link_poses", "robot_urdf"]
 
-#: Robot name -> URDF path inside example-robot-data's ``robots`` folder.
-ROBOT_URDFS = {
-    "go2": "go2_description/urdf/go2.urdf",
-    "go1": "go1_description/urdf/go1.urdf",
-    "a1": "a1_description/urdf/a1.urdf",
-}
 
 
 class PoseError(InvoptError, ValueError):
     """Link poses cannot be computed (URDF missing, joints that are not the URDF's)."""
 
 
-def _robots_dir() -> Path:
-    from importlib import metadata
-
-    for f in metadata.files("example-robot-data") or ():
-        if str(f).endswith("robots/go2_description/urdf/go2.urdf"):
-            return Path(f.locate()).parents[2]
-    raise PoseError(
-        "example-robot-data has no robots folder; reinstall it with `pip install "
-        "example-robot-data`"
-    )
-
-
 def robot_urdf(robot: str) -> Path:
     """URDF of a known robot (see :data:`ROBOT_URDFS`) in example-robot-data."""
     if robot not in ROBOT_URDFS:
         raise UnknownNameError("robot (for the recording; pass urdf=PATH)", robot, ROBOT_URDFS)
-    return _robots_dir() / ROBOT_URDFS[robot]
+    return urdf_path(robot)
 
 
 @dataclasses.dataclass(frozen=True)

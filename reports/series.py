@@ -21,10 +21,11 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from invopt import rotations
 from invopt.log import Log
 from reports.data import ReportDataError, Trace
 
-__all__ = ["force_traces", "heading_velocity", "tracking_traces", "yaw_of"]
+__all__ = ["force_traces", "heading_velocity", "tracking_traces"]
 
 _AXES = {"x": 0, "y": 1, "z": 2}
 
@@ -85,18 +86,10 @@ def force_traces(
     )
 
 
-def yaw_of(quat_wxyz: np.ndarray) -> np.ndarray:
-    """Yaw angle, rad, of unit quaternions ``(w, x, y, z)``, shape ``(N, 4)`` -> ``(N,)``."""
-    w, x, y, z = np.moveaxis(np.asarray(quat_wxyz, float), -1, 0)
-    return np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-
-
 def heading_velocity(log: Log) -> np.ndarray:
-    """Base linear velocity in the heading frame, m/s, shape ``(N, 2)`` (forward, lateral)."""
-    v = log.field("base_lin_vel")
-    psi = yaw_of(log.field("base_quat"))
-    c, s = np.cos(psi), np.sin(psi)
-    return np.stack([c * v[:, 0] + s * v[:, 1], -s * v[:, 0] + c * v[:, 1]], axis=1)
+    """Base linear velocity in the heading frame, m/s, shape ``(N, 2)`` (forward, lateral):
+    :func:`invopt.rotations.heading_velocity` of the log's columns."""
+    return rotations.heading_velocity(log.field("base_lin_vel"), log.field("base_quat"))
 
 
 def tracking_traces(log: Log, height: float | None = None) -> tuple[Trace, ...]:

@@ -14,11 +14,11 @@ from __future__ import annotations
 import functools
 import importlib
 
-from controllers.robots.robot import FEET, Robot, quat_to_rot
+from controllers.robots.robot import FEET, Robot
 from controllers.robots.spec import RobotSpec
 from invopt.errors import UnknownNameError
 
-__all__ = ["FEET", "ROBOTS", "Robot", "RobotSpec", "load_robot", "quat_to_rot", "robot_spec"]
+__all__ = ["FEET", "ROBOTS", "Robot", "RobotSpec", "load_robot", "robot_spec"]
 
 ROBOTS: tuple[str, ...] = ("go2", "go1", "a1")
 

@@ -7,10 +7,11 @@ URDF: example-robot-data ``a1_description/urdf/a1.urdf`` (13.741 kg). Its
 from __future__ import annotations
 
 from controllers.robots.spec import RobotSpec
+from invopt.robot_data import ROBOT_URDFS
 
 __all__ = ["SPEC"]
 
-URDF = "a1_description/urdf/a1.urdf"
+URDF = ROBOT_URDFS["a1"]
 # MIT Mini Cheetah stand pose with Unitree's signs (see go2.py); A1 thigh and calf 0.2 m.
 NOMINAL_LEG_Q = (0.0, 0.8, -1.6)
 # Unitree lie-down pose, inside the A1's calf range [-2.697, -0.916].

@@ -10,10 +10,11 @@ off-diagonals, in both the MuJoCo and the Pinocchio model.
 from __future__ import annotations
 
 from controllers.robots.spec import RobotSpec
+from invopt.robot_data import ROBOT_URDFS
 
 __all__ = ["SPEC"]
 
-URDF = "go1_description/urdf/go1.urdf"
+URDF = ROBOT_URDFS["go1"]
 # MIT Mini Cheetah stand pose (0, -0.8, 1.6) rad with Unitree's signs (see go2.py); Go1's
 # thigh and calf are 0.213 m long like the Go2's, so no scaling.
 NOMINAL_LEG_Q = (0.0, 0.8, -1.6)
@@ -39,6 +40,5 @@ SPEC = RobotSpec(
     torque_limits_leg=TORQUE_LIMITS_LEG,
     armature_leg=ARMATURE_LEG,  # type: ignore[arg-type]
     foot_radius=FOOT_RADIUS,
-    leg_prefixes=("FR", "FL", "RR", "RL"),
     inertia_fixes=(BASE_INERTIA_FIX,),
 )

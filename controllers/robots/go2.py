@@ -7,10 +7,11 @@ URDF: example-robot-data ``go2_description/urdf/go2.urdf`` (15 links with mass,
 from __future__ import annotations
 
 from controllers.robots.spec import RobotSpec
+from invopt.robot_data import ROBOT_URDFS
 
 __all__ = ["SPEC"]
 
-URDF = "go2_description/urdf/go2.urdf"
+URDF = ROBOT_URDFS["go2"]
 # MIT Mini Cheetah stand pose (0, -0.8, 1.6) rad (cheetah_reference.md, JointPD), with the
 # hip and knee signs flipped for Unitree's joint axes (thigh +y rotates the foot backwards).
 # Go2's thigh and calf (0.213 m each) are as long as the Mini Cheetah's (0.209, 0.19), so the

@@ -14,14 +14,12 @@ so a force :math:`f` at the foot (world frame) maps to the leg's joint torques
 from __future__ import annotations
 
 import threading
-from typing import TYPE_CHECKING, Any, NamedTuple
+from collections.abc import Sequence
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from controllers.base import RobotState
-
-if TYPE_CHECKING:
-    from controllers.robots.robot import Robot
 
 __all__ = ["Kinematics", "PinocchioKinematics"]
 
@@ -48,7 +46,7 @@ class Kinematics(NamedTuple):
         further Pinocchio quantities of the same state (gravity torques, momentum).
     base_rot : ndarray (3, 3)
         Base-to-world rotation of the state's quaternion
-        (:func:`~controllers.robots.robot.quat_to_rot`).
+        (:func:`~invopt.rotations.quat_to_rot`).
     """
 
     foot_pos_w: np.ndarray
@@ -88,25 +86,37 @@ class PinocchioKinematics:
     and velocities), the joint Jacobians at it, the four foot placements and frame
     Jacobians, the CoM and its velocity from the same pass, and one compiled call for the
     foot velocities and leg Jacobian blocks: about 20 Python-level calls per control tick.
+
+    Parameters
+    ----------
+    pin_model : pinocchio.Model
+        The robot's Pinocchio model (free-flyer base).
+    foot_frames : sequence of str
+        The four foot frames, canonical leg order.
+    pin_v_idx : ndarray (12,)
+        Pinocchio ``v`` index of each canonical joint.
+    pin_order : (ndarray, ndarray)
+        Canonical joint at each of Pinocchio's ``q[7:]`` and ``v[6:]`` slots.
     """
 
-    def __init__(self, robot: Robot) -> None:
+    def __init__(self, pin_model: Any, foot_frames: Sequence[str], pin_v_idx: np.ndarray,
+                 pin_order: tuple[np.ndarray, np.ndarray]) -> None:
         import pinocchio as pin
 
         from controllers.robots.kinematics_kernel import foot_terms, pin_q_v
 
         self._pin = pin
         self._pin_q_v, self._foot_terms = pin_q_v, foot_terms  # compiled (Numba)
-        self._model = robot.pin_model
+        self._model = pin_model
         self._local = threading.local()  # per thread: _Workspace
-        self._frames = [self._model.getFrameId(f) for f in robot.spec.foot_frames]
-        n = len(robot.joint_names)
-        self._leg_v = np.ascontiguousarray(robot.pin_v_idx, np.int64)  # leg i: [3 i, 3 i + 3)
+        self._frames = [self._model.getFrameId(f) for f in foot_frames]
+        q_order, v_order = pin_order
+        n = len(q_order)
+        self._leg_v = np.ascontiguousarray(pin_v_idx, np.int64)  # leg i: [3 i, 3 i + 3)
         self._lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
         self._velocity_level = pin.KinematicLevel.VELOCITY
         self._size = 13 + 2 * n  # the buffer: pose, twist, q, dq (the cache key)
         # Pinocchio q = (p, quat xyz, quat w, q in Pinocchio's joint order) gathered from it
-        q_order, v_order = robot._pin_order
         self._q_src = np.concatenate(([0, 1, 2, 4, 5, 6, 3], 13 + q_order))
         self._v_src = np.concatenate((np.arange(7, 13), 13 + n + v_order))
 

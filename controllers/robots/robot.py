@@ -29,39 +29,14 @@ from controllers.base import RobotState
 from controllers.robots.kinematics import Kinematics, PinocchioKinematics
 from controllers.robots.spec import RobotSpec
 from controllers.robots.urdf import prepare_urdf, read_urdf
+from invopt.robot_data import FEET
+from invopt.rotations import quat_to_rot
 
 if TYPE_CHECKING:
     import mujoco
 
-__all__ = ["FEET", "Robot", "quat_to_rot"]
+__all__ = ["FEET", "Robot"]
 
-FEET = ("FR", "FL", "HR", "HL")
-
-
-_LAST_ROT: tuple[bytes, np.ndarray] = (b"", np.eye(3))  # the harness and the controller
-# convert the same tick's quaternion several times: the last result is reused (as a copy)
-
-
-def quat_to_rot(quat_wxyz: np.ndarray) -> np.ndarray:
-    """Rotation matrix (base to world) of a unit quaternion (w, x, y, z)."""
-    global _LAST_ROT
-    quat = np.asarray(quat_wxyz, float)
-    key = quat.tobytes()
-    last_key, last = _LAST_ROT
-    if key == last_key:
-        return last.copy()
-    w, x, y, z = quat.tolist()  # Python floats: the same IEEE arithmetic as NumPy scalars
-    xx, yy, zz, xy, xz, yz = x * x, y * y, z * z, x * y, x * z, y * z
-    wx, wy, wz = w * x, w * y, w * z
-    R = np.array(  # one flat list: a third of the cost of nested rows
-        [
-            1 - 2 * (yy + zz), 2 * (xy - wz), 2 * (xz + wy),
-            2 * (xy + wz), 1 - 2 * (xx + zz), 2 * (yz - wx),
-            2 * (xz - wy), 2 * (yz + wx), 1 - 2 * (xx + yy),
-        ]
-    ).reshape(3, 3)
-    _LAST_ROT = (key, R)
-    return R.copy()
 
 
 class Robot:
@@ -128,7 +103,8 @@ class Robot:
 
     @functools.cached_property
     def _kin(self) -> PinocchioKinematics:
-        return PinocchioKinematics(self)
+        return PinocchioKinematics(self.pin_model, self.spec.foot_frames, self.pin_v_idx,
+                                   self._pin_order)
 
     @functools.cached_property
     def pin_q_idx(self) -> np.ndarray:

@@ -1,4 +1,5 @@
-"""Robot constants as data: :class:`RobotSpec` and the URDF locator.
+"""Robot constants as data: :class:`RobotSpec` (the URDF locator, the leg and joint names
+are in :mod:`invopt.robot_data`).
 
 Each robot module (``go2.py``, ``go1.py``, ``a1.py``) defines UPPER_CASE
 constants with a comment naming their source and one :class:`RobotSpec`.
@@ -8,17 +9,10 @@ Nothing here imports MuJoCo or Pinocchio.
 from __future__ import annotations
 
 import dataclasses
-import functools
-from pathlib import Path
 
-from invopt.errors import InvoptError
+from invopt.robot_data import JOINT_PARTS, URDF_LEGS
 
-__all__ = ["DATA_PACKAGE", "RobotSpec", "example_robot_data_dir"]
-
-DATA_PACKAGE = "example-robot-data"
-"""Distribution that ships the URDFs (installed as a cmeel wheel)."""
-
-_DATA_MARKER = "share/example-robot-data/robots/"
+__all__ = ["RobotSpec"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -60,8 +54,8 @@ class RobotSpec:
     torque_limits_leg: tuple[float, float, float]
     armature_leg: tuple[float, float, float]
     foot_radius: float
-    leg_prefixes: tuple[str, str, str, str] = ("FR", "FL", "RR", "RL")
-    joint_suffixes: tuple[str, str, str] = ("_hip_joint", "_thigh_joint", "_calf_joint")
+    leg_prefixes: tuple[str, ...] = URDF_LEGS
+    joint_suffixes: tuple[str, ...] = tuple(f"_{part}_joint" for part in JOINT_PARTS)
     foot_suffix: str = "_foot"
     base_link: str = "base"
     inertia_fixes: tuple[tuple[str, tuple[float, ...]], ...] = ()
@@ -76,36 +70,3 @@ class RobotSpec:
     def foot_frames(self) -> tuple[str, ...]:
         """URDF foot frame names in canonical leg order."""
         return tuple(p + self.foot_suffix for p in self.leg_prefixes)
-
-
-@functools.cache
-def example_robot_data_dir() -> Path:
-    """The ``robots/`` folder of the installed example-robot-data distribution.
-
-    Found from the distribution's file list (``importlib.metadata``), so it works
-    in any virtual environment and never relies on a hard-coded path.
-
-    Raises
-    ------
-    InvoptError
-        If the distribution is not installed or ships no robots folder.
-    """
-    import importlib.metadata as md
-
-    try:
-        files = md.files(DATA_PACKAGE) or []
-    except md.PackageNotFoundError as exc:
-        raise InvoptError(
-            f"the Python distribution {DATA_PACKAGE!r} is not installed; "
-            f"install it with `pip install {DATA_PACKAGE}`"
-        ) from exc
-    for f in files:
-        text = str(f).replace("\\", "/")
-        if text.endswith(".urdf") and _DATA_MARKER in text:
-            path = Path(f.locate()).resolve()
-            rel = text.split(_DATA_MARKER, 1)[1]
-            return Path(str(path)[: -len(rel)])
-    raise InvoptError(
-        f"{DATA_PACKAGE} is installed but lists no file under {_DATA_MARKER!r}; "
-        f"reinstall it with `pip install --force-reinstall {DATA_PACKAGE}`"
-    )

@@ -12,8 +12,9 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
-from controllers.robots.spec import RobotSpec, example_robot_data_dir
+from controllers.robots.spec import RobotSpec
 from invopt.errors import InvoptError
+from invopt.robot_data import example_robot_data_dir, urdf_path
 
 __all__ = ["MUJOCO_COMPILER", "prepare_urdf", "read_urdf"]
 
@@ -31,12 +32,7 @@ _PACKAGE = "package://example-robot-data/"
 
 def read_urdf(spec: RobotSpec) -> tuple[Path, str]:
     """Path and raw text of the robot's URDF in the installed example-robot-data."""
-    path = example_robot_data_dir() / spec.urdf
-    if not path.is_file():
-        raise InvoptError(
-            f"URDF of robot {spec.name!r} not found: expected {path}; reinstall "
-            "example-robot-data (`pip install --force-reinstall example-robot-data`)"
-        )
+    path = urdf_path(spec.name, spec.urdf)
     return path, path.read_text()
 
 

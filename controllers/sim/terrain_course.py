@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from controllers.sim.terrain import (
+from controllers.sim.terrain_shapes import (
     Rough,
     RoughConfig,
     Terrain,

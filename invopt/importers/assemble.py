@@ -24,7 +24,7 @@ from invopt.errors import ImportFormatError, LogSchemaError
 from invopt.importers.mapping import ImportMapping
 from invopt.importers.robots import FEET, canonical_joints, foot_positions, match_joints
 from invopt.log import Log, LogMeta
-from invopt.models import quat_to_rot as _rot
+from invopt.rotations import quat_to_rot as _rot
 
 __all__ = ["EMBEDDED", "REQUIRED_SOURCE", "Raw", "build_log", "embedded_meta"]
 

@@ -36,9 +36,9 @@ from invopt.errors import ImportFormatError
 from invopt.importers.align import align, common_span
 from invopt.importers.assemble import Raw, build_log, embedded_meta
 from invopt.importers.mapping import ImportMapping
-from invopt.importers.robots import canonical_joints, rpy_from_quat
+from invopt.importers.robots import canonical_joints
 from invopt.log import Log, _atomic_write
-from invopt.models import quat_to_rot
+from invopt.rotations import quat_to_rot, rpy_from_quat
 
 __all__ = [
     "META_CHANNEL",

@@ -38,6 +38,7 @@ from pathlib import Path
 from typing import Literal
 
 from invopt.errors import ConfigError, ImportFormatError
+from invopt.robot_data import URDF_LEGS
 
 __all__ = [
     "FIELD_UNITS",
@@ -186,7 +187,7 @@ class Joints:
     """Source joint names (source order), source foot labels, and renames to the robot's names."""
 
     names: tuple[str, ...] = ()
-    feet: tuple[str, ...] = ("FR", "FL", "RR", "RL")
+    feet: tuple[str, ...] = URDF_LEGS
     rename: tuple[tuple[str, str], ...] = ()
 
 

@@ -26,7 +26,8 @@ from pathlib import Path
 import numpy as np
 
 from invopt.errors import ImportFormatError
-from invopt.models import quat_to_rot
+from invopt.robot_data import FEET, ROBOT_JOINTS, URDF_LEGS, urdf_path
+from invopt.rotations import quat_to_rot
 
 __all__ = [
     "FEET",
@@ -35,18 +36,8 @@ __all__ = [
     "canonical_joints",
     "foot_positions",
     "match_joints",
-    "quat_from_rpy",
-    "rpy_from_quat",
-    "urdf_path",
 ]
 
-# Log foot order (MIT) and the URDF leg prefixes in the same order (H = rear = R).
-FEET = ("FR", "FL", "HR", "HL")
-URDF_LEGS = ("FR", "FL", "RR", "RL")
-_PARTS = ("hip", "thigh", "calf")
-_UNITREE = tuple(f"{leg}_{part}_joint" for leg in URDF_LEGS for part in _PARTS)
-# Source: example-robot-data 6.0 go2.urdf, go1.urdf, a1.urdf (identical joint names).
-ROBOT_JOINTS: dict[str, tuple[str, ...]] = {"go2": _UNITREE, "go1": _UNITREE, "a1": _UNITREE}
 
 
 def canonical_joints(robot: str) -> tuple[str, ...]:
@@ -104,22 +95,6 @@ def match_joints(
     return np.array([where[n] for n in target], dtype=np.intp)
 
 
-def urdf_path(robot: str) -> Path:
-    """Path of the robot's URDF inside the installed ``example-robot-data`` distribution."""
-    import importlib.metadata as md
-
-    canonical_joints(robot)
-    dist = md.distribution("example-robot-data")
-    rel = f"cmeel.prefix/share/example-robot-data/robots/{robot}_description/urdf/{robot}.urdf"
-    for f in dist.files or ():
-        if str(f) == rel:
-            return Path(str(dist.locate_file(f)))
-    raise ImportFormatError(
-        f"the URDF of {robot!r} ({rel}) is not in the installed example-robot-data; "
-        "reinstall example-robot-data or provide foot positions in the source"
-    )
-
-
 def foot_positions(
     robot: str, base_pos: np.ndarray, base_quat_wxyz: np.ndarray, q: np.ndarray
 ) -> np.ndarray:
@@ -138,9 +113,10 @@ def foot_positions(
     """
     import pinocchio as pin
 
+    joints = canonical_joints(robot)
     model = pin.buildModelFromUrdf(str(urdf_path(robot)))  # fixed base: base frame = root
     data = model.createData()
-    cols = [model.joints[model.getJointId(n)].idx_q for n in canonical_joints(robot)]
+    cols = [model.joints[model.getJointId(n)].idx_q for n in joints]
     frames = [model.getFrameId(f"{leg}_foot") for leg in URDF_LEGS]
     n = len(q)
     local = np.empty((n, 4, 3))
@@ -152,21 +128,3 @@ def foot_positions(
             local[k, i] = data.oMf[fid].translation
     return base_pos[:, None, :] + np.einsum("nij,nfj->nfi", quat_to_rot(base_quat_wxyz), local)
 
-
-def rpy_from_quat(quat_wxyz: np.ndarray) -> np.ndarray:
-    """Roll, pitch, yaw ``(N, 3)`` (Z-Y-X Euler angles) of unit quaternions ``(N, 4)``
-    (w, x, y, z)."""
-    w, x, y, z = (quat_wxyz[:, i] for i in range(4))
-    roll = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-    pitch = np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0))
-    yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-    return np.stack([roll, pitch, yaw], axis=1)
-
-
-def quat_from_rpy(rpy: np.ndarray) -> np.ndarray:
-    """Unit quaternions ``(N, 4)`` (w, x, y, z) of Z-Y-X Euler angles ``(N, 3)``: the
-    inverse of :func:`rpy_from_quat` (for pitch within +-pi/2)."""
-    cr, cp, cy = (np.cos(0.5 * rpy[:, i]) for i in range(3))
-    sr, sp, sy = (np.sin(0.5 * rpy[:, i]) for i in range(3))
-    return np.stack([cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
-                     cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy], axis=1)

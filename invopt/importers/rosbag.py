@@ -37,8 +37,9 @@ from invopt.errors import ImportFormatError
 from invopt.importers.align import align, common_span
 from invopt.importers.assemble import Raw, build_log
 from invopt.importers.mapping import ImportMapping
-from invopt.importers.robots import canonical_joints, rpy_from_quat
+from invopt.importers.robots import canonical_joints
 from invopt.log import Log
+from invopt.rotations import rpy_from_quat
 
 __all__ = ["META_TOPIC", "MSGTYPES", "read_rosbag", "typestore"]
 

@@ -26,10 +26,11 @@ import numpy as np
 from invopt.errors import ImportFormatError
 from invopt.importers.assemble import embedded_meta
 from invopt.importers.mapping import RosTopics
-from invopt.importers.robots import URDF_LEGS, quat_from_rpy
+from invopt.importers.robots import URDF_LEGS
 from invopt.importers.rosbag import META_TOPIC, MSGTYPES, typestore
 from invopt.log import Log
-from invopt.models import MPC_STATE_NAMES, REF_PREFIX, quat_to_rot
+from invopt.models import MPC_STATE_NAMES, REF_PREFIX
+from invopt.rotations import quat_from_rpy, quat_to_rot
 
 __all__ = ["DEFAULT_CONTACT", "DEFAULT_REFERENCE", "DEFAULT_WRENCH", "STORAGES", "write_rosbag"]
 

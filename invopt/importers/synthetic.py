@@ -139,8 +139,8 @@ def feet_inverse_kinematics(
     import pinocchio as pin
 
     from invopt.errors import ImportFormatError
-    from invopt.importers.robots import URDF_LEGS, urdf_path
-    from invopt.models import quat_to_rot
+    from invopt.robot_data import URDF_LEGS, urdf_path
+    from invopt.rotations import quat_to_rot
 
     model = pin.buildModelFromUrdf(str(urdf_path(robot)))
     data = model.createData()

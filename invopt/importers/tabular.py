@@ -26,7 +26,7 @@ from invopt.importers.assemble import Raw, build_log, embedded_meta
 from invopt.importers.mapping import FieldSpec, ImportMapping, fill_template
 from invopt.importers.robots import FEET
 from invopt.log import EXTRA_PREFIXES, FIELDS, Log, LogMeta, _atomic_write
-from invopt.models import quat_to_rot
+from invopt.rotations import quat_to_rot
 
 __all__ = ["column_names", "read_tabular", "stream_tabular", "write_tabular"]
 

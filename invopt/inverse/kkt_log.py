@@ -107,14 +107,14 @@ def plans_from_log(log: Log) -> tuple[list[StanceQP], list[np.ndarray], dict[str
 
 def _srb_states(log: Log) -> np.ndarray:
     """MIT's 13-state vector per row: rpy, CoM, world angular velocity, CoM velocity, g."""
-    from invopt.srb import GRAVITY, rpy_from_quat
+    from invopt.rotations import GRAVITY, rpy_from_quat
 
     quat = log.field("base_quat")
     rpy = np.array([rpy_from_quat(q) for q in quat])
     rpy[:, 2] = np.unwrap(rpy[:, 2])
     pos = log.field("com_pos") if log.has("com_pos") else log.field("base_pos")
     vel = log.field("com_vel") if log.has("com_vel") else log.field("base_lin_vel")
-    g = np.full((len(log), 1), GRAVITY)
+    g = np.full((len(log), 1), -GRAVITY)
     return np.hstack([rpy, pos, log.field("base_ang_vel"), vel, g])
 
 

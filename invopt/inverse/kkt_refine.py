@@ -33,7 +33,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from invopt.inverse.kkt import _BIG, N_W, KKTPlan
+from invopt.inverse.kkt_matrix import _BIG, N_W, KKTPlan
 from invopt.mpc_qp import _INF
 
 __all__ = ["refine_weights", "resolve", "resolve_r2"]

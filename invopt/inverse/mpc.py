@@ -37,11 +37,11 @@ from invopt.errors import ConfigError, NotFittedError
 from invopt.inverse.mpc_inputs import MPCInputs, PlanSource
 from invopt.inverse.mpc_output import FirstStep
 from invopt.log import Log
+from invopt.robot_data import MPC_STATE_NAMES
 
 __all__ = ["MPC_TERMS", "InverseMPC"]
 
-MPC_TERMS = ("roll", "pitch", "yaw", "x", "y", "z", "wx", "wy", "wz", "vx", "vy", "vz",
-             "force")
+MPC_TERMS = (*MPC_STATE_NAMES, "force")
 
 
 class InverseMPC:

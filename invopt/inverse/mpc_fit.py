@@ -99,7 +99,7 @@ def scale_scan(problem: FirstStep, shape: np.ndarray, low: float = 1e0, high: fl
 def kkt_start(inputs: MPCInputs, active_tol: float = 1e-6) -> np.ndarray | None:
     """State weights over the force weight from the inverse KKT fit of pseudo-plans
     (``inputs.future``); ``None`` when it has no positive force weight."""
-    from invopt.inverse.kkt import N_W, KKTStatistics, kkt_matrix
+    from invopt.inverse.kkt_matrix import N_W, KKTStatistics, kkt_matrix
     from invopt.inverse.kkt_qp import min_quadratic
     from invopt.mpc_qp import build_qp
 

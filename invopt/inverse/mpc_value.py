@@ -108,7 +108,7 @@ def receding_horizon_q(model: SRBModel, state_weights: np.ndarray, force_weight:
     stance : ndarray (4,)
         Mean stance fraction of each foot.
     """
-    from invopt.models import GRAVITY
+    from invopt.rotations import GRAVITY
 
     lm = model.linearise(np.asarray(r, float), np.asarray(stance, float))
     H = lm.T.T @ np.diag(np.asarray(state_weights, float)) @ lm.T

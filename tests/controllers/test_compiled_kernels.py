@@ -12,11 +12,11 @@ import numpy as np
 import pytest
 
 from controllers.leg_kernel import leg_torques
-from controllers.robots import quat_to_rot
 from controllers.robots.kinematics_kernel import foot_terms, pin_q_v
 from controllers.swing import swing_trajectory
 from invopt.errors import ConfigError
 from invopt.mpc_qp import build_qp
+from invopt.rotations import quat_to_rot
 from invopt.srb import world_inertia
 
 GAINS = np.array([[1200.0, 1100.0, 250.0], [12.0, 11.0, 10.0], [9.0, 8.0, 7.0]])

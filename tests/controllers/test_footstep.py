@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from controllers.footstep import FootstepConfig, raibert_footholds, rot_z
+from controllers.footstep import FootstepConfig, raibert_footholds
+from invopt.rotations import rot_z
 
 HIPS = np.array([[0.2, -0.15, 0.0], [0.2, 0.15, 0.0], [-0.2, -0.15, 0.0], [-0.2, 0.15, 0.0]])
 

@@ -14,8 +14,7 @@ from controllers.registry import default_config, get_entry, make_controller
 from controllers.sim import SimConfig, Simulator
 from controllers.sim.terrain import make_terrain
 from invopt.errors import ConfigError
-from invopt.importers.robots import quat_from_rpy
-from invopt.models import quat_to_rot
+from invopt.rotations import quat_from_rpy, quat_to_rot
 
 R_FOOT = 0.02
 FEET_XY = np.array([[0.2, -0.14], [0.2, 0.14], [-0.2, -0.14], [-0.2, 0.14]])

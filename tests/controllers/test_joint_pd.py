@@ -14,10 +14,10 @@ from controllers.joint_pd import (
     JointPositionController,
     smoothstep,
 )
-from controllers.leg import GRAVITY
 from controllers.sim import SimConfig, run
 from invopt.errors import ConfigError
 from invopt.log import Log
+from invopt.rotations import GRAVITY
 
 
 @pytest.fixture(scope="module")

@@ -6,17 +6,16 @@ import numpy as np
 import pytest
 
 from controllers.leg import (
-    GRAVITY,
     ImpedanceConfig,
     ImpedanceStandController,
     leg_impedance_torque,
     rotate_gains,
-    static_foot_forces,
 )
-from controllers.robots import quat_to_rot
 from controllers.sim import Push, SimConfig, run
+from controllers.statics import static_foot_forces
 from invopt.errors import ConfigError, ShapeError
 from invopt.log import Log
+from invopt.rotations import GRAVITY, quat_to_rot
 
 
 def _args(rng):

@@ -63,7 +63,7 @@ def test_stack_utilities_equal_the_array_function(go2):
     from types import SimpleNamespace
 
     from controllers.registry import default_config, make_controller
-    from invopt.models import quat_to_rot
+    from invopt.rotations import quat_to_rot
 
     ctrl = make_controller("leg-utility", go2, default_config("leg-utility", go2))
     lu = ctrl.config.leg_utility

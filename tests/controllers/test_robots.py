@@ -10,11 +10,12 @@ import pinocchio as pin
 import pytest
 
 from controllers.base import RobotState
-from controllers.robots import ROBOTS, load_robot, quat_to_rot, robot_spec
+from controllers.robots import ROBOTS, load_robot, robot_spec
 from controllers.robots.mjcf import foot_geom_name, foot_site_name
 from controllers.robots.spec import RobotSpec
 from controllers.robots.urdf import _fix_inertia, prepare_urdf, read_urdf
 from invopt.errors import ConfigError, InvoptError, UnknownNameError
+from invopt.rotations import quat_to_rot
 
 
 def _random_state(robot, rng: np.random.Generator) -> RobotState:

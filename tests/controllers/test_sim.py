@@ -10,10 +10,10 @@ import pytest
 
 from controllers.base import Controller, JointCommand, RobotState
 from controllers.joint_pd import JointPDConfig, JointPositionController
-from controllers.leg import GRAVITY
 from controllers.sim import Push, SensorNoise, SimConfig, Simulator, run
 from invopt.config import load_toml, to_dict, to_toml
 from invopt.errors import ConfigError, InvoptError, ShapeError
+from invopt.rotations import GRAVITY
 
 
 @dataclasses.dataclass(frozen=True)

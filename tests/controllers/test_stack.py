@@ -32,11 +32,9 @@ def trot(go2):
 
 
 def _heading_velocity(log):
-    from invopt.srb import rpy_from_quat
+    from invopt.rotations import heading_velocity
 
-    v = log.field("base_lin_vel")
-    yaw = np.array([rpy_from_quat(q)[2] for q in log.field("base_quat")])
-    return np.cos(yaw) * v[:, 0] + np.sin(yaw) * v[:, 1]
+    return heading_velocity(log.field("base_lin_vel"), log.field("base_quat"))[:, 0]
 
 
 def test_trot_one_metre_per_second_for_ten_seconds(trot):

@@ -51,7 +51,7 @@ def test_cpu_time_excludes_waiting_and_compilation_is_flagged(go2):
 
 
 def test_entry_reports_p99_over_all_ticks_and_solve_ticks():
-    from invopt.score import efficiency_entry
+    from invopt.efficiency import efficiency_entry
 
     n = 1000
     cpu = np.full(n, 1e-4)

@@ -7,14 +7,9 @@ from scipy.spatial.transform import Rotation
 
 from invopt.errors import LogSchemaError, ShapeError
 from invopt.log import LogMeta
-from invopt.models import (
-    JointModel,
-    LinearModel,
-    SRBModel,
-    euler_zyx,
-    quat_to_rot,
-    skew,
-)
+from invopt.models import JointModel, LinearModel, SRBModel
+from invopt.rotations import quat_to_rot, skew
+from invopt.rotations import rpy_from_rot as euler_zyx
 from invopt.synthetic import go2_srb_log
 
 

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from invopt import score
+from invopt.efficiency import efficiency_entry
 from invopt.errors import ShapeError
 
 
@@ -105,11 +106,11 @@ def test_verdict_names_leading_terms_ratios_and_ignored():
 def test_entries_numbers_and_not_measured():
     ct = np.full(100, 1e-4)
     ct[-1] = 5e-3
-    e = score.efficiency_entry(ct, 500.0)
+    e = efficiency_entry(ct, 500.0)
     p99 = np.percentile(ct, 99)
     assert e.value == pytest.approx(p99 * 500.0, abs=1e-4) and e.passed is True
     assert "1.0% of ticks" in e.method and "wall time (this log has no thread CPU" in e.method
-    assert score.efficiency_entry(None, 500.0).value is None
+    assert efficiency_entry(None, 500.0).value is None
     nm = score.not_measured("stability", "no controller")
     assert nm.value is None and nm.method.startswith(score.NOT_MEASURED_LOG_ONLY)
     nan = score.simplicity_entry(float("nan"), [], False, 0)

@@ -9,8 +9,9 @@ import pytest
 from conftest import FEET, make_trot_log
 
 from invopt.log import Log
+from invopt.rotations import yaw_of
 from reports.data import ReportDataError
-from reports.series import force_traces, heading_velocity, tracking_traces, yaw_of
+from reports.series import force_traces, heading_velocity, tracking_traces
 
 
 def test_yaw_of_recovers_the_angle_of_a_rotation_about_z():

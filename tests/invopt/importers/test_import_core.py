@@ -11,13 +11,8 @@ from invopt.importers.align import align, common_span
 from invopt.importers.detect import detect_format
 from invopt.importers.lcm import fingerprint, load_type, parse_lcm
 from invopt.importers.mapping import load_mapping
-from invopt.importers.robots import (
-    ROBOT_JOINTS,
-    canonical_joints,
-    foot_positions,
-    match_joints,
-    urdf_path,
-)
+from invopt.importers.robots import ROBOT_JOINTS, canonical_joints, foot_positions, match_joints
+from invopt.robot_data import urdf_path
 
 
 def test_lcm_fingerprint_matches_lcmgen_outputs():

@@ -349,7 +349,7 @@ def test_foreign_d4rl_layout_through_a_mapping(trot, tmp_path):
     degrees, joint names from the mapping, no time dataset (dt)."""
     import h5py
 
-    from invopt.models import quat_to_rot
+    from invopt.rotations import quat_to_rot
 
     n = len(trot)
     rot = quat_to_rot(trot.field("base_quat"))
