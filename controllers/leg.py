@@ -104,10 +104,6 @@ def rotate_gains(K_b: np.ndarray | float, R: np.ndarray) -> np.ndarray:
     return R @ _gain(K, "K_b") @ R.T
 
 
-# MIT Mini Cheetah leg gains (cheetah_reference.md): swing Kp diag(700, 700, 150) N/m,
-# Kd diag(7, 7, 7) N s/m.
-MIT_SWING_KP = (700.0, 700.0, 150.0)
-MIT_SWING_KD = (7.0, 7.0, 7.0)
 # Standing on four legs, the feet's vertical stiffness k_z is also the base's roll and pitch
 # stiffness (4 k_z l_y^2): MIT's swing value 150 N/m lets a 30 N push roll the Go2 by 0.16 rad.
 # Measured in closed loop (Go2, 30 N for 0.2 s lateral push, gains mass-scaled): k_z = 1000 N/m

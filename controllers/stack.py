@@ -233,7 +233,6 @@ class LocomotionController(TerrainAware):
         names = [*held, *tick]
         self._log_names = tuple(names)
         self._log_index = {n: i for i, n in enumerate(names)}
-        self._log_row = np.zeros(len(tick))
         self._plan_values = np.zeros(len(self.mpc.columns))
         self._held: tuple[Any, Any, np.ndarray] = (None, None, self._plan_values)
 

@@ -97,11 +97,6 @@ class Robot:
         return model
 
     @functools.cached_property
-    def pin_data(self) -> Any:
-        """Pinocchio data of :attr:`pin_model` (shared scratch space, not thread-safe)."""
-        return self.pin_model.createData()
-
-    @functools.cached_property
     def _kin(self) -> PinocchioKinematics:
         return PinocchioKinematics(self.pin_model, self.spec.foot_frames, self.pin_v_idx,
                                    self._pin_order)

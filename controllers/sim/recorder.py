@@ -1,21 +1,19 @@
 """Preallocated per-tick buffers of a run, turned into an :class:`invopt.log.Log`.
 
 The base and joint state of a tick is one row of a single buffer (the fields ``base_pos``
-to ``dq`` are column views of it), filled by one ``numpy.concatenate`` of a state's arrays
-(:meth:`Recorder.record_state`) or one copy of its row (:meth:`Recorder.record_state_row`,
-the harness's); a controller's
+to ``dq`` are column views of it), filled by one copy of the harness's state row
+(:meth:`Recorder.record_state_row`); a controller's
 :class:`~controllers.base.LogRow` is one row copy, its held values (a plan that changes
 every few ticks) are kept once per change and forward-filled by :meth:`Recorder.finish`.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
 
-from controllers.base import JointCommand, LogRow, RobotState
+from controllers.base import JointCommand, LogRow
 from invopt.errors import ConfigError, InvoptError
 from invopt.log import Log, LogMeta
 
@@ -104,15 +102,8 @@ class Recorder:
         self._held_index = np.zeros(n, dtype=np.intp)
         self.commands_grf = False
 
-    def record_state(self, k: int, state: RobotState) -> None:
-        """Store the true state of tick ``k`` (one row copy)."""
-        self.fields["t"][k] = state.t
-        np.concatenate((state.base_pos, state.base_quat, state.base_lin_vel,
-                        state.base_ang_vel, state.q, state.dq), out=self._state_rows[k])
-        self.count = k + 1
-
     def record_state_row(self, k: int, t: float, row: np.ndarray) -> None:
-        """:meth:`record_state` of a state given as its row (37,): base_pos, base_quat,
+        """Store the true state of tick ``k`` given as its row (37,): base_pos, base_quat,
         base_lin_vel, base_ang_vel, q, dq (the array that the states of
         :meth:`controllers.robots.Robot.mujoco_state_reader` are views of)."""
         self.fields["t"][k] = t
@@ -213,7 +204,3 @@ class Recorder:
         }
         extra.update({name: values[:n] for name, values in self.ctrl.items()})
         return Log.from_arrays(meta, fields, extra)
-
-    def meta_fields(self) -> Mapping[str, Any]:
-        """Metadata derived from the run (``commands_grf``)."""
-        return {"commands_grf": self.commands_grf}

@@ -101,7 +101,6 @@ class AffineObjective:
         :math:`K \\Pi`.
     """
 
-    n_extra = 0
     p_rows = slice(0, 0)  # the fit needs dK only
 
     def __init__(self, blocked: BlockedStats, whiten: np.ndarray | None = None,
@@ -193,7 +192,6 @@ class SRBObjective:
     nuisance: the affine term :math:`g` (6).
     """
 
-    n_extra = 6
     p_rows = slice(6, 12)  # the momentum rows of dP (the Q-gradient's G)
 
     def __init__(self, blocked: BlockedStats, w: np.ndarray, g0: np.ndarray,
@@ -289,7 +287,6 @@ class GainObjective:
     """A known gain: :math:`r = \\mathrm{vec}(K(\\theta, \\kappa) - K) / s`, ``s`` the gain's
     RMS entry (no data, no blocks)."""
 
-    n_extra = 0
     p_rows = slice(0, 0)
 
     def __init__(self, K: np.ndarray) -> None:

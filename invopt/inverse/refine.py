@@ -149,7 +149,6 @@ class AffineResidual:
             Sxx = sub.V.T @ Sxx @ sub.V
         lam, V = np.linalg.eigh(0.5 * (Sxx + Sxx.T))
         self.Lc = V * np.sqrt(np.clip(lam, 0, None))
-        self.n_extra = 0
 
     def __call__(self, K, dK, extra):
         r = (self.Lc.T @ ((K - self.K_ls) @ self.Wb).T).ravel()
@@ -182,7 +181,7 @@ class SRBResidual:
         W = stats.W.reshape(4 * k, 3)
         self.Omega = pinv @ W
         self.const = float(stats.FF.sum() - np.sum(self.Omega**2))
-        self.k, self.n_extra, self.g0 = k, 6, np.asarray(g0, dtype=float)
+        self.k, self.g0 = k, np.asarray(g0, dtype=float)
         # Phi_b = L_R^T (I x J_b)^T, (3, rank, 6k): Y(m)[:, b] = Phi_b m
         self.Phi = np.einsum("ri,bji->brj", self.LR.T, self.IJ, optimize=True)
 
