@@ -40,7 +40,7 @@ from controllers.evaluation import (
     evaluate_stability,
 )
 from controllers.registry import CONTROLLERS
-from invopt.log import _atomic_write
+from invopt.io import atomic_write
 
 RESULT = Path(__file__).parent / "results" / "evaluation.json"
 
@@ -129,7 +129,7 @@ def main(argv: list[str] | None = None) -> dict:
               f"pool {base['pool2_median_s']:.1f} s (ratio {base['ratio_pool_to_sequential']:.2f}"
               f"), identical records: {base['records_identical']}")
     text = json.dumps(out, indent=2, default=float)
-    _atomic_write(RESULT, lambda tmp: Path(tmp).write_text(text + "\n"))
+    atomic_write(RESULT, lambda tmp: Path(tmp).write_text(text + "\n"))
     print(f"written to {RESULT}")
     return out
 

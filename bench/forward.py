@@ -102,9 +102,9 @@ def main() -> None:
         "slip": bench_slip(args.repeats),
         "load_average": os.getloadavg()[0],
     }
-    from invopt.log import _atomic_write
+    from invopt.io import atomic_write
 
-    _atomic_write(RESULTS, lambda tmp: Path(tmp).write_text(json.dumps(out, indent=2) + "\n"))
+    atomic_write(RESULTS, lambda tmp: Path(tmp).write_text(json.dumps(out, indent=2) + "\n"))
     print(json.dumps(out, indent=2))
 
 

@@ -21,7 +21,8 @@ import numpy as np
 
 from invopt.importers import export_log, import_log
 from invopt.importers.synthetic import synthetic_trot
-from invopt.log import Log, _atomic_write
+from invopt.io import atomic_write
+from invopt.log import Log
 
 TARGET_PARQUET_S = 3.0
 TARGET_MCAP_S = 30.0
@@ -97,7 +98,7 @@ def main() -> None:
         results["mcap_100MB"] = bench_mcap(Path(tmp), args.repeat, args.megabytes)
         print("mcap", json.dumps(results["mcap_100MB"], indent=1))
     out = Path(__file__).parent / "results" / "import.json"
-    _atomic_write(out, lambda p: Path(p).write_text(json.dumps(results, indent=2) + "\n"))
+    atomic_write(out, lambda p: Path(p).write_text(json.dumps(results, indent=2) + "\n"))
     print(f"written {out}")
 
 

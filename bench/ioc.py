@@ -33,7 +33,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from invopt.inverse import InverseLQR  # noqa: E402
-from invopt.log import _atomic_write  # noqa: E402
+from invopt.io import atomic_write  # noqa: E402
 from invopt.models import LinearModel  # noqa: E402
 from invopt.stats import AffineStats  # noqa: E402
 from invopt.synthetic import closed_loop, go2_srb_log, random_system  # noqa: E402
@@ -217,7 +217,7 @@ def _write_repeated(log, path: Path, copies: int, per_group: int = 10) -> None:
                 group = pa.concat_tables([shifted(k) for k in range(g, min(g + per_group, copies))])
                 w.write_table(group, row_group_size=len(group))
 
-    _atomic_write(path, write)
+    atomic_write(path, write)
 
 
 def cli_perf(quick: bool) -> dict:
@@ -325,7 +325,7 @@ def main() -> None:
         "OPENBLAS_NUM_THREADS": os.environ.get("OPENBLAS_NUM_THREADS"),
     }
     text = json.dumps(results, indent=2, default=float)
-    _atomic_write(path, lambda tmp: Path(tmp).write_text(text + "\n"))
+    atomic_write(path, lambda tmp: Path(tmp).write_text(text + "\n"))
     print(f"written {path}")
 
 

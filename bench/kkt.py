@@ -117,9 +117,9 @@ def main() -> None:
     }
     data = json.loads(RESULTS.read_text()) if RESULTS.exists() else {}
     data["inverse_kkt"] = out
-    from invopt.log import _atomic_write
+    from invopt.io import atomic_write
 
-    _atomic_write(RESULTS, lambda tmp: Path(tmp).write_text(json.dumps(data, indent=2) + "\n"))
+    atomic_write(RESULTS, lambda tmp: Path(tmp).write_text(json.dumps(data, indent=2) + "\n"))
     print(json.dumps(out, indent=2))
 
 

@@ -109,7 +109,7 @@ def measure(name: str, duration: float = DURATION, seed: int = 0) -> dict:
 
 def main(names: list[str]) -> dict:
     """Measure ``names`` (default: all), merge into the results file, print a table."""
-    from invopt.log import _atomic_write
+    from invopt.io import atomic_write
 
     names = names or list(SCENARIOS)
     out = json.loads(RESULTS.read_text()) if RESULTS.exists() else {}
@@ -129,7 +129,7 @@ def main(names: list[str]) -> dict:
     out["command"] = "OPENBLAS_NUM_THREADS=1 .venv/bin/python bench/locomotion.py"
     out["duration_s"] = DURATION
     text = json.dumps(out, indent=2, sort_keys=True, default=float)
-    _atomic_write(RESULTS, lambda tmp: Path(tmp).write_text(text))
+    atomic_write(RESULTS, lambda tmp: Path(tmp).write_text(text))
     return out
 
 

@@ -58,7 +58,7 @@ def main(n_solves: int = 1000) -> dict:
     from controllers.convex_mpc import logged_inputs
     from controllers.mpc.qp import solve_qp
     from controllers.mpc.reference import ReferenceMPC
-    from invopt.log import _atomic_write
+    from invopt.io import atomic_write
     from invopt.mpc_qp import build_qp
     from invopt.srb import discrete_srb
 
@@ -123,7 +123,7 @@ def main(n_solves: int = 1000) -> dict:
         "load_average_1min": os.getloadavg()[0],
     }
     text = json.dumps(out, indent=2, sort_keys=True)
-    _atomic_write(RESULTS, lambda tmp: Path(tmp).write_text(text))
+    atomic_write(RESULTS, lambda tmp: Path(tmp).write_text(text))
     print(text)
     return out
 

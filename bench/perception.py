@@ -82,7 +82,7 @@ def main(argv: list[str] | None = None) -> dict:
     from controllers.registry import default_config, get_entry, make_controller
     from controllers.robots import load_robot
     from controllers.sim import SimConfig, Simulator
-    from invopt.log import _atomic_write
+    from invopt.io import atomic_write
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3)
@@ -132,7 +132,7 @@ def main(argv: list[str] | None = None) -> dict:
         "cpus": os.cpu_count(),
     }
     text = json.dumps(out, indent=2)
-    _atomic_write(RESULT, lambda tmp: Path(tmp).write_text(text + "\n"))
+    atomic_write(RESULT, lambda tmp: Path(tmp).write_text(text + "\n"))
     s = out["scan"]
     print(f"controller tick (mean): blind {1e6 * out['controller_tick_mean_s']['blind']:.0f} us, "
           f"perception {1e6 * out['controller_tick_mean_s']['perception']:.0f} us: cost "

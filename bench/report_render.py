@@ -21,7 +21,8 @@ import numpy as np
 
 import reports.figures
 from invopt.importers.synthetic import synthetic_trot
-from invopt.log import Log, _atomic_write
+from invopt.io import atomic_write
+from invopt.log import Log
 from reports.console import render_console
 from reports.data import ReportData, ScoreEntry, Trace, Weight, provenance_from_log
 from reports.html import render_html
@@ -95,7 +96,7 @@ def main() -> None:
     }
     print(json.dumps(result, indent=2))
     out = Path(__file__).parent / "results" / "report_render.json"
-    _atomic_write(out, lambda tmp: Path(tmp).write_text(json.dumps(result, indent=2) + "\n"))
+    atomic_write(out, lambda tmp: Path(tmp).write_text(json.dumps(result, indent=2) + "\n"))
 
 
 if __name__ == "__main__":

@@ -33,7 +33,7 @@ import numpy as np
 from controllers.registry import make_controller
 from controllers.robots import load_robot
 from controllers.sim import SimConfig, Simulator
-from invopt.log import _atomic_write
+from invopt.io import atomic_write
 
 RESULT = Path(__file__).parent / "results" / "sim.json"
 CONTROLLERS = ("position", "impedance")
@@ -95,7 +95,7 @@ def main(argv: list[str] | None = None) -> dict:
         }
     out["raw_rtf_samples"] = samples["raw"]
     text = json.dumps(out, indent=2)
-    _atomic_write(RESULT, lambda tmp: Path(tmp).write_text(text + "\n"))
+    atomic_write(RESULT, lambda tmp: Path(tmp).write_text(text + "\n"))
     print(f"raw MuJoCo stepping: real-time factor {raw:.1f} (median of {args.repeats})")
     for name in CONTROLLERS:
         r = out[name]

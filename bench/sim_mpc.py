@@ -69,7 +69,7 @@ def main(argv: list[str] | None = None) -> dict:
     from controllers.registry import default_config, get_entry, make_controller
     from controllers.robots import load_robot
     from controllers.sim import SimConfig, Simulator
-    from invopt.log import _atomic_write
+    from invopt.io import atomic_write
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3)
@@ -120,7 +120,7 @@ def main(argv: list[str] | None = None) -> dict:
         "load_average": os.getloadavg()[0],
     }
     text = json.dumps(out, indent=2)
-    _atomic_write(RESULT, lambda tmp: Path(tmp).write_text(text + "\n"))
+    atomic_write(RESULT, lambda tmp: Path(tmp).write_text(text + "\n"))
     pct = 100 * out["ratio_mpc_to_raw"]
     cpu_med = out["cpu_rtf_median"]
     print(f"CPU-time RTF: harness {cpu_med['harness']:.1f}, MPC trot {cpu_med['mpc']:.1f}")

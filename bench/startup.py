@@ -25,7 +25,7 @@ import sys
 import time
 from pathlib import Path
 
-from invopt.log import _atomic_write
+from invopt.io import atomic_write
 
 ROOT = Path(__file__).resolve().parents[1]
 TARGET_S = 1.0
@@ -74,7 +74,7 @@ def main() -> None:
     }
     print(json.dumps(result, indent=2))
     out = Path(__file__).parent / "results" / "startup.json"
-    _atomic_write(out, lambda tmp: Path(tmp).write_text(json.dumps(result, indent=2) + "\n"))
+    atomic_write(out, lambda tmp: Path(tmp).write_text(json.dumps(result, indent=2) + "\n"))
 
 
 if __name__ == "__main__":

@@ -36,7 +36,7 @@ def main(argv: list[str] | None = None) -> dict:
     import distributed
 
     from controllers.sweep import run_sweep, sweep_points
-    from invopt.log import _atomic_write
+    from invopt.io import atomic_write
     from invopt.parallel import DaskExecutor, ProcessExecutor, SequentialExecutor
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -69,7 +69,7 @@ def main(argv: list[str] | None = None) -> dict:
         "load_average": os.getloadavg()[0],
     }
     text = json.dumps(out, indent=2)
-    _atomic_write(RESULT, lambda tmp: Path(tmp).write_text(text + "\n"))
+    atomic_write(RESULT, lambda tmp: Path(tmp).write_text(text + "\n"))
     print(f"{len(points)} points: " + ", ".join(
         f"{k} {v:.2f} s (x{out['ratio_to_sequential'][k]:.2f})" for k, v in med.items())
         + f"; tables agree: {out['tables_agree']}; load {out['load_average']:.1f}")

@@ -89,7 +89,7 @@ def _row(controller: str, terrain: str, name: str, runs: list[dict]) -> dict:
 def main(argv: list[str] | None = None) -> dict:
     """Run the benchmark; return (and write) the figures."""
     from controllers.tune_eval import TuneJob, run_job
-    from invopt.log import _atomic_write
+    from invopt.io import atomic_write
     from invopt.parallel import make_executor
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -137,7 +137,7 @@ def main(argv: list[str] | None = None) -> dict:
         "wall_s": time.perf_counter() - start, "load_average": os.getloadavg()[0],
     }
     text = json.dumps(out, indent=2, default=str)
-    _atomic_write(RESULT, lambda tmp: Path(tmp).write_text(text + "\n"))
+    atomic_write(RESULT, lambda tmp: Path(tmp).write_text(text + "\n"))
     for r in rows:
         flag = "" if "met" not in r else f"  (target {r['target']}: " \
             f"{'met' if r['met'] else 'NOT met'})"

@@ -356,14 +356,14 @@ def write_table(rows: Sequence[dict[str, Any]], path: str | Path) -> Path:
     """Write the rows as a Parquet or CSV table (by suffix; temporary file, then rename)."""
     import pandas as pd
 
-    from invopt.log import _atomic_write
+    from invopt.io import atomic_write
 
     path = check_table_path(path)
     frame = pd.DataFrame(list(rows))
     if path.suffix.lower() == ".csv":
-        _atomic_write(path, lambda tmp: frame.to_csv(tmp, index=False))
+        atomic_write(path, lambda tmp: frame.to_csv(tmp, index=False))
     else:
-        _atomic_write(path, lambda tmp: frame.to_parquet(tmp, index=False))
+        atomic_write(path, lambda tmp: frame.to_parquet(tmp, index=False))
     return path
 
 

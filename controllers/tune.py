@@ -312,7 +312,7 @@ def write_outputs(summary: dict[str, Any], out: str | Path) -> dict[str, Path]:
 
     from controllers.scoring_report import write_json
     from invopt.config import to_toml
-    from invopt.log import _atomic_write
+    from invopt.io import atomic_write
     from reports.tune_page import write_tune_html
 
     out = check_out_dir(out)
@@ -320,9 +320,9 @@ def write_outputs(summary: dict[str, Any], out: str | Path) -> dict[str, Path]:
     paths = {"best": out / "best.toml", "trials": out / "trials.parquet",
              "summary": out / "summary.json", "html": out / "tune.html"}
     text = to_toml(summary["best_config"])
-    _atomic_write(paths["best"], lambda tmp: Path(tmp).write_text(text))
+    atomic_write(paths["best"], lambda tmp: Path(tmp).write_text(text))
     frame = pd.DataFrame(summary["table"])
-    _atomic_write(paths["trials"], lambda tmp: frame.to_parquet(tmp, index=False))
+    atomic_write(paths["trials"], lambda tmp: frame.to_parquet(tmp, index=False))
     content = {k: v for k, v in summary.items() if k not in ("best_config", "table")}
     content["files"] = {k: p.name for k, p in paths.items()}
     write_json(paths["summary"], content)

@@ -1,7 +1,9 @@
 """Output files: atomic writes and the one JSON convention for numbers.
 
-* :func:`atomic_write`: write to a temporary sibling, fsync, rename over the target,
-  so a reader never sees a half-written file and a failure leaves the old one.
+* :func:`atomic_write` (defined in :mod:`invopt.outputs`, with the other output checks):
+  write to a temporary sibling, fsync, rename over the target, so a reader never sees a
+  half-written file and a failure leaves the old one; every file the toolkit writes goes
+  through it.
 * JSON has no infinity: every file of the toolkit (FIT.json, scorecard.json, bench
   results) writes a non-finite number as the string ``"inf"``, ``"-inf"`` or
   ``"nan"`` (:func:`dumps`), and :func:`number` reads those strings back (and
@@ -13,34 +15,11 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
-from collections.abc import Callable
-from pathlib import Path
 from typing import Any
 
+from invopt.outputs import atomic_write
+
 __all__ = ["atomic_write", "dumps", "encode", "number"]
-
-
-def atomic_write(path: str | Path, write: Callable[[str], Any]) -> Path:
-    """Call ``write(tmp_path)`` then rename ``tmp_path`` over ``path``; return ``path``."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; give the file the usual mode
-    try:
-        write(tmp)
-        with open(tmp, "rb+") as fh:
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
 
 
 def encode(obj: Any) -> Any:

@@ -502,9 +502,11 @@ class Log:
         """
         import pyarrow.parquet as pq
 
+        from invopt.io import atomic_write
+
         path = Path(path)
         table = self.to_table()
-        _atomic_write(path, lambda tmp: pq.write_table(table, tmp, compression=compression))
+        atomic_write(path, lambda tmp: pq.write_table(table, tmp, compression=compression))
         return path
 
     @classmethod
@@ -523,14 +525,6 @@ class Log:
             ) from exc
         log = cls(table.to_pandas(), meta)
         return log.validate() if validate else log
-
-
-def _atomic_write(path: Path, write) -> None:
-    """Call ``write(tmp_path)`` then rename ``tmp_path`` over ``path``
-    (:func:`invopt.outputs.atomic_write`)."""
-    from invopt.outputs import atomic_write
-
-    atomic_write(path, write)
 
 
 def read_meta(path: str | Path) -> LogMeta:

@@ -263,8 +263,10 @@ def clean_stale(path: PathLike) -> list[Path]:
     return removed
 
 
-def atomic_write(path: PathLike, write: Callable[[str], object], flag: str = "--out") -> None:
-    """Call ``write(tmp_path)`` then rename ``tmp_path`` over ``path``.
+def atomic_write(path: PathLike, write: Callable[[str], object], flag: str = "--out") -> Path:
+    """Call ``write(tmp_path)`` then rename ``tmp_path`` over ``path``; return ``path``.
+
+    The one atomic writer of the toolkit (public as :func:`invopt.io.atomic_write`).
 
     ``path`` is resolved through symlinks first (the link's target is replaced, not the
     link). The file appears complete or not at all; stale temporary files of killed
@@ -275,6 +277,7 @@ def atomic_write(path: PathLike, write: Callable[[str], object], flag: str = "--
     OutputError
         On an :class:`OSError` of the file system (full disk, read-only, permission).
     """
+    given = Path(path)
     path = Path(os.path.realpath(path))
     tmp = None
     try:
@@ -296,6 +299,7 @@ def atomic_write(path: PathLike, write: Callable[[str], object], flag: str = "--
     finally:
         if tmp is not None and os.path.exists(tmp):
             os.unlink(tmp)
+    return given
 
 
 _RENAME_EXCHANGE = 2

@@ -108,7 +108,7 @@ def write_html(path: str | Path, data: ReportData) -> Path:
     pathlib.Path
         The path written.
     """
-    from invopt.log import _atomic_write
+    from invopt.io import atomic_write as _atomic_write
 
     path = Path(path)
     text = render_html(data)

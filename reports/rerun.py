@@ -228,7 +228,7 @@ def write_recording(
     A robot that is not one of :data:`ROBOT_URDFS` (and no ``urdf``) is recorded without
     its body: feet, forces, base path and plots, with a note in the verdict text.
     """
-    from invopt.log import _atomic_write
+    from invopt.io import atomic_write as _atomic_write
 
     if not (isinstance(hz, int | float) and math.isfinite(hz) and hz > 0):
         raise RecordingError(f"hz: expected an animation rate > 0 Hz, found {hz!r}")

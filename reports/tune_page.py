@@ -108,7 +108,7 @@ def render_tune_html(summary: dict[str, Any], rows: Sequence[dict[str, Any]]) ->
 def write_tune_html(path: str | Path, summary: dict[str, Any],
                     rows: Sequence[dict[str, Any]]) -> Path:
     """Write the page (temporary file, then rename)."""
-    from invopt.log import _atomic_write
+    from invopt.io import atomic_write as _atomic_write
 
     text = render_tune_html(summary, rows)
     path = Path(path)

@@ -35,7 +35,8 @@ from invopt.errors import ImportFormatError
 from invopt.importers.assemble import Raw, build_log, embedded_meta
 from invopt.importers.mapping import FieldSpec, ImportMapping
 from invopt.importers.robots import canonical_joints
-from invopt.log import FIELDS, Log, _atomic_write
+from invopt.io import atomic_write
+from invopt.log import FIELDS, Log
 
 __all__ = ["DEFAULT_FIELDS", "LAYOUTS", "OBS_LAYOUT", "read_hdf5", "write_hdf5"]
 
@@ -272,5 +273,5 @@ def write_hdf5(log: Log, path: str | Path, layout: str = "minari", dtype=None) -
                 h5["data"].attrs["total"] = len(log)
                 group.attrs["num_samples"] = len(log)
 
-    _atomic_write(path, write)
+    atomic_write(path, write)
     return path

@@ -37,7 +37,8 @@ from invopt.importers.align import align, common_span
 from invopt.importers.assemble import Raw, build_log, embedded_meta
 from invopt.importers.mapping import ImportMapping
 from invopt.importers.robots import canonical_joints
-from invopt.log import Log, _atomic_write
+from invopt.io import atomic_write
+from invopt.log import Log
 from invopt.rotations import quat_to_rot, rpy_from_quat
 
 __all__ = [
@@ -300,7 +301,7 @@ def write_lcm(log: Log, path: str | Path, wbc: bool = True, t0_us: int = 0) -> P
                        data[i * size : (i + 1) * size]]  # fmt: skip
             num += 1
     blob = b"".join(chunks)
-    _atomic_write(path, lambda tmp: Path(tmp).write_bytes(blob))
+    atomic_write(path, lambda tmp: Path(tmp).write_bytes(blob))
     return path
 
 

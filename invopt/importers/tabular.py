@@ -25,7 +25,8 @@ from invopt.errors import ConfigError, ImportFormatError
 from invopt.importers.assemble import Raw, build_log, embedded_meta
 from invopt.importers.mapping import FieldSpec, ImportMapping, fill_template
 from invopt.importers.robots import FEET
-from invopt.log import EXTRA_PREFIXES, FIELDS, Log, LogMeta, _atomic_write
+from invopt.io import atomic_write
+from invopt.log import EXTRA_PREFIXES, FIELDS, Log, LogMeta
 from invopt.rotations import quat_to_rot
 
 __all__ = ["column_names", "read_tabular", "stream_tabular", "write_tabular"]
@@ -246,7 +247,7 @@ def stream_tabular(path: str | Path, fmt: str, mapping: ImportMapping, out: str 
     import pyarrow.parquet as pq
 
     from invopt.importers.assemble import measured_rate
-    from invopt.outputs import atomic_write
+    from invopt.io import atomic_write
 
     path = Path(path)
     try:
@@ -385,12 +386,12 @@ def write_tabular(
             data[col] = log.frame[col].to_numpy()
     frame = pd.DataFrame(data)
     if fmt == "csv":
-        _atomic_write(path, lambda tmp: frame.to_csv(tmp, index=False, float_format="%.17g"))
+        atomic_write(path, lambda tmp: frame.to_csv(tmp, index=False, float_format="%.17g"))
     else:
         import pyarrow as pa
         import pyarrow.parquet as pq
 
         table = pa.Table.from_pandas(frame, preserve_index=False)
         table = table.replace_schema_metadata({_META_KEY: embedded_meta(log).encode()})
-        _atomic_write(path, lambda tmp: pq.write_table(table, tmp, compression="zstd"))
+        atomic_write(path, lambda tmp: pq.write_table(table, tmp, compression="zstd"))
     return path

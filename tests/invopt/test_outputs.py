@@ -103,3 +103,23 @@ def test_atomic_folder_swaps_whole_folders(tmp_path):
         (tmp / "b.txt").write_text("3")
     assert sorted(p.name for p in out.iterdir()) == ["b.txt"]
     assert len(list(tmp_path.iterdir())) == 1  # the replaced folder is gone
+
+
+def test_invopt_io_atomic_write_is_the_one_writer_and_returns_the_given_path(tmp_path):
+    import ast
+
+    import invopt.io
+
+    assert invopt.io.atomic_write is atomic_write
+    out = tmp_path / "sub" / "x.txt"
+    assert invopt.io.atomic_write(out, lambda tmp: Path(tmp).write_text("a")) == out
+    assert out.read_text() == "a"
+    # no other module defines an atomic writer of its own
+    root = Path(__file__).resolve().parents[2]
+    defs = []
+    for package in ("invopt", "controllers", "reports", "bench"):
+        for path in (root / package).rglob("*.py"):
+            for node in ast.walk(ast.parse(path.read_text())):
+                if isinstance(node, ast.FunctionDef) and "atomic_write" in node.name:
+                    defs.append(f"{path.relative_to(root)}:{node.name}")
+    assert defs == ["invopt/outputs.py:atomic_write"]
