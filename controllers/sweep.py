@@ -353,17 +353,32 @@ def check_table_path(path: str | Path) -> Path:
 
 
 def write_table(rows: Sequence[dict[str, Any]], path: str | Path) -> Path:
-    """Write the rows as a Parquet or CSV table (by suffix; temporary file, then rename)."""
-    import pandas as pd
+    """Write the rows as a Parquet or CSV table (by suffix; temporary file, then rename).
 
+    Raises
+    ------
+    ConfigError
+        If ``path`` is not a .parquet or .csv path.
+    OutputError
+        If a column holds values Parquet cannot store (pyarrow's error, wrapped), or the
+        file system refuses the file.
+    """
+    import pandas as pd
+    import pyarrow as pa
+
+    from invopt.errors import OutputError
     from invopt.io import atomic_write
 
     path = check_table_path(path)
     frame = pd.DataFrame(list(rows))
     if path.suffix.lower() == ".csv":
         atomic_write(path, lambda tmp: frame.to_csv(tmp, index=False))
-    else:
+        return path
+    try:
         atomic_write(path, lambda tmp: frame.to_parquet(tmp, index=False))
+    except (pa.ArrowException, ValueError, TypeError) as exc:
+        raise OutputError(f"{path}: cannot write the table as Parquet: {exc}; write it as "
+                          "CSV instead (--out TABLE.csv)", path=str(path)) from exc
     return path
 
 

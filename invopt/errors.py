@@ -16,6 +16,9 @@ __all__ = [
     "LogSchemaError",
     "NotFittedError",
     "OutputError",
+    "PoseError",
+    "RecordingError",
+    "ReportDataError",
     "RobotDataError",
     "ShapeError",
     "UnknownNameError",
@@ -106,3 +109,15 @@ class OutputError(InvoptError, OSError):
 class RobotDataError(InvoptError, FileNotFoundError):
     """A robot's data (its URDF in example-robot-data) is not installed or not where the
     distribution says (names the file expected and the reinstall command)."""
+
+
+class ReportDataError(InvoptError, ValueError):
+    """The data given to a report is inconsistent (names the field and the fix)."""
+
+
+class PoseError(InvoptError, ValueError):
+    """Link poses of a recording cannot be computed (joints that are not the URDF's)."""
+
+
+class RecordingError(InvoptError, ValueError):
+    """A recording cannot be written or read (names the cause and the fix)."""

@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from invopt.errors import InfeasibleFitError, ShapeError
+from invopt.errors import ConfigError, InfeasibleFitError, ShapeError
 
 __all__ = [
     "care",
@@ -77,7 +77,7 @@ def shifted(A: np.ndarray, tau: float | None) -> np.ndarray:
     if tau is None:
         return np.asarray(A, dtype=float)
     if not tau > 0:
-        raise ShapeError(f"tau must be a positive number of seconds, found {tau}")
+        raise ConfigError(f"tau must be a positive number of seconds, found {tau}")
     return np.asarray(A, dtype=float) - np.eye(len(A)) / (2.0 * tau)
 
 

@@ -28,7 +28,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from invopt.errors import ShapeError
+from invopt.errors import ConfigError, ShapeError
 from invopt.lqr import care, controllability_rank
 from invopt.models import MPC_STATE_NAMES, REF_PREFIX, SRBModel
 from invopt.robot_data import ROBOT_JOINTS, URDF_LEGS, urdf_path
@@ -255,7 +255,7 @@ def go2_srb_log(
     from invopt.log import Log
 
     if gait not in ("stand", "trot"):
-        raise ShapeError(f"gait must be 'stand' or 'trot', found {gait!r}")
+        raise ConfigError(f"gait must be 'stand' or 'trot', found {gait!r}")
     rng = np.random.default_rng(seed)
     srb, feet_rel, z0 = go2_srb()
     w = true_weights(15, rng) if weights is None else np.asarray(weights, dtype=float)

@@ -31,7 +31,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from invopt.errors import InvoptError
+from invopt.errors import ReportDataError
 
 if TYPE_CHECKING:
     from invopt.log import Log
@@ -65,10 +65,6 @@ PACKAGES = (
     "pyarrow",
     "rerun-sdk",
 )
-
-
-class ReportDataError(InvoptError, ValueError):
-    """The data given to a report is inconsistent (names the field and the fix)."""
 
 
 def _finite(name: str, value: float | None, allow_none: bool = True) -> None:

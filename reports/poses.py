@@ -20,16 +20,12 @@ from pathlib import Path
 
 import numpy as np
 
-from invopt.errors import InvoptError, UnknownNameError
+from invopt.errors import PoseError, UnknownNameError
 from invopt.log import Log
 from invopt.robot_data import ROBOT_URDFS, urdf_path
 
 __all__ = ["ROBOT_URDFS", "PoseError", "Poses", "link_poses", "robot_urdf"]
 
-
-
-class PoseError(InvoptError, ValueError):
-    """Link poses cannot be computed (URDF missing, joints that are not the URDF's)."""
 
 
 def robot_urdf(robot: str) -> Path:

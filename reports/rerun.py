@@ -37,7 +37,7 @@ from typing import Any
 
 import numpy as np
 
-from invopt.errors import InvoptError
+from invopt.errors import RecordingError
 from invopt.log import Log
 from reports.data import ReportData, Trace
 from reports.poses import ROBOT_URDFS, PoseError, Poses, link_poses, robot_urdf
@@ -56,10 +56,6 @@ __all__ = [
 TIMELINE = "time"
 FLUSH_TIMEOUT_S = 120.0  # bound on encoding the recording in memory
 _FOOT_COLORS = np.array([[230, 57, 70], [69, 123, 157], [244, 162, 97], [42, 157, 143]])
-
-
-class RecordingError(InvoptError, ValueError):
-    """A recording cannot be written or read (names the cause and the fix)."""
 
 
 def slug(name: str) -> str:

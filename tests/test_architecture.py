@@ -173,3 +173,17 @@ def test_invopt_imports_nothing_from_controllers_or_reports(graph):
     assert not gone, "known exceptions no longer needed (remove them): " + ", ".join(
         f"{a} -> {b}" for a, b in gone
     )
+
+
+def test_every_error_type_lives_in_invopt_errors():
+    """One error vocabulary: no module but invopt/errors.py defines an exception class."""
+    found = []
+    for name, path in project_modules().items():
+        if name == "invopt.errors":
+            continue
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ClassDef):
+                bases = [ast.unparse(b) for b in node.bases]
+                if any(b.endswith(("Error", "Exception", "Warning")) for b in bases):
+                    found.append(f"{name}.{node.name}")
+    assert not found, "exception classes outside invopt.errors: " + ", ".join(found)

@@ -36,7 +36,13 @@ from typing import Any
 
 import numpy as np
 
-from invopt.errors import InfeasibleFitError, NotFittedError, ShapeError, UnknownNameError
+from invopt.errors import (
+    ConfigError,
+    InfeasibleFitError,
+    NotFittedError,
+    ShapeError,
+    UnknownNameError,
+)
 from invopt.inverse import confidence as conf
 from invopt.inverse import sdp as _sdp
 from invopt.inverse.pipeline import Problem, Solution, solve
@@ -294,23 +300,23 @@ class InverseLQR:
         if self.structure not in STRUCTURES:
             raise UnknownNameError("reward structure", str(self.structure), STRUCTURES)
         if self.tau != "auto" and not (isinstance(self.tau, int | float) and self.tau > 0):
-            raise ShapeError(
+            raise ConfigError(
                 f"tau must be 'auto' or a positive number of seconds, found {self.tau!r}"
             )
         lo, hi = (float(v) for v in self.tau_bounds)
         if not (0 < lo < hi):
-            raise ShapeError(
+            raise ConfigError(
                 f"tau_bounds must be (low, high) with 0 < low < high (high may be inf), "
                 f"found {self.tau_bounds!r}")
         if self.excitation not in EXCITATION:
             raise UnknownNameError("excitation", str(self.excitation), EXCITATION)
         if not 0 < self.excitation_rtol < 1:
-            raise ShapeError(
+            raise ConfigError(
                 f"excitation_rtol must lie in (0, 1), found {self.excitation_rtol!r}; "
                 "1e-6 keeps directions with at least 1e-3 of the largest standard deviation"
             )
         if not self.identified_factor > 1:
-            raise ShapeError(
+            raise ConfigError(
                 f"identified_factor must exceed 1, found {self.identified_factor!r}; e.g. 1.5")
         conf.threshold(self.level)
 

@@ -24,7 +24,7 @@ from controllers.sweep import (
     sweep_points,
     write_table,
 )
-from invopt.errors import ConfigError, UnknownNameError
+from invopt.errors import ConfigError, OutputError, UnknownNameError
 from invopt.parallel import DaskExecutor, ProcessExecutor
 
 TIMING = ("real_time_factor", "wall_time", "compute_time_mean")  # differ between runs
@@ -156,7 +156,8 @@ def test_tables_round_trip(tmp_path, suffix):
 def test_a_table_that_cannot_be_written_leaves_nothing(tmp_path):
     with pytest.raises(ConfigError, match=r"--out: expected a .parquet or .csv table"):
         write_table([{"a": 1}], tmp_path / "t.txt")
-    with pytest.raises(ValueError, match="Could not convert"):  # pyarrow: not storable
+    with pytest.raises(OutputError, match=r"t.parquet: cannot write the table as Parquet: "
+                                          r"\(?'?Could not convert.*write it as CSV instead"):
         write_table([{"a": object()}], tmp_path / "t.parquet")
     assert list(tmp_path.iterdir()) == []
 

@@ -4,7 +4,13 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from invopt.errors import InfeasibleFitError, NotFittedError, ShapeError, UnknownNameError
+from invopt.errors import (
+    ConfigError,
+    InfeasibleFitError,
+    NotFittedError,
+    ShapeError,
+    UnknownNameError,
+)
 from invopt.inverse import InverseLQR
 from invopt.models import LinearModel, SRBModel
 from invopt.stats import AffineStats
@@ -120,8 +126,12 @@ def test_errors():
         InverseLQR().fit_gain(s.K, s.A, s.B[:3])
     with pytest.raises(UnknownNameError, match="unknown reward structure 'sparse'"):
         InverseLQR(structure="sparse").fit_gain(s.K, s.A, s.B)
-    with pytest.raises(ShapeError, match="tau must be 'auto' or a positive number"):
+    with pytest.raises(ConfigError, match="tau must be 'auto' or a positive number"):
         InverseLQR(tau=-2).fit_gain(s.K, s.A, s.B)
+    with pytest.raises(ConfigError, match=r"tau_bounds must be \(low, high\) with 0 < low < high"):
+        InverseLQR(tau_bounds=(2.0, 1.0)).fit_gain(s.K, s.A, s.B)
+    with pytest.raises(ConfigError, match=r"identified_factor must exceed 1, found 0.5; e.g. 1.5"):
+        InverseLQR(identified_factor=0.5).fit_gain(s.K, s.A, s.B)
     with pytest.raises(UnknownNameError, match="unknown model 'rigid'"):
         InverseLQR(model="rigid").fit(go2_srb_log(50)[0])
     with pytest.raises(ShapeError, match="needs pin_model"):

@@ -5,7 +5,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from invopt.errors import InfeasibleFitError, ShapeError, UnknownNameError
+from invopt.errors import ConfigError, InfeasibleFitError, UnknownNameError
 from invopt.excitation import excited_subspace
 from invopt.inverse import InverseLQR
 from invopt.inverse.sdp import stationarity_matrix
@@ -161,7 +161,7 @@ def test_errors():
     s = random_system(4, seed=1)
     with pytest.raises(UnknownNameError, match="unknown excitation 'sometimes'"):
         InverseLQR(excitation="sometimes").fit_gain(s.K, s.A, s.B)
-    with pytest.raises(ShapeError, match=r"excitation_rtol must lie in \(0, 1\)"):
+    with pytest.raises(ConfigError, match=r"excitation_rtol must lie in \(0, 1\)"):
         InverseLQR(excitation_rtol=2.0).fit_gain(s.K, s.A, s.B)
 
 

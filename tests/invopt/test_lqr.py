@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import scipy.linalg as sla
 
-from invopt.errors import InfeasibleFitError, ShapeError
+from invopt.errors import ConfigError, InfeasibleFitError, ShapeError
 from invopt.lqr import (
     care,
     check_shape,
@@ -74,7 +74,7 @@ def test_shape_errors_name_matrix_and_both_shapes():
         care(np.ones((4, 3)), s.B, s.H_X, s.H_F)
     with pytest.raises(ShapeError, match="non-finite"):
         check_shape("K", np.full((2, 2), np.nan), (2, 2))
-    with pytest.raises(ShapeError, match="tau must be a positive"):
+    with pytest.raises(ConfigError, match="tau must be a positive"):
         care(s.A, s.B, s.H_X, s.H_F, tau=-1.0)
 
 
