@@ -37,7 +37,7 @@ sys.path.insert(0, str(ROOT))
 from invopt.inverse import InverseLQR  # noqa: E402
 from invopt.io import atomic_write, dumps  # noqa: E402
 from invopt.models import LinearModel  # noqa: E402
-from invopt.synthetic import closed_loop, random_system  # noqa: E402
+from invopt.testing.synthetic import closed_loop, random_system  # noqa: E402
 
 RESULT = ROOT / "bench" / "results" / "coverage.json"
 

@@ -40,7 +40,7 @@ def timed(fn, repeats):
 def bench_hjb(n, m, tau, repeats):
     from invopt.forward import ControlAffineSystem, HJBPolicyIteration
     from invopt.lqr import care, stabilising_gain
-    from invopt.synthetic import random_system
+    from invopt.testing.synthetic import random_system
 
     s = random_system(n, m=m, seed=n)
     system = ControlAffineSystem.linear(s.A, s.B, s.H_X, s.H_F)

@@ -20,9 +20,9 @@ from pathlib import Path
 import numpy as np
 
 from invopt.importers import export_log, import_log
-from invopt.importers.synthetic import synthetic_trot
 from invopt.io import atomic_write
 from invopt.log import Log
+from invopt.testing.trot import synthetic_trot
 
 TARGET_PARQUET_S = 3.0
 TARGET_MCAP_S = 30.0

@@ -36,7 +36,7 @@ from invopt.inverse import InverseLQR  # noqa: E402
 from invopt.io import atomic_write  # noqa: E402
 from invopt.models import LinearModel  # noqa: E402
 from invopt.stats import AffineStats  # noqa: E402
-from invopt.synthetic import closed_loop, go2_srb_log, random_system  # noqa: E402
+from invopt.testing.synthetic import closed_loop, go2_srb_log, random_system  # noqa: E402
 
 
 def aligned_error(w, w_true) -> float:

@@ -27,7 +27,7 @@ RESULT = ROOT / "bench" / "results" / "ioc_scale.json"
 CASE = r"""
 import json, resource, sys, time
 import numpy as np
-from invopt.synthetic import closed_loop, random_system
+from invopt.testing.synthetic import closed_loop, random_system
 from invopt.models import LinearModel
 n, m, kind, source, work = int(sys.argv[1]), int(sys.argv[2]), sys.argv[3], sys.argv[4], sys.argv[5]
 s = random_system(n, m, tau=0.5, seed=1)

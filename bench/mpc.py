@@ -7,7 +7,7 @@
    does, by the compiled ``build_qp(full=False)``; the NumPy build ``full=True`` of the
    inverse KKT timed beside it), OSQP and Clarabel on
    the same QP, and a straightforward cvxpy + Clarabel model (states as variables,
-   dynamics as equalities, :class:`controllers.mpc.reference.ReferenceMPC`).
+   dynamics as equalities, :class:`invopt.testing.reference_mpc.ReferenceMPC`).
    DAQP runs three times per QP: the first run's times are the figures asked for; the
    minimum of the three shows the cost without preemption on a shared machine.
 3. Prints and writes to ``bench/results/mpc.json``: median and p99 times, the ratio
@@ -57,10 +57,10 @@ def main(n_solves: int = 1000) -> dict:
     """Run the benchmark; return (and write) the figures."""
     from controllers.convex_mpc import logged_inputs
     from controllers.mpc.qp import solve_qp
-    from controllers.mpc.reference import ReferenceMPC
     from invopt.io import atomic_write
     from invopt.mpc_qp import build_qp
     from invopt.srb import discrete_srb
+    from invopt.testing.reference_mpc import ReferenceMPC
 
     log, ctrl = logged_trot(n_solves)
     cfg = ctrl.mpc.config

@@ -20,9 +20,9 @@ from pathlib import Path
 import numpy as np
 
 import reports.figures
-from invopt.importers.synthetic import synthetic_trot
 from invopt.io import atomic_write
 from invopt.log import Log
+from invopt.testing.trot import synthetic_trot
 from reports.console import render_console
 from reports.data import ReportData, ScoreEntry, Trace, Weight, provenance_from_log
 from reports.html import render_html

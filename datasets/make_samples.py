@@ -1,6 +1,6 @@
 """Regenerate ``datasets/samples/``: one small file of each foreign format, with mappings.
 
-Every sample holds the same synthetic trot (:func:`invopt.importers.synthetic.synthetic_trot`,
+Every sample holds the same synthetic trot (:func:`invopt.testing.trot.synthetic_trot`,
 50 ticks at 500 Hz on the Go2) written by the real writers: pandas/pyarrow (CSV,
 Parquet), ``rosbags`` (ROS 1 bag, ROS 2 MCAP and sqlite3 bags, Unitree LowState),
 the LCM event-log layout, and ``h5py`` (Minari, D4RL, Isaac Lab). Run::
@@ -15,7 +15,7 @@ from pathlib import Path
 
 from invopt.importers import export_log
 from invopt.importers.mapping import load_mapping
-from invopt.importers.synthetic import synthetic_trot
+from invopt.testing.trot import synthetic_trot
 
 __all__ = ["SAMPLES", "make_samples"]
 

@@ -141,7 +141,7 @@ class SystemModel:
 
     def samples(self, frame) -> tuple[np.ndarray, np.ndarray]:
         """States (N, n) and inputs (N, m) of a batch of log rows."""
-        from invopt.models import _Block
+        from invopt.models.base import _Block
 
         blk = _Block(frame, self.columns())
         x = blk([f"x.{s}" for s in self.states]).T

@@ -187,3 +187,11 @@ def test_every_error_type_lives_in_invopt_errors():
                 if any(b.endswith(("Error", "Exception", "Warning")) for b in bases):
                     found.append(f"{name}.{node.name}")
     assert not found, "exception classes outside invopt.errors: " + ", ".join(found)
+
+
+def test_the_runtime_does_not_import_the_test_support(graph):
+    """invopt.testing (known-answer data, oracles) serves tests and bench/ only."""
+    edges = sorted(f"{src} -> {dst}" for src, deps in graph.items()
+                   if not src.startswith("invopt.testing")
+                   for dst in deps if dst.startswith("invopt.testing"))
+    assert not edges, "runtime modules import the test support: " + ", ".join(edges)

@@ -47,8 +47,8 @@ def test_import_streams_parquet_in_batches(tmp_path):
     import pyarrow as pa
 
     from invopt.importers.assemble import embedded_meta
-    from invopt.importers.synthetic import synthetic_trot
     from invopt.importers.tabular import _META_KEY
+    from invopt.testing.trot import synthetic_trot
 
     log = synthetic_trot(n=2000)
     table = pa.Table.from_pandas(log.frame, preserve_index=False).replace_schema_metadata(

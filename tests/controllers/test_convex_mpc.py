@@ -45,7 +45,7 @@ def random_problem(rng: np.random.Generator, N: int = 10):
 
 
 def test_qp_equals_independent_cvxpy_model_on_50_problems():
-    from controllers.mpc.reference import ReferenceMPC
+    from invopt.testing.reference_mpc import ReferenceMPC
 
     rng = np.random.default_rng(3)
     w = np.asarray(CFG.state_weights)
@@ -296,8 +296,8 @@ def test_plan_columns_layout():
 
 
 def test_reference_model_reports_an_unsolved_problem(monkeypatch):
-    from controllers.mpc.reference import ReferenceMPC
     from invopt.errors import InfeasibleFitError
+    from invopt.testing.reference_mpc import ReferenceMPC
 
     ref = ReferenceMPC(10, np.asarray(CFG.state_weights), CFG.force_weight, CFG.mu)
     x0, X_ref, contacts, r, yaw = random_problem(np.random.default_rng(9))

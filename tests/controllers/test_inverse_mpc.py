@@ -260,7 +260,7 @@ def test_receding_horizon_q_function_runs_the_qgradient_controller(go2):
 def test_cli_fit_mpc_errors_are_one_line(case, message, tmp_path):
     """A log too short for the searched horizons, and one without applied forces: the CLI
     names the fault and the fix in one line, writes nothing, prints no traceback."""
-    from invopt.importers.synthetic import synthetic_trot
+    from invopt.testing.trot import synthetic_trot
 
     log = synthetic_trot(n=300 if case == "short" else 60)
     if case == "no_forces":

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import cli
-from invopt.synthetic import go2_srb_log
+from invopt.testing.synthetic import go2_srb_log
 
 
 @pytest.fixture(scope="module")

@@ -8,7 +8,7 @@ from invopt.inverse.sdp import family_dimension, stationarity_matrix
 from invopt.models import LinearModel
 from invopt.rewards import make_structure
 from invopt.stats import AffineStats
-from invopt.synthetic import closed_loop, random_system
+from invopt.testing.synthetic import closed_loop, random_system
 
 
 @pytest.mark.parametrize("n", [4, 8])

@@ -128,7 +128,7 @@ def test_mapping_units_and_timeout_are_refused(tmp_path, text, match):
 
 def test_a_column_mapped_twice_is_refused(tmp_path):
     from invopt.importers import export_log, import_log
-    from invopt.importers.synthetic import synthetic_trot
+    from invopt.testing.trot import synthetic_trot
 
     log = synthetic_trot(n=100)
     csv = export_log(log, tmp_path / "x.csv", "csv")

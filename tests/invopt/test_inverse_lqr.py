@@ -15,7 +15,7 @@ from invopt.inverse import InverseLQR
 from invopt.models import LinearModel, SRBModel
 from invopt.stats import AffineStats
 from invopt.streaming import stream
-from invopt.synthetic import closed_loop, go2_srb_log, joint_log, random_system
+from invopt.testing.synthetic import closed_loop, go2_srb_log, joint_log, random_system
 
 
 def _linear(s):

@@ -13,7 +13,7 @@ from invopt.log import Log
 from invopt.models import LinearModel
 from invopt.rewards import make_structure
 from invopt.stats import AffineStats
-from invopt.synthetic import closed_loop, joint_log, random_system
+from invopt.testing.synthetic import closed_loop, joint_log, random_system
 
 LOCKED = "extra_joint"
 

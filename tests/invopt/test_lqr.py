@@ -16,7 +16,7 @@ from invopt.lqr import (
     lyap_batch,
     stabilising_gain,
 )
-from invopt.synthetic import random_system
+from invopt.testing.synthetic import random_system
 
 
 @pytest.mark.parametrize("n", [4, 12])

@@ -10,7 +10,7 @@ from invopt.log import LogMeta
 from invopt.models import JointModel, LinearModel, SRBModel
 from invopt.rotations import quat_to_rot, skew
 from invopt.rotations import rpy_from_rot as euler_zyx
-from invopt.synthetic import go2_srb_log
+from invopt.testing.synthetic import go2_srb_log
 
 
 def test_rotations_agree_with_scipy():

@@ -63,8 +63,8 @@ def test_contacts_from_non_zero_forces_and_their_future():
 
 
 def test_a_log_without_applied_forces_is_refused():
-    from invopt.importers.synthetic import synthetic_trot
     from invopt.log import Log
+    from invopt.testing.trot import synthetic_trot
 
     log = synthetic_trot(n=40)
     frame = log.frame[[c for c in log.frame.columns if not c.startswith("contact_force")]]
@@ -74,8 +74,8 @@ def test_a_log_without_applied_forces_is_refused():
 
 
 def test_estimator_errors():
-    from invopt.importers.synthetic import synthetic_trot
     from invopt.inverse.mpc import InverseMPC
+    from invopt.testing.trot import synthetic_trot
 
     est = InverseMPC()
     with pytest.raises(NotFittedError, match="not fitted"):

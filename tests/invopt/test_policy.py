@@ -9,7 +9,7 @@ from invopt.inverse.policy import _design, _Normal, regress_srb
 from invopt.inverse.refine import SRBResidual
 from invopt.models import SRBModel
 from invopt.streaming import stream
-from invopt.synthetic import go2_srb_log
+from invopt.testing.synthetic import go2_srb_log
 
 
 @pytest.fixture(scope="module")

@@ -8,7 +8,7 @@ from invopt.excitation import excitation_check
 from invopt.models import SRBModel
 from invopt.stats import AffineStats, SRBStats
 from invopt.streaming import stream
-from invopt.synthetic import go2_srb_log
+from invopt.testing.synthetic import go2_srb_log
 
 
 def test_affine_regression_matches_lstsq_and_adds_up():
@@ -108,7 +108,7 @@ def test_arrow_values_are_converted_exactly_without_pandas():
     assert np.isnan(_float_values(pa.array([1.0, None]))[1])
     # the streaming fit of a Parquet log needs neither pandas nor a pandas conversion
     code = (
-        "import sys; from invopt.synthetic import go2_srb_log; from invopt.models import "
+        "import sys; from invopt.testing.synthetic import go2_srb_log; from invopt.models import "
         "SRBModel; from invopt.streaming import stream; log, _ = go2_srb_log(300, seed=1); "
         "p = log.write(sys.argv[1]); m = SRBModel.from_meta(log.meta); "
         "[sys.modules.pop(k) for k in list(sys.modules) if k.split('.')[0] == 'pandas']; "

@@ -13,7 +13,7 @@ from scipy.signal import place_poles
 from invopt.inverse import InverseLQR
 from invopt.lqr import care
 from invopt.models import LinearModel
-from invopt.synthetic import closed_loop, random_system
+from invopt.testing.synthetic import closed_loop, random_system
 
 DOUBLE_A = np.array([[0.0, 1.0], [0.0, 0.0]])
 DOUBLE_B = np.array([[0.0], [1.0]])

@@ -7,7 +7,7 @@ import scipy.linalg as sla
 from invopt.errors import ConfigError, InfeasibleFitError, NotFittedError, ShapeError
 from invopt.forward import ControlAffineSystem, HJBPolicyIteration, PolynomialFeatures
 from invopt.lqr import care, kleinman, stabilising_gain
-from invopt.synthetic import random_system
+from invopt.testing.synthetic import random_system
 
 
 def scalar_system(f, b, q):

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from invopt.importers.synthetic import synthetic_trot
+from invopt.testing.trot import synthetic_trot
 
 SAMPLES = Path(__file__).resolve().parents[3] / "datasets" / "samples"
 ROS_MAPPING = (

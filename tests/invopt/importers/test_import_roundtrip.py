@@ -124,7 +124,7 @@ def known_reward(tmp_path_factory):
     import json
 
     import cli
-    from invopt.importers.synthetic import kinematic_srb_log
+    from invopt.testing.trot import kinematic_srb_log
 
     log, truth = kinematic_srb_log(1500, seed=3, noise_scale=0.2)
     d = tmp_path_factory.mktemp("known_reward")

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from invopt.importers import import_log
-from invopt.importers.synthetic import synthetic_trot
+from invopt.testing.trot import synthetic_trot
 
 # sample -> mapping file (None: the format's defaults)
 SAMPLE_MAPPINGS = {

@@ -30,7 +30,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from invopt.importers import import_log
-from invopt.importers.synthetic import synthetic_trot
+from invopt.testing.trot import synthetic_trot
 
 FIELDS = ("t", "base_pos", "base_quat", "base_lin_vel", "base_ang_vel", "q", "dq", "tau",
           "foot_pos", "contact", "grf")  # fmt: skip

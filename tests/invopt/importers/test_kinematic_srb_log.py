@@ -6,8 +6,8 @@ import pytest
 
 from invopt.errors import ImportFormatError
 from invopt.importers.robots import foot_positions
-from invopt.importers.synthetic import feet_inverse_kinematics, kinematic_srb_log
-from invopt.synthetic import GO2_STAND, go2_srb_log
+from invopt.testing.synthetic import GO2_STAND, go2_srb_log
+from invopt.testing.trot import feet_inverse_kinematics, kinematic_srb_log
 
 
 def test_inverse_kinematics_reproduces_forward_kinematics():

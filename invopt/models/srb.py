@@ -1,36 +1,4 @@
-"""Reduced models: the single rigid body (SRB) and the joint-space reduction.
-
-Both have the mechanical form of theory.md sec. 1, state :math:`x = (q, p)`,
-
-.. math::
-
-    \\dot q = A(q)\\, p , \\qquad \\dot p = B(q)\\, F + F_{ext} ,
-
-and linearise about a nominal state to :math:`\\dot x = \\bar A x + \\bar B F + d`.
-
-**SRB.** :math:`q = (\\Theta, r)` (roll, pitch, yaw (ZYX); CoM position),
-:math:`p = (L, P)` (angular and linear momentum, world frame),
-:math:`A(q) = \\mathrm{blkdiag}(E(\\Theta)^{-1} I_w(q)^{-1}, I/m)` with
-:math:`\\omega = E(\\Theta)\\dot\\Theta`, :math:`I_w = R I_b R^T`;
-:math:`B(q) = [[r_1]_\\times \\dots [r_4]_\\times ; I \\dots I]` with
-:math:`r_i` = foot - CoM (world), a swing foot's columns zero;
-:math:`F_{ext} = (0, m g)`. The column of foot :math:`f`, axis :math:`a`, is
-:math:`b_{fa} = J_a \\rho_f` with :math:`\\rho_f = (r_f, 1)` and
-:math:`J_a = [[-[e_a]_\\times, 0], [0, e_a]]`, which is what makes the policy
-regression's sufficient statistics small (see :mod:`invopt.stats`). Weights
-are reported in the coordinates of an MPC's ``state_weights``,
-:math:`z = T x = (\\Theta, r, \\omega, v)` with :math:`\\omega = I_w^{-1} L`,
-:math:`v = P/m`, so a reported :math:`W` is :math:`H_X = T^T W T` internally
-(a weight on :math:`v` is a weight on :math:`P` scaled by :math:`1/m^2`).
-:math:`\\bar A = [[0, A_0], [0, 0]]` at zero roll and pitch and the mean yaw
-(the CoM dependence of :math:`r_i` is not linearised, as in MIT's convex MPC).
-
-**Joint space.** From a :class:`pinocchio.Model`: :math:`A = M(q_0)^{-1}`,
-:math:`B = I`, :math:`F = \\tau`, :math:`F_{ext} = -g(q)`, linearised
-:math:`\\bar A = [[0, M^{-1}], [-\\partial g/\\partial q, 0]]`; reported coordinates
-:math:`(q, \\dot q)`. For a floating-base model the actuated-joint block is used
-(fixed-base approximation).
-"""
+"""The single-rigid-body reduction (:class:`SRBModel`; the theory in :mod:`invopt.models`)."""
 
 from __future__ import annotations
 
@@ -48,97 +16,16 @@ from invopt.rotations import rot_z, skew
 
 if TYPE_CHECKING:  # pandas loads on first use: the fit path streams Arrow batches
     import pandas as pd
+from invopt.models.base import (
+    CONTACT_PLAN_PREFIX,
+    FORCE_AXES,
+    MPC_PREFIX,
+    REF_PREFIX,
+    LinearModel,
+    _Block,
+)
 
-__all__ = [
-    "CONTACT_PLAN_PREFIX",
-    "MPC_PREFIX",
-    "MPC_STATE_NAMES",
-    "REF_PREFIX",
-    "JointModel",
-    "LinearModel",
-    "SRBModel",
-]
-
-FORCE_AXES = ("fx", "fy", "fz")
-CONTACT_PLAN_PREFIX = "ctrl.contact_plan."  # + foot: the controller's planned stance (0/1)
-MPC_PREFIX = "ctrl.mpc."  # convex-MPC solve inputs: x0.<s>, r.<foot>.<a>, contact.0.<foot>, ...
-REF_PREFIX = "ctrl.mpc.ref.0."  # + MPC_STATE_NAMES: the MPC's first-step reference (world, SI)
-
-
-@dataclasses.dataclass(frozen=True, eq=False)
-class LinearModel:
-    """A linear model :math:`\\dot x = A x + B F` with reported coordinates :math:`z = T x`.
-
-    Attributes
-    ----------
-    A, B : ndarray (n, n), (n, m)
-    T : ndarray (n, n)
-        Reported coordinates; a reported weight :math:`W` is :math:`T^T W T` here.
-    state_names, force_names : tuple of str
-        Reported coordinate names.
-    state_groups, force_groups : tuple of Group
-        Default groups for the reward structures.
-    name : str
-        ``srb``, ``joint`` or ``linear``.
-    """
-
-    A: np.ndarray
-    B: np.ndarray
-    T: np.ndarray
-    state_names: tuple[str, ...]
-    force_names: tuple[str, ...]
-    state_groups: tuple[Group, ...] = ()
-    force_groups: tuple[Group, ...] = ()
-    name: str = "linear"
-
-    def __post_init__(self) -> None:
-        n, m = len(self.state_names), len(self.force_names)
-        for label, M, shape in (
-            ("A", self.A, (n, n)),
-            ("B", self.B, (n, m)),
-            ("T", self.T, (n, n)),
-        ):
-            if np.shape(M) != shape:
-                raise ShapeError(f"expected {shape}, found {np.shape(M)} for {label}")
-
-    @property
-    def n(self) -> int:
-        """State dimension."""
-        return self.A.shape[0]
-
-    @property
-    def m(self) -> int:
-        """Force dimension."""
-        return self.B.shape[1]
-
-
-def _cols(frame, cols: Sequence[str]) -> np.ndarray:
-    """The columns ``cols`` of a batch as rows, shape (len(cols), N), float64, C order."""
-    missing = [c for c in cols if c not in frame.columns]
-    if missing:
-        raise LogSchemaError(
-            f"log has no column {missing[0]!r}, needed by the model", column=missing[0]
-        )
-    rows = getattr(frame, "rows", None)
-    if rows is not None:  # a decoded Parquet batch (invopt.streaming): already one row per column
-        return rows(cols)
-    return np.ascontiguousarray(frame[list(cols)].to_numpy(dtype=float).T)
-
-
-class _Block:
-    """The needed columns of a batch as one float64 array of rows (one row per
-    column, so every quantity below is a contiguous vector over the batch),
-    sliced by column name: a run of adjacent columns is a view, not a copy."""
-
-    def __init__(self, frame, cols: Sequence[str]) -> None:
-        self.arr = _cols(frame, cols)
-        self.idx = {c: i for i, c in enumerate(cols)}
-
-    def __call__(self, names: Sequence[str]) -> np.ndarray:
-        i = [self.idx[c] for c in names]
-        if i == list(range(i[0], i[0] + len(i))):
-            return self.arr[i[0] : i[0] + len(i)]
-        return self.arr[i]
+__all__ = ["SRBModel", "SRBRows", "SRBSamples"]
 
 
 def _rot_rows(q: np.ndarray) -> np.ndarray:
@@ -461,106 +348,3 @@ class SRBModel:
         T[9:, 9:] = np.eye(3) / self.mass
         sg, fg = self.groups()
         return LinearModel(A, B, T, MPC_STATE_NAMES, self.force_names, sg, fg, name="srb")
-
-
-@dataclasses.dataclass(frozen=True, eq=False)
-class JointModel:
-    """Joint-space reduction of a :class:`pinocchio.Model` about ``q0``.
-
-    Attributes
-    ----------
-    joint_names : tuple of str
-        Actuated joints, in the log's order.
-    q0 : ndarray (n_j,)
-        Nominal joint angles, rad.
-    M : ndarray (n_j, n_j)
-        Joint-space inertia at ``q0``.
-    dG : ndarray (n_j, n_j)
-        :math:`\\partial g / \\partial q` at ``q0``.
-    """
-
-    joint_names: tuple[str, ...]
-    q0: np.ndarray
-    M: np.ndarray
-    dG: np.ndarray
-
-    @classmethod
-    def from_pinocchio(
-        cls, model, q0: np.ndarray | None = None, joint_names: Sequence[str] | None = None
-    ) -> JointModel:
-        """Mass matrix and gravity derivative from Pinocchio (imported here).
-
-        Parameters
-        ----------
-        model : pinocchio.Model
-            Fixed-base or floating-base (free flyer first) model.
-        q0 : ndarray, optional
-            Nominal actuated joint angles (default zeros), in ``joint_names`` order.
-        joint_names : sequence of str, optional
-            Log joint order (default: the model's order). Every name must be a
-            one-dof joint of the model.
-        """
-        import pinocchio as pin
-
-        names = [model.names[i] for i in range(1, model.njoints)]
-        act = [n for n in names if model.joints[model.getJointId(n)].nv == 1]
-        order = list(joint_names) if joint_names is not None else act
-        unknown = [n for n in order if n not in act]
-        if unknown:
-            raise LogSchemaError(
-                f"joints {unknown} are not one-dof joints of the Pinocchio model "
-                f"(it has {act}); map the log's joint names to the model's",
-                column="joint_names",
-            )
-        q0 = np.zeros(len(order)) if q0 is None else np.asarray(q0, dtype=float)
-        if q0.shape != (len(order),):
-            raise ShapeError(f"expected ({len(order)},), found {q0.shape} for q0")
-        q = pin.neutral(model)
-        idx_v = [model.joints[model.getJointId(n)].idx_v for n in order]
-        idx_q = [model.joints[model.getJointId(n)].idx_q for n in order]
-        q[idx_q] = q0
-        data = model.createData()
-        M = np.array(pin.crba(model, data, q))
-        M = np.triu(M) + np.triu(M, 1).T
-        dG = np.array(pin.computeGeneralizedGravityDerivatives(model, data, q))
-        return cls(tuple(order), q0, M[np.ix_(idx_v, idx_v)], dG[np.ix_(idx_v, idx_v)])
-
-    def linearise(self) -> LinearModel:
-        """:math:`\\bar A = [[0, M^{-1}], [-\\partial g/\\partial q, 0]]`,
-        :math:`\\bar B = [0; I]`."""
-        nj = len(self.joint_names)
-        Minv = np.linalg.inv(self.M)
-        A = np.zeros((2 * nj, 2 * nj))
-        A[:nj, nj:] = Minv
-        A[nj:, :nj] = -self.dG
-        B = np.vstack([np.zeros((nj, nj)), np.eye(nj)])
-        T = np.eye(2 * nj)
-        T[nj:, nj:] = Minv
-        names = tuple(f"q.{j}" for j in self.joint_names) + tuple(
-            f"dq.{j}" for j in self.joint_names
-        )
-        sg = (
-            Group("q", (tuple(range(nj)),), names[:nj]),
-            Group("dq", (tuple(range(nj, 2 * nj)),), names[nj:]),
-        )
-        fn = tuple(f"tau.{j}" for j in self.joint_names)
-        return LinearModel(
-            A, B, T, names, fn, sg, (Group("tau", (tuple(range(nj)),), fn),), "joint"
-        )
-
-    def dimensions(self) -> tuple[int, int]:
-        """State and force dimensions (2 n_j, n_j)."""
-        return 2 * len(self.joint_names), len(self.joint_names)
-
-    def columns(self) -> list[str]:
-        """Log columns the model reads."""
-        j = self.joint_names
-        return [f"q.{n}" for n in j] + [f"dq.{n}" for n in j] + [f"tau.{n}" for n in j]
-
-    def samples(self, frame: pd.DataFrame) -> tuple[np.ndarray, np.ndarray]:
-        """State errors :math:`(q - q_0, M \\dot q)` (N, 2 n_j) and torques (N, n_j)."""
-        j = self.joint_names
-        blk = _Block(frame, self.columns())
-        q = blk([f"q.{n}" for n in j]).T - self.q0
-        p = blk([f"dq.{n}" for n in j]).T @ self.M.T
-        return np.hstack([q, p]), np.ascontiguousarray(blk([f"tau.{n}" for n in j]).T)

@@ -9,7 +9,7 @@ Foot positions come from forward kinematics of the robot's URDF, so that an
 importer recomputing them from ``q`` reproduces them.
 
 :func:`kinematic_srb_log` is the other way round: the SRB log of a known reward
-(:func:`invopt.synthetic.go2_srb_log`, forces from the reward's Q-gradient policy)
+(:func:`invopt.testing.synthetic.go2_srb_log`, forces from the reward's Q-gradient policy)
 given joint angles by inverse kinematics of its feet, so that it survives the
 formats that keep only joints, base state and forces (ROS bags) and its weights are
 identified: the oracle of the fit-after-import round trip.
@@ -173,14 +173,14 @@ def feet_inverse_kinematics(
 
 
 def kinematic_srb_log(n: int = 1500, seed: int = 0, gait: str = "trot", **kwargs):
-    """:func:`invopt.synthetic.go2_srb_log` with joint angles by inverse kinematics.
+    """:func:`invopt.testing.synthetic.go2_srb_log` with joint angles by inverse kinematics.
 
     Returns ``(log, truth)`` as that function does; ``q`` puts every foot where the log
     says (to 1e-13 m), ``dq`` is its central difference, and ``foot_pos`` is then the
     forward kinematics of ``q``, so an importer that recomputes the feet from the joints
     reproduces the log to rounding.
     """
-    from invopt.synthetic import GO2_STAND, go2_srb_log
+    from invopt.testing.synthetic import GO2_STAND, go2_srb_log
 
     log, truth = go2_srb_log(n, seed=seed, gait=gait, **kwargs)
     fields = {name: log.field(name) for name in ("t", "base_pos", "base_quat", "base_lin_vel",
