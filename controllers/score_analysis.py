@@ -54,14 +54,7 @@ def samples(est: Any, log: Log) -> Samples:
 
 def reproduced(est: Any, s: Samples) -> np.ndarray:
     """The fitted policy's forces for the samples ``s``: (N, 4, 3) SRB, (N, n_j) joints."""
-    if est.model_.name == "srb":
-        G, g = np.asarray(est.P_)[6:], np.asarray(est.g_)
-        D = np.linalg.inv(np.asarray(est.H_F_)[:3, :3])
-        w = g - s.e @ G.T  # (N, 6)
-        r = s.rho[..., :3]
-        f = np.cross(w[:, None, :3], r) + w[:, None, 3:]  # B_f^T w = w_L x r_f + w_P
-        return (f @ D.T) * s.contact[..., None]
-    return -s.e @ np.asarray(est.K_).T + np.asarray(est.k_)
+    return est.predict_samples(s.e, s.rho, s.contact)
 
 
 def reward_matrices(est: Any) -> tuple[np.ndarray, np.ndarray]:
@@ -81,15 +74,4 @@ def recovered_return(est: Any, s: Samples, t_end: float | None = None) -> float:
 
 def regressed_gain(est: Any, log: Log) -> np.ndarray:
     """The least-squares gain :math:`K` (m, n) of the logged controller on ``est.model_``."""
-    from invopt.streaming import stream
-
-    stats = stream(log.frame, est.reduced_)
-    if est.model_.name == "srb":
-        from invopt.inverse.policy import regress_srb
-        from invopt.inverse.refine import SRBResidual
-
-        G, _, h, _ = regress_srb(SRBResidual(stats, np.zeros(6)), search_h=True)
-        D = np.kron(np.eye(len(est.reduced_.feet)), np.diag(1.0 / h))
-        return D @ est.model_.B[6:].T @ G
-    K, _, _ = stats.regress()
-    return np.asarray(K)
+    return est.regressed_gain(log)

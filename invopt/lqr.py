@@ -23,11 +23,14 @@ Bass's method, independent of the Riccati solver).
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
 from invopt.errors import ConfigError, InfeasibleFitError, ShapeError
 
 __all__ = [
+    "CARESolution",
     "care",
     "check_shape",
     "controllability_rank",
@@ -94,9 +97,16 @@ def controllability_rank(A: np.ndarray, B: np.ndarray, rtol: float = 1e-10) -> i
     return int((s > rtol * s[0]).sum())
 
 
+class CARESolution(NamedTuple):
+    """What :func:`care` returns: ``P`` (n, n) and ``K`` (m, n); unpacks as ``P, K``."""
+
+    P: np.ndarray
+    K: np.ndarray
+
+
 def care(
     A: np.ndarray, B: np.ndarray, H_X: np.ndarray, H_F: np.ndarray, tau: float | None = None
-) -> tuple[np.ndarray, np.ndarray]:
+) -> CARESolution:
     """Discounted LQR by the Schur method.
 
     Parameters
@@ -110,6 +120,8 @@ def care(
 
     Returns
     -------
+    CARESolution
+        A named tuple ``(P, K)``:
     P : ndarray (n, n)
         Solution of :math:`A_\\tau^T P + P A_\\tau - P B H_F^{-1} B^T P + H_X = 0`.
     K : ndarray (m, n)
@@ -140,7 +152,7 @@ def care(
             "stabilisable, H_F is positive definite and H_X >= 0"
         ) from exc
     P = 0.5 * (P + P.T)
-    return P, np.linalg.solve(H_F, B.T @ P)
+    return CARESolution(P, np.linalg.solve(H_F, B.T @ P))
 
 
 def lyap_batch(A: np.ndarray, C: np.ndarray) -> np.ndarray:

@@ -273,6 +273,28 @@ class InverseLQR:
 
         return policy_forces(self, log)
 
+    def predict_samples(self, e: np.ndarray, rho: np.ndarray | None = None,
+                        contact: np.ndarray | None = None) -> np.ndarray:
+        """:meth:`predict` for samples already in the model's coordinates (SRB: errors
+        ``e`` (N, 12), foot offsets ``rho`` (N, 4, 4), ``contact`` (N, 4); else states
+        ``e`` (N, n))."""
+        self._check_fitted()
+        from invopt.inverse.predict import sample_forces
+
+        return sample_forces(self, np.asarray(e, float), rho, contact)
+
+    def regressed_gain(self, log) -> np.ndarray:
+        """The logged controller's own least-squares gain :math:`K` (m, n) on the fitted
+        model (what the fitted reward's gain is compared with)."""
+        self._check_fitted()
+        if not hasattr(self, "reduced_"):
+            raise NotFittedError(
+                "this InverseLQR was fitted with fit_gain or fit_stats, without a log model; "
+                "fit it on a log to regress the gain of logs")
+        from invopt.inverse.predict import regressed_gain
+
+        return regressed_gain(self, log)
+
     def score(self, log) -> float:
         """:math:`R^2` of the fitted policy's forces on ``log`` (higher is better)."""
         from invopt.inverse.predict import logged_forces

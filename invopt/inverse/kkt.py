@@ -42,7 +42,7 @@ from typing import Any
 
 import numpy as np
 
-from invopt.errors import InfeasibleFitError, NotFittedError, ShapeError
+from invopt.errors import InfeasibleFitError, NotFittedError, ShapeError, UnknownNameError
 from invopt.inverse.kkt_matrix import (
     KKT_TERMS,
     N_W,
@@ -62,6 +62,10 @@ __all__ = [
     "KKTStatistics",
     "kkt_matrix",
 ]
+
+
+_PARAMS = ("active_tol", "interval_tol", "residual_floor", "identified_width", "residual_tol",
+           "refine", "r2_explained")
 
 
 class InverseKKT:
@@ -108,10 +112,13 @@ class InverseKKT:
         Term -> ``[low, high]``.
     identified_ : dict
         Term -> bool.
-    residual_ : ndarray (n_solves,)
+    residuals_ : ndarray (n_solves,)
         Relative KKT residual per solve: :math:`\\lVert P_i D_i \\theta \\rVert` over the
         sum of the norms of the state-cost and force-cost gradients (which cancel,
         up to the active constraints, at an optimum).
+    residual_ : float
+        Their median (the one relative misfit every estimator of :mod:`invopt.inverse`
+        reports as ``residual_``).
     explained_ : bool
         Whether the median residual is at most ``residual_tol``.
     multipliers_min_ : float
@@ -138,6 +145,23 @@ class InverseKKT:
         self.residual_tol = residual_tol
         self.refine = refine
         self.r2_explained = r2_explained
+
+    # -- scikit-learn protocol ---------------------------------------------------------
+    def get_params(self, deep: bool = True) -> dict[str, Any]:
+        """The constructor's parameters."""
+        return {k: getattr(self, k) for k in _PARAMS}
+
+    def set_params(self, **params: Any) -> InverseKKT:
+        """Set constructor parameters; return ``self``."""
+        for k, v in params.items():
+            if k not in _PARAMS:
+                raise UnknownNameError("InverseKKT parameter", k, _PARAMS)
+            setattr(self, k, v)
+        return self
+
+    def _reset(self) -> None:
+        for name in [k for k in vars(self) if k.endswith("_") and not k.startswith("_")]:
+            delattr(self, name)
 
     # -- fitting ---------------------------------------------------------------------
     def fit(self, log) -> InverseKKT:
@@ -224,6 +248,7 @@ class InverseKKT:
         excited: they are left out of the normalisation, their interval is
         :math:`[0, \\infty)` and :attr:`unexcited_` names them.
         """
+        self._reset()
         g = np.diag(stats.gram)
         excited = g > 1e-20 * max(g.max(), 1e-300)
         if not excited[:N_W].any():
@@ -262,6 +287,7 @@ class InverseKKT:
         # Directions (in scaled coordinates) as flat as the best one, less the scale.
         flat = int(np.sum(ev <= ev[0] + 1e-9 * ev[-1])) - 1
         self.family_dimension_ = max(flat, 0) + len(self.unexcited_)
+        self.residuals_ = None
         self.residual_ = None
         self.explained_ = None
         self.multipliers_min_ = None
@@ -287,14 +313,33 @@ class InverseKKT:
             if Ga.shape[0]:
                 lam = np.linalg.lstsq(Ga.T, -(r - pr), rcond=None)[0]
                 lam_min = min(lam_min, float(lam.min()))
-        self.residual_ = np.asarray(res)
-        self.explained_ = bool(np.median(self.residual_) <= self.residual_tol)
+        self.residuals_ = np.asarray(res)
+        self.residual_ = float(np.median(self.residuals_))
+        self.explained_ = bool(self.residual_ <= self.residual_tol)
         self.multipliers_min_ = None if not np.isfinite(lam_min) else lam_min
 
     # -- results ---------------------------------------------------------------------
     def _check(self) -> None:
         if not hasattr(self, "theta_"):
             raise NotFittedError("this InverseKKT is not fitted yet; call fit_plans() first")
+
+    def predict(self, log) -> np.ndarray:
+        """First-step forces (n_solves, 4, 3) of the log's MPC solves re-solved with the
+        fitted weights (zero on swing feet): the QPs of the logged plans (or of the
+        realised trajectory's pseudo-plans, as :meth:`fit` used) solved again."""
+        self._check()
+        from invopt.inverse.kkt_log import has_plans, plans_from_log, plans_from_trajectory
+        from invopt.inverse.kkt_refine import resolve
+        from invopt.log import Log
+
+        if not isinstance(log, Log):
+            log = Log.read(log)
+        plans = (plans_from_log if has_plans(log) else plans_from_trajectory)(log)[0]
+        out = np.zeros((len(plans), 12))
+        for i, plan in enumerate(plans):
+            first = plan.columns < 12
+            out[i, plan.columns[first]] = resolve(plan, self.theta_)[first]
+        return out.reshape(-1, 4, 3)
 
     def state_weights(self) -> np.ndarray:
         """Normalised state weights (12,), MIT order."""
@@ -304,7 +349,7 @@ class InverseKKT:
     def summary(self) -> dict[str, Any]:
         """FIT.json-ready results."""
         self._check()
-        res = self.residual_
+        res = self.residuals_
         meta = getattr(self, "meta_", None)
         provenance = {} if meta is None else {
             "robot": meta.robot, "controller": meta.controller,
@@ -315,10 +360,7 @@ class InverseKKT:
             "model": "mpc",
             "structure": "diagonal",
             "weights": self.weights_,
-            "intervals": {
-                k: [lo, None if not np.isfinite(hi) else hi]
-                for k, (lo, hi) in self.intervals_.items()
-            },
+            "intervals": {k: [lo, hi] for k, (lo, hi) in self.intervals_.items()},
             "identified": self.identified_,
             "normalisation": self.normalisation,
             "family_dimension": self.family_dimension_,
@@ -334,6 +376,6 @@ class InverseKKT:
             "horizon_s": (self.source_info_["horizon"] * self.source_info_.get("dt", 0.0))
             if hasattr(self, "source_info_") and "dt" in self.source_info_
             else None,
-            "residual": None if res is None else float(np.median(res)),
+            "residual": self.residual_,
             "provenance": provenance,
         }

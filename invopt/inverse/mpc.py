@@ -99,6 +99,9 @@ class InverseMPC:
         ``"N,ticks"`` -> rms first-step residual (N) of every structure tried.
     r2_, rms_ : float
         On the first-step forces of the final fit.
+    residual_ : float
+        Relative misfit of those forces, :math:`\\sqrt{1 - R^2}` (the ``residual_`` of
+        every estimator of :mod:`invopt.inverse`).
     noise_rms_ : float
         Force noise estimated from the forces between solves (N, ``nan`` if unknown).
     explained_ : bool
@@ -256,6 +259,7 @@ class InverseMPC:
         sst = float(np.sum((y - y.mean()) ** 2))
         self.rms_ = float(np.sqrt(np.mean(r ** 2)))
         self.r2_ = float(1.0 - np.sum(r ** 2) / sst) if sst > 0 else float("nan")
+        self.residual_ = float(np.sqrt(np.sum(r ** 2) / sst)) if sst > 0 else float("nan")
         sup = dict(src.period_support)
         self.period_support_ = sup
         self.noise_rms_ = float(np.sqrt(sup["sigma2"])) if "sigma2" in sup else float("nan")

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["logged_forces", "policy_forces", "samples_of"]
+__all__ = ["logged_forces", "policy_forces", "regressed_gain", "sample_forces", "samples_of"]
 
 
 def samples_of(est, log):
@@ -30,7 +30,19 @@ def samples_of(est, log):
 def policy_forces(est, log) -> np.ndarray:
     """(N, n_feet, 3) ground-reaction forces (SRB), else (N, m)."""
     e, _, rho, contact = samples_of(est, log)
+    return sample_forces(est, e, rho, contact)
+
+
+def sample_forces(est, e: np.ndarray, rho: np.ndarray | None = None,
+                  contact: np.ndarray | None = None) -> np.ndarray:
+    """The fitted policy's forces for samples in the model's coordinates: errors ``e``
+    (N, 12), foot offsets ``rho`` (N, n_feet, 4) and ``contact`` (N, n_feet) for the SRB
+    (-> (N, n_feet, 3)); states ``e`` (N, n) otherwise (-> (N, m))."""
     if est.model_.name == "srb":
+        if rho is None or contact is None:
+            from invopt.errors import ShapeError
+
+            raise ShapeError("the SRB policy needs the samples' foot offsets rho and contact")
         G, g = np.asarray(est.P_)[6:], np.asarray(est.g_)
         D = np.linalg.inv(np.asarray(est.H_F_)[:3, :3])
         w = g - e @ G.T  # (N, 6)
@@ -47,3 +59,23 @@ def logged_forces(est, log) -> tuple[np.ndarray, np.ndarray]:
     if est.model_.name == "srb":
         return F.reshape(len(F), -1, 3), np.asarray(contact, bool)
     return F, np.ones(len(F), bool)
+
+
+def regressed_gain(est, log) -> np.ndarray:
+    """The least-squares gain :math:`K` (m, n) of the logged controller on the fitted
+    model (``est.model_``): the plain policy regression the fit's weights explain."""
+    from invopt.log import Log
+    from invopt.streaming import stream
+
+    if not isinstance(log, Log):
+        log = Log.read(log)
+    stats = stream(log.frame, est.reduced_)
+    if est.model_.name == "srb":
+        from invopt.inverse.policy import regress_srb
+        from invopt.inverse.refine import SRBResidual
+
+        G, _, h, _ = regress_srb(SRBResidual(stats, np.zeros(6)), search_h=True)
+        D = np.kron(np.eye(len(est.reduced_.feet)), np.diag(1.0 / h))
+        return D @ est.model_.B[6:].T @ G
+    K, _, _ = stats.regress()
+    return np.asarray(K)

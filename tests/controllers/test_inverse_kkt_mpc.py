@@ -156,3 +156,26 @@ def test_fit_cli_mpc_writes_fit_json(default_trot, tmp_path):
                          capture_output=True, text=True)
     assert bad.returncode == 2 and "drop --structure" in bad.stderr
     assert "Traceback" not in bad.stderr and not (tmp_path / "x.json").exists()
+
+
+def test_predict_re_solves_the_logged_plans_with_the_fitted_weights(default_trot):
+    """InverseKKT.predict: the fitted weights' first-step forces equal the logged ones
+    (exact plans), and the residual is one float, the median of the per-solve ones."""
+    _, result = default_trot
+    log = result.log
+    est = InverseKKT().fit(log)
+    plans, forces, _ = plans_from_log(log)
+    pick = slice(0, 40)
+    short = Log(log.frame.iloc[: int(np.flatnonzero(
+        log.frame["ctrl.mpc.new_solve"].to_numpy() > 0.5)[39]) + 1].reset_index(drop=True),
+                log.meta)
+    predicted = est.predict(short)
+    assert predicted.shape[1:] == (4, 3) and len(predicted) >= 40
+    logged = np.zeros((40, 12))
+    for i, (plan, u) in enumerate(zip(plans[pick], forces[pick], strict=True)):
+        first = plan.columns < 12
+        logged[i, plan.columns[first]] = u[first]
+    np.testing.assert_allclose(predicted[:40].reshape(40, 12), logged,
+                               atol=1e-5 * np.abs(logged).max())
+    assert isinstance(est.residual_, float)
+    assert est.residual_ == float(np.median(est.residuals_))

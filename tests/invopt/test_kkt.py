@@ -166,3 +166,18 @@ def test_errors():
         InverseKKT().fit_plans([p], [np.zeros(3)])
     with pytest.raises(ShapeError, match="one force vector per plan"):
         InverseKKT().fit_plans([p], [])
+
+
+def test_fit_stats_resets_what_an_earlier_fit_left(data):
+    """Like fit: a refit from statistics keeps nothing of the previous fit (per-solve
+    residuals, the method), and residual_ is one float (the median) after fit_plans."""
+    plans, forces = data
+    est = InverseKKT().fit_plans(plans, forces)
+    assert isinstance(est.residual_, float)
+    assert est.residual_ == float(np.median(est.residuals_))
+    stats = KKTStatistics()
+    for p, u in zip(plans, forces, strict=True):
+        stats.add(*kkt_matrix(p, u, est.active_tol))
+    est.fit_stats(stats)
+    assert not hasattr(est, "method_") and est.residuals_ is None and est.residual_ is None
+    np.testing.assert_allclose(est.theta_, InverseKKT().fit_stats(stats).theta_)
