@@ -45,6 +45,7 @@ from invopt.errors import (
 )
 from invopt.inverse import confidence as conf
 from invopt.inverse import sdp as _sdp
+from invopt.inverse.params import Estimator
 from invopt.inverse.pipeline import Problem, Solution, solve
 from invopt.lqr import check_shape
 from invopt.models import LinearModel, SRBModel
@@ -54,12 +55,9 @@ __all__ = ["EXCITATION", "InverseLQR"]
 
 #: Treatments of a log that does not excite every state direction.
 EXCITATION = ("auto", "subspace", "strict")
-_PARAMS = ("structure", "tau", "model", "pin_model", "system", "tau_bounds", "level",
-           "identified_factor", "batch_size", "excitation", "excitation_rtol", "gain_rtol",
-           "explained_tol", "folds", "saturation")
 
 
-class InverseLQR:
+class InverseLQR(Estimator):
     """Inverse discounted LQR (scikit-learn style estimator).
 
     Parameters
@@ -131,6 +129,10 @@ class InverseLQR:
         Subspace fits (see the module docstring).
     """
 
+    _PARAMS = ("structure", "tau", "model", "pin_model", "system", "tau_bounds", "level",
+               "identified_factor", "batch_size", "excitation", "excitation_rtol", "gain_rtol",
+               "explained_tol", "folds", "saturation")
+
     def __init__(
         self,
         structure: str = "diagonal",
@@ -164,19 +166,6 @@ class InverseLQR:
         self.explained_tol = explained_tol
         self.folds = folds
         self.saturation = saturation
-
-    # -- scikit-learn protocol ---------------------------------------------------------
-    def get_params(self, deep: bool = True) -> dict[str, Any]:
-        """The constructor's parameters."""
-        return {k: getattr(self, k) for k in _PARAMS}
-
-    def set_params(self, **params: Any) -> InverseLQR:
-        """Set constructor parameters; return ``self``."""
-        for k, v in params.items():
-            if k not in _PARAMS:
-                raise UnknownNameError("InverseLQR parameter", k, _PARAMS)
-            setattr(self, k, v)
-        return self
 
     # -- entry points ------------------------------------------------------------------
     def fit(self, log) -> InverseLQR:
@@ -314,10 +303,6 @@ class InverseLQR:
         return 1.0 - float(np.sum(resid**2)) / max(sst, 1e-300)
 
     # -- internals ------------------------------------------------------------------
-    def _reset(self) -> None:
-        for name in [k for k in vars(self) if k.endswith("_") and not k.startswith("_")]:
-            delattr(self, name)
-
     def _check_params(self) -> None:
         if self.structure not in STRUCTURES:
             raise UnknownNameError("reward structure", str(self.structure), STRUCTURES)

@@ -42,7 +42,7 @@ from typing import Any
 
 import numpy as np
 
-from invopt.errors import InfeasibleFitError, NotFittedError, ShapeError, UnknownNameError
+from invopt.errors import InfeasibleFitError, NotFittedError, ShapeError
 from invopt.inverse.kkt_matrix import (
     KKT_TERMS,
     N_W,
@@ -54,6 +54,7 @@ from invopt.inverse.kkt_matrix import (
 from invopt.inverse.kkt_qp import intervals as _intervals
 from invopt.inverse.kkt_qp import min_quadratic as _min_quadratic
 from invopt.inverse.kkt_qp import scaling as _scaling
+from invopt.inverse.params import Estimator
 
 __all__ = [
     "KKT_TERMS",
@@ -64,11 +65,7 @@ __all__ = [
 ]
 
 
-_PARAMS = ("active_tol", "interval_tol", "residual_floor", "identified_width", "residual_tol",
-           "refine", "r2_explained")
-
-
-class InverseKKT:
+class InverseKKT(Estimator):
     """Recover an MPC's ``state_weights`` and ``force_weight`` from its plans.
 
     Parameters
@@ -128,6 +125,9 @@ class InverseKKT:
 
     normalisation = "state weights sum to 1; force weight on the same scale"
 
+    _PARAMS = ("active_tol", "interval_tol", "residual_floor", "identified_width",
+               "residual_tol", "refine", "r2_explained")
+
     def __init__(
         self,
         active_tol: float = 1e-6,
@@ -146,22 +146,6 @@ class InverseKKT:
         self.refine = refine
         self.r2_explained = r2_explained
 
-    # -- scikit-learn protocol ---------------------------------------------------------
-    def get_params(self, deep: bool = True) -> dict[str, Any]:
-        """The constructor's parameters."""
-        return {k: getattr(self, k) for k in _PARAMS}
-
-    def set_params(self, **params: Any) -> InverseKKT:
-        """Set constructor parameters; return ``self``."""
-        for k, v in params.items():
-            if k not in _PARAMS:
-                raise UnknownNameError("InverseKKT parameter", k, _PARAMS)
-            setattr(self, k, v)
-        return self
-
-    def _reset(self) -> None:
-        for name in [k for k in vars(self) if k.endswith("_") and not k.startswith("_")]:
-            delattr(self, name)
 
     # -- fitting ---------------------------------------------------------------------
     def fit(self, log) -> InverseKKT:

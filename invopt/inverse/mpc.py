@@ -36,6 +36,7 @@ import numpy as np
 from invopt.errors import ConfigError, NotFittedError
 from invopt.inverse.mpc_inputs import MPCInputs, PlanSource
 from invopt.inverse.mpc_output import FirstStep
+from invopt.inverse.params import Estimator
 from invopt.log import Log
 from invopt.robot_data import MPC_STATE_NAMES
 
@@ -44,7 +45,7 @@ __all__ = ["MPC_TERMS", "InverseMPC"]
 MPC_TERMS = (*MPC_STATE_NAMES, "force")
 
 
-class InverseMPC:
+class InverseMPC(Estimator):
     """Fit the MPC class (weights, horizon, step) to closed-loop data by first-step output error.
 
     Parameters
@@ -113,6 +114,10 @@ class InverseMPC:
         :meth:`controllers.qgradient.QFunction.from_estimator` reads.
     """
 
+    _PARAMS = ("replay", "horizons", "steps", "start", "n_random", "screen_solves",
+               "search_solves", "max_structures", "max_solves", "level", "identified_factor",
+               "r2_explained", "max_autocorrelation", "resolution", "random_state")
+
     def __init__(self, replay: Callable[[Log], Any] | None = None,
                  horizons: range = range(3, 21), steps: range | None = None,
                  start: tuple[int, int] | None = None, n_random: int = 2,
@@ -137,22 +142,6 @@ class InverseMPC:
         self.max_autocorrelation = max_autocorrelation
         self.resolution = resolution
         self.random_state = random_state
-
-    def get_params(self, deep: bool = True) -> dict[str, Any]:
-        """The constructor's arguments (scikit-learn convention)."""
-        names = ("replay", "horizons", "steps", "start", "n_random", "screen_solves",
-                 "search_solves", "max_structures", "max_solves", "level", "identified_factor",
-                 "r2_explained", "max_autocorrelation", "resolution", "random_state")
-        return {k: getattr(self, k) for k in names}
-
-    def set_params(self, **params: Any) -> InverseMPC:
-        """Set constructor arguments; returns ``self``."""
-        for k, v in params.items():
-            if k not in self.get_params():
-                raise ConfigError(f"InverseMPC has no parameter {k!r}; parameters: "
-                                  f"{', '.join(self.get_params())}", key=k)
-            setattr(self, k, v)
-        return self
 
     # -- fitting ---------------------------------------------------------------------
     def _source(self, log: Log) -> Any:

@@ -9,6 +9,7 @@ import pytest
 from invopt.errors import NotFittedError, ShapeError, UnknownNameError
 from invopt.inverse import InverseLQR
 from invopt.inverse.kkt import InverseKKT
+from invopt.inverse.mpc import InverseMPC
 from invopt.lqr import CARESolution, care
 from invopt.testing.synthetic import go2_srb_log, random_system
 
@@ -24,7 +25,7 @@ def test_care_returns_a_named_tuple_that_still_unpacks():
     np.testing.assert_allclose(sol.K, K_ref, rtol=1e-8)
 
 
-@pytest.mark.parametrize("cls", [InverseLQR, InverseKKT])
+@pytest.mark.parametrize("cls", [InverseLQR, InverseKKT, InverseMPC])
 def test_get_and_set_params_round_trip(cls):
     est = cls()
     params = est.get_params()
@@ -32,7 +33,8 @@ def test_get_and_set_params_round_trip(cls):
     key = next(iter(params))
     assert est.set_params(**{key: params[key]}) is est
     with pytest.raises(UnknownNameError, match=rf"unknown {cls.__name__} parameter 'nope'"):
-        est.set_params(nope=1)
+        est.set_params(**{key: params[key]}, nope=1)
+    assert est.get_params() == params  # nothing set when one name is wrong
 
 
 @pytest.fixture(scope="module")

@@ -7,7 +7,13 @@ import dataclasses
 import numpy as np
 import pytest
 
-from invopt.errors import ConfigError, InfeasibleFitError, NotFittedError, ShapeError
+from invopt.errors import (
+    ConfigError,
+    InfeasibleFitError,
+    NotFittedError,
+    ShapeError,
+    UnknownNameError,
+)
 from invopt.inverse.mpc_inputs import (
     applied_forces,
     future_contacts,
@@ -80,7 +86,8 @@ def test_estimator_errors():
     est = InverseMPC()
     with pytest.raises(NotFittedError, match="not fitted"):
         est.predict("missing.parquet")
-    with pytest.raises(ConfigError, match="no parameter 'horizon'"):
+    with pytest.raises(UnknownNameError, match="unknown InverseMPC parameter 'horizon'; "
+                                               "valid names: replay, horizons"):
         est.set_params(horizon=3)
     assert est.set_params(n_random=0).get_params()["n_random"] == 0
     with pytest.raises(ConfigError, match="replay="):
