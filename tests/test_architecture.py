@@ -195,3 +195,39 @@ def test_the_runtime_does_not_import_the_test_support(graph):
                    if not src.startswith("invopt.testing")
                    for dst in deps if dst.startswith("invopt.testing"))
     assert not edges, "runtime modules import the test support: " + ", ".join(edges)
+
+
+# Each shared concept and the one module that defines it (issue 15: one room per concept).
+# reports.series.heading_velocity is the Log-taking wrapper of the rotations one.
+ONE_HOME = {
+    "quat_to_rot": {"invopt.rotations"}, "rpy_from_quat": {"invopt.rotations"},
+    "quat_from_rpy": {"invopt.rotations"}, "rpy_from_rot": {"invopt.rotations"},
+    "skew": {"invopt.rotations"}, "rot_z": {"invopt.rotations"},
+    "quat_mul": {"invopt.rotations"}, "quat_between": {"invopt.rotations"},
+    "yaw_of": {"invopt.rotations"}, "GRAVITY": {"invopt.rotations"},
+    "heading_velocity": {"invopt.rotations", "reports.series"},
+    "FEET": {"invopt.robot_data"}, "URDF_LEGS": {"invopt.robot_data"},
+    "MPC_STATE_NAMES": {"invopt.robot_data"}, "ROBOT_JOINTS": {"invopt.robot_data"},
+    "ROBOT_URDFS": {"invopt.robot_data"}, "urdf_path": {"invopt.robot_data"},
+    "example_robot_data_dir": {"invopt.robot_data"}, "atomic_write": {"invopt.outputs"},
+    "get_params": {"invopt.inverse.params"}, "set_params": {"invopt.inverse.params"},
+}
+
+
+def test_each_shared_concept_is_defined_in_one_module():
+    where: dict[str, set[str]] = {name: set() for name in ONE_HOME}
+    for module, path in project_modules().items():
+        tree = ast.parse(path.read_text())
+        top = set(map(id, tree.body))  # module-level assignments; definitions at any depth
+        for node in ast.walk(tree):
+            names = []
+            if isinstance(node, ast.FunctionDef | ast.ClassDef):
+                names = [node.name]
+            elif isinstance(node, ast.Assign | ast.AnnAssign) and id(node) in top:
+                targets = node.targets if isinstance(node, ast.Assign) else [node.target]
+                names = [t.id for t in targets if isinstance(t, ast.Name)]
+            for name in names:
+                if name in where:
+                    where[name].add(module)
+    wrong = {k: sorted(v) for k, v in where.items() if v != ONE_HOME[k]}
+    assert not wrong, f"defined elsewhere (or not where expected): {wrong}"
