@@ -66,6 +66,7 @@ CASES = (
     Case("multi_input_force20", 6, 3, force_noise=0.20),
     Case("multi_input_tau_infinite", 6, 2, tau=None),
     Case("full_structure_tau_fixed", 4, 2, fit_tau=0.5, structure="full"),
+    Case("full_structure_tau_auto", 4, 2, structure="full"),
     Case("state_noise5_in_loop", 6, 2, state_noise=0.05),
     Case("state_noise20_in_loop", 6, 2, state_noise=0.20),
     Case("state_noise5_log_only", 6, 2, state_noise=0.05, state_noise_in_loop=False),
@@ -207,7 +208,12 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--trials", type=int, default=20, help="trials per class (default 20)")
     ap.add_argument("--only", default=None, help="comma-separated class names")
     ap.add_argument("--no-mpc", action="store_true", help="skip the inverse MPC classes")
+    ap.add_argument("--table", action="store_true",
+                    help="print the Markdown table of the written results and exit")
     args = ap.parse_args(argv)
+    if args.table:
+        print(table(json.loads(RESULT.read_text())))
+        return {}
     cases = [c for c in CASES if args.only is None or c.name in args.only.split(",")]
     out: dict = {"level": 0.95, "targets": {"coverage": 0.90, "identified_median_error": 0.02,
                                             "confident_wrong_trials": 0.02},
@@ -239,6 +245,25 @@ def main(argv: list[str] | None = None) -> dict:
     atomic_write(RESULT, lambda tmp: Path(tmp).write_text(dumps(out, indent=2) + "\n"))
     print(f"written {RESULT.relative_to(ROOT)}")
     return out
+
+
+def _fmt(v, spec: str) -> str:
+    return "-" if v is None or (isinstance(v, float) and math.isnan(v)) else format(v, spec)
+
+
+def table(results: dict) -> str:
+    """The README's table of the classes: coverage, identified weights and their error."""
+    head = ("| class | trials | weights | coverage | identified | median error of identified "
+            "| confident wrong trials | tau coverage |\n|---|---|---|---|---|---|---|---|")
+    lines = [head]
+    for name, c in results["classes"].items():
+        lines.append(
+            f"| {name.replace('_', ' ')} | {c['trials']} | {c['weights']} | "
+            f"{_fmt(c['coverage'], '.3f')} | {c['identified']} | "
+            f"{_fmt(c.get('identified_median_error'), '.2%')} | "
+            f"{_fmt(c.get('confident_wrong_trials'), '.0%')} | "
+            f"{_fmt(c.get('tau_coverage'), '.2f')} |")
+    return "\n".join(lines)
 
 
 def _group(rows: list[dict]) -> list[dict]:

@@ -41,7 +41,9 @@ class PerceptionConfig:
         Rate of the logged height map, Hz (``ctrl.hmap.*``, sampled on ``log_x`` x
         ``log_y`` at ``log_resolution`` in the heading frame, heights relative to the base).
     log_x, log_y : tuple of 2 float
+        Extent of the logged height map ahead of and beside the base, m (heading frame).
     log_resolution : float
+        Cell size of the logged height map, m.
     footholds : bool
         Move footholds to safe cells (:mod:`controllers.perception.stepping`).
     search_radius, edge_margin, max_roughness, hold_weight, roughness_weight : float
@@ -65,6 +67,8 @@ class PerceptionConfig:
         Body height and attitude from the plane of the map around the base (``plane_x`` x
         ``plane_y``, heading frame, m) instead of the feet's plane.
     plane_x, plane_y : tuple of 2 float
+        Extent of the map patch the body plane is fitted on, ahead of and beside the
+        base, m (heading frame).
     """
 
     enabled: bool = False

@@ -439,10 +439,13 @@ class InverseLQR:
 
 def _gain_sigma2(dof: int):
     """Residual variance of a known gain: the best fit's misfit per degree of
-    freedom, floored at the round-off of double precision."""
+    freedom, floored at the resolution of the fit (a relative 1e-8 per gain entry: the
+    local fits of :mod:`invopt.inverse.solve` end at 1e-10 to 1e-9 relative from an
+    arbitrary start, so a tighter floor would call points of an exact family outside
+    their own set)."""
 
     def sigma2(ssr: float) -> tuple[float, float]:
-        floor = (1e-10) ** 2
+        floor = (1e-8) ** 2
         if dof > 0:
             return max(ssr / dof, floor), float(dof)
         return floor, math.inf

@@ -31,8 +31,11 @@ from invopt.rewards import RewardStructure, make_structure
 
 __all__ = ["Problem", "Solution", "class_bounds", "solve"]
 
-SDP_MAX_PARAMS = 120
+SDP_MAX_PARAMS = 400  # n = 24 full: 0.3 s a solve, 1.4 GB (n = 48 full would need far more)
 SCAN_POINTS = 160
+SWEEP_POINTS = 13
+SCREEN = 100.0  # an SDP residual this many times the estimate's: no fit tried there
+  # discounts tried from the SDP outside the ranges found (block, full)
 
 
 def _kappa_bounds(tau_bounds: tuple[float, float]) -> tuple[float, float]:
@@ -221,20 +224,28 @@ class _Seeds:
         self.sdp = None
         self.diag = None
         self.status: dict[str, int] = {}
+        self.last_value = math.inf  # the SDP's stationarity residual at the last discount
         if s.n_params <= SDP_MAX_PARAMS:
             rows = m.m * (m.n if problem.W is None else problem.W.shape[1])
             self.sdp = _sdp.WeightSDP(s, rows, _norm(problem))
 
     def __call__(self, kappa: float) -> list[np.ndarray]:
+        s = self.p.structure
+        return ([] if s.nonnegative else [self._embedded(kappa)]) + self.sdp_seeds(kappa)
+
+    def sdp_seeds(self, kappa: float) -> list[np.ndarray]:
+        """The weight SDP's solution at this discount (and, for a nonnegative structure,
+        the unconstrained stationarity solution and the force-weight regression's)."""
         p, s = self.p, self.p.structure
         tau = None if kappa <= 0 else 1.0 / kappa
-        seeds = [] if s.nonnegative else [self._embedded(kappa)]
+        seeds: list[np.ndarray] = []
         if self.sdp is None:
             return seeds
         L = _sdp.stationarity_matrix(p.model, s, p.K_seed, tau, p.W)
         try:
-            theta, _ = self.sdp.solve(L)
+            theta, self.last_value = self.sdp.solve(L)
         except Exception:  # an SDP that fails here leaves the other starts
+            self.last_value = math.inf
             return seeds
         self.status = dict(self.sdp.status_counts)
         seeds.append(theta)
@@ -326,6 +337,33 @@ def _kappa_halfwidth(obj, best, norm: np.ndarray, thr: float) -> float:
     return math.sqrt(thr * v) if v > 0 and math.isfinite(v) else 0.0
 
 
+def _restart(seeds: _Seeds, obj, fam, prof, extra0):
+    """For structures with exact-solution directions (block, full) and an SDP: a fit at a
+    discount from the SDP's solution there (:func:`invopt.inverse.profile.walk`); else
+    None. The SDP's stationarity residual screens the discounts first: where it exceeds
+    :data:`SCREEN` times its value at the estimate (exact data: round-off against a
+    finite misfit) no fit is tried."""
+    if seeds.p.structure.nonnegative or seeds.sdp is None:
+        return None
+
+    ref = [math.inf]  # the lowest stationarity residual seen: the data's own level
+
+    def restart(kappa: float):
+        starts = seeds.sdp_seeds(kappa)
+        v = seeds.last_value
+        if not starts or v > SCREEN * ref[0] + 1e-300:
+            ref[0] = min(ref[0], v)
+            return None  # no reward of the class near stationarity here: not worth a fit
+        ref[0] = min(ref[0], v)
+        fits = [fp for th in starts
+                if (fp := prof_mod._try(obj, fam, th, kappa, extra0)) is not None]
+        return min(fits, key=lambda q: q.ssr) if fits else None
+
+    seeds.sdp_seeds(prof.best.kappa)  # the reference level at the estimate
+    ref[0] = seeds.last_value
+    return restart
+
+
 def solve(problem: Problem, tau: str | float, tau_bounds: tuple[float, float],
           level: float = conf.LEVEL) -> Solution:
     """Fit, profile the discount and compute the intervals (module docstring)."""
@@ -370,13 +408,23 @@ def solve(problem: Problem, tau: str | float, tau_bounds: tuple[float, float],
     thr = t2 * factors * sigma2
     if tau == "auto":  # walk to the widest threshold: the weights' profiles need it too
         thr_w = max(thr_k, float(thr.max()))
+        restart = _restart(seeds, obj, fam, prof, problem.extra0)
         ranges = [prof_mod.walk(obj, fam, prof, best, thr_w,
-                                _kappa_halfwidth(obj, best, norm, thr_k))]
+                                _kappa_halfwidth(obj, best, norm, thr_k), restart=restart)]
         for pt in sorted(prof.points, key=lambda q: q.ssr):  # other ranges inside the set
             if pt.ssr - best.ssr <= thr_w and not any(a <= pt.kappa <= b for a, b in ranges):
                 full = prof_mod.polish(obj, fam, prof, pt)
                 if full is not None and full.ssr - best.ssr <= thr_w:
-                    ranges.append(prof_mod.walk(obj, fam, prof, full, thr_w, 0.0))
+                    ranges.append(prof_mod.walk(obj, fam, prof, full, thr_w, 0.0,
+                                                restart=restart))
+        if restart is not None:  # the set may have parts the continuation cannot reach
+            for k in prof_mod.kappa_grid(tau_bounds, SWEEP_POINTS):
+                if any(a <= k <= b for a, b in ranges):
+                    continue
+                fp = restart(k)
+                if fp is not None and fp.ssr - prof.best.ssr <= thr_w:
+                    ranges.append(prof_mod.walk(obj, fam, prof, fp, thr_w, 0.0,
+                                                restart=restart))
         islands = prof_mod.level_set(prof, thr_k)
     else:
         islands = [(best.kappa, best.kappa)]

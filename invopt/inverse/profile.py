@@ -150,12 +150,20 @@ def polish(obj, fam, prof: Profile, pt: FitPoint) -> FitPoint | None:
 
 
 def walk(obj, fam, prof: Profile, start: FitPoint, thr: float, dk: float,
-         bisect: int = 4, max_steps: int = 40) -> tuple[float, float]:
+         bisect: int = 4, max_steps: int = 40, restart=None) -> tuple[float, float]:
     """The range of the discount's confidence set around ``start``: continuation in
     :math:`\\log\\kappa` from ``start`` in both directions (each point warm-started
-    from the previous one; steps grow by 1.6 while inside, at most a factor 1.5),
+    from the previous one; steps grow by 1.6 while inside, at most a factor 1.5, or 3
+    where the profile is within a quarter of the threshold),
     the ends bisected between the last point inside and the first outside. Returns
-    the ends; every fitted point joins the profile."""
+    the ends; every fitted point joins the profile.
+
+    ``restart(kappa)``, when given, is a fit at ``kappa`` from fresh start points (the
+    weight SDP's): a warm start that lands outside the set is retried from it before
+    the point counts as outside. Where the weights have exact-solution directions
+    (block and full structures) the warm-started local fit can stall on the cone's
+    boundary although a reward of the class reaches the level; the SDP, convex at each
+    discount, finds it."""
     s0 = prof.best.ssr
     lo_b, hi_b = prof.bounds
     ends = []
@@ -174,15 +182,19 @@ def walk(obj, fam, prof: Profile, start: FitPoint, thr: float, dk: float,
             elif sign < 0:
                 k = max(k, lo_b)
             fp = _try(obj, fam, prev.theta, k, prev.extra)
+            if fp is not None:
+                prof.add(fp)
+            if (fp is None or fp.ssr - s0 > thr) and restart is not None:
+                fp = _better(fp, restart(k), prof)
             if fp is None:
                 end = prev.kappa
                 break
-            prof.add(fp)
             if fp.ssr - s0 <= thr:
-                prev = fp
-                step = min(step * 1.6, math.log(1.5))
+                prev = fp  # deep inside (a flat profile): longer steps, bisected at the end
+                cap = math.log(3.0) if fp.ssr - s0 <= 0.25 * thr else math.log(1.5)
+                step = min(step * 1.6, cap)
                 continue
-            end = _end(obj, fam, prof, prev, fp, s0, thr, bisect)
+            end = _end(obj, fam, prof, prev, fp, s0, thr, bisect, restart)
             break
         ends.append(prev.kappa if end is None else end)
     return min(ends), max(ends)
@@ -220,16 +232,27 @@ def level_set(prof: Profile, thr: float) -> list[tuple[float, float]]:
     return out or [(prof.best.kappa, prof.best.kappa)]
 
 
+def _better(fp: FitPoint | None, other: FitPoint | None, prof: Profile) -> FitPoint | None:
+    """The lower of two fits at one discount (``other`` joins the profile)."""
+    if other is None:
+        return fp
+    prof.add(other)
+    return other if fp is None or other.ssr < fp.ssr else fp
+
+
 def _end(obj, fam, prof: Profile, a: FitPoint, b: FitPoint, s0: float, thr: float,
-         bisect: int) -> float:
+         bisect: int, restart=None) -> float:
     """Bisection of the set's end between ``a`` (inside) and ``b`` (outside)."""
     for _ in range(bisect):
         km = math.sqrt(a.kappa * b.kappa) if a.kappa > 0 and b.kappa > 0 else 0.5 * (
             a.kappa + b.kappa)
         fp = _try(obj, fam, a.theta, km, a.extra)
+        if fp is not None:
+            prof.add(fp)
+        if (fp is None or fp.ssr - s0 > thr) and restart is not None:
+            fp = _better(fp, restart(km), prof)
         if fp is None:
             break
-        prof.add(fp)
         if fp.ssr - s0 <= thr:
             a = fp
         else:

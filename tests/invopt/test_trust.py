@@ -97,6 +97,19 @@ def test_a_non_optimal_gain_with_full_structure_returns_a_verdict():
     assert np.linalg.eigvalsh(est.H_X_).min() >= -1e-9
 
 
+def test_full_structure_exact_gain_keeps_the_true_tau_in_its_set():
+    """Full structure, 6 states, 2 inputs: 24 weights for 12 gain entries, an exact family
+    at every discount the cone allows. The local continuation used to stall on the cone's
+    boundary and report tau in [0.459, 0.465] s, "identified", for a true 0.5 s; the
+    weight SDP, convex at each discount, now finds the rest of the set."""
+    s = random_system(6, 2, tau=0.5, seed=3)
+    est = InverseLQR(structure="full").fit_gain(s.K, s.A, s.B)
+    lo, hi = est.tau_interval_
+    assert est.explained_
+    assert lo <= 0.5 <= hi
+    assert not est.tau_identified_
+
+
 def test_tau_is_never_reported_outside_its_bounds():
     s = random_system(4, 2, tau=0.2, seed=1)
     x, F, _ = closed_loop(s, 4000, force_noise=0.05, seed=1)
