@@ -146,39 +146,35 @@ def traps() -> dict:
 
 
 def intervals_time() -> dict:
-    from invopt.inverse.sdp import WeightSDP, stationarity_matrix
-    from invopt.rewards import make_structure
+    """The estimator's whole fit with its 95 % intervals (profile likelihood over the
+    discount's set, :mod:`invopt.inverse.confidence`) on a 16-state log, and the share
+    of the intervals holding the truth."""
+    from invopt.inverse import InverseLQR
 
     s = random_system(16, seed=5)
     model = linear(s)
-    st = make_structure("diagonal", model.state_names, model.force_names)
     out = {}
     for noise in (0.0, 0.05):
         x, F, _ = closed_loop(s, 10_000, force_noise=noise, seed=6)
-        K = AffineStats.from_arrays(x, F).regress()[0]
-        L = stationarity_matrix(model, st, K, 0.5)
-        t = time.perf_counter()
-        sdp = WeightSDP(st, L.shape[0])
-        build = time.perf_counter() - t
-        theta, best = sdp.solve(L)
-        eps = 1.25 * best + 1e-9 * np.linalg.norm(L * theta)
-        times = []
+        times, est = [], None
         for _ in range(3):
             t = time.perf_counter()
-            iv = sdp.intervals(L, eps, np.maximum(theta, 1e-3 * theta.max()), theta)
+            est = InverseLQR(structure="diagonal").fit_arrays(x, F, model)
             times.append(time.perf_counter() - t)
-        width = float(np.median((iv[:, 1] - iv[:, 0]) / np.maximum(theta, 1e-12)))
+        truth = est.structure_.normalise(est.structure_.theta_from(s.H_X, s.H_F))
+        iv = np.array(list(est.intervals_.values()))
+        w = np.array(list(est.weights_.values()))
+        width = float(np.median((iv[:, 1] - iv[:, 0]) / np.maximum(np.abs(w), 1e-12)))
         out[f"{noise:.2f}"] = {
-            "n_weights": st.n_params,
+            "n_weights": len(w),
             "median_s": float(np.median(times)),
-            "build_s": build,
             "median_relative_width": width,
+            "truth_in_interval": float(np.mean((iv[:, 0] <= truth) & (truth <= iv[:, 1]))),
+            "identified": int(sum(est.identified_.values())),
         }
-        print(
-            f"intervals of {st.n_params} weights, noise {noise:.0%}: {np.median(times):.2f} s "
-            f"(build {build:.2f} s), median relative width {width:.1e}",
-            flush=True,
-        )
+        print(f"fit with intervals of {len(w)} weights, noise {noise:.0%}: "
+              f"{np.median(times):.2f} s, median relative width {width:.1e}, truth inside "
+              f"{out[f'{noise:.2f}']['truth_in_interval']:.2f}", flush=True)
     return out
 
 

@@ -60,6 +60,10 @@ KEYS: dict[str, tuple[Any, str]] = {
 }
 
 
+#: keys a system log (``state_names`` given: no floating base) may leave empty
+SYSTEM_KEYS = ("joint_names", "feet")
+
+
 def _depth(obj: Any, limit: int) -> int:
     """Nesting depth of lists and objects, counted up to ``limit + 1`` (iteratively)."""
     deepest, stack = 0, [(obj, 0)]
@@ -106,10 +110,13 @@ def parse_meta(text: str | bytes, version: int) -> dict[str, Any]:
             raise LogSchemaError(f"log metadata lacks {key!r}; add it (see datasets/README.md)",
                                  column=key)
     _check_version(data.get("schema_version", version), version)
+    system = _strings(data.get("state_names")) and bool(data.get("state_names"))
     for key, value in data.items():
         if _depth(value, MAX_DEPTH) > MAX_DEPTH:
             raise LogSchemaError(f"log metadata {key!r} nests lists or objects deeper than "
                                  f"{MAX_DEPTH} levels; store it flatter", column=key)
+        if key in SYSTEM_KEYS and system and _strings(value):
+            continue  # a plain linear system's log has no joints and no feet
         if key in KEYS and not KEYS[key][0](value):
             shown = json.dumps(value)
             shown = shown if len(shown) <= 60 else shown[:57] + "..."

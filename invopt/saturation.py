@@ -73,9 +73,10 @@ class ForceLimits:
     def at_limit(self, F: np.ndarray) -> np.ndarray:
         """Rows of ``F`` (N, m) with some channel on a detected limit."""
         F = np.asarray(F, float)
-        tol_lo = RTOL * np.maximum(np.abs(self.lo), 1e-300)
-        tol_hi = RTOL * np.maximum(np.abs(self.hi), 1e-300)
-        return ((F <= self.lo + tol_lo) | (F >= self.hi - tol_hi)).any(1)
+        # an absent limit (+-inf) keeps its infinite bound (inf - inf would be NaN)
+        lo = np.where(np.isfinite(self.lo), self.lo + RTOL * np.abs(self.lo), self.lo)
+        hi = np.where(np.isfinite(self.hi), self.hi - RTOL * np.abs(self.hi), self.hi)
+        return ((F <= lo) | (F >= hi)).any(1)
 
     def describe(self, names: tuple[str, ...] | list[str]) -> str:
         """E.g. ``"tau.FR_hip at -23.7 and 23.7"``."""

@@ -231,7 +231,11 @@ class _Seeds:
 
     def __call__(self, kappa: float) -> list[np.ndarray]:
         s = self.p.structure
-        return ([] if s.nonnegative else [self._embedded(kappa)]) + self.sdp_seeds(kappa)
+        # a known gain's SDP solution is exact where the class reaches the gain: the
+        # embedded diagonal fit (a start for noisy data) would only add its cost
+        exact = self.sdp is not None and callable(self.p.sigma2)
+        embedded = [] if s.nonnegative or exact else [self._embedded(kappa)]
+        return embedded + self.sdp_seeds(kappa)
 
     def sdp_seeds(self, kappa: float) -> list[np.ndarray]:
         """The weight SDP's solution at this discount (and, for a nonnegative structure,
@@ -348,7 +352,7 @@ def _restart(seeds: _Seeds, obj, fam, prof, extra0):
 
     ref = [math.inf]  # the lowest stationarity residual seen: the data's own level
 
-    def restart(kappa: float):
+    def restart(kappa: float, stop: float | None = None):
         starts = seeds.sdp_seeds(kappa)
         v = seeds.last_value
         if not starts or v > SCREEN * ref[0] + 1e-300:
@@ -356,7 +360,8 @@ def _restart(seeds: _Seeds, obj, fam, prof, extra0):
             return None  # no reward of the class near stationarity here: not worth a fit
         ref[0] = min(ref[0], v)
         fits = [fp for th in starts
-                if (fp := prof_mod._try(obj, fam, th, kappa, extra0)) is not None]
+                if (fp := prof_mod._try(obj, fam, th, kappa, extra0, stop_ssr=stop))
+                is not None]
         return min(fits, key=lambda q: q.ssr) if fits else None
 
     seeds.sdp_seeds(prof.best.kappa)  # the reference level at the estimate

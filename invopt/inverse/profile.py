@@ -78,10 +78,10 @@ class Profile:
 
 
 def _try(obj, fam, theta, kappa, extra, kb=None, max_nfev: int = 200,
-         tight: bool = False) -> FitPoint | None:
+         tight: bool = False, stop_ssr: float | None = None) -> FitPoint | None:
     try:
         return fit_point(obj, fam, theta, kappa, extra, kb, getattr(obj, "norm", None),
-                         max_nfev=max_nfev, tight=tight)
+                         max_nfev=max_nfev, tight=tight, stop_ssr=stop_ssr)
     except InfeasibleFitError:
         return None
 
@@ -158,7 +158,7 @@ def walk(obj, fam, prof: Profile, start: FitPoint, thr: float, dk: float,
     the ends bisected between the last point inside and the first outside. Returns
     the ends; every fitted point joins the profile.
 
-    ``restart(kappa)``, when given, is a fit at ``kappa`` from fresh start points (the
+    ``restart(kappa, stop)``, when given, is a fit at ``kappa`` from fresh start points (the
     weight SDP's): a warm start that lands outside the set is retried from it before
     the point counts as outside. Where the weights have exact-solution directions
     (block and full structures) the warm-started local fit can stall on the cone's
@@ -166,6 +166,8 @@ def walk(obj, fam, prof: Profile, start: FitPoint, thr: float, dk: float,
     discount, finds it."""
     s0 = prof.best.ssr
     lo_b, hi_b = prof.bounds
+    # with exact-solution directions (restart given) a point far inside stops early
+    stop = s0 + 1e-3 * thr if restart is not None else None
     ends = []
     for sign in (-1.0, 1.0):
         prev, end = start, None
@@ -181,11 +183,11 @@ def walk(obj, fam, prof: Profile, start: FitPoint, thr: float, dk: float,
                 k = 0.0  # past the smallest positive discount: tau = inf
             elif sign < 0:
                 k = max(k, lo_b)
-            fp = _try(obj, fam, prev.theta, k, prev.extra)
+            fp = _try(obj, fam, prev.theta, k, prev.extra, stop_ssr=stop)
             if fp is not None:
                 prof.add(fp)
             if (fp is None or fp.ssr - s0 > thr) and restart is not None:
-                fp = _better(fp, restart(k), prof)
+                fp = _better(fp, restart(k, stop), prof)
             if fp is None:
                 end = prev.kappa
                 break
@@ -194,7 +196,7 @@ def walk(obj, fam, prof: Profile, start: FitPoint, thr: float, dk: float,
                 cap = math.log(3.0) if fp.ssr - s0 <= 0.25 * thr else math.log(1.5)
                 step = min(step * 1.6, cap)
                 continue
-            end = _end(obj, fam, prof, prev, fp, s0, thr, bisect, restart)
+            end = _end(obj, fam, prof, prev, fp, s0, thr, bisect, restart, stop)
             break
         ends.append(prev.kappa if end is None else end)
     return min(ends), max(ends)
@@ -241,16 +243,16 @@ def _better(fp: FitPoint | None, other: FitPoint | None, prof: Profile) -> FitPo
 
 
 def _end(obj, fam, prof: Profile, a: FitPoint, b: FitPoint, s0: float, thr: float,
-         bisect: int, restart=None) -> float:
+         bisect: int, restart=None, stop: float | None = None) -> float:
     """Bisection of the set's end between ``a`` (inside) and ``b`` (outside)."""
     for _ in range(bisect):
         km = math.sqrt(a.kappa * b.kappa) if a.kappa > 0 and b.kappa > 0 else 0.5 * (
             a.kappa + b.kappa)
-        fp = _try(obj, fam, a.theta, km, a.extra)
+        fp = _try(obj, fam, a.theta, km, a.extra, stop_ssr=stop)
         if fp is not None:
             prof.add(fp)
         if (fp is None or fp.ssr - s0 > thr) and restart is not None:
-            fp = _better(fp, restart(km), prof)
+            fp = _better(fp, restart(km, stop), prof)
         if fp is None:
             break
         if fp.ssr - s0 <= thr:

@@ -127,11 +127,14 @@ def fit_point(
     norm: np.ndarray | None = None,
     max_nfev: int = 200,
     tight: bool = False,
+    stop_ssr: float | None = None,
 ) -> FitPoint:
     """Minimise the objective over the weights (and :math:`\\kappa` within
     ``kappa_bounds`` when given; else it stays at ``kappa0``) from a start point.
     ``tight``: tolerances at round-off (the final estimate; else 1e-9, enough for the
-    profile's points). ``norm`` (one coefficient per force term, default their traces)
+    profile's points). ``stop_ssr``: stop (converged) as soon as the output error is
+    below it (a profile point deep inside its confidence set need not be polished to
+    round-off). ``norm`` (one coefficient per force term, default their traces)
     fixes the scale:
     :math:`\\sum_k c_k \\theta_k` keeps its value at the start.
 
@@ -210,15 +213,23 @@ def fit_point(
         bottom = np.concatenate([rho * (a @ D), np.zeros(len(x) - nx)])
         return np.vstack([top, bottom])
 
+    stopped = [False]
+
+    def callback(intermediate_result):
+        if stop_ssr is not None and 2.0 * intermediate_result.cost <= stop_ssr:
+            stopped[0] = True
+            raise StopIteration
+
     with np.errstate(all="ignore"):
         tol = 1e-15 if tight else 1e-9
         res = least_squares(fun, x0, jac=jac, bounds=(lo, hi), method="trf", x_scale="jac",
-                            ftol=tol, xtol=tol, gtol=min(tol, 1e-10), max_nfev=max_nfev)
+                            ftol=tol, xtol=tol, gtol=min(tol, 1e-10), max_nfev=max_nfev,
+                            callback=callback if stop_ssr is not None else None)
     x = res.x
     theta, _, kappa, extra = unpack(x)
     c = rhs / float(a @ theta)
     theta, extra = theta * c, np.asarray(extra, float) * c  # exactly on the normalisation
     ev = fam(theta, kappa)
     r = obj.residual(ev, extra)[0]
-    ok = bool(res.status > 0 and res.nfev < max_nfev)
+    ok = bool((res.status > 0 or stopped[0]) and res.nfev < max_nfev)
     return FitPoint(theta, kappa, np.asarray(extra, float), float(r @ r) + obj.const, ev, ok)

@@ -41,6 +41,15 @@ def test_metadata_is_checked_on_read_naming_the_key(change, match):
     assert exc.value.column == key
 
 
+def test_a_system_log_may_have_no_joints_and_no_feet_but_a_robot_log_may_not():
+    meta = LogMeta.from_json(_meta(joint_names=[], feet=[], state_names=["x0", "x1"]))
+    assert meta.feet == () and meta.state_names == ("x0", "x1")
+    with pytest.raises(LogSchemaError, match=r"'feet': expected a non-empty list of foot"):
+        LogMeta.from_json(_meta(feet=[]))
+    with pytest.raises(LogSchemaError, match=r"'feet': expected a non-empty list of foot"):
+        LogMeta.from_json(_meta(feet=[1, 2], state_names=["x0"]))
+
+
 def test_metadata_nesting_and_schema_version():
     deep = _meta()[:-1] + ', "x": ' + "[" * 200000 + "]" * 200000 + "}"
     with pytest.raises(LogSchemaError, match="deeper than 64 levels"):
