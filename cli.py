@@ -354,6 +354,12 @@ def _add_score(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--workers", type=int, default=1, help="processes for the evaluation trials")
     p.add_argument("--dask", default=None, metavar="ADDRESS",
                    help="run the evaluation trials on the Dask scheduler at ADDRESS")
+    p.add_argument("--no-plans", action="store_true",
+                   help="hide the MPC's logged plans: the MPC class is then fitted from the "
+                   "closed-loop data alone (as for a robot's log) instead of by inverse KKT")
+    p.add_argument("--no-protocol", action="store_true",
+                   help="skip the identification protocol (command steps and pushes) of a "
+                   "locomotion controller: fit on the standard scenario alone")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
     p.set_defaults(run=_run_score)
 
@@ -362,7 +368,8 @@ def _run_score(args: argparse.Namespace) -> int:
     from controllers.scoring import score_controller, score_log, settings_for
     from reports.console import render_console
 
-    settings = settings_for(args.trials, args.workers, args.dask)
+    settings = settings_for(args.trials, args.workers, args.dask, plans=not args.no_plans,
+                            protocol=not args.no_protocol)
     if args.log is not None:
         given = [f for f in ("duration", "config", "gait", "vx", "vy", "yaw_rate", "terrain")
                  if getattr(args, f) is not None]

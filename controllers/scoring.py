@@ -82,6 +82,12 @@ class ScoreSettings:
     dask : str or None
         A Dask scheduler address: run the evaluation trials on that cluster instead
         (:mod:`invopt.parallel`).
+    plans : bool
+        Use the MPC's logged plans (exact inverse KKT); ``False`` hides them, so the MPC
+        class is fitted by the closed-loop inverse MPC, as for a robot's log.
+    protocol : bool
+        Simulate the identification protocol of a locomotion controller and fit the
+        classes on the pooled logs (:mod:`controllers.score_classes`).
     """
 
     evaluation: EvaluationConfig = dataclasses.field(default_factory=EvaluationConfig)
@@ -92,6 +98,8 @@ class ScoreSettings:
     tau: str | float = "auto"
     workers: int = 1
     dask: str | None = None
+    plans: bool = True
+    protocol: bool = True
 
 
 @dataclasses.dataclass(frozen=True)
@@ -122,7 +130,8 @@ class _Run:
 
 
 def settings_for(trials: str = "standard", workers: int = 1,
-                 dask: str | None = None) -> ScoreSettings:
+                 dask: str | None = None, plans: bool = True,
+                 protocol: bool = True) -> ScoreSettings:
     """Settings of the CLI's ``--trials`` (``standard``, ``short`` or ``none``).
 
     Raises
@@ -135,12 +144,13 @@ def settings_for(trials: str = "standard", workers: int = 1,
     from invopt.parallel import make_executor
 
     make_executor(workers, dask)  # refuses --workers N with --dask before anything runs
+    common = {"workers": workers, "dask": dask, "plans": plans, "protocol": protocol}
     if trials == "standard":
-        return ScoreSettings(workers=workers, dask=dask)
+        return ScoreSettings(**common)
     if trials == "short":
-        return ScoreSettings(evaluation=SHORT_EVALUATION, workers=workers, dask=dask)
+        return ScoreSettings(evaluation=SHORT_EVALUATION, **common)
     if trials == "none":
-        return ScoreSettings(evaluate=False, workers=workers, dask=dask)
+        return ScoreSettings(evaluate=False, **common)
     raise ConfigError(f"trials: expected 'standard', 'short' or 'none', found {trials!r}",
                       key="trials")
 
@@ -256,17 +266,26 @@ def _score(run: _Run, out: Path, settings: ScoreSettings, progress: Progress) ->
         raise ConfigError(f"workers: expected >= 1, found {settings.workers}", key="workers")
     settings.evaluation.check()
     ev = _evaluate(run, settings, progress)
+    from controllers import score_classes as sc
+
     model_key = _model_of(run)
+    classes = sc.ClassResults(logs=[run.log])
+    if settings.protocol and run.controller in sc.LOCOMOTION and run.source is None:
+        progress(4, "simulating the identification protocol (command steps, pushes) ...")
+        start = time.perf_counter()
+        plog, classes.protocol = sc.protocol_log(run)
+        classes.logs.append(plog)
+        run.timings["protocol"] = time.perf_counter() - start
     progress(4, f"fitting the reward ({model_key} model) ...")
     start = time.perf_counter()
     est, fit_error = None, ""
     try:
-        est = _fit(run, settings)
+        est = _fit(run, settings, classes.logs)
     except InvoptError as exc:  # e.g. a stand that does not excite the joints independently
         fit_error = f"{type(exc).__name__}: {exc}"
         progress(4, f"the fit failed; the report says why ({fit_error[:80]}...)")
     run.timings["fit"] = time.perf_counter() - start
-    kkt = _fit_kkt(run, progress)
+    kkt = sc.fit_classes(run, classes, settings.plans, progress)
     start = time.perf_counter()
     skip = _qg_skip(run, est, settings)
     qg: dict[str, Any] = {"reason": skip or ""}
@@ -279,10 +298,14 @@ def _score(run: _Run, out: Path, settings: ScoreSettings, progress: Progress) ->
     else:
         progress(5, f"Q-gradient controller not run: {skip}")
     run.timings["qgradient"] = time.perf_counter() - start
+    start = time.perf_counter()
+    sc.finish_classes(run, classes, est, qg, settings.evaluation.settle, progress)
+    run.timings["reproduction"] = time.perf_counter() - start
     progress(6, f"writing the reports to {out} ...")
     start = time.perf_counter()
     with atomic_folder(out) as tmp:  # the folder appears whole, or the old one stays
-        result = scoring_report.write_reports(run, est, ev, qg, tmp, model_key, fit_error, kkt)
+        result = scoring_report.write_reports(run, est, ev, qg, tmp, model_key, fit_error, kkt,
+                                              classes)
         run.timings["reports"] = time.perf_counter() - start
         result.summary["timings_s"] = dict(run.timings)
         result.summary["log_rows"] = None if run.source is None else run.source.describe()
@@ -318,7 +341,8 @@ def _evaluate(run: _Run, settings: ScoreSettings, progress: Progress) -> dict[st
     return {"stability": stab, "adaptability": adapt}
 
 
-def _fit(run: _Run, settings: ScoreSettings) -> Any:
+def _fit(run: _Run, settings: ScoreSettings, logs: list | None = None) -> Any:
+    """The LQR class of the model (on the pooled ``logs`` when there are several)."""
     from invopt.inverse.estimator import InverseLQR
 
     model = _model_of(run)
@@ -328,28 +352,12 @@ def _fit(run: _Run, settings: ScoreSettings) -> Any:
 
         pin_model = (run.robot or load_robot(run.log.meta.robot)).pin_model
     data = run.log if run.source is None else run.source.path  # a log file: streamed
+    if logs is not None and len(logs) > 1:
+        from controllers.score_classes import pooled_log
+
+        data = pooled_log(logs)
     return InverseLQR(structure=settings.structure, tau=settings.tau, model=model,
                       pin_model=pin_model).fit(data)
-
-
-def _fit_kkt(run: _Run, progress: Progress) -> dict[str, Any] | None:
-    """Inverse KKT of an MPC log that carries its plans (the exact answer for that class),
-    shown beside the Q-function-class fit; ``None`` for logs without plans."""
-    from invopt.errors import InvoptError
-    from invopt.inverse.kkt import InverseKKT
-    from invopt.inverse.kkt_log import has_plans
-
-    log = run.log if run.source is None else run.source.solves
-    if log is None or not has_plans(log):
-        return None
-    progress(4, "fitting the MPC's QP weights from its logged plans (inverse KKT) ...")
-    start = time.perf_counter()
-    try:
-        summary = InverseKKT().fit(log).summary()
-    except InvoptError as exc:
-        summary = {"error": f"{type(exc).__name__}: {exc}"}
-    run.timings["fit_kkt"] = time.perf_counter() - start
-    return summary
 
 
 def _qg_skip(run: _Run, est: Any, settings: ScoreSettings) -> str | None:

@@ -280,12 +280,14 @@ def _kkt_parts(kkt: dict[str, Any]) -> tuple[score.Entry, str]:
 
 def write_reports(run: Any, est: Any, ev: dict[str, Any], qg: dict[str, Any], out: Path,
                   model_key: str = "srb", fit_error: str = "",
-                  kkt: dict[str, Any] | None = None):
+                  kkt: dict[str, Any] | None = None, classes: Any = None):
     """Build the scorecard and ReportData; write report.html, recording.rrd, scorecard.json.
 
     ``est`` is the fitted ``InverseLQR``, or ``None`` when the fit failed (``fit_error``
     says why; the report then holds the closed-loop entries only). ``kkt`` is the
-    inverse-KKT summary of an MPC log with plans (shown beside the Q-function fit).
+    inverse-KKT summary of an MPC log with plans (shown beside the Q-function fit);
+    ``classes`` the candidate classes (:mod:`controllers.score_classes`): the leading
+    class's answer heads the verdict, the others are the classes table.
     """
     from controllers.scoring import ScoreResult
     from reports.data import ReportData, ScoreEntry, provenance_from_log
@@ -299,7 +301,19 @@ def write_reports(run: Any, est: Any, ev: dict[str, Any], qg: dict[str, Any], ou
     if kkt is not None:
         entry, sentence = _kkt_parts(kkt)
         fields["scorecard"] = [*fields["scorecard"], entry]
-        fields["verdict"] = (*fields["verdict"], sentence)
+        if classes is None:
+            fields["verdict"] = (*fields["verdict"], sentence)
+    cls = None
+    if classes is not None:
+        from controllers.score_classes import report_fields
+
+        cls = report_fields(run, classes)
+        if cls["head"]:
+            fields["verdict"] = (*cls["head"], "Details of the discounted LQR class:"
+                                 if est is not None else "", *fields["verdict"])
+            fields["verdict"] = tuple(v for v in fields["verdict"] if v)
+        fields.update(classes=cls["classes"], configured=cls["configured"],
+                      configured_note=cls["note"])
     fields["scorecard"] = tuple(ScoreEntry(e.criterion, e.value, e.unit, e.method, e.passed)
                                 for e in fields["scorecard"])
     data = ReportData(title=f"What does {log.meta.controller} optimise?",
@@ -317,7 +331,8 @@ def write_reports(run: Any, est: Any, ev: dict[str, Any], qg: dict[str, Any], ou
                    resimulation=resim or run.resim_reason, fit_error=fit_error or None,
                    analytic_gap=parts["gap"], files={k: p.name for k, p in paths.items()},
                    qgradient={k: v for k, v in qg.items() if k != "log"},
-                   inverse_kkt=kkt, excitation=_excitation(est))
+                   inverse_kkt=kkt, excitation=_excitation(est),
+                   classes=None if cls is None else cls["json"])
     write_json(paths["scorecard"], summary)
     return ScoreResult(data, summary, paths, log, est)
 

@@ -13,7 +13,7 @@ import shutil
 import textwrap
 from collections.abc import Sequence
 
-from reports.data import ReportData, ScoreEntry, Weight
+from reports.data import ClassRow, ConfiguredRow, ReportData, ScoreEntry, Weight
 
 __all__ = ["render_console"]
 
@@ -72,6 +72,21 @@ def _weight_rows(weights: Sequence[Weight]) -> list[list[str]]:
     return rows
 
 
+def _class_rows(classes: Sequence[ClassRow]) -> list[list[str]]:
+    return [[_clean(c.name) + (" (leads)" if i == 0 else ""), _fmt(c.r2_heldout, 4),
+             _clean(c.closed_loop), c.identified] for i, c in enumerate(classes)]
+
+
+def _configured_rows(rows: Sequence[ConfiguredRow]) -> list[list[str]]:
+    out = []
+    for r in rows:
+        interval = "not computed" if r.low is None else f"[{_fmt(r.low)}, {_fmt(r.high)}]"
+        err = "-" if r.error is None else f"{100 * r.error:+.2f} %"
+        out.append([_clean(r.term), _fmt(r.configured), _fmt(r.recovered), interval, err,
+                    "yes" if r.identified else "no"])
+    return out
+
+
 def _score_rows(entries: Sequence[ScoreEntry]) -> list[list[str]]:
     rows = []
     for s in entries:
@@ -115,6 +130,17 @@ def render_console(data: ReportData, width: int | None = None) -> str:
              f"{sum(w.identified for w in data.weights)} of {len(data.weights)} "
              "weights identified"]
     lines.append("  " + "; ".join(facts))
+    if data.classes:
+        lines.append("")
+        lines.append("Classes (ranked by held-out force prediction and closed-loop reproduction)")
+        lines.extend(_table(["class", "held-out r2", "closed loop", "identified"],
+                            _class_rows(data.classes), width, wrap=0))
+    if data.configured:
+        lines.append("")
+        lines.extend(textwrap.wrap("Configured vs recovered: "
+                                   + _clean(data.configured_note), width))
+        lines.extend(_table(["term", "configured", "recovered", "interval", "error",
+                             "identified"], _configured_rows(data.configured), width, wrap=0))
     if data.weights:
         lines.append("")
         lines.extend(textwrap.wrap(f"Weights (normalisation: {_clean(data.normalisation)})",

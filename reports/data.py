@@ -39,6 +39,8 @@ if TYPE_CHECKING:
 __all__ = [
     "MODELS",
     "PACKAGES",
+    "ClassRow",
+    "ConfiguredRow",
     "Provenance",
     "ReportData",
     "ReportDataError",
@@ -128,6 +130,61 @@ class Weight:
             raise ReportDataError(
                 f"weight {self.term!r}: group must be 'state' or 'force', found {self.group!r}"
             )
+
+
+@dataclasses.dataclass(frozen=True)
+class ClassRow:
+    """One candidate class of the classes table (leading class first).
+
+    Attributes
+    ----------
+    name : str
+        The class and how it was fitted.
+    r2_heldout : float or None
+        Held-out force prediction on the common time folds.
+    closed_loop : str
+        Closed-loop reproduction in words (survival, tracking ratio), or why not run.
+    identified : str
+        ``"k of n"`` weights identified.
+    top : str
+        The two largest state weights.
+    supported : bool
+        Held-out r2 and closed-loop reproduction meet the headline's bar.
+    """
+
+    name: str
+    r2_heldout: float | None
+    closed_loop: str
+    identified: str
+    top: str
+    supported: bool
+
+    def __post_init__(self) -> None:
+        _finite(f"class {self.name!r} r2_heldout", self.r2_heldout)
+
+
+@dataclasses.dataclass(frozen=True)
+class ConfiguredRow:
+    """A configured weight (a simulated controller's own), normalised like the recovered
+    one, beside the recovered estimate and its interval."""
+
+    term: str
+    configured: float
+    recovered: float
+    low: float | None = None
+    high: float | None = None
+    identified: bool = False
+
+    def __post_init__(self) -> None:
+        _finite(f"configured {self.term!r}", self.configured, allow_none=False)
+        _finite(f"recovered {self.term!r}", self.recovered, allow_none=False)
+
+    @property
+    def error(self) -> float | None:
+        """Relative error of the recovered weight (``None`` for a configured zero)."""
+        if self.configured == 0:
+            return None
+        return (self.recovered - self.configured) / self.configured
 
 
 @dataclasses.dataclass(frozen=True)
@@ -278,6 +335,12 @@ class ReportData:
         Commanded vs measured velocity / height.
     provenance : Provenance or None
         Log metadata and package versions.
+    classes : tuple of ClassRow
+        The candidate classes, leading first (:mod:`invopt.inverse.select`).
+    configured : tuple of ConfiguredRow
+        A simulated controller's configured weights beside the leading class's.
+    configured_note : str
+        What ``configured`` compares (normalisation, which class).
     """
 
     title: str
@@ -293,6 +356,9 @@ class ReportData:
     forces: tuple[Trace, ...] = ()
     tracking: tuple[Trace, ...] = ()
     provenance: Provenance | None = None
+    classes: tuple[ClassRow, ...] = ()
+    configured: tuple[ConfiguredRow, ...] = ()
+    configured_note: str = ""
 
     def __post_init__(self) -> None:
         if self.model not in MODELS:
@@ -301,7 +367,8 @@ class ReportData:
             )
         if isinstance(self.verdict, str):
             raise ReportDataError("verdict: expected a tuple of sentences, found a single str")
-        for name in ("verdict", "weights", "scorecard", "forces", "tracking"):
+        for name in ("verdict", "weights", "scorecard", "forces", "tracking", "classes",
+                     "configured"):
             object.__setattr__(self, name, tuple(getattr(self, name)))
         _finite("tau", self.tau)
         if self.tau is not None and self.tau <= 0:
@@ -317,6 +384,8 @@ class ReportData:
         _check_types("scorecard", self.scorecard, ScoreEntry)
         _check_types("forces", self.forces, Trace)
         _check_types("tracking", self.tracking, Trace)
+        _check_types("classes", self.classes, ClassRow)
+        _check_types("configured", self.configured, ConfiguredRow)
 
     def summary(self) -> dict[str, Any]:
         """JSON-ready dict of the verdict, weights, tau, r2 and scorecard (no series).
@@ -334,6 +403,10 @@ class ReportData:
             "r2": self.r2,
             "weights": [_jsonable(dataclasses.asdict(w)) for w in self.weights],
             "scorecard": [dataclasses.asdict(s) for s in self.scorecard],
+            "classes_table": [dataclasses.asdict(c) for c in self.classes],
+            "configured": [_jsonable({**dataclasses.asdict(c), "error": c.error})
+                           for c in self.configured],
+            "configured_note": self.configured_note,
         }
 
 

@@ -19,7 +19,7 @@ import numpy as np
 
 from reports.data import Trace, Weight
 
-__all__ = ["MAX_POINTS", "decimate", "traces_svg", "weights_svg"]
+__all__ = ["MAX_POINTS", "configured_svg", "decimate", "traces_svg", "weights_svg"]
 
 #: Points per plotted line after decimation.
 MAX_POINTS = 600
@@ -148,6 +148,41 @@ def weights_svg(weights: Sequence[Weight], salt: str = "weights") -> str:
         ax.set_xlabel("normalised weight (log scale); whiskers: identifiability interval")
         ax.grid(axis="y", visible=False)
         return _to_svg(fig, "bar chart of the normalised weights with intervals", salt)
+
+
+def configured_svg(rows: Sequence[Any], salt: str = "configured") -> str:
+    """Configured (open markers) and recovered (filled, with interval whiskers) weights per
+    term, log scale; a zero is drawn at the floor of the axis and marked "0"."""
+    import matplotlib
+
+    if not rows:
+        raise ValueError("configured_svg needs at least one row")
+    with matplotlib.rc_context(_RC):
+        fig = _figure(6.4, 0.9 + 0.28 * len(rows))
+        ax = fig.add_subplot()
+        vals = [v for r in rows for v in (r.configured, r.recovered, r.low, r.high)
+                if v and math.isfinite(v) and v > 0]
+        lo_axis = min(vals) / 3 if vals else 1e-3
+        hi_axis = max(vals) * 3 if vals else 1.0
+        y = np.arange(len(rows))[::-1]
+        for yi, r in zip(y, rows, strict=True):
+            if r.low is not None and r.high is not None:
+                high = r.high if math.isfinite(r.high) else hi_axis
+                ax.plot([max(r.low, lo_axis), high], [yi - 0.15] * 2, color="#222222",
+                        linewidth=1.0)
+            ax.plot([max(r.recovered, lo_axis)], [yi - 0.15], "o", color=_COLORS[0],
+                    markersize=5, label="recovered" if yi == y[0] else None)
+            ax.plot([max(r.configured, lo_axis)], [yi + 0.15], "D", markerfacecolor="none",
+                    color=_COLORS[1], markersize=5, label="configured" if yi == y[0] else None)
+            if r.configured == 0:
+                ax.annotate("0", (lo_axis, yi), xytext=(3, -3), textcoords="offset points")
+        ax.set_xscale("log")
+        ax.set_xlim(lo_axis, hi_axis)
+        ax.set_yticks(y, [_plain(r.term) for r in rows])
+        ax.set_xlabel("normalised weight (log scale); whiskers: 95 % interval")
+        ax.grid(axis="y", visible=False)
+        ax.legend(loc="lower right", frameon=False)
+        return _to_svg(fig, "configured and recovered weights", salt)
 
 
 def traces_svg(

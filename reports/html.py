@@ -74,9 +74,10 @@ def render_html(data: ReportData) -> str:
     """
     from markupsafe import Markup
 
-    from reports.figures import traces_svg, weights_svg
+    from reports.figures import configured_svg, traces_svg, weights_svg
 
     weights = Markup(weights_svg(data.weights)) if data.weights else ""
+    configured = Markup(configured_svg(data.configured)) if data.configured else ""
     forces = (
         Markup(traces_svg(data.forces, ncols=2, salt="forces")) if data.forces else ""
     )
@@ -92,6 +93,7 @@ def render_html(data: ReportData) -> str:
     return _environment().get_template(TEMPLATE).render(
         data=data,
         weights_svg=weights,
+        configured_svg=configured,
         forces_svg=forces,
         tracking_svg=tracking,
         metadata_json=metadata,

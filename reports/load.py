@@ -29,7 +29,7 @@ def _num(value: Any, none: float = math.nan) -> float:
 
 def from_scorecard(card: dict[str, Any]):
     """ReportData of a ``scorecard.json``."""
-    from reports.data import ReportData, ScoreEntry, Weight
+    from reports.data import ClassRow, ConfiguredRow, ReportData, ScoreEntry, Weight
 
     weights = tuple(Weight(w["term"], float(w["value"]),
                            None if w["low"] is None else _num(w["low"], -math.inf),
@@ -38,9 +38,19 @@ def from_scorecard(card: dict[str, Any]):
     entries = tuple(ScoreEntry(e["criterion"], e["value"], e["unit"], e["method"], e["passed"])
                     for e in card["scorecard"])
     tau = card.get("tau")
+    classes = tuple(ClassRow(c["name"], c["r2_heldout"], c["closed_loop"], c["identified"],
+                             c["top"], bool(c["supported"]))
+                    for c in card.get("classes_table") or ())
+    configured = tuple(ConfiguredRow(c["term"], float(c["configured"]), float(c["recovered"]),
+                                     None if c["low"] is None else _num(c["low"], -math.inf),
+                                     None if c["high"] is None else _num(c["high"], math.inf),
+                                     bool(c["identified"]))
+                       for c in card.get("configured") or ())
     return ReportData(card["title"], card["controller"], card["model"], card["reward_class"],
                       tuple(card["verdict"]), weights, card["normalisation"],
-                      None if tau is None else _num(tau), card["r2"], entries)
+                      None if tau is None else _num(tau), card["r2"], entries,
+                      classes=classes, configured=configured,
+                      configured_note=str(card.get("configured_note") or ""))
 
 
 def _fit_verdict(fit: dict[str, Any], rows, model: str, reward_class: str) -> tuple[str, ...]:

@@ -64,7 +64,8 @@ def plans_from_log(log: Log) -> tuple[list[StanceQP], list[np.ndarray], dict[str
     forces : list of ndarray
         Logged planned forces on the decision variables (stance feet).
     info : dict
-        ``n_solves``, ``n_skipped`` (failed or fallback solves), ``horizon``.
+        ``n_solves``, ``n_skipped`` (failed or fallback solves), ``horizon``, ``dt``
+        and ``ticks`` (the log row of each plan).
     """
     from invopt.mpc_qp import STATE_NAMES
 
@@ -91,7 +92,7 @@ def plans_from_log(log: Log) -> tuple[list[StanceQP], list[np.ndarray], dict[str
     scalars = block([_P + s for s in ("yaw", "dt", "mass", "mu", "f_max")])
     U = block(_forces_columns(N))
     unit = np.ones(12)
-    plans, forces = [], []
+    plans, forces, kept = [], [], []
     for i in range(rows.size):
         yaw, dt, mass, mu, f_max = scalars[i]
         qp = build_qp(x0[i], X_ref[i], contacts[i].reshape(N, 4), mass,
@@ -100,7 +101,9 @@ def plans_from_log(log: Log) -> tuple[list[StanceQP], list[np.ndarray], dict[str
             continue
         plans.append(qp)
         forces.append(U[i][qp.columns])
+        kept.append(int(rows[i]))
     info = {"n_solves": len(plans), "n_skipped": int(new.sum() - ok.sum()), "horizon": N,
+            "ticks": np.asarray(kept, np.int64),
             "dt": float(np.median(scalars[:, 1])) if rows.size else None}  # fmt: skip
     return plans, forces, info
 

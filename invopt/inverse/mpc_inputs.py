@@ -34,7 +34,9 @@ from invopt.log import Log
 __all__ = [
     "MPCInputs",
     "PlanSource",
+    "PooledSource",
     "applied_forces",
+    "concat_inputs",
     "future_contacts",
     "inputs_from_plans",
     "scheduled_contacts",
@@ -285,3 +287,57 @@ class PlanSource:
 
     def inputs(self, horizon: int, dt_ticks: int | None = None) -> MPCInputs:
         return self._inputs
+
+
+def concat_inputs(parts: list[MPCInputs], offsets: list[int]) -> MPCInputs:
+    """The solves of several logs as one set, each log's ticks shifted by its offset (its
+    first row in the pooled log).
+
+    Raises
+    ------
+    ConfigError
+        When the parts differ in structure (horizon, step, period) or robot.
+    """
+    from invopt.errors import ConfigError
+
+    first = parts[0]
+    for p in parts[1:]:
+        same = (p.horizon, p.dt_ticks, p.period, p.mass) == (first.horizon, first.dt_ticks,
+                                                              first.period, first.mass)
+        if not same:
+            raise ConfigError(
+                f"pooled logs differ in their MPC structure or robot (horizon, step, period, "
+                f"mass {first.horizon, first.dt_ticks, first.period, first.mass} vs "
+                f"{p.horizon, p.dt_ticks, p.period, p.mass}): pool logs of one controller",
+                key="logs")
+    per_solve = ("x0", "X_ref", "contacts", "r", "yaw", "inertia_w", "targets", "future")
+    joined = {k: np.concatenate([getattr(p, k) for p in parts]) for k in per_solve}
+    ticks = np.concatenate([p.ticks + off for p, off in zip(parts, offsets, strict=True)])
+    return dataclasses.replace(first, ticks=ticks, **joined)
+
+
+class PooledSource:
+    """Several logs' input sources as one (:class:`~invopt.inverse.mpc.InverseMPC`'s
+    ``replay`` for pooled logs): solves of log ``i`` keep their ticks shifted by
+    ``offsets[i]``, the rows before it in the pooled log. Solve period, force noise and
+    sources are the first log's (the others must have the same period)."""
+
+    def __init__(self, sources: list[Any], lengths: list[int]) -> None:
+        from invopt.errors import ConfigError
+
+        if not sources or len(sources) != len(lengths):
+            raise ConfigError(f"PooledSource: expected one length per source, found "
+                              f"{len(lengths)} for {len(sources)}", key="sources")
+        periods = {int(s.period) for s in sources}
+        if len(periods) > 1:
+            raise ConfigError(f"pooled logs have different solve periods {sorted(periods)} "
+                              "ticks: pool logs of one controller", key="logs")
+        self.sources = sources
+        self.offsets = np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(int).tolist()
+        s0 = sources[0]
+        self.period, self.control_hz = s0.period, s0.control_hz
+        self.period_support = s0.period_support
+        self.force_source, self.command_source = s0.force_source, s0.command_source
+
+    def inputs(self, horizon: int, dt_ticks: int | None = None) -> MPCInputs:
+        return concat_inputs([s.inputs(horizon, dt_ticks) for s in self.sources], self.offsets)

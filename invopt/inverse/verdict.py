@@ -35,11 +35,13 @@ the gain.
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 
 import numpy as np
 
-__all__ = ["Heldout", "certificate", "heldout_affine", "heldout_srb", "return_difference"]
+__all__ = ["Heldout", "HeldoutR2", "certificate", "component_r2", "heldout_affine",
+           "heldout_first_step", "heldout_srb", "return_difference", "time_folds"]
 
 RHO_TOL = 0.05
 R2_MIN = 0.8
@@ -235,3 +237,73 @@ def certificate(A, B, K, kappas: np.ndarray) -> dict:
         "tau_max_optimal": max((t for t, o in zip(taus, ok, strict=True) if o), default=None),
         "undiscounted_min": float(mins[np.argmin(kappas)]),
     }
+
+
+# -- held-out first-step forces: the same time folds for every class -----------------------
+
+@dataclasses.dataclass(frozen=True)
+class HeldoutR2:
+    """Held-out :math:`R^2` of a class over ``folds`` contiguous time folds (each fold
+    predicted by the class refitted on the others), and that of each fold."""
+
+    r2: float
+    folds: int
+    per_fold: tuple[float, ...]
+
+    def describe(self) -> str:
+        lo = min(self.per_fold) if self.per_fold else math.nan
+        return (f"held-out r2 {self.r2:.4f} over {self.folds} contiguous time folds (each "
+                f"fold predicted by the class refitted on the others; worst fold {lo:.4f})")
+
+
+def time_folds(ticks: np.ndarray, n_rows: int, k: int = 5) -> list[np.ndarray]:
+    """Boolean masks of ``ticks`` (log rows) in each of ``k`` contiguous folds of a log of
+    ``n_rows`` rows, edges at ``round(i * n_rows / k)``: the same folds for every class
+    fitted to the log (:class:`~invopt.blocks.BlockedStats` splits its equal-length time
+    blocks the same way)."""
+    if k < 2:
+        raise ValueError(f"time_folds: expected k >= 2 folds, found {k}")
+    ticks = np.asarray(ticks)
+    edges = [round(i * n_rows / k) for i in range(k + 1)]
+    return [(ticks >= a) & (ticks < b) for a, b in itertools.pairwise(edges)]
+
+
+def component_r2(y: np.ndarray, y_hat: np.ndarray, comp: np.ndarray) -> tuple[float, float]:
+    """Residual and total sums of squares of forces ``y`` (stance entries) predicted by
+    ``y_hat``, the total about each component's own mean (``comp``: foot and axis of each
+    entry), as the SRB class's held-out test forms it."""
+    ssr = float(np.sum((y - y_hat) ** 2))
+    sst = 0.0
+    for c in np.unique(comp):
+        v = y[comp == c]
+        sst += float(np.sum((v - v.mean()) ** 2))
+    return ssr, sst
+
+
+def heldout_first_step(inputs, refit, n_rows: int, folds: int = 5) -> HeldoutR2:
+    """Held-out :math:`R^2` of the MPC class's first-step forces.
+
+    For each of the ``folds`` contiguous time folds (:func:`time_folds` of the solve
+    ticks), ``refit(train_mask)`` returns the weights ``w`` (12 state weights over the
+    force weight) fitted without that fold; the MPC's QPs of the fold's solves are
+    re-solved with them (:class:`~invopt.inverse.mpc_output.FirstStep`) and compared
+    with the applied forces:
+    :math:`R^2 = 1 - \\sum_f \\mathrm{SSR}_f / \\sum_f \\mathrm{SST}_f`, the totals about
+    each fold's per-foot, per-axis means.
+    """
+    from invopt.inverse.mpc_output import FirstStep
+
+    ssr_all, sst_all, per = 0.0, 0.0, []
+    for held in time_folds(inputs.ticks, n_rows, folds):
+        if held.all() or not held.any():
+            continue
+        w = refit(~held)
+        fs = FirstStep(inputs.subset(held))
+        comp = np.nonzero(fs.mask)[1]
+        ssr, sst = component_r2(fs.y, fs.first_step(w), comp)
+        ssr_all, sst_all = ssr_all + ssr, sst_all + sst
+        per.append(1.0 - ssr / sst if sst > 0 else math.nan)
+    if not per:
+        raise ValueError("heldout_first_step: no fold has solves on both sides")
+    r2 = 1.0 - ssr_all / sst_all if sst_all > 0 else math.nan
+    return HeldoutR2(float(r2), len(per), tuple(float(v) for v in per))
