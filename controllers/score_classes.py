@@ -22,11 +22,14 @@ import numpy as np
 
 __all__ = ["LOCOMOTION", "PROTOCOL", "UNMODELLED", "ClassResults", "configured_weights",
            "finish_classes", "fit_classes", "fit_mpc_class", "hide_plans", "identified_parts",
-           "mpc_reproduction", "pooled_log", "protocol_log"]
+           "lqr_parts", "mpc_reproduction", "pooled_log", "protocol_log", "report_fields"]
 
 LOCOMOTION = ("mpc", "leg-utility")
-#: The protocol's settings: steady seconds, hold of each command step, steps vy, yaw rate.
-PROTOCOL = {"steady": 1.0, "hold": 0.75, "vy": 0.3, "yaw_rate": 0.6}
+#: The protocol's settings: steady seconds, hold of each command step, steps vy, yaw rate;
+#: and the pushes' force, N. Leg-utility stepping falls on the vy 0.3 m/s step (measured:
+#: tilt above 1 rad at 1.9 s), so it gets half the steps and 20 N pushes.
+PROTOCOL = {"mpc": ({"steady": 1.0, "hold": 0.75, "vy": 0.3, "yaw_rate": 0.6}, 40.0),
+            "leg-utility": ({"steady": 1.0, "hold": 0.75, "vy": 0.15, "yaw_rate": 0.3}, 20.0)}
 
 
 @dataclasses.dataclass
@@ -41,6 +44,8 @@ class ClassResults:
     errors: list = dataclasses.field(default_factory=list)
     mpc_estimator: Any = None
     ranked: list = dataclasses.field(default_factory=list)
+    lqr_parts: list = dataclasses.field(default_factory=list)
+    oracle: dict | None = None
 
 
 def hide_plans(log: Any) -> Any:
@@ -59,12 +64,17 @@ def protocol_log(run: Any) -> tuple[Any, str]:
     from controllers.sim.runner import Simulator
 
     vx = float(run.config.command.vx)
-    config, duration = with_protocol(run.config, vx=vx, **PROTOCOL)
-    pushes = protocol_pushes()
+    steps, force = PROTOCOL[run.controller]
+    config, duration = with_protocol(run.config, vx=vx, **steps)
+    pushes = protocol_pushes(force=force)
     sim = dataclasses.replace(run.sim, duration=duration, pushes=pushes)
     log = Simulator(run.robot, sim, run.terrain).run(get_entry(run.controller).make(
         run.robot, config)).log
-    return log, describe_protocol(vx, pushes=pushes, **PROTOCOL)
+    text = describe_protocol(vx, pushes=pushes, **steps)
+    if log.meta.fall is not None:
+        text += (f" (the robot fell at {log.meta.fall['t']:.2f} s of it: "
+                 f"{log.meta.fall['reason']}; the log up to the fall was pooled)")
+    return log, text
 
 
 def pooled_log(logs: list[Any]) -> Any:
@@ -242,6 +252,14 @@ def finish_classes(run: Any, classes: ClassResults, est: Any, qg: dict, settle: 
             cands.append(cand.with_closed_loop(None, f"the fitted MPC could not run: {exc}"))
     if est is not None:
         lqr = lqr_candidate(est)
+        from controllers.stand_oracle import STANDS, gain_oracle
+
+        if run.controller in STANDS:
+            progress(5, "comparing the fitted gain with the stand's configured gain ...")
+            classes.oracle = gain_oracle(est, run.robot, run.controller, run.config)
+            qg = {"reason": "the joint-space class is compared with the stand's configured "
+                            "gain instead (no joint-space closed-loop controller is built "
+                            "from a gain identified on the excited directions only)"}
         if "reason" in qg:
             lqr = lqr.with_closed_loop(None, qg["reason"])
         else:
@@ -258,16 +276,23 @@ def finish_classes(run: Any, classes: ClassResults, est: Any, qg: dict, settle: 
     classes.ranked = rank(cands) if cands else []
 
 
+def _parts_text(parts: list[dict[str, Any]]) -> str:
+    return ", ".join(f"{p['part']} {p['identified']} of {p['weights']}" if "identified" in p
+                     else f"{p['part']} fit failed ({p['error']})" for p in parts)
+
+
 def _parts_sentence(classes: ClassResults) -> str:
     if not classes.protocol:
         return ""
-    parts = "; ".join(
-        f"{p['part']}: {p['identified']} of {p['weights']}" if "identified" in p else
-        f"{p['part']}: fit failed ({p['error']})" for p in classes.parts)
-    return (f"Excitation: the classes were fitted on the standard scenario and an "
-            f"{classes.protocol}, pooled" + (f"; MPC weights identified (inverse KKT) by "
-                                             f"each part alone and pooled: {parts}"
-                                             if parts else "") + ".")
+    out = (f"Excitation: the classes were fitted on the standard scenario and an "
+           f"{classes.protocol}, pooled")
+    mpc = [c for c in classes.candidates if c.key.startswith("mpc")]
+    if classes.parts:
+        label = "inverse KKT" if mpc and mpc[0].key == "mpc-kkt" else "closed-loop inverse MPC"
+        out += f"; MPC weights identified ({label}): {_parts_text(classes.parts)}"
+    if classes.lqr_parts:
+        out += f"; SRB LQR weights identified: {_parts_text(classes.lqr_parts)}"
+    return out + "."
 
 
 def _configured_rows(run: Any, classes: ClassResults) -> tuple[list, str]:
@@ -305,6 +330,13 @@ def report_fields(run: Any, classes: ClassResults) -> dict[str, Any]:
     parts = _parts_sentence(classes)
     if parts:
         head.append(parts)
+    if classes.oracle is not None:
+        from controllers.stand_oracle import oracle_sentence
+
+        head.append(oracle_sentence(classes.oracle, controller))
+        head.append("The joint-space class was fitted on the log after the timed stand-up "
+                    f"(t >= {run.config.stand_up_time + 0.5:g} s): the stand-up follows a "
+                    "moving target, not a feedback of the state.")
     rows = class_rows(ranked)
     table = tuple(ClassRow(r["class"], r["r2_heldout"] if np.isfinite(r["r2_heldout"]) else
                            None, r["closed_loop"],
@@ -313,8 +345,19 @@ def report_fields(run: Any, classes: ClassResults) -> dict[str, Any]:
     configured, note = _configured_rows(run, classes)
     est = classes.mpc_estimator
     json_part = {"ranked": rows, "leading": ranked[0].key, "protocol": classes.protocol,
-                 "parts": classes.parts, "errors": classes.errors,
+                 "parts": classes.parts, "lqr_parts": classes.lqr_parts,
+                 "errors": classes.errors, "gain_oracle": classes.oracle,
                  "mpc_class": None if est is None or (ranked and not any(
                      c.key == "mpc-output" for c in ranked)) else est.summary()}
     return {"head": tuple(head), "classes": table, "configured": tuple(configured),
             "note": note, "json": json_part}
+
+
+def lqr_parts(pooled: Any, standard: Any) -> list[dict[str, Any]]:
+    """Weights the LQR class identifies from the standard scenario alone and pooled."""
+    def part(name: str, est: Any) -> dict[str, Any]:
+        ident = est.identified_
+        return {"part": name, "identified": int(sum(ident.values())), "weights": len(ident),
+                "not_identified": [k for k, v in ident.items() if not v]}
+
+    return [part("standard scenario", standard), part("pooled", pooled)]

@@ -285,6 +285,14 @@ def _score(run: _Run, out: Path, settings: ScoreSettings, progress: Progress) ->
         fit_error = f"{type(exc).__name__}: {exc}"
         progress(4, f"the fit failed; the report says why ({fit_error[:80]}...)")
     run.timings["fit"] = time.perf_counter() - start
+    if est is not None and len(classes.logs) > 1:  # what the standard scenario alone gives
+        start = time.perf_counter()
+        progress(4, "fitting the reward on the standard scenario alone (excitation) ...")
+        # at the pooled fit's discount: a profile over tau on the weaker log alone can take
+        # ten times as long (measured 56 s for leg-utility)
+        fixed = dataclasses.replace(settings, tau=est.tau_)
+        classes.lqr_parts = sc.lqr_parts(est, _fit(run, fixed))
+        run.timings["fit_standard_only"] = time.perf_counter() - start
     kkt = sc.fit_classes(run, classes, settings.plans, progress)
     start = time.perf_counter()
     skip = _qg_skip(run, est, settings)
@@ -356,6 +364,13 @@ def _fit(run: _Run, settings: ScoreSettings, logs: list | None = None) -> Any:
         from controllers.score_classes import pooled_log
 
         data = pooled_log(logs)
+    from controllers.stand_oracle import STANDS, standing_rows
+
+    if run.controller in STANDS and run.source is None:  # the stationary part of a stand
+        from invopt.log import Log
+
+        keep = standing_rows(run.log, run.config)
+        data = Log(run.log.frame[keep].reset_index(drop=True), run.log.meta)
     return InverseLQR(structure=settings.structure, tau=settings.tau, model=model,
                       pin_model=pin_model).fit(data)
 

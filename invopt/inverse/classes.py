@@ -139,18 +139,34 @@ def kkt_candidate(log: Any, folds: int = FOLDS) -> tuple[Candidate, Any]:
         return _w_of(fit.theta_)
 
     ho = heldout_first_step(inputs, refit, len(log), folds)
+    depart = _departures(plans, forces, inputs)
     s = est.summary()
+    note = (f"the plans are {'explained' if s['explained'] else 'NOT explained'} by a QP of "
+            f"the MPC's form (median KKT residual {s['kkt_residual_median']:.2g})")
+    if depart > 0:
+        note += (f"; at {100 * depart:.1f} % of the solves the applied forces are not the "
+                 "plan's first step")
     cand = Candidate(
         key="mpc-kkt", name=f"Exact inverse KKT on {s['n_solves']} logged plans",
         weights=dict(s["weights"]), intervals=_intervals(s), identified=dict(s["identified"]),
         state_terms=tuple(k for k in s["weights"] if k != "force"),
         normalisation=s["normalisation"], r2_heldout=ho.r2, heldout_how=ho.describe(),
-        exact=True, explained=bool(s["explained"]),
-        note=(f"the plans are {'explained' if s['explained'] else 'NOT explained'} by a QP of "
-              f"the MPC's form (median KKT residual {s['kkt_residual_median']:.2g})"),
-        extra={"horizon_s": s.get("horizon_s"), "n_solves": s["n_solves"],
+        exact=True, explained=bool(s["explained"]), note=note,
+        extra={"departures": depart, "horizon_s": s.get("horizon_s"), "n_solves": s["n_solves"],
                "kkt_residual_median": s["kkt_residual_median"], "r2": s.get("r2")})
     return cand, est
+
+
+def _departures(plans: list, forces: list, inputs: Any, rtol: float = 1e-6) -> float:
+    """Share of the solves whose applied forces differ from the plan's first step."""
+    targets = inputs.targets.reshape(len(inputs), 12)
+    bad = 0
+    for i, (plan, u) in enumerate(zip(plans, forces, strict=True)):
+        first = plan.columns < 12
+        planned, applied = np.asarray(u)[first], targets[i][plan.columns[first]]
+        bad += bool(np.abs(planned - applied).max(initial=0.0)
+                    > rtol * max(1.0, float(np.abs(planned).max(initial=0.0))))
+    return bad / max(len(plans), 1)
 
 
 def mpc_candidate(est: Any, n_rows: int, folds: int = FOLDS) -> Candidate:

@@ -82,8 +82,7 @@ def _fmt_term(c: Candidate, k: str) -> str:
 
 
 def _closed_text(c: Candidate) -> str:
-    cl = c.closed_loop
-    if cl is None:
+    if c.closed_loop is None:
         return f"closed-loop reproduction not run ({c.closed_loop_reason})"
     return f"its closed-loop reproduction {short_closed_loop(c)}"
 
@@ -92,7 +91,7 @@ def short_closed_loop(c: Candidate) -> str:
     """Closed-loop reproduction in a few words."""
     cl = c.closed_loop
     if cl is None:
-        return f"not run ({c.closed_loop_reason})"
+        return "not run"
     fate = "survives" if cl["survived"] else "falls"
     return f"{fate} with tracking error {cl['ratio']:.2f}x the original's"
 
@@ -118,9 +117,15 @@ def headline(ranked: Sequence[Candidate], what: str = "weights", unexplained: st
         measured = "; ".join(f"{c.name}: held-out r2 {c.r2_heldout:.3g}, {_closed_text(c)}"
                              for c in ranked)
         part = f" ({unexplained})" if unexplained else ""
+        plans = [c for c in ranked if c.exact and c.explained]
+        plan_note = "" if not plans else (
+            f" The MPC's own plans are explained exactly by {plans[0].name} ({plans[0].note}; "
+            f"largest weights {', '.join(_fmt_term(plans[0], k) for k in top_terms(plans[0]))})"
+            ": those are the planner's weights, and what no class captures is how the applied "
+            "forces depart from the plans' first steps.")
         return (f"No class of the toolkit explains this controller{part}: none predicts "
                 f"held-out forces with r2 >= {R2_HEADLINE:g} and reproduces it in closed loop "
-                f"(tracking <= {TRACKING_RATIO:g}x); measured: {measured}.")
+                f"(tracking <= {TRACKING_RATIO:g}x); measured: {measured}.{plan_note}")
     tops = top_terms(best, 2)
     rest = [k for k in top_terms(best, 4)[2:] if best.weights[k] > 0]
     shown = ", ".join(_fmt_term(best, k) for k in tops)

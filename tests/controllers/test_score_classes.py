@@ -36,11 +36,12 @@ def test_configured_weights_are_normalised_like_the_mpc_class(run, configured):
 
 @pytest.mark.slow
 def test_exact_kkt_recovers_the_config_and_reproduces_in_closed_loop(run, configured):
-    cand, est, how = sc.fit_mpc_class([run.log], plans=True)
+    cand, _est, how = sc.fit_mpc_class([run.log], plans=True)
     assert cand.key == "mpc-kkt" and cand.exact and how.startswith("inverse KKT")
     for k, v in configured.items():
         assert cand.weights[k] == pytest.approx(v, rel=1e-6, abs=1e-9), k
     assert cand.r2_heldout > 0.9999 and "5 contiguous time folds" in cand.heldout_how
+    assert cand.extra["departures"] == 0.0  # the MPC applies its plans' first steps
     rep = sc.mpc_reproduction(run, cand, 0.5, run.log)
     assert rep["survived"] and rep["ratio"] == pytest.approx(1.0, abs=0.02)
 
@@ -49,7 +50,7 @@ def test_exact_kkt_recovers_the_config_and_reproduces_in_closed_loop(run, config
 def test_closed_loop_inverse_mpc_without_plans_agrees_with_the_config(run, configured):
     bare = sc.hide_plans(run.log)
     assert not any(c.startswith("ctrl.mpc.") for c in bare.frame.columns)
-    cand, est, how = sc.fit_mpc_class([run.log], plans=False)
+    cand, _est, how = sc.fit_mpc_class([run.log], plans=False)
     assert cand.key == "mpc-output" and not cand.exact and "plans hidden" in how
     assert (cand.extra["horizon"], round(cand.extra["dt"] * 500)) == (10, 13)
     top = sorted(TERMS, key=lambda k: -cand.weights[k])[:2]

@@ -2,14 +2,21 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
 import pytest
 
 from invopt.inverse.classes import Candidate
-from invopt.inverse.select import (class_rows, closed_loop_ok, disagreements, headline, rank,
-                                   supported)
+from invopt.inverse.select import (
+    class_rows,
+    closed_loop_ok,
+    disagreements,
+    headline,
+    rank,
+    supported,
+)
 from invopt.inverse.verdict import component_r2, time_folds
 
 TERMS = ("roll", "pitch", "yaw", "x", "y", "z", "wx", "wy", "wz", "vx", "vy", "vz")
@@ -78,7 +85,7 @@ def test_time_folds_are_contiguous_and_cover_the_log():
     ticks = np.arange(0, 1000, 13)
     folds = time_folds(ticks, 1000, 5)
     assert sum(f.sum() for f in folds) == ticks.size
-    assert all(ticks[f].max() < ticks[g].min() for f, g in zip(folds, folds[1:]))
+    assert all(ticks[f].max() < ticks[g].min() for f, g in itertools.pairwise(folds))
     assert ticks[folds[1]].min() >= 200 > ticks[folds[0]].max()
 
 

@@ -129,3 +129,40 @@ def test_watch_catches_an_external_reference_and_a_csp_violation(context, tmp_pa
     finally:
         page.close()
         page2.close()
+
+
+def _with_classes(data):
+    import dataclasses
+
+    from reports.data import ClassRow, ConfiguredRow
+
+    classes = (ClassRow("Exact inverse KKT on 400 logged plans", 1.0, "survives with tracking "
+                        "error 1.00x the original's", "13 of 13", "z, yaw", True),
+               ClassRow("Discounted infinite-horizon LQR on the single-rigid-body model "
+                        "(tau 0.173 s)", 0.916, "survives with tracking error 0.90x the "
+                        "original's", "8 of 15", "z, x", True))
+    configured = (ConfiguredRow("z", 0.766, 0.766, 0.7659, 0.7661, True),
+                  ConfiguredRow("yaw", 0.153, 0.1531, 0.153, 0.1532, True),
+                  ConfiguredRow("wx", 0.0, 0.0, 0.0, 4e-10, True))
+    return dataclasses.replace(data, classes=classes, configured=configured,
+                               configured_note="configured weights over their sum")
+
+
+def test_classes_and_configured_sections_fit_a_420_px_screen(context, tmp_path,
+                                                             example_report_data):
+    """Issue 14: the page does not overflow at 420 px; the classes table and the
+    configured-vs-recovered table and plot are there."""
+    data = _with_classes(example_report_data)
+    path = write_html(tmp_path / "report.html", data)
+    page = context.new_page()
+    page.set_viewport_size({"width": 420, "height": 900})
+    try:
+        page.goto(path.resolve().as_uri(), wait_until="load")
+        assert page.locator("section#classes tbody tr").count() == 2
+        assert "(leads)" in page.locator("section#classes tbody tr").first.inner_text()
+        assert page.locator("section#configured tbody tr").count() == 3
+        assert page.locator("section#configured svg").count() == 1
+        width = page.evaluate("document.documentElement.scrollWidth")
+        assert width <= 420, width
+    finally:
+        page.close()
