@@ -353,11 +353,14 @@ def report_fields(run: Any, classes: ClassResults) -> dict[str, Any]:
             "note": note, "json": json_part}
 
 
-def lqr_parts(pooled: Any, standard: Any) -> list[dict[str, Any]]:
-    """Weights the LQR class identifies from the standard scenario alone and pooled."""
+def lqr_parts(pooled: Any, standard: Any, error: str = "") -> list[dict[str, Any]]:
+    """Weights the LQR class identifies from the standard scenario alone (``None``: its fit
+    failed, ``error`` says why) and pooled."""
     def part(name: str, est: Any) -> dict[str, Any]:
         ident = est.identified_
         return {"part": name, "identified": int(sum(ident.values())), "weights": len(ident),
                 "not_identified": [k for k, v in ident.items() if not v]}
 
-    return [part("standard scenario", standard), part("pooled", pooled)]
+    first = (part("standard scenario", standard) if standard is not None else
+             {"part": "standard scenario", "error": error})
+    return [first, part("pooled", pooled)]

@@ -291,7 +291,10 @@ def _score(run: _Run, out: Path, settings: ScoreSettings, progress: Progress) ->
         # at the pooled fit's discount: a profile over tau on the weaker log alone can take
         # ten times as long (measured 56 s for leg-utility)
         fixed = dataclasses.replace(settings, tau=est.tau_)
-        classes.lqr_parts = sc.lqr_parts(est, _fit(run, fixed))
+        try:
+            classes.lqr_parts = sc.lqr_parts(est, _fit(run, fixed))
+        except InvoptError as exc:
+            classes.lqr_parts = sc.lqr_parts(est, None, f"{type(exc).__name__}: {exc}")
         run.timings["fit_standard_only"] = time.perf_counter() - start
     kkt = sc.fit_classes(run, classes, settings.plans, progress)
     start = time.perf_counter()
