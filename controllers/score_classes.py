@@ -206,8 +206,17 @@ def fit_classes(run: Any, classes: ClassResults, plans: bool, progress: Any) -> 
     from invopt.errors import InvoptError
     from invopt.inverse.kkt_log import has_plans
 
-    logs = classes.logs if run.source is None else [run.source.solves]
-    if any(lg is None for lg in logs):
+    src = run.source
+    if src is None:
+        logs = classes.logs
+    elif plans and src.solves is not None:
+        logs = [src.solves]  # the solves kept, with every column
+    elif src.stride == 1:
+        logs = [run.log]
+    else:
+        classes.errors.append(
+            f"MPC class not fitted: the closed-loop inverse MPC needs every tick, and the "
+            f"report keeps every {src.stride}th of this log's {src.n_rows} rows")
         return None
     with_plans = all(has_plans(lg) for lg in logs)
     if not (with_plans or run.log.meta.controller in LOCOMOTION):
@@ -320,13 +329,15 @@ def report_fields(run: Any, classes: ClassResults) -> dict[str, Any]:
     from reports.data import ClassRow
 
     ranked = classes.ranked
+    errors = tuple(e.rstrip(".") + "." for e in classes.errors)
     if not ranked:
-        return {"head": (), "classes": (), "configured": (), "note": "",
+        return {"head": errors, "classes": (), "configured": (), "note": "",
                 "json": {"ranked": [], "errors": classes.errors}}
     controller = run.log.meta.controller
     what = "MPC" if ranked[0].key.startswith("mpc") else "controller"
     head = [headline(ranked, what, UNMODELLED.get(controller, ""))]
     head += disagreements(ranked)
+    head += errors
     parts = _parts_sentence(classes)
     if parts:
         head.append(parts)

@@ -12,13 +12,19 @@ For a registered controller (:func:`score_controller`) or any log (:func:`score_
    model when it commands ground-reaction forces and has the mass and inertia, else the
    joint-space model (a stand, whose planted feet let the joints move only together with
    the body, is fitted on the state directions it excites and the verdict names the
-   others: :class:`invopt.inverse.estimator.InverseLQR`, ``excitation``);
+   others: :class:`invopt.inverse.estimator.InverseLQR`, ``excitation``); a simulated
+   locomotion controller first runs its identification protocol and the classes are fitted
+   on the pooled logs; the MPC class (inverse KKT on the plans, or the closed-loop inverse
+   MPC without them) is fitted beside the LQR class (:mod:`controllers.score_classes`);
 5. SRB model: the Q-gradient controller (:mod:`controllers.qgradient`) runs the same
    scenario (same initial state, seed, terrain and command) in place of the MPC; its
    survival and tracking sit next to the original's, and the discounted returns of both
    runs under the recovered reward give the optimality gap in simulation; the analytic
    gap on the linearised model compares the regressed gain with the CARE's
    (:func:`invopt.score.analytic_gap`);
+   (:mod:`controllers.score_qgradient`); the MPC class re-runs the controller with its
+   fitted weights; the classes are ranked (:mod:`invopt.inverse.select`) and the best
+   supported leads the verdict;
 6. ``report.html``, ``recording.rrd`` and ``scorecard.json`` are written (atomically).
 
 A log is re-simulated (steps 2, 3 and 5) when its metadata names a registered
@@ -37,6 +43,8 @@ from pathlib import Path
 from typing import Any
 
 from controllers.evaluation import EvaluationConfig
+from controllers.score_qgradient import qg_skip as _qg_skip
+from controllers.score_qgradient import qgradient as _qgradient
 from invopt.errors import ConfigError
 
 __all__ = ["MODEL_OF", "SCORE_FILES", "SHORT_EVALUATION", "ScoreResult", "ScoreSettings",
@@ -269,13 +277,7 @@ def _score(run: _Run, out: Path, settings: ScoreSettings, progress: Progress) ->
     from controllers import score_classes as sc
 
     model_key = _model_of(run)
-    classes = sc.ClassResults(logs=[run.log])
-    if settings.protocol and run.controller in sc.LOCOMOTION and run.source is None:
-        progress(4, "simulating the identification protocol (command steps, pushes) ...")
-        start = time.perf_counter()
-        plog, classes.protocol = sc.protocol_log(run)
-        classes.logs.append(plog)
-        run.timings["protocol"] = time.perf_counter() - start
+    classes = _protocol(run, settings, progress)
     progress(4, f"fitting the reward ({model_key} model) ...")
     start = time.perf_counter()
     est, fit_error = None, ""
@@ -285,17 +287,8 @@ def _score(run: _Run, out: Path, settings: ScoreSettings, progress: Progress) ->
         fit_error = f"{type(exc).__name__}: {exc}"
         progress(4, f"the fit failed; the report says why ({fit_error[:80]}...)")
     run.timings["fit"] = time.perf_counter() - start
-    if est is not None and len(classes.logs) > 1:  # what the standard scenario alone gives
-        start = time.perf_counter()
-        progress(4, "fitting the reward on the standard scenario alone (excitation) ...")
-        # at the pooled fit's discount: a profile over tau on the weaker log alone can take
-        # ten times as long (measured 56 s for leg-utility)
-        fixed = dataclasses.replace(settings, tau=est.tau_)
-        try:
-            classes.lqr_parts = sc.lqr_parts(est, _fit(run, fixed))
-        except InvoptError as exc:
-            classes.lqr_parts = sc.lqr_parts(est, None, f"{type(exc).__name__}: {exc}")
-        run.timings["fit_standard_only"] = time.perf_counter() - start
+    if est is not None and len(classes.logs) > 1:
+        _standard_only(run, est, settings, classes, progress)
     kkt = sc.fit_classes(run, classes, settings.plans, progress)
     start = time.perf_counter()
     skip = _qg_skip(run, est, settings)
@@ -323,6 +316,39 @@ def _score(run: _Run, out: Path, settings: ScoreSettings, progress: Progress) ->
         scoring_report.write_json(result.paths["scorecard"], result.summary)
     paths = {k: Path(os.path.realpath(out)) / p.name for k, p in result.paths.items()}
     return dataclasses.replace(result, paths=paths)
+
+
+def _protocol(run: _Run, settings: ScoreSettings, progress: Progress) -> Any:
+    """The logs the classes are fitted on: the run's, and for a simulated locomotion
+    controller its identification protocol (:mod:`controllers.score_classes`)."""
+    from controllers import score_classes as sc
+
+    classes = sc.ClassResults(logs=[run.log])
+    if settings.protocol and run.controller in sc.LOCOMOTION and run.source is None:
+        progress(4, "simulating the identification protocol (command steps, pushes) ...")
+        start = time.perf_counter()
+        plog, classes.protocol = sc.protocol_log(run)
+        classes.logs.append(plog)
+        run.timings["protocol"] = time.perf_counter() - start
+    return classes
+
+
+def _standard_only(run: _Run, est: Any, settings: ScoreSettings, classes: Any,
+                   progress: Progress) -> None:
+    """What the standard scenario alone identifies (the LQR class at the pooled fit's
+    discount: a profile over tau on the weaker log alone took ten times as long, 56 s
+    for leg-utility)."""
+    from controllers import score_classes as sc
+    from invopt.errors import InvoptError
+
+    start = time.perf_counter()
+    progress(4, "fitting the reward on the standard scenario alone (excitation) ...")
+    try:
+        classes.lqr_parts = sc.lqr_parts(est, _fit(run, dataclasses.replace(
+            settings, tau=est.tau_)))
+    except InvoptError as exc:
+        classes.lqr_parts = sc.lqr_parts(est, None, f"{type(exc).__name__}: {exc}")
+    run.timings["fit_standard_only"] = time.perf_counter() - start
 
 
 def _evaluate(run: _Run, settings: ScoreSettings, progress: Progress) -> dict[str, Any]:
@@ -376,65 +402,3 @@ def _fit(run: _Run, settings: ScoreSettings, logs: list | None = None) -> Any:
         data = Log(run.log.frame[keep].reset_index(drop=True), run.log.meta)
     return InverseLQR(structure=settings.structure, tau=settings.tau, model=model,
                       pin_model=pin_model).fit(data)
-
-
-def _qg_skip(run: _Run, est: Any, settings: ScoreSettings) -> str | None:
-    """Why the Q-gradient controller is not run (``None``: it is)."""
-    if est is None:
-        return "no reward was fitted"
-    if est.model_.name != "srb":
-        return ("the Q-gradient controller is defined on the single-rigid-body model "
-                "(ground-reaction forces); not run for a joint-space fit")
-    if not settings.qgradient:
-        return "the Q-gradient run was switched off for this run"
-    if run.controller is None or run.config is None:
-        return f"log only: {run.resim_reason}"
-    return None
-
-
-def _qgradient(run: _Run, est: Any, settings: ScoreSettings) -> dict[str, Any]:
-    """Closed-loop Q-gradient runs: the same scenario (and both returns), then the
-    command scaled by each of ``settings.qgradient_factors`` (both controllers)."""
-    from controllers.qgradient import QFunction
-
-    qf = QFunction.from_estimator(est)
-    main = _qg_run(run, est, qf, run.config, settings.evaluation.settle, run.log)
-    main["extra"] = []
-    cmd = getattr(run.config, "command", None)
-    if cmd is None or cmd.schedule or not any((cmd.vx, cmd.vy, cmd.yaw_rate)):
-        return main
-    for k in settings.qgradient_factors:
-        scaled = dataclasses.replace(cmd, vx=k * cmd.vx, vy=k * cmd.vy, yaw_rate=k * cmd.yaw_rate)
-        config = dataclasses.replace(run.config, command=scaled)
-        extra = _qg_run(run, est, qf, config, settings.evaluation.settle, None)
-        main["extra"].append({"factor": k, "command": [scaled.vx, scaled.vy, scaled.yaw_rate],
-                              **{n: v for n, v in extra.items() if n != "log"}})
-    return main
-
-
-def _qg_run(run: _Run, est: Any, qf: Any, config: Any, settle: float,
-            original: Any) -> dict[str, Any]:
-    """One Q-gradient run of ``config``'s scenario beside the original controller's run
-    (``original``: its log, else it is simulated too)."""
-    from controllers import score_analysis as sa
-    from controllers.evaluation import trial_metrics
-    from controllers.qgradient import QGradientController
-    from controllers.registry import get_entry
-    from controllers.sim.runner import Simulator
-
-    result = Simulator(run.robot, run.sim, run.terrain).run(
-        QGradientController(run.robot, config, qf))
-    if original is None:
-        original = Simulator(run.robot, run.sim, run.terrain).run(
-            get_entry(run.controller).make(run.robot, config)).log
-    qlog = result.log
-    m_q = trial_metrics(qlog, run.robot, config, run.terrain, settle)
-    m_o = trial_metrics(original, run.robot, config, run.terrain, settle)
-    t_end = float(min(qlog.t[-1], original.t[-1]))
-    return {"log": qlog, "fell": result.fell, "fall": qlog.meta.fall,
-            "original_fell": original.meta.fall is not None,
-            "vel_err": m_q[0], "vel_err_original": m_o[0], "height_err": m_q[2],
-            "height_err_original": m_o[2],
-            "J_optimal": sa.recovered_return(est, sa.samples(est, qlog), t_end),
-            "J_controller": sa.recovered_return(est, sa.samples(est, original), t_end),
-            "t_end": t_end, "duration": float(qlog.t[-1] - qlog.t[0] + 1 / qlog.meta.control_hz)}

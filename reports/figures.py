@@ -162,7 +162,8 @@ def configured_svg(rows: Sequence[Any], salt: str = "configured") -> str:
         ax = fig.add_subplot()
         vals = [v for r in rows for v in (r.configured, r.recovered, r.low, r.high)
                 if v and math.isfinite(v) and v > 0]
-        lo_axis = min(vals) / 3 if vals else 1e-3
+        # a floor 1e-8 below the largest: round-off values (1e-19) do not stretch the axis
+        lo_axis = max(min(vals) / 3, max(vals) * 1e-8) if vals else 1e-3
         hi_axis = max(vals) * 3 if vals else 1.0
         y = np.arange(len(rows))[::-1]
         for yi, r in zip(y, rows, strict=True):
@@ -174,8 +175,9 @@ def configured_svg(rows: Sequence[Any], salt: str = "configured") -> str:
                     markersize=5, label="recovered" if yi == y[0] else None)
             ax.plot([max(r.configured, lo_axis)], [yi + 0.15], "D", markerfacecolor="none",
                     color=_COLORS[1], markersize=5, label="configured" if yi == y[0] else None)
-            if r.configured == 0:
-                ax.annotate("0", (lo_axis, yi), xytext=(3, -3), textcoords="offset points")
+            if r.configured < lo_axis:
+                ax.annotate("0" if r.configured == 0 else "< axis", (lo_axis, yi),
+                            xytext=(3, -3), textcoords="offset points")
         ax.set_xscale("log")
         ax.set_xlim(lo_axis, hi_axis)
         ax.set_yticks(y, [_plain(r.term) for r in rows])

@@ -50,6 +50,30 @@ def test_score_controller_and_log(tmp_path, capsys):
     assert (tmp_path / "fitreport" / "report.html").stat().st_size > 0
 
 
+@pytest.mark.slow
+def test_score_without_plans_leads_with_the_closed_loop_mpc_class(tmp_path, capsys):
+    """Issue 13 acceptance: with the plans hidden, the closed-loop inverse MPC leads; its
+    first sentence names z and yaw with the config's ratios within 2 %, and agrees with
+    the exact answer (the config's own weights) within its intervals."""
+    out = tmp_path / "noplans"
+    assert main(["score", "--controller", "mpc", "--duration", "3", "--vx", "0.5",
+                 "--trials", "none", "--no-plans", "--out", str(out)]) == 0
+    assert "closed-loop inverse MPC" in capsys.readouterr().err
+    card = json.loads((out / "scorecard.json").read_text())
+    first = card["verdict"][0]
+    assert first.startswith("Closed-loop inverse MPC on ") and "no plans" in first
+    assert "the MPC weights z and yaw most" in first
+    assert card["classes"]["leading"] == "mpc-output" and card["inverse_kkt"] is None
+    conf = {r["term"]: r for r in card["configured"]}
+    got = conf["z"]["recovered"] / conf["yaw"]["recovered"]
+    assert got == pytest.approx(conf["z"]["configured"] / conf["yaw"]["configured"], rel=0.02)
+    for term in ("z", "yaw", "x", "y"):
+        r = conf[term]
+        assert abs(r["error"]) < 0.02, term
+        if r["identified"]:  # the exact answer inside the interval, up to 1e-6
+            assert r["low"] - 1e-6 <= r["configured"] <= r["high"] + 1e-6, term
+
+
 def test_score_errors(tmp_path, capsys):
     assert main(["score", "--log", "x.parquet", "--vx", "1", "--out", str(tmp_path)]) == 2
     assert "--log scores the log as it is" in capsys.readouterr().err

@@ -35,7 +35,8 @@ def test_score_mpc_writes_the_three_files(mpc_score):
     out, result, lines = mpc_score
     for name in ("report.html", "recording.rrd", "scorecard.json"):
         assert (out / name).stat().st_size > 0
-    assert [k for k, _ in lines] == [1, 2, 3, 4, 4, 5, 6]  # 4: both fits
+    # 4: protocol run, pooled fit, standard-only fit, MPC class; 5: Q-gradient, MPC re-run
+    assert [k for k, _ in lines] == [1, 2, 3, 4, 4, 4, 4, 5, 5, 6]
     card = json.loads((out / "scorecard.json").read_text())
     names = [e["criterion"] for e in card["scorecard"]]
     assert names[:-2] == list(CRITERIA)
@@ -67,6 +68,22 @@ def test_score_mpc_writes_the_three_files(mpc_score):
     assert by["MPC weights (inverse KKT)"]["passed"] is True
     assert any("inverse KKT" in line for line in card["verdict"])
     assert "MPC weights (inverse KKT)" in html
+    # issue 13 item 3: the exact class leads the verdict; the others are a table
+    classes = card["classes"]
+    assert classes["leading"] == "mpc-kkt" and card["verdict"][0].startswith("Exact inverse KKT")
+    assert "the MPC weights z and yaw most" in card["verdict"][0]
+    assert [r["key"] for r in classes["ranked"]] == ["mpc-kkt", "srb-lqr"]
+    assert classes["ranked"][0]["closed_loop_survived"] is True
+    assert "identification run" in classes["protocol"]
+    assert [p["part"] for p in classes["parts"]] == ["standard scenario", "protocol", "pooled"]
+    assert card["classes_table"][0]["supported"] is True
+    # issue 14: configured weights beside the recovered ones, in the JSON and the page
+    conf = {r["term"]: r for r in card["configured"]}
+    total = sum(result.log.meta.controller_config["state_weights"])
+    assert conf["z"]["configured"] == pytest.approx(
+        result.log.meta.controller_config["state_weights"][5] / total)
+    assert abs(conf["z"]["error"]) < 1e-6 and abs(conf["yaw"]["error"]) < 1e-6
+    assert 'id="configured"' in html and 'id="classes"' in html
 
 
 @pytest.mark.slow
@@ -83,8 +100,9 @@ def test_recording_verifies(mpc_score):
 @pytest.mark.slow
 def test_reproduced_forces_give_the_fit_r2(mpc_score):
     """The report's reproduced forces are the fitted policy: their R^2 on the logged
-    stance forces, computed here per sample, equals the estimator's r2_ (computed from
-    sufficient statistics)."""
+    stance forces, computed here per sample, equals the estimator's own score of the log
+    (its predict; the fit itself pooled the identification protocol, so r2_ is the pooled
+    logs')."""
     from controllers import score_analysis as sa
 
     _, result, _ = mpc_score
@@ -95,7 +113,7 @@ def test_reproduced_forces_give_the_fit_r2(mpc_score):
     ssr = np.sum(((F - F_hat) ** 2)[c])
     mean = np.array([F[c[:, f], f].mean(0) for f in range(4)])
     sst = sum(np.sum((F[c[:, f], f] - mean[f]) ** 2) for f in range(4))
-    assert 1 - ssr / sst == pytest.approx(est.r2_, rel=1e-6, abs=1e-9)
+    assert 1 - ssr / sst == pytest.approx(est.score(result.log), rel=1e-6, abs=1e-9)
     fz = np.array([tr.lines[1][1] for tr in result.data.forces])
     np.testing.assert_allclose(fz, F_hat[:, :, 2].T)
 
@@ -119,11 +137,23 @@ def test_score_log_of_an_unregistered_controller(tmp_path, mpc_score):
     assert by["Q-gradient controller"].value is None
     assert "log only" in by["optimality (simulation)"].method
     # the log's own fit stands without re-simulation: the same fit as the registered run's
+    # on that log alone (the registered run pools its identification protocol)
+    from controllers.scoring import _fit, _rerun_setup
+
+    alone = _fit(_rerun_setup(result.log), ScoreSettings())
     assert res.estimator is not None
-    assert res.estimator.r2_ == pytest.approx(result.estimator.r2_, rel=1e-9)
+    assert res.estimator.r2_ == pytest.approx(alone.r2_, rel=1e-9)
+    assert res.summary["classes"]["ranked"][0]["closed_loop"] == "not run"
     assert by["simplicity"].value == round(res.estimator.r2_, 4)
     assert res.summary["resimulated"] is False
     assert (tmp_path / "out" / "report.html").exists()
+
+
+def test_stand_oracle_refuses_a_locomotion_controller(go2):
+    from controllers.stand_oracle import configured_gain
+
+    with pytest.raises(ConfigError, match="expected a stand"):
+        configured_gain(go2, "mpc", None, ())
 
 
 def test_settings_errors():
@@ -219,3 +249,20 @@ def test_stand_controllers_get_a_joint_space_verdict(tmp_path, controller):
     assert card["r2"] >= 0.8 or "caution" in text
     assert "not identified because not excited" in (tmp_path / controller /
                                                     "report.html").read_text()
+    # issue 13 item 5: the configured joint-space gain is the oracle of the log fit
+    oracle = card["classes"]["gain_oracle"]
+    assert 0 <= oracle["gain_error_excited"] < 1 and oracle["excited_rank"] == exc["rank"]
+    assert any(v.startswith("Configured gain as oracle") for v in card["verdict"])
+    assert card["verdict"][0].startswith(("No class of the toolkit explains",
+                                          "Discounted infinite-horizon LQR on the joint"))
+    assert "held-out r2" in card["verdict"][0]
+    # the comparison itself: the configured gain in place of the regressed one matches to 0
+    from controllers.scoring import _rerun_setup
+    from controllers.stand_oracle import configured_gain, gain_oracle
+
+    est, run = res.estimator, _rerun_setup(res.log)
+    Kq, Kd = configured_gain(run.robot, controller, run.config, tuple(est.reduced_.joint_names))
+    if controller == "position":
+        np.testing.assert_array_equal(np.diag(Kq), [run.config.kp[i % 3] for i in range(12)])
+    est.K_regressed_ = np.hstack([Kq, Kd @ np.linalg.inv(est.reduced_.M)])
+    assert gain_oracle(est, run.robot, controller, run.config)["gain_error_excited"] < 1e-12
