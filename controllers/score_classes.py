@@ -267,8 +267,8 @@ def finish_classes(run: Any, classes: ClassResults, est: Any, qg: dict, settle: 
             progress(5, "comparing the fitted gain with the stand's configured gain ...")
             classes.oracle = gain_oracle(est, run.robot, run.controller, run.config)
             qg = {"reason": "the joint-space class is compared with the stand's configured "
-                            "gain instead (no joint-space closed-loop controller is built "
-                            "from a gain identified on the excited directions only)"}
+                            "gain instead: no closed-loop controller is built from a gain "
+                            "identified on the excited directions only"}
         if "reason" in qg:
             lqr = lqr.with_closed_loop(None, qg["reason"])
         else:
