@@ -12,13 +12,19 @@ For a registered controller (:func:`score_controller`) or any log (:func:`score_
    model when it commands ground-reaction forces and has the mass and inertia, else the
    joint-space model (a stand, whose planted feet let the joints move only together with
    the body, is fitted on the state directions it excites and the verdict names the
-   others: :class:`invopt.inverse.estimator.InverseLQR`, ``excitation``);
+   others: :class:`invopt.inverse.estimator.InverseLQR`, ``excitation``); a simulated
+   locomotion controller first runs its identification protocol and the classes are fitted
+   on the pooled logs; the MPC class (inverse KKT on the plans, or the closed-loop inverse
+   MPC without them) is fitted beside the LQR class (:mod:`controllers.score_classes`);
 5. SRB model: the Q-gradient controller (:mod:`controllers.qgradient`) runs the same
    scenario (same initial state, seed, terrain and command) in place of the MPC; its
    survival and tracking sit next to the original's, and the discounted returns of both
    runs under the recovered reward give the optimality gap in simulation; the analytic
    gap on the linearised model compares the regressed gain with the CARE's
    (:func:`invopt.score.analytic_gap`);
+   (:mod:`controllers.score_qgradient`); the MPC class re-runs the controller with its
+   fitted weights; the classes are ranked (:mod:`invopt.inverse.select`) and the best
+   supported leads the verdict;
 6. ``report.html``, ``recording.rrd`` and ``scorecard.json`` are written (atomically).
 
 A log is re-simulated (steps 2, 3 and 5) when its metadata names a registered
@@ -37,6 +43,8 @@ from pathlib import Path
 from typing import Any
 
 from controllers.evaluation import EvaluationConfig
+from controllers.score_qgradient import qg_skip as _qg_skip
+from controllers.score_qgradient import qgradient as _qgradient
 from invopt.errors import ConfigError
 
 __all__ = ["MODEL_OF", "SCORE_FILES", "SHORT_EVALUATION", "ScoreResult", "ScoreSettings",
@@ -82,6 +90,12 @@ class ScoreSettings:
     dask : str or None
         A Dask scheduler address: run the evaluation trials on that cluster instead
         (:mod:`invopt.parallel`).
+    plans : bool
+        Use the MPC's logged plans (exact inverse KKT); ``False`` hides them, so the MPC
+        class is fitted by the closed-loop inverse MPC, as for a robot's log.
+    protocol : bool
+        Simulate the identification protocol of a locomotion controller and fit the
+        classes on the pooled logs (:mod:`controllers.score_classes`).
     """
 
     evaluation: EvaluationConfig = dataclasses.field(default_factory=EvaluationConfig)
@@ -92,6 +106,8 @@ class ScoreSettings:
     tau: str | float = "auto"
     workers: int = 1
     dask: str | None = None
+    plans: bool = True
+    protocol: bool = True
 
 
 @dataclasses.dataclass(frozen=True)
@@ -122,7 +138,8 @@ class _Run:
 
 
 def settings_for(trials: str = "standard", workers: int = 1,
-                 dask: str | None = None) -> ScoreSettings:
+                 dask: str | None = None, plans: bool = True,
+                 protocol: bool = True) -> ScoreSettings:
     """Settings of the CLI's ``--trials`` (``standard``, ``short`` or ``none``).
 
     Raises
@@ -135,12 +152,13 @@ def settings_for(trials: str = "standard", workers: int = 1,
     from invopt.parallel import make_executor
 
     make_executor(workers, dask)  # refuses --workers N with --dask before anything runs
+    common = {"workers": workers, "dask": dask, "plans": plans, "protocol": protocol}
     if trials == "standard":
-        return ScoreSettings(workers=workers, dask=dask)
+        return ScoreSettings(**common)
     if trials == "short":
-        return ScoreSettings(evaluation=SHORT_EVALUATION, workers=workers, dask=dask)
+        return ScoreSettings(evaluation=SHORT_EVALUATION, **common)
     if trials == "none":
-        return ScoreSettings(evaluate=False, workers=workers, dask=dask)
+        return ScoreSettings(evaluate=False, **common)
     raise ConfigError(f"trials: expected 'standard', 'short' or 'none', found {trials!r}",
                       key="trials")
 
@@ -256,17 +274,22 @@ def _score(run: _Run, out: Path, settings: ScoreSettings, progress: Progress) ->
         raise ConfigError(f"workers: expected >= 1, found {settings.workers}", key="workers")
     settings.evaluation.check()
     ev = _evaluate(run, settings, progress)
+    from controllers import score_classes as sc
+
     model_key = _model_of(run)
+    classes = _protocol(run, settings, progress)
     progress(4, f"fitting the reward ({model_key} model) ...")
     start = time.perf_counter()
     est, fit_error = None, ""
     try:
-        est = _fit(run, settings)
+        est = _fit(run, settings, classes.logs)
     except InvoptError as exc:  # e.g. a stand that does not excite the joints independently
         fit_error = f"{type(exc).__name__}: {exc}"
         progress(4, f"the fit failed; the report says why ({fit_error[:80]}...)")
     run.timings["fit"] = time.perf_counter() - start
-    kkt = _fit_kkt(run, progress)
+    if est is not None and len(classes.logs) > 1:
+        _standard_only(run, est, settings, classes, progress)
+    kkt = sc.fit_classes(run, classes, settings.plans, progress)
     start = time.perf_counter()
     skip = _qg_skip(run, est, settings)
     qg: dict[str, Any] = {"reason": skip or ""}
@@ -279,16 +302,53 @@ def _score(run: _Run, out: Path, settings: ScoreSettings, progress: Progress) ->
     else:
         progress(5, f"Q-gradient controller not run: {skip}")
     run.timings["qgradient"] = time.perf_counter() - start
+    start = time.perf_counter()
+    sc.finish_classes(run, classes, est, qg, settings.evaluation.settle, progress)
+    run.timings["reproduction"] = time.perf_counter() - start
     progress(6, f"writing the reports to {out} ...")
     start = time.perf_counter()
     with atomic_folder(out) as tmp:  # the folder appears whole, or the old one stays
-        result = scoring_report.write_reports(run, est, ev, qg, tmp, model_key, fit_error, kkt)
+        result = scoring_report.write_reports(run, est, ev, qg, tmp, model_key, fit_error, kkt,
+                                              classes)
         run.timings["reports"] = time.perf_counter() - start
         result.summary["timings_s"] = dict(run.timings)
         result.summary["log_rows"] = None if run.source is None else run.source.describe()
         scoring_report.write_json(result.paths["scorecard"], result.summary)
     paths = {k: Path(os.path.realpath(out)) / p.name for k, p in result.paths.items()}
     return dataclasses.replace(result, paths=paths)
+
+
+def _protocol(run: _Run, settings: ScoreSettings, progress: Progress) -> Any:
+    """The logs the classes are fitted on: the run's, and for a simulated locomotion
+    controller its identification protocol (:mod:`controllers.score_classes`)."""
+    from controllers import score_classes as sc
+
+    classes = sc.ClassResults(logs=[run.log])
+    if settings.protocol and run.controller in sc.LOCOMOTION and run.source is None:
+        progress(4, "simulating the identification protocol (command steps, pushes) ...")
+        start = time.perf_counter()
+        plog, classes.protocol = sc.protocol_log(run)
+        classes.logs.append(plog)
+        run.timings["protocol"] = time.perf_counter() - start
+    return classes
+
+
+def _standard_only(run: _Run, est: Any, settings: ScoreSettings, classes: Any,
+                   progress: Progress) -> None:
+    """What the standard scenario alone identifies (the LQR class at the pooled fit's
+    discount: a profile over tau on the weaker log alone took ten times as long, 56 s
+    for leg-utility)."""
+    from controllers import score_classes as sc
+    from invopt.errors import InvoptError
+
+    start = time.perf_counter()
+    progress(4, "fitting the reward on the standard scenario alone (excitation) ...")
+    try:
+        classes.lqr_parts = sc.lqr_parts(est, _fit(run, dataclasses.replace(
+            settings, tau=est.tau_)))
+    except InvoptError as exc:
+        classes.lqr_parts = sc.lqr_parts(est, None, f"{type(exc).__name__}: {exc}")
+    run.timings["fit_standard_only"] = time.perf_counter() - start
 
 
 def _evaluate(run: _Run, settings: ScoreSettings, progress: Progress) -> dict[str, Any]:
@@ -318,7 +378,8 @@ def _evaluate(run: _Run, settings: ScoreSettings, progress: Progress) -> dict[st
     return {"stability": stab, "adaptability": adapt}
 
 
-def _fit(run: _Run, settings: ScoreSettings) -> Any:
+def _fit(run: _Run, settings: ScoreSettings, logs: list | None = None) -> Any:
+    """The LQR class of the model (on the pooled ``logs`` when there are several)."""
     from invopt.inverse.estimator import InverseLQR
 
     model = _model_of(run)
@@ -328,87 +389,16 @@ def _fit(run: _Run, settings: ScoreSettings) -> Any:
 
         pin_model = (run.robot or load_robot(run.log.meta.robot)).pin_model
     data = run.log if run.source is None else run.source.path  # a log file: streamed
+    if logs is not None and len(logs) > 1:
+        from controllers.score_classes import pooled_log
+
+        data = pooled_log(logs)
+    from controllers.stand_oracle import STANDS, standing_rows
+
+    if run.controller in STANDS and run.source is None:  # the stationary part of a stand
+        from invopt.log import Log
+
+        keep = standing_rows(run.log, run.config)
+        data = Log(run.log.frame[keep].reset_index(drop=True), run.log.meta)
     return InverseLQR(structure=settings.structure, tau=settings.tau, model=model,
                       pin_model=pin_model).fit(data)
-
-
-def _fit_kkt(run: _Run, progress: Progress) -> dict[str, Any] | None:
-    """Inverse KKT of an MPC log that carries its plans (the exact answer for that class),
-    shown beside the Q-function-class fit; ``None`` for logs without plans."""
-    from invopt.errors import InvoptError
-    from invopt.inverse.kkt import InverseKKT
-    from invopt.inverse.kkt_log import has_plans
-
-    log = run.log if run.source is None else run.source.solves
-    if log is None or not has_plans(log):
-        return None
-    progress(4, "fitting the MPC's QP weights from its logged plans (inverse KKT) ...")
-    start = time.perf_counter()
-    try:
-        summary = InverseKKT().fit(log).summary()
-    except InvoptError as exc:
-        summary = {"error": f"{type(exc).__name__}: {exc}"}
-    run.timings["fit_kkt"] = time.perf_counter() - start
-    return summary
-
-
-def _qg_skip(run: _Run, est: Any, settings: ScoreSettings) -> str | None:
-    """Why the Q-gradient controller is not run (``None``: it is)."""
-    if est is None:
-        return "no reward was fitted"
-    if est.model_.name != "srb":
-        return ("the Q-gradient controller is defined on the single-rigid-body model "
-                "(ground-reaction forces); not run for a joint-space fit")
-    if not settings.qgradient:
-        return "the Q-gradient run was switched off for this run"
-    if run.controller is None or run.config is None:
-        return f"log only: {run.resim_reason}"
-    return None
-
-
-def _qgradient(run: _Run, est: Any, settings: ScoreSettings) -> dict[str, Any]:
-    """Closed-loop Q-gradient runs: the same scenario (and both returns), then the
-    command scaled by each of ``settings.qgradient_factors`` (both controllers)."""
-    from controllers.qgradient import QFunction
-
-    qf = QFunction.from_estimator(est)
-    main = _qg_run(run, est, qf, run.config, settings.evaluation.settle, run.log)
-    main["extra"] = []
-    cmd = getattr(run.config, "command", None)
-    if cmd is None or cmd.schedule or not any((cmd.vx, cmd.vy, cmd.yaw_rate)):
-        return main
-    for k in settings.qgradient_factors:
-        scaled = dataclasses.replace(cmd, vx=k * cmd.vx, vy=k * cmd.vy, yaw_rate=k * cmd.yaw_rate)
-        config = dataclasses.replace(run.config, command=scaled)
-        extra = _qg_run(run, est, qf, config, settings.evaluation.settle, None)
-        main["extra"].append({"factor": k, "command": [scaled.vx, scaled.vy, scaled.yaw_rate],
-                              **{n: v for n, v in extra.items() if n != "log"}})
-    return main
-
-
-def _qg_run(run: _Run, est: Any, qf: Any, config: Any, settle: float,
-            original: Any) -> dict[str, Any]:
-    """One Q-gradient run of ``config``'s scenario beside the original controller's run
-    (``original``: its log, else it is simulated too)."""
-    from controllers import score_analysis as sa
-    from controllers.evaluation import trial_metrics
-    from controllers.qgradient import QGradientController
-    from controllers.registry import get_entry
-    from controllers.sim.runner import Simulator
-
-    result = Simulator(run.robot, run.sim, run.terrain).run(
-        QGradientController(run.robot, config, qf))
-    if original is None:
-        original = Simulator(run.robot, run.sim, run.terrain).run(
-            get_entry(run.controller).make(run.robot, config)).log
-    qlog = result.log
-    m_q = trial_metrics(qlog, run.robot, config, run.terrain, settle)
-    m_o = trial_metrics(original, run.robot, config, run.terrain, settle)
-    t_end = float(min(qlog.t[-1], original.t[-1]))
-    return {"log": qlog, "fell": result.fell, "fall": qlog.meta.fall,
-            "original_fell": original.meta.fall is not None,
-            "vel_err": m_q[0], "vel_err_original": m_o[0], "height_err": m_q[2],
-            "height_err_original": m_o[2],
-            "J_optimal": sa.recovered_return(est, sa.samples(est, qlog), t_end),
-            "J_controller": sa.recovered_return(est, sa.samples(est, original), t_end),
-            "t_end": t_end, "duration": float(qlog.t[-1] - qlog.t[0] + 1 / qlog.meta.control_hz)}
