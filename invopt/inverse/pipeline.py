@@ -225,6 +225,7 @@ class _Seeds:
         self.diag = None
         self.status: dict[str, int] = {}
         self.last_value = math.inf  # the SDP's stationarity residual at the last discount
+        self.last_zero = 0.0
         if s.n_params <= SDP_MAX_PARAMS:
             rows = m.m * (m.n if problem.W is None else problem.W.shape[1])
             self.sdp = _sdp.WeightSDP(s, rows, _norm(problem))
@@ -251,6 +252,8 @@ class _Seeds:
         except Exception:  # an SDP that fails here leaves the other starts
             self.last_value = math.inf
             return seeds
+        # a residual below this is the solver's round-off: the class reaches the gain
+        self.last_zero = 1e-8 * float(np.linalg.norm(L, 2) * np.linalg.norm(theta))
         self.status = dict(self.sdp.status_counts)
         seeds.append(theta)
         free = _unconstrained_seed(L, _norm(p), len(s.state_terms))
@@ -341,6 +344,29 @@ def _kappa_halfwidth(obj, best, norm: np.ndarray, thr: float) -> float:
     return math.sqrt(thr * v) if v > 0 and math.isfinite(v) else 0.0
 
 
+def _unfitted(obj, fam, theta, kappa, extra):
+    """A profile point at a start, without a fit (None where the gain is undefined)."""
+    from invopt.errors import InfeasibleFitError
+    from invopt.inverse.solve import FitPoint
+
+    s = fam.structure
+    norm = getattr(obj, "norm", None)
+    c = np.concatenate([np.zeros(len(s.state_terms)),
+                        norm if norm is not None else [np.trace(E) for E in s.force_basis]])
+    scale = float(c.sum()) / float(c @ theta) if float(c @ theta) > 0 else 0.0
+    if not scale > 0:
+        return None
+    theta = theta * scale  # on the class's normalisation, as fit_point leaves it
+    try:
+        ev = fam(theta, kappa)
+        r = obj.residual(ev, extra)[0]
+    except (InfeasibleFitError, np.linalg.LinAlgError, ValueError):
+        return None
+    ssr = float(r @ r) + obj.const
+    return FitPoint(theta, kappa, np.asarray(extra, float), ssr, ev) if math.isfinite(ssr) \
+        else None
+
+
 def _restart(seeds: _Seeds, obj, fam, prof, extra0):
     """For structures with exact-solution directions (block, full) and an SDP: a fit at a
     discount from the SDP's solution there (:func:`invopt.inverse.profile.walk`); else
@@ -352,13 +378,20 @@ def _restart(seeds: _Seeds, obj, fam, prof, extra0):
 
     ref = [math.inf]  # the lowest stationarity residual seen: the data's own level
 
-    def restart(kappa: float, stop: float | None = None):
+    def restart(kappa: float, stop: float | None = None, fit: bool = True):
         starts = seeds.sdp_seeds(kappa)
         v = seeds.last_value
-        if not starts or v > SCREEN * ref[0] + 1e-300:
+        if not starts or v > SCREEN * ref[0] + seeds.last_zero:
             ref[0] = min(ref[0], v)
             return None  # no reward of the class near stationarity here: not worth a fit
         ref[0] = min(ref[0], v)
+        if stop is not None:  # an SDP solution already deep inside the set needs no fit
+            for th in starts:
+                pt = _unfitted(obj, fam, th, kappa, extra0)
+                if pt is not None and pt.ssr <= stop:
+                    return pt
+        if not fit:
+            return None
         fits = [fp for th in starts
                 if (fp := prof_mod._try(obj, fam, th, kappa, extra0, stop_ssr=stop))
                 is not None]

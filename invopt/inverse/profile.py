@@ -183,7 +183,9 @@ def walk(obj, fam, prof: Profile, start: FitPoint, thr: float, dk: float,
                 k = 0.0  # past the smallest positive discount: tau = inf
             elif sign < 0:
                 k = max(k, lo_b)
-            fp = _try(obj, fam, prev.theta, k, prev.extra, stop_ssr=stop)
+            fp = restart(k, stop, fit=False) if restart is not None else None
+            if fp is None:
+                fp = _try(obj, fam, prev.theta, k, prev.extra, stop_ssr=stop)
             if fp is not None:
                 prof.add(fp)
             if (fp is None or fp.ssr - s0 > thr) and restart is not None:
@@ -248,7 +250,9 @@ def _end(obj, fam, prof: Profile, a: FitPoint, b: FitPoint, s0: float, thr: floa
     for _ in range(bisect):
         km = math.sqrt(a.kappa * b.kappa) if a.kappa > 0 and b.kappa > 0 else 0.5 * (
             a.kappa + b.kappa)
-        fp = _try(obj, fam, a.theta, km, a.extra, stop_ssr=stop)
+        fp = restart(km, stop, fit=False) if restart is not None else None
+        if fp is None:
+            fp = _try(obj, fam, a.theta, km, a.extra, stop_ssr=stop)
         if fp is not None:
             prof.add(fp)
         if (fp is None or fp.ssr - s0 > thr) and restart is not None:
