@@ -58,6 +58,7 @@ __all__ = [
     "evaluate_adaptability",
     "evaluate_stability",
     "make_executor",
+    "noise_text",
     "push_set",
     "run_trial",
 ]
@@ -67,6 +68,14 @@ STANDARD_COMMAND: Mapping[str, Any] = {"gait": "trot", "vx": 0.5}  # locomotion 
 # estimator position 2 mm and velocity 0.02 m/s (chosen here, typical MEMS/encoder figures).
 NOISE_UNIT = SensorNoise(base_pos=0.002, base_rot=0.005, base_lin_vel=0.02,
                          base_ang_vel=0.02, q=0.001, dq=0.02)
+
+
+def noise_text(noise: SensorNoise) -> str:
+    """Plain words and units of a :class:`SensorNoise` (standard deviations)."""
+    return (f"standard deviations: base position {noise.base_pos * 1e3:g} mm, base "
+            f"orientation {noise.base_rot * 1e3:g} mrad, base velocity {noise.base_lin_vel:g} "
+            f"m/s, base angular velocity {noise.base_ang_vel:g} rad/s, joint angles "
+            f"{noise.q * 1e3:g} mrad, joint velocities {noise.dq:g} rad/s")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -343,8 +352,9 @@ def evaluate_stability(controller: str, robot: Any = "go2", config: Any = None,
            f"{ev.push_duration[0]:g}-{ev.push_duration[1]:g} s starting at "
            f"{ev.push_time[0]:g}-{ev.push_time[1]:g} s (directions evenly spread), and "
            f"{len(ev.noise_levels)} trials with sensor noise x"
-           f"{', x'.join(f'{v:g}' for v in ev.noise_levels)} of {NOISE_UNIT}; initial pose "
-           f"{ev.initial!r}, errors from t = {ev.settle:g} s, seed {ev.seed}; "
+           f"{', x'.join(f'{v:g}' for v in ev.noise_levels)} of a unit noise ("
+           f"{noise_text(NOISE_UNIT)}); initial pose {ev.initial}, errors from t = "
+           f"{ev.settle:g} s, seed {ev.seed}; "
            f"tracking = {tracking} error")
     return StabilityResult(
         controller, bot.name, tracking, records,
@@ -409,7 +419,7 @@ def _adapt_how(ev: EvaluationConfig, trials: list[Trial], terrains: list[Any],
             "the robot stands on each terrain's feature (on the slope, front feet on the "
             "first step, on the rough patch); a trial counts when its feet stood on it")
     return (f"one trial per terrain ({'; '.join(parts)}); {task}; no push or noise; initial "
-            f"pose {ev.initial!r} placed at the origin heading +x; errors from t = "
+            f"pose {ev.initial} placed at the origin heading +x; errors from t = "
             f"{ev.settle:g} s, height above the mean ground under the feet; seed {ev.seed}; "
             f"tracking = {tracking} error; ratios are terrain / flat")
 

@@ -98,9 +98,9 @@ def feature_status(terrain: Any, feet: np.ndarray, locomotion: bool, fell: bool
                                f"{a - front:.2f} m before the {terrain.name} at {a:.2f} m")
     if rear < b + CROSS_MARGIN:
         how = "" if fell else "stopped short: "
-        return "not crossed", (f"{how}the rear-most foot at x = {rear:.2f} m, the "
-                               f"{terrain.name}'s last edge at {b:.2f} m")
-    return "crossed", f"every foot past the {terrain.name}'s {a:.2f}..{b:.2f} m"
+        return "not crossed", (f"{how}the rear-most foot at x = {rear:.2f} m, the last edge "
+                               f"of the {terrain.name} at {b:.2f} m")
+    return "crossed", f"every foot past the {terrain.name} ({a:.2f}..{b:.2f} m)"
 
 
 def ground_under_feet(terrain: Any, feet: np.ndarray) -> np.ndarray | float:

@@ -77,15 +77,18 @@ def _qgradient_entry(qg: dict[str, Any], label: str = "", command: str = "") -> 
     ratio = qg["vel_err"] / qg["vel_err_original"] if qg["vel_err_original"] > 0 else math.nan
     fell = (f"fell at {qg['fall']['t']:.2f} s ({qg['fall']['reason']})" if qg["fell"]
             else f"survived {qg['duration']:.1f} s")
+    finite = math.isfinite(ratio)
+    value = round(ratio, 4) if finite else "fell" if qg["fell"] else None
+    passed = bool(not qg["fell"] and ratio <= 1.5) if finite else False if qg["fell"] else None
     return score.Entry(
-        name, round(ratio, 4) if math.isfinite(ratio) else None, "x velocity error",
+        name, value, "x velocity error" if finite else "",
         f"the controller the fitted Q function defines (friction-cone QP per tick, same gait, "
         f"footsteps, swing, scenario and seed{command}) {fell}; mean velocity error "
         f"{qg['vel_err']:.3g} m/s vs the original's {qg['vel_err_original']:.3g} m/s"
         f"{' (the original fell)' if qg.get('original_fell') else ''}, height error "
         f"{qg['height_err']:.3g} m vs {qg['height_err_original']:.3g} m (from t = settle); "
         "pass: no fall and at most 1.5x the original's velocity error",
-        passed=bool(not qg["fell"] and ratio <= 1.5))
+        passed=passed)
 
 
 def _qgradient_entries(qg: dict[str, Any]) -> list[score.Entry]:

@@ -278,7 +278,7 @@ def _terrain_part(name: str, r: TerrainRow, unit: str, bound: float) -> tuple[st
     if r.status == "not crossed":
         return f"{name} not crossed ({r.note})", False
     ok = bool(math.isfinite(r.error) and r.error <= bound)
-    return f"{name} {r.error:.3g} {unit}{ratio}" + ("" if ok else f", above {bound:g}"), ok
+    return f"{name} {r.error:.3g} {unit}{ratio}" + ("" if ok else f", above {bound:g} {unit}"), ok
 
 
 def adaptability_entry(terrains: Mapping[str, TerrainRow], metric: str, how: str) -> Entry:
@@ -287,14 +287,15 @@ def adaptability_entry(terrains: Mapping[str, TerrainRow], metric: str, how: str
 
     Pass: every terrain other than flat survived and crossed (stood on, for a stand), with
     a mean error within the bound; a fall, a feature reached and not crossed, or an error
-    above the bound fails; a terrain whose feature the trial never reached is not
-    measured, and the entry is then neither pass nor fail.
+    above the bound fails, and the value then names the terrains that failed (``"fell on
+    stairs"``), not an error of the others; a terrain whose feature the trial never reached
+    is not measured, and the entry is then neither pass nor fail.
     """
     bound, unit = ADAPTABILITY_BOUND[metric]
     metric = {"pose": "height"}.get(metric, metric)
     flat = terrains.get("flat")
     parts = [] if flat is None else [f"flat {flat.error:.3g} {unit}"]
-    verdicts, errors, unmeasured = [], [], []
+    verdicts, errors, unmeasured, failed = [], [], [], []
     for name, r in terrains.items():
         if name == "flat":
             continue
@@ -303,28 +304,53 @@ def adaptability_entry(terrains: Mapping[str, TerrainRow], metric: str, how: str
         verdicts.append(ok)
         if ok is None:
             unmeasured.append(name)
-        elif r.survived and r.status != "not crossed":
+        elif not r.survived:
+            failed.append(f"fell on {name}")
+        elif r.status == "not crossed":
+            failed.append(f"{name} not crossed")
+        else:
             errors.append(r.error)
     passed = False if False in verdicts else None if (unmeasured or not verdicts) else True
     worst = max(errors) if errors and all(math.isfinite(e) for e in errors) else None
+    value: float | str | None = None if worst is None else round(float(worst), 4)
+    if failed:
+        value, unit_shown = ", ".join(failed), ""
+    else:
+        unit_shown = unit
     lead = f"not measured on {', '.join(unmeasured)}; " if unmeasured else ""
-    return Entry("adaptability", None if worst is None else round(float(worst), 4), unit,
+    return Entry("adaptability", value, unit_shown,
                  f"{lead}mean {metric} error on each terrain, absolute and relative to flat "
                  f"ground: {'; '.join(parts) or 'no terrain'}. Pass: every terrain survived "
                  f"and crossed (a stand: stood on its feature) with a mean {metric} error "
-                 f"<= {bound:g} {unit}; {how}", passed=passed)
+                 f"<= {bound:g} {unit} (absolute: a ratio to flat's error is shown, not "
+                 f"judged); {how}", passed=passed)
 
 
 def simplicity_entry(r2: float, rows: Sequence[WeightRow], explained: bool,
                      family_dimension: int) -> Entry:
-    """Simplicity: :math:`R^2` of the reproduced forces and identified weights."""
+    """Simplicity: whether a reward of the small quadratic class explains the forces.
+
+    The value is :math:`R^2` of the reproduced forces. Pass: :math:`R^2 \\ge 0.8` and the
+    class explains held-out data as well as a free regression of the same inputs, i.e. the
+    behaviour *has* a simple description. Which reward of the class it is, is another
+    question: the entry states how many weights the data identify, and says so in its
+    result when not all are (the pass is then about the class, not about the weights).
+    """
     n_id = sum(r.identified for r in rows)
+    ok = bool(r2 >= 0.8 and explained)
+    if rows and n_id < len(rows):
+        lead = (f"a reward of this class explains the forces{'' if ok else ' poorly'}, but only "
+                f"{n_id} of {len(rows)} weights are identified, so this says nothing about "
+                "which reward of the class it is (see the weights table); ")
+    else:
+        lead = f"all {len(rows)} weights identified; " if rows else "no weights were fitted; "
     return Entry("simplicity", round(float(r2), 4), "R^2",
-                 f"share of the force variance the fitted quadratic-reward policy explains; "
-                 f"{n_id} of {len(rows)} weights identified (95 % interval within a factor "
-                 f"1.5 of the estimate); {family_dimension} directions of exactly "
-                 f"equivalent rewards; {'explained' if explained else 'not explained'} by "
-                 "the class on held-out data", passed=bool(r2 >= 0.8 and explained))
+                 f"{lead}R^2 = share of the force variance the fitted quadratic-reward policy "
+                 f"explains; {'explained' if explained else 'not explained'} by the class on "
+                 f"held-out data; identified: 95 % interval within a factor 1.5 of the "
+                 f"estimate; {family_dimension} directions of exactly equivalent rewards. "
+                 "Pass: R^2 >= 0.8 and explained on held-out data (a small quadratic reward "
+                 "describes the behaviour; identification is not part of the rule)", passed=ok)
 
 
 def efficiency_entry(*args, **kwargs) -> Entry:
@@ -355,21 +381,29 @@ def optimality_entries(simulated: Mapping[str, float] | None, sim_how: str,
     else:
         jc, jo = simulated["J_controller"], simulated["J_optimal"]
         rel = (jo - jc) / abs(jo) if jo != 0 else math.nan
+        sign = ("" if not math.isfinite(rel) else
+                "positive: the Q-gradient controller earned more of the recovered reward than "
+                "the controller, which is then that far from optimal for it; " if rel > 0 else
+                "negative: the Q-gradient controller, optimal for the recovered reward on the "
+                "linearised model only, earned less of it in closed loop than the controller "
+                "itself, so no shortfall of the controller is seen; " if rel < 0 else
+                "zero: both earned the same return; ")
         out.append(Entry("optimality (simulation)",
                          round(rel, 4) if math.isfinite(rel) else None, "relative gap",
                          f"(J_opt - J) / |J_opt| with J = {jc:.4g} (the controller) and J_opt "
-                         f"= {jo:.4g} (the Q-gradient controller); {sim_how}",
+                         f"= {jo:.4g} (the Q-gradient controller); {sign}{sim_how}",
                          passed=None))
     if analytic is None:
         out.append(Entry("optimality (linearised model)", None, "", analytic_how))
     elif not analytic["stable"]:
-        out.append(Entry("optimality (linearised model)", None, "",
+        out.append(Entry("optimality (linearised model)", "unbounded", "",
                          f"the regressed gain does not stabilise the discounted linearised "
-                         f"model, so its value is unbounded; {analytic_how}", passed=False))
+                         f"model, so its cost is unbounded; {analytic_how}", passed=False))
     else:
         out.append(Entry("optimality (linearised model)", round(analytic["relative"], 4),
                          "relative gap", f"tr((P_K - P*) S) / tr(P* S) = {analytic['gap']:.4g} "
-                         f"/ {analytic['value_opt']:.4g}; {analytic_how}"))
+                         f"/ {analytic['value_opt']:.4g}: the regressed gain's extra cost over "
+                         f"the optimal gain's, >= 0 (0: optimal); {analytic_how}"))
     return out
 
 

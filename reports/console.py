@@ -39,12 +39,17 @@ def _fmt(value: float | int | str | None, digits: int = 3) -> str:
 
 
 def _table(
-    header: Sequence[str], rows: Sequence[Sequence[str]], width: int, wrap: int = -1
+    header: Sequence[str], rows: Sequence[Sequence[str]], width: int, wrap: int = -1,
+    limits: dict[int, int] | None = None,
 ) -> list[str]:
-    """Columns padded to their widest cell; column ``wrap`` wraps so lines fit ``width``."""
+    """Columns padded to their widest cell; column ``wrap`` wraps so lines fit ``width``,
+    and a column of ``limits`` (index: width) wraps at that width."""
     ncol = len(header)
     wrap %= ncol
+    limits = limits or {}
     widths = [max([len(h)] + [len(r[i]) for r in rows]) for i, h in enumerate(header)]
+    for i, lim in limits.items():
+        widths[i] = max(len(header[i]), min(widths[i], lim))
     fixed = sum(w for i, w in enumerate(widths) if i != wrap) + 2 * (ncol - 1)
     widths[wrap] = max(8, min(widths[wrap], width - fixed))
 
@@ -53,11 +58,10 @@ def _table(
 
     out = [line(header), "  ".join("-" * w for w in widths)]
     for row in rows:
-        parts = textwrap.wrap(row[wrap], widths[wrap]) or [""]
-        for k, part in enumerate(parts):
-            cells = [c if k == 0 else "" for c in row]
-            cells[wrap] = part
-            out.append(line(cells))
+        cols = [textwrap.wrap(c, widths[i]) or [""] if i == wrap or i in limits else [c]
+                for i, c in enumerate(row)]
+        for k in range(max(len(c) for c in cols)):
+            out.append(line([c[k] if k < len(c) else "" for c in cols]))
     return out
 
 
@@ -125,5 +129,5 @@ def render_console(data: ReportData, width: int | None = None) -> str:
         lines.append("")
         lines.append("Scorecard")
         lines.extend(_table(["criterion", "value", "result", "how it was measured"],
-                            _score_rows(data.scorecard), width))
+                            _score_rows(data.scorecard), width, limits={0: 16, 1: 14}))
     return "\n".join(lines) + "\n"

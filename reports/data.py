@@ -161,6 +161,12 @@ class ScoreEntry:
                 f"scorecard {self.criterion!r}: expected a finite value, found {self.value}; "
                 "use None for 'not measured' and say why in method"
             )
+        if self.value is None and self.passed is not None:
+            raise ReportDataError(
+                f"scorecard {self.criterion!r}: a not-measured entry (value None) cannot "
+                f"{'pass' if self.passed else 'fail'}; give the value that failed (e.g. "
+                "'unbounded', 'fell') or passed=None"
+            )
 
 
 @dataclasses.dataclass(frozen=True, eq=False)

@@ -27,6 +27,16 @@ def _num(value: Any, none: float = math.nan) -> float:
     return none if out is None else out
 
 
+def _entry(cls: type, e: dict[str, Any]):
+    """A scorecard line; an older file's "not measured" and "fail" together are read as
+    not measured, saying so."""
+    passed, method = e["passed"], e["method"]
+    if e["value"] is None and passed is not None:
+        passed, method = None, f"(marked {'pass' if passed else 'fail'} without a value by " \
+            f"an older invopt) {method}"
+    return cls(e["criterion"], e["value"], e["unit"], method, passed)
+
+
 def from_scorecard(card: dict[str, Any]):
     """ReportData of a ``scorecard.json``."""
     from reports.data import ReportData, ScoreEntry, Weight
@@ -35,8 +45,7 @@ def from_scorecard(card: dict[str, Any]):
                            None if w["low"] is None else _num(w["low"], -math.inf),
                            None if w["high"] is None else _num(w["high"], math.inf),
                            bool(w["identified"]), w["group"]) for w in card["weights"])
-    entries = tuple(ScoreEntry(e["criterion"], e["value"], e["unit"], e["method"], e["passed"])
-                    for e in card["scorecard"])
+    entries = tuple(_entry(ScoreEntry, e) for e in card["scorecard"])
     tau = card.get("tau")
     return ReportData(card["title"], card["controller"], card["model"], card["reward_class"],
                       tuple(card["verdict"]), weights, card["normalisation"],

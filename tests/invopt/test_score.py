@@ -58,7 +58,8 @@ def test_analytic_gap_discounted_and_unstable():
     assert not bad["stable"] and math.isnan(bad["gap"])
     entries = score.optimality_entries(None, "not run", bad, "how")
     assert entries[0].value is None and entries[0].method == "not run"
-    assert entries[1].value is None and "does not stabilise" in entries[1].method
+    assert entries[1].value == "unbounded" and entries[1].passed is False
+    assert "does not stabilise" in entries[1].method
 
 
 def test_weight_rows_keep_the_fit_and_its_identified_flags():
@@ -121,7 +122,7 @@ def test_entries_numbers_and_not_measured():
                                                                         "crossed"),
                                   "stairs": T(0.3, 15.0, False, "not crossed", "", 1.6)},
                                  "velocity", "x")
-    assert a.value == 0.03 and a.unit == "m/s" and a.passed is False
+    assert a.value == "fell on stairs" and a.unit == "" and a.passed is False
     assert "slope 0.03 m/s (x1.50 flat); stairs fell at 1.60 s" in a.method
     assert "error <= 0.15 m/s" in a.method
     opt = score.optimality_entries({"J_controller": -12.0, "J_optimal": -10.0}, "sim",
@@ -156,7 +157,8 @@ def test_adaptability_passes_only_on_terrains_crossed_within_the_bound():
     assert ok.passed is True and ok.value == 0.05 and "slope 0.05 m/s (x50.00 flat)" in ok.method
     above = score.adaptability_entry({"flat": T(0.2, 1.0, True),
                                       "rough": T(0.21, 1.05, True, "crossed")}, "velocity", "h")
-    assert above.passed is False and "above 0.15" in above.method
+    assert above.passed is False and "above 0.15 m/s" in above.method
+    assert above.value == 0.21 and above.unit == "m/s"
     idle = score.adaptability_entry(
         {"flat": flat, "stairs": T(0.001, 1.0, True, "not reached", "got to x = 0.02 m")},
         "velocity", "h")
@@ -167,7 +169,76 @@ def test_adaptability_passes_only_on_terrains_crossed_within_the_bound():
         {"flat": flat, "stairs": T(0.1, 100.0, True, "not crossed", "stopped short")},
         "velocity", "h")
     assert stuck.passed is False and "stairs not crossed (stopped short)" in stuck.method
+    assert stuck.value == "stairs not crossed"
     stand = score.adaptability_entry({"flat": T(0.001, 1.0, True),
                                       "stairs": T(0.007, 7.0, True, "stood on")}, "pose", "h")
     assert stand.passed is True and stand.unit == "m" and "mean height error" in stand.method
     assert score.adaptability_entry({"flat": flat}, "velocity", "h").passed is None
+
+
+def _entries_of_every_kind() -> list:
+    """Entries of every constructor in the cases that fail, are not measured or degenerate."""
+    T = score.TerrainRow
+    flat = T(0.001, 1.0, True)
+    unstable = {"stable": False, "value_K": math.nan, "value_opt": 1.0, "gap": math.nan,
+                "relative": math.nan}
+    out = [score.adaptability_entry({"flat": flat, "stairs": T(0.1, 100.0, True,
+                                                               "not crossed", "short")},
+                                    "velocity", "h"),
+           score.adaptability_entry({"flat": flat, "stairs": T(0.3, 9.0, False,
+                                                               "not crossed", "", 1.2)},
+                                    "velocity", "h"),
+           score.adaptability_entry({"flat": flat, "stairs": T(0.0, 1.0, True, "not reached",
+                                                               "far")}, "velocity", "h"),
+           *score.optimality_entries(None, "not run", unstable, "how"),
+           *score.optimality_entries({"J_controller": -1.0, "J_optimal": 0.0}, "s", None, "l"),
+           score.simplicity_entry(float("nan"), [], False, 0),
+           score.simplicity_entry(0.3, [], False, 0),
+           score.horizon_entry(None, "x"), score.horizon_entry(1e-200, "x", dt=0.002),
+           score.efficiency_entry(None, 500.0)]
+    from controllers.scoring_report import _qgradient_entry
+
+    for fell in (True, False):
+        out.append(_qgradient_entry({"vel_err": 0.1, "vel_err_original": 0.0, "fell": fell,
+                                     "fall": {"t": 1.0, "reason": "tilt"}, "duration": 2.0,
+                                     "height_err": 0.01, "height_err_original": 0.01}))
+    assert out[-2].value == "fell" and out[-2].passed is False
+    return out
+
+
+def test_not_measured_is_never_fail():
+    """Issue 14: "optimality (linearised model) | not measured | fail" contradicts itself; an
+    entry without a value has no pass/fail, one that fails says what failed."""
+    for e in _entries_of_every_kind():
+        assert e.value is not None or e.passed is None, e
+
+
+def test_scorecard_text_is_plain_words():
+    """The optimality sign is explained, simplicity says what a pass means when weights are
+    not identified, and no Python repr reaches the text."""
+    neg = score.optimality_entries({"J_controller": -216.0, "J_optimal": -216.3}, "sim",
+                                   None, "lin")[0]
+    assert neg.value == pytest.approx(-0.0014, abs=1e-4)
+    assert "negative: the Q-gradient controller" in neg.method and "less of it" in neg.method
+    pos = score.optimality_entries({"J_controller": -12.0, "J_optimal": -10.0}, "sim",
+                                   None, "lin")[0]
+    assert "positive: the Q-gradient controller earned more" in pos.method
+    rows = score.weight_rows({"z": 2.0, "vx": 1.0, "fz": 1.0},
+                             {"z": (1.9, 2.1), "vx": (0.0, "inf"), "fz": (0.0, "inf")}, ("fz",))
+    s = score.simplicity_entry(0.99, rows, True, 0)
+    assert s.passed is True
+    assert s.method.startswith("a reward of this class explains the forces, but only 1 of 3 "
+                               "weights are identified, so this says nothing about which")
+    assert "identification is not part of the rule" in s.method
+    full = score.weight_rows({"z": 2.0}, {"z": (1.9, 2.1)}, ())
+    assert score.simplicity_entry(0.99, full, True, 0).method.startswith("all 1 weights")
+
+
+def test_stability_text_states_the_noise_in_words_and_units():
+    from controllers.evaluation import NOISE_UNIT, noise_text
+
+    text = noise_text(NOISE_UNIT)
+    assert "SensorNoise" not in text and "=" not in text
+    assert text == ("standard deviations: base position 2 mm, base orientation 5 mrad, base "
+                    "velocity 0.02 m/s, base angular velocity 0.02 rad/s, joint angles 1 mrad, "
+                    "joint velocities 0.02 rad/s")

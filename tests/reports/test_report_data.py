@@ -57,6 +57,16 @@ def test_score_entry_rejects_a_non_finite_value_and_names_the_alternative():
         ScoreEntry("stability", math.inf, "", "pushes")
 
 
+def test_score_entry_not_measured_cannot_fail_and_old_files_still_load(tmp_path):
+    with pytest.raises(ReportDataError, match="a not-measured entry .* cannot fail; give the"):
+        ScoreEntry("optimality (linearised model)", None, "", "unstable", False)
+    from reports.load import _entry
+
+    old = _entry(ScoreEntry, {"criterion": "optimality", "value": None, "unit": "",
+                              "method": "unbounded", "passed": False})
+    assert old.passed is None and old.method.startswith("(marked fail without a value")
+
+
 def test_trace_copies_and_freezes_its_arrays():
     t = np.arange(5.0)
     y = np.ones(5)
