@@ -131,18 +131,53 @@ def _optimality(est: Any, run: Any, qg: dict[str, Any], s: Any) -> tuple[list, d
     return score.optimality_entries(sim, sim_how, gap, how, est.tau_, dt), gap
 
 
-def _traces(est: Any, run: Any, s: Any, F_hat: np.ndarray, qg: dict[str, Any]):
+def _command(run: Any) -> np.ndarray | None:
+    """The velocity command of a log that does not carry it: the config's command through
+    its rate limiter, zeros for a controller without one (a stand holds still); ``None``
+    for a log whose controller is not known."""
+    from reports.series import command_of
+
+    log = run.log
+    if command_of(log) is not None or run.config is None:
+        return None
+    command = getattr(run.config, "command", None)
+    if command is None:
+        return np.zeros((len(log), 3))
+    from controllers.commands import CommandFilter
+
+    filt = CommandFilter(command, 1.0 / log.meta.control_hz)
+    return np.array([filt(tk)[:3] for tk in log.t])
+
+
+def _tracking(run: Any) -> list:
     from controllers.evaluation import reference_height
+    from reports.series import tracking_traces
+
+    height = reference_height(run.robot, run.config) if run.robot is not None else None
+    return list(tracking_traces(run.log, height, _command(run)))
+
+
+def force_zoom(log: Any) -> tuple[float, float] | None:
+    """Two gait cycles of ``log`` (:func:`reports.series.gait_window`), ``None`` without
+    contact columns or cycles."""
+    from reports.series import gait_window
+
+    if not log.has("contact"):
+        return None
+    return gait_window(log.t, log.field("contact"))
+
+
+def _traces(est: Any, run: Any, s: Any, F_hat: np.ndarray, qg: dict[str, Any]):
     from reports.data import Trace
-    from reports.series import force_traces, tracking_traces
+    from reports.series import force_traces
 
     log = run.log
     if est.model_.name == "srb":
-        forces = force_traces(log.t, s.F.reshape(-1, 4, 3), F_hat, list(log.meta.feet))
+        forces = force_traces(log.t, s.F.reshape(-1, 4, 3), F_hat, list(log.meta.feet),
+                              axes=("x", "y", "z"), by="axis")
     else:
         forces = force_traces(log.t, s.F, F_hat, list(log.meta.joint_names))
-    height = reference_height(run.robot, run.config) if run.robot is not None else None
-    tracking = list(tracking_traces(log, height))
+    tracking = _tracking(run)
     if "log" in qg and qg["log"].meta.control_hz == log.meta.control_hz:
         from reports.series import heading_velocity
 
@@ -198,7 +233,7 @@ def _fitted(run: Any, est: Any, ev: dict[str, Any], qg: dict[str, Any]) -> dict[
         normalisation=est.normalisation_,
         tau=est.tau_ if est.tau_ is not None and math.isfinite(est.tau_) else None,
         r2=float(min(est.r2_, 1.0)) if math.isfinite(est.r2_) else None,
-        scorecard=entries, forces=forces, tracking=tracking)
+        scorecard=entries, forces=forces, tracking=tracking, force_zoom=force_zoom(run.log))
     return {"fields": fields, "gap": gap, "grf": F_hat if est.model_.name == "srb" else None}
 
 
@@ -219,8 +254,6 @@ def unexcited_sentence(sub: Any, log: Any) -> str:
 
 def _unfitted(run: Any, model_key: str, ev: dict[str, Any], reason: str) -> dict[str, Any]:
     """ReportData fields when the fit failed: closed-loop entries only, and why."""
-    from controllers.evaluation import reference_height
-    from reports.series import tracking_traces
 
     model = MODEL_NAMES[model_key]
     why = "not measured: no reward was fitted (the verdict says why)"
@@ -231,12 +264,11 @@ def _unfitted(run: Any, model_key: str, ev: dict[str, Any], reason: str) -> dict
                 score.Entry("optimality (simulation)", None, "", why),
                 score.Entry("optimality (linearised model)", None, "", why),
                 score.Entry("Q-gradient controller", None, "", why)]
-    height = reference_height(run.robot, run.config) if run.robot is not None else None
     fields = dict(
         model=model, reward_class="diagonal H_X and H_F (fit failed)",
         verdict=(f"Relative to the {model} model: no reward could be fitted to this log.",
                  reason), weights=(), normalisation="none (no fit)", tau=None, r2=None,
-        scorecard=entries, forces=(), tracking=tracking_traces(run.log, height))
+        scorecard=entries, forces=(), tracking=tuple(_tracking(run)))
     return {"fields": fields, "gap": {"reason": why}, "grf": None}
 
 

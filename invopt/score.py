@@ -53,6 +53,7 @@ from invopt.errors import ShapeError
 __all__ = [
     "ADAPTABILITY_BOUND",
     "NOT_MEASURED_LOG_ONLY",
+    "TERM_UNITS",
     "TERM_WORDS",
     "Entry",
     "TerrainRow",
@@ -69,6 +70,7 @@ __all__ = [
     "stability_entry",
     "verdict",
     "weight_rows",
+    "weight_unit",
 ]
 
 NOT_MEASURED_LOG_ONLY = "not measured: log only"
@@ -78,6 +80,12 @@ TERM_WORDS = {
     "y": "lateral position", "z": "height", "wx": "roll rate", "wy": "pitch rate",
     "wz": "yaw rate", "vx": "forward velocity", "vy": "lateral velocity",
     "vz": "vertical velocity", "fx": "force x", "fy": "force y", "fz": "force z",
+}
+#: Unit of each SRB term (MPC state order, force axes) and of the joint-space prefixes.
+TERM_UNITS = {
+    "roll": "rad", "pitch": "rad", "yaw": "rad", "x": "m", "y": "m", "z": "m",
+    "wx": "rad/s", "wy": "rad/s", "wz": "rad/s", "vx": "m/s", "vy": "m/s", "vz": "m/s",
+    "fx": "N", "fy": "N", "fz": "N", "force": "N", "q": "rad", "dq": "rad/s", "tau": "N m",
 }
 _ZERO = 1e-3  # "near zero": below this share of the group's largest weight
 
@@ -111,6 +119,18 @@ class WeightRow:
     high: float
     identified: bool
     group: str
+
+
+def weight_unit(model: str, term: str) -> str:
+    """Unit of a weight of ``term``: the reward per unit of the term squared (``"1/m^2"``
+    for a height, ``"1/N^2"`` for a force), ``""`` when the term's unit is not known (a
+    linear system's own coordinates)."""
+    if model == "linear system":
+        return ""
+    unit = TERM_UNITS.get(term) or TERM_UNITS.get(term.split(".", 1)[0] if "." in term else "")
+    if not unit:
+        return ""
+    return f"1/{unit}^2" if "/" not in unit and " " not in unit else f"1/({unit})^2"
 
 
 def not_measured(criterion: str, reason: str) -> Entry:
@@ -327,7 +347,7 @@ def adaptability_entry(terrains: Mapping[str, TerrainRow], metric: str, how: str
 
 
 def simplicity_entry(r2: float, rows: Sequence[WeightRow], explained: bool,
-                     family_dimension: int) -> Entry:
+                     family_dimension: int, explained_how: str = "on held-out data") -> Entry:
     """Simplicity: whether a reward of the small quadratic class explains the forces.
 
     The value is :math:`R^2` of the reproduced forces. Pass: :math:`R^2 \\ge 0.8` and the
@@ -346,10 +366,10 @@ def simplicity_entry(r2: float, rows: Sequence[WeightRow], explained: bool,
         lead = f"all {len(rows)} weights identified; " if rows else "no weights were fitted; "
     return Entry("simplicity", round(float(r2), 4), "R^2",
                  f"{lead}R^2 = share of the force variance the fitted quadratic-reward policy "
-                 f"explains; {'explained' if explained else 'not explained'} by the class on "
-                 f"held-out data; identified: 95 % interval within a factor 1.5 of the "
+                 f"explains; {'explained' if explained else 'not explained'} by the class "
+                 f"{explained_how}; identified: 95 % interval within a factor 1.5 of the "
                  f"estimate; {family_dimension} directions of exactly equivalent rewards. "
-                 "Pass: R^2 >= 0.8 and explained on held-out data (a small quadratic reward "
+                 f"Pass: R^2 >= 0.8 and explained {explained_how} (a small quadratic reward "
                  "describes the behaviour; identification is not part of the rule)", passed=ok)
 
 

@@ -87,6 +87,35 @@ def _score_rows(entries: Sequence[ScoreEntry]) -> list[list[str]]:
     return rows
 
 
+#: Provenance keys the console shows (the HTML report shows all), in this order.
+PROVENANCE_KEYS = (
+    ("file", "file"), ("robot", "robot"), ("controller", "controller"),
+    ("source_format", "log format"), ("seed", "seed"), ("control_hz", "control rate (Hz)"),
+    ("samples", "samples"), ("duration_s", "duration (s)"), ("invopt_version", "invopt"),
+    ("method", "method"), ("n_solves", "solves"), ("source", "inputs"),
+    ("horizon", "horizon (steps)"), ("horizon_s", "horizon (s)"),
+    ("force_source", "forces from"), ("command_source", "commands from"),
+)
+
+
+def _provenance_lines(data: ReportData, width: int) -> list[str]:
+    if data.provenance is None:
+        return []
+    meta = data.provenance.metadata
+    parts = [f"{label} {_fmt(meta[key]) if isinstance(meta[key], float) else _clean(meta[key])}"
+             for key, label in PROVENANCE_KEYS
+             if key in meta and meta[key] is not None and not isinstance(meta[key], dict | list)]
+    machine = meta.get("extra", {}).get("machine") if isinstance(meta.get("extra"), dict) else None
+    if isinstance(machine, dict) and machine.get("cpu"):
+        parts.append(f"machine {_clean(machine['cpu'])} ({_clean(machine.get('cpus'))} CPUs)")
+    if data.provenance.generated:
+        parts.append(f"report generated {_clean(data.provenance.generated)}")
+    if not parts:
+        return []
+    return ["", "Provenance", *textwrap.wrap("; ".join(parts), width, initial_indent="  ",
+                                             subsequent_indent="  ")]
+
+
 def render_console(data: ReportData, width: int | None = None) -> str:
     """The verdict, weights and scorecard of ``data`` as plain text.
 
@@ -130,4 +159,5 @@ def render_console(data: ReportData, width: int | None = None) -> str:
         lines.append("Scorecard")
         lines.extend(_table(["criterion", "value", "result", "how it was measured"],
                             _score_rows(data.scorecard), width, limits={0: 16, 1: 14}))
+    lines.extend(_provenance_lines(data, width))
     return "\n".join(lines) + "\n"

@@ -284,6 +284,9 @@ class ReportData:
         Commanded vs measured velocity / height.
     provenance : Provenance or None
         Log metadata and package versions.
+    force_zoom : tuple of 2 float or None
+        Window ``(t0, t1)``, s, of the zoomed force panels drawn beside the overview (two
+        gait cycles); ``None``: no zoom (a stand has no gait cycle).
     """
 
     title: str
@@ -299,8 +302,15 @@ class ReportData:
     forces: tuple[Trace, ...] = ()
     tracking: tuple[Trace, ...] = ()
     provenance: Provenance | None = None
+    force_zoom: tuple[float, float] | None = None
 
     def __post_init__(self) -> None:
+        if self.force_zoom is not None:
+            lo, hi = (float(v) for v in self.force_zoom)
+            if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+                raise ReportDataError(f"force_zoom: expected (t0, t1) with t0 < t1, finite, "
+                                      f"found {self.force_zoom!r}")
+            object.__setattr__(self, "force_zoom", (lo, hi))
         if self.model not in MODELS:
             raise ReportDataError(
                 f"model: expected one of {', '.join(map(repr, MODELS))}, found {self.model!r}"
@@ -340,6 +350,10 @@ class ReportData:
             "r2": self.r2,
             "weights": [_jsonable(dataclasses.asdict(w)) for w in self.weights],
             "scorecard": [dataclasses.asdict(s) for s in self.scorecard],
+            "provenance": None if self.provenance is None else {
+                "metadata": dict(self.provenance.metadata),
+                "versions": dict(self.provenance.versions),
+                "generated": self.provenance.generated},
         }
 
 

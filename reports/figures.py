@@ -19,7 +19,7 @@ import numpy as np
 
 from reports.data import Trace, Weight
 
-__all__ = ["MAX_POINTS", "decimate", "traces_svg", "weights_svg"]
+__all__ = ["LINE_STYLES", "MAX_POINTS", "decimate", "traces_svg", "weights_svg"]
 
 #: Points per plotted line after decimation.
 MAX_POINTS = 600
@@ -150,13 +150,51 @@ def weights_svg(weights: Sequence[Weight], salt: str = "weights") -> str:
         return _to_svg(fig, "bar chart of the normalised weights with intervals", salt)
 
 
+#: Style of a line by its label, the same in every panel (so one legend fits them all).
+LINE_STYLES = {
+    "commanded": {"color": "#222222", "linestyle": "-", "linewidth": 1.3, "zorder": 3},
+    "logged": {"color": "#222222", "linestyle": "-", "linewidth": 1.0},
+    "measured": {"color": "#1f4e79", "linestyle": "-", "linewidth": 1.0},
+    "reproduced": {"color": "#d1495b", "linestyle": "--", "linewidth": 1.0},
+    "Q-gradient measured": {"color": "#d1495b", "linestyle": "--", "linewidth": 1.0},
+}
+
+
+def _styles(traces: Sequence[Trace]) -> dict[str, dict[str, Any]]:
+    """Label -> style: :data:`LINE_STYLES`, other labels dashed colours by first appearance."""
+    out: dict[str, dict[str, Any]] = {}
+    for trace in traces:
+        for label, _ in trace.lines:
+            if label not in out:
+                k = sum(1 for x in out if x not in LINE_STYLES)
+                out[label] = LINE_STYLES.get(label) or {
+                    "color": _COLORS[(k + 2) % len(_COLORS)], "linestyle": "--",
+                    "linewidth": 1.0}
+    return out
+
+
+def _slug(text: str) -> str:
+    return re.sub(r"[^a-z0-9]+", "-", str(text).lower()).strip("-") or "x"
+
+
+def _window(t: np.ndarray, y: np.ndarray, zoom: tuple[float, float]) -> tuple[np.ndarray, ...]:
+    keep = (t >= zoom[0]) & (t <= zoom[1])
+    return decimate(t[keep], y[keep])
+
+
 def traces_svg(
-    traces: Sequence[Trace], title: str = "", ncols: int = 2, salt: str = "traces"
+    traces: Sequence[Trace], title: str = "", ncols: int = 2, salt: str = "traces",
+    zoom: tuple[float, float] | None = None,
 ) -> str:
     """Small multiples: one panel per :class:`Trace`, its lines overlaid.
 
-    The first line of each trace (the reference) is drawn solid and dark, the
-    others dashed in colour; every line is decimated to :data:`MAX_POINTS`.
+    Each label has one style in every panel (:data:`LINE_STYLES`: the command solid black,
+    the measurement solid blue, a reproduction or second controller dashed red), and the
+    one legend lists every label drawn, so it matches every panel. Every line is decimated
+    to :data:`MAX_POINTS`. With ``zoom`` (``t0, t1``, s) each panel has a narrower one
+    beside it showing that window. The SVG groups carry ids for tests and tools:
+    ``SALT-panel-K`` (a panel), ``SALT-zoom-K``, ``SALT-line-K-LABEL`` and
+    ``SALT-legend-LABEL`` (``LABEL`` in lower case, runs of other characters as ``-``).
     """
     import matplotlib
 
@@ -164,26 +202,54 @@ def traces_svg(
         raise ValueError("traces_svg needs at least one trace")
     ncols = max(1, min(ncols, len(traces)))
     nrows = math.ceil(len(traces) / ncols)
+    styles = _styles(traces)
+    per = 2 if zoom is not None else 1
     with matplotlib.rc_context(_RC):
-        fig = _figure(3.4 * ncols, 0.4 + 1.9 * nrows)
-        axes = fig.subplots(nrows, ncols, squeeze=False, sharex=True)
-        for k, ax in enumerate(axes.flat):
-            if k >= len(traces):
-                ax.set_visible(False)
-                continue
-            trace = traces[k]
-            for i, (label, values) in enumerate(trace.lines):
-                td, yd = decimate(trace.t, values)
-                style = {"color": "#222222"} if i == 0 else {
-                    "color": _COLORS[i % len(_COLORS)], "linestyle": "--"}
-                ax.plot(td, yd, label=_plain(label), **style)
-            name = f"{trace.name} [{trace.unit}]" if trace.unit else trace.name
-            ax.set_title(_plain(name),
-                         fontsize=8.5, loc="left")
-            if k // ncols == nrows - 1 or k + ncols >= len(traces):
-                ax.set_xlabel("time [s]")
-        handles, labels = axes.flat[0].get_legend_handles_labels()
-        fig.legend(handles, labels, loc="outside upper right", ncols=len(labels), frameon=False)
+        fig = _figure(3.4 * ncols * (1.45 if zoom else 1.0), 0.5 + 1.9 * nrows)
+        ratios = [2.2, 1.0] * ncols if zoom else None
+        axes = fig.subplots(nrows, ncols * per, squeeze=False, width_ratios=ratios)
+        for r in range(nrows):
+            for c in range(ncols):
+                k = r * ncols + c
+                views = axes[r, c * per:(c + 1) * per]
+                if k >= len(traces):
+                    for ax in views:
+                        ax.set_visible(False)
+                    continue
+                _panel(views, traces[k], k, styles, salt, zoom,
+                       last_row=r == nrows - 1 or k + ncols >= len(traces))
+        from matplotlib.lines import Line2D
+
+        handles = [Line2D([], [], **style) for style in styles.values()]
+        legend = fig.legend(handles, [_plain(lb) for lb in styles], loc="outside upper right",
+                            ncols=len(styles), frameon=False)
+        for line, text, label in zip(legend.get_lines(), legend.get_texts(), styles,
+                                     strict=True):
+            line.set_gid(f"{salt}-legend-{_slug(label)}")
+            text.set_gid(f"{salt}-legend-text-{_slug(label)}")
         if title:
             fig.suptitle(_plain(title), fontsize=9)
         return _to_svg(fig, title or "time series", salt)
+
+
+def _panel(views: Sequence[Any], trace: Trace, k: int, styles: dict[str, dict[str, Any]],
+           salt: str, zoom: tuple[float, float] | None, last_row: bool) -> None:
+    """Draw one trace in its overview axes (and its zoom axes)."""
+    for v, ax in enumerate(views):
+        ax.set_gid(f"{salt}-{'zoom' if v else 'panel'}-{k}")
+        for label, values in trace.lines:
+            td, yd = _window(trace.t, values, zoom) if v else decimate(trace.t, values)
+            (line,) = ax.plot(td, yd, label=_plain(label), **styles[label])
+            line.set_gid(f"{salt}-{'zline' if v else 'line'}-{k}-{_slug(label)}")
+        if v:
+            ax.set_title("zoom", fontsize=7.5, loc="left", color="#5b6475")
+            ax.set_xlim(*zoom)
+        else:
+            name = f"{trace.name} [{trace.unit}]" if trace.unit else trace.name
+            ax.set_title(_plain(name), fontsize=8.5, loc="left")
+        if last_row:
+            ax.set_xlabel("time [s]")
+        else:
+            ax.tick_params(labelbottom=False)
+    if len(views) == 2:
+        views[1].sharey(views[0])

@@ -17,7 +17,7 @@ from typing import Any
 
 from reports.data import ReportData, Weight
 
-__all__ = ["TEMPLATE", "render_html", "write_html"]
+__all__ = ["TEMPLATE", "command_text", "render_html", "write_html"]
 
 #: Template file, in ``reports/templates``.
 TEMPLATE = "report.html.j2"
@@ -35,6 +35,27 @@ def _num(value: Any, digits: int = 3, suffix: str = "") -> str:
     if math.isinf(value):
         return "∞" if value > 0 else "-∞"
     return f"{value:.{digits}g}{suffix}"
+
+
+def command_text(tracking: Any) -> str:
+    """What was commanded, from the ``commanded`` lines of the tracking traces: a constant
+    as its value, a varying command as its range (``""`` without any)."""
+    import numpy as np
+
+    parts = []
+    for trace in tracking:
+        for label, values in trace.lines:
+            v = values[np.isfinite(values)]
+            if label != "commanded" or v.size == 0:
+                continue
+            lo, hi = float(v.min()), float(v.max())
+            unit = f" {trace.unit}" if trace.unit else ""
+            if hi - lo <= 1e-9 * max(1.0, abs(hi)):
+                parts.append(f"{trace.name} {_num(lo + 0.0)}{unit}")
+            else:
+                parts.append(f"{trace.name} {_num(lo)} to {_num(hi)}{unit} (at the end "
+                             f"{_num(float(v[-1]))}{unit})")
+    return ", ".join(parts)
 
 
 def _interval(w: Weight) -> str:
@@ -74,11 +95,13 @@ def render_html(data: ReportData) -> str:
     """
     from markupsafe import Markup
 
+    from invopt.score import weight_unit
     from reports.figures import traces_svg, weights_svg
 
     weights = Markup(weights_svg(data.weights)) if data.weights else ""
     forces = (
-        Markup(traces_svg(data.forces, ncols=2, salt="forces")) if data.forces else ""
+        Markup(traces_svg(data.forces, ncols=2, salt="forces", zoom=data.force_zoom))
+        if data.forces else ""
     )
     tracking = (
         Markup(traces_svg(data.tracking, ncols=2, salt="tracking")) if data.tracking else ""
@@ -97,6 +120,8 @@ def render_html(data: ReportData) -> str:
         metadata_json=metadata,
         versions=versions,
         n_identified=sum(w.identified for w in data.weights),
+        command=command_text(data.tracking),
+        units=[weight_unit(data.model, w.term) for w in data.weights],
     )
 
 

@@ -16,10 +16,33 @@ from typing import Any
 from invopt import score
 from invopt.io import number
 
-__all__ = ["MODEL_NAMES", "from_fit", "from_scorecard", "report_from_file"]
+__all__ = ["FIT_PROVENANCE", "MODEL_NAMES", "fit_provenance", "from_fit", "from_scorecard",
+           "report_from_file"]
 
 MODEL_NAMES = {"srb": "single rigid body", "joint": "joint space", "linear": "linear system",
                "mpc": "convex MPC"}
+
+
+#: Keys of a FIT.json (besides its ``provenance``) that say how the fit was made.
+FIT_PROVENANCE = ("method", "n_solves", "source", "horizon", "dt", "horizon_s",
+                  "solve_period_ticks", "force_source", "command_source", "interval_level",
+                  "identified_rule", "structure", "tau_bounds")
+
+
+def fit_provenance(fit: dict[str, Any]):
+    """The :class:`~reports.data.Provenance` of a FIT.json: its ``provenance`` (the log's
+    file, robot, controller, source format, seed, invopt version) and the keys of
+    :data:`FIT_PROVENANCE` it has; ``None`` when it has none of them."""
+    from reports.data import Provenance
+
+    prov = fit.get("provenance")
+    meta = dict(prov) if isinstance(prov, dict) else {}
+    meta.update({k: fit[k] for k in FIT_PROVENANCE if fit.get(k) is not None})
+    if not meta:
+        return None
+    version = meta.get("invopt_version")
+    return Provenance(metadata=meta, versions={} if version is None else
+                      {"invopt (of the fit)": str(version)}, generated="")
 
 
 def _num(value: Any, none: float = math.nan) -> float:
@@ -47,9 +70,17 @@ def from_scorecard(card: dict[str, Any]):
                            bool(w["identified"]), w["group"]) for w in card["weights"])
     entries = tuple(_entry(ScoreEntry, e) for e in card["scorecard"])
     tau = card.get("tau")
+    prov = card.get("provenance")
+    provenance = None
+    if isinstance(prov, dict) and isinstance(prov.get("metadata"), dict):
+        from reports.data import Provenance
+
+        provenance = Provenance(prov["metadata"], dict(prov.get("versions") or {}),
+                                str(prov.get("generated", "")))
     return ReportData(card["title"], card["controller"], card["model"], card["reward_class"],
                       tuple(card["verdict"]), weights, card["normalisation"],
-                      None if tau is None else _num(tau), card["r2"], entries)
+                      None if tau is None else _num(tau), card["r2"], entries,
+                      provenance=provenance)
 
 
 def _fit_verdict(fit: dict[str, Any], rows, model: str, reward_class: str) -> tuple[str, ...]:
@@ -83,7 +114,10 @@ def from_fit(fit: dict[str, Any]):
     r2 = _num(fit.get("r2"))
     entries.append(score.simplicity_entry(r2 if math.isfinite(r2) else 0.0, rows,
                                           bool(fit.get("explained")),
-                                          int(fit.get("family_dimension") or 0)))
+                                          int(fit.get("family_dimension") or 0),
+                                          "on held-out data" if kind != "mpc" else
+                                          "(plans or applied forces reproduced by a QP of the "
+                                          "MPC's form to the noise level)"))
     controller = str(fit.get("provenance", {}).get("controller", "unknown"))
     return ReportData(
         f"What does {controller} optimise?", controller, model, reward_class,
@@ -92,7 +126,8 @@ def from_fit(fit: dict[str, Any]):
         str(fit.get("normalisation", "")),
         tau_v if tau_v is not None and math.isfinite(tau_v) else None,
         min(r2, 1.0) if math.isfinite(r2) else None,
-        tuple(ScoreEntry(e.criterion, e.value, e.unit, e.method, e.passed) for e in entries))
+        tuple(ScoreEntry(e.criterion, e.value, e.unit, e.method, e.passed) for e in entries),
+        provenance=fit_provenance(fit))
 
 
 def report_from_file(path: str | Path):

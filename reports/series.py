@@ -24,7 +24,8 @@ import numpy as np
 from invopt.log import Log
 from reports.data import ReportDataError, Trace
 
-__all__ = ["force_traces", "heading_velocity", "tracking_traces", "yaw_of"]
+__all__ = ["command_of", "force_traces", "gait_window", "heading_velocity", "tracking_traces",
+           "yaw_of"]
 
 _AXES = {"x": 0, "y": 1, "z": 2}
 
@@ -36,6 +37,7 @@ def force_traces(
     names: Sequence[str],
     axes: Sequence[str] = ("z",),
     unit: str | None = None,
+    by: str = "foot",
 ) -> tuple[Trace, ...]:
     """Logged vs reproduced forces, one :class:`Trace` per foot and axis (or per joint).
 
@@ -52,6 +54,9 @@ def force_traces(
         Force components to plot, for per-foot forces.
     unit : str, optional
         Unit (default ``"N"`` per foot, ``"N m"`` per joint).
+    by : {"foot", "axis"}
+        Order of per-foot traces: every axis of one foot, then the next foot; or every
+        foot of one axis, then the next axis.
 
     Raises
     ------
@@ -77,11 +82,12 @@ def force_traces(
     bad = [a for a in axes if a not in _AXES]
     if bad:
         raise ReportDataError(f"force_traces: unknown axes {bad}; use 'x', 'y' or 'z'")
+    pairs = ([(i, a) for i in range(len(names)) for a in axes] if by == "foot" else
+             [(i, a) for a in axes for i in range(len(names))])
     return tuple(
-        Trace.pair(f"{name} f_{a}", unit or "N", t, logged[:, i, _AXES[a]],
+        Trace.pair(f"{names[i]} f_{a}", unit or "N", t, logged[:, i, _AXES[a]],
                    reproduced[:, i, _AXES[a]])
-        for i, name in enumerate(names)
-        for a in axes
+        for i, a in pairs
     )
 
 
@@ -99,22 +105,39 @@ def heading_velocity(log: Log) -> np.ndarray:
     return np.stack([c * v[:, 0] + s * v[:, 1], -s * v[:, 0] + c * v[:, 1]], axis=1)
 
 
-def tracking_traces(log: Log, height: float | None = None) -> tuple[Trace, ...]:
+def command_of(log: Log) -> tuple[np.ndarray, str] | None:
+    """The velocity command a log tracked, ``(N, 3)`` (forward m/s, lateral m/s, yaw rate
+    rad/s), and where it comes from: the controller's tracked command ``ctrl.cmd.*`` (after
+    its rate limiter), else the raw ``cmd_vel``; ``None`` when the log has neither."""
+    cols = ["ctrl.cmd.vx", "ctrl.cmd.vy", "ctrl.cmd.yaw_rate"]
+    if all(c in log.frame for c in cols):
+        return log.frame[cols].to_numpy(float), "the controller's tracked command"
+    if log.has("cmd_vel"):
+        return log.field("cmd_vel"), "the logged command"
+    return None
+
+
+def tracking_traces(log: Log, height: float | None = None,
+                    command: np.ndarray | None = None) -> tuple[Trace, ...]:
     """Commanded vs measured forward and lateral velocity, yaw rate and height.
 
     Parameters
     ----------
     log : Log
-        The run. With ``cmd_vel`` columns the velocity traces pair command and
-        measurement; without, they show the measurement only.
+        The run. The command is :func:`command_of` (else ``command``); without any, the
+        velocity traces show the measurement only.
     height : float, optional
-        Commanded base height, m (the controller's set point), added as the
-        reference of the height trace.
+        Commanded base height, m (the controller's set point), the reference of the height
+        trace when the log has no per-tick ``ctrl.ref.base_z``.
+    command : numpy.ndarray, optional
+        ``(N, 3)`` command (forward, lateral, yaw rate) for a log that does not carry it
+        (e.g. the config's command through its rate limiter; zeros for a stand).
 
     Returns
     -------
     tuple of Trace
-        ``forward velocity``, ``lateral velocity``, ``yaw rate`` and ``height``.
+        ``forward velocity``, ``lateral velocity``, ``yaw rate`` and ``height``; every
+        line labelled ``commanded`` or ``measured``.
     """
     t = log.t
     vh = heading_velocity(log)
@@ -123,14 +146,35 @@ def tracking_traces(log: Log, height: float | None = None) -> tuple[Trace, ...]:
         "lateral velocity": ("m/s", vh[:, 1]),
         "yaw rate": ("rad/s", log.field("base_ang_vel")[:, 2]),
     }
-    cmd = log.field("cmd_vel") if log.has("cmd_vel") else None
+    found = command_of(log)
+    cmd = found[0] if found is not None else (
+        None if command is None else np.asarray(command, float))
     traces = []
     for k, (name, (unit, y)) in enumerate(measured.items()):
         lines = (("measured", y),) if cmd is None else (("commanded", cmd[:, k]),
                                                         ("measured", y))
         traces.append(Trace(name, unit, t, lines))
     z = log.field("base_pos")[:, 2]
-    lines = (("measured", z),) if height is None else (
-        ("commanded", np.full(len(t), float(height))), ("measured", z))
+    ref = (log.frame["ctrl.ref.base_z"].to_numpy(float) if "ctrl.ref.base_z" in log.frame
+           else None if height is None else np.full(len(t), float(height)))
+    lines = (("measured", z),) if ref is None else (("commanded", ref), ("measured", z))
     traces.append(Trace("height", "m", t, lines))
     return tuple(traces)
+
+
+def gait_window(t: np.ndarray, contact: np.ndarray, cycles: int = 2,
+                after: float = 1.0) -> tuple[float, float] | None:
+    """``(t0, t1)`` spanning ``cycles`` gait cycles, s: from a touchdown of the first foot
+    (``contact`` (N, n_feet), a rising edge) at least ``after`` s into the log (else the
+    first) to the ``cycles``-th touchdown after it; ``None`` without that many cycles (a
+    stand, whose feet never lift)."""
+    t = np.asarray(t, float)
+    c = np.asarray(contact, bool)
+    if c.ndim != 2 or len(c) != len(t) or len(t) < 3:
+        return None
+    edges = t[1:][c[1:, 0] & ~c[:-1, 0]]
+    if edges.size < cycles + 1:
+        return None
+    late = np.flatnonzero(edges >= t[0] + after)
+    k = int(late[0]) if late.size and late[0] + cycles < edges.size else 0
+    return float(edges[k]), float(edges[k + cycles])

@@ -66,11 +66,59 @@ def test_traces_svg_draws_one_panel_per_trace_with_all_lines():
     assert {"leg 0 [N]", "leg 1 [N]", "leg 2 [N]", "logged", "reproduced", "forces"} <= set(
         texts)
     root = ET.fromstring(svg)
-    axes = [g for g in root.iter(f"{SVG}g") if (g.get("id") or "").startswith("axes_")]
-    assert len(axes) == 3  # the unused fourth cell of the 2x2 grid is hidden
-    lines = [g for g in root.iter(f"{SVG}g") if (g.get("id") or "").startswith("line2d_")]
-    assert len(lines) >= 6
+    ids = [g.get("id") or "" for g in root.iter(f"{SVG}g")]
+    # the unused fourth cell of the 2x2 grid is hidden
+    assert sorted(i for i in ids if "-panel-" in i) == [f"traces-panel-{k}" for k in range(3)]
+    lines = [i for i in ids if i.startswith("traces-line-")]
+    assert sorted(lines) == sorted(f"traces-line-{k}-{lb}" for k in range(3)
+                                   for lb in ("logged", "reproduced"))
     assert len(svg) < 60 * MAX_POINTS * 6  # decimated: size bounded by points, not samples
+
+
+def _stroke(group) -> tuple[str, str]:
+    """(stroke colour, dash array) of the first path of an SVG group."""
+    import re
+
+    path = next(group.iter(f"{SVG}path"))
+    style = path.get("style") or ""
+    colour = re.search(r"stroke: *(#[0-9a-f]+)", style)
+    dash = re.search(r"stroke-dasharray: *([^;]+)", style)
+    return (colour.group(1) if colour else "", dash.group(1).strip() if dash else "")
+
+
+def test_one_style_per_label_and_the_legend_lists_every_label_drawn():
+    """Issue 14: the shared legend said "measured" for the height panel's solid black line,
+    the commanded set point; now each label has one style everywhere and the legend
+    names every label drawn, with that style."""
+    t = np.linspace(0, 10, 500)
+    traces = [Trace("forward velocity", "m/s", t, (("measured", np.sin(t)),
+                                                   ("Q-gradient measured", np.cos(t)))),
+              Trace("height", "m", t, (("commanded", np.full(t.size, 0.32)),
+                                       ("measured", 0.3 + 0.01 * np.sin(t))))]
+    root = ET.fromstring(traces_svg(traces, salt="tr"))
+    groups = {g.get("id"): g for g in root.iter(f"{SVG}g") if g.get("id")}
+    legend = {i[len("tr-legend-"):]: _stroke(g) for i, g in groups.items()
+              if i.startswith("tr-legend-") and not i.startswith("tr-legend-text-")}
+    assert set(legend) == {"measured", "q-gradient-measured", "commanded"}
+    for i, g in groups.items():
+        if i.startswith("tr-line-"):
+            label = i.split("-", 3)[3]
+            assert _stroke(g) == legend[label], (i, _stroke(g), legend[label])
+    texts = {i[len("tr-legend-text-"):]: "".join(g.itertext()).strip()
+             for i, g in groups.items() if i.startswith("tr-legend-text-")}
+    assert texts == {"measured": "measured", "q-gradient-measured": "Q-gradient measured",
+                     "commanded": "commanded"}
+    assert legend["commanded"] != legend["measured"]
+
+
+def test_zoom_draws_a_window_beside_each_panel():
+    t = np.linspace(0, 10, 5001)
+    traces = [Trace.pair(f"leg {i}", "N", t, np.sin(5 * t), np.cos(5 * t)) for i in range(2)]
+    svg = traces_svg(traces, salt="f", zoom=(2.0, 3.0))
+    root = ET.fromstring(svg)
+    ids = [g.get("id") or "" for g in root.iter(f"{SVG}g")]
+    assert {"f-panel-0", "f-zoom-0", "f-panel-1", "f-zoom-1"} <= set(ids)
+    assert "f-zline-1-reproduced" in ids and "zoom" in _texts(svg)
 
 
 def test_figures_refuse_empty_input():
