@@ -39,17 +39,12 @@ def _fmt(value: float | int | str | None, digits: int = 3) -> str:
 
 
 def _table(
-    header: Sequence[str], rows: Sequence[Sequence[str]], width: int, wrap: int = -1,
-    limits: dict[int, int] | None = None,
+    header: Sequence[str], rows: Sequence[Sequence[str]], width: int, wrap: int = -1
 ) -> list[str]:
-    """Columns padded to their widest cell; column ``wrap`` wraps so lines fit ``width``,
-    and a column of ``limits`` (index: width) wraps at that width."""
+    """Columns padded to their widest cell; column ``wrap`` wraps so lines fit ``width``."""
     ncol = len(header)
     wrap %= ncol
-    limits = limits or {}
     widths = [max([len(h)] + [len(r[i]) for r in rows]) for i, h in enumerate(header)]
-    for i, lim in limits.items():
-        widths[i] = max(len(header[i]), min(widths[i], lim))
     fixed = sum(w for i, w in enumerate(widths) if i != wrap) + 2 * (ncol - 1)
     widths[wrap] = max(8, min(widths[wrap], width - fixed))
 
@@ -58,10 +53,11 @@ def _table(
 
     out = [line(header), "  ".join("-" * w for w in widths)]
     for row in rows:
-        cols = [textwrap.wrap(c, widths[i]) or [""] if i == wrap or i in limits else [c]
-                for i, c in enumerate(row)]
-        for k in range(max(len(c) for c in cols)):
-            out.append(line([c[k] if k < len(c) else "" for c in cols]))
+        parts = textwrap.wrap(row[wrap], widths[wrap]) or [""]
+        for k, part in enumerate(parts):
+            cells = [c if k == 0 else "" for c in row]
+            cells[wrap] = part
+            out.append(line(cells))
     return out
 
 
@@ -96,6 +92,24 @@ PROVENANCE_KEYS = (
     ("horizon", "horizon (steps)"), ("horizon_s", "horizon (s)"),
     ("force_source", "forces from"), ("command_source", "commands from"),
 )
+
+
+def _score_cards(rows: Sequence[Sequence[str]], width: int) -> list[str]:
+    """Each entry as a line of criterion, value and result (columns aligned), then how it
+    was measured, wrapped to the full width below it (a column beside the others left
+    17 characters for the text)."""
+    header = ("criterion", "value", "result")
+    widths = [max([len(h)] + [len(r[i]) for r in rows]) for i, h in enumerate(header)]
+
+    def line(cells: Sequence[str]) -> str:
+        return "  ".join(c.ljust(w) for c, w in zip(cells, widths, strict=True)).rstrip()
+
+    out = [line(header), "-" * min(width, sum(widths) + 4)]
+    for row in rows:
+        out.append(line(row[:3]))
+        out.extend(textwrap.wrap(row[3], width, initial_indent="    ",
+                                 subsequent_indent="    "))
+    return out
 
 
 def _provenance_lines(data: ReportData, width: int) -> list[str]:
@@ -157,7 +171,6 @@ def render_console(data: ReportData, width: int | None = None) -> str:
     if data.scorecard:
         lines.append("")
         lines.append("Scorecard")
-        lines.extend(_table(["criterion", "value", "result", "how it was measured"],
-                            _score_rows(data.scorecard), width, limits={0: 16, 1: 14}))
+        lines.extend(_score_cards(_score_rows(data.scorecard), width))
     lines.extend(_provenance_lines(data, width))
     return "\n".join(lines) + "\n"

@@ -96,8 +96,13 @@ def test_reproduced_forces_give_the_fit_r2(mpc_score):
     mean = np.array([F[c[:, f], f].mean(0) for f in range(4)])
     sst = sum(np.sum((F[c[:, f], f] - mean[f]) ** 2) for f in range(4))
     assert 1 - ssr / sst == pytest.approx(est.r2_, rel=1e-6, abs=1e-9)
-    fz = np.array([tr.lines[1][1] for tr in result.data.forces])
-    np.testing.assert_allclose(fz, F_hat[:, :, 2].T)
+    shown = {tr.name: tr.lines[1][1] for tr in result.data.forces}
+    assert len(shown) == 12  # x, y and z of every foot (issue 14)
+    for i, foot in enumerate(result.log.meta.feet):
+        for k, axis in enumerate("xyz"):
+            np.testing.assert_allclose(shown[f"{foot} f_{axis}"], F_hat[:, i, k])
+    t0, t1 = result.data.force_zoom  # two gait cycles of the trot
+    assert 0.4 < t1 - t0 < 1.2
 
 
 @pytest.mark.slow

@@ -33,8 +33,10 @@ def test_lines_fit_the_width_and_long_methods_wrap(example_report_data):
         assert max(len(line) for line in text.splitlines()) <= width
     lines = render_console(data, width=60).splitlines()
     start = next(i for i, line in enumerate(lines) if line.startswith("efficiency"))
-    column = lines[start].index("word")
-    assert lines[start + 1].index("word") == column  # continuation aligned
+    assert lines[start].split() == ["efficiency", "0.5", "ms", "pass"]
+    # how it was measured: below its entry, indented, over the full width
+    assert lines[start + 1].startswith("    word") and lines[start + 2].startswith("    word")
+    assert len(lines[start + 1]) > 50
     assert sum(line.count("word") for line in lines) == 40
 
 

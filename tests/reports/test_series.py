@@ -10,7 +10,14 @@ from conftest import FEET, make_trot_log
 
 from invopt.log import Log
 from reports.data import ReportDataError
-from reports.series import force_traces, heading_velocity, tracking_traces, yaw_of
+from reports.series import (
+    command_of,
+    force_traces,
+    gait_window,
+    heading_velocity,
+    tracking_traces,
+    yaw_of,
+)
 
 
 def test_yaw_of_recovers_the_angle_of_a_rotation_about_z():
@@ -46,11 +53,49 @@ def test_tracking_traces_pair_command_and_measurement():
     assert all(len(tr.lines) == 1 for tr in tracking_traces(bare))
 
 
+def test_tracking_traces_take_the_tracked_command_or_the_one_given():
+    """Issue 14: a command line on every tracking panel. The controller's tracked command
+    (ctrl.cmd, after its rate limiter) wins over the raw cmd_vel, the per-tick height
+    reference over the constant one; a log without either takes the command given."""
+    log = make_trot_log(duration=0.5, hz=100.0)
+    frame = log.frame.copy()
+    n = len(frame)
+    frame["ctrl.cmd.vx"] = np.linspace(0.0, 0.5, n)
+    frame["ctrl.cmd.vy"], frame["ctrl.cmd.yaw_rate"] = 0.1, -0.2
+    frame["ctrl.ref.base_z"] = np.linspace(0.31, 0.32, n)
+    tracked = Log(frame, log.meta)
+    cmd, where = command_of(tracked)
+    assert where == "the controller's tracked command"
+    traces = tracking_traces(tracked, height=0.3)
+    assert all(tr.lines[0][0] == "commanded" for tr in traces)
+    np.testing.assert_allclose(traces[0].lines[0][1], np.linspace(0.0, 0.5, n))
+    np.testing.assert_allclose(traces[2].lines[0][1], -0.2)
+    np.testing.assert_allclose(traces[3].lines[0][1], np.linspace(0.31, 0.32, n))
+    bare = Log(log.frame.drop(columns=[c for c in log.frame if c.startswith("cmd_vel")]),
+               log.meta)
+    assert command_of(bare) is None
+    given = tracking_traces(bare, 0.3, command=np.zeros((n, 3)))
+    assert all([lb for lb, _ in tr.lines] == ["commanded", "measured"] for tr in given)
+
+
+def test_gait_window_spans_two_cycles_after_the_start():
+    t = np.arange(0, 4, 0.002)
+    contact = np.stack([(t % 0.5) < 0.25] * 4, axis=1)  # a 0.5 s cycle
+    t0, t1 = gait_window(t, contact)
+    assert t0 >= 1.0 and t1 - t0 == pytest.approx(1.0, abs=0.003)
+    assert not contact[np.searchsorted(t, t0) - 1, 0] and contact[np.searchsorted(t, t0), 0]
+    assert gait_window(t, np.ones((t.size, 4), bool)) is None  # a stand: no cycle
+    # too few cycles after 1 s: from the first touchdown
+    assert gait_window(t[:800], contact[:800]) == pytest.approx((0.5, 1.5))
+
+
 def test_force_traces_per_foot_and_axis_and_per_joint():
     log = make_trot_log(duration=0.2, hz=100.0)
     grf = log.field("grf")
     traces = force_traces(log.t, grf, 2 * grf, FEET, axes=("x", "z"))
     assert [tr.name for tr in traces][:3] == ["FR f_x", "FR f_z", "FL f_x"]
+    by_axis = force_traces(log.t, grf, grf, FEET, axes=("x", "y", "z"), by="axis")
+    assert [tr.name for tr in by_axis][3:5] == ["HL f_x", "FR f_y"] and len(by_axis) == 12
     np.testing.assert_array_equal(traces[1].lines[1][1], 2 * grf[:, 0, 2])
     tau = np.arange(len(log) * 2.0).reshape(-1, 2)
     joints = force_traces(log.t, tau, tau, ("a", "b"))
