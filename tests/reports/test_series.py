@@ -66,6 +66,7 @@ def test_tracking_traces_take_the_tracked_command_or_the_one_given():
     tracked = Log(frame, log.meta)
     cmd, where = command_of(tracked)
     assert where == "the controller's tracked command"
+    np.testing.assert_allclose(cmd[:, 1:], np.tile([0.1, -0.2], (n, 1)))
     traces = tracking_traces(tracked, height=0.3)
     assert all(tr.lines[0][0] == "commanded" for tr in traces)
     np.testing.assert_allclose(traces[0].lines[0][1], np.linspace(0.0, 0.5, n))
