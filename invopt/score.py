@@ -358,10 +358,14 @@ def simplicity_entry(r2: float, rows: Sequence[WeightRow], explained: bool,
     """
     n_id = sum(r.identified for r in rows)
     ok = bool(r2 >= 0.8 and explained)
-    if rows and n_id < len(rows):
-        lead = (f"a reward of this class explains the forces{'' if ok else ' poorly'}, but only "
-                f"{n_id} of {len(rows)} weights are identified, so this says nothing about "
-                "which reward of the class it is (see the weights table); ")
+    if not ok:
+        why = "R^2 below 0.8" if not r2 >= 0.8 else f"not explained {explained_how}"
+        lead = (f"no reward of this class is shown to describe the forces ({why}); "
+                f"{n_id} of {len(rows)} weights identified; ")
+    elif rows and n_id < len(rows):
+        lead = (f"a reward of this class explains the forces, but only {n_id} of {len(rows)} "
+                "weights are identified, so this says nothing about which reward of the class "
+                "it is (see the weights table); ")
     else:
         lead = f"all {len(rows)} weights identified; " if rows else "no weights were fitted; "
     return Entry("simplicity", round(float(r2), 4), "R^2",

@@ -230,6 +230,10 @@ def test_scorecard_text_is_plain_words():
     assert s.method.startswith("a reward of this class explains the forces, but only 1 of 3 "
                                "weights are identified, so this says nothing about which")
     assert "identification is not part of the rule" in s.method
+    bad = score.simplicity_entry(0.99, rows, False, 0)
+    assert bad.passed is False and bad.method.startswith(
+        "no reward of this class is shown to describe the forces (not explained on held-out "
+        "data); 1 of 3 weights identified")
     full = score.weight_rows({"z": 2.0}, {"z": (1.9, 2.1)}, ())
     assert score.simplicity_entry(0.99, full, True, 0).method.startswith("all 1 weights")
 
