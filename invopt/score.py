@@ -127,7 +127,9 @@ def weight_unit(model: str, term: str) -> str:
     linear system's own coordinates)."""
     if model == "linear system":
         return ""
-    unit = TERM_UNITS.get(term) or TERM_UNITS.get(term.split(".", 1)[0] if "." in term else "")
+    words = {w: t for t, w in TERM_WORDS.items()}  # "height" -> "z"
+    unit = (TERM_UNITS.get(words.get(term, term))
+            or TERM_UNITS.get(term.split(".", 1)[0] if "." in term else ""))
     if not unit:
         return ""
     return f"1/{unit}^2" if "/" not in unit and " " not in unit else f"1/({unit})^2"

@@ -86,11 +86,11 @@ def decimate(
     return t[idx], y[idx]
 
 
-def _figure(width: float, height: float) -> Any:
+def _figure(width: float, height: float, layout: str | None = "constrained") -> Any:
     from matplotlib.backends.backend_svg import FigureCanvasSVG
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(width, height), layout="constrained")
+    fig = Figure(figsize=(width, height), layout=layout)
     FigureCanvasSVG(fig)
     return fig
 
@@ -205,30 +205,36 @@ def traces_svg(
     styles = _styles(traces)
     per = 2 if zoom is not None else 1
     with matplotlib.rc_context(_RC):
-        fig = _figure(3.4 * ncols * (1.45 if zoom else 1.0), 0.5 + 1.9 * nrows)
-        ratios = [2.2, 1.0] * ncols if zoom else None
-        axes = fig.subplots(nrows, ncols * per, squeeze=False, width_ratios=ratios)
+        width, height = 3.4 * ncols * (1.45 if zoom else 1.0), 0.7 + 1.75 * nrows
+        # a fixed layout (margins in inches): constrained layout took half the time of a
+        # page of 24 panels
+        outer = _figure(width, height, layout=None).add_gridspec(
+            nrows, ncols, left=0.6 / width, right=1 - 0.12 / width,
+            top=1 - 0.55 / height, bottom=0.45 / height, wspace=0.3, hspace=0.45)
+        fig = outer.figure
         for r in range(nrows):
             for c in range(ncols):
                 k = r * ncols + c
-                views = axes[r, c * per:(c + 1) * per]
                 if k >= len(traces):
-                    for ax in views:
-                        ax.set_visible(False)
                     continue
+                cell = (outer[r, c].subgridspec(1, 2, width_ratios=[2.2, 1.0], wspace=0.08)
+                        if zoom else outer[r, c].subgridspec(1, 1))
+                views = [fig.add_subplot(cell[0, v]) for v in range(per)]
                 _panel(views, traces[k], k, styles, salt, zoom,
                        last_row=r == nrows - 1 or k + ncols >= len(traces))
         from matplotlib.lines import Line2D
 
         handles = [Line2D([], [], **style) for style in styles.values()]
-        legend = fig.legend(handles, [_plain(lb) for lb in styles], loc="outside upper right",
-                            ncols=len(styles), frameon=False)
+        legend = fig.legend(handles, [_plain(lb) for lb in styles], loc="upper right",
+                            bbox_to_anchor=(1 - 0.12 / width, 1.0), ncols=len(styles),
+                            frameon=False)
         for line, text, label in zip(legend.get_lines(), legend.get_texts(), styles,
                                      strict=True):
             line.set_gid(f"{salt}-legend-{_slug(label)}")
             text.set_gid(f"{salt}-legend-text-{_slug(label)}")
         if title:
-            fig.suptitle(_plain(title), fontsize=9)
+            fig.suptitle(_plain(title), fontsize=9, x=0.6 / width, y=1 - 0.08 / height,
+                         ha="left", va="top")
         return _to_svg(fig, title or "time series", salt)
 
 
@@ -253,3 +259,4 @@ def _panel(views: Sequence[Any], trace: Trace, k: int, styles: dict[str, dict[st
             ax.tick_params(labelbottom=False)
     if len(views) == 2:
         views[1].sharey(views[0])
+        views[1].tick_params(labelleft=False)

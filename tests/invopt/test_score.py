@@ -246,3 +246,13 @@ def test_stability_text_states_the_noise_in_words_and_units():
     assert text == ("standard deviations: base position 2 mm, base orientation 5 mrad, base "
                     "velocity 0.02 m/s, base angular velocity 0.02 rad/s, joint angles 1 mrad, "
                     "joint velocities 0.02 rad/s")
+
+
+def test_weight_units():
+    u = score.weight_unit
+    assert [u("single rigid body", t) for t in ("z", "wx", "vx", "fz", "force", "yaw")] == [
+        "1/m^2", "1/(rad/s)^2", "1/(m/s)^2", "1/N^2", "1/N^2", "1/rad^2"]
+    assert u("single rigid body", "height") == "1/m^2"  # the verdict's words
+    assert u("joint space", "q.FR_hip_joint") == "1/rad^2"
+    assert u("joint space", "tau.FR_hip_joint") == "1/(N m)^2"
+    assert u("linear system", "x") == "" and u("convex MPC", "mystery") == ""
