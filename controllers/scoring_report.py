@@ -157,14 +157,19 @@ def _tracking(run: Any) -> list:
     return list(tracking_traces(run.log, height, _command(run)))
 
 
-def force_zoom(log: Any) -> tuple[float, float] | None:
-    """Two gait cycles of ``log`` (:func:`reports.series.gait_window`), ``None`` without
-    contact columns or cycles."""
+def force_zoom(log: Any) -> tuple[tuple[float, float] | None, str]:
+    """The zoom of the force panels and what it shows: two gait cycles of ``log``
+    (:func:`reports.series.gait_window`), else (a stand, whose feet never lift) its first
+    second, where the transient is; ``None`` for a log of at most 2 s."""
     from reports.series import gait_window
 
-    if not log.has("contact"):
-        return None
-    return gait_window(log.t, log.field("contact"))
+    window = gait_window(log.t, log.field("contact")) if log.has("contact") else None
+    if window is not None:
+        return window, "two gait cycles"
+    t0, t1 = float(log.t[0]), float(log.t[-1])
+    if t1 - t0 <= 2.0:
+        return None, ""
+    return (t0, t0 + 1.0), "the first second, where the transient is: no gait cycle to zoom on"
 
 
 def _traces(est: Any, run: Any, s: Any, F_hat: np.ndarray, qg: dict[str, Any]):
@@ -233,7 +238,8 @@ def _fitted(run: Any, est: Any, ev: dict[str, Any], qg: dict[str, Any]) -> dict[
         normalisation=est.normalisation_,
         tau=est.tau_ if est.tau_ is not None and math.isfinite(est.tau_) else None,
         r2=float(min(est.r2_, 1.0)) if math.isfinite(est.r2_) else None,
-        scorecard=entries, forces=forces, tracking=tracking, force_zoom=force_zoom(run.log))
+        scorecard=entries, forces=forces, tracking=tracking)
+    fields["force_zoom"], fields["force_zoom_label"] = force_zoom(run.log)
     return {"fields": fields, "gap": gap, "grf": F_hat if est.model_.name == "srb" else None}
 
 

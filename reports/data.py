@@ -285,8 +285,10 @@ class ReportData:
     provenance : Provenance or None
         Log metadata and package versions.
     force_zoom : tuple of 2 float or None
-        Window ``(t0, t1)``, s, of the zoomed force panels drawn beside the overview (two
-        gait cycles); ``None``: no zoom (a stand has no gait cycle).
+        Window ``(t0, t1)``, s, of the zoomed force panels drawn beside the overview;
+        ``None``: no zoom.
+    force_zoom_label : str
+        What the window shows ("two gait cycles", "the first second").
     """
 
     title: str
@@ -303,6 +305,7 @@ class ReportData:
     tracking: tuple[Trace, ...] = ()
     provenance: Provenance | None = None
     force_zoom: tuple[float, float] | None = None
+    force_zoom_label: str = "two gait cycles"
 
     def __post_init__(self) -> None:
         if self.force_zoom is not None:

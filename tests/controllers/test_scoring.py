@@ -102,7 +102,7 @@ def test_reproduced_forces_give_the_fit_r2(mpc_score):
         for k, axis in enumerate("xyz"):
             np.testing.assert_allclose(shown[f"{foot} f_{axis}"], F_hat[:, i, k])
     t0, t1 = result.data.force_zoom  # two gait cycles of the trot
-    assert 0.4 < t1 - t0 < 1.2
+    assert 0.4 < t1 - t0 < 1.2 and result.data.force_zoom_label == "two gait cycles"
 
 
 @pytest.mark.slow

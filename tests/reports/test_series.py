@@ -126,3 +126,17 @@ def test_series_feed_the_tracking_section_of_a_report(example_report_data):
     for title in ("forward velocity [m/s]", "lateral velocity [m/s]", "yaw rate [rad/s]",
                   "height [m]"):
         assert title in tracking
+
+
+def test_force_zoom_of_a_trot_and_of_a_stand():
+    from controllers.scoring_report import force_zoom
+
+    trot = make_trot_log(duration=4.0, hz=100.0)
+    window, label = force_zoom(trot)
+    assert label == "two gait cycles" and window[1] - window[0] == pytest.approx(1.0, abs=0.02)
+    frame = trot.frame.copy()
+    for foot in FEET:
+        frame[f"contact.{foot}"] = True
+    window, label = force_zoom(Log(frame, trot.meta))
+    assert window == (0.0, 1.0) and label.startswith("the first second")
+    assert force_zoom(Log(frame.iloc[:150], trot.meta)) == (None, "")  # 1.5 s: no zoom
