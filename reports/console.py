@@ -150,6 +150,11 @@ def render_console(data: ReportData, width: int | None = None) -> str:
     width = max(60, width)
     lines = [_clean(data.title), "=" * min(width, max(len(_clean(data.title)), 20))]
     lines.append(f"controller: {_clean(data.controller)}")
+    from reports.html import command_text
+
+    command = command_text(data.tracking)
+    if command:
+        lines.extend(textwrap.wrap(f"commanded: {_clean(command)}", width))
     lines.extend(textwrap.wrap(
         f"relative to: {data.model} model; reward class {_clean(data.reward_class)}", width))
     lines.append("")

@@ -76,7 +76,7 @@ def test_readme_states_what_the_tests_need_and_where_the_kernel_cache_goes():
     from invopt.jit import cache_dir
 
     readme = " ".join((ROOT / "README.md").read_text().split())
-    assert "apt-get install -y chromium" in readme and "3 browser tests" in readme
+    assert "apt-get install -y chromium" in readme and "7 browser tests" in readme
     assert re.search(r"about [\d.]+ GB per environment", readme)
     assert "~/.cache/invopt/numba" in readme and "NUMBA_CACHE_DIR" in readme
     assert str(cache_dir()).endswith("invopt/numba")

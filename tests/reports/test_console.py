@@ -11,6 +11,7 @@ from reports.data import ScoreEntry, Weight
 def test_table_lists_verdict_weights_and_scorecard(example_report_data):
     text = render_console(example_report_data, width=100)
     assert "controller: mpc" in text
+    assert "commanded: forward velocity 0.5 m/s, height 0.3 m" in text  # the tracking's
     assert "relative to: single rigid body model; reward class diagonal H_X, H_F" in text
     assert "Regulates height and yaw" in text
     assert "tau = 0.42 s; r2 = 0.91; 4 of 5 weights identified" in text
