@@ -242,7 +242,7 @@ def test_a_trial_that_never_reaches_its_feature_is_not_measured(go2):
     assert feature_status(t, feet, True, fell=False)[0] == "not crossed"
     feet[:, :, 0] += 1.0
     assert feature_status(t, feet, True, fell=False) == (
-        "crossed", "every foot past the stairs's 3.00..3.60 m")
+        "crossed", "every foot past the stairs (3.00..3.60 m)")
     assert feature_status(None, feet, True, False) == ("", "")
 
 
