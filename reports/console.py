@@ -98,6 +98,53 @@ def _score_rows(entries: Sequence[ScoreEntry]) -> list[list[str]]:
     return rows
 
 
+#: Provenance keys the console shows (the HTML report shows all), in this order.
+PROVENANCE_KEYS = (
+    ("file", "file"), ("robot", "robot"), ("controller", "controller"),
+    ("source_format", "log format"), ("seed", "seed"), ("control_hz", "control rate (Hz)"),
+    ("samples", "samples"), ("duration_s", "duration (s)"), ("invopt_version", "invopt"),
+    ("method", "method"), ("n_solves", "solves"), ("source", "inputs"),
+    ("horizon", "horizon (steps)"), ("horizon_s", "horizon (s)"),
+    ("force_source", "forces from"), ("command_source", "commands from"),
+)
+
+
+def _score_cards(rows: Sequence[Sequence[str]], width: int) -> list[str]:
+    """Each entry as a line of criterion, value and result (columns aligned), then how it
+    was measured, wrapped to the full width below it (a column beside the others left
+    17 characters for the text)."""
+    header = ("criterion", "value", "result")
+    widths = [max([len(h)] + [len(r[i]) for r in rows]) for i, h in enumerate(header)]
+
+    def line(cells: Sequence[str]) -> str:
+        return "  ".join(c.ljust(w) for c, w in zip(cells, widths, strict=True)).rstrip()
+
+    out = [line(header), "-" * min(width, sum(widths) + 4)]
+    for row in rows:
+        out.append(line(row[:3]))
+        out.extend(textwrap.wrap(row[3], width, initial_indent="    ",
+                                 subsequent_indent="    "))
+    return out
+
+
+def _provenance_lines(data: ReportData, width: int) -> list[str]:
+    if data.provenance is None:
+        return []
+    meta = data.provenance.metadata
+    parts = [f"{label} {_fmt(meta[key]) if isinstance(meta[key], float) else _clean(meta[key])}"
+             for key, label in PROVENANCE_KEYS
+             if key in meta and meta[key] is not None and not isinstance(meta[key], dict | list)]
+    machine = meta.get("extra", {}).get("machine") if isinstance(meta.get("extra"), dict) else None
+    if isinstance(machine, dict) and machine.get("cpu"):
+        parts.append(f"machine {_clean(machine['cpu'])} ({_clean(machine.get('cpus'))} CPUs)")
+    if data.provenance.generated:
+        parts.append(f"report generated {_clean(data.provenance.generated)}")
+    if not parts:
+        return []
+    return ["", "Provenance", *textwrap.wrap("; ".join(parts), width, initial_indent="  ",
+                                             subsequent_indent="  ")]
+
+
 def render_console(data: ReportData, width: int | None = None) -> str:
     """The verdict, weights and scorecard of ``data`` as plain text.
 
@@ -118,6 +165,11 @@ def render_console(data: ReportData, width: int | None = None) -> str:
     width = max(60, width)
     lines = [_clean(data.title), "=" * min(width, max(len(_clean(data.title)), 20))]
     lines.append(f"controller: {_clean(data.controller)}")
+    from reports.html import command_text
+
+    command = command_text(data.tracking)
+    if command:
+        lines.extend(textwrap.wrap(f"commanded: {_clean(command)}", width))
     lines.extend(textwrap.wrap(
         f"relative to: {data.model} model; reward class {_clean(data.reward_class)}", width))
     lines.append("")
@@ -150,6 +202,6 @@ def render_console(data: ReportData, width: int | None = None) -> str:
     if data.scorecard:
         lines.append("")
         lines.append("Scorecard")
-        lines.extend(_table(["criterion", "value", "result", "how it was measured"],
-                            _score_rows(data.scorecard), width))
+        lines.extend(_score_cards(_score_rows(data.scorecard), width))
+    lines.extend(_provenance_lines(data, width))
     return "\n".join(lines) + "\n"

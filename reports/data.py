@@ -218,6 +218,12 @@ class ScoreEntry:
                 f"scorecard {self.criterion!r}: expected a finite value, found {self.value}; "
                 "use None for 'not measured' and say why in method"
             )
+        if self.value is None and self.passed is not None:
+            raise ReportDataError(
+                f"scorecard {self.criterion!r}: a not-measured entry (value None) cannot "
+                f"{'pass' if self.passed else 'fail'}; give the value that failed (e.g. "
+                "'unbounded', 'fell') or passed=None"
+            )
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -341,6 +347,11 @@ class ReportData:
         A simulated controller's configured weights beside the leading class's.
     configured_note : str
         What ``configured`` compares (normalisation, which class).
+    force_zoom : tuple of 2 float or None
+        Window ``(t0, t1)``, s, of the zoomed force panels drawn beside the overview;
+        ``None``: no zoom.
+    force_zoom_label : str
+        What the window shows ("two gait cycles", "the first second").
     """
 
     title: str
@@ -359,8 +370,16 @@ class ReportData:
     classes: tuple[ClassRow, ...] = ()
     configured: tuple[ConfiguredRow, ...] = ()
     configured_note: str = ""
+    force_zoom: tuple[float, float] | None = None
+    force_zoom_label: str = "two gait cycles"
 
     def __post_init__(self) -> None:
+        if self.force_zoom is not None:
+            lo, hi = (float(v) for v in self.force_zoom)
+            if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+                raise ReportDataError(f"force_zoom: expected (t0, t1) with t0 < t1, finite, "
+                                      f"found {self.force_zoom!r}")
+            object.__setattr__(self, "force_zoom", (lo, hi))
         if self.model not in MODELS:
             raise ReportDataError(
                 f"model: expected one of {', '.join(map(repr, MODELS))}, found {self.model!r}"
@@ -407,6 +426,10 @@ class ReportData:
             "configured": [_jsonable({**dataclasses.asdict(c), "error": c.error})
                            for c in self.configured],
             "configured_note": self.configured_note,
+            "provenance": None if self.provenance is None else {
+                "metadata": dict(self.provenance.metadata),
+                "versions": dict(self.provenance.versions),
+                "generated": self.provenance.generated},
         }
 
 
