@@ -77,15 +77,18 @@ def _qgradient_entry(qg: dict[str, Any], label: str = "", command: str = "") -> 
     ratio = qg["vel_err"] / qg["vel_err_original"] if qg["vel_err_original"] > 0 else math.nan
     fell = (f"fell at {qg['fall']['t']:.2f} s ({qg['fall']['reason']})" if qg["fell"]
             else f"survived {qg['duration']:.1f} s")
+    finite = math.isfinite(ratio)
+    value = round(ratio, 4) if finite else "fell" if qg["fell"] else None
+    passed = bool(not qg["fell"] and ratio <= 1.5) if finite else False if qg["fell"] else None
     return score.Entry(
-        name, round(ratio, 4) if math.isfinite(ratio) else None, "x velocity error",
+        name, value, "x velocity error" if finite else "",
         f"the controller the fitted Q function defines (friction-cone QP per tick, same gait, "
         f"footsteps, swing, scenario and seed{command}) {fell}; mean velocity error "
         f"{qg['vel_err']:.3g} m/s vs the original's {qg['vel_err_original']:.3g} m/s"
         f"{' (the original fell)' if qg.get('original_fell') else ''}, height error "
         f"{qg['height_err']:.3g} m vs {qg['height_err_original']:.3g} m (from t = settle); "
         "pass: no fall and at most 1.5x the original's velocity error",
-        passed=bool(not qg["fell"] and ratio <= 1.5))
+        passed=passed)
 
 
 def _qgradient_entries(qg: dict[str, Any]) -> list[score.Entry]:
@@ -128,18 +131,58 @@ def _optimality(est: Any, run: Any, qg: dict[str, Any], s: Any) -> tuple[list, d
     return score.optimality_entries(sim, sim_how, gap, how, est.tau_, dt), gap
 
 
-def _traces(est: Any, run: Any, s: Any, F_hat: np.ndarray, qg: dict[str, Any]):
+def _command(run: Any) -> np.ndarray | None:
+    """The velocity command of a log that does not carry it: the config's command through
+    its rate limiter, zeros for a controller without one (a stand holds still); ``None``
+    for a log whose controller is not known."""
+    from reports.series import command_of
+
+    log = run.log
+    if command_of(log) is not None or run.config is None:
+        return None
+    command = getattr(run.config, "command", None)
+    if command is None:
+        return np.zeros((len(log), 3))
+    from controllers.commands import CommandFilter
+
+    filt = CommandFilter(command, 1.0 / log.meta.control_hz)
+    return np.array([filt(tk)[:3] for tk in log.t])
+
+
+def _tracking(run: Any) -> list:
     from controllers.evaluation import reference_height
+    from reports.series import tracking_traces
+
+    height = reference_height(run.robot, run.config) if run.robot is not None else None
+    return list(tracking_traces(run.log, height, _command(run)))
+
+
+def force_zoom(log: Any) -> tuple[tuple[float, float] | None, str]:
+    """The zoom of the force panels and what it shows: two gait cycles of ``log``
+    (:func:`reports.series.gait_window`), else (a stand, whose feet never lift) its first
+    second, where the transient is; ``None`` for a log of at most 2 s."""
+    from reports.series import gait_window
+
+    window = gait_window(log.t, log.field("contact")) if log.has("contact") else None
+    if window is not None:
+        return window, "two gait cycles"
+    t0, t1 = float(log.t[0]), float(log.t[-1])
+    if t1 - t0 <= 2.0:
+        return None, ""
+    return (t0, t0 + 1.0), "the first second, where the transient is: no gait cycle to zoom on"
+
+
+def _traces(est: Any, run: Any, s: Any, F_hat: np.ndarray, qg: dict[str, Any]):
     from reports.data import Trace
-    from reports.series import force_traces, tracking_traces
+    from reports.series import force_traces
 
     log = run.log
     if est.model_.name == "srb":
-        forces = force_traces(log.t, s.F.reshape(-1, 4, 3), F_hat, list(log.meta.feet))
+        forces = force_traces(log.t, s.F.reshape(-1, 4, 3), F_hat, list(log.meta.feet),
+                              axes=("x", "y", "z"), by="axis")
     else:
         forces = force_traces(log.t, s.F, F_hat, list(log.meta.joint_names))
-    height = reference_height(run.robot, run.config) if run.robot is not None else None
-    tracking = list(tracking_traces(log, height))
+    tracking = _tracking(run)
     if "log" in qg and qg["log"].meta.control_hz == log.meta.control_hz:
         from reports.series import heading_velocity
 
@@ -196,6 +239,7 @@ def _fitted(run: Any, est: Any, ev: dict[str, Any], qg: dict[str, Any]) -> dict[
         tau=est.tau_ if est.tau_ is not None and math.isfinite(est.tau_) else None,
         r2=float(min(est.r2_, 1.0)) if math.isfinite(est.r2_) else None,
         scorecard=entries, forces=forces, tracking=tracking)
+    fields["force_zoom"], fields["force_zoom_label"] = force_zoom(run.log)
     return {"fields": fields, "gap": gap, "grf": F_hat if est.model_.name == "srb" else None}
 
 
@@ -216,8 +260,6 @@ def unexcited_sentence(sub: Any, log: Any) -> str:
 
 def _unfitted(run: Any, model_key: str, ev: dict[str, Any], reason: str) -> dict[str, Any]:
     """ReportData fields when the fit failed: closed-loop entries only, and why."""
-    from controllers.evaluation import reference_height
-    from reports.series import tracking_traces
 
     model = MODEL_NAMES[model_key]
     why = "not measured: no reward was fitted (the verdict says why)"
@@ -228,12 +270,11 @@ def _unfitted(run: Any, model_key: str, ev: dict[str, Any], reason: str) -> dict
                 score.Entry("optimality (simulation)", None, "", why),
                 score.Entry("optimality (linearised model)", None, "", why),
                 score.Entry("Q-gradient controller", None, "", why)]
-    height = reference_height(run.robot, run.config) if run.robot is not None else None
     fields = dict(
         model=model, reward_class="diagonal H_X and H_F (fit failed)",
         verdict=(f"Relative to the {model} model: no reward could be fitted to this log.",
                  reason), weights=(), normalisation="none (no fit)", tau=None, r2=None,
-        scorecard=entries, forces=(), tracking=tracking_traces(run.log, height))
+        scorecard=entries, forces=(), tracking=tuple(_tracking(run)))
     return {"fields": fields, "gap": {"reason": why}, "grf": None}
 
 
@@ -280,12 +321,14 @@ def _kkt_parts(kkt: dict[str, Any]) -> tuple[score.Entry, str]:
 
 def write_reports(run: Any, est: Any, ev: dict[str, Any], qg: dict[str, Any], out: Path,
                   model_key: str = "srb", fit_error: str = "",
-                  kkt: dict[str, Any] | None = None):
+                  kkt: dict[str, Any] | None = None, classes: Any = None):
     """Build the scorecard and ReportData; write report.html, recording.rrd, scorecard.json.
 
     ``est`` is the fitted ``InverseLQR``, or ``None`` when the fit failed (``fit_error``
     says why; the report then holds the closed-loop entries only). ``kkt`` is the
-    inverse-KKT summary of an MPC log with plans (shown beside the Q-function fit).
+    inverse-KKT summary of an MPC log with plans (shown beside the Q-function fit);
+    ``classes`` the candidate classes (:mod:`controllers.score_classes`): the leading
+    class's answer heads the verdict, the others are the classes table.
     """
     from controllers.score_result import ScoreResult
     from reports.data import ReportData, ScoreEntry, provenance_from_log
@@ -299,7 +342,19 @@ def write_reports(run: Any, est: Any, ev: dict[str, Any], qg: dict[str, Any], ou
     if kkt is not None:
         entry, sentence = _kkt_parts(kkt)
         fields["scorecard"] = [*fields["scorecard"], entry]
-        fields["verdict"] = (*fields["verdict"], sentence)
+        if classes is None:
+            fields["verdict"] = (*fields["verdict"], sentence)
+    cls = None
+    if classes is not None:
+        from controllers.score_classes import report_fields
+
+        cls = report_fields(run, classes)
+        if cls["head"]:
+            fields["verdict"] = (*cls["head"], "Details of the discounted LQR class:"
+                                 if est is not None else "", *fields["verdict"])
+            fields["verdict"] = tuple(v for v in fields["verdict"] if v)
+        fields.update(classes=cls["classes"], configured=cls["configured"],
+                      configured_note=cls["note"])
     fields["scorecard"] = tuple(ScoreEntry(e.criterion, e.value, e.unit, e.method, e.passed)
                                 for e in fields["scorecard"])
     data = ReportData(title=f"What does {log.meta.controller} optimise?",
@@ -317,7 +372,8 @@ def write_reports(run: Any, est: Any, ev: dict[str, Any], qg: dict[str, Any], ou
                    resimulation=resim or run.resim_reason, fit_error=fit_error or None,
                    analytic_gap=parts["gap"], files={k: p.name for k, p in paths.items()},
                    qgradient={k: v for k, v in qg.items() if k != "log"},
-                   inverse_kkt=kkt, excitation=_excitation(est))
+                   inverse_kkt=kkt, excitation=_excitation(est),
+                   classes=None if cls is None else cls["json"])
     write_json(paths["scorecard"], summary)
     return ScoreResult(data, summary, paths, log, est)
 

@@ -13,7 +13,7 @@ import shutil
 import textwrap
 from collections.abc import Sequence
 
-from reports.data import ReportData, ScoreEntry, Weight
+from reports.data import ClassRow, ConfiguredRow, ReportData, ScoreEntry, Weight
 
 __all__ = ["render_console"]
 
@@ -72,6 +72,21 @@ def _weight_rows(weights: Sequence[Weight]) -> list[list[str]]:
     return rows
 
 
+def _class_rows(classes: Sequence[ClassRow]) -> list[list[str]]:
+    return [[_clean(c.name) + (" (leads)" if i == 0 else ""), _fmt(c.r2_heldout, 4),
+             _clean(c.closed_loop), c.identified] for i, c in enumerate(classes)]
+
+
+def _configured_rows(rows: Sequence[ConfiguredRow]) -> list[list[str]]:
+    out = []
+    for r in rows:
+        interval = "not computed" if r.low is None else f"[{_fmt(r.low)}, {_fmt(r.high)}]"
+        err = "-" if r.error is None else f"{100 * r.error:+.2f} %"
+        out.append([_clean(r.term), _fmt(r.configured), _fmt(r.recovered), interval, err,
+                    "yes" if r.identified else "no"])
+    return out
+
+
 def _score_rows(entries: Sequence[ScoreEntry]) -> list[list[str]]:
     rows = []
     for s in entries:
@@ -81,6 +96,53 @@ def _score_rows(entries: Sequence[ScoreEntry]) -> list[list[str]]:
         result = {True: "pass", False: "FAIL", None: "-"}[s.passed]
         rows.append([_clean(s.criterion), value, result, _clean(s.method)])
     return rows
+
+
+#: Provenance keys the console shows (the HTML report shows all), in this order.
+PROVENANCE_KEYS = (
+    ("file", "file"), ("robot", "robot"), ("controller", "controller"),
+    ("source_format", "log format"), ("seed", "seed"), ("control_hz", "control rate (Hz)"),
+    ("samples", "samples"), ("duration_s", "duration (s)"), ("invopt_version", "invopt"),
+    ("method", "method"), ("n_solves", "solves"), ("source", "inputs"),
+    ("horizon", "horizon (steps)"), ("horizon_s", "horizon (s)"),
+    ("force_source", "forces from"), ("command_source", "commands from"),
+)
+
+
+def _score_cards(rows: Sequence[Sequence[str]], width: int) -> list[str]:
+    """Each entry as a line of criterion, value and result (columns aligned), then how it
+    was measured, wrapped to the full width below it (a column beside the others left
+    17 characters for the text)."""
+    header = ("criterion", "value", "result")
+    widths = [max([len(h)] + [len(r[i]) for r in rows]) for i, h in enumerate(header)]
+
+    def line(cells: Sequence[str]) -> str:
+        return "  ".join(c.ljust(w) for c, w in zip(cells, widths, strict=True)).rstrip()
+
+    out = [line(header), "-" * min(width, sum(widths) + 4)]
+    for row in rows:
+        out.append(line(row[:3]))
+        out.extend(textwrap.wrap(row[3], width, initial_indent="    ",
+                                 subsequent_indent="    "))
+    return out
+
+
+def _provenance_lines(data: ReportData, width: int) -> list[str]:
+    if data.provenance is None:
+        return []
+    meta = data.provenance.metadata
+    parts = [f"{label} {_fmt(meta[key]) if isinstance(meta[key], float) else _clean(meta[key])}"
+             for key, label in PROVENANCE_KEYS
+             if key in meta and meta[key] is not None and not isinstance(meta[key], dict | list)]
+    machine = meta.get("extra", {}).get("machine") if isinstance(meta.get("extra"), dict) else None
+    if isinstance(machine, dict) and machine.get("cpu"):
+        parts.append(f"machine {_clean(machine['cpu'])} ({_clean(machine.get('cpus'))} CPUs)")
+    if data.provenance.generated:
+        parts.append(f"report generated {_clean(data.provenance.generated)}")
+    if not parts:
+        return []
+    return ["", "Provenance", *textwrap.wrap("; ".join(parts), width, initial_indent="  ",
+                                             subsequent_indent="  ")]
 
 
 def render_console(data: ReportData, width: int | None = None) -> str:
@@ -103,6 +165,11 @@ def render_console(data: ReportData, width: int | None = None) -> str:
     width = max(60, width)
     lines = [_clean(data.title), "=" * min(width, max(len(_clean(data.title)), 20))]
     lines.append(f"controller: {_clean(data.controller)}")
+    from reports.html import command_text
+
+    command = command_text(data.tracking)
+    if command:
+        lines.extend(textwrap.wrap(f"commanded: {_clean(command)}", width))
     lines.extend(textwrap.wrap(
         f"relative to: {data.model} model; reward class {_clean(data.reward_class)}", width))
     lines.append("")
@@ -115,6 +182,17 @@ def render_console(data: ReportData, width: int | None = None) -> str:
              f"{sum(w.identified for w in data.weights)} of {len(data.weights)} "
              "weights identified"]
     lines.append("  " + "; ".join(facts))
+    if data.classes:
+        lines.append("")
+        lines.append("Classes (ranked by held-out force prediction and closed-loop reproduction)")
+        lines.extend(_table(["class", "held-out r2", "closed loop", "identified"],
+                            _class_rows(data.classes), width, wrap=0))
+    if data.configured:
+        lines.append("")
+        lines.extend(textwrap.wrap("Configured vs recovered: "
+                                   + _clean(data.configured_note), width))
+        lines.extend(_table(["term", "configured", "recovered", "interval", "error",
+                             "identified"], _configured_rows(data.configured), width, wrap=0))
     if data.weights:
         lines.append("")
         lines.extend(textwrap.wrap(f"Weights (normalisation: {_clean(data.normalisation)})",
@@ -124,6 +202,6 @@ def render_console(data: ReportData, width: int | None = None) -> str:
     if data.scorecard:
         lines.append("")
         lines.append("Scorecard")
-        lines.extend(_table(["criterion", "value", "result", "how it was measured"],
-                            _score_rows(data.scorecard), width))
+        lines.extend(_score_cards(_score_rows(data.scorecard), width))
+    lines.extend(_provenance_lines(data, width))
     return "\n".join(lines) + "\n"

@@ -39,6 +39,8 @@ if TYPE_CHECKING:
 __all__ = [
     "MODELS",
     "PACKAGES",
+    "ClassRow",
+    "ConfiguredRow",
     "Provenance",
     "ReportData",
     "ReportDataError",
@@ -127,6 +129,61 @@ class Weight:
 
 
 @dataclasses.dataclass(frozen=True)
+class ClassRow:
+    """One candidate class of the classes table (leading class first).
+
+    Attributes
+    ----------
+    name : str
+        The class and how it was fitted.
+    r2_heldout : float or None
+        Held-out force prediction on the common time folds.
+    closed_loop : str
+        Closed-loop reproduction in words (survival, tracking ratio), or why not run.
+    identified : str
+        ``"k of n"`` weights identified.
+    top : str
+        The two largest state weights.
+    supported : bool
+        Held-out r2 and closed-loop reproduction meet the headline's bar.
+    """
+
+    name: str
+    r2_heldout: float | None
+    closed_loop: str
+    identified: str
+    top: str
+    supported: bool
+
+    def __post_init__(self) -> None:
+        _finite(f"class {self.name!r} r2_heldout", self.r2_heldout)
+
+
+@dataclasses.dataclass(frozen=True)
+class ConfiguredRow:
+    """A configured weight (a simulated controller's own), normalised like the recovered
+    one, beside the recovered estimate and its interval."""
+
+    term: str
+    configured: float
+    recovered: float
+    low: float | None = None
+    high: float | None = None
+    identified: bool = False
+
+    def __post_init__(self) -> None:
+        _finite(f"configured {self.term!r}", self.configured, allow_none=False)
+        _finite(f"recovered {self.term!r}", self.recovered, allow_none=False)
+
+    @property
+    def error(self) -> float | None:
+        """Relative error of the recovered weight (``None`` for a configured zero)."""
+        if self.configured == 0:
+            return None
+        return (self.recovered - self.configured) / self.configured
+
+
+@dataclasses.dataclass(frozen=True)
 class ScoreEntry:
     """One line of the scorecard (``theory.md`` sec. 7).
 
@@ -156,6 +213,12 @@ class ScoreEntry:
             raise ReportDataError(
                 f"scorecard {self.criterion!r}: expected a finite value, found {self.value}; "
                 "use None for 'not measured' and say why in method"
+            )
+        if self.value is None and self.passed is not None:
+            raise ReportDataError(
+                f"scorecard {self.criterion!r}: a not-measured entry (value None) cannot "
+                f"{'pass' if self.passed else 'fail'}; give the value that failed (e.g. "
+                "'unbounded', 'fell') or passed=None"
             )
 
 
@@ -274,6 +337,17 @@ class ReportData:
         Commanded vs measured velocity / height.
     provenance : Provenance or None
         Log metadata and package versions.
+    classes : tuple of ClassRow
+        The candidate classes, leading first (:mod:`invopt.inverse.select`).
+    configured : tuple of ConfiguredRow
+        A simulated controller's configured weights beside the leading class's.
+    configured_note : str
+        What ``configured`` compares (normalisation, which class).
+    force_zoom : tuple of 2 float or None
+        Window ``(t0, t1)``, s, of the zoomed force panels drawn beside the overview;
+        ``None``: no zoom.
+    force_zoom_label : str
+        What the window shows ("two gait cycles", "the first second").
     """
 
     title: str
@@ -289,15 +363,27 @@ class ReportData:
     forces: tuple[Trace, ...] = ()
     tracking: tuple[Trace, ...] = ()
     provenance: Provenance | None = None
+    classes: tuple[ClassRow, ...] = ()
+    configured: tuple[ConfiguredRow, ...] = ()
+    configured_note: str = ""
+    force_zoom: tuple[float, float] | None = None
+    force_zoom_label: str = "two gait cycles"
 
     def __post_init__(self) -> None:
+        if self.force_zoom is not None:
+            lo, hi = (float(v) for v in self.force_zoom)
+            if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+                raise ReportDataError(f"force_zoom: expected (t0, t1) with t0 < t1, finite, "
+                                      f"found {self.force_zoom!r}")
+            object.__setattr__(self, "force_zoom", (lo, hi))
         if self.model not in MODELS:
             raise ReportDataError(
                 f"model: expected one of {', '.join(map(repr, MODELS))}, found {self.model!r}"
             )
         if isinstance(self.verdict, str):
             raise ReportDataError("verdict: expected a tuple of sentences, found a single str")
-        for name in ("verdict", "weights", "scorecard", "forces", "tracking"):
+        for name in ("verdict", "weights", "scorecard", "forces", "tracking", "classes",
+                     "configured"):
             object.__setattr__(self, name, tuple(getattr(self, name)))
         _finite("tau", self.tau)
         if self.tau is not None and self.tau <= 0:
@@ -313,6 +399,8 @@ class ReportData:
         _check_types("scorecard", self.scorecard, ScoreEntry)
         _check_types("forces", self.forces, Trace)
         _check_types("tracking", self.tracking, Trace)
+        _check_types("classes", self.classes, ClassRow)
+        _check_types("configured", self.configured, ConfiguredRow)
 
     def summary(self) -> dict[str, Any]:
         """JSON-ready dict of the verdict, weights, tau, r2 and scorecard (no series).
@@ -330,6 +418,14 @@ class ReportData:
             "r2": self.r2,
             "weights": [_jsonable(dataclasses.asdict(w)) for w in self.weights],
             "scorecard": [dataclasses.asdict(s) for s in self.scorecard],
+            "classes_table": [dataclasses.asdict(c) for c in self.classes],
+            "configured": [_jsonable({**dataclasses.asdict(c), "error": c.error})
+                           for c in self.configured],
+            "configured_note": self.configured_note,
+            "provenance": None if self.provenance is None else {
+                "metadata": dict(self.provenance.metadata),
+                "versions": dict(self.provenance.versions),
+                "generated": self.provenance.generated},
         }
 
 

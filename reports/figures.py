@@ -19,7 +19,7 @@ import numpy as np
 
 from reports.data import Trace, Weight
 
-__all__ = ["MAX_POINTS", "decimate", "traces_svg", "weights_svg"]
+__all__ = ["LINE_STYLES", "MAX_POINTS", "configured_svg", "decimate", "traces_svg", "weights_svg"]
 
 #: Points per plotted line after decimation.
 MAX_POINTS = 600
@@ -86,11 +86,11 @@ def decimate(
     return t[idx], y[idx]
 
 
-def _figure(width: float, height: float) -> Any:
+def _figure(width: float, height: float, layout: str | None = "constrained") -> Any:
     from matplotlib.backends.backend_svg import FigureCanvasSVG
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(width, height), layout="constrained")
+    fig = Figure(figsize=(width, height), layout=layout)
     FigureCanvasSVG(fig)
     return fig
 
@@ -150,13 +150,88 @@ def weights_svg(weights: Sequence[Weight], salt: str = "weights") -> str:
         return _to_svg(fig, "bar chart of the normalised weights with intervals", salt)
 
 
+def configured_svg(rows: Sequence[Any], salt: str = "configured") -> str:
+    """Configured (open markers) and recovered (filled, with interval whiskers) weights per
+    term, log scale; a zero is drawn at the floor of the axis and marked "0"."""
+    import matplotlib
+
+    if not rows:
+        raise ValueError("configured_svg needs at least one row")
+    with matplotlib.rc_context(_RC):
+        fig = _figure(6.4, 0.9 + 0.28 * len(rows))
+        ax = fig.add_subplot()
+        vals = [v for r in rows for v in (r.configured, r.recovered, r.low, r.high)
+                if v and math.isfinite(v) and v > 0]
+        # a floor 1e-8 below the largest: round-off values (1e-19) do not stretch the axis
+        lo_axis = max(min(vals) / 3, max(vals) * 1e-8) if vals else 1e-3
+        hi_axis = max(vals) * 3 if vals else 1.0
+        y = np.arange(len(rows))[::-1]
+        for yi, r in zip(y, rows, strict=True):
+            if r.low is not None and r.high is not None:
+                high = r.high if math.isfinite(r.high) else hi_axis
+                ax.plot([max(r.low, lo_axis), high], [yi - 0.15] * 2, color="#222222",
+                        linewidth=1.0)
+            ax.plot([max(r.recovered, lo_axis)], [yi - 0.15], "o", color=_COLORS[0],
+                    markersize=5, label="recovered" if yi == y[0] else None)
+            ax.plot([max(r.configured, lo_axis)], [yi + 0.15], "D", markerfacecolor="none",
+                    color=_COLORS[1], markersize=5, label="configured" if yi == y[0] else None)
+            if r.configured < lo_axis:
+                ax.annotate("0" if r.configured == 0 else "< axis", (lo_axis, yi),
+                            xytext=(3, -3), textcoords="offset points")
+        ax.set_xscale("log")
+        ax.set_xlim(lo_axis, hi_axis)
+        ax.set_yticks(y, [_plain(r.term) for r in rows])
+        ax.set_xlabel("normalised weight (log scale); whiskers: 95 % interval")
+        ax.grid(axis="y", visible=False)
+        ax.legend(loc="lower right", frameon=False)
+        return _to_svg(fig, "configured and recovered weights", salt)
+
+
+#: Style of a line by its label, the same in every panel (so one legend fits them all).
+LINE_STYLES = {
+    "commanded": {"color": "#222222", "linestyle": "-", "linewidth": 1.3, "zorder": 3},
+    "logged": {"color": "#222222", "linestyle": "-", "linewidth": 1.0},
+    "measured": {"color": "#1f4e79", "linestyle": "-", "linewidth": 1.0},
+    "reproduced": {"color": "#d1495b", "linestyle": "--", "linewidth": 1.0},
+    "Q-gradient measured": {"color": "#d1495b", "linestyle": "--", "linewidth": 1.0},
+}
+
+
+def _styles(traces: Sequence[Trace]) -> dict[str, dict[str, Any]]:
+    """Label -> style: :data:`LINE_STYLES`, other labels dashed colours by first appearance."""
+    out: dict[str, dict[str, Any]] = {}
+    for trace in traces:
+        for label, _ in trace.lines:
+            if label not in out:
+                k = sum(1 for x in out if x not in LINE_STYLES)
+                out[label] = LINE_STYLES.get(label) or {
+                    "color": _COLORS[(k + 2) % len(_COLORS)], "linestyle": "--",
+                    "linewidth": 1.0}
+    return out
+
+
+def _slug(text: str) -> str:
+    return re.sub(r"[^a-z0-9]+", "-", str(text).lower()).strip("-") or "x"
+
+
+def _window(t: np.ndarray, y: np.ndarray, zoom: tuple[float, float]) -> tuple[np.ndarray, ...]:
+    keep = (t >= zoom[0]) & (t <= zoom[1])
+    return decimate(t[keep], y[keep])
+
+
 def traces_svg(
-    traces: Sequence[Trace], title: str = "", ncols: int = 2, salt: str = "traces"
+    traces: Sequence[Trace], title: str = "", ncols: int = 2, salt: str = "traces",
+    zoom: tuple[float, float] | None = None,
 ) -> str:
     """Small multiples: one panel per :class:`Trace`, its lines overlaid.
 
-    The first line of each trace (the reference) is drawn solid and dark, the
-    others dashed in colour; every line is decimated to :data:`MAX_POINTS`.
+    Each label has one style in every panel (:data:`LINE_STYLES`: the command solid black,
+    the measurement solid blue, a reproduction or second controller dashed red), and the
+    one legend lists every label drawn, so it matches every panel. Every line is decimated
+    to :data:`MAX_POINTS`. With ``zoom`` (``t0, t1``, s) each panel has a narrower one
+    beside it showing that window. The SVG groups carry ids for tests and tools:
+    ``SALT-panel-K`` (a panel), ``SALT-zoom-K``, ``SALT-line-K-LABEL`` and
+    ``SALT-legend-LABEL`` (``LABEL`` in lower case, runs of other characters as ``-``).
     """
     import matplotlib
 
@@ -164,26 +239,61 @@ def traces_svg(
         raise ValueError("traces_svg needs at least one trace")
     ncols = max(1, min(ncols, len(traces)))
     nrows = math.ceil(len(traces) / ncols)
+    styles = _styles(traces)
+    per = 2 if zoom is not None else 1
     with matplotlib.rc_context(_RC):
-        fig = _figure(3.4 * ncols, 0.4 + 1.9 * nrows)
-        axes = fig.subplots(nrows, ncols, squeeze=False, sharex=True)
-        for k, ax in enumerate(axes.flat):
-            if k >= len(traces):
-                ax.set_visible(False)
-                continue
-            trace = traces[k]
-            for i, (label, values) in enumerate(trace.lines):
-                td, yd = decimate(trace.t, values)
-                style = {"color": "#222222"} if i == 0 else {
-                    "color": _COLORS[i % len(_COLORS)], "linestyle": "--"}
-                ax.plot(td, yd, label=_plain(label), **style)
-            name = f"{trace.name} [{trace.unit}]" if trace.unit else trace.name
-            ax.set_title(_plain(name),
-                         fontsize=8.5, loc="left")
-            if k // ncols == nrows - 1 or k + ncols >= len(traces):
-                ax.set_xlabel("time [s]")
-        handles, labels = axes.flat[0].get_legend_handles_labels()
-        fig.legend(handles, labels, loc="outside upper right", ncols=len(labels), frameon=False)
+        width, height = 3.4 * ncols * (1.45 if zoom else 1.0), 0.7 + 1.75 * nrows
+        # a fixed layout (margins in inches): constrained layout took half the time of a
+        # page of 24 panels
+        outer = _figure(width, height, layout=None).add_gridspec(
+            nrows, ncols, left=0.6 / width, right=1 - 0.12 / width,
+            top=1 - 0.55 / height, bottom=0.45 / height, wspace=0.3, hspace=0.45)
+        fig = outer.figure
+        for r in range(nrows):
+            for c in range(ncols):
+                k = r * ncols + c
+                if k >= len(traces):
+                    continue
+                cell = (outer[r, c].subgridspec(1, 2, width_ratios=[2.2, 1.0], wspace=0.08)
+                        if zoom else outer[r, c].subgridspec(1, 1))
+                views = [fig.add_subplot(cell[0, v]) for v in range(per)]
+                _panel(views, traces[k], k, styles, salt, zoom,
+                       last_row=r == nrows - 1 or k + ncols >= len(traces))
+        from matplotlib.lines import Line2D
+
+        handles = [Line2D([], [], **style) for style in styles.values()]
+        legend = fig.legend(handles, [_plain(lb) for lb in styles], loc="upper right",
+                            bbox_to_anchor=(1 - 0.12 / width, 1.0), ncols=len(styles),
+                            frameon=False)
+        for line, text, label in zip(legend.get_lines(), legend.get_texts(), styles,
+                                     strict=True):
+            line.set_gid(f"{salt}-legend-{_slug(label)}")
+            text.set_gid(f"{salt}-legend-text-{_slug(label)}")
         if title:
-            fig.suptitle(_plain(title), fontsize=9)
+            fig.suptitle(_plain(title), fontsize=9, x=0.6 / width, y=1 - 0.08 / height,
+                         ha="left", va="top")
         return _to_svg(fig, title or "time series", salt)
+
+
+def _panel(views: Sequence[Any], trace: Trace, k: int, styles: dict[str, dict[str, Any]],
+           salt: str, zoom: tuple[float, float] | None, last_row: bool) -> None:
+    """Draw one trace in its overview axes (and its zoom axes)."""
+    for v, ax in enumerate(views):
+        ax.set_gid(f"{salt}-{'zoom' if v else 'panel'}-{k}")
+        for label, values in trace.lines:
+            td, yd = _window(trace.t, values, zoom) if v else decimate(trace.t, values)
+            (line,) = ax.plot(td, yd, label=_plain(label), **styles[label])
+            line.set_gid(f"{salt}-{'zline' if v else 'line'}-{k}-{_slug(label)}")
+        if v:
+            ax.set_title("zoom", fontsize=7.5, loc="left", color="#5b6475")
+            ax.set_xlim(*zoom)
+        else:
+            name = f"{trace.name} [{trace.unit}]" if trace.unit else trace.name
+            ax.set_title(_plain(name), fontsize=8.5, loc="left")
+        if last_row:
+            ax.set_xlabel("time [s]")
+        else:
+            ax.tick_params(labelbottom=False)
+    if len(views) == 2:
+        views[1].sharey(views[0])
+        views[1].tick_params(labelleft=False)

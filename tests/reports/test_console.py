@@ -11,6 +11,7 @@ from reports.data import ScoreEntry, Weight
 def test_table_lists_verdict_weights_and_scorecard(example_report_data):
     text = render_console(example_report_data, width=100)
     assert "controller: mpc" in text
+    assert "commanded: forward velocity 0.5 m/s, height 0.3 m" in text  # the tracking's
     assert "relative to: single rigid body model; reward class diagonal H_X, H_F" in text
     assert "Regulates height and yaw" in text
     assert "tau = 0.42 s; r2 = 0.91; 4 of 5 weights identified" in text
@@ -33,8 +34,10 @@ def test_lines_fit_the_width_and_long_methods_wrap(example_report_data):
         assert max(len(line) for line in text.splitlines()) <= width
     lines = render_console(data, width=60).splitlines()
     start = next(i for i, line in enumerate(lines) if line.startswith("efficiency"))
-    column = lines[start].index("word")
-    assert lines[start + 1].index("word") == column  # continuation aligned
+    assert lines[start].split() == ["efficiency", "0.5", "ms", "pass"]
+    # how it was measured: below its entry, indented, over the full width
+    assert lines[start + 1].startswith("    word") and lines[start + 2].startswith("    word")
+    assert len(lines[start + 1]) > 50
     assert sum(line.count("word") for line in lines) == 40
 
 
