@@ -37,8 +37,8 @@ from pathlib import Path
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import numpy as np
 
-# ``python bench/X.py`` puts this folder first on sys.path, where bench/coverage.py shadows
-# the installed ``coverage`` package that Numba probes at import: drop the folder.
+# ``python bench/X.py`` puts this folder first on sys.path, where a script named like an
+# installed package (e.g. ``coverage``, which Numba probes at import) would shadow it.
 sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__).resolve().parent]
 
 RESULTS = Path(__file__).with_name("results") / "coverage_mpc.json"

@@ -15,7 +15,7 @@ weights; the acceptance check uses systems this script never sees) and, when
   true one in every class here except ``saturated``, where only the unsaturated part
   is).
 
-Run ``OPENBLAS_NUM_THREADS=1 .venv/bin/python bench/coverage.py [--trials N]``; it writes
+Run ``OPENBLAS_NUM_THREADS=1 .venv/bin/python bench/interval_coverage.py [--trials N]``; it writes
 ``bench/results/coverage.json``.
 """
 
