@@ -170,8 +170,12 @@ def render_console(data: ReportData, width: int | None = None) -> str:
     command = command_text(data.tracking)
     if command:
         lines.extend(textwrap.wrap(f"commanded: {_clean(command)}", width))
-    lines.extend(textwrap.wrap(
-        f"relative to: {data.model} model; reward class {_clean(data.reward_class)}", width))
+    described = f"{data.model} model; reward class {_clean(data.reward_class)}"
+    if data.classes:  # the verdict leads with the best-supported class, maybe another one
+        lines.extend(textwrap.wrap(f"leading class: {_clean(data.classes[0].name)}", width))
+        lines.extend(textwrap.wrap(f"weights table, tau and r2 below: {described}", width))
+    else:
+        lines.extend(textwrap.wrap(f"relative to: {described}", width))
     lines.append("")
     lines.append("Verdict")
     for sentence in data.verdict or ("no verdict was given",):
@@ -181,7 +185,9 @@ def render_console(data: ReportData, width: int | None = None) -> str:
              f"r2 = {_fmt(data.r2)}" if data.r2 is not None else "r2: not computed",
              f"{sum(w.identified for w in data.weights)} of {len(data.weights)} "
              "weights identified"]
-    lines.append("  " + "; ".join(facts))
+    lines.extend(textwrap.wrap(("weights table's class: " if data.classes else "")
+                               + "; ".join(facts), width, initial_indent="  ",
+                               subsequent_indent="  "))
     if data.classes:
         lines.append("")
         lines.append("Classes (ranked by held-out force prediction and closed-loop reproduction)")
@@ -195,7 +201,8 @@ def render_console(data: ReportData, width: int | None = None) -> str:
                              "identified"], _configured_rows(data.configured), width, wrap=0))
     if data.weights:
         lines.append("")
-        lines.extend(textwrap.wrap(f"Weights (normalisation: {_clean(data.normalisation)})",
+        of = f" of the {described}" if data.classes else ""
+        lines.extend(textwrap.wrap(f"Weights{of} (normalisation: {_clean(data.normalisation)})",
                                    width))
         lines.extend(_table(["term", "matrix", "weight", "interval", "identified"],
                             _weight_rows(data.weights), width, wrap=0))

@@ -36,6 +36,23 @@ def test_console_shows_both_tables(data):
     assert "not computed" in text
 
 
+def test_the_header_names_the_leading_class_and_what_the_weights_table_describes(data):
+    """The first lines a user reads name the class the verdict leads with; the weights
+    table (another class's) says whose it is, instead of a header that contradicts it."""
+    text = render_console(data, width=120)
+    head = text.split("Verdict")[0]
+    assert "leading class: Exact inverse KKT on 400 logged plans" in head
+    assert "relative to:" not in head
+    assert f"weights table, tau and r2 below: {data.model} model" in head
+    assert f"Weights of the {data.model} model; reward class" in text
+    assert "weights table's class: tau =" in text
+    html = render_html(data)
+    assert '<span id="leading-class">Exact inverse KKT on 400 logged plans</span>' in html
+    assert "the leading class's weights are in Configured vs recovered" in html
+    plain = render_console(dataclasses.replace(data, classes=()), width=120)
+    assert "relative to:" in plain and "leading class" not in plain
+
+
 def test_html_has_the_sections_and_the_plot(data):
     html = render_html(data)
     assert 'id="classes"' in html and 'id="configured"' in html
