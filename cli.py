@@ -116,7 +116,7 @@ def _add_simulate(sub: argparse._SubParsersAction) -> None:
 
 
 def _run_simulate(args: argparse.Namespace) -> int:
-    from controllers.scenario import simulate_command
+    from controllers.experiments.scenario import simulate_command
     from invopt.outputs import check_file
 
     check_file(args.out, inputs=[args.config])
@@ -150,8 +150,8 @@ def _add_config(sub: argparse._SubParsersAction) -> None:
 
 
 def _run_config_show(args: argparse.Namespace) -> int:
-    from controllers.config_doc import commented_toml
-    from controllers.registry import default_config, get_entry
+    from controllers.experiments.config_doc import commented_toml
+    from controllers.experiments.registry import default_config, get_entry
 
     summary = get_entry(args.name).summary
     config = default_config(args.name, robot=args.robot)
@@ -162,7 +162,7 @@ def _run_config_show(args: argparse.Namespace) -> int:
 
 
 def _run_config_list(args: argparse.Namespace) -> int:
-    from controllers.registry import CONTROLLERS
+    from controllers.experiments.registry import CONTROLLERS
 
     for name, entry in CONTROLLERS.items():
         print(f"{name:12s} {entry.summary}")
@@ -365,7 +365,7 @@ def _add_score(sub: argparse._SubParsersAction) -> None:
 
 
 def _run_score(args: argparse.Namespace) -> int:
-    from controllers.scoring import score_controller, score_log, settings_for
+    from controllers.experiments.scoring import score_controller, score_log, settings_for
     from reports.console import render_console
 
     settings = settings_for(args.trials, args.workers, args.dask, plans=not args.no_plans,
@@ -428,7 +428,7 @@ def _add_sweep(sub: argparse._SubParsersAction) -> None:
 
 
 def _run_sweep(args: argparse.Namespace) -> int:
-    from controllers import sweep
+    from controllers.experiments import sweep
     from controllers.sim.terrain_spec import split_specs
     from invopt.outputs import check_file, check_folder
     from invopt.parallel import make_executor
@@ -494,7 +494,7 @@ def _add_tune(sub: argparse._SubParsersAction) -> None:
 
 
 def _run_tune(args: argparse.Namespace) -> int:
-    from controllers import sweep, tune
+    from controllers.experiments import sweep, tune
     from controllers.sim.terrain_spec import split_specs
     from invopt.parallel import make_executor
 

@@ -53,7 +53,7 @@ def _robot():
 
 
 def _base_config(robot):
-    from controllers.registry import default_config, get_entry
+    from controllers.experiments.registry import default_config, get_entry
 
     cfg = get_entry("mpc").apply_command(default_config("mpc", robot), gait="trot", vx=1.0)
     return dataclasses.replace(cfg, max_solve_time=10.0)  # no wall-clock fallbacks
@@ -75,8 +75,8 @@ def _normalised(w: np.ndarray, alpha: float) -> np.ndarray:
 
 def simulate_protocol(robot, cfg):
     """A protocol run (:func:`controllers.mpc.protocol.with_protocol`) of ``cfg``."""
+    from controllers.experiments.registry import make_controller
     from controllers.mpc.protocol import with_protocol
-    from controllers.registry import make_controller
     from controllers.sim import SimConfig, run
 
     cfg, duration = with_protocol(cfg)

@@ -24,14 +24,14 @@ from pathlib import Path
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-from controllers.scoring_report import write_json
+from controllers.experiments.scoring_report import write_json
 
 RESULT = Path(__file__).parent / "results" / "efficiency.json"
 
 
 def _run() -> dict:
-    from controllers.scenario import simulate_command
-    from controllers.scoring_report import _efficiency
+    from controllers.experiments.scenario import simulate_command
+    from controllers.experiments.scoring_report import _efficiency
     from controllers.sim.timing import machine
 
     before = machine()["load_average"]

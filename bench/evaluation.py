@@ -1,11 +1,12 @@
 """The standard closed-loop evaluation of every registered controller (stability, terrains).
 
-For each controller (default: all of :data:`controllers.registry.CONTROLLERS`), on
-the Go2: :func:`controllers.evaluation.evaluate_stability` (8 seeded pushes of
+For each controller (default: all of :data:`controllers.experiments.registry.CONTROLLERS`), on
+the Go2: :func:`controllers.experiments.evaluation.evaluate_stability` (8 seeded pushes of
 30-80 N for 0.1-0.2 s, sensor noise x1 and x3) and
-:func:`controllers.evaluation.evaluate_adaptability` (flat, 10 degree slope, three
+:func:`controllers.experiments.evaluation.evaluate_adaptability` (flat, 10 degree slope, three
 0.08 x 0.30 m steps, 2.5 cm rough height field), 4 s trials, run sequentially;
-locomotion controllers trot at 0.5 m/s (:data:`controllers.evaluation.STANDARD_COMMAND`).
+locomotion controllers trot at 0.5 m/s
+(:data:`controllers.experiments.evaluation.STANDARD_COMMAND`).
 Then, as the baseline of the executor, the stability set of one controller
 (``--pool-controller``) sequentially and through a 2-process pool, alternated
 ``--pool-repeats`` times: median wall times, their ratio pool / sequential and
@@ -32,14 +33,14 @@ from pathlib import Path
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-from controllers.evaluation import (
+from controllers.experiments.evaluation import (
     EvaluationConfig,
     ProcessExecutor,
     SequentialExecutor,
     evaluate_adaptability,
     evaluate_stability,
 )
-from controllers.registry import CONTROLLERS
+from controllers.experiments.registry import CONTROLLERS
 from invopt.io import atomic_write
 
 RESULT = Path(__file__).parent / "results" / "evaluation.json"

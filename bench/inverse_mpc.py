@@ -61,8 +61,8 @@ ROS_MAPPING = (
 
 
 def protocol_run(robot, rng, steady: float = 10.0):
+    from controllers.experiments.registry import make_controller
     from controllers.mpc.protocol import with_protocol
-    from controllers.registry import make_controller
     from controllers.sim import SimConfig, run
 
     base = _base_config(robot)

@@ -26,7 +26,7 @@ RESULTS = Path(__file__).with_name("results") / "ioc.json"
 
 
 def trot(robot, duration, **weights):
-    from controllers.registry import default_config, get_entry, make_controller
+    from controllers.experiments.registry import default_config, get_entry, make_controller
     from controllers.sim import SimConfig, run
 
     cfg = get_entry("mpc").apply_command(default_config("mpc", robot), gait="trot", vx=0.5)

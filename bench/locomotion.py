@@ -52,7 +52,7 @@ def heading_velocity(log) -> np.ndarray:
 
 def measure(name: str, duration: float = DURATION, seed: int = 0) -> dict:
     """Run one scenario; return its figures."""
-    from controllers.registry import default_config, get_entry, make_controller
+    from controllers.experiments.registry import default_config, get_entry, make_controller
     from controllers.robots import load_robot
     from controllers.sim import Push, SimConfig, run
 

@@ -33,7 +33,7 @@ RESULTS = Path(__file__).parent / "results" / "mpc.json"
 
 def logged_trot(n_solves: int):
     """A 1.0 m/s trot log with at least ``n_solves`` MPC solves, and its controller."""
-    from controllers.registry import default_config, get_entry, make_controller
+    from controllers.experiments.registry import default_config, get_entry, make_controller
     from controllers.robots import load_robot
     from controllers.sim import SimConfig, run
 

@@ -78,8 +78,8 @@ def scan_cost(robot, config) -> dict[str, float]:
 
 def main(argv: list[str] | None = None) -> dict:
     """Run the benchmark; return (and write) the figures."""
+    from controllers.experiments.registry import default_config, get_entry, make_controller
     from controllers.perception.config import PerceptionConfig
-    from controllers.registry import default_config, get_entry, make_controller
     from controllers.robots import load_robot
     from controllers.sim import SimConfig, Simulator
     from invopt.io import atomic_write

@@ -44,7 +44,7 @@ from pathlib import Path
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-from controllers.scoring_report import write_json
+from controllers.experiments.scoring_report import write_json
 
 RESULT = Path(__file__).parent / "results" / "score.json"
 INVOPT = [sys.executable, "-c", "import sys; from cli import main; sys.exit(main())"]
@@ -146,7 +146,7 @@ def _wall_times(controllers: list[str], tmp: Path) -> dict:
 
 
 def _run(robot, config, controller, sim) -> dict:
-    from controllers.evaluation import trial_metrics
+    from controllers.experiments.evaluation import trial_metrics
     from controllers.sim import Simulator
 
     start = time.perf_counter()
@@ -158,8 +158,8 @@ def _run(robot, config, controller, sim) -> dict:
 
 
 def _qgradient() -> dict:
+    from controllers.experiments.registry import get_entry
     from controllers.qgradient import QFunction, QGradientController, care_q_function
-    from controllers.registry import get_entry
     from controllers.robots import load_robot
     from controllers.sim import SimConfig
     from invopt.inverse.estimator import InverseLQR

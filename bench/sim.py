@@ -30,7 +30,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import mujoco
 import numpy as np
 
-from controllers.registry import make_controller
+from controllers.experiments.registry import make_controller
 from controllers.robots import load_robot
 from controllers.sim import SimConfig, Simulator
 from invopt.io import atomic_write

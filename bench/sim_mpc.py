@@ -66,7 +66,7 @@ class HoldController:
 
 def main(argv: list[str] | None = None) -> dict:
     """Run the benchmark; return (and write) the figures."""
-    from controllers.registry import default_config, get_entry, make_controller
+    from controllers.experiments.registry import default_config, get_entry, make_controller
     from controllers.robots import load_robot
     from controllers.sim import SimConfig, Simulator
     from invopt.io import atomic_write

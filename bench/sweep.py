@@ -2,7 +2,8 @@
 a Dask cluster (all on this machine), in the same run.
 
 The grid: the MPC trot at 4 speeds x 2 seeds (8 points of 10 s each). For each executor the
-wall time of :func:`controllers.sweep.run_sweep` (median of ``--repeats``), its ratio to the
+wall time of :func:`controllers.experiments.sweep.run_sweep` (median of ``--repeats``), its
+ratio to the
 sequential run, and whether the tables agree (every column but the timing ones). The pool
 and the cluster have 2 workers (this machine has 2 cores); the Dask cluster is a
 ``distributed.LocalCluster`` of 2 worker processes on 127.0.0.1, started before the timing.
@@ -35,7 +36,7 @@ def main(argv: list[str] | None = None) -> dict:
     """Run the benchmark; return (and write) the figures."""
     import distributed
 
-    from controllers.sweep import run_sweep, sweep_points
+    from controllers.experiments.sweep import run_sweep, sweep_points
     from invopt.io import atomic_write
     from invopt.parallel import DaskExecutor, ProcessExecutor, SequentialExecutor
 

@@ -3,7 +3,7 @@
 Every row runs one controller config on one terrain preset over seeds (each seed draws
 the preset: the feature starts at another offset, so the feet meet the edges at another
 phase; :mod:`controllers.sim.terrain_spec`), walking straight ahead at 0.5 m/s until
-every foot is past the feature (:mod:`controllers.tune_eval`, the runs of ``invopt
+every foot is past the feature (:mod:`controllers.experiments.tune_eval`, the runs of ``invopt
 tune``; the MPC's wall-clock fallback is off so that the machine's load does not change
 the runs). A run counts when the robot survived *and* crossed. Configs:
 
@@ -54,7 +54,7 @@ TARGET_BLIND_CD = ("stairs8", 10)  # blind with contact detection: 8 cm stairs, 
 
 
 def _config(controller: str, name: str):
-    from controllers.registry import get_entry
+    from controllers.experiments.registry import get_entry
     from controllers.robots import load_robot
     from invopt.config import load_toml
 
@@ -88,7 +88,7 @@ def _row(controller: str, terrain: str, name: str, runs: list[dict]) -> dict:
 
 def main(argv: list[str] | None = None) -> dict:
     """Run the benchmark; return (and write) the figures."""
-    from controllers.tune_eval import TuneJob, run_job
+    from controllers.experiments.tune_eval import TuneJob, run_job
     from invopt.io import atomic_write
     from invopt.parallel import make_executor
 

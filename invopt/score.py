@@ -36,7 +36,7 @@ averaged over the logged states (second moment :math:`\\Sigma`), is
 :math:`\\operatorname{tr}((P_K - P^*)\\Sigma) \\ge 0`, stated relative to
 :math:`\\operatorname{tr}(P^*\\Sigma)`.
 
-Nothing here simulates: closed-loop figures are inputs (``controllers.scoring`` runs
+Nothing here simulates: closed-loop figures are inputs (``controllers.experiments.scoring`` runs
 them), so this module imports neither MuJoCo nor the controllers.
 """
 

@@ -14,7 +14,7 @@ from cli_helpers import error_line, invopt
 
 @pytest.fixture(scope="module")
 def mpc_log(tmp_path_factory) -> Path:
-    from controllers.scenario import simulate_command
+    from controllers.experiments.scenario import simulate_command
 
     d = tmp_path_factory.mktemp("mpc")
     return simulate_command("mpc", duration=0.6, vx=0.3).log.write(d / "m.parquet")
@@ -22,7 +22,7 @@ def mpc_log(tmp_path_factory) -> Path:
 
 @pytest.fixture(scope="module")
 def csv_log(tmp_path_factory) -> Path:
-    from controllers.scenario import simulate_command
+    from controllers.experiments.scenario import simulate_command
     from invopt.importers import export_log
 
     log = simulate_command("position", duration=0.2).log

@@ -66,8 +66,8 @@ def test_import_streams_parquet_in_batches(tmp_path):
 
 @pytest.mark.slow
 def test_score_log_streams_and_decimates_the_recording(tmp_path):
-    from controllers.scenario import simulate_command
-    from controllers.score_input import MAX_REPORT_ROWS
+    from controllers.experiments.scenario import simulate_command
+    from controllers.experiments.score_input import MAX_REPORT_ROWS
     from reports.rerun import recording_summary
 
     log = simulate_command("mpc", duration=1.0, vx=0.3).log

@@ -23,7 +23,7 @@ SCORE_FAST = ("--trials", "none", "--duration", "1")  # the MPC's score is the q
 @pytest.fixture(scope="module")
 def inputs(tmp_path_factory) -> dict[str, Path]:
     """A simulated log, its CSV export, a mapping and a config file."""
-    from controllers.scenario import simulate_command
+    from controllers.experiments.scenario import simulate_command
     from invopt.importers import export_log
 
     d = tmp_path_factory.mktemp("inputs")

@@ -112,7 +112,7 @@ def test_score_help_imports_nothing_heavy():
             "with contextlib.suppress(SystemExit), contextlib.redirect_stdout(io.StringIO()):\n"
             "    main(['score', '--help'])\n"
             "print(sorted(m for m in ('mujoco', 'pinocchio', 'cvxpy', 'numba', "
-            "'controllers.scoring') if m in sys.modules))")
+            "'controllers.experiments.scoring') if m in sys.modules))")
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           check=True)
     assert done.stdout.strip() == "[]"

@@ -34,7 +34,7 @@ def test_simulate_has_no_silent_default_controller(tmp_path):
 
 @pytest.mark.parametrize("name", ["mpc", "position", "impedance", "leg-utility"])
 def test_config_show_prints_commented_toml(name):
-    from controllers.registry import default_config
+    from controllers.experiments.registry import default_config
     from invopt.config import to_dict
 
     res = invopt("config", "show", name)

@@ -32,7 +32,7 @@ The robot starts at the origin, heading along :math:`+x`.
 Each terrain names its *feature* (:meth:`Terrain.feature`): the x range a locomotion
 trial has to cross (first and last edge of the stairs, the incline of the slope, the
 untapered part of the rough field), which the evaluation checks
-(:mod:`controllers.evaluation`). Named presets with seeds (``stairs12``, ``slope20``...)
+(:mod:`controllers.experiments.evaluation`). Named presets with seeds (``stairs12``, ``slope20``...)
 are in :mod:`controllers.sim.terrain_spec`.
 
 >>> from controllers.sim.terrain import make_terrain      # doctest: +SKIP

@@ -17,7 +17,7 @@ over the preset's.
 
 The level ground after each feature (the stairs' floor, the plateau, the landing) is long
 enough for a run that walks 1.3 times the way across at its speed
-(:func:`controllers.evaluation_terrain.trial_duration`). A preset drawn with a seed
+(:func:`controllers.experiments.evaluation_terrain.trial_duration`). A preset drawn with a seed
 (:func:`parse_terrain` with ``seed``) moves its feature by a uniform offset (stairs: up to
 one run ahead, gaps: one platform, slope: 0.3 m), so that the feet meet the edges at a
 different gait phase for every seed, and seeds its random terrains (``rough``, ``mix``)

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from controllers.contact import EARLY, SCHEDULED, SEARCH, ContactDetectionConfig, ContactDetector
-from controllers.registry import default_config, get_entry, make_controller
+from controllers.experiments.registry import default_config, get_entry, make_controller
 from controllers.sim import SimConfig, Simulator
 from invopt.errors import ConfigError
 

@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from controllers.evaluation import (
+from controllers.experiments.evaluation import (
     NOISE_UNIT,
     Aggregate,
     EvaluationConfig,
@@ -22,7 +22,7 @@ from controllers.evaluation import (
     reference_height,
     trial_metrics,
 )
-from controllers.registry import default_config, make_controller
+from controllers.experiments.registry import default_config, make_controller
 from controllers.sim import SimConfig, run
 from controllers.sim.terrain import make_terrain
 from invopt.errors import ConfigError, UnknownNameError
@@ -202,7 +202,7 @@ def test_importing_the_evaluation_and_terrains_loads_no_simulator():
     import subprocess
     import sys
 
-    code = ("import sys, controllers.evaluation, controllers.sim.terrain; "
+    code = ("import sys, controllers.experiments.evaluation, controllers.sim.terrain; "
             "print(sorted(m for m in ('mujoco', 'pinocchio', 'scipy', 'cvxpy', 'numba') "
             "if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
@@ -212,7 +212,7 @@ def test_importing_the_evaluation_and_terrains_loads_no_simulator():
 def test_locomotion_terrain_trials_walk_across_the_feature(go2):
     """An MPC whose own command is zero still walks the terrain trials at terrain_vx, long
     enough to cross: every foot ends past the stairs' last edge."""
-    from controllers.evaluation_terrain import CROSS_MARGIN, trial_terrain
+    from controllers.experiments.evaluation_terrain import CROSS_MARGIN, trial_terrain
 
     config = default_config("mpc", go2)  # command vx = 0: it would trot in place
     assert config.command.vx == 0.0
@@ -230,7 +230,7 @@ def test_locomotion_terrain_trials_walk_across_the_feature(go2):
 def test_a_trial_that_never_reaches_its_feature_is_not_measured(go2):
     """The same check on a walk that stops short of the feature (far ahead) and on one that
     crosses it, from the feet alone."""
-    from controllers.evaluation_terrain import feature_status
+    from controllers.experiments.evaluation_terrain import feature_status
     from controllers.sim.terrain_spec import parse_terrain
 
     t = parse_terrain("stairs:start_x=3.0")

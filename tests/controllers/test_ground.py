@@ -9,8 +9,8 @@ import math
 import numpy as np
 import pytest
 
+from controllers.experiments.registry import default_config, get_entry, make_controller
 from controllers.ground import GroundConfig, GroundPlane
-from controllers.registry import default_config, get_entry, make_controller
 from controllers.sim import SimConfig, Simulator
 from controllers.sim.terrain import make_terrain
 from invopt.errors import ConfigError

@@ -9,7 +9,7 @@ import sys
 import numpy as np
 import pytest
 
-from controllers.registry import default_config, get_entry, make_controller
+from controllers.experiments.registry import default_config, get_entry, make_controller
 from controllers.sim import SimConfig, run
 from invopt.inverse.kkt import KKT_TERMS, InverseKKT
 from invopt.inverse.kkt_log import plans_from_log
@@ -91,8 +91,8 @@ def test_a_log_without_plans_is_not_explained(go2, default_trot):
     """The Q-gradient controller, the impedance stand, and the MPC's own realised
     trajectory without its plans are not solutions of a QP of this form: the fit says so
     instead of fitting silently."""
+    from controllers.experiments.scenario import simulate_command
     from controllers.qgradient import QGradientController, care_q_function
-    from controllers.scenario import simulate_command
     from invopt.inverse.kkt_log import has_plans
 
     cfg, _ = default_trot

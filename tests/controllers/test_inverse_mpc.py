@@ -15,7 +15,7 @@ import sys
 import numpy as np
 import pytest
 
-from controllers.registry import default_config, get_entry, make_controller
+from controllers.experiments.registry import default_config, get_entry, make_controller
 from controllers.sim import SimConfig, run
 from invopt.log import Log
 
@@ -215,7 +215,7 @@ def test_cli_fit_mpc_says_which_method(draw, tmp_path):
 
 
 def test_impedance_stand_is_not_explained_by_the_mpc_class(tmp_path):
-    from controllers.scenario import simulate_command
+    from controllers.experiments.scenario import simulate_command
 
     stand = simulate_command("impedance", "go2", 3.0, 0, None, None, None, None, None).log
     path = stand.write(tmp_path / "stand.parquet")

@@ -62,7 +62,7 @@ def test_stack_utilities_equal_the_array_function(go2):
     hips on the ground as reference points, for commands above and below 0.05 m/s."""
     from types import SimpleNamespace
 
-    from controllers.registry import default_config, make_controller
+    from controllers.experiments.registry import default_config, make_controller
     from invopt.rotations import quat_to_rot
 
     ctrl = make_controller("leg-utility", go2, default_config("leg-utility", go2))

@@ -10,11 +10,11 @@ import mujoco
 import numpy as np
 import pytest
 
+from controllers.experiments.registry import default_config, get_entry, make_controller
 from controllers.perception.config import PerceptionConfig
 from controllers.perception.elevation import ElevationMap
 from controllers.perception.scanner import HeightScanner
 from controllers.perception.terrain_map import TerrainMap, log_grid
-from controllers.registry import default_config, get_entry, make_controller
 from controllers.sim import SimConfig, Simulator
 from controllers.sim.terrain_spec import parse_terrain
 from invopt.errors import ConfigError

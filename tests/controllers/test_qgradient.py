@@ -91,8 +91,8 @@ def test_controller_type_error(go2):
 def test_lqr_q_function_trots_like_the_mpc(go2):
     """Closed loop: the Q-gradient controller of the CARE's Q function (MIT weights) trots
     4 s at 1 m/s without falling, velocity error at most 1.5x the MPC's, same scenario."""
-    from controllers.evaluation import trial_metrics
-    from controllers.registry import get_entry
+    from controllers.experiments.evaluation import trial_metrics
+    from controllers.experiments.registry import get_entry
     from controllers.sim import SimConfig, Simulator
 
     entry = get_entry("mpc")

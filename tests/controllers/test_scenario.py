@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from controllers.base import Controller
-from controllers.registry import CONTROLLERS, default_config, get_entry, make_controller
-from controllers.scenario import scenario_config, simulate_command
+from controllers.experiments.registry import CONTROLLERS, default_config, get_entry, make_controller
+from controllers.experiments.scenario import scenario_config, simulate_command
 from invopt.config import load_toml, to_toml
 from invopt.errors import ConfigError, UnknownNameError
 
@@ -91,7 +91,7 @@ def test_unknown_names_are_answered_with_the_valid_names():
 
 
 def test_registry_and_scenario_import_no_heavy_module():
-    code = ("import sys, controllers.registry, controllers.scenario; "
+    code = ("import sys, controllers.experiments.registry, controllers.experiments.scenario; "
             "print(sorted(m for m in ('mujoco', 'pinocchio', 'cvxpy', 'numba') "
             "if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)

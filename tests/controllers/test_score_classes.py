@@ -6,8 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from controllers import score_classes as sc
-from controllers.scoring import _rerun_setup
+from controllers.experiments import score_classes as sc
+from controllers.experiments.scoring import _rerun_setup
 from invopt.errors import ConfigError
 
 TERMS = ("roll", "pitch", "yaw", "x", "y", "z", "wx", "wy", "wz", "vx", "vy", "vz")
@@ -15,7 +15,7 @@ TERMS = ("roll", "pitch", "yaw", "x", "y", "z", "wx", "wy", "wz", "vx", "vy", "v
 
 @pytest.fixture(scope="module")
 def run():
-    from controllers.scenario import simulate_command
+    from controllers.experiments.scenario import simulate_command
 
     result = simulate_command(controller="mpc", robot="go2", duration=4.0, seed=0, vx=0.5)
     return _rerun_setup(result.log)

@@ -8,8 +8,8 @@ import json
 import numpy as np
 import pytest
 
-from controllers.evaluation import EvaluationConfig
-from controllers.scoring import ScoreSettings, score_controller, score_log, settings_for
+from controllers.experiments.evaluation import EvaluationConfig
+from controllers.experiments.scoring import ScoreSettings, score_controller, score_log, settings_for
 from invopt.errors import ConfigError
 
 TINY = EvaluationConfig(duration=1.5, settle=0.5, pushes=1, push_time=(0.8, 1.0),
@@ -103,7 +103,7 @@ def test_reproduced_forces_give_the_fit_r2(mpc_score):
     stance forces, computed here per sample, equals the estimator's own score of the log
     (its predict; the fit itself pooled the identification protocol, so r2_ is the pooled
     logs')."""
-    from controllers import score_analysis as sa
+    from controllers.experiments import score_analysis as sa
 
     _, result, _ = mpc_score
     est = result.estimator
@@ -143,7 +143,7 @@ def test_score_log_of_an_unregistered_controller(tmp_path, mpc_score):
     assert "log only" in by["optimality (simulation)"].method
     # the log's own fit stands without re-simulation: the same fit as the registered run's
     # on that log alone (the registered run pools its identification protocol)
-    from controllers.scoring import _fit, _rerun_setup
+    from controllers.experiments.scoring import _fit, _rerun_setup
 
     alone = _fit(_rerun_setup(result.log), ScoreSettings())
     assert res.estimator is not None
@@ -155,7 +155,7 @@ def test_score_log_of_an_unregistered_controller(tmp_path, mpc_score):
 
 
 def test_stand_oracle_refuses_a_locomotion_controller(go2):
-    from controllers.stand_oracle import configured_gain
+    from controllers.experiments.stand_oracle import configured_gain
 
     with pytest.raises(ConfigError, match="expected a stand"):
         configured_gain(go2, "mpc", None, ())
@@ -176,7 +176,7 @@ def test_doubling_the_height_weight_raises_the_recovered_height_weight(go2):
     the MPC's own weights (inverse KKT on its plans, the exact answer) follow the config,
     and the discounted-LQR class on the single rigid body, which does not describe a
     10-step receding horizon, does not claim an answer it cannot support."""
-    from controllers.registry import get_entry
+    from controllers.experiments.registry import get_entry
     from controllers.sim import SimConfig, Simulator
     from invopt.inverse.estimator import InverseLQR
     from invopt.inverse.kkt import InverseKKT
@@ -203,9 +203,9 @@ def test_fitted_q_gradient_trots_at_half_and_full_speed(go2):
     """Issue 5 acceptance: fit the MPC's 10 s trot at 1 m/s; the fitted policy explains
     >= 80 % of the stance-force variance, and the Q-gradient controller of the fitted Q
     trots 10 s at 0.5 and 1.0 m/s without falling, velocity error <= 1.5x the MPC's."""
-    from controllers.evaluation import trial_metrics
+    from controllers.experiments.evaluation import trial_metrics
+    from controllers.experiments.registry import get_entry
     from controllers.qgradient import QFunction, QGradientController
-    from controllers.registry import get_entry
     from controllers.sim import SimConfig, Simulator
     from invopt.inverse.estimator import InverseLQR
 
@@ -262,8 +262,8 @@ def test_stand_controllers_get_a_joint_space_verdict(tmp_path, controller):
                                           "Discounted infinite-horizon LQR on the joint"))
     assert "held-out r2" in card["verdict"][0]
     # the comparison itself: the configured gain in place of the regressed one matches to 0
-    from controllers.scoring import _rerun_setup
-    from controllers.stand_oracle import configured_gain, gain_oracle
+    from controllers.experiments.scoring import _rerun_setup
+    from controllers.experiments.stand_oracle import configured_gain, gain_oracle
 
     est, run = res.estimator, _rerun_setup(res.log)
     Kq, Kd = configured_gain(run.robot, controller, run.config, tuple(est.reduced_.joint_names))

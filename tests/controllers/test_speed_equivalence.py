@@ -19,7 +19,7 @@ import pytest
 from scipy.linalg import expm
 
 from controllers.base import JointCommand, LogRow
-from controllers.registry import default_config, get_entry, make_controller
+from controllers.experiments.registry import default_config, get_entry, make_controller
 from controllers.robots.mjcf import foot_geom_name
 from controllers.sim import SimConfig, Simulator, run
 from controllers.swing import swing_trajectory

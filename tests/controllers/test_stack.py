@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from controllers.convex_mpc import LEGS, logged_inputs, plan_columns, rebuild_qp
+from controllers.experiments.registry import default_config, get_entry, make_controller
 from controllers.mpc.qp import solve_qp
-from controllers.registry import default_config, get_entry, make_controller
 from controllers.sim import SimConfig, run
 from controllers.stack import LocomotionConfig, apply_command
 from invopt.errors import ConfigError, UnknownNameError
@@ -99,7 +99,7 @@ def test_leg_utility_steps_by_utility(go2):
 
 
 def test_config_file_changes_what_the_mpc_optimises(tmp_path):
-    from controllers.scenario import simulate_command
+    from controllers.experiments.scenario import simulate_command
 
     path = tmp_path / "mpc.toml"
     path.write_text("state_weights = [1, 1, 5, 1, 1, 20, 0.1, 0.1, 0.3, 0.5, 0.5, 0.1]\n"
@@ -130,7 +130,7 @@ def test_robot_scaled_defaults(go2):
 
 
 def test_command_and_config_errors(tmp_path, go2):
-    from controllers.scenario import simulate_command
+    from controllers.experiments.scenario import simulate_command
 
     with pytest.raises(UnknownNameError, match="unknown gait 'hop'"):
         apply_command(LocomotionConfig(), gait="hop")

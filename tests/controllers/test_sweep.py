@@ -12,10 +12,10 @@ import pandas as pd
 import pytest
 
 from cli import main
-from controllers.evaluation import trial_metrics
-from controllers.registry import default_config
-from controllers.scenario import simulate_command
-from controllers.sweep import (
+from controllers.experiments.evaluation import trial_metrics
+from controllers.experiments.registry import default_config
+from controllers.experiments.scenario import simulate_command
+from controllers.experiments.sweep import (
     parse_grid,
     parse_values,
     run_point,

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from controllers.base import JointCommand
-from controllers.registry import make_controller
+from controllers.experiments.registry import make_controller
 from controllers.sim import SimConfig, Simulator
 from controllers.sim.terrain import (
     NOSLIP_ITERATIONS,
@@ -269,7 +269,7 @@ def test_terrains_pickle_with_their_config():
 
 def test_simulate_command_and_cli_take_a_terrain(tmp_path, capsys):
     from cli import main
-    from controllers.scenario import simulate_command
+    from controllers.experiments.scenario import simulate_command
 
     result = simulate_command("position", duration=0.1, terrain="slope")
     _, qx, qy, _ = result.log.field("base_quat")[0]

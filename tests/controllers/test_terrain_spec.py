@@ -119,7 +119,7 @@ def test_cli_refuses_a_bad_terrain_in_one_line_and_writes_nothing(tmp_path, spec
 
 
 def test_simulate_takes_a_preset_drawn_from_its_seed(tmp_path):
-    from controllers.scenario import simulate_command
+    from controllers.experiments.scenario import simulate_command
 
     a = simulate_command("position", duration=0.05, terrain="stairs12", seed=1)
     b = simulate_command("position", duration=0.05, terrain="stairs12", seed=2)

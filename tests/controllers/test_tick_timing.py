@@ -28,8 +28,8 @@ class _Waiting(JointPositionController):
 
 
 def test_cpu_time_excludes_waiting_and_compilation_is_flagged(go2):
+    from controllers.experiments.scoring_report import _efficiency
     from controllers.joint_pd import JointPDConfig
-    from controllers.scoring_report import _efficiency
 
     ctrl = _Waiting(go2, JointPDConfig.for_robot(go2))
     log = Simulator(go2, SimConfig(duration=0.4, initial="crouch")).run(ctrl).log

@@ -12,9 +12,9 @@ import sys
 import pandas as pd
 import pytest
 
-from controllers.registry import default_config
-from controllers.tune import plan_tune, run_score
-from controllers.tune_space import (
+from controllers.experiments.registry import default_config
+from controllers.experiments.tune import plan_tune, run_score
+from controllers.experiments.tune_space import (
     DEFAULT_SPACES,
     Objective,
     apply_params,
@@ -148,7 +148,7 @@ def test_a_tiny_study_writes_its_files_and_resumes(tmp_path):
     assert summary["holdout"]["seeds"] == [1000]
     html = (out / "tune.html").read_text()
     assert "Content-Security-Policy" in html and "<svg" in html and "Pareto" in html
-    from controllers.registry import get_entry
+    from controllers.experiments.registry import get_entry
     from invopt.config import load_toml
 
     best = load_toml(out / "best.toml", get_entry("mpc").config_class)

@@ -64,7 +64,7 @@ def test_metadata_nesting_and_schema_version():
 
 
 def test_text_in_columns_the_toolkit_reads_as_numbers_is_refused():
-    from controllers.scenario import simulate_command
+    from controllers.experiments.scenario import simulate_command
 
     log = simulate_command("mpc", duration=0.1).log
     frame = log.frame.copy()
@@ -76,8 +76,8 @@ def test_text_in_columns_the_toolkit_reads_as_numbers_is_refused():
 
 
 def test_no_force_variance_is_nothing_to_fit(tmp_path):
+    from controllers.experiments.scenario import simulate_command
     from controllers.robots import load_robot
-    from controllers.scenario import simulate_command
     from invopt.inverse.estimator import InverseLQR
 
     log = simulate_command("mpc", duration=0.6, vx=0.3).log
@@ -170,8 +170,8 @@ def test_binary_nested_or_huge_toml_is_refused(tmp_path, content, match):
 def test_run_limits_are_checked_before_allocation(go2, monkeypatch):
     import dataclasses
 
-    from controllers.limits import check_config
-    from controllers.registry import get_entry
+    from controllers.experiments.limits import check_config
+    from controllers.experiments.registry import get_entry
     from controllers.sim import recorder
     from controllers.sim.config import SimConfig
 
@@ -197,7 +197,7 @@ def test_run_limits_are_checked_before_allocation(go2, monkeypatch):
 
 
 def test_sweep_points_are_all_validated_and_a_huge_grid_needs_max_points():
-    from controllers.sweep import MAX_POINTS, sweep_points
+    from controllers.experiments.sweep import MAX_POINTS, sweep_points
     from invopt.errors import UnknownNameError
 
     with pytest.raises(ConfigError, match=r"sweep point 1 \(.*force_weight=-1e-05\): "

@@ -178,7 +178,7 @@ def test_fit_json_of_open_intervals_reads_back(locked, tmp_path):
     convention of invopt.io); invopt report reads it back as open (not identified)."""
     import json
 
-    from controllers.scoring_report import report_from_file
+    from controllers.experiments.scoring_report import report_from_file
     from invopt.inverse.report import fit_report, write_fit
 
     path = write_fit(fit_report(locked[3], locked[1].meta), tmp_path / "fit.json")

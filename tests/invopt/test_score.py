@@ -197,7 +197,7 @@ def _entries_of_every_kind() -> list:
            score.simplicity_entry(0.3, [], False, 0),
            score.horizon_entry(None, "x"), score.horizon_entry(1e-200, "x", dt=0.002),
            efficiency_entry(None, 500.0)]
-    from controllers.scoring_report import _qgradient_entry
+    from controllers.experiments.scoring_report import _qgradient_entry
 
     for fell in (True, False):
         out.append(_qgradient_entry({"vel_err": 0.1, "vel_err_original": 0.0, "fell": fell,
@@ -240,7 +240,7 @@ def test_scorecard_text_is_plain_words():
 
 
 def test_stability_text_states_the_noise_in_words_and_units():
-    from controllers.evaluation import NOISE_UNIT, noise_text
+    from controllers.experiments.evaluation import NOISE_UNIT, noise_text
 
     text = noise_text(NOISE_UNIT)
     assert "SensorNoise" not in text and "=" not in text

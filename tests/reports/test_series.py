@@ -129,7 +129,7 @@ def test_series_feed_the_tracking_section_of_a_report(example_report_data):
 
 
 def test_force_zoom_of_a_trot_and_of_a_stand():
-    from controllers.scoring_report import force_zoom
+    from controllers.experiments.scoring_report import force_zoom
 
     trot = make_trot_log(duration=4.0, hz=100.0)
     window, label = force_zoom(trot)

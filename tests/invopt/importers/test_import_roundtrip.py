@@ -80,7 +80,7 @@ def test_lowstate_round_trip_keeps_forces_as_measured_contact_force(trot, tmp_pa
 @pytest.fixture(scope="module")
 def mpc_trot_full():
     """A simulated 2 s MPC trot with every column it logs."""
-    from controllers import scenario
+    from controllers.experiments import scenario
     return scenario.simulate_command(controller="mpc", duration=2.0, seed=0).log
 
 

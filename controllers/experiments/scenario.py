@@ -10,7 +10,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from controllers.registry import get_entry
+from controllers.experiments.registry import get_entry
 from controllers.sim import SimConfig, SimResult, Simulator
 from invopt.config import load_toml
 from invopt.errors import ConfigError

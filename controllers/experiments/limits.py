@@ -4,7 +4,7 @@
 controller's constructor would run (each sub-config's ``validate()`` or ``check()``
 method, the gait name), without building anything, and bounds the keys whose size
 drives an allocation (a horizon of 1e9 steps would ask for gigabytes before any
-check of the QP). It is what :meth:`controllers.registry.ControllerEntry.make` runs
+check of the QP). It is what :meth:`controllers.experiments.registry.ControllerEntry.make` runs
 first, and what ``invopt sweep`` runs on every point before the first run.
 
 Limits (each refused with a :class:`~invopt.errors.ConfigError` naming the key):

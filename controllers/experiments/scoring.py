@@ -2,10 +2,10 @@
 
 For a registered controller (:func:`score_controller`) or any log (:func:`score_log`):
 
-1. the standard scenario is simulated (:func:`controllers.scenario.simulate_command`),
+1. the standard scenario is simulated (:func:`controllers.experiments.scenario.simulate_command`),
    or the log is read;
 2. stability (seeded pushes, sensor noise) and 3. adaptability (terrains relative to
-   flat) are measured in closed loop (:mod:`controllers.evaluation`);
+   flat) are measured in closed loop (:mod:`controllers.experiments.evaluation`);
 4. the reward is fitted: ``InverseLQR(model="srb")`` for ``mpc`` and ``leg-utility``
    (state and ground-reaction forces), ``InverseLQR(model="joint")`` for ``position``
    and ``impedance`` (joint state and torques); a log of another controller uses the SRB
@@ -15,14 +15,14 @@ For a registered controller (:func:`score_controller`) or any log (:func:`score_
    others: :class:`invopt.inverse.estimator.InverseLQR`, ``excitation``); a simulated
    locomotion controller first runs its identification protocol and the classes are fitted
    on the pooled logs; the MPC class (inverse KKT on the plans, or the closed-loop inverse
-   MPC without them) is fitted beside the LQR class (:mod:`controllers.score_classes`);
+   MPC without them) is fitted beside the LQR class (:mod:`controllers.experiments.score_classes`);
 5. SRB model: the Q-gradient controller (:mod:`controllers.qgradient`) runs the same
    scenario (same initial state, seed, terrain and command) in place of the MPC; its
    survival and tracking sit next to the original's, and the discounted returns of both
    runs under the recovered reward give the optimality gap in simulation; the analytic
    gap on the linearised model compares the regressed gain with the CARE's
    (:func:`invopt.score.analytic_gap`);
-   (:mod:`controllers.score_qgradient`); the MPC class re-runs the controller with its
+   (:mod:`controllers.experiments.score_qgradient`); the MPC class re-runs the controller with its
    fitted weights; the classes are ranked (:mod:`invopt.inverse.select`) and the best
    supported leads the verdict;
 6. ``report.html``, ``recording.rrd`` and ``scorecard.json`` are written (atomically).
@@ -42,10 +42,10 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from controllers.evaluation import EvaluationConfig
-from controllers.score_qgradient import qg_skip as _qg_skip
-from controllers.score_qgradient import qgradient as _qgradient
-from controllers.score_result import ScoreResult
+from controllers.experiments.evaluation import EvaluationConfig
+from controllers.experiments.score_qgradient import qg_skip as _qg_skip
+from controllers.experiments.score_qgradient import qgradient as _qgradient
+from controllers.experiments.score_result import ScoreResult
 from invopt.errors import ConfigError
 
 __all__ = ["MODEL_OF", "SCORE_FILES", "SHORT_EVALUATION", "ScoreResult", "ScoreSettings",
@@ -96,7 +96,7 @@ class ScoreSettings:
         class is fitted by the closed-loop inverse MPC, as for a robot's log.
     protocol : bool
         Simulate the identification protocol of a locomotion controller and fit the
-        classes on the pooled logs (:mod:`controllers.score_classes`).
+        classes on the pooled logs (:mod:`controllers.experiments.score_classes`).
     """
 
     evaluation: EvaluationConfig = dataclasses.field(default_factory=EvaluationConfig)
@@ -123,7 +123,7 @@ class _Run:
     terrain: Any = None
     resim_reason: str = ""
     timings: dict[str, float] = dataclasses.field(default_factory=dict)
-    source: Any = None  # a score --log input (controllers.score_input.ScoreInput)
+    source: Any = None  # a score --log input (controllers.experiments.score_input.ScoreInput)
 
 
 def settings_for(trials: str = "standard", workers: int = 1,
@@ -168,7 +168,7 @@ def score_controller(controller: str, out: str | Path, robot: str = "go2",
     ConfigError
         On a bad config file or command, or bad settings.
     """
-    from controllers.scenario import simulate_command
+    from controllers.experiments.scenario import simulate_command
     from invopt.outputs import check_folder
 
     check_folder(out, inputs=[config_path], owned=SCORE_FILES)
@@ -191,7 +191,7 @@ def score_log(path: str | Path, out: str | Path, settings: ScoreSettings | None 
     LogSchemaError
         If the file is not a valid invopt log.
     """
-    from controllers.score_input import read_for_score
+    from controllers.experiments.score_input import read_for_score
     from invopt.outputs import check_folder
 
     check_folder(out, inputs=[path], owned=SCORE_FILES)
@@ -210,7 +210,7 @@ def score_log(path: str | Path, out: str | Path, settings: ScoreSettings | None 
 
 def _rerun_setup(log: Any) -> _Run:
     """Controller, config, sim config and terrain from the log's metadata, if they load."""
-    from controllers.registry import CONTROLLERS
+    from controllers.experiments.registry import CONTROLLERS
     from controllers.robots import load_robot
     from controllers.sim.config import SimConfig
     from invopt.config import from_dict
@@ -255,7 +255,7 @@ def _model_of(run: _Run) -> str:
 
 
 def _score(run: _Run, out: Path, settings: ScoreSettings, progress: Progress) -> ScoreResult:
-    from controllers import scoring_report
+    from controllers.experiments import scoring_report
     from invopt.errors import InvoptError
     from invopt.outputs import atomic_folder
 
@@ -263,7 +263,7 @@ def _score(run: _Run, out: Path, settings: ScoreSettings, progress: Progress) ->
         raise ConfigError(f"workers: expected >= 1, found {settings.workers}", key="workers")
     settings.evaluation.check()
     ev = _evaluate(run, settings, progress)
-    from controllers import score_classes as sc
+    from controllers.experiments import score_classes as sc
 
     model_key = _model_of(run)
     classes = _protocol(run, settings, progress)
@@ -309,8 +309,8 @@ def _score(run: _Run, out: Path, settings: ScoreSettings, progress: Progress) ->
 
 def _protocol(run: _Run, settings: ScoreSettings, progress: Progress) -> Any:
     """The logs the classes are fitted on: the run's, and for a simulated locomotion
-    controller its identification protocol (:mod:`controllers.score_classes`)."""
-    from controllers import score_classes as sc
+    controller its identification protocol (:mod:`controllers.experiments.score_classes`)."""
+    from controllers.experiments import score_classes as sc
 
     classes = sc.ClassResults(logs=[run.log])
     if settings.protocol and run.controller in sc.LOCOMOTION and run.source is None:
@@ -327,7 +327,7 @@ def _standard_only(run: _Run, est: Any, settings: ScoreSettings, classes: Any,
     """What the standard scenario alone identifies (the LQR class at the pooled fit's
     discount: a profile over tau on the weaker log alone took ten times as long, 56 s
     for leg-utility)."""
-    from controllers import score_classes as sc
+    from controllers.experiments import score_classes as sc
     from invopt.errors import InvoptError
 
     start = time.perf_counter()
@@ -341,7 +341,7 @@ def _standard_only(run: _Run, est: Any, settings: ScoreSettings, classes: Any,
 
 
 def _evaluate(run: _Run, settings: ScoreSettings, progress: Progress) -> dict[str, Any]:
-    from controllers.evaluation import evaluate_adaptability, evaluate_stability
+    from controllers.experiments.evaluation import evaluate_adaptability, evaluate_stability
     from invopt.parallel import make_executor
 
     if run.controller is None:
@@ -379,10 +379,10 @@ def _fit(run: _Run, settings: ScoreSettings, logs: list | None = None) -> Any:
         pin_model = (run.robot or load_robot(run.log.meta.robot)).pin_model
     data = run.log if run.source is None else run.source.path  # a log file: streamed
     if logs is not None and len(logs) > 1:
-        from controllers.score_classes import pooled_log
+        from controllers.experiments.score_classes import pooled_log
 
         data = pooled_log(logs)
-    from controllers.stand_oracle import STANDS, standing_rows
+    from controllers.experiments.stand_oracle import STANDS, standing_rows
 
     if run.controller in STANDS and run.source is None:  # the stationary part of a stand
         from invopt.log import Log

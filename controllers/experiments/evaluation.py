@@ -20,7 +20,7 @@ Tracking for locomotion controllers (those with a registry command hook) is the
 velocity error, for stands the height error and tilt; every record holds all
 three. :func:`evaluate_stability` and :func:`evaluate_adaptability` return frozen
 results with per-trial records, aggregates and a ``how`` text for the scorecard.
-Terrain trials meet their terrain (:mod:`controllers.evaluation_terrain`): locomotion
+Terrain trials meet their terrain (:mod:`controllers.experiments.evaluation_terrain`): locomotion
 controllers walk across the feature at ``terrain_vx``, stands stand on it, and every
 record says whether that happened (``feature``, ``feature_note``).
 
@@ -39,7 +39,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from controllers.registry import get_entry
+from controllers.experiments.registry import get_entry
 from controllers.sim.config import Push, SensorNoise, SimConfig
 from invopt.errors import ConfigError
 from invopt.parallel import Executor, ProcessExecutor, SequentialExecutor, make_executor
@@ -98,7 +98,7 @@ class EvaluationConfig:
     terrains : tuple of str
         Terrain specs (:mod:`controllers.sim.terrain_spec`: names, presets such as
         ``stairs12``, ``NAME:key=value``); ``flat`` is the baseline. ``slope``, ``stairs``,
-        ``rough`` and ``gaps`` take the forms of :mod:`controllers.evaluation_terrain`.
+        ``rough`` and ``gaps`` take the forms of :mod:`controllers.experiments.evaluation_terrain`.
     terrain_vx : float
         Forward command of locomotion controllers on every terrain trial (flat included),
         m/s: the features lie ahead along +x.
@@ -166,7 +166,7 @@ class TrialRecord:
     ``survived`` (else ``fall_time``, s, and ``fall_reason``), the mean and maximum of
     the velocity error (m/s), the height error (m) and the tilt (rad), ``distance`` (base
     progress along x, m) and ``wall_time`` (s; the only field that differs between runs);
-    terrain trials: ``feature`` (:func:`controllers.evaluation_terrain.feature_status`:
+    terrain trials: ``feature`` (:func:`controllers.experiments.evaluation_terrain.feature_status`:
     crossed, stood on, not crossed, not reached, not on; empty without a feature) and
     ``feature_note`` (where the feet were).
     """
@@ -373,12 +373,12 @@ def evaluate_adaptability(controller: str, robot: Any = "go2", config: Any = Non
     :class:`~invopt.errors.UnknownNameError`, a bad spec :class:`ConfigError`. Locomotion
     controllers walk every terrain trial (flat too) at ``terrain_vx`` straight ahead, each
     long enough to cross its feature; stands stand on it
-    (:mod:`controllers.evaluation_terrain`). ``relative`` and ``excess`` hold, per
+    (:mod:`controllers.experiments.evaluation_terrain`). ``relative`` and ``excess`` hold, per
     terrain, the ratios and differences of ``vel_err_mean``, ``height_err_mean``,
     ``tilt_mean`` and ``distance`` to flat's (``nan`` when flat's value is 0 or flat is
     not evaluated).
     """
-    from controllers import evaluation_terrain as et
+    from controllers.experiments import evaluation_terrain as et
 
     ev = EvaluationConfig() if evaluation is None else evaluation
     bot, config, tracking = _setup(controller, robot, config, command, ev)
@@ -434,7 +434,7 @@ def _compare(r: TrialRecord, flat: TrialRecord | None, ratio: bool) -> dict[str,
 
 def run_trial(trial: Trial) -> TrialRecord:
     """Run one trial and reduce its log to a :class:`TrialRecord`."""
-    from controllers.evaluation_terrain import feature_status
+    from controllers.experiments.evaluation_terrain import feature_status
     from controllers.sim.runner import Simulator
     from controllers.sim.terrain import terrain_from_config
 
@@ -463,7 +463,7 @@ def trial_metrics(log: Any, robot: Any, config: Any, terrain: Any,
     v_h = np.stack([np.cos(yaw) * v[:, 0] + np.sin(yaw) * v[:, 1],
                     -np.sin(yaw) * v[:, 0] + np.cos(yaw) * v[:, 1]], axis=1)
     e_v = np.linalg.norm(v_h - _commanded(log, config), axis=1)[window]
-    from controllers.evaluation_terrain import ground_under_feet
+    from controllers.experiments.evaluation_terrain import ground_under_feet
 
     ground = ground_under_feet(terrain, log.field("foot_pos"))
     e_z = np.abs(p[:, 2] - ground - reference_height(robot, config))[window]

@@ -4,8 +4,8 @@
    objective, terrains, commands, budget), so a typo fails in a second and writes nothing;
 2. :func:`run_tune` asks Optuna (TPE by default, or CMA-ES, or random search) for
    trials in batches, runs every trial's runs (terrains x commands x ``seeds``,
-   :mod:`controllers.tune_eval`) on an executor of :mod:`invopt.parallel`, and tells it
-   the objective (:mod:`controllers.tune_space`) until ``budget`` trials are complete or
+   :mod:`controllers.experiments.tune_eval`) on an executor of :mod:`invopt.parallel`, and tells it
+   the objective (:mod:`controllers.experiments.tune_space`) until ``budget`` trials are complete or
    ``timeout`` passes. The study lives in a journal file (``storage``): a second run with
    the same storage and settings resumes it (and refuses other settings);
 3. the best trial's config and the base config then run on ``holdout`` unseen seeds in
@@ -28,8 +28,8 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from controllers.tune_eval import TuneJob, run_job
-from controllers.tune_space import (
+from controllers.experiments.tune_eval import TuneJob, run_job
+from controllers.experiments.tune_space import (
     Objective,
     Param,
     apply_params,
@@ -97,7 +97,7 @@ def plan_tune(controller: str, terrains: Sequence[str], robot: str = "go2",
         On a bad config file, tune key, range, objective weight, terrain spec, command,
         count (``budget`` 0...) or sampler.
     """
-    from controllers.registry import get_entry
+    from controllers.experiments.registry import get_entry
     from controllers.robots import load_robot
     from controllers.sim.terrain_spec import parse_terrain
     from invopt.config import load_toml
@@ -139,7 +139,7 @@ def _jobs(plan: TunePlan, config: Any, seeds: Sequence[int]) -> list[TuneJob]:
 
 
 def run_score(objective: Objective, run: dict[str, Any]) -> float:
-    """One run's objective (:mod:`controllers.tune_space`)."""
+    """One run's objective (:mod:`controllers.experiments.tune_space`)."""
     ok = run["survived"] and run["crossed"]
     fail = 0.0 if ok else 1.0 - 0.5 * float(run["progress"])
     tracking = run["tracking"] if math.isfinite(run["tracking"]) else 1.0
@@ -310,7 +310,7 @@ def write_outputs(summary: dict[str, Any], out: str | Path) -> dict[str, Path]:
     (each written to a temporary file and renamed)."""
     import pandas as pd
 
-    from controllers.scoring_report import write_json
+    from controllers.experiments.scoring_report import write_json
     from invopt.config import to_toml
     from invopt.io import atomic_write
     from reports.tune_page import write_tune_html

@@ -69,8 +69,8 @@ class ControllerEntry:
 
     def make(self, robot: Any, config: Any = None) -> Any:
         """Build the controller (``config=None``: the robot's defaults), after
-        :func:`controllers.limits.check_config` of the config."""
-        from controllers.limits import check_config
+        :func:`controllers.experiments.limits.check_config` of the config."""
+        from controllers.experiments.limits import check_config
 
         config = self.default_config(robot) if config is None else config
         return _resolve(self.factory)(robot, check_config(config))

@@ -1,9 +1,9 @@
 """One run of ``invopt tune``: a config on a terrain at a command and seed, reduced to the
-objective's terms (:mod:`controllers.tune_space`).
+objective's terms (:mod:`controllers.experiments.tune_space`).
 
 A :class:`TuneJob` is picklable (names, a frozen config, numbers), so the runs of a batch
 of trials go to any executor of :mod:`invopt.parallel`. The run is the evaluation's
-terrain trial (:mod:`controllers.evaluation_terrain`): the terrain drawn with the seed,
+terrain trial (:mod:`controllers.experiments.evaluation_terrain`): the terrain drawn with the seed,
 the robot walking straight ahead at ``vx``, long enough to cross the feature; the MPC's
 wall-clock fallback is off (``max_solve_time`` large) so that a run does not depend on
 the machine's load.
@@ -40,9 +40,13 @@ def run_job(job: TuneJob) -> dict[str, Any]:
     transport), ``torque`` (peak torque over the limit), ``error`` (a toolkit error's
     message: the config could not run), ``fall_time`` (s), ``tick_s`` (mean controller
     time per tick, s) and ``rtf`` (real-time factor)."""
-    from controllers.evaluation import trial_metrics
-    from controllers.evaluation_terrain import CROSS_MARGIN, feature_status, trial_duration
-    from controllers.registry import get_entry
+    from controllers.experiments.evaluation import trial_metrics
+    from controllers.experiments.evaluation_terrain import (
+        CROSS_MARGIN,
+        feature_status,
+        trial_duration,
+    )
+    from controllers.experiments.registry import get_entry
     from controllers.robots import load_robot
     from controllers.sim import SimConfig, Simulator
     from controllers.sim.terrain_spec import parse_terrain

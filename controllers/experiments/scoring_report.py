@@ -1,4 +1,5 @@
-"""The scorecard, ReportData and files of ``invopt score`` (step 6 of :mod:`controllers.scoring`).
+"""The scorecard, ReportData and files of ``invopt score`` (step 6 of
+:mod:`controllers.experiments.scoring`).
 
 ``scorecard.json`` holds :meth:`reports.data.ReportData.summary` (verdict, weights with
 intervals, tau, r2, scorecard) plus ``model_key`` (``srb`` or ``joint``),
@@ -102,7 +103,7 @@ def _qgradient_entries(qg: dict[str, Any]) -> list[score.Entry]:
 
 
 def _optimality(est: Any, run: Any, qg: dict[str, Any], s: Any) -> tuple[list, dict]:
-    from controllers import score_analysis as sa
+    from controllers.experiments import score_analysis as sa
     from invopt.errors import InvoptError
 
     if "reason" in qg:
@@ -150,7 +151,7 @@ def _command(run: Any) -> np.ndarray | None:
 
 
 def _tracking(run: Any) -> list:
-    from controllers.evaluation import reference_height
+    from controllers.experiments.evaluation import reference_height
     from reports.series import tracking_traces
 
     height = reference_height(run.robot, run.config) if run.robot is not None else None
@@ -197,7 +198,7 @@ def _traces(est: Any, run: Any, s: Any, F_hat: np.ndarray, qg: dict[str, Any]):
 
 
 def _force_share(est: Any, s: Any) -> float:
-    from controllers import score_analysis as sa
+    from controllers.experiments import score_analysis as sa
 
     H_X, H_F = sa.reward_matrices(est)
     cx = float(np.einsum("ni,ij,nj->", s.e, H_X, s.e))
@@ -207,7 +208,7 @@ def _force_share(est: Any, s: Any) -> float:
 
 def _fitted(run: Any, est: Any, ev: dict[str, Any], qg: dict[str, Any]) -> dict[str, Any]:
     """ReportData fields (and extras) of a successful fit."""
-    from controllers import score_analysis as sa
+    from controllers.experiments import score_analysis as sa
     from reports.data import Weight
 
     s = sa.samples(est, run.log)
@@ -327,10 +328,10 @@ def write_reports(run: Any, est: Any, ev: dict[str, Any], qg: dict[str, Any], ou
     ``est`` is the fitted ``InverseLQR``, or ``None`` when the fit failed (``fit_error``
     says why; the report then holds the closed-loop entries only). ``kkt`` is the
     inverse-KKT summary of an MPC log with plans (shown beside the Q-function fit);
-    ``classes`` the candidate classes (:mod:`controllers.score_classes`): the leading
+    ``classes`` the candidate classes (:mod:`controllers.experiments.score_classes`): the leading
     class's answer heads the verdict, the others are the classes table.
     """
-    from controllers.score_result import ScoreResult
+    from controllers.experiments.score_result import ScoreResult
     from reports.data import ReportData, ScoreEntry, provenance_from_log
     from reports.html import write_html
     from reports.rerun import write_recording
@@ -346,7 +347,7 @@ def write_reports(run: Any, est: Any, ev: dict[str, Any], qg: dict[str, Any], ou
             fields["verdict"] = (*fields["verdict"], sentence)
     cls = None
     if classes is not None:
-        from controllers.score_classes import report_fields
+        from controllers.experiments.score_classes import report_fields
 
         cls = report_fields(run, classes)
         if cls["head"]:

@@ -6,7 +6,8 @@ rates), terrains, seeds and any config keys (``--grid 'KEY=[v1, v2]'``, the keys
 config is built and validated here before anything runs, so a typo fails in a second,
 not after an hour. Each point runs the controller's standard scenario and is reduced to
 one table row: its labels, survival and the tracking errors of
-:func:`controllers.evaluation.trial_metrics` (velocity error in the heading frame, height
+:func:`controllers.experiments.evaluation.trial_metrics` (velocity error in the heading frame,
+height
 error, tilt, over :math:`t \\ge` ``settle``), the real-time factor, the controller's
 mean compute time per tick and, for the MPC, its fallbacks (late or failed solves), and
 with ``fit`` the fitted weights (``fit.w.<term>``) and their quality (``mpc``: inverse
@@ -31,7 +32,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, Literal
 
-from controllers.registry import get_entry
+from controllers.experiments.registry import get_entry
 from controllers.sim.config import SimConfig
 from invopt.errors import ConfigError, InvoptError
 
@@ -161,7 +162,8 @@ def sweep_points(
 ) -> list[SweepPoint]:
     """The points of a sweep, every config built and validated before any runs.
 
-    Each point's config goes through :func:`controllers.limits.check_config` (every check
+    Each point's config goes through :func:`controllers.experiments.limits.check_config` (every
+    check
     the controller's constructor runs, and the limits) and its run settings through
     :meth:`SimConfig.check`, so that a bad value at any point fails here, naming the point.
 
@@ -182,8 +184,8 @@ def sweep_points(
         an unknown ``fit``, a grid larger than ``max_points``, or a point that fails its
         checks.
     """
+    from controllers.experiments.scenario import scenario_config
     from controllers.robots import load_robot
-    from controllers.scenario import scenario_config
     from controllers.sim.terrain_spec import parse_terrain
     from invopt.config import from_dict, load_toml
 
@@ -252,7 +254,7 @@ def _check_size(axes: Sequence[Sequence[Any]], max_points: int | None) -> int:
 def _check_point(index: int, labels: dict[str, Any], config: Any, sim: SimConfig,
                  checked: set[Any]) -> None:
     """Every check of a run of ``config`` and ``sim``, naming the point on a failure."""
-    from controllers.limits import check_config
+    from controllers.experiments.limits import check_config
 
     try:
         key = hash((config, sim))
@@ -276,7 +278,7 @@ def run_point(point: SweepPoint) -> dict[str, Any]:
     """Run one point; its table row (module docstring)."""
     import numpy as np
 
-    from controllers.evaluation import trial_metrics
+    from controllers.experiments.evaluation import trial_metrics
     from controllers.robots import load_robot
     from controllers.sim.runner import Simulator
 

@@ -1,6 +1,6 @@
 """What a fitted ``InverseLQR`` says about a log: reproduced forces, returns, gains.
 
-Helpers of :mod:`controllers.scoring` that need the fitted estimator and a log but no
+Helpers of :mod:`controllers.experiments.scoring` that need the fitted estimator and a log but no
 simulation (``invopt.inverse`` is used as it is, not changed):
 
 * :func:`samples`: per-tick state errors :math:`e` and forces :math:`F` in the model's

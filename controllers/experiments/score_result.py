@@ -1,5 +1,7 @@
-"""The result of ``invopt score``: built by :mod:`controllers.scoring_report`, returned by
-:func:`controllers.scoring.score` (a module of its own, so that neither imports the other)."""
+"""The result of ``invopt score``: built by :mod:`controllers.experiments.scoring_report`,
+returned by
+:func:`controllers.experiments.scoring.score` (a module of its own, so that neither imports the
+other)."""
 
 from __future__ import annotations
 

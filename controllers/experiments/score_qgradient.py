@@ -53,10 +53,10 @@ def _qg_run(run: Any, est: Any, qf: Any, config: Any, settle: float,
             original: Any) -> dict[str, Any]:
     """One Q-gradient run of ``config``'s scenario beside the original controller's run
     (``original``: its log, else it is simulated too)."""
-    from controllers import score_analysis as sa
-    from controllers.evaluation import trial_metrics
+    from controllers.experiments import score_analysis as sa
+    from controllers.experiments.evaluation import trial_metrics
+    from controllers.experiments.registry import get_entry
     from controllers.qgradient import QGradientController
-    from controllers.registry import get_entry
     from controllers.sim.runner import Simulator
 
     result = Simulator(run.robot, run.sim, run.terrain).run(

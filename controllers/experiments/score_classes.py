@@ -9,7 +9,7 @@ the closed-loop :class:`~invopt.inverse.mpc.InverseMPC` on the stack's replayed 
 
 Closed-loop reproduction (same scenario, seed and terrain as the scored run): the MPC
 class runs the controller with the fitted weights (and horizon and step, when fitted);
-the SRB LQR is the Q-gradient run of :mod:`controllers.scoring`. Ranking and sentences:
+the SRB LQR is the Q-gradient run of :mod:`controllers.experiments.scoring`. Ranking and sentences:
 :mod:`invopt.inverse.select`.
 """
 
@@ -59,8 +59,8 @@ def hide_plans(log: Any) -> Any:
 def protocol_log(run: Any) -> tuple[Any, str]:
     """Simulate the identification protocol of a locomotion controller (same sim config,
     seed and terrain as the run); the log and the protocol in words."""
+    from controllers.experiments.registry import get_entry
     from controllers.mpc.protocol import describe_protocol, protocol_pushes, with_protocol
-    from controllers.registry import get_entry
     from controllers.sim.runner import Simulator
 
     vx = float(run.config.command.vx)
@@ -123,8 +123,8 @@ def fit_mpc_class(logs: list[Any], plans: bool) -> tuple[Any, Any, str]:
 def mpc_reproduction(run: Any, cand: Any, settle: float, original: Any) -> dict[str, Any]:
     """Run the controller with the MPC class's fitted weights (and horizon and step when
     they were fitted) on the run's scenario; survival and tracking beside the original's."""
-    from controllers.evaluation import trial_metrics
-    from controllers.registry import get_entry
+    from controllers.experiments.evaluation import trial_metrics
+    from controllers.experiments.registry import get_entry
     from controllers.sim.runner import Simulator
 
     w = cand.weights
@@ -261,7 +261,7 @@ def finish_classes(run: Any, classes: ClassResults, est: Any, qg: dict, settle: 
             cands.append(cand.with_closed_loop(None, f"the fitted MPC could not run: {exc}"))
     if est is not None:
         lqr = lqr_candidate(est)
-        from controllers.stand_oracle import STANDS, gain_oracle
+        from controllers.experiments.stand_oracle import STANDS, gain_oracle
 
         if run.controller in STANDS:
             progress(5, "comparing the fitted gain with the stand's configured gain ...")
@@ -342,7 +342,7 @@ def report_fields(run: Any, classes: ClassResults) -> dict[str, Any]:
     if parts:
         head.append(parts)
     if classes.oracle is not None:
-        from controllers.stand_oracle import oracle_sentence
+        from controllers.experiments.stand_oracle import oracle_sentence
 
         head.append(oracle_sentence(classes.oracle, controller))
         head.append("The joint-space class was fitted on the log after the timed stand-up "

@@ -1,6 +1,6 @@
 """Terrain trials that meet their terrain: where the feature is, how long to walk, and the check.
 
-A terrain trial of :func:`controllers.evaluation.evaluate_adaptability` measures a
+A terrain trial of :func:`controllers.experiments.evaluation.evaluate_adaptability` measures a
 controller *on* the terrain's feature (:meth:`controllers.sim.terrain.Terrain.feature`):
 
 * a locomotion controller walks onto it and across: the trials command a forward
