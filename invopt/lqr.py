@@ -34,6 +34,7 @@ __all__ = [
     "care",
     "check_shape",
     "controllability_rank",
+    "eig_lyap_parts",
     "kleinman",
     "lyap_batch",
     "lyap_eig",
@@ -182,9 +183,11 @@ def lyap_batch(A: np.ndarray, C: np.ndarray) -> np.ndarray:
     return X[0] if single else X
 
 
-def lyap_eig(lam: np.ndarray, V: np.ndarray, C: np.ndarray) -> np.ndarray | None:
-    """:func:`lyap_batch` from a given eigendecomposition :math:`A = V \\Lambda V^{-1}`
-    (stack ``C`` (k, n, n)); None when it is too ill-conditioned to use."""
+def eig_lyap_parts(lam: np.ndarray, V: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray] | None:
+    """The pieces of a Lyapunov solve in the eigenbasis of :math:`A = V \\Lambda V^{-1}`:
+    the denominators :math:`-(\\lambda_i + \\lambda_j)` and :math:`V^{-1}`; None when
+    a denominator is near zero or :math:`V` too ill-conditioned to use."""
     denom = -(lam[:, None] + lam[None, :])
     if not np.min(np.abs(denom)) > 1e-12 * max(1.0, float(np.abs(lam).max())):
         return None
@@ -195,6 +198,16 @@ def lyap_eig(lam: np.ndarray, V: np.ndarray, C: np.ndarray) -> np.ndarray | None
     # 1-norm condition estimate (an SVD per call costs more than the solve)
     if not np.linalg.norm(V, 1) * np.linalg.norm(Vinv, 1) < 1e8:
         return None
+    return denom, Vinv
+
+
+def lyap_eig(lam: np.ndarray, V: np.ndarray, C: np.ndarray) -> np.ndarray | None:
+    """:func:`lyap_batch` from a given eigendecomposition :math:`A = V \\Lambda V^{-1}`
+    (stack ``C`` (k, n, n)); None when it is too ill-conditioned to use."""
+    parts = eig_lyap_parts(lam, V)
+    if parts is None:
+        return None
+    denom, Vinv = parts
     X = (Vinv.T @ ((V.T @ C @ V) / denom) @ Vinv).real
     return 0.5 * (X + np.swapaxes(X, -1, -2))
 

@@ -25,6 +25,8 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
+from invopt.lqr import eig_lyap_parts
+
 __all__ = ["SparseBasis", "lyapunov_rows"]
 
 
@@ -56,15 +58,10 @@ def lyapunov_rows(lam: np.ndarray, V: np.ndarray, Ct: np.ndarray, L: np.ndarray
     """Rows ``L`` (r, n) of :math:`X_j` with :math:`A^T X_j + X_j A + C_j = 0`, given
     :math:`\\tilde C_j = V^T C_j V` (k, n, n): :math:`L V^{-T} [\\tilde C_j \\oslash D]
     V^{-1}`, shape (k, r, n); None when :math:`V` is too ill-conditioned."""
-    denom = -(lam[:, None] + lam[None, :])
-    if not np.min(np.abs(denom)) > 1e-12 * max(1.0, float(np.abs(lam).max())):
+    parts = eig_lyap_parts(lam, V)
+    if parts is None:
         return None
-    try:
-        Vinv = np.linalg.inv(V)
-    except np.linalg.LinAlgError:
-        return None
-    if not np.linalg.norm(V, 1) * np.linalg.norm(Vinv, 1) < 1e8:
-        return None
+    denom, Vinv = parts
     W = L @ Vinv.T  # (r, n)
     X = (W[None] @ (Ct / denom)) @ Vinv
     return X.real

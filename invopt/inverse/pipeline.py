@@ -26,6 +26,7 @@ from invopt.inverse import confidence as conf
 from invopt.inverse import profile as prof_mod
 from invopt.inverse import sdp as _sdp
 from invopt.inverse.objective import GainFamily
+from invopt.inverse.solve import point_at
 from invopt.models import LinearModel
 from invopt.rewards import RewardStructure, make_structure
 
@@ -344,29 +345,6 @@ def _kappa_halfwidth(obj, best, norm: np.ndarray, thr: float) -> float:
     return math.sqrt(thr * v) if v > 0 and math.isfinite(v) else 0.0
 
 
-def _unfitted(obj, fam, theta, kappa, extra):
-    """A profile point at a start, without a fit (None where the gain is undefined)."""
-    from invopt.errors import InfeasibleFitError
-    from invopt.inverse.solve import FitPoint
-
-    s = fam.structure
-    norm = getattr(obj, "norm", None)
-    c = np.concatenate([np.zeros(len(s.state_terms)),
-                        norm if norm is not None else [np.trace(E) for E in s.force_basis]])
-    scale = float(c.sum()) / float(c @ theta) if float(c @ theta) > 0 else 0.0
-    if not scale > 0:
-        return None
-    theta = theta * scale  # on the class's normalisation, as fit_point leaves it
-    try:
-        ev = fam(theta, kappa)
-        r = obj.residual(ev, extra)[0]
-    except (InfeasibleFitError, np.linalg.LinAlgError, ValueError):
-        return None
-    ssr = float(r @ r) + obj.const
-    return FitPoint(theta, kappa, np.asarray(extra, float), ssr, ev) if math.isfinite(ssr) \
-        else None
-
-
 def _restart(seeds: _Seeds, obj, fam, prof, extra0):
     """For structures with exact-solution directions (block, full) and an SDP: a fit at a
     discount from the SDP's solution there (:func:`invopt.inverse.profile.walk`); else
@@ -387,7 +365,7 @@ def _restart(seeds: _Seeds, obj, fam, prof, extra0):
         ref[0] = min(ref[0], v)
         if stop is not None:  # an SDP solution already deep inside the set needs no fit
             for th in starts:
-                pt = _unfitted(obj, fam, th, kappa, extra0)
+                pt = point_at(obj, fam, th, kappa, extra0)
                 if pt is not None and pt.ssr <= stop:
                     return pt
         if not fit:

@@ -183,13 +183,7 @@ def walk(obj, fam, prof: Profile, start: FitPoint, thr: float, dk: float,
                 k = 0.0  # past the smallest positive discount: tau = inf
             elif sign < 0:
                 k = max(k, lo_b)
-            fp = restart(k, stop, fit=False) if restart is not None else None
-            if fp is None:
-                fp = _try(obj, fam, prev.theta, k, prev.extra, stop_ssr=stop)
-            if fp is not None:
-                prof.add(fp)
-            if (fp is None or fp.ssr - s0 > thr) and restart is not None:
-                fp = _better(fp, restart(k, stop), prof)
+            fp = _probe(obj, fam, prof, prev, k, s0 + thr, restart, stop)
             if fp is None:
                 end = prev.kappa
                 break
@@ -236,12 +230,23 @@ def level_set(prof: Profile, thr: float) -> list[tuple[float, float]]:
     return out or [(prof.best.kappa, prof.best.kappa)]
 
 
-def _better(fp: FitPoint | None, other: FitPoint | None, prof: Profile) -> FitPoint | None:
-    """The lower of two fits at one discount (``other`` joins the profile)."""
-    if other is None:
-        return fp
-    prof.add(other)
-    return other if fp is None or other.ssr < fp.ssr else fp
+def _probe(obj, fam, prof: Profile, near: FitPoint, kappa: float, level: float, restart,
+           stop: float | None) -> FitPoint | None:
+    """The profile at ``kappa``: an SDP solution already below ``stop`` (with
+    ``restart``), else a fit warm-started from ``near``; one above ``level`` is retried
+    from ``restart``'s fresh starts and the lower kept. Every point joins the profile."""
+    fp = restart(kappa, stop, fit=False) if restart is not None else None
+    if fp is None:
+        fp = _try(obj, fam, near.theta, kappa, near.extra, stop_ssr=stop)
+    if fp is not None:
+        prof.add(fp)
+    if (fp is None or fp.ssr > level) and restart is not None:
+        other = restart(kappa, stop)
+        if other is not None:
+            prof.add(other)
+            if fp is None or other.ssr < fp.ssr:
+                fp = other
+    return fp
 
 
 def _end(obj, fam, prof: Profile, a: FitPoint, b: FitPoint, s0: float, thr: float,
@@ -250,13 +255,7 @@ def _end(obj, fam, prof: Profile, a: FitPoint, b: FitPoint, s0: float, thr: floa
     for _ in range(bisect):
         km = math.sqrt(a.kappa * b.kappa) if a.kappa > 0 and b.kappa > 0 else 0.5 * (
             a.kappa + b.kappa)
-        fp = restart(km, stop, fit=False) if restart is not None else None
-        if fp is None:
-            fp = _try(obj, fam, a.theta, km, a.extra, stop_ssr=stop)
-        if fp is not None:
-            prof.add(fp)
-        if (fp is None or fp.ssr - s0 > thr) and restart is not None:
-            fp = _better(fp, restart(km, stop), prof)
+        fp = _probe(obj, fam, prof, a, km, s0 + thr, restart, stop)
         if fp is None:
             break
         if fp.ssr - s0 <= thr:

@@ -22,6 +22,7 @@ scaling) with the analytic Jacobians of :mod:`invopt.inverse.objective`.
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 
@@ -117,6 +118,41 @@ class FitPoint:
     converged: bool = True
 
 
+def normalised(s, theta, extra, norm: np.ndarray | None = None
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """``theta`` and the nuisance ``extra`` (the affine term scales with :math:`P`) scaled
+    onto the class's normalisation :math:`\\sum_k c_k \\theta_k = \\sum_k c_k` over the
+    force terms (``norm``: the :math:`c_k`, default their traces).
+
+    Raises
+    ------
+    ShapeError
+        When :math:`\\sum_k c_k \\theta_k \\le 0` (no positive force weight).
+    """
+    if norm is None:
+        norm = np.array([np.trace(E) for E in s.force_basis])
+    theta = np.asarray(theta, float)
+    rhs0 = float(np.concatenate([np.zeros(len(s.state_terms)), norm]) @ theta)
+    if not rhs0 > 0:
+        raise ShapeError(f"expected positive force weights at the start, found {theta}")
+    c = float(np.sum(norm)) / rhs0
+    return theta * c, np.asarray(extra, float) * c
+
+
+def point_at(obj, fam: GainFamily, theta: np.ndarray, kappa: float, extra: np.ndarray
+             ) -> FitPoint | None:
+    """A profile point at a start, without a fit: the start on the normalisation (as
+    :func:`fit_point` leaves it) and its output error; None where the gain is undefined."""
+    try:
+        theta, extra = normalised(fam.structure, theta, extra, getattr(obj, "norm", None))
+        ev = fam(theta, kappa)
+        r = obj.residual(ev, extra)[0]
+    except (InfeasibleFitError, ShapeError, np.linalg.LinAlgError, ValueError):
+        return None
+    ssr = float(r @ r) + obj.const
+    return FitPoint(theta, kappa, extra, ssr, ev) if math.isfinite(ssr) else None
+
+
 def fit_point(
     obj,
     fam: GainFamily,
@@ -149,13 +185,8 @@ def fit_point(
     if norm is None:
         norm = np.array([np.trace(E) for E in s.force_basis])
     a = np.concatenate([np.zeros(len(s.state_terms)), norm])
-    theta0 = np.asarray(theta0, float)
-    rhs0 = float(a @ theta0)
-    if not rhs0 > 0:
-        raise ShapeError(f"expected positive force weights at the start, found {theta0}")
     rhs = float(norm.sum())  # the class's normalisation, sum_k c_k theta_k = sum_k c_k
-    theta0 = theta0 * (rhs / rhs0)
-    extra0 = np.asarray(extra0, float) * (rhs / rhs0)  # the affine term scales with P
+    theta0, extra0 = normalised(s, theta0, extra0, norm)
     par = Parametrisation(s, theta0)
     free_k = kappa_bounds is not None
     ne = len(extra0)
