@@ -351,7 +351,9 @@ def _add_score(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--trials", choices=("standard", "short", "none"), default="standard",
                    help="evaluation size: standard (8 pushes, 2 noise levels, 4 terrains, 4 s "
                    "trials), short (2 pushes, 1 noise level, flat and slope, 2.5 s), none")
-    p.add_argument("--workers", type=int, default=1, help="processes for the evaluation trials")
+    p.add_argument("--workers", type=int, default=None,
+                   help="processes for the evaluation trials, run beside the fits (default: "
+                   "one per spare core, at most 4; 1: in this process, before the fits)")
     p.add_argument("--dask", default=None, metavar="ADDRESS",
                    help="run the evaluation trials on the Dask scheduler at ADDRESS")
     p.add_argument("--no-plans", action="store_true",

@@ -16,7 +16,9 @@
 3. **Cold and warm kernel cache** (issue 14). ``invopt score --controller mpc`` twice in
    the same run, first with an empty Numba cache (a fresh ``XDG_CACHE_HOME``: every
    kernel compiles, as on a machine's first run after ``pip install``), then with the
-   cache it filled (every later run), three times in alternation: medians of the wall
+   cache it filled (every later run), and warm with ``--workers 1`` (the evaluation
+   trials in the same process, before the fits, instead of on a pool beside them: the
+   baseline of the default's parallelism), three times in alternation: medians of the wall
    time, of the CPU time of the process (what the load of a shared machine does not
    inflate) and of the first simulation, and the CPU-time difference (what compiling
    costs); target: cold <= 15 s.
@@ -81,14 +83,15 @@ def _cold_warm(tmp: Path, repeats: int = 3) -> dict:
 
     import matplotlib
 
-    runs: dict[str, list[dict]] = {"cold": [], "warm": []}
+    runs: dict[str, list[dict]] = {"cold": [], "warm": [], "warm_sequential": []}
     for i in range(repeats):
         env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
         env.update(XDG_CACHE_HOME=str(tmp / f"cache{i}"),  # fresh: no compiled kernel in it
                    MPLCONFIGDIR=matplotlib.get_cachedir())
-        for label in ("cold", "warm"):
+        for label in ("cold", "warm", "warm_sequential"):
             folder = tmp / f"score_{label}{i}"
-            wall, cpu, rc, err = _cpu_timed(["score", "--controller", "mpc", "--out",
+            extra = ["--workers", "1"] if label == "warm_sequential" else []
+            wall, cpu, rc, err = _cpu_timed(["score", "--controller", "mpc", *extra, "--out",
                                              str(folder)], env)
             row = {"wall_s": wall, "cpu_s": cpu, "exit_status": rc,
                    "load_average": os.getloadavg()[0]}
@@ -103,16 +106,20 @@ def _cold_warm(tmp: Path, repeats: int = 3) -> dict:
                   f"{cpu:5.1f} s, first simulation {first:.1f} s (load "
                   f"{row['load_average']:.1f})")
     out: dict = {"runs": runs, "repeats": repeats, "cold_target_s": COLD_TARGET_S}
-    for label in ("cold", "warm"):
+    for label in ("cold", "warm", "warm_sequential"):
         for key in ("wall_s", "cpu_s"):
             out[f"{label}_{key}_median"] = statistics.median(r[key] for r in runs[label])
         out[f"{label}_first_simulation_s_median"] = statistics.median(
             r["timings_s"]["simulate"] for r in runs[label] if "timings_s" in r)
     out["compile_cpu_s"] = out["cold_cpu_s_median"] - out["warm_cpu_s_median"]
     out["cold_under_target"] = out["cold_wall_s_median"] <= COLD_TARGET_S
+    out["warm_wall_ratio_to_sequential"] = (out["warm_wall_s_median"]
+                                            / out["warm_sequential_wall_s_median"])
     print(f"medians: cold wall {out['cold_wall_s_median']:.1f} s, CPU "
           f"{out['cold_cpu_s_median']:.1f} s; warm wall {out['warm_wall_s_median']:.1f} s, CPU "
-          f"{out['warm_cpu_s_median']:.1f} s; "
+          f"{out['warm_cpu_s_median']:.1f} s; warm with --workers 1 (the evaluation in "
+          f"this process, before the fits) wall {out['warm_sequential_wall_s_median']:.1f} s, "
+          f"CPU {out['warm_sequential_cpu_s_median']:.1f} s; "
           f"compiling costs {out['compile_cpu_s']:.1f} s of CPU (target: cold <= "
           f"{COLD_TARGET_S:g} s)")
     return out

@@ -4,12 +4,16 @@ An executor maps a picklable function over picklable items and returns the resul
 the items' order, whatever order they finish in:
 
 * :class:`SequentialExecutor`: ``[fn(item) for item in items]`` (the default);
-* :class:`ProcessExecutor`: a local :class:`concurrent.futures.ProcessPoolExecutor` of
-  spawned workers (the MuJoCo and Pinocchio models are rebuilt in each from the pickled
-  robot spec, rather than forked from a process holding those libraries' state);
+* :class:`ProcessExecutor`: a local :class:`concurrent.futures.ProcessPoolExecutor`,
+  spawned workers by default (the MuJoCo and Pinocchio models are rebuilt in each from
+  the pickled robot spec, once per worker), or forked ones inside a ``with`` block
+  (``start="fork"``: no start-up, for a process that runs no other thread);
 * :class:`DaskExecutor`: the workers of a running Dask distributed scheduler (``tcp://host:port``,
   e.g. started with ``dask scheduler`` and ``dask worker``); needs the optional
   dependency ``pip install 'invopt[dask]'``. Each worker needs this package installed.
+
+:class:`Background` runs a function (typically an executor's ``map``) in a thread, so
+this process can go on with its own work while a pool or a cluster computes.
 
 Jobs are seeded before they are dispatched (the callers draw every seed up front), so all
 three give the same results; only wall times differ. ``progress(done, total)`` is called
@@ -24,11 +28,13 @@ from typing import Any, Protocol
 from invopt.errors import ConfigError, ExecutorError
 
 __all__ = [
+    "Background",
     "DaskExecutor",
     "Executor",
     "ProcessExecutor",
     "SequentialExecutor",
     "make_executor",
+    "spare_cores",
 ]
 
 Progress = Callable[[int, int], None]
@@ -59,31 +65,85 @@ class SequentialExecutor:
 class ProcessExecutor:
     """A local :class:`concurrent.futures.ProcessPoolExecutor` (``max_workers`` processes).
 
-    Workers are spawned (not forked), so a script using it needs the usual
-    ``if __name__ == "__main__":`` guard.
+    Workers are spawned by default (``start="spawn"``: fresh interpreters that import
+    what the jobs need), so a script using it needs the usual ``if __name__ ==
+    "__main__":`` guard. ``start="fork"`` (POSIX) copies this process instead, with what
+    it has imported and compiled, which saves each worker seconds of start-up; it is only
+    safe in a process that runs no other thread when the pool starts, so the workers are
+    forked when the ``with`` block is entered (every one at once, as
+    :class:`~concurrent.futures.ProcessPoolExecutor` does for ``fork``), and a fork
+    pool can only be used inside one.
     """
 
-    def __init__(self, max_workers: int = 2) -> None:
+    def __init__(self, max_workers: int = 2, start: str = "spawn") -> None:
         if not isinstance(max_workers, int) or max_workers < 1:
             raise ConfigError(f"executor: expected max_workers >= 1, found {max_workers!r}",
                               key="max_workers")
+        if start not in ("spawn", "fork"):
+            raise ConfigError(f"executor: expected start 'spawn' or 'fork', found {start!r}",
+                              key="start")
         self.max_workers = max_workers
+        self.start = start
+        self._pool: Any = None
+        import threading
+
+        self._cancelled = threading.Event()
+
+    def __enter__(self) -> ProcessExecutor:
+        """Keep one pool for every :meth:`map` until the ``with`` block ends (the workers
+        start, and import the toolkit, once)."""
+        self._cancelled.clear()
+        self._pool = self._new_pool()
+        if self.start == "fork":  # fork every worker now, from this (the calling) thread
+            self._pool.submit(int).result()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        pool, self._pool = self._pool, None
+        if pool is not None:
+            pool.shutdown(wait=True, cancel_futures=exc[0] is not None)
+
+    def cancel(self) -> None:
+        """Drop the jobs of a running :meth:`map` (from another thread) that have not
+        started; the running ones finish, and that :meth:`map` raises ``CancelledError``."""
+        self._cancelled.set()
+
+    def _new_pool(self) -> Any:
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+
+        context = multiprocessing.get_context(self.start)
+        return ProcessPoolExecutor(max_workers=self.max_workers, mp_context=context)
 
     def map(self, fn: Callable[[Any], Any], items: Iterable[Any],
             progress: Progress | None = None) -> list[Any]:
         """Results of ``fn`` over ``items`` from the pool, in order."""
-        import multiprocessing
-        from concurrent.futures import ProcessPoolExecutor, as_completed
+        from concurrent.futures import FIRST_COMPLETED, CancelledError, wait
 
         items = list(items)
-        context = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=self.max_workers, mp_context=context) as pool:
+        if self._pool is None and self.start == "fork":
+            raise ConfigError("executor: a fork pool runs its jobs inside `with executor:` "
+                              "(its workers are forked on entry), found a map outside one; "
+                              "use start='spawn' or a with block", key="start")
+        pool = self._pool or self._new_pool()
+        try:
             futures = {pool.submit(fn, item): i for i, item in enumerate(items)}
             out: list[Any] = [None] * len(items)
-            for done, future in enumerate(as_completed(futures), 1):
-                out[futures[future]] = future.result()  # a job's exception propagates
-                if progress is not None:
-                    progress(done, len(items))
+            pending, done = set(futures), 0
+            while pending:
+                finished, pending = wait(pending, timeout=0.1, return_when=FIRST_COMPLETED)
+                for future in finished:
+                    out[futures[future]] = future.result()  # a job's exception propagates
+                    done += 1
+                    if progress is not None:
+                        progress(done, len(items))
+                if self._cancelled.is_set() and pending:
+                    for future in pending:
+                        future.cancel()
+                    raise CancelledError(f"{len(pending)} of {len(items)} jobs cancelled")
+        finally:
+            if pool is not self._pool:
+                pool.shutdown(wait=True)
         return out
 
 
@@ -149,6 +209,56 @@ class DaskExecutor:
             return out
         finally:
             client.close()
+
+
+class Background:
+    """``fn()`` run in a thread of this process, joined by :meth:`result`.
+
+    For work that waits on other processes (an executor's pool, a Dask cluster) while
+    this process goes on with its own: the thread holds the interpreter only to submit
+    and collect. ``result()`` returns ``fn``'s value or raises its exception.
+    """
+
+    def __init__(self, fn: Callable[[], Any], cancel: Callable[[], None] | None = None) -> None:
+        import threading
+
+        self._cancel = cancel
+        self._value: Any = None
+        self._error: BaseException | None = None
+
+        def run() -> None:
+            try:
+                self._value = fn()
+            except BaseException as exc:  # re-raised in the caller's thread by result()
+                self._error = exc
+
+        self._thread = threading.Thread(target=run, name="invopt-background", daemon=True)
+        self._thread.start()
+
+    def cancel(self) -> None:
+        """Ask ``fn`` to stop early (the ``cancel`` callable given, if any), for a caller
+        that will not use the result (it failed): queued work is dropped."""
+        if self._cancel is not None:
+            self._cancel()
+
+    def done(self) -> bool:
+        """Whether ``fn`` has returned (or raised)."""
+        return not self._thread.is_alive()
+
+    def result(self) -> Any:
+        """Wait for ``fn`` and return its value (its exception propagates)."""
+        self._thread.join()
+        if self._error is not None:
+            raise self._error
+        return self._value
+
+
+def spare_cores() -> int:
+    """Cores beyond this process's one (at least 0): what a local pool can use without
+    slowing this process's own work, ``os.cpu_count() - 1``."""
+    import os
+
+    return max(0, (os.cpu_count() or 1) - 1)
 
 
 def make_executor(workers: int = 1, dask: str | None = None) -> Executor:

@@ -86,8 +86,14 @@ class ScoreSettings:
         Reward structure of the fit.
     tau : "auto" or float
         Discount time constant of the fit, s.
-    workers : int
-        Processes for the evaluation trials (1: sequential).
+    workers : int or None
+        Processes for the evaluation trials: 1 runs them in this process, one after the
+        other, before the fits; ``N > 1`` on a local pool of ``N``; ``None`` (the CLI's
+        default) one process per spare core (:func:`invopt.parallel.spare_cores`, at most
+        4), or sequential on a single core. A pool or a Dask cluster runs the trials
+        beside this process's own steps (simulation of the protocol, fits, Q-gradient
+        run), which wait for them only to write the reports; the results are the same
+        (every trial is seeded up front).
     dask : str or None
         A Dask scheduler address: run the evaluation trials on that cluster instead
         (:mod:`invopt.parallel`).
@@ -105,7 +111,7 @@ class ScoreSettings:
     qgradient_factors: tuple[float, ...] = (0.5,)
     structure: str = "diagonal"
     tau: str | float = "auto"
-    workers: int = 1
+    workers: int | None = 1
     dask: str | None = None
     plans: bool = True
     protocol: bool = True
@@ -126,21 +132,18 @@ class _Run:
     source: Any = None  # a score --log input (controllers.experiments.score_input.ScoreInput)
 
 
-def settings_for(trials: str = "standard", workers: int = 1,
+def settings_for(trials: str = "standard", workers: int | None = 1,
                  dask: str | None = None, plans: bool = True,
                  protocol: bool = True) -> ScoreSettings:
-    """Settings of the CLI's ``--trials`` (``standard``, ``short`` or ``none``).
+    """Settings of the CLI's ``--trials`` (``standard``, ``short`` or ``none``);
+    ``workers`` as :attr:`ScoreSettings.workers`.
 
     Raises
     ------
     ConfigError
         On another name or ``workers < 1``.
     """
-    if workers < 1:
-        raise ConfigError(f"--workers: expected >= 1, found {workers}", key="workers")
-    from invopt.parallel import make_executor
-
-    make_executor(workers, dask)  # refuses --workers N with --dask before anything runs
+    _executor(workers, dask)  # refuses bad workers, or --workers N with --dask, up front
     common = {"workers": workers, "dask": dask, "plans": plans, "protocol": protocol}
     if trials == "standard":
         return ScoreSettings(**common)
@@ -256,14 +259,34 @@ def _model_of(run: _Run) -> str:
 
 def _score(run: _Run, out: Path, settings: ScoreSettings, progress: Progress) -> ScoreResult:
     from controllers.experiments import scoring_report
-    from invopt.errors import InvoptError
     from invopt.outputs import atomic_folder
 
-    if settings.workers < 1:
-        raise ConfigError(f"workers: expected >= 1, found {settings.workers}", key="workers")
     settings.evaluation.check()
-    ev = _evaluate(run, settings, progress)
+    evaluation = _start_evaluation(run, settings, progress)
+    try:
+        model_key, classes, est, fit_error, kkt, qg = _fit_steps(run, settings, progress)
+    except BaseException:
+        if not isinstance(evaluation, dict):  # its trials are not needed any more
+            evaluation.cancel()
+        raise
+    ev = _finish_evaluation(run, evaluation, progress)
+    progress(6, f"writing the reports to {out} ...")
+    start = time.perf_counter()
+    with atomic_folder(out) as tmp:  # the folder appears whole, or the old one stays
+        result = scoring_report.write_reports(run, est, ev, qg, tmp, model_key, fit_error, kkt,
+                                              classes)
+        run.timings["reports"] = time.perf_counter() - start
+        result.summary["timings_s"] = dict(run.timings)
+        result.summary["log_rows"] = None if run.source is None else run.source.describe()
+        scoring_report.write_json(result.paths["scorecard"], result.summary)
+    paths = {k: Path(os.path.realpath(out)) / p.name for k, p in result.paths.items()}
+    return dataclasses.replace(result, paths=paths)
+
+
+def _fit_steps(run: _Run, settings: ScoreSettings, progress: Progress) -> tuple:
+    """Steps 4 and 5: protocol, fits of the classes, Q-gradient run, reproduction."""
     from controllers.experiments import score_classes as sc
+    from invopt.errors import InvoptError
 
     model_key = _model_of(run)
     classes = _protocol(run, settings, progress)
@@ -294,17 +317,7 @@ def _score(run: _Run, out: Path, settings: ScoreSettings, progress: Progress) ->
     start = time.perf_counter()
     sc.finish_classes(run, classes, est, qg, settings.evaluation.settle, progress)
     run.timings["reproduction"] = time.perf_counter() - start
-    progress(6, f"writing the reports to {out} ...")
-    start = time.perf_counter()
-    with atomic_folder(out) as tmp:  # the folder appears whole, or the old one stays
-        result = scoring_report.write_reports(run, est, ev, qg, tmp, model_key, fit_error, kkt,
-                                              classes)
-        run.timings["reports"] = time.perf_counter() - start
-        result.summary["timings_s"] = dict(run.timings)
-        result.summary["log_rows"] = None if run.source is None else run.source.describe()
-        scoring_report.write_json(result.paths["scorecard"], result.summary)
-    paths = {k: Path(os.path.realpath(out)) / p.name for k, p in result.paths.items()}
-    return dataclasses.replace(result, paths=paths)
+    return model_key, classes, est, fit_error, kkt, qg
 
 
 def _protocol(run: _Run, settings: ScoreSettings, progress: Progress) -> Any:
@@ -340,9 +353,39 @@ def _standard_only(run: _Run, est: Any, settings: ScoreSettings, classes: Any,
     run.timings["fit_standard_only"] = time.perf_counter() - start
 
 
-def _evaluate(run: _Run, settings: ScoreSettings, progress: Progress) -> dict[str, Any]:
+def _start_method() -> str:
+    """How the evaluation's pool starts: forked (no start-up: the workers have what this
+    process imported and compiled) where the platform can and this process runs no other
+    thread (forking one that does can deadlock), else spawned."""
+    import multiprocessing
+    import threading
+
+    fork = "fork" in multiprocessing.get_all_start_methods() and threading.active_count() == 1
+    return "fork" if fork else "spawn"
+
+
+def _executor(workers: int | None, dask: str | None) -> Any:
+    """The executor of the evaluation trials (:attr:`ScoreSettings.workers`)."""
+    from invopt.parallel import ProcessExecutor, make_executor, spare_cores
+
+    if workers is None:
+        if dask is not None:
+            return make_executor(1, dask)
+        spare = min(spare_cores(), 4)
+        return ProcessExecutor(spare, start=_start_method()) if spare else make_executor(1)
+    if not isinstance(workers, int) or workers < 1:
+        raise ConfigError(f"--workers: expected >= 1, found {workers!r}", key="workers")
+    if workers > 1 and dask is None:
+        return ProcessExecutor(workers, start=_start_method())
+    return make_executor(workers, dask)
+
+
+def _start_evaluation(run: _Run, settings: ScoreSettings, progress: Progress) -> Any:
+    """Steps 2 and 3: the evaluation's value (a dict), or a
+    :class:`~invopt.parallel.Background` computing it on a pool or cluster while this
+    process goes on (:attr:`ScoreSettings.workers`)."""
     from controllers.experiments.evaluation import evaluate_adaptability, evaluate_stability
-    from invopt.parallel import make_executor
+    from invopt.parallel import Background, ProcessExecutor, SequentialExecutor
 
     if run.controller is None:
         progress(2, f"stability not measured: log only ({run.resim_reason})")
@@ -352,19 +395,50 @@ def _evaluate(run: _Run, settings: ScoreSettings, progress: Progress) -> dict[st
         progress(2, "stability skipped (evaluate = false)")
         progress(3, "adaptability skipped (evaluate = false)")
         return {"reason": "not measured: the evaluation was switched off for this run"}
-    executor = make_executor(settings.workers, settings.dask)
-    progress(2, f"evaluating stability ({settings.evaluation.pushes} pushes, "
-                f"{len(settings.evaluation.noise_levels)} noise levels) ...")
+    executor = _executor(settings.workers, settings.dask)
+    ev = settings.evaluation
+    where = ("" if isinstance(executor, SequentialExecutor) else
+             f" on {executor.max_workers} process{'es' * (executor.max_workers > 1)} beside "
+             "the fits" if isinstance(executor, ProcessExecutor) else " on the Dask cluster")
+    progress(2, f"evaluating stability ({ev.pushes} pushes, {len(ev.noise_levels)} noise "
+                f"levels){where} ...")
+    progress(3, f"evaluating adaptability ({', '.join(ev.terrains)}){where} ...")
+
+    def evaluate() -> dict[str, Any]:
+        start = time.perf_counter()
+        stab = evaluate_stability(run.controller, run.robot, run.config, evaluation=ev,
+                                  executor=executor)
+        run.timings["stability"] = time.perf_counter() - start
+        start = time.perf_counter()
+        adapt = evaluate_adaptability(run.controller, run.robot, run.config, evaluation=ev,
+                                      executor=executor)
+        run.timings["adaptability"] = time.perf_counter() - start
+        return {"stability": stab, "adaptability": adapt}
+
+    if isinstance(executor, SequentialExecutor):
+        return evaluate()
+    if isinstance(executor, ProcessExecutor):  # one pool for both, its workers forked here
+        executor.__enter__()  # (this thread, before the background one starts)
+
+        def pooled() -> dict[str, Any]:
+            try:
+                return evaluate()
+            finally:
+                executor.__exit__(None, None, None)
+        return Background(pooled, cancel=executor.cancel)
+    return Background(evaluate)
+
+
+def _finish_evaluation(run: _Run, evaluation: Any, progress: Progress) -> dict[str, Any]:
+    """The evaluation's value, waiting for a background one (the wait is timed)."""
+    if isinstance(evaluation, dict):
+        return evaluation
     start = time.perf_counter()
-    stab = evaluate_stability(run.controller, run.robot, run.config,
-                              evaluation=settings.evaluation, executor=executor)
-    run.timings["stability"] = time.perf_counter() - start
-    progress(3, f"evaluating adaptability ({', '.join(settings.evaluation.terrains)}) ...")
-    start = time.perf_counter()
-    adapt = evaluate_adaptability(run.controller, run.robot, run.config,
-                                  evaluation=settings.evaluation, executor=executor)
-    run.timings["adaptability"] = time.perf_counter() - start
-    return {"stability": stab, "adaptability": adapt}
+    if not evaluation.done():
+        progress(3, "waiting for the evaluation trials ...")
+    value = evaluation.result()
+    run.timings["evaluation_wait"] = time.perf_counter() - start
+    return value
 
 
 def _fit(run: _Run, settings: ScoreSettings, logs: list | None = None) -> Any:

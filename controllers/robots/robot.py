@@ -82,8 +82,10 @@ class Robot:
         return f"Robot({self.name!r}, mass={self.mass:.3f} kg)"
 
     def __reduce__(self) -> tuple[Any, tuple[RobotSpec]]:
-        """Pickle as the spec only (models are rebuilt lazily in the receiving process)."""
-        return (Robot, (self.spec,))
+        """Pickle as the spec only: the receiving process builds one robot per spec (its
+        models lazily) and shares it between the jobs it receives, as the sending process
+        shares its own (a pool's worker does not rebuild the models for every trial)."""
+        return (_robot_of_spec, (self.spec,))
 
     # -- Pinocchio -----------------------------------------------------------------
     @functools.cached_property
@@ -303,3 +305,9 @@ class Robot:
     def crouch_height(self) -> float:
         """Base height at the crouch pose with the feet on flat ground, m."""
         return self.height_on_ground(self.crouch_q)
+
+
+@functools.lru_cache(maxsize=8)
+def _robot_of_spec(spec: RobotSpec) -> Robot:
+    """The unpickled robot of ``spec`` in this process (:meth:`Robot.__reduce__`)."""
+    return Robot(spec)

@@ -117,6 +117,7 @@ class FirstStep:
         self.cols = np.zeros((S, max(int(self.counts.max(initial=0)), 1)), np.int64)
         for i, c in enumerate(cols):
             self.cols[i, :c.size] = c
+        self.cols.flags.writeable = False  # as the forward MPC's columns (see _batch)
         self._cache: dict[bool, tuple[bytes, np.ndarray, np.ndarray]] = {}
         self.n_solves = 0
         self.n_daqp = 0
@@ -143,6 +144,8 @@ class FirstStep:
             return hit[1], hit[2]
         s = self.inputs
         sw = np.sqrt(np.append(w, 0.0))
+        sw.flags.writeable = False  # the forward MPC's argument types: the kernel it calls
+        # (mpc_qp_kernel.stance_qp) then compiles once for both, not once for each
         u0, ok, du0 = first_step_batch(s.x0, s.X_ref, self.cols, self.counts, float(s.mass),
                                        s.inertia_w, s.r, s.yaw, float(s.dt), sw, float(s.mu),
                                        float(s.f_max), 1e-9, jac)
@@ -163,6 +166,20 @@ class FirstStep:
     def first_step(self, w: np.ndarray) -> np.ndarray:
         """Re-solved first-step forces on the stance feet, concatenated like ``y``."""
         return self._batch(w, False)[0][self.mask]
+
+    def solved(self, w: np.ndarray) -> np.ndarray:
+        """:meth:`first_step` one QP at a time (:func:`solve_stance_qp`: the forward MPC's
+        compiled QP builder, then the unconstrained minimiser or DAQP): the same forces to
+        round-off, without compiling the batch kernel, for a single evaluation (the
+        held-out check of a fit that did not need the kernel)."""
+        s = self.inputs
+        u0 = np.zeros((len(s), 12))
+        for i in np.flatnonzero(self.counts > 0):
+            sol = solve_stance_qp(self.build(i, w), self.tol)
+            first = sol.qp.columns < 12
+            u0[i, sol.qp.columns[first]] = sol.u[first]
+        self.n_solves += len(s)
+        return u0[self.mask]
 
     def residuals(self, w: np.ndarray) -> np.ndarray:
         """:math:`\\rho(w) = y - u_0^\\star(w)`."""

@@ -300,7 +300,7 @@ def heldout_first_step(inputs, refit, n_rows: int, folds: int = 5) -> HeldoutR2:
         w = refit(~held)
         fs = FirstStep(inputs.subset(held))
         comp = np.nonzero(fs.mask)[1]
-        ssr, sst = component_r2(fs.y, fs.first_step(w), comp)
+        ssr, sst = component_r2(fs.y, fs.solved(w), comp)
         ssr_all, sst_all = ssr_all + ssr, sst_all + sst
         per.append(1.0 - ssr / sst if sst > 0 else math.nan)
     if not per:

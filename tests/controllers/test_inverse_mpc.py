@@ -126,6 +126,9 @@ def test_first_step_forces_and_jacobian(go2, draw):
     w = np.asarray(cfg.state_weights) / cfg.force_weight
     full = FirstStep(inp)
     assert np.abs(full.residuals(w)).max() < 1e-8
+    # two implementations agree: the batch kernel and one QP at a time (forward MPC path)
+    w_off = w * np.exp(np.random.default_rng(1).normal(0, .5, 12))
+    assert np.abs(full.solved(w_off) - full.first_step(w_off)).max() < 1e-8
     fs = FirstStep(inp.subset(np.arange(0, len(inp), 25)))
     rng = np.random.default_rng(0)
     w2 = np.asarray(base_config(go2).state_weights) / 1.25e-5 * np.exp(rng.normal(0, .3, 12))

@@ -271,3 +271,34 @@ def test_stand_controllers_get_a_joint_space_verdict(tmp_path, controller):
         np.testing.assert_array_equal(np.diag(Kq), [run.config.kp[i % 3] for i in range(12)])
     est.K_regressed_ = np.hstack([Kq, Kd @ np.linalg.inv(est.reduced_.M)])
     assert gain_oracle(est, run.robot, controller, run.config)["gain_error_excited"] < 1e-12
+
+
+@pytest.mark.slow
+def test_evaluation_on_a_pool_beside_the_fits_gives_the_sequential_results(tmp_path,
+                                                                          monkeypatch):
+    """``workers=None`` (the CLI's default): the evaluation trials run on a forked pool
+    while this process fits; the scorecard is the one of the sequential run."""
+    import math
+
+    monkeypatch.setattr("invopt.parallel.spare_cores", lambda: 1)  # as on two cores
+
+    cards, lines = {}, {}
+    for workers in (None, 1):
+        seen: list[str] = []
+        score_controller("position", tmp_path / str(workers), duration=2.0,
+                         settings=settings_for("short", workers=workers),
+                         progress=lambda k, text, seen=seen: seen.append(text))
+        cards[workers] = json.loads((tmp_path / str(workers) / "scorecard.json").read_text())
+        lines[workers] = seen
+
+    def entries(card):
+        keep = ("stability", "adaptability")
+        return [{k: v for k, v in e.items() if not (isinstance(v, float) and math.isnan(v))}
+                for e in card["scorecard"] if e["criterion"] in keep]
+
+    assert entries(cards[None]) == entries(cards[1])
+    assert len(entries(cards[1])) == 2
+    assert any("beside the fits" in t for t in lines[None])
+    assert not any("beside the fits" in t for t in lines[1])
+    assert "stability" in cards[None]["timings_s"] and "evaluation_wait" in cards[None][
+        "timings_s"]

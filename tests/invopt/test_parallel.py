@@ -81,3 +81,81 @@ def test_dask_missing_says_how_to_install_it(monkeypatch):
     monkeypatch.setitem(sys.modules, "distributed", None)  # import distributed -> ImportError
     with pytest.raises(ExecutorError, match=r"pip install 'invopt\[dask\]'"):
         DaskExecutor("tcp://127.0.0.1:8786").map(math.factorial, [1])
+
+
+def _pid(_: object) -> int:
+    import os
+
+    return os.getpid()
+
+
+def test_a_pool_kept_by_a_with_block_serves_every_map_with_the_same_workers():
+    import os
+
+    for start in ("spawn", "fork"):
+        with ProcessExecutor(1, start=start) as executor:
+            first = executor.map(_pid, range(3))
+            second = executor.map(math.factorial, ITEMS)
+            third = executor.map(_pid, range(2))
+        assert second == EXPECTED, start
+        assert len(set(first + third)) == 1 and first[0] != os.getpid(), start
+
+
+def test_a_fork_pool_outside_its_with_block_is_refused():
+    with pytest.raises(ConfigError, match=r"a fork pool runs its jobs inside `with executor:`"):
+        ProcessExecutor(1, start="fork").map(math.factorial, [3])
+    with pytest.raises(ConfigError, match="expected start 'spawn' or 'fork', found 'thread'"):
+        ProcessExecutor(1, start="thread")
+
+
+def test_background_returns_the_value_or_raises_the_error_in_the_caller():
+    import threading
+
+    from invopt.parallel import Background
+
+    gate = threading.Event()
+    job = Background(lambda: (gate.wait(5), 42)[1])
+    assert not job.done()
+    gate.set()
+    assert job.result() == 42 and job.done()
+    with pytest.raises(ValueError, match="not defined for negative values"):
+        Background(lambda: math.factorial(-1)).result()
+
+
+def _started_then_slow(path: str) -> int:
+    import pathlib
+    import time
+
+    if path:
+        pathlib.Path(path).touch()
+        time.sleep(1.0)
+    return 1
+
+
+def test_cancelling_a_pool_drops_its_queued_jobs(tmp_path):
+    import time
+    from concurrent.futures import CancelledError
+
+    from invopt.parallel import Background
+
+    flag = tmp_path / "started"
+    with ProcessExecutor(1, start="fork") as executor:
+        job = Background(lambda: executor.map(_started_then_slow, [str(flag)] + [""] * 50),
+                         cancel=executor.cancel)
+        deadline = time.monotonic() + 30
+        while not flag.exists() and time.monotonic() < deadline:  # the first job runs
+            time.sleep(0.01)
+        job.cancel()  # while it runs: the 50 queued ones are dropped
+        with pytest.raises(CancelledError):
+            job.result()
+
+
+def test_spare_cores_leaves_one_for_this_process(monkeypatch):
+    import os
+
+    from invopt.parallel import spare_cores
+
+    monkeypatch.setattr(os, "cpu_count", lambda: 8)
+    assert spare_cores() == 7
+    monkeypatch.setattr(os, "cpu_count", lambda: None)
+    assert spare_cores() == 0
