@@ -49,7 +49,7 @@ def efficiency_entry(compute_time: np.ndarray | None, control_hz: float | None,
                      cpu_time: np.ndarray | None = None, jit: np.ndarray | None = None,
                      solve: np.ndarray | None = None,
                      machine: Mapping[str, Any] | None = None):
-    """Efficiency (module docstring) as a :class:`invopt.score.Entry`.
+    """Efficiency (module docstring) as a :class:`invopt.score_record.ScoreEntry`.
 
     Parameters
     ----------
@@ -66,7 +66,7 @@ def efficiency_entry(compute_time: np.ndarray | None, control_hz: float | None,
     machine : mapping, optional
         ``cpu``, ``cpus``, ``load_average`` of the run (:func:`controllers.sim.timing.machine`).
     """
-    from invopt.score import Entry, not_measured
+    from invopt.score import ScoreEntry, not_measured
 
     if compute_time is None or control_hz is None or len(compute_time) == 0:
         return not_measured("efficiency", "the log has no sim.compute_time column "
@@ -96,6 +96,6 @@ def efficiency_entry(compute_time: np.ndarray | None, control_hz: float | None,
         text += (f"; wall time p99 {_us(float(np.percentile(wall[keep], 99)))} (includes "
                  "waiting for a core)")
     text += f"; measured in the simulated run (Python) {_machine_text(machine)}"
-    return Entry("efficiency", round(p99 / period, 4), "x period (p99)",
+    return ScoreEntry("efficiency", round(p99 / period, 4), "x period (p99)",
                  text + "; pass: the 99th percentile within the period",
                  passed=bool(p99 <= period))

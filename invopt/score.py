@@ -1,6 +1,7 @@
 """The scorecard and the plain-words verdict (theory.md sec. 7).
 
-One :class:`Entry` per criterion, each with its number and how it was measured:
+One :class:`~invopt.score_record.ScoreEntry` per criterion, each with its number and how it
+was measured:
 
 ================  ==========================================================
 stability         survival rate and tracking error over seeded pushes and
@@ -49,15 +50,16 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 
 from invopt.errors import ShapeError
+from invopt.score_record import ScoreEntry, Weight
 
 __all__ = [
     "ADAPTABILITY_BOUND",
     "NOT_MEASURED_LOG_ONLY",
     "TERM_UNITS",
     "TERM_WORDS",
-    "Entry",
+    "ScoreEntry",
     "TerrainRow",
-    "WeightRow",
+    "Weight",
     "adaptability_entry",
     "analytic_gap",
     "discounted_return",
@@ -89,37 +91,6 @@ TERM_UNITS = {
 _ZERO = 1e-3  # "near zero": below this share of the group's largest weight
 
 
-@dataclasses.dataclass(frozen=True)
-class Entry:
-    """One scorecard line: ``criterion``, ``value`` (``None``: not measured, ``method`` says
-    why), ``unit``, ``method`` (how it was measured) and ``passed`` (or ``None``)."""
-
-    criterion: str
-    value: float | int | str | None
-    unit: str
-    method: str
-    passed: bool | None = None
-
-    def __post_init__(self) -> None:
-        if isinstance(self.value, float) and not math.isfinite(self.value):
-            object.__setattr__(self, "method", f"not measured: the computation gave "
-                               f"{self.value} (a failed fit or solve); {self.method}")
-            object.__setattr__(self, "value", None)
-            object.__setattr__(self, "passed", None)
-
-
-@dataclasses.dataclass(frozen=True)
-class WeightRow:
-    """A normalised weight, its confidence interval and whether it is identified."""
-
-    term: str
-    value: float
-    low: float
-    high: float
-    identified: bool
-    group: str
-
-
 def weight_unit(model: str, term: str) -> str:
     """Unit of a weight of ``term``: the reward per unit of the term squared (``"1/m^2"``
     for a height, ``"1/N^2"`` for a force), ``""`` when the term's unit is not known (a
@@ -134,10 +105,10 @@ def weight_unit(model: str, term: str) -> str:
     return f"1/{unit}^2" if "/" not in unit and " " not in unit else f"1/({unit})^2"
 
 
-def not_measured(criterion: str, reason: str) -> Entry:
+def not_measured(criterion: str, reason: str) -> ScoreEntry:
     """An entry not measured because only a log is available: ``"not measured: log only:
     <reason>"``."""
-    return Entry(criterion, None, "", f"{NOT_MEASURED_LOG_ONLY}: {reason}")
+    return ScoreEntry(criterion, None, "", f"{NOT_MEASURED_LOG_ONLY}: {reason}")
 
 
 def identified(value: float, low: float, high: float) -> bool:
@@ -150,7 +121,7 @@ def identified(value: float, low: float, high: float) -> bool:
 
 def weight_rows(weights: Mapping[str, float], intervals: Mapping[str, Sequence[float]],
                 force_terms: Sequence[str],
-                identified_: Mapping[str, bool] | None = None) -> list[WeightRow]:
+                identified_: Mapping[str, bool] | None = None) -> list[Weight]:
     """Weights as rows with their intervals as fitted (a missing end: unbounded) and the
     fit's own ``identified`` flags (computed by :func:`identified` for files that do
     not carry them)."""
@@ -160,13 +131,11 @@ def weight_rows(weights: Mapping[str, float], intervals: Mapping[str, Sequence[f
     for term, value in weights.items():
         v = float(value)
         lo, hi = intervals.get(term, (None, None))
-        lo = number(lo, -math.inf)
-        hi = number(hi, math.inf)
-        lo = -math.inf if lo is None or math.isnan(lo) else lo
-        hi = math.inf if hi is None or math.isnan(hi) else hi
-        flag = identified(v, lo, hi) if identified_ is None else bool(identified_.get(term))
-        rows.append(WeightRow(term, v, lo, hi, flag,
-                              "force" if term in force_terms else "state"))
+        w = Weight(term, v, number(lo, -math.inf), number(hi, math.inf), False,
+                   "force" if term in force_terms else "state")  # a NaN end: unbounded
+        flag = (identified(v, w.low, w.high) if identified_ is None  # type: ignore[arg-type]
+                else bool(identified_.get(term)))
+        rows.append(dataclasses.replace(w, identified=flag))
     return rows
 
 
@@ -227,16 +196,16 @@ def analytic_gap(A: np.ndarray, B: np.ndarray, H_X: np.ndarray, H_F: np.ndarray,
 
 
 def stability_entry(survival_rate: float, tracking_error: float, tracking: str,
-                    unit: str, n: int, how: str) -> Entry:
+                    unit: str, n: int, how: str) -> ScoreEntry:
     """Stability: survival rate (the value) and mean tracking error over ``n`` trials."""
-    return Entry("stability", round(float(survival_rate), 4), "survival",
+    return ScoreEntry("stability", round(float(survival_rate), 4), "survival",
                  f"survived {survival_rate:.0%} of {n} trials, mean {tracking} error "
                  f"{tracking_error:.3g} {unit}; {how}", passed=bool(survival_rate >= 1.0))
 
 
 def horizon_entry(tau: float | None, how: str, dt: float | None = None,
                   span: float | None = None, interval: Sequence[float] | None = None,
-                  tau_identified: bool | None = None) -> Entry:
+                  tau_identified: bool | None = None) -> ScoreEntry:
     """Long-term evaluation: the fitted discount time constant tau, s (``inf``: no
     discount), with its confidence interval; ``dt`` is the control period (a tau below
     it only sees the next tick), ``span`` the log's duration."""
@@ -246,24 +215,24 @@ def horizon_entry(tau: float | None, how: str, dt: float | None = None,
         lo, hi = (float(v) for v in interval)
         iv = f"95 % interval [{lo:.3g}, {'inf' if math.isinf(hi) else f'{hi:.3g}'}] s; "
     if tau is None:
-        return Entry(crit, None, "s", f"not measured: tau was not estimated; {how}")
+        return ScoreEntry(crit, None, "s", f"not measured: tau was not estimated; {how}")
     if tau_identified is False:
-        return Entry(crit, None if math.isinf(tau) else float(tau), "s",
+        return ScoreEntry(crit, None if math.isinf(tau) else float(tau), "s",
                      f"not identified: {iv}the data do not pin the discount (best estimate "
                      f"{tau:.3g} s); {how}")
     if math.isinf(tau):
-        return Entry(crit, None, "s", f"no discount (tau = inf, the undiscounted problem) "
+        return ScoreEntry(crit, None, "s", f"no discount (tau = inf, the undiscounted problem) "
                      f"explains the forces best; {iv}{how}")
     if span is not None and tau > span:
-        return Entry(crit, float(tau), "s",
+        return ScoreEntry(crit, float(tau), "s",
                      f"not identified: tau exceeds the log's {span:.3g} s, so the data cannot "
                      f"tell this reward from an undiscounted one; {iv}{how}")
     if dt is not None and tau < dt:
-        return Entry(crit, float(tau), "s",
+        return ScoreEntry(crit, float(tau), "s",
                      f"degenerate: tau is below the {dt * 1e3:.3g} ms control period, so the "
                      f"fit found no horizon (a failed or poorly excited fit); {iv}{how}",
                      passed=False)
-    return Entry(crit, float(tau), "s",
+    return ScoreEntry(crit, float(tau), "s",
                  f"discount time constant tau (gamma = exp(-dt/tau)) that best explains the "
                  f"forces; {iv}{how}")
 
@@ -302,7 +271,7 @@ def _terrain_part(name: str, r: TerrainRow, unit: str, bound: float) -> tuple[st
     return f"{name} {r.error:.3g} {unit}{ratio}" + ("" if ok else f", above {bound:g} {unit}"), ok
 
 
-def adaptability_entry(terrains: Mapping[str, TerrainRow], metric: str, how: str) -> Entry:
+def adaptability_entry(terrains: Mapping[str, TerrainRow], metric: str, how: str) -> ScoreEntry:
     """Adaptability: the worst mean tracking error over the terrains measured (the value, in
     the metric's unit, :data:`ADAPTABILITY_BOUND`), each beside its ratio to flat's.
 
@@ -339,7 +308,7 @@ def adaptability_entry(terrains: Mapping[str, TerrainRow], metric: str, how: str
     else:
         unit_shown = unit
     lead = f"not measured on {', '.join(unmeasured)}; " if unmeasured else ""
-    return Entry("adaptability", value, unit_shown,
+    return ScoreEntry("adaptability", value, unit_shown,
                  f"{lead}mean {metric} error on each terrain, absolute and relative to flat "
                  f"ground: {'; '.join(parts) or 'no terrain'}. Pass: every terrain survived "
                  f"and crossed (a stand: stood on its feature) with a mean {metric} error "
@@ -347,8 +316,8 @@ def adaptability_entry(terrains: Mapping[str, TerrainRow], metric: str, how: str
                  f"judged); {how}", passed=passed)
 
 
-def simplicity_entry(r2: float, rows: Sequence[WeightRow], explained: bool,
-                     family_dimension: int, explained_how: str = "on held-out data") -> Entry:
+def simplicity_entry(r2: float, rows: Sequence[Weight], explained: bool,
+                     family_dimension: int, explained_how: str = "on held-out data") -> ScoreEntry:
     """Simplicity: whether a reward of the small quadratic class explains the forces.
 
     The value is :math:`R^2` of the reproduced forces. Pass: :math:`R^2 \\ge 0.8` and the
@@ -369,7 +338,7 @@ def simplicity_entry(r2: float, rows: Sequence[WeightRow], explained: bool,
                 "it is (see the weights table); ")
     else:
         lead = f"all {len(rows)} weights identified; " if rows else "no weights were fitted; "
-    return Entry("simplicity", round(float(r2), 4), "R^2",
+    return ScoreEntry("simplicity", round(float(r2), 4), "R^2",
                  f"{lead}R^2 = share of the force variance the fitted quadratic-reward policy "
                  f"explains; {'explained' if explained else 'not explained'} by the class "
                  f"{explained_how}; identified: 95 % interval within a factor 1.5 of the "
@@ -380,7 +349,7 @@ def simplicity_entry(r2: float, rows: Sequence[WeightRow], explained: bool,
 
 def optimality_entries(simulated: Mapping[str, float] | None, sim_how: str,
                        analytic: Mapping[str, float] | None, analytic_how: str,
-                       tau: float | None = None, dt: float | None = None) -> list[Entry]:
+                       tau: float | None = None, dt: float | None = None) -> list[ScoreEntry]:
     """The two optimality lines: in simulation and on the linearised model.
 
     ``simulated`` holds ``J_controller`` and ``J_optimal`` (discounted returns, <= 0);
@@ -394,7 +363,7 @@ def optimality_entries(simulated: Mapping[str, float] | None, sim_how: str,
                                     f"{dt * 1e3:.3g} ms control period, so the discounted "
                                     "returns would weigh the first tick only")
     if simulated is None:
-        out.append(Entry("optimality (simulation)", None, "", sim_how))
+        out.append(ScoreEntry("optimality (simulation)", None, "", sim_how))
     else:
         jc, jo = simulated["J_controller"], simulated["J_optimal"]
         rel = (jo - jc) / abs(jo) if jo != 0 else math.nan
@@ -405,19 +374,19 @@ def optimality_entries(simulated: Mapping[str, float] | None, sim_how: str,
                 "linearised model only, earned less of it in closed loop than the controller "
                 "itself, so no shortfall of the controller is seen; " if rel < 0 else
                 "zero: both earned the same return; ")
-        out.append(Entry("optimality (simulation)",
+        out.append(ScoreEntry("optimality (simulation)",
                          round(rel, 4) if math.isfinite(rel) else None, "relative gap",
                          f"(J_opt - J) / |J_opt| with J = {jc:.4g} (the controller) and J_opt "
                          f"= {jo:.4g} (the Q-gradient controller); {sign}{sim_how}",
                          passed=None))
     if analytic is None:
-        out.append(Entry("optimality (linearised model)", None, "", analytic_how))
+        out.append(ScoreEntry("optimality (linearised model)", None, "", analytic_how))
     elif not analytic["stable"]:
-        out.append(Entry("optimality (linearised model)", "unbounded", "",
+        out.append(ScoreEntry("optimality (linearised model)", "unbounded", "",
                          f"the regressed gain does not stabilise the discounted linearised "
                          f"model, so its cost is unbounded; {analytic_how}", passed=False))
     else:
-        out.append(Entry("optimality (linearised model)", round(analytic["relative"], 4),
+        out.append(ScoreEntry("optimality (linearised model)", round(analytic["relative"], 4),
                          "relative gap", f"tr((P_K - P*) S) / tr(P* S) = {analytic['gap']:.4g} "
                          f"/ {analytic['value_opt']:.4g}: the regressed gain's extra cost over "
                          f"the optimal gain's, >= 0 (0: optimal); {analytic_how}"))
@@ -428,19 +397,19 @@ def _words(term: str) -> str:
     return TERM_WORDS.get(term, term)
 
 
-def _span(r: WeightRow, scale: float) -> str:
+def _span(r: Weight, scale: float) -> str:
     lo = "-inf" if not math.isfinite(r.low) else f"{r.low / scale:.2g}"
     hi = "inf" if not math.isfinite(r.high) else f"{r.high / scale:.2g}"
     return f"[{lo}, {hi}]"
 
 
-def verdict(rows: Sequence[WeightRow], model: str, reward_class: str, r2: float,
+def verdict(rows: Sequence[Weight], model: str, reward_class: str, r2: float,
             force_share: float | None = None, top: int = 2) -> tuple[str, ...]:
     """Plain-words verdict: what the controller mostly optimises and what it ignores.
 
     Parameters
     ----------
-    rows : sequence of WeightRow
+    rows : sequence of Weight
     model, reward_class : str
         What the verdict is relative to.
     r2 : float

@@ -7,7 +7,8 @@ treated as *untrusted*: renderers escape it (a controller named
 ``<script>alert(1)</script>`` is shown as those characters).
 
 The verdict wording is not made here: :mod:`invopt.score` writes the sentences,
-this layer only renders them.
+this layer only renders them. The scorecard's records, :class:`ScoreEntry` and
+:class:`Weight`, are the scorer's own (:mod:`invopt.score_record`, re-exported here).
 
 A weight is reported relative to the normalisation (reward weights are only
 defined up to a common scale, see ``theory.md`` sec. 4): with the reward
@@ -32,6 +33,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from invopt.errors import ReportDataError
+from invopt.score_record import ScoreEntry, Weight
 
 if TYPE_CHECKING:
     from invopt.log import Log
@@ -74,58 +76,6 @@ def _finite(name: str, value: float | None, allow_none: bool = True) -> None:
         return
     if not isinstance(value, int | float) or isinstance(value, bool) or not math.isfinite(value):
         raise ReportDataError(f"{name}: expected a finite number, found {value!r}")
-
-
-@dataclasses.dataclass(frozen=True)
-class Weight:
-    """One normalised reward weight and its identifiability interval.
-
-    Attributes
-    ----------
-    term : str
-        Name of the state or force term ("height", "yaw rate", "force").
-    value : float
-        Point estimate relative to the normalisation of :class:`ReportData` (>= 0 for a
-        diagonal entry; an off-diagonal entry of a block or full structure may be < 0).
-    low, high : float or None
-        Confidence interval at the report's level (``low <= value <= high``; either end
-        may be infinite); ``None`` when not computed.
-    identified : bool
-        Whether the interval is bounded and within the stated factor of the estimate.
-    group : str
-        ``"state"`` (an entry of ``H_X``) or ``"force"`` (an entry of ``H_F``).
-    """
-
-    term: str
-    value: float
-    low: float | None = None
-    high: float | None = None
-    identified: bool = True
-    group: str = "state"
-
-    def __post_init__(self) -> None:
-        _finite(f"weight {self.term!r} value", self.value, allow_none=False)
-        if (self.low is None) != (self.high is None):
-            raise ReportDataError(
-                f"weight {self.term!r}: give both low and high of the interval, or neither"
-            )
-        if self.low is not None and self.high is not None:
-            if math.isnan(self.low) or math.isnan(self.high) or self.low > self.high:
-                raise ReportDataError(
-                    f"weight {self.term!r}: expected low <= high, found "
-                    f"[{self.low}, {self.high}]"
-                )
-            tol = 1e-9 * max(1.0, abs(self.value))
-            if not (self.low - tol <= self.value <= self.high + tol):
-                raise ReportDataError(
-                    f"weight {self.term!r}: expected low <= value <= high, found "
-                    f"{self.low} <= {self.value} <= {self.high}; the interval must contain "
-                    "the point estimate"
-                )
-        if self.group not in ("state", "force"):
-            raise ReportDataError(
-                f"weight {self.term!r}: group must be 'state' or 'force', found {self.group!r}"
-            )
 
 
 @dataclasses.dataclass(frozen=True)
@@ -181,45 +131,6 @@ class ConfiguredRow:
         if self.configured == 0:
             return None
         return (self.recovered - self.configured) / self.configured
-
-
-@dataclasses.dataclass(frozen=True)
-class ScoreEntry:
-    """One line of the scorecard (``theory.md`` sec. 7).
-
-    Attributes
-    ----------
-    criterion : str
-        The criterion ("stability", "long-term evaluation", ...).
-    value : float, int, str or None
-        The measured number (or a short text such as ``"3 of 12"``); ``None`` when not
-        measured (then ``method`` says why).
-    unit : str
-        Unit of ``value`` (``""`` when dimensionless).
-    method : str
-        How it was measured, in plain words.
-    passed : bool or None
-        Pass/fail against the criterion's threshold, ``None`` when there is none.
-    """
-
-    criterion: str
-    value: float | int | str | None
-    unit: str
-    method: str
-    passed: bool | None = None
-
-    def __post_init__(self) -> None:
-        if isinstance(self.value, float) and not math.isfinite(self.value):
-            raise ReportDataError(
-                f"scorecard {self.criterion!r}: expected a finite value, found {self.value}; "
-                "use None for 'not measured' and say why in method"
-            )
-        if self.value is None and self.passed is not None:
-            raise ReportDataError(
-                f"scorecard {self.criterion!r}: a not-measured entry (value None) cannot "
-                f"{'pass' if self.passed else 'fail'}; give the value that failed (e.g. "
-                "'unbounded', 'fell') or passed=None"
-            )
 
 
 @dataclasses.dataclass(frozen=True, eq=False)

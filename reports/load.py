@@ -50,25 +50,12 @@ def _num(value: Any, none: float = math.nan) -> float:
     return none if out is None else out
 
 
-def _entry(cls: type, e: dict[str, Any]):
-    """A scorecard line; an older file's "not measured" and "fail" together are read as
-    not measured, saying so."""
-    passed, method = e["passed"], e["method"]
-    if e["value"] is None and passed is not None:
-        passed, method = None, f"(marked {'pass' if passed else 'fail'} without a value by " \
-            f"an older invopt) {method}"
-    return cls(e["criterion"], e["value"], e["unit"], method, passed)
-
-
 def from_scorecard(card: dict[str, Any]):
     """ReportData of a ``scorecard.json``."""
     from reports.data import ClassRow, ConfiguredRow, ReportData, ScoreEntry, Weight
 
-    weights = tuple(Weight(w["term"], float(w["value"]),
-                           None if w["low"] is None else _num(w["low"], -math.inf),
-                           None if w["high"] is None else _num(w["high"], math.inf),
-                           bool(w["identified"]), w["group"]) for w in card["weights"])
-    entries = tuple(_entry(ScoreEntry, e) for e in card["scorecard"])
+    weights = tuple(Weight.from_json(w) for w in card["weights"])
+    entries = tuple(ScoreEntry.from_json(e) for e in card["scorecard"])
     tau = card.get("tau")
     classes = tuple(ClassRow(c["name"], c["r2_heldout"], c["closed_loop"], c["identified"],
                              c["top"], bool(c["supported"]))
@@ -103,7 +90,7 @@ def _fit_verdict(fit: dict[str, Any], rows, model: str, reward_class: str) -> tu
 
 def from_fit(fit: dict[str, Any]):
     """ReportData of a FIT.json (inverse LQR or inverse MPC)."""
-    from reports.data import ReportData, ScoreEntry, Weight
+    from reports.data import ReportData
 
     kind = str(fit.get("model", "srb"))
     forces = (*fit.get("forces", ()), "fx", "fy", "fz", "force")
@@ -132,11 +119,11 @@ def from_fit(fit: dict[str, Any]):
     return ReportData(
         f"What does {controller} optimise?", controller, model, reward_class,
         _fit_verdict(fit, rows, model, reward_class),
-        tuple(Weight(r.term, r.value, r.low, r.high, r.identified, r.group) for r in rows),
+        tuple(rows),
         str(fit.get("normalisation", "")),
         tau_v if tau_v is not None and math.isfinite(tau_v) else None,
         min(r2, 1.0) if math.isfinite(r2) else None,
-        tuple(ScoreEntry(e.criterion, e.value, e.unit, e.method, e.passed) for e in entries),
+        tuple(entries),
         provenance=fit_provenance(fit))
 
 

@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from invopt import score
+from invopt.score_record import ScoreEntry
 from reports.load import MODEL_NAMES, report_from_file
 
 __reexported__ = (report_from_file,)  # importers of this module read it here
@@ -54,11 +55,11 @@ def _reward_class(est: Any) -> str:
     return f"{kind} H_X and H_F, no state-force cross term; {tau}"
 
 
-def _closed_loop_entries(ev: dict[str, Any]) -> list[score.Entry]:
+def _closed_loop_entries(ev: dict[str, Any]) -> list[ScoreEntry]:
     if "reason" in ev:
         if ev.get("log_only"):
             return [score.not_measured(c, ev["reason"]) for c in ("stability", "adaptability")]
-        return [score.Entry(c, None, "", ev["reason"]) for c in ("stability", "adaptability")]
+        return [ScoreEntry(c, None, "", ev["reason"]) for c in ("stability", "adaptability")]
     stab, adapt = ev["stability"], ev["adaptability"]
     velocity = stab.tracking == "velocity"
     key, unit = ("vel_err_mean", "m/s") if velocity else ("height_err_mean", "m")
@@ -71,17 +72,17 @@ def _closed_loop_entries(ev: dict[str, Any]) -> list[score.Entry]:
     return entries
 
 
-def _qgradient_entry(qg: dict[str, Any], label: str = "", command: str = "") -> score.Entry:
+def _qgradient_entry(qg: dict[str, Any], label: str = "", command: str = "") -> ScoreEntry:
     name = "Q-gradient controller" + (f", {label}" if label else "")
     if "reason" in qg:
-        return score.Entry(name, None, "", qg["reason"])
+        return ScoreEntry(name, None, "", qg["reason"])
     ratio = qg["vel_err"] / qg["vel_err_original"] if qg["vel_err_original"] > 0 else math.nan
     fell = (f"fell at {qg['fall']['t']:.2f} s ({qg['fall']['reason']})" if qg["fell"]
             else f"survived {qg['duration']:.1f} s")
     finite = math.isfinite(ratio)
     value = round(ratio, 4) if finite else "fell" if qg["fell"] else None
     passed = bool(not qg["fell"] and ratio <= 1.5) if finite else False if qg["fell"] else None
-    return score.Entry(
+    return ScoreEntry(
         name, value, "x velocity error" if finite else "",
         f"the controller the fitted Q function defines (friction-cone QP per tick, same gait, "
         f"footsteps, swing, scenario and seed{command}) {fell}; mean velocity error "
@@ -92,7 +93,7 @@ def _qgradient_entry(qg: dict[str, Any], label: str = "", command: str = "") -> 
         passed=passed)
 
 
-def _qgradient_entries(qg: dict[str, Any]) -> list[score.Entry]:
+def _qgradient_entries(qg: dict[str, Any]) -> list[ScoreEntry]:
     out = [_qgradient_entry(qg)]
     for extra in qg.get("extra", []):
         vx, vy, w = extra["command"]
@@ -209,7 +210,6 @@ def _force_share(est: Any, s: Any) -> float:
 def _fitted(run: Any, est: Any, ev: dict[str, Any], qg: dict[str, Any]) -> dict[str, Any]:
     """ReportData fields (and extras) of a successful fit."""
     from controllers.experiments import score_analysis as sa
-    from reports.data import Weight
 
     s = sa.samples(est, run.log)
     F_hat = sa.reproduced(est, s)
@@ -234,8 +234,7 @@ def _fitted(run: Any, est: Any, ev: dict[str, Any], qg: dict[str, Any]) -> dict[
         verdict = (*verdict, unexcited_sentence(est.subspace_, run.log))
     fields = dict(
         model=model, reward_class=reward_class, verdict=verdict,
-        weights=tuple(Weight(r.term, r.value, r.low, r.high, r.identified, r.group)
-                      for r in rows),
+        weights=tuple(rows),
         normalisation=est.normalisation_,
         tau=est.tau_ if est.tau_ is not None and math.isfinite(est.tau_) else None,
         r2=float(min(est.r2_, 1.0)) if math.isfinite(est.r2_) else None,
@@ -265,12 +264,12 @@ def _unfitted(run: Any, model_key: str, ev: dict[str, Any], reason: str) -> dict
     model = MODEL_NAMES[model_key]
     why = "not measured: no reward was fitted (the verdict says why)"
     entries = _closed_loop_entries(ev)
-    entries.insert(1, score.Entry("long-term evaluation", None, "s", why))
-    entries += [score.Entry("simplicity", None, "R^2", why),
+    entries.insert(1, ScoreEntry("long-term evaluation", None, "s", why))
+    entries += [ScoreEntry("simplicity", None, "R^2", why),
                 _efficiency(run.log, getattr(run, "source", None)),
-                score.Entry("optimality (simulation)", None, "", why),
-                score.Entry("optimality (linearised model)", None, "", why),
-                score.Entry("Q-gradient controller", None, "", why)]
+                ScoreEntry("optimality (simulation)", None, "", why),
+                ScoreEntry("optimality (linearised model)", None, "", why),
+                ScoreEntry("Q-gradient controller", None, "", why)]
     fields = dict(
         model=model, reward_class="diagonal H_X and H_F (fit failed)",
         verdict=(f"Relative to the {model} model: no reward could be fitted to this log.",
@@ -279,7 +278,7 @@ def _unfitted(run: Any, model_key: str, ev: dict[str, Any], reason: str) -> dict
     return {"fields": fields, "gap": {"reason": why}, "grf": None}
 
 
-def _efficiency(log: Any, source: Any = None) -> score.Entry:
+def _efficiency(log: Any, source: Any = None) -> ScoreEntry:
     """The efficiency entry from the log's timing columns (``source``: a score --log
     input, whose full-rate columns are used when the report log is decimated)."""
     from invopt.efficiency import efficiency_entry, tick_columns
@@ -294,11 +293,11 @@ def _efficiency(log: Any, source: Any = None) -> score.Entry:
                             machine=log.meta.extra.get("machine"))
 
 
-def _kkt_parts(kkt: dict[str, Any]) -> tuple[score.Entry, str]:
+def _kkt_parts(kkt: dict[str, Any]) -> tuple[ScoreEntry, str]:
     """Scorecard entry and verdict sentence of the inverse-KKT fit of an MPC's plans."""
     if "error" in kkt:
         why = f"not measured: the inverse KKT fit failed ({kkt['error']})"
-        return score.Entry("MPC weights (inverse KKT)", None, "R^2", why), why
+        return ScoreEntry("MPC weights (inverse KKT)", None, "R^2", why), why
     def shown_term(k: str, v: float) -> str:
         lo, hi = kkt["intervals"][k]
         return f"{k} {v:.3g} [{lo:.3g}, {'inf' if hi is None else format(hi, '.3g')}]"
@@ -316,7 +315,7 @@ def _kkt_parts(kkt: dict[str, Any]) -> tuple[score.Entry, str]:
                 f"form): {', '.join(shown[:4])}; force weight {kkt['weights']['force']:.3g} "
                 f"({kkt['normalisation']}); the plans are {verdict} by that class "
                 f"(median KKT residual {kkt['kkt_residual_median']:.2g}).")
-    return score.Entry("MPC weights (inverse KKT)", kkt["r2"], "R^2", method,
+    return ScoreEntry("MPC weights (inverse KKT)", kkt["r2"], "R^2", method,
                        bool(kkt["explained"])), sentence
 
 
@@ -332,7 +331,7 @@ def write_reports(run: Any, est: Any, ev: dict[str, Any], qg: dict[str, Any], ou
     class's answer heads the verdict, the others are the classes table.
     """
     from controllers.experiments.score_result import ScoreResult
-    from reports.data import ReportData, ScoreEntry, provenance_from_log
+    from reports.data import ReportData, provenance_from_log
     from reports.html import write_html
     from reports.rerun import write_recording
 
@@ -356,8 +355,6 @@ def write_reports(run: Any, est: Any, ev: dict[str, Any], qg: dict[str, Any], ou
             fields["verdict"] = tuple(v for v in fields["verdict"] if v)
         fields.update(classes=cls["classes"], configured=cls["configured"],
                       configured_note=cls["note"])
-    fields["scorecard"] = tuple(ScoreEntry(e.criterion, e.value, e.unit, e.method, e.passed)
-                                for e in fields["scorecard"])
     data = ReportData(title=f"What does {log.meta.controller} optimise?",
                       controller=log.meta.controller, provenance=provenance_from_log(log),
                       **fields)

@@ -25,7 +25,7 @@ from test_html_browser import ARGS
 
 from invopt import score
 from invopt.efficiency import efficiency_entry
-from reports.data import ScoreEntry, Trace, Weight
+from reports.data import Trace, Weight
 from reports.html import write_html
 from reports.series import force_traces, gait_window, tracking_traces
 
@@ -77,8 +77,7 @@ def scored_report():
                                   None, "not run"),
         efficiency_entry(np.full(100, 1e-4), 500.0, cpu_time=np.full(100, 9e-5)),
     ]
-    scorecard = tuple(ScoreEntry(e.criterion, e.value, e.unit, e.method, e.passed)
-                      for e in entries)
+    scorecard = tuple(entries)
     return dataclasses.replace(
         base, model="joint space", weights=weights, tracking=tuple(tracking), forces=forces,
         force_zoom=gait_window(log.t, log.field("contact")),

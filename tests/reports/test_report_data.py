@@ -52,19 +52,46 @@ def test_weight_rejects_inconsistent_values(kwargs, match):
         Weight("height", **kwargs)
 
 
-def test_score_entry_rejects_a_non_finite_value_and_names_the_alternative():
-    with pytest.raises(ReportDataError, match="use None for 'not measured'"):
-        ScoreEntry("stability", math.inf, "", "pushes")
+def test_score_entry_turns_a_non_finite_value_into_not_measured_saying_so():
+    e = ScoreEntry("stability", math.inf, "survival", "pushes", passed=True)
+    assert e.value is None and e.passed is None
+    assert e.method == "not measured: the computation gave inf (a failed fit or solve); pushes"
+    nan = ScoreEntry("simplicity", math.nan, "R^2", "r2", passed=False)
+    assert nan.value is None and nan.passed is None and "gave nan" in nan.method
 
 
 def test_score_entry_not_measured_cannot_fail_and_old_files_still_load(tmp_path):
     with pytest.raises(ReportDataError, match="a not-measured entry .* cannot fail; give the"):
         ScoreEntry("optimality (linearised model)", None, "", "unstable", False)
-    from reports.load import _entry
-
-    old = _entry(ScoreEntry, {"criterion": "optimality", "value": None, "unit": "",
-                              "method": "unbounded", "passed": False})
+    with pytest.raises(ReportDataError, match="a not-measured entry .* cannot pass; give the"):
+        ScoreEntry("stability", None, "", "pushes", True)
+    old = ScoreEntry.from_json({"criterion": "optimality", "value": None, "unit": "",
+                                "method": "unbounded", "passed": False})
     assert old.passed is None and old.method.startswith("(marked fail without a value")
+
+
+def test_weight_reads_a_nan_interval_end_as_unbounded_and_json_ends_as_numbers():
+    w = Weight("height", 2.0, math.nan, math.nan)
+    assert (w.low, w.high) == (-math.inf, math.inf)
+    back = Weight.from_json({"term": "height", "value": 2, "low": "-inf", "high": "nan",
+                             "identified": False, "group": "state"})
+    assert (back.low, back.high, back.value) == (-math.inf, math.inf, 2.0)
+    assert Weight.from_json({"term": "h", "value": 1.0, "low": None, "high": None,
+                             "identified": True, "group": "force"}).low is None
+
+
+def test_scorer_and_report_share_one_record_type():
+    import invopt.score
+    import invopt.score_record
+    import reports.data
+
+    assert reports.data.ScoreEntry is invopt.score.ScoreEntry is invopt.score_record.ScoreEntry
+    assert reports.data.Weight is invopt.score.Weight is invopt.score_record.Weight
+    rows = invopt.score.weight_rows({"z": 1.0, "fz": 0.5}, {"z": (math.nan, None)}, ("fz",))
+    assert rows[0] == Weight("z", 1.0, -math.inf, math.inf, False, "state")
+    assert rows[1] == Weight("fz", 0.5, -math.inf, math.inf, False, "force")
+    entry = invopt.score.horizon_entry(0.3, "fitted")
+    assert isinstance(entry, ScoreEntry) and _data(scorecard=(entry,)).scorecard == (entry,)
 
 
 def test_trace_copies_and_freezes_its_arrays():
