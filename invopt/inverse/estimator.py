@@ -95,7 +95,8 @@ class InverseLQR(Estimator):
     Attributes
     ----------
     weights_, intervals_, identified_ : dict
-        Term -> normalised weight, ``(low, high)`` at ``level``, bool.
+        Term -> normalised weight, ``(low, high)`` at ``level`` (a tuple of two floats, as
+        every estimator's), bool.
     tau_, tau_interval_, tau_identified_ : float, (float, float), bool
         Discount time constant (``inf``: undiscounted), its interval, whether bounded
         and within ``identified_factor`` of the estimate.

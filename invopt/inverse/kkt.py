@@ -106,7 +106,7 @@ class InverseKKT(Estimator):
         Term -> normalised weight (state weights sum to one; the force weight
         on the same scale).
     intervals_ : dict
-        Term -> ``[low, high]``.
+        Term -> ``(low, high)``, a tuple of two floats (as every estimator's).
     identified_ : dict
         Term -> bool.
     residuals_ : ndarray (n_solves,)
@@ -217,7 +217,7 @@ class InverseKKT(Estimator):
                 continue
             low, high = (float(v) for v in intervals[j])
             self.weights_[k] = float(theta[j])
-            self.intervals_[k] = [low, high]
+            self.intervals_[k] = (low, high)
             # the 95 % interval within +-identified_width of the estimate
             ident = identified(float(theta[j]), low, high, 1.0 + self.identified_width)
             self.identified_[k] = bool(ident)
@@ -260,7 +260,7 @@ class InverseKKT(Estimator):
         self.unexcited_ = [KKT_TERMS[j] for j in np.flatnonzero(~excited)]
         self.weights_ = {k: float(v) for k, v in zip(KKT_TERMS, theta, strict=True)}
         self.intervals_ = {
-            k: [float(a), float(b)] for k, a, b in zip(KKT_TERMS, low, high, strict=True)
+            k: (float(a), float(b)) for k, a, b in zip(KKT_TERMS, low, high, strict=True)
         }
         self.identified_ = {
             k: self._is_identified(v, a, b, theta)

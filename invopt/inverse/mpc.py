@@ -92,7 +92,8 @@ class InverseMPC(Estimator):
     Attributes
     ----------
     weights_, intervals_, identified_ : dict
-        Term (:data:`MPC_TERMS`) -> normalised weight, ``[low, high]``, bool.
+        Term (:data:`MPC_TERMS`) -> normalised weight, ``(low, high)`` (a tuple of two
+        floats, as every estimator's), bool.
     theta_ : ndarray (13,)
         The normalised weights.
     horizon_, dt_, dt_ticks_ : int, float, int
@@ -302,7 +303,7 @@ class InverseMPC(Estimator):
             floor=self.resolution, factor=self.identified_factor)
         self.theta_ = theta
         self.weights_ = dict(zip(MPC_TERMS, theta.tolist(), strict=True))
-        self.intervals_ = {k: [float(lo), float(hi)] for k, (lo, hi) in zip(MPC_TERMS, out,
+        self.intervals_ = {k: (float(lo), float(hi)) for k, (lo, hi) in zip(MPC_TERMS, out,
                                                                             strict=True)}
         self.identified_ = dict(zip(MPC_TERMS, ident.tolist(), strict=True))
 

@@ -72,6 +72,8 @@ def check(est, true: np.ndarray, rtol: float, coverage: float = 0.9, at_least: i
           ) -> None:
     """Identified weights within ``rtol`` of the truth; intervals hold it often enough."""
     inside = 0
+    assert all(type(v) is tuple and len(v) == 2 and all(type(x) is float for x in v)
+               for v in est.intervals_.values())  # one interval type across estimators
     for j, k in enumerate(est.weights_):
         lo, hi = est.intervals_[k]
         assert lo <= est.theta_[j] <= hi, k

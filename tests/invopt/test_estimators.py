@@ -48,6 +48,8 @@ def test_predict_samples_is_predict_on_the_samples_of_a_log(srb_fit):
     s = est.reduced_.samples(log.frame)
     np.testing.assert_array_equal(est.predict_samples(s.e, s.rho, s.contact), est.predict(log))
     assert isinstance(est.residual_, float)
+    assert all(type(v) is tuple and len(v) == 2 and all(type(x) is float for x in v)
+               for v in est.intervals_.values())  # the type InverseKKT and InverseMPC use
     with pytest.raises(ShapeError, match="the SRB policy needs the samples' foot offsets"):
         est.predict_samples(s.e)
 

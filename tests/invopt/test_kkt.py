@@ -106,6 +106,8 @@ def test_recovers_mit_weights_from_exact_plans(data):
         assert est.identified_[k], k
     assert est.explained_ and np.median(est.residual_) < 1e-6
     assert est.family_dimension_ == 0
+    assert {type(v) for v in est.intervals_.values()} == {tuple}  # as InverseLQR's
+    assert all(type(x) is float for v in est.intervals_.values() for x in v)
 
 
 def test_statistics_add_up_across_files(data):
@@ -133,7 +135,7 @@ def test_unexcited_state_is_not_identified(data):
     est = InverseKKT().fit_plans(flat[:20], forces)
     assert not est.identified_["yaw"]
     assert est.unexcited_ == ["yaw"]
-    assert est.intervals_["yaw"] == [0.0, np.inf]
+    assert est.intervals_["yaw"] == (0.0, np.inf)
     assert est.family_dimension_ == 1
     # The others are still identified, normalised over the excited weights.
     truth = np.delete(np.append(MIT_WEIGHTS, ALPHA), 2)
