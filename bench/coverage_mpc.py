@@ -26,7 +26,6 @@ records (identified, truth outside, error > 20 %; target <= 0.02). Written to
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import functools
 import json
 import os
@@ -56,16 +55,16 @@ def _base_config(robot):
     from controllers.experiments.registry import default_config, get_entry
 
     cfg = get_entry("mpc").apply_command(default_config("mpc", robot), gait="trot", vx=1.0)
-    return dataclasses.replace(cfg, max_solve_time=10.0)  # no wall-clock fallbacks
+    return cfg.with_mpc(max_solve_time=10.0)  # no wall-clock fallbacks
 
 
 def draw_weights(rng: np.random.Generator, base) -> tuple[np.ndarray, float]:
     """State weights x10 log-uniform about ``base``'s, two of roll, pitch, x, y, vx, vy
     zero; the force weight x3 log-uniform."""
-    w = np.asarray(base.state_weights, float) * np.exp(rng.uniform(np.log(0.1), np.log(10.0),
-                                                                   12))
+    w = np.asarray(base.mpc.state_weights, float) * np.exp(
+        rng.uniform(np.log(0.1), np.log(10.0), 12))
     w[rng.choice([0, 1, 3, 4, 9, 10], size=2, replace=False)] = 0.0
-    alpha = base.force_weight * float(np.exp(rng.uniform(np.log(1 / 3), np.log(3.0))))
+    alpha = base.mpc.force_weight * float(np.exp(rng.uniform(np.log(1 / 3), np.log(3.0))))
     return w, alpha
 
 
@@ -147,8 +146,8 @@ def mpc_closed_loop_trials(n_trials: int, seed: int = 0, noise_seeds: int = 3
     trial = 0
     while trial < n_trials:
         w, alpha = draw_weights(rng, base)
-        _, res = simulate_protocol(robot, dataclasses.replace(
-            base, state_weights=tuple(w), force_weight=alpha))
+        _, res = simulate_protocol(robot, base.with_mpc(state_weights=tuple(w),
+                                                        force_weight=alpha))
         if res.fell:
             continue
         frame = res.log.frame

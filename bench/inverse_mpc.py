@@ -22,7 +22,6 @@ Written to ``bench/results/inverse_mpc.json``.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import os
 import sys
@@ -68,8 +67,8 @@ def protocol_run(robot, rng, steady: float = 10.0):
     base = _base_config(robot)
     while True:
         w, alpha = draw_weights(rng, base)
-        cfg, duration = with_protocol(dataclasses.replace(
-            base, state_weights=tuple(w), force_weight=alpha), steady=steady)
+        cfg, duration = with_protocol(base.with_mpc(
+            state_weights=tuple(w), force_weight=alpha), steady=steady)
         res = run(make_controller("mpc", robot, cfg), robot,
                   SimConfig(duration=duration, initial="stand"))
         if not res.fell:
@@ -95,7 +94,7 @@ def fit(robot, log):
 
 
 def figures(est, cfg) -> dict:
-    true = _normalised(np.asarray(cfg.state_weights, float), cfg.force_weight)
+    true = _normalised(np.asarray(cfg.mpc.state_weights, float), cfg.mpc.force_weight)
     ident = [k for k in est.weights_ if est.identified_[k]]
     idx = {k: j for j, k in enumerate(est.weights_)}
     err = [abs(est.theta_[idx[k]] - true[idx[k]]) / true[idx[k]] for k in ident
@@ -103,7 +102,7 @@ def figures(est, cfg) -> dict:
     inside = [est.intervals_[k][0] <= true[idx[k]] <= est.intervals_[k][1]
               for k in est.weights_]
     return {"structure_found": [est.horizon_, est.dt_ticks_],
-            "structure_true": [cfg.horizon, cfg.iterations_between_mpc],
+            "structure_true": [cfg.mpc.horizon, cfg.mpc.iterations_between_mpc],
             "identified": len(ident), "identified_max_error": max(err) if err else None,
             "coverage": float(np.mean(inside)), "explained": est.explained_,
             "r2": est.r2_, "rms_N": est.rms_, "fit_wall_s": sum(est.timings_.values())}
@@ -129,13 +128,13 @@ def forward_baseline(robot, cfg, est) -> float:
     from invopt.mpc_qp import build_qp
 
     inp = est.inputs_
-    w = np.asarray(cfg.state_weights, float)
+    w = np.asarray(cfg.mpc.state_weights, float)
     t0 = time.perf_counter()
     for i in range(len(inp)):
         qp = build_qp(inp.x0[i], inp.X_ref[i], inp.contacts[i], inp.mass, inp.inertia_w[i],
-                      inp.r[i], float(inp.yaw[i]), inp.dt, w, cfg.force_weight, cfg.mu,
-                      cfg.f_max, full=False)
-        solve_qp(qp, "daqp", cfg.tol)
+                      inp.r[i], float(inp.yaw[i]), inp.dt, w, cfg.mpc.force_weight,
+                      cfg.mpc.mu, cfg.mpc.f_max, full=False)
+        solve_qp(qp, "daqp", cfg.mpc.tol)
     return time.perf_counter() - t0
 
 

@@ -12,7 +12,6 @@ exact cost), so the fit time is stated as a ratio to a forward solve of each.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import os
 import time
@@ -30,15 +29,15 @@ def trot(robot, duration, **weights):
     from controllers.sim import SimConfig, run
 
     cfg = get_entry("mpc").apply_command(default_config("mpc", robot), gait="trot", vx=0.5)
-    cfg = dataclasses.replace(cfg, max_solve_time=10.0, **weights)
+    cfg = cfg.with_mpc(max_solve_time=10.0, **weights)
     res = run(make_controller("mpc", robot, cfg), robot, SimConfig(duration=duration,
                                                                    initial="stand"))
     return cfg, res
 
 
 def truth(cfg):
-    w = np.asarray(cfg.state_weights, float)
-    return np.append(w, cfg.force_weight) / w.sum()
+    w = np.asarray(cfg.mpc.state_weights, float)
+    return np.append(w, cfg.mpc.force_weight) / w.sum()
 
 
 def max_rel_error(est, true, floor=1e-3):
@@ -75,7 +74,7 @@ def main() -> None:
         t_fit.append(time.perf_counter() - t0)
         t0 = time.perf_counter()
         for p in plans:
-            solve_qp(p, "daqp", cfg.tol)  # same-size QPs (unit weights), not the MPC's cost
+            solve_qp(p, "daqp", cfg.mpc.tol)  # same-size QPs (unit weights), not its cost
         t_fwd.append(time.perf_counter() - t0)
     exact_err, exact_n = max_rel_error(est, truth(cfg))
     # Noise 2 % on the plans.
@@ -87,7 +86,7 @@ def main() -> None:
     noisy_err, noisy_n = max_rel_error(est_n, truth(cfg))
     # Random stable weights (log-uniform x10 around the defaults, two set to zero).
     draws = []
-    base = np.asarray(cfg.state_weights, float)
+    base = np.asarray(cfg.mpc.state_weights, float)
     for _ in range(args.draws):
         w = base * np.exp(rng.uniform(np.log(0.1), np.log(10.0), size=12))
         w[rng.choice([0, 1, 3, 4, 9, 10], size=2, replace=False)] = 0.0

@@ -187,7 +187,7 @@ def _qgradient() -> dict:
         mpc = _run(robot, config, entry.make(robot, config), sim)
         row = {"mpc": {k: v for k, v in mpc.items() if k != "log"}}
         for label, qf in (("qgradient_fitted", fitted),
-                          ("qgradient_care_oracle", care_q_function(robot, config))):
+                          ("qgradient_care_oracle", care_q_function(robot, config.mpc))):
             if qf is None:
                 row[label] = {"not_run": fit["q_function_error"]}
                 continue

@@ -49,9 +49,9 @@ class CommandConfig:
     max_accel: float = 1.0
     max_yaw_accel: float = 2.0
 
-    def validate(self) -> CommandConfig:
-        """Check the command is finite, the schedule sorted and the rate limits positive;
-        return ``self``."""
+    def check(self) -> None:
+        """Check the command is finite, the schedule sorted and the rate limits positive
+        (:class:`ConfigError` naming the key)."""
         values = [("command.vx", self.vx), ("command.vy", self.vy),
                   ("command.yaw_rate", self.yaw_rate)]
         values += [(f"command.schedule[{i}]", v) for i, row in enumerate(self.schedule)
@@ -68,7 +68,6 @@ class CommandConfig:
             raise ConfigError(
                 f"command.max_accel / max_yaw_accel: expected positive numbers, found "
                 f"{self.max_accel}, {self.max_yaw_accel}", key="command.max_accel")
-        return self
 
 
 def command_at(config: CommandConfig, t: float) -> np.ndarray:
@@ -86,7 +85,8 @@ class CommandFilter:
     """Rate limiter: each tick the command moves at most ``max_accel * dt`` towards the target."""
 
     def __init__(self, config: CommandConfig, dt: float) -> None:
-        self.config = config.validate()
+        config.check()
+        self.config = config
         self.step_max = np.array([config.max_accel, config.max_accel, config.max_yaw_accel]) * dt
         self._step_max = self.step_max.tolist()
         self._constant = (config.vx, config.vy, config.yaw_rate)

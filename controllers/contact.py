@@ -103,8 +103,8 @@ class ContactDetectionConfig:
     stumble_delay: float = 0.25
     resolve: bool = True
 
-    def validate(self) -> ContactDetectionConfig:
-        """Return ``self``, or raise :class:`ConfigError` naming the key."""
+    def check(self) -> None:
+        """Raise :class:`ConfigError` naming the key on a value out of range."""
         for key in ("early_phase", "stumble_phase", "stumble_delay"):
             if not 0.0 <= getattr(self, key) <= 1.0:
                 raise ConfigError(f"contact_detection.{key}: expected a swing phase in [0, 1], "
@@ -120,7 +120,6 @@ class ContactDetectionConfig:
             if not (isinstance(value, int) and value >= low):
                 raise ConfigError(f"contact_detection.{key}: expected an integer >= {low}, found "
                                   f"{value!r}", key=f"contact_detection.{key}")
-        return self
 
 
 class ContactDetector:
@@ -140,7 +139,8 @@ class ContactDetector:
 
     def __init__(self, config: ContactDetectionConfig, dt: float, inertia: np.ndarray,
                  lift: float = 0.0) -> None:
-        self.config = config.validate()
+        config.check()
+        self.config = config
         self.dt = float(dt)
         self.inertia = np.asarray(inertia, float)
         self.lift = float(lift)

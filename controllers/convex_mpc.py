@@ -105,8 +105,8 @@ class MPCConfig:
     tol: float = 1e-10
     max_solve_time: float = 0.026
 
-    def validate(self) -> MPCConfig:
-        """Check values; return ``self``. Raises :class:`ConfigError` naming the key."""
+    def check(self) -> None:
+        """Check values; raise :class:`ConfigError` naming the key."""
         if len(self.state_weights) != 12 or any(w < 0 for w in self.state_weights):
             raise ConfigError(
                 f"state_weights: expected 12 non-negative numbers in the order "
@@ -119,7 +119,6 @@ class MPCConfig:
         for key, value in checks:
             if not value > 0:
                 raise ConfigError(f"{key}: expected a positive number, found {value}", key=key)
-        return self
 
 
 @dataclasses.dataclass
@@ -187,7 +186,8 @@ class ConvexMPC:
 
     def __init__(self, config: MPCConfig, mass: float, inertia_body: np.ndarray,
                  dt: float) -> None:
-        self.config = config.validate()
+        config.check()
+        self.config = config
         self.mass = float(mass)
         self.inertia_body = np.asarray(inertia_body, float)
         self.dt = float(dt)

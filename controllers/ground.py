@@ -60,15 +60,14 @@ class GroundConfig:
     max_slope_deg: float = 30.0
     align_body: bool = True
 
-    def validate(self) -> GroundConfig:
-        """Return ``self``, or raise :class:`ConfigError` naming the key."""
+    def check(self) -> None:
+        """Raise :class:`ConfigError` naming the key on a value out of range."""
         if not 0.0 < self.filter <= 1.0:
             raise ConfigError(f"ground.filter: expected a fraction in (0, 1], found "
                               f"{self.filter}", key="ground.filter")
         if not 0.0 < self.max_slope_deg < 60.0:
             raise ConfigError(f"ground.max_slope_deg: expected degrees in (0, 60), found "
                               f"{self.max_slope_deg}", key="ground.max_slope_deg")
-        return self
 
 
 class GroundPlane:
@@ -82,7 +81,8 @@ class GroundPlane:
     """
 
     def __init__(self, config: GroundConfig, foot_radius: float) -> None:
-        self.config = config.validate()
+        config.check()
+        self.config = config
         self.foot_radius = float(foot_radius)
         self._max_slope = math.tan(math.radians(config.max_slope_deg))
         self.coef = (0.0, 0.0, 0.0)

@@ -57,8 +57,8 @@ class LegUtilityConfig:
     swing_time: float = 0.13
     min_stance_time: float = 0.078
 
-    def validate(self) -> LegUtilityConfig:
-        """Check the values; return ``self``."""
+    def check(self) -> None:
+        """Check the values; raise :class:`ConfigError` naming the key."""
         for key in ("l_par", "l_perp", "swing_time"):
             if not getattr(self, key) > 0:
                 raise ConfigError(
@@ -68,7 +68,6 @@ class LegUtilityConfig:
             raise ConfigError(
                 f"leg_utility.threshold: expected a number in [0, 1), found {self.threshold}",
                 key="leg_utility.threshold")
-        return self
 
 
 def leg_utility(
@@ -101,7 +100,8 @@ class UtilityScheduler:
     """
 
     def __init__(self, config: LegUtilityConfig) -> None:
-        self.config = config.validate()
+        config.check()
+        self.config = config
         self.reset(0.0)
 
     def reset(self, t: float) -> None:

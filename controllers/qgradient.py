@@ -111,9 +111,10 @@ class QFunction:
         return self.g - self.G @ e
 
 
-def care_q_function(robot: Any, config: Any, tau: float | None = 0.26,
+def care_q_function(robot: Any, mpc: Any, tau: float | None = 0.26,
                     stance_fraction: float = 0.5) -> QFunction:
-    """The Q function of an MPC's own weights: the discounted CARE on the linearised SRB.
+    """The Q function of an MPC's own weights (``mpc``, a
+    :class:`~controllers.convex_mpc.MPCConfig`): the discounted CARE on the linearised SRB.
 
     :math:`H_X = T^T \\mathrm{diag}(\\text{state\\_weights}) T` (the MPC's coordinates),
     :math:`H_F = \\alpha I` (``force_weight``), linearised at the robot's standing feet with
@@ -130,8 +131,8 @@ def care_q_function(robot: Any, config: Any, tau: float | None = 0.26,
     rest = robot.standing_state()
     lm = srb.linearise(robot.foot_positions(rest) - robot.com(rest)[0],
                        np.full(4, stance_fraction))
-    alpha = float(config.force_weight)
-    P, _ = care(lm.A, lm.B, lm.T.T @ np.diag(config.state_weights) @ lm.T,
+    alpha = float(mpc.force_weight)
+    P, _ = care(lm.A, lm.B, lm.T.T @ np.diag(mpc.state_weights) @ lm.T,
                 alpha * np.eye(12), tau)
     g = np.zeros(6)
     g[5] = robot.mass * GRAVITY * alpha / (4 * stance_fraction)
@@ -267,7 +268,7 @@ class QGradientController(LocomotionController):
         start = time.perf_counter()
         forces, status = qgradient_forces(self.q_function, self.error(x_ref),
                                           feet_w - self._kin.com_pos_w, contact,
-                                          self.config.mu, self.config.f_max)
+                                          self.config.mpc.mu, self.config.mpc.f_max)
         self.mpc.plan.forces[0] = forces
         log = {f"ctrl.mpc.ref.0.{n}": float(v) for n, v in zip(MPC_STATE_NAMES, x_ref,
                                                                 strict=True)}

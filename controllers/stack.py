@@ -54,6 +54,8 @@ from controllers.leg_utility import LegUtilityConfig, UtilityScheduler
 from controllers.perception.config import PerceptionConfig
 from controllers.stack_terrain import TerrainAware
 from controllers.swing import SwingConfig, leg_inertias
+from invopt.config import FLAT
+from invopt.errors import ConfigError
 from invopt.rotations import GRAVITY, rpy_from_quat
 from invopt.srb import inv3
 
@@ -62,16 +64,18 @@ __all__ = [
     "LocomotionConfig",
     "LocomotionController",
     "apply_command",
-    "mpc_config",
 ]
 
 
 @dataclasses.dataclass(frozen=True)
-class LocomotionConfig(MPCConfig):
-    """Configuration of the locomotion stack (the MPC keys are top-level).
+class LocomotionConfig:
+    """Configuration of the locomotion stack.
 
     Attributes
     ----------
+    mpc : MPCConfig
+        The convex MPC's parameters; its keys are top-level in TOML (``horizon = 10``,
+        not ``[mpc]``: :data:`invopt.config.FLAT`).
     control_hz : float
         Control rate, Hz (MIT: 500).
     stepping : {"gait", "leg_utility"}
@@ -95,6 +99,7 @@ class LocomotionConfig(MPCConfig):
         default).
     """
 
+    mpc: MPCConfig = dataclasses.field(default_factory=MPCConfig, metadata={FLAT: True})
     control_hz: float = 500.0
     stepping: Literal["gait", "leg_utility"] = "gait"
     body_height: float = 0.0
@@ -116,8 +121,27 @@ class LocomotionConfig(MPCConfig):
         """Defaults scaled to ``robot``: MIT's Mini Cheetah (9 kg) ``f_max`` = 120 N scaled by
         :math:`m / 9`, ``force_weight`` = 4e-5 scaled by :math:`(9 / m)^2`."""
         ratio = robot.mass / MINI_CHEETAH_MASS
-        return cls(f_max=round(120.0 * ratio, 1),
-                   force_weight=float(f"{MIT_FORCE_WEIGHT / ratio**2:.3g}"))
+        return cls(mpc=MPCConfig(f_max=round(120.0 * ratio, 1),
+                                 force_weight=float(f"{MIT_FORCE_WEIGHT / ratio**2:.3g}")))
+
+    def check(self) -> None:
+        """The checks across sections (each section checks its own values): the
+        perception's scan and log rates at most the control rate, when it is on.
+
+        Raises
+        ------
+        ConfigError
+            Naming the key.
+        """
+        p = self.perception
+        if p.enabled and (p.update_hz > self.control_hz or p.log_hz > self.control_hz):
+            raise ConfigError(f"perception.update_hz / log_hz: expected at most the control "
+                              f"rate {self.control_hz:g} Hz, found {p.update_hz:g} / "
+                              f"{p.log_hz:g} Hz", key="perception.update_hz")
+
+    def with_mpc(self, **changes: Any) -> LocomotionConfig:
+        """A copy with ``changes`` to the MPC's parameters (``horizon=8``)."""
+        return dataclasses.replace(self, mpc=dataclasses.replace(self.mpc, **changes))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -150,11 +174,6 @@ def apply_command(config: LocomotionConfig, gait: str | None = None, vx: float |
     return dataclasses.replace(config, **changes)
 
 
-def mpc_config(config: LocomotionConfig) -> MPCConfig:
-    """The :class:`MPCConfig` part of a :class:`LocomotionConfig`."""
-    return MPCConfig(**{f.name: getattr(config, f.name) for f in dataclasses.fields(MPCConfig)})
-
-
 class LocomotionController(TerrainAware):
     """MIT-style convex-MPC locomotion (the ``mpc`` and ``leg-utility`` controllers).
 
@@ -170,13 +189,14 @@ class LocomotionController(TerrainAware):
 
     def __init__(self, robot: Any, config: LocomotionConfig | None = None) -> None:
         c = LocomotionConfig() if config is None else config
+        c.check()  # across sections (each part checks its own section)
         self.robot, self.config = robot, c
         self.name = "leg-utility" if c.stepping == "leg_utility" else "mpc"
         self.control_hz = float(c.control_hz)
         self.dt = 1.0 / self.control_hz
-        self.iters = int(c.iterations_between_mpc)
+        self.iters = int(c.mpc.iterations_between_mpc)
         self.dt_mpc = self.iters * self.dt
-        self.mpc = ConvexMPC(mpc_config(c), robot.mass, robot.inertia_body, self.dt_mpc)
+        self.mpc = ConvexMPC(c.mpc, robot.mass, robot.inertia_body, self.dt_mpc)
         self._inertia_body_inv = inv3(robot.inertia_body).tolist()
         self.gait = make_gait(c.gait)
         self.utility = UtilityScheduler(c.leg_utility)
@@ -211,8 +231,8 @@ class LocomotionController(TerrainAware):
         self._zeros = np.zeros(12)  # shared q_des, dq_des, kp, kd of the torque command
         self._zeros.flags.writeable = False
         self.cmd_filter = CommandFilter(c.command, self.dt)
-        self._ref_steps = (np.arange(c.horizon) + 1.0) * self.dt_mpc  # times of steps 1..N
-        self._ref_template = np.zeros((c.horizon, 12))
+        self._ref_steps = (np.arange(c.mpc.horizon) + 1.0) * self.dt_mpc  # steps 1..N
+        self._ref_template = np.zeros((c.mpc.horizon, 12))
         self._ref_template[:, 5] = self.z_com_ref
         self._no_liftoff = np.zeros(4, bool)
         self._no_liftoff.flags.writeable = False
@@ -456,7 +476,7 @@ class LocomotionController(TerrainAware):
 
     def _solve(self, t: float, x0: np.ndarray, feet_w: np.ndarray, v_des_w: np.ndarray,
                yaw_rate: float, contact: np.ndarray) -> None:
-        N = self.config.horizon
+        N = self.config.mpc.horizon
         if self.config.stepping == "gait":
             contacts = self.gait.horizon(t, self.dt_mpc, N)
         else:

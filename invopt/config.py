@@ -8,7 +8,16 @@ expected and what was found.
 
 Supported field types: ``bool``, ``int``, ``float``, ``str``, ``tuple[float, ...]``
 (and of ``int``/``str``), fixed-length tuples such as ``tuple[float, float, float]``,
-``Literal[...]`` choices, ``X | None`` and nested frozen dataclasses (TOML tables).
+``Literal[...]`` choices, ``X | None`` and nested frozen dataclasses (TOML tables). A
+nested dataclass field whose metadata has :data:`FLAT` has its keys at its container's
+level instead of in a table of its own.
+
+Every config dataclass validates the same way: a method ``check(self) -> None`` that
+raises :class:`~invopt.errors.ConfigError` naming the key, on its own fields and on any
+value that depends on another of its sections (a rate against the control rate). A
+section does not check its container's values, and a container does not call its
+sections' checks: :func:`check` walks the tree and runs each one, and :func:`from_dict`
+runs :func:`check` on what it builds.
 """
 
 from __future__ import annotations
@@ -23,11 +32,85 @@ from typing import Any, Literal, TypeVar, get_args, get_origin, get_type_hints
 
 from invopt.errors import ConfigError
 
-__all__ = ["MAX_TOML_BYTES", "from_dict", "load_toml", "read_toml", "to_dict", "to_toml"]
+__all__ = ["FLAT", "MAX_TOML_BYTES", "check", "from_dict", "key_names", "load_toml",
+           "read_toml", "to_dict", "to_toml", "value_at"]
 
 T = TypeVar("T")
 #: Largest TOML file read (config and mapping files are a few kilobytes).
 MAX_TOML_BYTES = 1 << 20
+#: Field metadata key of a section whose keys sit at its container's level in TOML,
+#: :func:`to_dict` and :func:`from_dict` (and in error messages): the container *has* the
+#: section, its files read as if it *were* it
+#: (``dataclasses.field(default_factory=MPCConfig, metadata={FLAT: True})``).
+FLAT = "invopt.config.flat"
+
+
+def _is_flat(f: dataclasses.Field) -> bool:
+    return bool(f.metadata.get(FLAT))
+
+
+def key_names(cls: type) -> list[str]:
+    """The keys of ``cls`` at its own level, in field order (a :data:`FLAT` section's
+    keys in its place)."""
+    out: list[str] = []
+    hints = get_type_hints(cls)
+    for f in dataclasses.fields(cls):
+        out.extend(key_names(hints[f.name]) if _is_flat(f) else [f.name])
+    return out
+
+
+def value_at(config: Any, key: str) -> Any:
+    """The value of the dotted TOML ``key`` (``"gait.period"``, ``"horizon"``) in
+    ``config``, through :data:`FLAT` sections.
+
+    Raises
+    ------
+    ConfigError
+        If no such key exists.
+    """
+    obj = config
+    for part in key.split("."):
+        owner = _owner_of(obj, part) if dataclasses.is_dataclass(obj) else None
+        if owner is None:
+            raise ConfigError(f"unknown config key {key!r} for {type(config).__name__}",
+                              key=key)
+        obj = getattr(owner, part)
+    return obj
+
+
+def _owner_of(config: Any, name: str) -> Any:
+    """The object holding the key ``name`` of ``config``: itself or a flat section."""
+    for f in dataclasses.fields(config):
+        if f.name == name and not _is_flat(f):
+            return config
+        if _is_flat(f):
+            owner = _owner_of(getattr(config, f.name), name)
+            if owner is not None:
+                return owner
+    return None
+
+
+def check(config: Any) -> Any:
+    """Run every check of ``config``: its own ``check()`` method, then each section's,
+    depth first (module docstring); return ``config``.
+
+    Raises
+    ------
+    ConfigError
+        The first check that fails, naming the key.
+    """
+    own = getattr(type(config), "check", None)
+    if callable(own):
+        own(config)
+    for f in dataclasses.fields(config):
+        value = getattr(config, f.name)
+        if dataclasses.is_dataclass(value) and not isinstance(value, type):
+            check(value)
+        elif isinstance(value, tuple):
+            for item in value:
+                if dataclasses.is_dataclass(item) and not isinstance(item, type):
+                    check(item)
+    return config
 
 
 def to_dict(config: Any) -> dict[str, Any]:
@@ -40,7 +123,9 @@ def to_dict(config: Any) -> dict[str, Any]:
         value = getattr(config, f.name)
         if value is None:
             continue
-        if dataclasses.is_dataclass(value):
+        if _is_flat(f):
+            out.update(to_dict(value))
+        elif dataclasses.is_dataclass(value):
             out[f.name] = to_dict(value)
         elif isinstance(value, tuple):
             out[f.name] = [to_dict(v) if dataclasses.is_dataclass(v) else v for v in value]
@@ -101,8 +186,9 @@ def read_toml(path: str | Path, what: str = "config file") -> dict[str, Any]:
                           "flatten it") from None
 
 
-def from_dict(data: dict[str, Any], cls: type[T], base: T | None = None, prefix: str = "") -> T:
-    """Build ``cls`` from ``data``, validating keys and values.
+def from_dict(data: dict[str, Any], cls: type[T], base: T | None = None, prefix: str = "",
+              validate: bool = True) -> T:
+    """Build ``cls`` from ``data``, validating keys and values, then run :func:`check`.
 
     Parameters
     ----------
@@ -114,14 +200,23 @@ def from_dict(data: dict[str, Any], cls: type[T], base: T | None = None, prefix:
         Values for keys absent from ``data`` (default: ``cls()``).
     prefix : str
         Dotted key prefix used in error messages.
+    validate : bool
+        Run :func:`check` on the result (``False``: the caller checks it later, e.g. to
+        name the sweep point it belongs to).
     """
+    out = _build(data, cls, base, prefix)
+    return check(out) if validate else out
+
+
+def _build(data: dict[str, Any], cls: type[T], base: T | None, prefix: str) -> T:
+    """:func:`from_dict` without the checks (of a whole tree: they run once, at the top)."""
     if not isinstance(data, dict):
         raise ConfigError(
             f"{prefix or 'config'}: expected a table, found {type(data).__name__}", key=prefix
         )
     base = cls() if base is None else base
     hints = get_type_hints(cls)
-    names = [f.name for f in dataclasses.fields(cls)]
+    names = key_names(cls)
     unknown = [k for k in data if k not in names]
     if unknown:
         key = prefix + unknown[0]
@@ -129,11 +224,16 @@ def from_dict(data: dict[str, Any], cls: type[T], base: T | None = None, prefix:
             f"unknown config key {key!r} for {cls.__name__}; valid keys: {', '.join(names)}",
             key=key,
         )
-    changes = {}
-    for name, value in data.items():
-        key = prefix + name
-        current = getattr(base, name)
-        changes[name] = _coerce(value, hints[name], key, current)
+    section = {k: f.name for f in dataclasses.fields(cls) if _is_flat(f)
+               for k in key_names(hints[f.name])}  # key of a flat section -> its field
+    changes: dict[str, Any] = {}
+    for name, value in data.items():  # in the file's order (the first bad key is named)
+        owner = section.get(name)
+        if owner is None:
+            changes[name] = _coerce(value, hints[name], prefix + name, getattr(base, name))
+        else:
+            current = changes.get(owner, getattr(base, owner))
+            changes[owner] = _build({name: value}, hints[owner], current, prefix)
     return dataclasses.replace(base, **changes)
 
 
@@ -181,9 +281,8 @@ def _coerce(value: Any, tp: Any, key: str, current: Any) -> Any:
     if dataclasses.is_dataclass(tp):
         if not isinstance(value, dict):
             raise _fail(key, tp, value)
-        return from_dict(
-            value, tp, base=current if dataclasses.is_dataclass(current) else None, prefix=key + "."
-        )
+        return _build(value, tp, current if dataclasses.is_dataclass(current) else None,
+                      key + ".")
     if origin is Literal:
         if value not in get_args(tp):
             raise _fail(key, tp, value)

@@ -15,6 +15,8 @@ import re
 import textwrap
 from typing import Any
 
+from invopt.config import FLAT
+
 __all__ = ["ELEMENTS", "commented_toml", "field_docs"]
 
 _XYZ = ("x", "y", "z")
@@ -123,6 +125,11 @@ def _keys(config: Any) -> tuple[list[str], list[tuple[str, Any]]]:
     tables = []
     for f in dataclasses.fields(config):
         value = getattr(config, f.name)
+        if f.metadata.get(FLAT):  # a section whose keys are its container's own
+            sub_lines, sub_tables = _keys(value)
+            lines += sub_lines
+            tables += sub_tables
+            continue
         if dataclasses.is_dataclass(value):
             tables.append((f.name, value))
             continue

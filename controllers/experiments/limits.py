@@ -1,9 +1,9 @@
 """A controller config checked as a whole before the controller is built.
 
 :func:`check_config` runs, on a (nested) frozen config dataclass, every check the
-controller's constructor would run (each sub-config's ``validate()`` or ``check()``
-method, the gait name), without building anything, and bounds the keys whose size
-drives an allocation (a horizon of 1e9 steps would ask for gigabytes before any
+controller's constructor would run (each section's ``check()`` method through
+:func:`invopt.config.check`, the gait name), without building anything, and bounds the
+keys whose size drives an allocation (a horizon of 1e9 steps would ask for gigabytes before any
 check of the QP). It is what :meth:`controllers.experiments.registry.ControllerEntry.make` runs
 first, and what ``invopt sweep`` runs on every point before the first run.
 
@@ -18,7 +18,6 @@ Limits (each refused with a :class:`~invopt.errors.ConfigError` naming the key):
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from typing import Any
 
@@ -47,43 +46,38 @@ def check_config(config: Any, prefix: str = "") -> Any:
         On an unknown gait name.
     """
     _check_limits(config, prefix)
-    _walk(config, prefix)
+    _walk(config)
     return config
 
 
 def _check_limits(config: Any, prefix: str) -> None:
-    hz = getattr(config, "control_hz", None)
+    from invopt.config import value_at
+
+    def value(key: str) -> Any:
+        try:
+            return value_at(config, key)  # through the MPC section of a LocomotionConfig
+        except ConfigError:
+            return None
+
+    hz = value("control_hz")
     if hz is not None and not (isinstance(hz, int | float) and math.isfinite(hz)
                                and 0 < hz <= MAX_CONTROL_HZ):
         raise ConfigError(f"config key '{prefix}control_hz': expected a rate in (0, "
                           f"{MAX_CONTROL_HZ:g}] Hz (the physics runs at 1 kHz), found {hz!r}",
                           key=f"{prefix}control_hz")
     for key, (low, high, what) in _BOUNDS.items():
-        value = getattr(config, key, None)
-        if value is not None and not low <= value <= high:
+        v = value(key)
+        if v is not None and not low <= v <= high:
             raise ConfigError(f"config key '{prefix}{key}': expected {low} to {high} {what}, "
-                              f"found {value!r}", key=prefix + key)
+                              f"found {v!r}", key=prefix + key)
 
 
-def _walk(config: Any, prefix: str) -> None:
-    """Call every nested config's own ``validate()``/``check()`` (and build its gait)."""
-    from controllers.gait import GaitConfig, make_gait
+def _walk(config: Any) -> None:
+    """Every section's own ``check()`` (:func:`invopt.config.check`), and the gait built."""
+    from controllers.gait import make_gait
+    from invopt.config import check
 
-    if isinstance(config, GaitConfig):
-        make_gait(config)
-    for method in ("validate", "check"):
-        fn = getattr(type(config), method, None)
-        if callable(fn) and _takes_no_arguments(fn):
-            fn(config)
-    for f in dataclasses.fields(config):
-        value = getattr(config, f.name)
-        if dataclasses.is_dataclass(value) and not isinstance(value, type):
-            _walk(value, f"{prefix}{f.name}.")
-
-
-def _takes_no_arguments(fn: Any) -> bool:
-    import inspect
-
-    params = list(inspect.signature(fn).parameters.values())[1:]
-    return all(p.default is not p.empty or p.kind in (p.VAR_POSITIONAL, p.VAR_KEYWORD)
-               for p in params)
+    check(config)
+    gait = getattr(config, "gait", None)
+    if gait is not None:  # the gait table checks its name when it is built
+        make_gait(gait)

@@ -135,7 +135,7 @@ def mpc_reproduction(run: Any, cand: Any, settle: float, original: Any) -> dict[
         changes["horizon"] = int(cand.extra["horizon"])
         hz = float(run.config.control_hz)
         changes["iterations_between_mpc"] = max(round(float(cand.extra["dt"]) * hz), 1)
-    config = dataclasses.replace(run.config, **changes)
+    config = run.config.with_mpc(**changes)
     result = Simulator(run.robot, run.sim, run.terrain).run(
         get_entry(run.controller).make(run.robot, config))
     m_r = trial_metrics(result.log, run.robot, config, run.terrain, settle)
@@ -178,14 +178,15 @@ def identified_parts(logs: list[Any], names: list[str], plans: bool) -> list[dic
 def configured_weights(config: Any) -> dict[str, float] | None:
     """The MPC's configured weights normalised as the MPC class reports them (state weights
     sum to 1, force weight on the same scale); ``None`` for a controller without them."""
-    sw = getattr(config, "state_weights", None)
+    mpc = getattr(config, "mpc", None)  # a LocomotionConfig's MPC section
+    sw = getattr(mpc, "state_weights", None)
     if sw is None:
         return None
     sw = np.asarray(sw, float)
     total = float(sw.sum())
     terms = ("roll", "pitch", "yaw", "x", "y", "z", "wx", "wy", "wz", "vx", "vy", "vz")
     out = {k: float(v / total) for k, v in zip(terms, sw, strict=True)}
-    out["force"] = float(config.force_weight) / total
+    out["force"] = float(mpc.force_weight) / total
     return out
 
 
@@ -318,7 +319,7 @@ def _configured_rows(run: Any, classes: ClassResults) -> tuple[list, str]:
         rows.append(ConfiguredRow(k, v, float(c.weights[k]), lo, hi, bool(c.identified[k])))
     lead = "the leading class" if c is classes.ranked[0] else "the MPC class"
     note = (f"the controller's configured state_weights and force_weight divided by the sum "
-            f"of its state weights ({sum(run.config.state_weights):.4g}), beside {lead}'s "
+            f"of its state weights ({sum(run.config.mpc.state_weights):.4g}), beside {lead}'s "
             f"recovered weights ({c.name}; {c.normalisation}) and their 95 % intervals")
     return rows, note
 

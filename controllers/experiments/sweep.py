@@ -163,9 +163,9 @@ def sweep_points(
     """The points of a sweep, every config built and validated before any runs.
 
     Each point's config goes through :func:`controllers.experiments.limits.check_config` (every
-    check
-    the controller's constructor runs, and the limits) and its run settings through
-    :meth:`SimConfig.check`, so that a bad value at any point fails here, naming the point.
+    check the controller's constructor runs, and the limits) and its run settings through
+    :meth:`SimConfig.steps_per_tick`, so that a bad value at any point fails here, naming
+    the point.
 
     Parameters
     ----------
@@ -211,7 +211,8 @@ def sweep_points(
         gait, vx_i, vy_i, w_i, terrain, seed, *values = combo
         config = base
         for key, value in zip(grid, values, strict=True):
-            config = from_dict(_nested(key, value), entry.config_class, base=config)
+            config = from_dict(_nested(key, value), entry.config_class, base=config,
+                               validate=False)  # checked by _check_point, naming the point
         command = {"gait": gait, "vx": vx_i, "vy": vy_i, "yaw_rate": w_i}
         given = [k for k, v in command.items() if v is not None]
         if entry.command is None and given:
@@ -264,7 +265,7 @@ def _check_point(index: int, labels: dict[str, Any], config: Any, sim: SimConfig
         return
     try:
         check_config(config)
-        sim.check(getattr(config, "control_hz", 500.0))
+        sim.steps_per_tick(getattr(config, "control_hz", 500.0))
     except InvoptError as exc:
         shown = {k: v for k, v in labels.items()
                  if k not in ("point", "controller", "robot") and v is not None}

@@ -57,7 +57,7 @@ def run_job(job: TuneJob) -> dict[str, Any]:
         bot = load_robot(job.robot)
         entry = get_entry(job.controller)
         config = entry.apply_command(job.config, vx=job.vx, vy=0.0, yaw_rate=0.0)
-        config = dataclasses.replace(config, max_solve_time=1e3)
+        config = config.with_mpc(max_solve_time=1e3)
         terrain = parse_terrain(job.terrain, seed=job.seed)
         duration = trial_duration(terrain, bot, job.vx, 4.0, SETTLE, config.command.max_accel)
         result = Simulator(bot, SimConfig(duration=duration, seed=job.seed, initial="stand"),

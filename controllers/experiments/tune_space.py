@@ -84,15 +84,18 @@ DEFAULT_SPACES: Mapping[str, tuple[str, ...]] = {
 
 
 def _value(config: Any, key: str) -> Any:
-    """The current value of dotted ``key`` in ``config``, or :class:`ConfigError`."""
+    """The current value of dotted ``key`` in ``config`` (its TOML key: the MPC's keys of a
+    locomotion config are top-level), or :class:`ConfigError`."""
+    from invopt.config import key_names, value_at
+
     obj: Any = config
     for i, part in enumerate(key.split(".")):
-        names = [f.name for f in dataclasses.fields(obj)] if dataclasses.is_dataclass(obj) else []
+        names = key_names(type(obj)) if dataclasses.is_dataclass(obj) else []
         if part not in names:
             where = ".".join(key.split(".")[:i]) or "the config"
             raise ConfigError(f"tune key {key!r} is not in the controller's config (see `invopt "
                               f"config show`); valid keys of {where}: {', '.join(names)}", key=key)
-        obj = getattr(obj, part)
+        obj = value_at(obj, part)
     return obj
 
 
@@ -238,24 +241,17 @@ def apply_params(config: Any, values: Mapping[str, Any],
         nested: Any = value
         for part in reversed(key.split(".")):
             nested = {part: nested}
-        config = from_dict(nested, type(config), base=config)
+        config = from_dict(nested, type(config), base=config, validate=False)
     _validate(config)
     return config
 
 
 def _validate(config: Any) -> None:
-    """Run the config's own checks and its tables' (``validate()``, or
-    ``validate(control_hz)`` for a table checked against the control rate)."""
-    import inspect
+    """Every check a run of ``config`` makes (:func:`controllers.experiments.limits.
+    check_config`: each section's ``check()``, the limits, the gait name)."""
+    from controllers.experiments.limits import check_config
 
-    for obj in (config, *(getattr(config, f.name) for f in dataclasses.fields(config))):
-        fn = getattr(obj, "validate", None) if dataclasses.is_dataclass(obj) else None
-        if callable(fn):
-            fn(config.control_hz) if inspect.signature(fn).parameters else fn()
-    if hasattr(config, "gait"):  # the gait table checks its name when it is built
-        from controllers.gait import make_gait
-
-        make_gait(config.gait)
+    check_config(config)
 
 
 def parse_objective(text: str | None) -> Objective:

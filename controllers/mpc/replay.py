@@ -63,7 +63,8 @@ def replay_config(log: Log, robot: Any) -> LocomotionConfig:
     # the contacts come from the log, and a replay has no height scanner: contact
     # detection and perception off (a log made with them follows other conventions)
     return dataclasses.replace(
-        cfg, state_weights=(1.0,) * 12, force_weight=1.0, max_solve_time=1e9,
+        cfg, mpc=dataclasses.replace(cfg.mpc, state_weights=(1.0,) * 12, force_weight=1.0,
+                                     max_solve_time=1e9),
         perception=dataclasses.replace(cfg.perception, enabled=False),
         contact_detection=dataclasses.replace(cfg.contact_detection, enabled=False))
 
@@ -190,7 +191,7 @@ class StackReplay:
         return None, "the logged controller config's command (replayed)"
 
     def _run(self) -> None:
-        cfg = dataclasses.replace(self.config, iterations_between_mpc=self.period)
+        cfg = self.config.with_mpc(iterations_between_mpc=self.period)
         ctrl = _ReplayController(self.robot, cfg)
         values, self.command_source = self._command()
         if values is not None:
@@ -247,7 +248,8 @@ class StackReplay:
             yaw=yaw,
             inertia_w=np.array([world_inertia(I_b, y) for y in yaw.tolist()]),
             targets=self.forces[ticks], future=self.forces[steps],
-            mass=float(self.robot.mass), mu=float(self.config.mu), f_max=float(self.config.f_max),
+            mass=float(self.robot.mass), mu=float(self.config.mpc.mu),
+            f_max=float(self.config.mpc.f_max),
             dt=dt, horizon=int(horizon), dt_ticks=dt_ticks, period=self.period,
             control_hz=self.control_hz, source="replayed from the log (stack conventions)",
         )

@@ -103,8 +103,10 @@ class PerceptionConfig:
     plane_x: tuple[float, float] = (-0.35, 0.45)
     plane_y: tuple[float, float] = (-0.15, 0.15)
 
-    def validate(self, control_hz: float) -> PerceptionConfig:
-        """Return ``self``, or raise :class:`ConfigError` naming the key."""
+    def check(self) -> None:
+        """Raise :class:`ConfigError` naming the key on a value out of range (the rates
+        against the control rate are the containing config's check:
+        :meth:`controllers.stack.LocomotionConfig.check`)."""
         for key in ("resolution", "range", "update_hz", "map_resolution", "map_size",
                     "log_hz", "log_resolution", "search_radius", "edge_margin",
                     "max_roughness", "max_apex", "taper", "hip_clearance"):
@@ -126,13 +128,8 @@ class PerceptionConfig:
             if not lo < hi:
                 raise ConfigError(f"perception.{key}: expected (low, high) with low < high, "
                                   f"found {(lo, hi)!r}", key=f"perception.{key}")
-        if self.update_hz > control_hz or self.log_hz > control_hz:
-            raise ConfigError(f"perception.update_hz / log_hz: expected at most the control "
-                              f"rate {control_hz:g} Hz, found {self.update_hz:g} / "
-                              f"{self.log_hz:g} Hz", key="perception.update_hz")
         reach = max(abs(v) for v in (*self.scan_x, *self.scan_y, *self.log_x, *self.log_y))
         if not self.map_size > 2 * reach + 4 * self.map_resolution:
             raise ConfigError(f"perception.map_size: expected more than twice the scan and log "
                               f"extent ({2 * reach:g} m), found {self.map_size:g} m",
                               key="perception.map_size")
-        return self

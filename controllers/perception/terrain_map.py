@@ -50,7 +50,8 @@ class TerrainMap:
 
     def __init__(self, config: PerceptionConfig, control_hz: float,
                  nominal_height: float) -> None:
-        self.config = config.validate(control_hz)
+        config.check()  # its rates against control_hz: LocomotionConfig.check
+        self.config = config
         self.every = max(1, round(control_hz / config.update_hz))
         self.log_every = max(1, round(control_hz / config.log_hz))
         self.dt = 1.0 / control_hz

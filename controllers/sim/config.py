@@ -95,16 +95,15 @@ class SimConfig:
     fall_tilt_max: float = 1.0
     collision_meshes: bool = False
 
-    def check(self, control_hz: float) -> int:
-        """Validate against a controller rate; return physics steps per control tick.
+    def check(self) -> None:
+        """Check the values (against a controller's rate: :meth:`steps_per_tick`).
 
         Raises
         ------
         ConfigError
             Naming the key, on a duration that is not in (0, 1 h] or a seed not in
-            [0, 2**63), a non-positive rate, a physics rate that is not
-            an integer multiple of the control rate, an unknown initial pose, fall limits
-            out of range, a negative noise level or an empty push window.
+            [0, 2**63), a physics rate not in (0, 100 kHz], an unknown initial pose, fall
+            limits out of range, a negative noise level or an empty push window.
         """
         if not (isinstance(self.duration, int | float) and 0 < self.duration <= MAX_DURATION_S):
             raise ConfigError(
@@ -118,19 +117,10 @@ class SimConfig:
                 f"config key 'seed': expected an integer in [0, 2**63 - 1], found {self.seed!r}",
                 key="seed",
             )
-        if not (0 < self.physics_hz <= MAX_PHYSICS_HZ and 0 < control_hz <= self.physics_hz):
+        if not 0 < self.physics_hz <= MAX_PHYSICS_HZ:
             raise ConfigError(
                 f"config key 'physics_hz': expected a physics rate in (0, {MAX_PHYSICS_HZ:g}] "
-                f"Hz and a control rate in (0, physics rate], found physics "
-                f"{self.physics_hz!r} Hz and control {control_hz!r} Hz",
-                key="physics_hz",
-            )
-        ratio = self.physics_hz / control_hz
-        if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
-            raise ConfigError(
-                f"config key 'physics_hz': expected an integer multiple of the controller's "
-                f"{control_hz:g} Hz, found {self.physics_hz:g} Hz (ratio {ratio:.4g}); use e.g. "
-                f"{control_hz * max(1, math.ceil(ratio)):g}",
+                f"Hz, found {self.physics_hz!r} Hz",
                 key="physics_hz",
             )
         if self.initial not in ("crouch", "stand"):
@@ -157,4 +147,31 @@ class SimConfig:
                     f"config key 'pushes[{i}].duration': expected > 0 s, found {push.duration!r}",
                     key=f"pushes[{i}].duration",
                 )
+
+    def steps_per_tick(self, control_hz: float) -> int:
+        """Physics steps per control tick of a controller at ``control_hz``: checks the
+        config (:meth:`check`) and that the physics rate is an integer multiple of it.
+
+        Raises
+        ------
+        ConfigError
+            Naming the key, on a check of :meth:`check` or a control rate not in (0,
+            physics rate] or not an integer fraction of it.
+        """
+        self.check()
+        if not (0 < self.physics_hz <= MAX_PHYSICS_HZ and 0 < control_hz <= self.physics_hz):
+            raise ConfigError(
+                f"config key 'physics_hz': expected a physics rate in (0, {MAX_PHYSICS_HZ:g}] "
+                f"Hz and a control rate in (0, physics rate], found physics "
+                f"{self.physics_hz!r} Hz and control {control_hz!r} Hz",
+                key="physics_hz",
+            )
+        ratio = self.physics_hz / control_hz
+        if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+            raise ConfigError(
+                f"config key 'physics_hz': expected an integer multiple of the controller's "
+                f"{control_hz:g} Hz, found {self.physics_hz:g} Hz (ratio {ratio:.4g}); use e.g. "
+                f"{control_hz * max(1, math.ceil(ratio)):g}",
+                key="physics_hz",
+            )
         return round(ratio)

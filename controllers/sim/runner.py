@@ -178,7 +178,7 @@ class Simulator:
         positions when ``step`` is called.
         """
         cfg = self.config
-        nstep = cfg.check(controller.control_hz)
+        nstep = cfg.steps_per_tick(controller.control_hz)
         n = round(cfg.duration * controller.control_hz)
         rec = Recorder(n)
         rng = np.random.default_rng(cfg.seed)

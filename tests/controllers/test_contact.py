@@ -116,7 +116,7 @@ def test_a_stumble_backs_off_rises_and_waits():
 ])
 def test_bad_settings_name_the_key(changes, match):
     with pytest.raises(ConfigError, match=match):
-        ContactDetectionConfig(enabled=True, **changes).validate()
+        ContactDetectionConfig(enabled=True, **changes).check()
 
 
 @pytest.mark.slow
@@ -130,7 +130,7 @@ def test_touches_follow_mujocos_contacts_on_a_trot(go2):
     which the estimate does not count as touches.)"""
     cfg = get_entry("mpc").apply_command(default_config("mpc", go2), vx=0.5)
     cfg = dataclasses.replace(
-        cfg, max_solve_time=10.0, iterations_between_mpc=20,
+        cfg.with_mpc(max_solve_time=10.0, iterations_between_mpc=20),
         gait=dataclasses.replace(cfg.gait, period=0.4),
         swing=dataclasses.replace(cfg.swing, feedforward=True, kp=(1200.0, 1200.0, 1500.0)),
         contact_detection=ContactDetectionConfig(enabled=True))

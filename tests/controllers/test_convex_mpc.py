@@ -272,7 +272,7 @@ def test_no_stance_foot_is_a_free_fall():
 
 def test_errors():
     with pytest.raises(ConfigError, match=r"state_weights: expected 12 non-negative numbers"):
-        MPCConfig(state_weights=(1.0,) * 11).validate()
+        MPCConfig(state_weights=(1.0,) * 11).check()
     with pytest.raises(ConfigError, match="force_weight: expected a positive number, found 0"):
         ConvexMPC(MPCConfig(force_weight=0.0), MASS, INERTIA_B, 0.026)
     mpc = ConvexMPC(CFG, MASS, INERTIA_B, 0.026)

@@ -89,7 +89,7 @@ def test_bad_ground_configs_are_refused(config, match):
 
 def _trot(go2, terrain, estimate: bool, duration: float = 5.0):
     cfg = get_entry("mpc").apply_command(default_config("mpc", go2), gait="trot", vx=0.5)
-    cfg = dataclasses.replace(cfg, max_solve_time=10.0,
+    cfg = dataclasses.replace(cfg.with_mpc(max_solve_time=10.0),
                               ground=dataclasses.replace(cfg.ground, estimate=estimate))
     controller = make_controller("mpc", go2, cfg)
     result = Simulator(go2, SimConfig(duration=duration, initial="stand"), terrain).run(

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import subprocess
 import sys
 
@@ -19,15 +18,15 @@ from invopt.log import Log
 def trot(go2, duration: float = 10.0, vx: float = 0.5, **weights):
     cfg = get_entry("mpc").apply_command(default_config("mpc", go2), gait="trot", vx=vx)
     # A late solve falls back on wall-clock time; make runs independent of the load.
-    cfg = dataclasses.replace(cfg, max_solve_time=10.0, **weights)
+    cfg = cfg.with_mpc(max_solve_time=10.0, **weights)
     result = run(make_controller("mpc", go2, cfg), go2, SimConfig(duration=duration,
                                                                    initial="stand"))
     return cfg, result
 
 
 def truth(cfg) -> np.ndarray:
-    w = np.asarray(cfg.state_weights, float)
-    return np.append(w, cfg.force_weight) / w.sum()
+    w = np.asarray(cfg.mpc.state_weights, float)
+    return np.append(w, cfg.mpc.force_weight) / w.sum()
 
 
 def assert_identified_match(est: InverseKKT, true: np.ndarray, rtol: float,
@@ -54,7 +53,7 @@ def test_random_stable_weights_are_recovered_from_a_ten_second_trot(go2):
     """Weights log-uniform within x10 of the defaults, two of them zero; unstable draws
     (the robot falls) are redrawn."""
     rng = np.random.default_rng(11)
-    base = np.asarray(default_config("mpc", go2).state_weights, float)
+    base = np.asarray(default_config("mpc", go2).mpc.state_weights, float)
     for _ in range(4):
         w = base * np.exp(rng.uniform(np.log(0.1), np.log(10.0), size=12))
         w[rng.choice([0, 1, 3, 4, 9, 10], size=2, replace=False)] = 0.0
@@ -96,7 +95,7 @@ def test_a_log_without_plans_is_not_explained(go2, default_trot):
     from invopt.inverse.kkt_log import has_plans
 
     cfg, _ = default_trot
-    qg = run(QGradientController(go2, cfg, care_q_function(go2, cfg)), go2,
+    qg = run(QGradientController(go2, cfg, care_q_function(go2, cfg.mpc)), go2,
              SimConfig(duration=4.0, initial="stand"))
     assert not qg.fell and not has_plans(qg.log)  # it logs its reference, not a plan
     est = InverseKKT().fit(qg.log)
@@ -123,8 +122,8 @@ def test_fitted_weights_through_config_reproduce_the_trajectory(go2, default_tro
 
     cfg, result = default_trot
     est = InverseKKT().fit(result.log)
-    fitted = dataclasses.replace(cfg, state_weights=tuple(float(v) for v in est.theta_[:12]),
-                                 force_weight=float(est.theta_[12]))
+    fitted = cfg.with_mpc(state_weights=tuple(float(v) for v in est.theta_[:12]),
+                          force_weight=float(est.theta_[12]))
     path = tmp_path / "fitted.toml"
     path.write_text(to_toml(fitted))
     back = load_toml(path, type(cfg), base=default_config("mpc", go2))

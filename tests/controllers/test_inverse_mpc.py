@@ -24,21 +24,22 @@ NOISE = 0.02
 
 def base_config(robot):
     cfg = get_entry("mpc").apply_command(default_config("mpc", robot), gait="trot", vx=1.0)
-    return dataclasses.replace(cfg, max_solve_time=10.0)  # no wall-clock fallbacks
+    return cfg.with_mpc(max_solve_time=10.0)  # no wall-clock fallbacks
 
 
-def protocol_run(robot, seed: int, **changes):
+def protocol_run(robot, seed: int, gait=None, **mpc_changes):
     """A stable random draw (redrawn while the robot falls) on the protocol."""
     from controllers.mpc.protocol import with_protocol
 
     rng = np.random.default_rng(seed)
     base = base_config(robot)
     for _ in range(8):
-        w = np.asarray(base.state_weights) * np.exp(rng.uniform(np.log(0.1), np.log(10.0), 12))
+        w = np.asarray(base.mpc.state_weights) * np.exp(rng.uniform(np.log(0.1), np.log(10.0), 12))
         w[rng.choice([0, 1, 3, 4, 9, 10], size=2, replace=False)] = 0.0
-        alpha = base.force_weight * float(np.exp(rng.uniform(np.log(1 / 3), np.log(3.0))))
-        cfg, duration = with_protocol(dataclasses.replace(
-            base, state_weights=tuple(w), force_weight=alpha, **changes))
+        alpha = base.mpc.force_weight * float(np.exp(rng.uniform(np.log(1 / 3), np.log(3.0))))
+        drawn = base.with_mpc(state_weights=tuple(w), force_weight=alpha, **mpc_changes)
+        cfg, duration = with_protocol(drawn if gait is None else
+                                      dataclasses.replace(drawn, gait=gait))
         res = run(make_controller("mpc", robot, cfg), robot,
                   SimConfig(duration=duration, initial="stand"))
         if not res.fell:
@@ -47,8 +48,8 @@ def protocol_run(robot, seed: int, **changes):
 
 
 def truth(cfg) -> np.ndarray:
-    w = np.asarray(cfg.state_weights, float)
-    return np.append(w, cfg.force_weight) / w.sum()
+    w = np.asarray(cfg.mpc.state_weights, float)
+    return np.append(w, cfg.mpc.force_weight) / w.sum()
 
 
 def without_plans(log: Log, noise: float = 0.0, seed: int = 0) -> Log:
@@ -125,12 +126,12 @@ def test_first_step_forces_and_jacobian(go2, draw):
 
     cfg, log = draw
     inp = StackReplay(without_plans(log), go2).inputs(10)
-    w = np.asarray(cfg.state_weights) / cfg.force_weight
+    w = np.asarray(cfg.mpc.state_weights) / cfg.mpc.force_weight
     full = FirstStep(inp)
     assert np.abs(full.residuals(w)).max() < 1e-8
     fs = FirstStep(inp.subset(np.arange(0, len(inp), 25)))
     rng = np.random.default_rng(0)
-    w2 = np.asarray(base_config(go2).state_weights) / 1.25e-5 * np.exp(rng.normal(0, .3, 12))
+    w2 = np.asarray(base_config(go2).mpc.state_weights) / 1.25e-5 * np.exp(rng.normal(0, .3, 12))
     J = fs.jacobian(w2)
     for j in (0, 2, 4, 5, 9, 11):
         h = 1e-6 * w2[j]
@@ -143,7 +144,7 @@ def test_first_step_forces_and_jacobian(go2, draw):
 def test_random_weights_horizon_and_step_recovered_without_plans(draw, fitted):
     cfg, log = draw
     est = fitted
-    assert (est.horizon_, est.dt_ticks_) == (cfg.horizon, cfg.iterations_between_mpc)
+    assert (est.horizon_, est.dt_ticks_) == (cfg.mpc.horizon, cfg.mpc.iterations_between_mpc)
     assert est.dt_ == pytest.approx(0.026)
     assert est.explained_ and est.r2_ > 0.999999
     check(est, truth(cfg), rtol=0.02)

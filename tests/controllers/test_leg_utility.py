@@ -54,7 +54,7 @@ def test_config_errors():
     with pytest.raises(ConfigError, match=r"leg_utility.threshold: expected a number in \[0, 1\)"):
         UtilityScheduler(LegUtilityConfig(threshold=1.5))
     with pytest.raises(ConfigError, match="leg_utility.l_par: expected a positive number"):
-        LegUtilityConfig(l_par=0.0).validate()
+        LegUtilityConfig(l_par=0.0).check()
 
 
 def test_stack_utilities_equal_the_array_function(go2):

@@ -17,6 +17,7 @@ from controllers.perception.scanner import HeightScanner
 from controllers.perception.terrain_map import TerrainMap, log_grid
 from controllers.sim import SimConfig, Simulator
 from controllers.sim.terrain_spec import parse_terrain
+from invopt.config import from_dict
 from invopt.errors import ConfigError
 
 
@@ -198,10 +199,22 @@ def test_perception_needs_a_world_and_valid_settings(go2):
     for changes, match in (({"resolution": 0.0}, r"perception.resolution: expected a posit"),
                            ({"noise": -1.0}, r"perception.noise: expected a number >= 0"),
                            ({"scan_x": (1.0, 0.5)}, r"perception.scan_x: expected \(low, hi"),
-                           ({"update_hz": 1000.0}, r"at most the control rate 500 Hz"),
                            ({"map_size": 1.0}, r"perception.map_size: expected more than")):
         with pytest.raises(ConfigError, match=match):
             TerrainMap(PerceptionConfig(enabled=True, **changes), 500.0, go2.nominal_height)
+    # the rates against the control rate: the containing config's check, run by from_dict
+    # and by the controller
+    fast = dataclasses.replace(cfg, perception=PerceptionConfig(enabled=True, update_hz=1000.0))
+    with pytest.raises(ConfigError, match=r"perception.update_hz / log_hz: expected at most "
+                                          r"the control rate 500 Hz, found 1000 / 10 Hz"):
+        fast.check()
+    with pytest.raises(ConfigError, match=r"at most the control rate 500 Hz"):
+        make_controller("mpc", go2, fast)
+    with pytest.raises(ConfigError, match=r"at most the control rate 200 Hz"):
+        from_dict({"control_hz": 200.0, "perception": {"enabled": True, "update_hz": 250.0}},
+                  type(cfg), base=cfg)
+    dataclasses.replace(fast, perception=dataclasses.replace(fast.perception,
+                                                             enabled=False)).check()  # off
 
 
 def test_blind_runs_log_no_height_map(go2):

@@ -98,7 +98,7 @@ def test_lqr_q_function_trots_like_the_mpc(go2):
     entry = get_entry("mpc")
     config = entry.apply_command(entry.default_config(go2), vx=1.0)
     sim = SimConfig(duration=4.0, initial="stand")
-    ctrl = QGradientController(go2, config, care_q_function(go2, config))
+    ctrl = QGradientController(go2, config, care_q_function(go2, config.mpc))
     q = Simulator(go2, sim).run(ctrl)
     m = Simulator(go2, sim).run(entry.make(go2, config))
     assert not q.fell and not m.fell

@@ -27,10 +27,10 @@ def configured(run):
 
 
 def test_configured_weights_are_normalised_like_the_mpc_class(run, configured):
-    total = sum(run.config.state_weights)
+    total = sum(run.config.mpc.state_weights)
     assert sum(configured[k] for k in TERMS) == pytest.approx(1.0)
-    assert configured["z"] == pytest.approx(run.config.state_weights[5] / total)
-    assert configured["force"] == pytest.approx(run.config.force_weight / total)
+    assert configured["z"] == pytest.approx(run.config.mpc.state_weights[5] / total)
+    assert configured["force"] == pytest.approx(run.config.mpc.force_weight / total)
     assert sc.configured_weights(object()) is None
 
 

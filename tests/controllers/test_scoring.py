@@ -185,9 +185,9 @@ def test_doubling_the_height_weight_raises_the_recovered_height_weight(go2):
     base = entry.apply_command(entry.default_config(go2), vx=1.0)
     shares = []
     for factor in (1.0, 2.0):
-        w = list(base.state_weights)
+        w = list(base.mpc.state_weights)
         w[5] *= factor
-        config = dataclasses.replace(base, state_weights=tuple(w))
+        config = base.with_mpc(state_weights=tuple(w))
         log = Simulator(go2, SimConfig(duration=4.0, initial="stand")).run(
             entry.make(go2, config)).log
         kkt = InverseKKT().fit(log)

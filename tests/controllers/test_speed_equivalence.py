@@ -51,7 +51,7 @@ def _trot(go2, duration: float = 1.0):
     cfg = get_entry("mpc").apply_command(default_config("mpc", go2), gait="trot", vx=1.0)
     # no wall-clock fallbacks; the floor as the ground (the behaviour recorded in
     # TROT_1S_FINAL, before the ground-plane estimate existed)
-    cfg = dataclasses.replace(cfg, max_solve_time=10.0,
+    cfg = dataclasses.replace(cfg.with_mpc(max_solve_time=10.0),
                               ground=dataclasses.replace(cfg.ground, estimate=False))
     return run(make_controller("mpc", go2, cfg), go2, SimConfig(duration=duration,
                                                                  initial="stand"))

@@ -20,7 +20,7 @@ def _run(go2, name: str, duration: float, **command):
     cfg = get_entry(name).apply_command(default_config(name, go2), **command)
     # A wall-clock deadline makes runs on a loaded machine non-deterministic: the closed-loop
     # tests use a lenient one (the fallback itself is tested in test_convex_mpc.py).
-    cfg = dataclasses.replace(cfg, max_solve_time=1.0)
+    cfg = cfg.with_mpc(max_solve_time=1.0)
     ctrl = make_controller(name, go2, cfg)
     return ctrl, run(ctrl, go2, SimConfig(duration=duration, initial="stand"))
 
@@ -125,8 +125,8 @@ def test_config_show_lists_the_weights(capsys):
 
 def test_robot_scaled_defaults(go2):
     go1 = default_config("mpc", "go1")
-    assert default_config("mpc", go2).f_max == pytest.approx(120 * go2.mass / 9.0, abs=0.1)
-    assert go1.force_weight > default_config("mpc", go2).force_weight
+    assert default_config("mpc", go2).mpc.f_max == pytest.approx(120 * go2.mass / 9.0, abs=0.1)
+    assert go1.mpc.force_weight > default_config("mpc", go2).mpc.force_weight
 
 
 def test_command_and_config_errors(tmp_path, go2):
@@ -219,7 +219,7 @@ def test_lateral_push_is_recovered(go2):
     from controllers.sim import Push
 
     cfg = get_entry("mpc").apply_command(default_config("mpc", go2), gait="trot", vx=0.5)
-    ctrl = make_controller("mpc", go2, dataclasses.replace(cfg, max_solve_time=1.0))
+    ctrl = make_controller("mpc", go2, cfg.with_mpc(max_solve_time=1.0))
     push = Push(t=1.0, duration=0.1, force_w=(0.0, 50.0, 0.0))
     result = run(ctrl, go2, SimConfig(duration=3.0, initial="stand", pushes=(push,)))
     assert not result.fell

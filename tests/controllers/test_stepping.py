@@ -4,7 +4,6 @@ perception walk over the 12 cm stairs."""
 
 from __future__ import annotations
 
-import dataclasses
 import math
 
 import numpy as np
@@ -106,7 +105,7 @@ def test_perception_walks_up_and_down_the_8_cm_stairs(go2):
     entry = get_entry("mpc")
     cfg = load_toml("bench/configs/perception.toml", entry.config_class,
                     base=entry.default_config(go2))
-    cfg = dataclasses.replace(entry.apply_command(cfg, vx=0.5), max_solve_time=1e3)
+    cfg = entry.apply_command(cfg, vx=0.5).with_mpc(max_solve_time=1e3)
     terrain = parse_terrain("stairs8", seed=0)
     result = Simulator(go2, SimConfig(duration=12.0, initial="stand"), terrain).run(
         make_controller("mpc", go2, cfg))

@@ -68,7 +68,7 @@ def test_points_are_the_product_with_validated_configs(go2):
     assert [p.labels["point"] for p in points] == list(range(12))
     p = points[-1]
     assert (p.labels["vx"], p.labels["seed"], p.labels["force_weight"]) == (1.0, 2, 2e-5)
-    assert p.config.force_weight == 2e-5 and p.config.swing.height == 0.07
+    assert p.config.mpc.force_weight == 2e-5 and p.config.swing.height == 0.07
     assert p.config.command.vx == 1.0 and p.sim.seed == 2 and p.sim.duration == 0.2
     assert p.labels["gait"] == default_config("mpc", go2).gait.name  # the effective gait
 
@@ -105,7 +105,7 @@ def test_rows_equal_direct_runs_of_the_same_scenario(go2):
 
 
 def test_each_point_recovers_its_own_force_weight(go2):
-    weights = np.asarray(default_config("mpc", go2).state_weights)
+    weights = np.asarray(default_config("mpc", go2).mpc.state_weights)
     rows = run_sweep(sweep_points("mpc", vx=[0.5], duration=1.0, fit="mpc",
                                   grid={"force_weight": [1e-5, 4e-5]}))
     for row, alpha in zip(rows, (1e-5, 4e-5), strict=True):

@@ -47,9 +47,9 @@ def test_each_range_syntax_reads_as_its_kind(mpc):
 def test_factors_multiply_the_configs_own_values(mpc):
     params = parse_params(["state_weights=x0.5:2", "force_weight=x0.1:10"], mpc, "mpc")
     new = apply_params(mpc, {"state_weights": [2.0] * 12, "force_weight": 0.5}, params)
-    assert new.state_weights == tuple(2.0 * w for w in mpc.state_weights)
-    assert new.force_weight == pytest.approx(0.5 * mpc.force_weight)
-    assert new.state_weights[6] == 0.0  # a zero weight stays zero
+    assert new.mpc.state_weights == tuple(2.0 * w for w in mpc.mpc.state_weights)
+    assert new.mpc.force_weight == pytest.approx(0.5 * mpc.mpc.force_weight)
+    assert new.mpc.state_weights[6] == 0.0  # a zero weight stays zero
     plain = apply_params(mpc, {"swing.height": 0.12, "gait.period": 0.4})
     assert (plain.swing.height, plain.gait.period) == (0.12, 0.4)
 

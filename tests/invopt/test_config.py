@@ -9,7 +9,7 @@ from typing import Literal
 
 import pytest
 
-from invopt.config import from_dict, load_toml, to_dict, to_toml
+from invopt.config import FLAT, check, from_dict, key_names, load_toml, to_dict, to_toml, value_at
 from invopt.errors import ConfigError
 
 
@@ -78,3 +78,55 @@ def test_unreadable_and_invalid_files(tmp_path: Path):
     bad.write_text("horizon = = 3\n")
     with pytest.raises(ConfigError, match="is not valid TOML"):
         load_toml(bad, Outer)
+
+
+@dataclasses.dataclass(frozen=True)
+class Section:
+    rate: float = 2.0
+    steps: int = 3
+
+    def check(self) -> None:
+        if not self.rate > 0:
+            raise ConfigError(f"rate: expected a positive number, found {self.rate}", key="rate")
+
+
+@dataclasses.dataclass(frozen=True)
+class Container:
+    section: Section = dataclasses.field(default_factory=Section, metadata={FLAT: True})
+    limit: float = 10.0
+    inner: Inner = Inner()
+
+    def check(self) -> None:
+        if self.section.rate > self.limit:
+            raise ConfigError(f"rate: expected at most limit {self.limit:g}, found "
+                              f"{self.section.rate:g}", key="rate")
+
+
+def test_a_flat_section_keeps_its_keys_at_the_containers_level():
+    cfg = Container(section=Section(rate=4.0), limit=5.0)
+    d = to_dict(cfg)
+    assert list(d) == ["rate", "steps", "limit", "inner"] and "section" not in d
+    assert key_names(Container) == ["rate", "steps", "limit", "inner"]
+    assert from_dict(tomllib.loads(to_toml(cfg)), Container) == cfg
+    assert from_dict({"steps": 7, "limit": 20.0}, Container, base=cfg) == Container(
+        Section(4.0, 7), 20.0)
+    assert value_at(cfg, "rate") == 4.0 and value_at(cfg, "inner.period") == 0.26
+    with pytest.raises(ConfigError, match=r"unknown config key 'section' for Container; "
+                                          r"valid keys: rate, steps, limit, inner"):
+        from_dict({"section": {"rate": 1.0}}, Container)
+    with pytest.raises(ConfigError, match=r"unknown config key 'inner.bogus' for Container"):
+        value_at(cfg, "inner.bogus")
+    with pytest.raises(ConfigError, match=r"config key 'steps': expected an integer, found 'x'"):
+        from_dict({"steps": "x"}, Container)
+
+
+def test_from_dict_runs_every_check_of_the_tree_unless_told_not_to():
+    with pytest.raises(ConfigError, match="rate: expected a positive number, found -1.0"):
+        from_dict({"rate": -1.0}, Container)  # the section's own check
+    with pytest.raises(ConfigError, match="rate: expected at most limit 1, found 2"):
+        from_dict({"limit": 1.0}, Container)  # the container's check across sections
+    unchecked = from_dict({"limit": 1.0}, Container, validate=False)
+    assert unchecked.limit == 1.0
+    with pytest.raises(ConfigError, match="expected at most limit 1"):
+        check(unchecked)
+    assert check(Container()) == Container()

@@ -177,18 +177,19 @@ def test_run_limits_are_checked_before_allocation(go2, monkeypatch):
 
     with pytest.raises(ConfigError, match=r"'duration': expected a positive number of seconds "
                                           r"up to 3600"):
-        SimConfig(duration=1e9).check(500.0)
+        SimConfig(duration=1e9).check()
     with pytest.raises(ConfigError, match="'duration'"):
-        SimConfig(duration=float("inf")).check(500.0)
+        SimConfig(duration=float("inf")).check()
     with pytest.raises(ConfigError, match=r"'seed': expected an integer in \[0, 2\*\*63 - 1\]"):
-        SimConfig(seed=-1).check(500.0)
+        SimConfig(seed=-1).check()
     entry = get_entry("mpc")
     base = entry.default_config(go2)
-    for change, match in (({"control_hz": 0.0}, r"'control_hz': expected a rate in \(0, 1000\]"),
-                          ({"horizon": 10**9}, r"'horizon': expected 1 to 200 MPC steps"),
-                          ({"force_weight": -1.0}, "force_weight: expected a positive")):
+    for config, match in ((dataclasses.replace(base, control_hz=0.0),
+                           r"'control_hz': expected a rate in \(0, 1000\]"),
+                          (base.with_mpc(horizon=10**9), r"'horizon': expected 1 to 200 MPC st"),
+                          (base.with_mpc(force_weight=-1.0), "force_weight: expected a positive")):
         with pytest.raises(ConfigError, match=match):
-            entry.make(go2, dataclasses.replace(base, **change))
+            entry.make(go2, config)
     check_config(base)
     monkeypatch.setattr(recorder, "_available_memory", lambda: 10**8)
     with pytest.raises(ConfigError, match=r"a run of 1800000 control ticks needs about .* GB "
