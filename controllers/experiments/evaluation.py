@@ -1,20 +1,11 @@
 """Closed-loop evaluation: stability (pushes, sensor noise) and adaptability (terrains).
 
 A controller (registry name + config) runs short seeded trials in MuJoCo; each
-trial is reduced to a :class:`TrialRecord` of survival and tracking errors over
-the window :math:`t \\ge t_s` (``settle``; the whole run if it fell before):
-
-* velocity error :math:`e_v = \\lVert R_z(\\psi)^T v_{xy} - v^{cmd}_{xy} \\rVert` (heading
-  frame, m/s) against the tracked command (the log's ``cmd_vel`` or ``ctrl.cmd``
-  columns, else the config's ``command`` through its rate limiter, else zero);
-* height error :math:`e_z = |z - \bar h - z_{ref}|` (m), the base height above the
-  local ground, :math:`\bar h` the mean ground height under the four feet
-  (:meth:`controllers.sim.terrain.Terrain.height`; on a step edge the ground under the
-  base point jumps by the rise, under the feet it does not), against the controller's
-  reference (``body_height``, the stand pose's height, else the robot's nominal stance
-  height);
-* tilt :math:`\\theta = \\arccos(1 - 2(q_x^2 + q_y^2))` (rad), the angle between the
-  base z axis and the vertical (an upright reference).
+trial is reduced to a :class:`TrialRecord` of survival and tracking errors
+(:mod:`controllers.experiments.evaluation_metrics`: velocity error in the heading frame,
+height error above the ground under the feet, tilt) over the window after ``settle``.
+The settings and records are :mod:`controllers.experiments.evaluation_records`; both
+modules' names are re-exported here.
 
 Tracking for locomotion controllers (those with a registry command hook) is the
 velocity error, for stands the height error and tilt; every record holds all
@@ -34,17 +25,31 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Mapping
 from typing import Any, Literal
 
 import numpy as np
 
+from controllers.experiments.evaluation_metrics import reference_height, run_trial, trial_metrics
+from controllers.experiments.evaluation_records import (
+    NOISE_UNIT,
+    STANDARD_COMMAND,
+    AdaptabilityResult,
+    Aggregate,
+    EvaluationConfig,
+    StabilityResult,
+    Trial,
+    TrialRecord,
+    noise_text,
+    push_set,
+)
 from controllers.experiments.registry import get_entry
 from controllers.sim.config import Push, SensorNoise, SimConfig
 from invopt.errors import ConfigError
 from invopt.parallel import Executor, ProcessExecutor, SequentialExecutor, make_executor
 
 __all__ = [
+    "NOISE_UNIT",
     "STANDARD_COMMAND",
     "AdaptabilityResult",
     "Aggregate",
@@ -60,213 +65,10 @@ __all__ = [
     "make_executor",
     "noise_text",
     "push_set",
+    "reference_height",
     "run_trial",
+    "trial_metrics",
 ]
-
-STANDARD_COMMAND: Mapping[str, Any] = {"gait": "trot", "vx": 0.5}  # locomotion default command
-# One noise level (x1): encoder 1 mrad / 0.02 rad/s, IMU tilt 5 mrad and rate 0.02 rad/s,
-# estimator position 2 mm and velocity 0.02 m/s (chosen here, typical MEMS/encoder figures).
-NOISE_UNIT = SensorNoise(base_pos=0.002, base_rot=0.005, base_lin_vel=0.02,
-                         base_ang_vel=0.02, q=0.001, dq=0.02)
-
-
-def noise_text(noise: SensorNoise) -> str:
-    """Plain words and units of a :class:`SensorNoise` (standard deviations)."""
-    return (f"standard deviations: base position {noise.base_pos * 1e3:g} mm, base "
-            f"orientation {noise.base_rot * 1e3:g} mrad, base velocity {noise.base_lin_vel:g} "
-            f"m/s, base angular velocity {noise.base_ang_vel:g} rad/s, joint angles "
-            f"{noise.q * 1e3:g} mrad, joint velocities {noise.dq:g} rad/s")
-
-
-@dataclasses.dataclass(frozen=True)
-class EvaluationConfig:
-    """Sizes of the evaluation (defaults: the standard one, about 14 trials of 4 s).
-
-    Attributes
-    ----------
-    duration, settle : float
-        Trial length and start of the measurement window, s.
-    initial : {"stand", "crouch"}
-        Initial pose of every trial.
-    pushes : int
-        Number of push trials; directions evenly spread over 360 degrees (random
-        offset), magnitude, duration and start uniform in the ranges below.
-    push_force, push_duration, push_time : tuple of 2 float
-        Ranges of the push magnitude (N), duration (s) and start time (s).
-    noise_levels : tuple of float
-        Multiples of :data:`NOISE_UNIT`, one trial each (no push).
-    terrains : tuple of str
-        Terrain specs (:mod:`controllers.sim.terrain_spec`: names, presets such as
-        ``stairs12``, ``NAME:key=value``); ``flat`` is the baseline. ``slope``, ``stairs``,
-        ``rough`` and ``gaps`` take the forms of :mod:`controllers.experiments.evaluation_terrain`.
-    terrain_vx : float
-        Forward command of locomotion controllers on every terrain trial (flat included),
-        m/s: the features lie ahead along +x.
-    seed : int
-        Seed of push draws, trial seeds and the random terrains.
-    """
-
-    duration: float = 4.0
-    settle: float = 1.0
-    initial: Literal["stand", "crouch"] = "stand"
-    pushes: int = 8
-    push_force: tuple[float, float] = (30.0, 80.0)
-    push_duration: tuple[float, float] = (0.1, 0.2)
-    push_time: tuple[float, float] = (1.5, 2.5)
-    noise_levels: tuple[float, ...] = (1.0, 3.0)
-    terrains: tuple[str, ...] = ("flat", "slope", "stairs", "rough")
-    terrain_vx: float = 0.5
-    seed: int = 0
-
-    def check(self) -> None:
-        """Raise :class:`ConfigError` naming the key on a bad value."""
-        if not (self.duration > 0 and 0 <= self.settle < self.duration):
-            raise ConfigError(
-                f"evaluation keys 'duration', 'settle': expected duration > 0 and 0 <= settle "
-                f"< duration, found {self.duration!r}, {self.settle!r}", key="settle")
-        for key in ("push_force", "push_duration", "push_time"):
-            lo, hi = getattr(self, key)
-            if not 0 <= lo <= hi:
-                raise ConfigError(f"evaluation key {key!r}: expected 0 <= low <= high, found "
-                                  f"{(lo, hi)!r}", key=key)
-        if self.pushes > 0 and self.push_time[1] + self.push_duration[1] > self.duration:
-            raise ConfigError(
-                f"evaluation key 'push_time': pushes must end within the {self.duration:g} s "
-                f"trial, found pushes up to {self.push_time[1] + self.push_duration[1]:g} s; "
-                "lengthen 'duration' or move 'push_time' earlier", key="push_time")
-        if not (isinstance(self.terrain_vx, int | float) and 0.05 <= self.terrain_vx <= 3.0):
-            raise ConfigError(f"evaluation key 'terrain_vx': expected a forward speed in "
-                              f"[0.05, 3] m/s, found {self.terrain_vx!r}", key="terrain_vx")
-        if self.pushes < 0 or min(self.noise_levels, default=0.0) < 0:
-            raise ConfigError(
-                f"evaluation keys 'pushes', 'noise_levels': expected >= 0, found "
-                f"{self.pushes!r}, {self.noise_levels!r}", key="pushes")
-
-
-@dataclasses.dataclass(frozen=True)
-class Trial:
-    """One closed-loop run to evaluate (picklable: the robot pickles as its spec)."""
-
-    kind: Literal["push", "noise", "terrain"]
-    label: str
-    controller: str
-    robot: Any
-    config: Any
-    sim: SimConfig
-    terrain: Any = None  # a terrain config (FlatConfig...) or None
-    settle: float = 1.0
-    check: Literal["cross", "stand"] | None = None  # what the trial must do on its terrain
-
-
-@dataclasses.dataclass(frozen=True)
-class TrialRecord:
-    """Outcome of one trial (errors over the measurement window; see the module text).
-
-    ``kind`` (push / noise / terrain), ``label`` (what was done), ``seed`` (of the run),
-    ``survived`` (else ``fall_time``, s, and ``fall_reason``), the mean and maximum of
-    the velocity error (m/s), the height error (m) and the tilt (rad), ``distance`` (base
-    progress along x, m) and ``wall_time`` (s; the only field that differs between runs);
-    terrain trials: ``feature`` (:func:`controllers.experiments.evaluation_terrain.feature_status`:
-    crossed, stood on, not crossed, not reached, not on; empty without a feature) and
-    ``feature_note`` (where the feet were).
-    """
-
-    kind: str
-    label: str
-    seed: int
-    survived: bool
-    fall_time: float | None
-    fall_reason: str | None
-    vel_err_mean: float
-    vel_err_max: float
-    height_err_mean: float
-    height_err_max: float
-    tilt_mean: float
-    tilt_max: float
-    distance: float
-    wall_time: float
-    feature: str = ""
-    feature_note: str = ""
-
-    @property
-    def measured(self) -> bool:
-        """Whether the trial measured its terrain: a fall, or the feature crossed (stood
-        on, for a stand) or reached; ``False`` when it never got to the feature."""
-        return self.feature not in ("not reached", "not on") or not self.survived
-
-
-@dataclasses.dataclass(frozen=True)
-class Aggregate:
-    """Survival rate, means of the per-trial means and maxima of the maxima."""
-
-    n: int
-    survival_rate: float
-    vel_err_mean: float
-    vel_err_max: float
-    height_err_mean: float
-    height_err_max: float
-    tilt_mean: float
-    tilt_max: float
-
-    @classmethod
-    def of(cls, records: Iterable[TrialRecord]) -> Aggregate:
-        """Aggregate of ``records`` (NaN errors when there are none)."""
-        rs = list(records)
-
-        def stat(name: str, fn: Callable[[Any], float]) -> float:
-            return float(fn([getattr(r, name) for r in rs])) if rs else math.nan
-
-        return cls(len(rs), stat("survived", np.mean),
-                   stat("vel_err_mean", np.mean), stat("vel_err_max", np.max),
-                   stat("height_err_mean", np.mean), stat("height_err_max", np.max),
-                   stat("tilt_mean", np.mean), stat("tilt_max", np.max))
-
-
-@dataclasses.dataclass(frozen=True)
-class StabilityResult:
-    """Pushes and sensor noise. ``tracking`` names the primary error (velocity or pose)."""
-
-    controller: str
-    robot: str
-    tracking: Literal["velocity", "pose"]
-    trials: tuple[TrialRecord, ...]
-    push: Aggregate
-    noise: Aggregate
-    overall: Aggregate
-    how: str
-    wall_time: float
-
-
-@dataclasses.dataclass(frozen=True)
-class AdaptabilityResult:
-    """Terrains. ``relative[name][metric]`` is the terrain's value over flat's, ``excess``
-    the difference (useful when flat's error is nearly 0, as for a stand)."""
-
-    controller: str
-    robot: str
-    tracking: Literal["velocity", "pose"]
-    trials: tuple[TrialRecord, ...]
-    by_terrain: Mapping[str, TrialRecord]
-    relative: Mapping[str, Mapping[str, float]]
-    excess: Mapping[str, Mapping[str, float]]
-    overall: Aggregate
-    how: str
-    wall_time: float
-
-
-def push_set(config: EvaluationConfig) -> tuple[Push, ...]:
-    """The seeded pushes: horizontal, direction :math:`2\\pi k / n + \\phi_0`, draws uniform."""
-    rng = np.random.default_rng([config.seed, 1])
-    n, phase = config.pushes, rng.uniform(0, 2 * np.pi)
-    pushes = []
-    for k in range(n):
-        angle = phase + 2 * np.pi * k / n
-        force = rng.uniform(*config.push_force)
-        pushes.append(Push(t=round(float(rng.uniform(*config.push_time)), 3),
-                           duration=round(float(rng.uniform(*config.push_duration)), 3),
-                           force_w=(float(force * np.cos(angle)), float(force * np.sin(angle)),
-                                    0.0)))
-    return tuple(pushes)
 
 
 def _trial_seeds(seed: int, n: int) -> list[int]:
@@ -430,72 +232,3 @@ def _compare(r: TrialRecord, flat: TrialRecord | None, ratio: bool) -> dict[str,
         value, base = getattr(r, key), math.nan if flat is None else getattr(flat, key)
         out[key] = (value / base if base != 0 else math.nan) if ratio else value - base
     return out
-
-
-def run_trial(trial: Trial) -> TrialRecord:
-    """Run one trial and reduce its log to a :class:`TrialRecord`."""
-    from controllers.experiments.evaluation_terrain import feature_status
-    from controllers.sim.runner import Simulator
-    from controllers.sim.terrain import terrain_from_config
-
-    terrain = None if trial.terrain is None else terrain_from_config(trial.terrain)
-    entry = get_entry(trial.controller)
-    start = time.perf_counter()
-    result = Simulator(trial.robot, trial.sim, terrain).run(entry.make(trial.robot, trial.config))
-    wall = time.perf_counter() - start
-    m = trial_metrics(result.log, trial.robot, trial.config, terrain, trial.settle)
-    fall = result.log.meta.fall
-    status = ("", "") if trial.check is None else feature_status(
-        terrain, result.log.field("foot_pos"), trial.check == "cross", result.fell)
-    return TrialRecord(trial.kind, trial.label, trial.sim.seed, not result.fell,
-                       None if fall is None else float(fall["t"]),
-                       None if fall is None else str(fall["reason"]), *m, wall, *status)
-
-
-def trial_metrics(log: Any, robot: Any, config: Any, terrain: Any,
-                  settle: float) -> tuple[float, ...]:
-    """``(e_v mean, max, e_z mean, max, tilt mean, max, distance)`` of a log (module text)."""
-    t, p, quat = log.t, log.field("base_pos"), log.field("base_quat")
-    window = t >= settle if t[-1] >= settle else np.ones(t.size, bool)
-    w, x, y, z = quat.T
-    yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-    v = log.field("base_lin_vel")
-    v_h = np.stack([np.cos(yaw) * v[:, 0] + np.sin(yaw) * v[:, 1],
-                    -np.sin(yaw) * v[:, 0] + np.cos(yaw) * v[:, 1]], axis=1)
-    e_v = np.linalg.norm(v_h - _commanded(log, config), axis=1)[window]
-    from controllers.experiments.evaluation_terrain import ground_under_feet
-
-    ground = ground_under_feet(terrain, log.field("foot_pos"))
-    e_z = np.abs(p[:, 2] - ground - reference_height(robot, config))[window]
-    tilt = np.arccos(np.clip(1 - 2 * (x * x + y * y), -1.0, 1.0))[window]
-    return (float(e_v.mean()), float(e_v.max()), float(e_z.mean()), float(e_z.max()),
-            float(tilt.mean()), float(tilt.max()), float(p[-1, 0] - p[0, 0]))
-
-
-def _commanded(log: Any, config: Any) -> np.ndarray:
-    """Tracked (vx, vy) per tick: logged command columns, else the config's filtered command."""
-    cols = log.frame.columns
-    for names in (("cmd_vel.x", "cmd_vel.y"), ("ctrl.cmd.vx", "ctrl.cmd.vy")):
-        if all(n in cols for n in names):
-            return log.frame[list(names)].to_numpy(float)
-    command = getattr(config, "command", None)
-    if command is None:
-        return np.zeros((log.t.size, 2))
-    from controllers.commands import CommandFilter
-
-    filt = CommandFilter(command, 1.0 / log.meta.control_hz)
-    return np.array([filt(tk)[:2] for tk in log.t])
-
-
-def reference_height(robot: Any, config: Any) -> float:
-    """Base height the controller aims for above the ground, m.
-
-    ``config.body_height`` when positive, else the height of ``config.stand_q`` (a
-    stand pose per leg) on flat ground, else the robot's nominal stance height.
-    """
-    if getattr(config, "body_height", 0.0) > 0:
-        return float(config.body_height)
-    stand_q = getattr(config, "stand_q", None)
-    if stand_q is not None:
-        return robot.height_on_ground(np.tile(np.asarray(stand_q, float), 4))
-    return float(robot.nominal_height)
