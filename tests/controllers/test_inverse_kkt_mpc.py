@@ -127,7 +127,7 @@ def test_fitted_weights_through_config_reproduce_the_trajectory(go2, default_tro
     path = tmp_path / "fitted.toml"
     path.write_text(to_toml(fitted))
     back = load_toml(path, type(cfg), base=default_config("mpc", go2))
-    assert back.state_weights == fitted.state_weights
+    assert back.mpc.state_weights == fitted.mpc.state_weights
     again = run(make_controller("mpc", go2, back), go2, SimConfig(duration=10.0,
                                                                   initial="stand"))
     a, b = result.log.field("base_pos"), again.log.field("base_pos")
