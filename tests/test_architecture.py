@@ -198,8 +198,12 @@ def test_the_runtime_does_not_import_the_test_support(graph):
 
 
 # Each shared concept and the one module that defines it (issue 15: one room per concept).
-# reports.series.heading_velocity is the Log-taking wrapper of the rotations one.
+# reports.series.heading_velocity is the Log-taking wrapper of the rotations one. The
+# scorecard's records are one type each, used by the scorer and the report alike (their
+# former second copies, score.Entry and score.WeightRow, are defined nowhere).
 ONE_HOME = {
+    "ScoreEntry": {"invopt.score_record"}, "Weight": {"invopt.score_record"},
+    "Entry": set(), "WeightRow": set(),
     "quat_to_rot": {"invopt.rotations"}, "rpy_from_quat": {"invopt.rotations"},
     "quat_from_rpy": {"invopt.rotations"}, "rpy_from_rot": {"invopt.rotations"},
     "skew": {"invopt.rotations"}, "rot_z": {"invopt.rotations"},
