@@ -1,6 +1,7 @@
 """The scorecard and the plain-words verdict (theory.md sec. 7).
 
-One :class:`Entry` per criterion, each with its number and how it was measured:
+One :class:`~invopt.score_record.ScoreEntry` per criterion, each with its number and how it
+was measured:
 
 ================  ==========================================================
 stability         survival rate and tracking error over seeded pushes and
@@ -16,25 +17,10 @@ optimality        the gap between the controller's discounted return and
                   simulation and analytically on the linearised model
 ================  ==========================================================
 
-The recovered reward is :math:`r(x, F) = -(x - x_d)^T H_X (x - x_d) - F^T H_F F`,
-its discounted return along a run
-
-.. math::
-
-    J = \\int_0^T e^{-t/\\tau}\\, r(x(t), F(t))\\, dt \\approx
-        \\sum_i e^{-(t_i - t_0)/\\tau}\\, r_i\\, \\Delta t_i ,
-
-and for the linearised model :math:`\\dot x = A x + B F` a linear gain :math:`F = -K x`
-has the value :math:`-x^T P_K x` with :math:`P_K` from the discounted Lyapunov equation
-
-.. math::
-
-    A_K^T P_K + P_K A_K + H_X + K^T H_F K = 0 ,\\qquad A_K = A - B K - I / (2\\tau) ,
-
-while the optimal value is :math:`-x^T P^* x` (the discounted CARE). The analytic gap,
-averaged over the logged states (second moment :math:`\\Sigma`), is
-:math:`\\operatorname{tr}((P_K - P^*)\\Sigma) \\ge 0`, stated relative to
-:math:`\\operatorname{tr}(P^*\\Sigma)`.
+The optimality figures are computed by :mod:`invopt.score_optimality` (discounted returns,
+the analytic gap on the linearised model), the weights table and the plain-words verdict
+by :mod:`invopt.score_weights`; both are re-exported here, with the records of
+:mod:`invopt.score_record`.
 
 Nothing here simulates: closed-loop figures are inputs (``controllers.experiments.scoring`` runs
 them), so this module imports neither MuJoCo nor the controllers.
@@ -46,18 +32,25 @@ import dataclasses
 import math
 from collections.abc import Mapping, Sequence
 
-import numpy as np
-
-from invopt.errors import ShapeError
+from invopt.score_optimality import analytic_gap, discounted_return
+from invopt.score_record import ScoreEntry, Weight
+from invopt.score_weights import (
+    TERM_UNITS,
+    TERM_WORDS,
+    identified,
+    verdict,
+    weight_rows,
+    weight_unit,
+)
 
 __all__ = [
     "ADAPTABILITY_BOUND",
     "NOT_MEASURED_LOG_ONLY",
     "TERM_UNITS",
     "TERM_WORDS",
-    "Entry",
+    "ScoreEntry",
     "TerrainRow",
-    "WeightRow",
+    "Weight",
     "adaptability_entry",
     "analytic_gap",
     "discounted_return",
@@ -73,170 +66,25 @@ __all__ = [
 ]
 
 NOT_MEASURED_LOG_ONLY = "not measured: log only"
-#: Plain words for the SRB terms (MPC state order) and force axes.
-TERM_WORDS = {
-    "roll": "roll", "pitch": "pitch", "yaw": "yaw", "x": "forward position",
-    "y": "lateral position", "z": "height", "wx": "roll rate", "wy": "pitch rate",
-    "wz": "yaw rate", "vx": "forward velocity", "vy": "lateral velocity",
-    "vz": "vertical velocity", "fx": "force x", "fy": "force y", "fz": "force z",
-}
-#: Unit of each SRB term (MPC state order, force axes) and of the joint-space prefixes.
-TERM_UNITS = {
-    "roll": "rad", "pitch": "rad", "yaw": "rad", "x": "m", "y": "m", "z": "m",
-    "wx": "rad/s", "wy": "rad/s", "wz": "rad/s", "vx": "m/s", "vy": "m/s", "vz": "m/s",
-    "fx": "N", "fy": "N", "fz": "N", "force": "N", "q": "rad", "dq": "rad/s", "tau": "N m",
-}
-_ZERO = 1e-3  # "near zero": below this share of the group's largest weight
 
 
-@dataclasses.dataclass(frozen=True)
-class Entry:
-    """One scorecard line: ``criterion``, ``value`` (``None``: not measured, ``method`` says
-    why), ``unit``, ``method`` (how it was measured) and ``passed`` (or ``None``)."""
-
-    criterion: str
-    value: float | int | str | None
-    unit: str
-    method: str
-    passed: bool | None = None
-
-    def __post_init__(self) -> None:
-        if isinstance(self.value, float) and not math.isfinite(self.value):
-            object.__setattr__(self, "method", f"not measured: the computation gave "
-                               f"{self.value} (a failed fit or solve); {self.method}")
-            object.__setattr__(self, "value", None)
-            object.__setattr__(self, "passed", None)
-
-
-@dataclasses.dataclass(frozen=True)
-class WeightRow:
-    """A normalised weight, its confidence interval and whether it is identified."""
-
-    term: str
-    value: float
-    low: float
-    high: float
-    identified: bool
-    group: str
-
-
-def weight_unit(model: str, term: str) -> str:
-    """Unit of a weight of ``term``: the reward per unit of the term squared (``"1/m^2"``
-    for a height, ``"1/N^2"`` for a force), ``""`` when the term's unit is not known (a
-    linear system's own coordinates)."""
-    if model == "linear system":
-        return ""
-    words = {w: t for t, w in TERM_WORDS.items()}  # "height" -> "z"
-    unit = (TERM_UNITS.get(words.get(term, term))
-            or TERM_UNITS.get(term.split(".", 1)[0] if "." in term else ""))
-    if not unit:
-        return ""
-    return f"1/{unit}^2" if "/" not in unit and " " not in unit else f"1/({unit})^2"
-
-
-def not_measured(criterion: str, reason: str) -> Entry:
+def not_measured(criterion: str, reason: str) -> ScoreEntry:
     """An entry not measured because only a log is available: ``"not measured: log only:
     <reason>"``."""
-    return Entry(criterion, None, "", f"{NOT_MEASURED_LOG_ONLY}: {reason}")
-
-
-def identified(value: float, low: float, high: float) -> bool:
-    """The toolkit's one definition (:func:`invopt.inverse.confidence.identified`):
-    bounded and within a factor 1.5 of the estimate."""
-    from invopt.inverse.confidence import identified as _identified
-
-    return _identified(value, low, high)
-
-
-def weight_rows(weights: Mapping[str, float], intervals: Mapping[str, Sequence[float]],
-                force_terms: Sequence[str],
-                identified_: Mapping[str, bool] | None = None) -> list[WeightRow]:
-    """Weights as rows with their intervals as fitted (a missing end: unbounded) and the
-    fit's own ``identified`` flags (computed by :func:`identified` for files that do
-    not carry them)."""
-    from invopt.io import number
-
-    rows = []
-    for term, value in weights.items():
-        v = float(value)
-        lo, hi = intervals.get(term, (None, None))
-        lo = number(lo, -math.inf)
-        hi = number(hi, math.inf)
-        lo = -math.inf if lo is None or math.isnan(lo) else lo
-        hi = math.inf if hi is None or math.isnan(hi) else hi
-        flag = identified(v, lo, hi) if identified_ is None else bool(identified_.get(term))
-        rows.append(WeightRow(term, v, lo, hi, flag,
-                              "force" if term in force_terms else "state"))
-    return rows
-
-
-def discounted_return(t: np.ndarray, e: np.ndarray, F: np.ndarray, H_X: np.ndarray,
-                      H_F: np.ndarray, tau: float | None) -> float:
-    """:math:`\\sum_i e^{-(t_i - t_0)/\\tau} r_i \\Delta t_i` (module docstring), per unit time
-    when ``tau`` is ``None`` (the mean reward).
-
-    Parameters
-    ----------
-    t : ndarray (N,)
-        Time, s.
-    e, F : ndarray (N, n), (N, m)
-        State errors and forces in the coordinates of ``H_X``, ``H_F``.
-    H_X, H_F : ndarray (n, n), (m, m)
-    tau : float or None
-    """
-    t, e, F = np.asarray(t, float), np.asarray(e, float), np.asarray(F, float)
-    if e.ndim != 2 or F.ndim != 2 or not (len(t) == len(e) == len(F)) or len(t) < 2:
-        raise ShapeError(f"expected t (N,), e (N, n), F (N, m) with N >= 2, found "
-                         f"{t.shape}, {e.shape}, {F.shape}")
-    if H_X.shape != (e.shape[1],) * 2 or H_F.shape != (F.shape[1],) * 2:
-        raise ShapeError(f"expected H_X {(e.shape[1],) * 2} and H_F {(F.shape[1],) * 2}, "
-                         f"found {H_X.shape} and {H_F.shape}")
-    r = -np.einsum("ni,ij,nj->n", e, H_X, e) - np.einsum("ni,ij,nj->n", F, H_F, F)
-    dt = np.diff(t, append=t[-1] + (t[-1] - t[-2]))
-    if tau is None:
-        return float(np.sum(r * dt) / np.sum(dt))
-    return float(np.sum(np.exp(-(t - t[0]) / tau) * r * dt))
-
-
-def analytic_gap(A: np.ndarray, B: np.ndarray, H_X: np.ndarray, H_F: np.ndarray,
-                 K: np.ndarray, tau: float | None, Sigma: np.ndarray) -> dict[str, float]:
-    """Optimality gap of the gain ``K`` on the linear model (module docstring).
-
-    Returns
-    -------
-    dict
-        ``stable`` (whether :math:`A_K` is Hurwitz), ``value_K`` :math:`= \\mathrm{tr}(P_K
-        \\Sigma)`, ``value_opt`` :math:`= \\mathrm{tr}(P^* \\Sigma)` (costs, >= 0), ``gap``
-        and ``relative`` (``gap / value_opt``); NaN for the first three when unstable.
-    """
-    from scipy.linalg import solve_continuous_lyapunov
-
-    from invopt.lqr import care, shifted
-
-    P_opt, _ = care(A, B, H_X, H_F, tau)
-    A_K = shifted(A - B @ K, tau)
-    stable = bool(np.linalg.eigvals(A_K).real.max() < 0)
-    v_opt = float(np.trace(P_opt @ Sigma))
-    if not stable:
-        return {"stable": False, "value_K": math.nan, "value_opt": v_opt, "gap": math.nan,
-                "relative": math.nan}
-    P_K = solve_continuous_lyapunov(A_K.T, -(H_X + K.T @ H_F @ K))
-    v_K = float(np.trace(0.5 * (P_K + P_K.T) @ Sigma))
-    return {"stable": True, "value_K": v_K, "value_opt": v_opt, "gap": v_K - v_opt,
-            "relative": (v_K - v_opt) / v_opt if v_opt > 0 else math.nan}
+    return ScoreEntry(criterion, None, "", f"{NOT_MEASURED_LOG_ONLY}: {reason}")
 
 
 def stability_entry(survival_rate: float, tracking_error: float, tracking: str,
-                    unit: str, n: int, how: str) -> Entry:
+                    unit: str, n: int, how: str) -> ScoreEntry:
     """Stability: survival rate (the value) and mean tracking error over ``n`` trials."""
-    return Entry("stability", round(float(survival_rate), 4), "survival",
+    return ScoreEntry("stability", round(float(survival_rate), 4), "survival",
                  f"survived {survival_rate:.0%} of {n} trials, mean {tracking} error "
                  f"{tracking_error:.3g} {unit}; {how}", passed=bool(survival_rate >= 1.0))
 
 
 def horizon_entry(tau: float | None, how: str, dt: float | None = None,
                   span: float | None = None, interval: Sequence[float] | None = None,
-                  tau_identified: bool | None = None) -> Entry:
+                  tau_identified: bool | None = None) -> ScoreEntry:
     """Long-term evaluation: the fitted discount time constant tau, s (``inf``: no
     discount), with its confidence interval; ``dt`` is the control period (a tau below
     it only sees the next tick), ``span`` the log's duration."""
@@ -246,24 +94,24 @@ def horizon_entry(tau: float | None, how: str, dt: float | None = None,
         lo, hi = (float(v) for v in interval)
         iv = f"95 % interval [{lo:.3g}, {'inf' if math.isinf(hi) else f'{hi:.3g}'}] s; "
     if tau is None:
-        return Entry(crit, None, "s", f"not measured: tau was not estimated; {how}")
+        return ScoreEntry(crit, None, "s", f"not measured: tau was not estimated; {how}")
     if tau_identified is False:
-        return Entry(crit, None if math.isinf(tau) else float(tau), "s",
+        return ScoreEntry(crit, None if math.isinf(tau) else float(tau), "s",
                      f"not identified: {iv}the data do not pin the discount (best estimate "
                      f"{tau:.3g} s); {how}")
     if math.isinf(tau):
-        return Entry(crit, None, "s", f"no discount (tau = inf, the undiscounted problem) "
+        return ScoreEntry(crit, None, "s", f"no discount (tau = inf, the undiscounted problem) "
                      f"explains the forces best; {iv}{how}")
     if span is not None and tau > span:
-        return Entry(crit, float(tau), "s",
+        return ScoreEntry(crit, float(tau), "s",
                      f"not identified: tau exceeds the log's {span:.3g} s, so the data cannot "
                      f"tell this reward from an undiscounted one; {iv}{how}")
     if dt is not None and tau < dt:
-        return Entry(crit, float(tau), "s",
+        return ScoreEntry(crit, float(tau), "s",
                      f"degenerate: tau is below the {dt * 1e3:.3g} ms control period, so the "
                      f"fit found no horizon (a failed or poorly excited fit); {iv}{how}",
                      passed=False)
-    return Entry(crit, float(tau), "s",
+    return ScoreEntry(crit, float(tau), "s",
                  f"discount time constant tau (gamma = exp(-dt/tau)) that best explains the "
                  f"forces; {iv}{how}")
 
@@ -302,7 +150,7 @@ def _terrain_part(name: str, r: TerrainRow, unit: str, bound: float) -> tuple[st
     return f"{name} {r.error:.3g} {unit}{ratio}" + ("" if ok else f", above {bound:g} {unit}"), ok
 
 
-def adaptability_entry(terrains: Mapping[str, TerrainRow], metric: str, how: str) -> Entry:
+def adaptability_entry(terrains: Mapping[str, TerrainRow], metric: str, how: str) -> ScoreEntry:
     """Adaptability: the worst mean tracking error over the terrains measured (the value, in
     the metric's unit, :data:`ADAPTABILITY_BOUND`), each beside its ratio to flat's.
 
@@ -339,7 +187,7 @@ def adaptability_entry(terrains: Mapping[str, TerrainRow], metric: str, how: str
     else:
         unit_shown = unit
     lead = f"not measured on {', '.join(unmeasured)}; " if unmeasured else ""
-    return Entry("adaptability", value, unit_shown,
+    return ScoreEntry("adaptability", value, unit_shown,
                  f"{lead}mean {metric} error on each terrain, absolute and relative to flat "
                  f"ground: {'; '.join(parts) or 'no terrain'}. Pass: every terrain survived "
                  f"and crossed (a stand: stood on its feature) with a mean {metric} error "
@@ -347,8 +195,8 @@ def adaptability_entry(terrains: Mapping[str, TerrainRow], metric: str, how: str
                  f"judged); {how}", passed=passed)
 
 
-def simplicity_entry(r2: float, rows: Sequence[WeightRow], explained: bool,
-                     family_dimension: int, explained_how: str = "on held-out data") -> Entry:
+def simplicity_entry(r2: float, rows: Sequence[Weight], explained: bool,
+                     family_dimension: int, explained_how: str = "on held-out data") -> ScoreEntry:
     """Simplicity: whether a reward of the small quadratic class explains the forces.
 
     The value is :math:`R^2` of the reproduced forces. Pass: :math:`R^2 \\ge 0.8` and the
@@ -369,7 +217,7 @@ def simplicity_entry(r2: float, rows: Sequence[WeightRow], explained: bool,
                 "it is (see the weights table); ")
     else:
         lead = f"all {len(rows)} weights identified; " if rows else "no weights were fitted; "
-    return Entry("simplicity", round(float(r2), 4), "R^2",
+    return ScoreEntry("simplicity", round(float(r2), 4), "R^2",
                  f"{lead}R^2 = share of the force variance the fitted quadratic-reward policy "
                  f"explains; {'explained' if explained else 'not explained'} by the class "
                  f"{explained_how}; identified: 95 % interval within a factor 1.5 of the "
@@ -380,7 +228,7 @@ def simplicity_entry(r2: float, rows: Sequence[WeightRow], explained: bool,
 
 def optimality_entries(simulated: Mapping[str, float] | None, sim_how: str,
                        analytic: Mapping[str, float] | None, analytic_how: str,
-                       tau: float | None = None, dt: float | None = None) -> list[Entry]:
+                       tau: float | None = None, dt: float | None = None) -> list[ScoreEntry]:
     """The two optimality lines: in simulation and on the linearised model.
 
     ``simulated`` holds ``J_controller`` and ``J_optimal`` (discounted returns, <= 0);
@@ -394,7 +242,7 @@ def optimality_entries(simulated: Mapping[str, float] | None, sim_how: str,
                                     f"{dt * 1e3:.3g} ms control period, so the discounted "
                                     "returns would weigh the first tick only")
     if simulated is None:
-        out.append(Entry("optimality (simulation)", None, "", sim_how))
+        out.append(ScoreEntry("optimality (simulation)", None, "", sim_how))
     else:
         jc, jo = simulated["J_controller"], simulated["J_optimal"]
         rel = (jo - jc) / abs(jo) if jo != 0 else math.nan
@@ -405,82 +253,20 @@ def optimality_entries(simulated: Mapping[str, float] | None, sim_how: str,
                 "linearised model only, earned less of it in closed loop than the controller "
                 "itself, so no shortfall of the controller is seen; " if rel < 0 else
                 "zero: both earned the same return; ")
-        out.append(Entry("optimality (simulation)",
+        out.append(ScoreEntry("optimality (simulation)",
                          round(rel, 4) if math.isfinite(rel) else None, "relative gap",
                          f"(J_opt - J) / |J_opt| with J = {jc:.4g} (the controller) and J_opt "
                          f"= {jo:.4g} (the Q-gradient controller); {sign}{sim_how}",
                          passed=None))
     if analytic is None:
-        out.append(Entry("optimality (linearised model)", None, "", analytic_how))
+        out.append(ScoreEntry("optimality (linearised model)", None, "", analytic_how))
     elif not analytic["stable"]:
-        out.append(Entry("optimality (linearised model)", "unbounded", "",
+        out.append(ScoreEntry("optimality (linearised model)", "unbounded", "",
                          f"the regressed gain does not stabilise the discounted linearised "
                          f"model, so its cost is unbounded; {analytic_how}", passed=False))
     else:
-        out.append(Entry("optimality (linearised model)", round(analytic["relative"], 4),
+        out.append(ScoreEntry("optimality (linearised model)", round(analytic["relative"], 4),
                          "relative gap", f"tr((P_K - P*) S) / tr(P* S) = {analytic['gap']:.4g} "
                          f"/ {analytic['value_opt']:.4g}: the regressed gain's extra cost over "
                          f"the optimal gain's, >= 0 (0: optimal); {analytic_how}"))
     return out
-
-
-def _words(term: str) -> str:
-    return TERM_WORDS.get(term, term)
-
-
-def _span(r: WeightRow, scale: float) -> str:
-    lo = "-inf" if not math.isfinite(r.low) else f"{r.low / scale:.2g}"
-    hi = "inf" if not math.isfinite(r.high) else f"{r.high / scale:.2g}"
-    return f"[{lo}, {hi}]"
-
-
-def verdict(rows: Sequence[WeightRow], model: str, reward_class: str, r2: float,
-            force_share: float | None = None, top: int = 2) -> tuple[str, ...]:
-    """Plain-words verdict: what the controller mostly optimises and what it ignores.
-
-    Parameters
-    ----------
-    rows : sequence of WeightRow
-    model, reward_class : str
-        What the verdict is relative to.
-    r2 : float
-        Share of the force variance explained.
-    force_share : float, optional
-        Force cost's share of the recovered cost along the run (for "force cost small").
-    top : int
-        How many leading state weights to name.
-    """
-    state = sorted((r for r in rows if r.group == "state"), key=lambda r: -r.value)
-    out = [f"Relative to the {model} model and the reward class '{reward_class}':"]
-    if not state or state[0].value <= 0:
-        return (*out, "no state weight is positive: the fit found nothing the controller "
-                "regulates.")
-    lead, scale = state[0], state[0].value
-    heads = [r for r in state[:top] if r.value >= _ZERO * scale]
-    others = [r for r in state[top:] if r.identified and r.value >= _ZERO * scale]
-    details = [f"{_words(r.term)} weight {r.value / scale:.2g} of {_words(lead.term)}'s "
-               f"{_span(r, scale)}" for r in heads[1:] + others]
-    hedge = "" if any(r.identified for r in state) else "(tentatively: no state weight is " \
-        "identified) "
-    out.append(f"regulates {hedge}" + " and ".join(_words(r.term) for r in heads) + " most"
-               + ("; " + "; ".join(details) if details else "") + ".")
-    if force_share is not None and math.isfinite(force_share):
-        size = "small" if force_share < 0.1 else "large" if force_share > 0.5 else "moderate"
-        out.append(f"force cost {size}: {force_share:.0%} of the recovered cost along the run.")
-    ignored = [r for r in state if r.value < _ZERO * scale]
-    loose = [r for r in state if r.value >= _ZERO * scale and not r.identified]
-    if ignored:
-        out.append("does not appear to care about " + ", ".join(_words(r.term) for r in ignored)
-                   + f" (weights below {_ZERO:g} of {_words(lead.term)}'s).")
-    if loose:
-        out.append("not identified by the data: " + ", ".join(
-            f"{_words(r.term)} {_span(r, scale)}" for r in loose) + " (relative intervals).")
-    if not math.isfinite(r2):
-        out.append(f"caution: the fit's R^2 is {r2} (a failed fit): no weight above can be "
-                   "trusted.")
-    elif r2 < 0.8:
-        out.append(f"caution: this reward explains only {max(r2, 0.0):.0%} of the force "
-                   "variance (R^2 < 0.8), so the controller is not well described by it.")
-    else:
-        out.append(f"the fitted policy explains {r2:.0%} of the force variance.")
-    return tuple(out)
