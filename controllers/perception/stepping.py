@@ -23,9 +23,14 @@ path sampled at fractions :math:`d_k` of its length (map height :math:`H_k`, the
 cell whose centre lies within the foot radius of the sample) and :math:`\\phi_k` the
 phase at which the swing's x, y progress :math:`s(u)` reaches :math:`d_k`, the smallest
 apex height that keeps the foot :math:`c_k` above :math:`H_k + \\rho` is, per sample (``clearance``
-:math:`c`, tapered to 0 within ``taper`` of the lift-off and touchdown points, where the
-foot rests on the ground it leaves or reaches: :math:`c_k = c \\min(1, \\ell_0 / \\tau,
-\\ell_f / \\tau)` with :math:`\\ell_0, \\ell_f` the distances along the path),
+:math:`c`, tapered within ``taper`` of the lift-off and touchdown points, where the
+foot rests on the ground it leaves or reaches, to the end point's offset
+:math:`o_0, o_f \\le 0` from resting on the map there (the touchdown target lies
+``touchdown_depth`` below the surface, a stance foot is pressed in a few mm):
+:math:`c_k = \\min(w_0 c + (1 - w_0) o_0,\\ w_f c + (1 - w_f) o_f)`,
+:math:`w = \\min(1, \\ell / \\tau)` with :math:`\\ell_0, \\ell_f` the distances along the path;
+a clearance tapered to 0 instead made every flat swing's apex the cap, as the trajectory
+must end below the surface),
 
 .. math::
 
@@ -147,6 +152,16 @@ def _inverse_smoothstep(d):
 
 
 @compiled
+def _offset(h, ki, kj, res, x, y, z, radius):
+    """How far a foot sphere centred at ``(x, y, z)`` is below resting on the map there
+    (:func:`_top` plus ``radius``), m: 0 or less (0 also when nothing is known there)."""
+    top = _top(h, ki, kj, res, x, y, radius)
+    if top != top:
+        return 0.0
+    return min(z - top - radius, 0.0)
+
+
+@compiled
 def apex_heights(h, ki, kj, res, p0, pf, swing, h_nom, lift, foot_radius, clearance, taper,
                  max_apex, samples, out):
     """Apex heights (4,) of the swing legs into ``out`` (module docstring); stance legs and
@@ -158,6 +173,8 @@ def apex_heights(h, ki, kj, res, p0, pf, swing, h_nom, lift, foot_radius, cleara
         if not swing[leg]:
             continue
         z0, zf = p0[leg, 2], pf[leg, 2]
+        off0 = _offset(h, ki, kj, res, p0[leg, 0], p0[leg, 1], z0, foot_radius)
+        off_f = _offset(h, ki, kj, res, pf[leg, 0], pf[leg, 1], zf, foot_radius)
         best = h_nom
         n = max(samples, math.ceil(math.hypot(pf[leg, 0] - p0[leg, 0],
                                               pf[leg, 1] - p0[leg, 1]) / (0.5 * res)))
@@ -181,11 +198,14 @@ def apex_heights(h, ki, kj, res, p0, pf, swing, h_nom, lift, foot_radius, cleara
                         top = z
             if top == -np.inf:
                 continue
-            # the clearance tapers to 0 within `taper` of the lift-off and touchdown points,
-            # where the foot rests on the ground it leaves or reaches
+            # the clearance tapers within `taper` of the lift-off and touchdown points to
+            # where the foot is there relative to the ground it leaves or reaches (below
+            # it: a touchdown target `touchdown_depth` deep, a stance foot pressed in)
             length = d * math.hypot(pf[leg, 0] - p0[leg, 0], pf[leg, 1] - p0[leg, 1])
             rest = (1.0 - d) / d * length if d > 0 else 0.0
-            margin = clearance * min(1.0, length / taper, rest / taper)
+            w0, wf = min(1.0, length / taper), min(1.0, rest / taper)
+            margin = min(w0 * clearance + (1.0 - w0) * off0,
+                         wf * clearance + (1.0 - wf) * off_f)
             need = top + foot_radius + margin - z0
             phi = lift + _inverse_smoothstep(d) * (1.0 - lift)
             if phi < 0.5:

@@ -84,6 +84,27 @@ def test_the_apex_clears_the_step_on_the_swing_trajectory(x0, lift):
     np.testing.assert_allclose(out, 0.08)  # nothing to clear: the nominal apex
 
 
+@pytest.mark.parametrize("lift", [0.0, 0.2])
+def test_a_touchdown_target_below_the_ground_does_not_raise_the_apex_on_flat_ground(lift):
+    """The stack aims a touchdown ``touchdown_depth`` (2 cm) below the surface and lifts off
+    a foot pressed a few mm in: the clearance tapers to those offsets at the ends, so a flat
+    swing keeps the nominal apex (the clearance tapered to 0 gave the 0.5 m cap here, and
+    every swing of the perception trot on a flat tread the hip's reach, about 0.2 m)."""
+    flat = _map(lambda x, y: np.zeros_like(x))
+    p0 = np.tile([0.2, 0.0, RADIUS - 0.003], (4, 1))
+    pf = np.tile([0.4, 0.0, RADIUS - 0.02], (4, 1))
+    out = np.empty(4)
+    apex_heights(flat.h, flat.ki, flat.kj, flat.res, p0, pf, np.ones(4, bool), 0.08, lift,
+                 RADIUS, 0.04, 0.06, 0.5, 64, out)
+    np.testing.assert_allclose(out, 0.08)
+    step = _map(_step(0.5, 0.12))  # a step on the way still raises it, as deep a touchdown
+    pf[:, 0], pf[:, 2] = 0.65, 0.12 + RADIUS - 0.02
+    p0[:, 0] = 0.42
+    apex_heights(step.h, step.ki, step.kj, step.res, p0, pf, np.ones(4, bool), 0.08, lift,
+                 RADIUS, 0.04, 0.06, 0.5, 64, out)
+    assert (out > 0.12).all()
+
+
 def test_the_ground_plane_of_a_planar_map_is_that_plane():
     m = _map(lambda x, y: 0.1 + 0.2 * x - 0.1 * y)
     a, b, c, n = ground_plane(m.h, m.ki, m.kj, m.res, 0.2, 0.05, 0.3, -0.35, 0.45, -0.15, 0.15)
