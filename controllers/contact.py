@@ -24,13 +24,20 @@ row; it lets go below half of it). A foot in the air accelerates as the leg push
 the inertia's change with the pose, a few newtons); a foot on the ground does not. Then:
 
 * **early touchdown**: a swing foot past ``early_phase`` of its swing that touches
+  while it moves slower than ``stop_speed`` (the ground stopped it; the estimate of a
+  swinging foot decelerating in the air, or under a rolling base, reads 30-90 N at times,
+  and a foot taken for landed in the air tipped the trot over on the 8 cm stairs)
   becomes a stance leg until its next scheduled lift-off (in the MPC's horizon too);
 * **late touchdown**: a foot in its scheduled stance that has pushed down (the leg's
   force below :math:`-` ``touch_force``) for ``late_grace`` ticks without a touch, or a
   stance foot that stops touching while it sinks faster than
   ``slip_speed`` (off an edge), keeps swinging with no force planned, its target going
-  down from the planned touchdown height at ``search_speed``, until it touches (or
-  ``search_depth`` is reached), and then stands;
+  down from the planned touchdown height at ``search_speed``, until it touches while
+  sinking slower than ``stop_speed`` (or ``search_depth`` is reached), and then stands (as
+  on Cheetah 3, the leg keeps extending instead of standing in the air; 1.5 m/s, about
+  the speed of the swing's descent, reaches an 8 cm tread in 50 ms: at 0.5 m/s the
+  diagonal partner carried the body alone for 160 ms per step down and the trot rolled
+  over on every seed of the 8 cm stairs, bench/terrain.py);
 * **stumble**: a swing foot in the first ``stumble_phase`` of its swing that lags its
   trajectory horizontally by more than ``stumble_error`` has hit an obstacle (a riser):
   it backs off ``stumble_back`` from where it hit and rises ``stumble_lift`` above it
@@ -78,6 +85,10 @@ class ContactDetectionConfig:
         Descent of a late foot's target (m/s) and how far it searches (m).
     debounce : int
         Ticks a touch must hold.
+    stop_speed : float
+        A touch ends a swing only while the foot moves slower than this, and a search only
+        while it sinks slower, m/s (the ground stops the foot; a swinging foot decelerating
+        in the air, or a base rolling, can read as a touch).
     stumble : bool
         Raise the swing of a foot that hits an obstacle.
     stumble_phase, stumble_error, stumble_lift, stumble_back, stumble_delay : float
@@ -92,9 +103,10 @@ class ContactDetectionConfig:
     early_phase: float = 0.5
     late_grace: int = 8
     slip_speed: float = 0.3
-    search_speed: float = 0.5
+    search_speed: float = 1.5
     search_depth: float = 0.25
     debounce: int = 2
+    stop_speed: float = 0.15
     stumble: bool = True
     stumble_phase: float = 0.6
     stumble_error: float = 0.03
@@ -110,7 +122,7 @@ class ContactDetectionConfig:
                 raise ConfigError(f"contact_detection.{key}: expected a swing phase in [0, 1], "
                                   f"found {getattr(self, key)!r}", key=f"contact_detection.{key}")
         for key in ("touch_force", "slip_speed", "search_speed", "search_depth",
-                    "stumble_error", "stumble_lift", "stumble_back"):
+                    "stop_speed", "stumble_error", "stumble_lift", "stumble_back"):
             value = getattr(self, key)
             if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
                 raise ConfigError(f"contact_detection.{key}: expected a positive number, found "
@@ -191,6 +203,7 @@ class ContactDetector:
         self.force = self.estimate(R, vel, force)
         out, event = [], False
         z, vz = feet[:, 2].tolist(), vel[:, 2].tolist()
+        speed = np.linalg.norm(vel, axis=1).tolist()
         for i in range(4):
             f = self.force[i]
             self._count[i] = self._count[i] + 1 if f > c.touch_force else 0
@@ -203,7 +216,7 @@ class ContactDetector:
                 self._pushed[i] = self._pushed[i] + 1 if pushing else 0
                 mode, e = self._stance(i, self.mode[i], z[i], vz[i], feet, pf)
             else:
-                mode, e = self._swing(i, self.mode[i], phase[i], feet, p0, pf, h)
+                mode, e = self._swing(i, self.mode[i], phase[i], speed[i], feet, p0, pf, h)
             event |= e
             self.mode[i], self._was_stance[i] = mode, scheduled[i]
             out.append(mode == EARLY or (scheduled[i] and mode != SEARCH))
@@ -229,13 +242,13 @@ class ContactDetector:
             self.landed[i] = False
             return SEARCH, True
         self.search_z[i] = max(self.search_z[i] - c.search_speed * self.dt, self._search_end[i])
-        if self.touch[i] or self.search_z[i] <= self._search_end[i]:
+        if (self.touch[i] and v > -c.stop_speed) or self.search_z[i] <= self._search_end[i]:
             self.landed[i] = True
             return SCHEDULED, True
         return mode, False
 
-    def _swing(self, i: int, mode: int, phi: float, feet: np.ndarray, p0: np.ndarray,
-               pf: np.ndarray, h: np.ndarray) -> tuple[int, bool]:
+    def _swing(self, i: int, mode: int, phi: float, v: float, feet: np.ndarray,
+               p0: np.ndarray, pf: np.ndarray, h: np.ndarray) -> tuple[int, bool]:
         c = self.config
         if self._was_stance[i]:  # lifted by the schedule: a new swing
             mode, self.landed[i], self._stumbled[i] = SCHEDULED, False, False
@@ -247,7 +260,7 @@ class ContactDetector:
                 lag > c.stumble_error):
             self._stumble(i, phi, feet, p0, pf, h)
         blocked = self._stumbled[i] and self._past_hit(i, feet, p0, pf) < 0.01
-        if phi >= c.early_phase and self.touch[i] and not blocked:
+        if phi >= c.early_phase and self.touch[i] and v < c.stop_speed and not blocked:
             self.landed[i] = True
             return EARLY, True
         return mode, False

@@ -66,7 +66,7 @@ def test_a_stance_foot_pushing_into_the_air_searches_down_and_lands():
     assert event and det.mode == [SEARCH] * 4 and contacts == [False] * 4
     z0 = det.search_z[0]
     _stance_push(det, 5, v)
-    assert det.search_z[0] == pytest.approx(z0 - 5 * 0.5 * DT)  # search_speed 0.5 m/s
+    assert det.search_z[0] == pytest.approx(z0 - 5 * 1.5 * DT)  # search_speed 1.5 m/s
     v[:] = 0.0
     _stance_push(det, 1, v, moving=False)  # the foot meets the ground: it stops (a jump)
     contacts, event = _stance_push(det, 1, v, moving=False)  # then stands, pushing: a touch
@@ -84,6 +84,23 @@ def test_a_swing_foot_stopped_late_in_its_swing_is_an_early_touchdown():
     assert contacts == [False, False, True, True]
     contacts, _ = _tick(det, [False, False, True, True], [0.4, 0.4, 0.0, 0.0], still, f)
     assert det.mode[2:] == [SCHEDULED, SCHEDULED] and contacts[2:] == [True, True]
+
+
+def test_a_touch_on_a_moving_swing_foot_is_not_a_touchdown():
+    """The estimate reads a touch (40 N) but the foot still moves at 0.5 m/s (> stop_speed
+    0.15): the air, not the ground; once it stops, the same touch is a touchdown."""
+    det = _detector()
+    f = np.tile([0.0, 0.0, -40.0], (4, 1))
+    moving = np.tile([0.3, 0.0, -0.4], (4, 1))
+    for _ in range(4):
+        det._v_prev = moving.copy()  # keep the estimate's acceleration at 0: a = 0, f_g = 40 N
+        contacts, event = _tick(det, [False] * 4, [0.7] * 4, moving, f)
+    assert det.touch == [True] * 4 and not event and det.mode == [SCHEDULED] * 4
+    assert contacts == [False] * 4
+    still = np.tile([0.05, 0.0, -0.1], (4, 1))  # 0.11 m/s
+    det._v_prev = still.copy()
+    contacts, event = _tick(det, [False] * 4, [0.75] * 4, still, f)
+    assert event and det.mode == [EARLY] * 4 and contacts == [True] * 4
 
 
 def test_a_stumble_backs_off_rises_and_waits():
@@ -113,6 +130,7 @@ def test_a_stumble_backs_off_rises_and_waits():
     ({"early_phase": 1.5}, r"contact_detection.early_phase: expected a swing phase"),
     ({"debounce": 0}, r"contact_detection.debounce: expected an integer >= 1"),
     ({"late_grace": -1}, r"contact_detection.late_grace: expected an integer >= 0"),
+    ({"stop_speed": -0.1}, r"contact_detection.stop_speed: expected a positive number"),
 ])
 def test_bad_settings_name_the_key(changes, match):
     with pytest.raises(ConfigError, match=match):
@@ -159,3 +177,52 @@ def test_touches_follow_mujocos_contacts_on_a_trot(go2):
         lags += [min(abs(td_seen - k)) for k in td_true]
     assert np.median(lags) <= 3  # debounce (2) + the one-tick estimate
     assert controller.contacts.events == 0 and set(np.ravel(modes)) == {SCHEDULED}
+
+
+@pytest.mark.slow
+def test_a_blind_step_down_is_found_by_the_touchdown_search(go2):
+    """Blind (the ground estimate at the upper level) off an 8 cm step: each foot's swing
+    ends in the air, and instead of standing there the leg searches down, its target
+    falling at search_speed every tick (Cheetah 3's late touchdown), until MuJoCo's contact
+    sensor says the foot is on the lower floor; the trot walks on. (Measured: 2.5 s, about
+    2 s of wall time.)"""
+    from controllers.sim.terrain_spec import parse_terrain
+
+    terrain = parse_terrain("stairs:rise=0.08, steps=1, run=0.3, landing=0.65, start_x=-0.6")
+    cfg = get_entry("mpc").apply_command(default_config("mpc", go2), vx=0.5)
+    cd = ContactDetectionConfig(enabled=True)
+    cfg = dataclasses.replace(
+        cfg, max_solve_time=10.0, iterations_between_mpc=20,
+        gait=dataclasses.replace(cfg.gait, period=0.4),
+        swing=dataclasses.replace(cfg.swing, feedforward=True, kp=(1200.0, 1200.0, 1500.0)),
+        contact_detection=cd)
+    controller = make_controller("mpc", go2, cfg)
+    modes, targets = [], []
+    update = controller.contacts.update
+
+    def record(*args):
+        out = update(*args)
+        modes.append(list(controller.contacts.mode))
+        targets.append(list(controller.contacts.search_z))
+        return out
+
+    controller.contacts.update = record
+    result = Simulator(go2, SimConfig(duration=2.5, initial="stand"), terrain).run(controller)
+    assert not result.fell
+    feet, contact = result.log.field("foot_pos"), result.log.field("contact")
+    assert (feet[-1, :, 0] > 0.35 + 0.1).all()  # every foot off the step (its edge at 0.35 m)
+    modes, targets = np.array(modes), np.array(targets)
+    stepped_down = set()
+    for leg in range(4):
+        on = np.flatnonzero(modes[:, leg] == SEARCH)
+        for run in np.split(on, np.flatnonzero(np.diff(on) > 1) + 1) if on.size else []:
+            steps = np.diff(targets[run, leg])  # the target falls by search_speed * dt a tick
+            np.testing.assert_allclose(steps, -cd.search_speed * DT, atol=1e-12)
+            end = run[-1] + 1
+            assert contact[end - 1 : end + 2, leg].any()  # ended on the ground, not the depth
+            if feet[run[0], leg, 2] - feet[end, leg, 2] > 0.05:  # found the lower floor
+                stepped_down.add(leg)
+                assert feet[end, leg, 2] < go2.foot_radius + 0.02
+    # the front feet searched the whole step down (the hind feet less: by then the ground
+    # estimate has the front feet's lower level)
+    assert {0, 1} <= stepped_down
