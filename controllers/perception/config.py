@@ -52,7 +52,9 @@ class PerceptionConfig:
         choice and of the spread above the level one (m^-2 ... see
         :mod:`controllers.perception.stepping`).
     freeze_phase : float
-        Swing phase after which a leg's foothold is kept (no late jumps before touchdown).
+        Swing phase after which a leg's foothold is kept (no late jumps before touchdown;
+        0.8: the foothold follows the body longer, measured better than 0.6 on the 15 cm
+        stairs, bench/terrain.py).
     touchdown_depth : float
         How far below the perceived surface the swing ends, m: a foot lagging its descent
         still lands on time instead of hovering into its stance.
@@ -60,9 +62,10 @@ class PerceptionConfig:
         Raise each swing's apex over the map heights on its path.
     clearance, taper, max_apex, hip_clearance : float
         Height of the foot sphere above the path's highest cell, the distance from the
-        lift-off and touchdown points over which it tapers to 0, the largest apex above
-        the lift-off point, and the least distance of the apex below the leg's hip (its reach:
-        the Go2's folded leg reaches 0.09 m), m.
+        lift-off and touchdown points over which it tapers (to the end points' offsets
+        below the map), the largest apex above the lift-off point, and the least distance
+        of the apex below the leg's hip (its reach: the Go2's folded leg reaches 0.09 m;
+        0.12 capped the apex below what a 15 cm riser needs), m.
     plane : bool
         Body height and attitude from the plane of the map around the base (``plane_x`` x
         ``plane_y``, heading frame, m) instead of the feet's plane.
@@ -92,13 +95,13 @@ class PerceptionConfig:
     max_roughness: float = 0.02
     hold_weight: float = 1.0
     roughness_weight: float = 4.0
-    freeze_phase: float = 0.6
+    freeze_phase: float = 0.8
     touchdown_depth: float = 0.02
     apex: bool = True
     clearance: float = 0.04
     taper: float = 0.06
     max_apex: float = 0.22
-    hip_clearance: float = 0.12
+    hip_clearance: float = 0.09
     plane: bool = True
     plane_x: tuple[float, float] = (-0.35, 0.45)
     plane_y: tuple[float, float] = (-0.15, 0.15)
