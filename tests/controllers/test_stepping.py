@@ -118,7 +118,7 @@ def test_the_ground_plane_of_a_planar_map_is_that_plane():
 @pytest.mark.slow
 def test_perception_walks_up_and_down_the_8_cm_stairs(go2):
     """Blind, the trot falls on the first steps (bench/terrain.py: 0 of 10 seeds); with
-    perception it crosses (10 of 10 there; 12 cm: 7 of 10)."""
+    perception it crosses (10 of 10 there, and on the 12 and 15 cm stairs)."""
     from controllers.experiments.registry import get_entry, make_controller
     from controllers.sim import SimConfig, Simulator
     from controllers.sim.terrain_spec import parse_terrain
