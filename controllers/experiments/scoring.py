@@ -355,12 +355,12 @@ def _standard_only(run: _Run, est: Any, settings: ScoreSettings, classes: Any,
 
 def _start_method() -> str:
     """How the evaluation's pool starts: forked (no start-up: the workers have what this
-    process imported and compiled) where the platform can and this process runs no other
-    thread (forking one that does can deadlock), else spawned."""
-    import multiprocessing
+    process imported and compiled) on Linux when this process runs no other thread
+    (forking one that does can deadlock), else spawned (macOS's system libraries are not
+    fork-safe: Python spawns there by default)."""
     import threading
 
-    fork = "fork" in multiprocessing.get_all_start_methods() and threading.active_count() == 1
+    fork = sys.platform.startswith("linux") and threading.active_count() == 1
     return "fork" if fork else "spawn"
 
 

@@ -192,7 +192,7 @@ def test_a_blind_step_down_is_found_by_the_touchdown_search(go2):
     cfg = get_entry("mpc").apply_command(default_config("mpc", go2), vx=0.5)
     cd = ContactDetectionConfig(enabled=True)
     cfg = dataclasses.replace(
-        cfg, max_solve_time=10.0, iterations_between_mpc=20,
+        cfg.with_mpc(max_solve_time=10.0, iterations_between_mpc=20),
         gait=dataclasses.replace(cfg.gait, period=0.4),
         swing=dataclasses.replace(cfg.swing, feedforward=True, kp=(1200.0, 1200.0, 1500.0)),
         contact_detection=cd)
