@@ -6,7 +6,8 @@ process that only builds the system and its CARE gain:
 
 * the full structure from an exact gain, n = 24 states and m = 8 inputs (target 60 s);
 * ``--big``: the full structure, n = 48, m = 16 (targets 10 min, 4 GB);
-* the diagonal structure from a 1e4-sample log, n = 48 (target 5 s).
+* the diagonal structure from a 1e4-sample log, n = 48 (target 5 s; the fit is timed,
+  the simulation of its log is recorded apart as ``log_generation_s``).
 
 The end-to-end ``invopt fit`` of a 1e6-sample log is ``bench/ioc.py --only cli``.
 """
@@ -31,21 +32,24 @@ from invopt.testing.synthetic import closed_loop, random_system
 from invopt.models import LinearModel
 n, m, kind, source, work = int(sys.argv[1]), int(sys.argv[2]), sys.argv[3], sys.argv[4], sys.argv[5]
 s = random_system(n, m, tau=0.5, seed=1)
-start = time.perf_counter()
 out = {}
+if work == "fit" and source == "log":  # the log is the input: its simulation is not timed
+    t0 = time.perf_counter()
+    x, F, _ = closed_loop(s, 10_000, force_noise=0.05, seed=1)
+    model = LinearModel(s.A, s.B, np.eye(n), tuple(f"x{i}" for i in range(n)),
+                        tuple(f"u{i}" for i in range(m)))
+    out["log_generation_s"] = time.perf_counter() - t0
+start = time.perf_counter()
 if work == "fit":
     from invopt.inverse import InverseLQR
     if source == "gain":
         est = InverseLQR(structure=kind).fit_gain(s.K, s.A, s.B)
     else:
-        x, F, _ = closed_loop(s, 10_000, force_noise=0.05, seed=1)
-        model = LinearModel(s.A, s.B, np.eye(n), tuple(f"x{i}" for i in range(n)),
-                            tuple(f"u{i}" for i in range(m)))
         est = InverseLQR(structure=kind).fit_arrays(x, F, model)
     truth = est.structure_.normalise(est.structure_.theta_from(s.H_X, s.H_F))
     w = np.array(list(est.weights_.values()))
     iv = np.array(list(est.intervals_.values()))
-    out = {"explained": bool(est.explained_), "residual": float(est.residual_),
+    out |= {"explained": bool(est.explained_), "residual": float(est.residual_),
            "family_dimension": int(est.family_dimension_),
            "identified": int(sum(est.identified_.values())), "weights": len(w),
            "truth_in_interval": float(np.mean((iv[:, 0] <= truth) & (truth <= iv[:, 1]))),
