@@ -22,6 +22,7 @@ in this process as jobs finish.
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Callable, Iterable
 from typing import Any, Protocol
 
@@ -85,8 +86,6 @@ class ProcessExecutor:
         self.max_workers = max_workers
         self.start = start
         self._pool: Any = None
-        import threading
-
         self._cancelled = threading.Event()
 
     def __enter__(self) -> ProcessExecutor:
@@ -220,8 +219,6 @@ class Background:
     """
 
     def __init__(self, fn: Callable[[], Any], cancel: Callable[[], None] | None = None) -> None:
-        import threading
-
         self._cancel = cancel
         self._value: Any = None
         self._error: BaseException | None = None
@@ -261,9 +258,11 @@ def spare_cores() -> int:
     return max(0, (os.cpu_count() or 1) - 1)
 
 
-def make_executor(workers: int = 1, dask: str | None = None) -> Executor:
+def make_executor(workers: int = 1, dask: str | None = None,
+                  start: str = "spawn") -> Executor:
     """:class:`DaskExecutor` when ``dask`` (a scheduler address) is given, else sequential
-    for ``workers == 1`` and a :class:`ProcessExecutor` of ``workers`` processes above.
+    for ``workers == 1`` and a :class:`ProcessExecutor` of ``workers`` processes above
+    (started by ``start``).
 
     Raises
     ------
@@ -279,4 +278,4 @@ def make_executor(workers: int = 1, dask: str | None = None) -> Executor:
             raise ConfigError(f"--workers {workers} with --dask: the cluster's workers run "
                               "the jobs; drop --workers", key="workers")
         return DaskExecutor(dask)
-    return SequentialExecutor() if workers == 1 else ProcessExecutor(workers)
+    return SequentialExecutor() if workers == 1 else ProcessExecutor(workers, start=start)

@@ -368,16 +368,14 @@ def _executor(workers: int | None, dask: str | None) -> Any:
     """The executor of the evaluation trials (:attr:`ScoreSettings.workers`)."""
     from invopt.parallel import ProcessExecutor, make_executor, spare_cores
 
-    if workers is None:
-        if dask is not None:
-            return make_executor(1, dask)
-        spare = min(spare_cores(), 4)
-        return ProcessExecutor(spare, start=_start_method()) if spare else make_executor(1)
-    if not isinstance(workers, int) or workers < 1:
+    if workers is None:  # automatic: a pool of the spare cores, even of one
+        spare = 0 if dask is not None else min(spare_cores(), 4)
+        if spare:
+            return ProcessExecutor(spare, start=_start_method())
+        workers = 1
+    elif not isinstance(workers, int) or workers < 1:
         raise ConfigError(f"--workers: expected >= 1, found {workers!r}", key="workers")
-    if workers > 1 and dask is None:
-        return ProcessExecutor(workers, start=_start_method())
-    return make_executor(workers, dask)
+    return make_executor(workers, dask, start=_start_method())
 
 
 def _start_evaluation(run: _Run, settings: ScoreSettings, progress: Progress) -> Any:

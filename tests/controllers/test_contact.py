@@ -137,6 +137,18 @@ def test_bad_settings_name_the_key(changes, match):
         ContactDetectionConfig(enabled=True, **changes).check()
 
 
+def _detecting_trot(go2):
+    """The MPC trot at 0.5 m/s with contact detection on (0.4 s gait, stiffer swing with
+    feed-forward, MPC every 20 ticks without a solve-time fallback)."""
+    cfg = get_entry("mpc").apply_command(default_config("mpc", go2), vx=0.5)
+    cfg = dataclasses.replace(
+        cfg.with_mpc(max_solve_time=10.0, iterations_between_mpc=20),
+        gait=dataclasses.replace(cfg.gait, period=0.4),
+        swing=dataclasses.replace(cfg.swing, feedforward=True, kp=(1200.0, 1200.0, 1500.0)),
+        contact_detection=ContactDetectionConfig(enabled=True))
+    return make_controller("mpc", go2, cfg)
+
+
 @pytest.mark.slow
 def test_touches_follow_mujocos_contacts_on_a_trot(go2):
     """The estimate (Lambda at the nominal stance, the base's acceleration ignored) against
@@ -146,13 +158,7 @@ def test_touches_follow_mujocos_contacts_on_a_trot(go2):
     touchdown.
     (MuJoCo also reports grazing contacts of a few newtons as the foot peels off or arrives,
     which the estimate does not count as touches.)"""
-    cfg = get_entry("mpc").apply_command(default_config("mpc", go2), vx=0.5)
-    cfg = dataclasses.replace(
-        cfg.with_mpc(max_solve_time=10.0, iterations_between_mpc=20),
-        gait=dataclasses.replace(cfg.gait, period=0.4),
-        swing=dataclasses.replace(cfg.swing, feedforward=True, kp=(1200.0, 1200.0, 1500.0)),
-        contact_detection=ContactDetectionConfig(enabled=True))
-    controller = make_controller("mpc", go2, cfg)
+    controller = _detecting_trot(go2)
     touches, modes = [], []
     update = controller.contacts.update
 
@@ -189,14 +195,8 @@ def test_a_blind_step_down_is_found_by_the_touchdown_search(go2):
     from controllers.sim.terrain_spec import parse_terrain
 
     terrain = parse_terrain("stairs:rise=0.08, steps=1, run=0.3, landing=0.65, start_x=-0.6")
-    cfg = get_entry("mpc").apply_command(default_config("mpc", go2), vx=0.5)
-    cd = ContactDetectionConfig(enabled=True)
-    cfg = dataclasses.replace(
-        cfg.with_mpc(max_solve_time=10.0, iterations_between_mpc=20),
-        gait=dataclasses.replace(cfg.gait, period=0.4),
-        swing=dataclasses.replace(cfg.swing, feedforward=True, kp=(1200.0, 1200.0, 1500.0)),
-        contact_detection=cd)
-    controller = make_controller("mpc", go2, cfg)
+    controller = _detecting_trot(go2)
+    speed = controller.contacts.config.search_speed
     modes, targets = [], []
     update = controller.contacts.update
 
@@ -217,7 +217,7 @@ def test_a_blind_step_down_is_found_by_the_touchdown_search(go2):
         on = np.flatnonzero(modes[:, leg] == SEARCH)
         for run in np.split(on, np.flatnonzero(np.diff(on) > 1) + 1) if on.size else []:
             steps = np.diff(targets[run, leg])  # the target falls by search_speed * dt a tick
-            np.testing.assert_allclose(steps, -cd.search_speed * DT, atol=1e-12)
+            np.testing.assert_allclose(steps, -speed * DT, atol=1e-12)
             end = run[-1] + 1
             assert contact[end - 1 : end + 2, leg].any()  # ended on the ground, not the depth
             if feet[run[0], leg, 2] - feet[end, leg, 2] > 0.05:  # found the lower floor
