@@ -170,6 +170,21 @@ class MPCPlan:
         )
 
 
+_PREFETCH = "convex-mpc"  # the name of the background compilation of the MPC's kernel
+
+
+def prefetch_kernels() -> bool:
+    """Compile the MPC's QP kernel in a background process when the on-disk cache does not
+    hold it yet (a machine's first run), while this process goes on with the rest of its
+    set-up (imports, the leg and kinematics kernels); :meth:`ConvexMPC.warm_up` waits for
+    it. Returns whether a compilation was started (:func:`invopt.jit.compile_in_background`:
+    ``python -m controllers.mpc.warm``)."""
+    from invopt.jit import compile_in_background
+    from invopt.mpc_qp_kernel import stance_qp
+
+    return compile_in_background(_PREFETCH, "controllers.mpc.warm", [stance_qp])
+
+
 class ConvexMPC:
     """The MPC solver: model pieces in, plan out.
 
@@ -182,10 +197,13 @@ class ConvexMPC:
         Inertia about the CoM, body frame, nominal stance, kg m^2.
     dt : float
         MPC step, s (``iterations_between_mpc / control_hz``).
+    warm_up : bool
+        Solve once now (:meth:`warm_up`); False leaves it to the caller (the locomotion
+        stack warms its other kernels first, while the MPC's compiles in the background).
     """
 
     def __init__(self, config: MPCConfig, mass: float, inertia_body: np.ndarray,
-                 dt: float) -> None:
+                 dt: float, warm_up: bool = True) -> None:
         config.check()
         self.config = config
         self.mass = float(mass)
@@ -194,18 +212,24 @@ class ConvexMPC:
         self.weights = np.asarray(config.state_weights, float)
         self.columns = plan_columns(config.horizon)
         self.reset()
-        self._warm_up()
-        self.reset()
+        if warm_up:
+            self.warm_up()
 
-    def _warm_up(self) -> None:
-        """One throw-away solve: imports and first-call costs must not make the first real
-        solve late."""
+    def warm_up(self) -> None:
+        """One throw-away solve, then :meth:`reset`: imports and first-call costs must not
+        make the first real solve late. On a machine's first run it waits for the kernel's
+        background compilation if one runs (:func:`prefetch_kernels`) and loads the kernel
+        from the cache; else it compiles the kernel here."""
+        from invopt.jit import wait_for_background
+
+        wait_for_background(_PREFETCH)
         N = self.config.horizon
         r = np.array([[0.2, -0.15, -0.3], [0.2, 0.15, -0.3], [-0.2, -0.15, -0.3],
                       [-0.2, 0.15, -0.3]])
         x0 = np.zeros(13)
         x0[12] = -GRAVITY
         self.solve(x0, np.zeros((N, 12)), np.ones((N, 4), bool), r, 0.0)
+        self.reset()
 
     def reset(self) -> None:
         """Forget the previous plan and the counters."""

@@ -45,11 +45,11 @@ import numpy as np
 from controllers.stack import LocomotionConfig, LocomotionController
 from invopt.errors import NotFittedError, ShapeError
 from invopt.robot_data import MPC_STATE_NAMES
-from invopt.rotations import skew
 
 __all__ = ["QFunction", "QGradientController", "care_q_function", "qgradient_forces"]
 
 _INF = 1e30
+_REF_KEYS = tuple(f"ctrl.mpc.ref.0.{n}" for n in MPC_STATE_NAMES)  # logged
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -75,6 +75,8 @@ class QFunction:
     H3: np.ndarray
     mass: float
     inertia_body: np.ndarray
+    #: The QP's matrices per (stance feet, mu, f_max): the same at every such tick.
+    _qp: dict = dataclasses.field(default_factory=dict, init=False, repr=False)
 
     def __post_init__(self) -> None:
         for name, shape in (("G", (6, 12)), ("g", (6,)), ("H3", (3, 3)),
@@ -170,21 +172,29 @@ def qgradient_forces(qf: QFunction, e: np.ndarray, r: np.ndarray, contact: np.nd
         return forces, 0
     w = qf.momentum_gradient(e)
     k = stance.size
-    H = np.kron(np.eye(k), 2.0 * qf.H3)
-    f_lin = np.concatenate([-2.0 * (skew(r[i]).T @ w[:3] + w[3:]) for i in stance])
-    C = np.zeros((4 * k, 3 * k))
-    rows = np.array([[1.0, 0.0, -mu], [-1.0, 0.0, -mu], [0.0, 1.0, -mu], [0.0, -1.0, -mu]])
-    for j in range(k):
-        C[4 * j:4 * j + 4, 3 * j:3 * j + 3] = rows
-    ub = np.tile([_INF, _INF, f_max], k)
-    lb = np.tile([-_INF, -_INF, 0.0], k)
-    bu = np.concatenate([ub, np.zeros(4 * k)])
-    bl = np.concatenate([lb, np.full(4 * k, -_INF)])
+    H, C, bu, bl = _qp_matrices(qf, k, float(mu), float(f_max))
+    # -2 B_i^T w = -2 (skew(r_i)^T w_L + w_P) = -2 (w_L x r_i + w_P) per stance foot
+    f_lin = -2.0 * (np.cross(w[:3], r[stance]) + w[3:]).reshape(-1)
     x, _, flag, _ = daqp.solve(H, f_lin, C, bu, bl)
     if flag not in (1, 2) or not np.all(np.isfinite(x)):
         return forces, int(flag) if flag < 0 else -100 - int(flag)
     forces[stance] = np.asarray(x, float).reshape(k, 3)
     return forces, 1
+
+
+def _qp_matrices(qf: QFunction, k: int, mu: float, f_max: float) -> tuple[np.ndarray, ...]:
+    """Hessian, friction-pyramid rows and bounds of the QP with ``k`` stance feet: the same
+    for every tick with that many feet (cached on ``qf`` per ``(k, mu, f_max)``)."""
+    cache, key = qf._qp, (k, mu, f_max)
+    if key not in cache:
+        H = np.kron(np.eye(k), 2.0 * qf.H3)
+        rows = np.array([[1.0, 0.0, -mu], [-1.0, 0.0, -mu], [0.0, 1.0, -mu],
+                         [0.0, -1.0, -mu]])
+        C = np.kron(np.eye(k), rows)
+        bu = np.concatenate([np.tile([_INF, _INF, f_max], k), np.zeros(4 * k)])
+        bl = np.concatenate([np.tile([-_INF, -_INF, 0.0], k), np.full(4 * k, -_INF)])
+        cache[key] = (H, C, bu, bl)
+    return cache[key]
 
 
 class _Plan:
@@ -270,8 +280,7 @@ class QGradientController(LocomotionController):
                                           feet_w - self._kin.com_pos_w, contact,
                                           self.config.mpc.mu, self.config.mpc.f_max)
         self.mpc.plan.forces[0] = forces
-        log = {f"ctrl.mpc.ref.0.{n}": float(v) for n, v in zip(MPC_STATE_NAMES, x_ref,
-                                                                strict=True)}
+        log = dict(zip(_REF_KEYS, x_ref.tolist(), strict=True))
         log["ctrl.qg.status"] = float(status)
         log["ctrl.qg.solve_time"] = time.perf_counter() - start
         self._plan_log = log

@@ -46,6 +46,7 @@ from controllers.convex_mpc import (
     MIT_FORCE_WEIGHT,
     ConvexMPC,
     MPCConfig,
+    prefetch_kernels,
 )
 from controllers.footstep import FootstepConfig, raibert_footholds
 from controllers.gait import GaitConfig, make_gait
@@ -190,13 +191,15 @@ class LocomotionController(TerrainAware):
     def __init__(self, robot: Any, config: LocomotionConfig | None = None) -> None:
         c = LocomotionConfig() if config is None else config
         c.check()  # across sections (each part checks its own section)
+        prefetch_kernels()  # a first run: the MPC's kernel compiles beside the leg kernels
         self.robot, self.config = robot, c
         self.name = "leg-utility" if c.stepping == "leg_utility" else "mpc"
         self.control_hz = float(c.control_hz)
         self.dt = 1.0 / self.control_hz
         self.iters = int(c.mpc.iterations_between_mpc)
         self.dt_mpc = self.iters * self.dt
-        self.mpc = ConvexMPC(c.mpc, robot.mass, robot.inertia_body, self.dt_mpc)
+        self.mpc = ConvexMPC(c.mpc, robot.mass, robot.inertia_body, self.dt_mpc,
+                             warm_up=False)  # last, in _warm_up
         self._inertia_body_inv = inv3(robot.inertia_body).tolist()
         self.gait = make_gait(c.gait)
         self.utility = UtilityScheduler(c.leg_utility)
@@ -258,13 +261,15 @@ class LocomotionController(TerrainAware):
 
     def _warm_up(self, rest: RobotState) -> None:
         """Load (or, on a new machine, compile) the leg kernel with the closed loop's argument
-        types now, so that the first control tick is not late."""
+        types now, so that the first control tick is not late; then the MPC's, which a
+        first run compiles in the background meanwhile (:func:`prefetch_kernels`)."""
         kin = self.robot.kinematics(rest)
         g = self._pin.computeGeneralizedGravity(self.robot.pin_model, self._pin_data, kin.q_pin)
         self._leg_kernel(kin.base_rot, kin.foot_pos_w, kin.foot_vel_w, kin.J_leg_w,
                          np.zeros((4, 3)), np.zeros(4, bool), np.zeros(4), self.p0, self.pf,
                          1.0, self._swing_h, self._lifts, self._gains, g, self._leg_v,
                          self.tau_max, self._swing_inertia, self.leg_force)
+        self.mpc.warm_up()
 
     # -- protocol --------------------------------------------------------------------
     def reset(self, state: RobotState) -> None:

@@ -13,18 +13,30 @@ Where no cache directory is writable (a read-only install with no writable home,
 some containers), Numba refuses to decorate ("cannot cache function ...: no locator
 available"): the kernel is then compiled without the on-disk cache, once per process (a
 few seconds), with a warning saying how to restore the cache (``NUMBA_CACHE_DIR``).
+
+On a machine's first run every kernel compiles in the process that first calls it, one
+after another (some 4 s for the locomotion stack). :func:`compile_in_background` starts a
+process that compiles a module's kernels into the cache while this one goes on with other
+work (imports, other kernels); :func:`wait_for_background` then waits for it before the
+first call, which loads the kernel from the cache instead of compiling it again. When the
+cache already holds the kernels, or there is no cache, nothing is started.
 """
 
 from __future__ import annotations
 
 import os
+import subprocess
 import sys
 import warnings
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-__all__ = ["cache_dir", "compiled"]
+__all__ = ["cache_dir", "compile_in_background", "compiled", "is_cached",
+           "wait_for_background"]
+
+#: Background compilations of this process: name -> (the starting process's id, process).
+_BACKGROUND: dict[str, tuple[int, subprocess.Popen]] = {}
 
 _PACKAGES = ("invopt.", "controllers.", "reports.")
 
@@ -96,3 +108,52 @@ def compiled(fn: Callable[..., Any]) -> Any:
             "directory): it is compiled again in every process; set NUMBA_CACHE_DIR to a "
             "writable directory to cache it", RuntimeWarning, stacklevel=2)
         return njit(cache=False, nogil=True)(fn)
+
+
+def is_cached(kernel: Any) -> bool:
+    """Whether Numba's on-disk cache holds a compiled version of ``kernel`` (a
+    :func:`compiled` function) that matches its current source (the cache's index and
+    source stamp, read as Numba reads them); False where it is not cached at all."""
+    try:
+        return bool(kernel._cache._cache_file._load_index())
+    except (AttributeError, OSError, EOFError, ValueError, TypeError):
+        return False
+
+
+def _cacheable(kernel: Any) -> bool:
+    return type(getattr(kernel, "_cache", None)).__name__ == "FunctionCache"
+
+
+def compile_in_background(name: str, module: str, kernels: Sequence[Any]) -> bool:
+    """Start ``python -m module``, which compiles ``kernels`` into the on-disk cache, beside
+    this process; return whether it was started.
+
+    Nothing is started when every kernel is cached already, when one cannot be cached (no
+    writable cache directory: a background compilation would be lost), or when ``name``
+    was started before by this process. :func:`wait_for_background` ``(name)`` waits for it.
+    The process inherits the environment (so the same cache directory); its output is
+    discarded, and if it fails the kernels compile in this process as without it.
+    """
+    if name in _BACKGROUND or not all(_cacheable(k) for k in kernels):
+        return False
+    if all(is_cached(k) for k in kernels):
+        return False
+    proc = subprocess.Popen([sys.executable, "-m", module], stdin=subprocess.DEVNULL,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    _BACKGROUND[name] = (os.getpid(), proc)
+    return True
+
+
+def wait_for_background(name: str, timeout: float = 120.0) -> None:
+    """Wait (at most ``timeout`` s) for the background compilation ``name`` of this process,
+    if one runs; past the timeout it is stopped (the caller then compiles the kernels
+    itself). A process forked from the one that started it does not wait for it."""
+    started = _BACKGROUND.pop(name, None)
+    if started is None or started[0] != os.getpid():
+        return
+    proc = started[1]
+    try:
+        proc.wait(timeout)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()

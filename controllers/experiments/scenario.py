@@ -71,6 +71,10 @@ def simulate_command(
     from controllers.robots import load_robot
 
     entry = get_entry(controller)
+    if entry.config_class.__name__ == "LocomotionConfig":  # a first run: compile beside
+        from controllers.convex_mpc import prefetch_kernels  # the set-up (imports, robot)
+
+        prefetch_kernels()
     bot = load_robot(robot)
     command = {"gait": gait, "vx": vx, "vy": vy, "yaw_rate": yaw_rate}
     given = [k for k, v in command.items() if v is not None]

@@ -212,3 +212,49 @@ def test_kernels_compile_without_a_writable_cache(tmp_path):
 
     with pytest.raises(TypeError):  # other errors are not swallowed
         compiled(42)
+
+
+def test_mpc_kernel_compiles_in_the_background_on_a_first_run(tmp_path):
+    """A first run (empty cache): the MPC's QP kernel compiles in a background process
+    while the stack compiles its leg and kinematics kernels; the stack then loads it from
+    the cache (one cache hit, no compilation in the process), and its plan equals that of a
+    process that compiled the kernel itself. With the cache filled nothing is started."""
+    import os
+    import subprocess
+    import sys
+
+    code = (
+        "import numpy as np\n"
+        "import controllers.convex_mpc as cm\n"
+        "from controllers.robots import load_robot\n"
+        "from controllers.stack import LocomotionController\n"
+        "from invopt.mpc_qp_kernel import stance_qp\n"
+        "from invopt.jit import is_cached\n"
+        "print(is_cached(stance_qp), cm.prefetch_kernels(), cm.prefetch_kernels())\n"
+        "c = LocomotionController(load_robot('go2'))\n"
+        "print(sum(stance_qp.stats.cache_hits.values()),"
+        " sum(stance_qp.stats.cache_misses.values()), cm.prefetch_kernels())\n"
+        "x0 = np.r_[np.zeros(5), 0.3, np.zeros(6), -9.81]\n"
+        "r = np.array([[0.2, -0.15, -0.3], [0.2, 0.15, -0.3], [-0.2, -0.15, -0.3],"
+        " [-0.2, 0.15, -0.3]])\n"
+        "N = c.mpc.config.horizon\n"
+        "ref = np.tile(x0[:12], (N, 1))\n"
+        "print(repr(c.mpc.solve(x0, ref, np.ones((N, 4), bool), r, 0.0).forces.sum()))\n"
+    )
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+
+    def run(cache: str, prefetch: bool) -> list[str]:
+        env["XDG_CACHE_HOME"] = str(tmp_path / cache)
+        src = code if prefetch else code.replace("cm.prefetch_kernels(), cm.prefetch_kernels()",
+                                                 "False, False").replace(
+            "from controllers.stack", "cm.prefetch_kernels = lambda: False\nfrom controllers.stack")
+        return subprocess.run([sys.executable, "-c", src], capture_output=True, text=True,
+                              check=True, cwd=tmp_path, env=env, timeout=600).stdout.splitlines()
+
+    first = run("cache", prefetch=True)
+    assert first[:2] == ["False True False", "1 0 False"]  # started once; loaded, not compiled
+    again = run("cache", prefetch=True)
+    assert again[:2] == ["True False False", "1 0 False"]  # cached: nothing started
+    alone = run("other", prefetch=False)  # compiled in the process itself
+    assert alone[:2] == ["False False False", "0 1 False"]
+    assert first[2] == again[2] == alone[2]
