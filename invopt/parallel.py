@@ -13,7 +13,9 @@ the items' order, whatever order they finish in:
   dependency ``pip install 'invopt[dask]'``. Each worker needs this package installed.
 
 :class:`Background` runs a function (typically an executor's ``map``) in a thread, so
-this process can go on with its own work while a pool or a cluster computes.
+this process can go on with its own work while a pool or a cluster computes;
+:class:`Forked` runs one in a forked child process (no pickling of its inputs), so two
+pieces of Python work proceed on two cores.
 
 Jobs are seeded before they are dispatched (the callers draw every seed up front), so all
 three give the same results; only wall times differ. ``progress(done, total)`` is called
@@ -32,8 +34,10 @@ __all__ = [
     "Background",
     "DaskExecutor",
     "Executor",
+    "Forked",
     "ProcessExecutor",
     "SequentialExecutor",
+    "fork_safe",
     "make_executor",
     "spare_cores",
 ]
@@ -248,6 +252,85 @@ class Background:
         if self._error is not None:
             raise self._error
         return self._value
+
+
+def fork_safe() -> bool:
+    """Whether this process may fork: on Linux, when it runs no other thread (forking one
+    that does can deadlock on a lock the other thread held); macOS's system libraries are
+    not fork-safe (Python spawns there by default), Windows cannot fork."""
+    import sys
+
+    return sys.platform.startswith("linux") and threading.active_count() == 1
+
+
+class Forked:
+    """``fn(*args, **kwargs)`` in a forked child process, collected by :meth:`result`.
+
+    The child has this process's memory as it was at the fork (copy on write: the inputs
+    are not pickled), so this process can go on with other work on another core. Only
+    the return value, or the exception, is pickled back through a pipe. The child ends by
+    ``os._exit`` (no atexit handlers, no flush of this process's buffered output). Where
+    forking is not safe (:func:`fork_safe`) or there is no spare core, ``fn`` runs in
+    this process when :meth:`result` is called: the same value, one after the other.
+    """
+
+    def __init__(self, fn: Callable[..., Any], *args: Any, **kwargs: Any) -> None:
+        import os
+
+        self._call = (fn, args, kwargs)
+        self._pid: int | None = None
+        if not (fork_safe() and spare_cores() > 0):
+            return
+        read, write = os.pipe()
+        pid = os.fork()
+        if pid == 0:  # the child: compute, send, exit
+            try:
+                os.close(read)
+                _send(write, fn, args, kwargs)
+            finally:
+                os._exit(0)
+        os.close(write)
+        self._pid, self._read = pid, read
+
+    def result(self) -> Any:
+        """``fn``'s value (its exception is raised here)."""
+        import os
+        import pickle
+
+        if self._pid is None:
+            fn, args, kwargs = self._call
+            return fn(*args, **kwargs)
+        pid, self._pid = self._pid, None
+        with os.fdopen(self._read, "rb") as pipe:
+            payload = pipe.read()
+        _, status = os.waitpid(pid, 0)
+        if not payload:
+            raise ExecutorError(f"the child process computing {self._call[0].__name__} "
+                                f"ended without a result (wait status {status}); it may "
+                                "have been killed, e.g. out of memory")
+        ok, value = pickle.loads(payload)
+        if not ok:
+            raise value
+        return value
+
+
+def _send(fd: int, fn: Callable[..., Any], args: tuple, kwargs: dict) -> None:
+    """Run ``fn`` and write ``(ok, value or exception)`` pickled to ``fd`` (a child's end)."""
+    import os
+    import pickle
+
+    try:
+        out = (True, fn(*args, **kwargs))
+    except BaseException as exc:
+        out = (False, exc)
+    try:
+        payload = pickle.dumps(out)
+    except Exception as exc:
+        payload = pickle.dumps((False, ExecutorError(
+            f"{fn.__name__} in a child process: {type(out[1]).__name__}: {out[1]} "
+            f"(not sent back: {exc})")))
+    with os.fdopen(fd, "wb") as pipe:
+        pipe.write(payload)
 
 
 def spare_cores() -> int:

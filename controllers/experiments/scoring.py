@@ -355,13 +355,11 @@ def _standard_only(run: _Run, est: Any, settings: ScoreSettings, classes: Any,
 
 def _start_method() -> str:
     """How the evaluation's pool starts: forked (no start-up: the workers have what this
-    process imported and compiled) on Linux when this process runs no other thread
-    (forking one that does can deadlock), else spawned (macOS's system libraries are not
-    fork-safe: Python spawns there by default)."""
-    import threading
+    process imported and compiled) where that is safe (:func:`invopt.parallel.fork_safe`),
+    else spawned."""
+    from invopt.parallel import fork_safe
 
-    fork = sys.platform.startswith("linux") and threading.active_count() == 1
-    return "fork" if fork else "spawn"
+    return "fork" if fork_safe() else "spawn"
 
 
 def _executor(workers: int | None, dask: str | None) -> Any:

@@ -331,6 +331,7 @@ def write_reports(run: Any, est: Any, ev: dict[str, Any], qg: dict[str, Any], ou
     class's answer heads the verdict, the others are the classes table.
     """
     from controllers.experiments.score_result import ScoreResult
+    from invopt.parallel import Forked
     from reports.data import ReportData, provenance_from_log
     from reports.html import write_html
     from reports.rerun import write_recording
@@ -361,8 +362,12 @@ def write_reports(run: Any, est: Any, ev: dict[str, Any], qg: dict[str, Any], ou
     out.mkdir(parents=True, exist_ok=True)
     paths = {"html": out / "report.html", "recording": out / "recording.rrd",
              "scorecard": out / "scorecard.json"}
+    # the recording (Rerun's import, the robot's meshes' poses) in a forked child on a
+    # spare core while this process renders the page's figures
+    recording = Forked(write_recording, paths["recording"], data, log,
+                       reproduced_grf=parts["grf"])
     write_html(paths["html"], data)
-    write_recording(paths["recording"], data, log, reproduced_grf=parts["grf"])
+    recording.result()
     resim = "" if run.controller is None else (
         f"closed-loop entries re-simulate {run.controller!r} with the log's config")
     summary = data.summary()

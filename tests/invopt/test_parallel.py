@@ -159,3 +159,63 @@ def test_spare_cores_leaves_one_for_this_process(monkeypatch):
     assert spare_cores() == 7
     monkeypatch.setattr(os, "cpu_count", lambda: None)
     assert spare_cores() == 0
+
+
+
+FORKED_CASES = """
+import os, signal, threading
+from invopt.errors import ConfigError, ExecutorError
+from invopt.parallel import Forked, fork_safe
+
+def square(x):
+    return os.getpid(), x * x
+
+def config_error():
+    raise ConfigError("bad key 'zeta' in the child", key="zeta")
+
+def die():
+    os.kill(os.getpid(), signal.SIGKILL)
+
+def unpicklable():
+    return lambda: 1
+
+def outcome(fn, *args):
+    job = Forked(fn, *args)
+    forked = job._pid is not None
+    try:
+        value = job.result()
+    except Exception as exc:
+        value = f"{type(exc).__name__}: {exc}"
+    return forked, value
+
+parent = os.getpid()
+forked, (pid, value) = outcome(square, 3.0)
+print(forked, fork_safe(), pid != parent, value)
+for fn in (config_error, die, unpicklable):
+    print(*outcome(fn), sep=" | ")
+stop = threading.Event()
+other = threading.Thread(target=stop.wait)  # a second thread: forking is not safe
+other.start()
+job = Forked(square, 2.0)
+print(fork_safe(), job._pid is None, job.result() == (parent, 4.0))
+stop.set()
+other.join()
+"""
+
+
+def test_forked_runs_in_a_child_and_sends_back_its_value_or_error():
+    """In a fresh interpreter (no threads of other tests): the value comes from a child
+    process; its exception is raised in the parent; a killed child or an unpicklable value
+    is an ExecutorError; with a second thread running, the function runs in this process."""
+    import subprocess
+
+    out = subprocess.run([sys.executable, "-c", FORKED_CASES], capture_output=True,
+                         text=True, check=True, timeout=120).stdout.splitlines()
+    assert out[0] == "True True True 9.0"
+    assert out[1] == "True | ConfigError: bad key 'zeta' in the child"
+    assert out[2].startswith("True | ExecutorError: the child process computing die ended "
+                             "without a result")
+    assert "killed" in out[2]
+    assert out[3].startswith("True | ExecutorError: unpicklable in a child process")
+    assert "not sent back" in out[3]
+    assert out[4] == "False True True"
