@@ -95,18 +95,20 @@ def render_html(data: ReportData) -> str:
     """
     from markupsafe import Markup
 
+    from invopt.parallel import Forked
     from invopt.score import weight_unit
     from reports.figures import configured_svg, traces_svg, weights_svg
 
+    # the largest figure (every force component, with its zoom) in a forked child on a
+    # spare core while this process draws the others (the same SVG either way)
+    forces_job = (Forked(traces_svg, data.forces, ncols=2, salt="forces",
+                         zoom=data.force_zoom) if data.forces else None)
     weights = Markup(weights_svg(data.weights)) if data.weights else ""
     configured = Markup(configured_svg(data.configured)) if data.configured else ""
-    forces = (
-        Markup(traces_svg(data.forces, ncols=2, salt="forces", zoom=data.force_zoom))
-        if data.forces else ""
-    )
     tracking = (
         Markup(traces_svg(data.tracking, ncols=2, salt="tracking")) if data.tracking else ""
     )
+    forces = Markup(forces_job.result()) if forces_job is not None else ""
     metadata = (
         json.dumps(data.provenance.metadata, indent=2, sort_keys=True, default=str)
         if data.provenance

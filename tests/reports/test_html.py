@@ -133,3 +133,26 @@ def test_ten_seconds_at_500_hz_render_decimated():
 def test_browser_tests_fail_with_the_install_command_when_chromium_is_missing(tmp_path):
     with pytest.raises(pytest.fail.Exception, match=r"apt-get install -y chromium.*not browser"):
         chromium_or_fail(str(tmp_path / "no-chromium"))
+
+
+def test_the_page_is_the_same_whether_its_forces_figure_is_drawn_in_a_child(
+        example_report_data):
+    """render_html draws the forces figure in a forked child where it can; with a second
+    thread running (no fork) it draws it itself: the same page, byte for byte."""
+    import threading
+
+    from invopt.parallel import fork_safe
+
+    assert example_report_data.forces
+    forked = render_html(example_report_data) if fork_safe() else None
+    stop = threading.Event()
+    other = threading.Thread(target=stop.wait)
+    other.start()
+    try:
+        alone = render_html(example_report_data)
+    finally:
+        stop.set()
+        other.join()
+    if forked is None:  # this process could not fork: compare two in-process pages
+        forked = render_html(example_report_data)
+    assert forked == alone
