@@ -37,6 +37,7 @@ so the run can itself be fitted), ``ctrl.qg.status`` (1 solved, 0 no stance foot
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
 from typing import Any
 
@@ -167,14 +168,17 @@ def qgradient_forces(qf: QFunction, e: np.ndarray, r: np.ndarray, contact: np.nd
     import daqp
 
     forces = np.zeros((4, 3))
-    stance = np.flatnonzero(contact)
-    if stance.size == 0:
+    stance = [i for i, c in enumerate(np.asarray(contact).tolist()) if c]
+    if not stance:
         return forces, 0
-    w = qf.momentum_gradient(e)
-    k = stance.size
+    a, b, c, p0, p1, p2 = qf.momentum_gradient(e).tolist()
+    k = len(stance)
     H, C, bu, bl = _qp_matrices(qf, k, float(mu), float(f_max))
-    # -2 B_i^T w = -2 (skew(r_i)^T w_L + w_P) = -2 (w_L x r_i + w_P) per stance foot
-    f_lin = -2.0 * (np.cross(w[:3], r[stance]) + w[3:]).reshape(-1)
+    # -2 B_i^T w = -2 (skew(r_i)^T w_L + w_P) = -2 (w_L x r_i + w_P) per stance foot, in
+    # Python floats (for at most four feet cheaper than NumPy's cross product)
+    rows = np.asarray(r, float).tolist()
+    f_lin = np.array([v for x, y, z in (rows[i] for i in stance) for v in (
+        -2.0 * (b * z - c * y + p0), -2.0 * (c * x - a * z + p1), -2.0 * (a * y - b * x + p2))])
     x, _, flag, _ = daqp.solve(H, f_lin, C, bu, bl)
     if flag not in (1, 2) or not np.all(np.isfinite(x)):
         return forces, int(flag) if flag < 0 else -100 - int(flag)
@@ -259,16 +263,24 @@ class QGradientController(LocomotionController):
         return np.asarray(s.base_ang_vel, float)  # unused: the error uses the base's, as the fit
 
     def error(self, x_ref: np.ndarray) -> np.ndarray:
-        """State error :math:`e` (12,) of the current state against ``x_ref`` (12, MPC order)."""
-        from invopt.rotations import quat_to_rot, rpy_from_rot
+        """State error :math:`e` (12,) of the current state against ``x_ref`` (12, MPC order).
 
+        Per tick (the planner runs at every tick): the base rotation is the tick's
+        kinematics' (the state's quaternion as a matrix), its roll, pitch and yaw in scalar
+        arithmetic (the values of :func:`invopt.rotations.rpy_from_rot`).
+        """
         s, kin, qf = self._state, self._kin, self.q_function
-        R = quat_to_rot(np.asarray(s.base_quat, float))
+        R = kin.base_rot
+        (r00, _, _), (r10, _, _), (r20, r21, r22) = R.tolist()
         I_w = R @ qf.inertia_body @ R.T
-        x = np.concatenate([rpy_from_rot(R), kin.com_pos_w, I_w @ s.base_ang_vel,
-                            qf.mass * kin.com_vel_w])
-        x_d = np.concatenate([x_ref[:6], I_w @ x_ref[6:9], qf.mass * x_ref[9:12]])
-        e = x - x_d
+        e = np.empty(12)
+        e[0] = math.atan2(r21, r22)
+        e[1] = -math.asin(min(max(r20, -1.0), 1.0))
+        e[2] = math.atan2(r10, r00)
+        e[3:6] = kin.com_pos_w
+        e[:6] -= x_ref[:6]
+        e[6:9] = I_w @ s.base_ang_vel - I_w @ x_ref[6:9]
+        e[9:12] = qf.mass * kin.com_vel_w - qf.mass * x_ref[9:12]
         e[:3] = (e[:3] + np.pi) % (2 * np.pi) - np.pi
         return e
 
