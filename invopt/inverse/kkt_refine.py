@@ -36,7 +36,7 @@ import numpy as np
 from invopt.inverse.kkt_matrix import _BIG, N_W, KKTPlan
 from invopt.mpc_qp import _INF
 
-__all__ = ["refine_weights", "resolve", "resolve_r2"]
+__all__ = ["refine_weights", "resolve", "resolve_clarabel", "resolve_r2"]
 
 
 def _qp_data(plan: KKTPlan, theta: np.ndarray):
@@ -56,7 +56,26 @@ def _qp_data(plan: KKTPlan, theta: np.ndarray):
 
 
 def resolve(plan: KKTPlan, theta: np.ndarray) -> np.ndarray:
-    """The QP's solution for weights ``theta`` (Clarabel, tight tolerances)."""
+    """The QP's solution for weights ``theta``: DAQP (the forward MPC's solver, an active-set
+    method exact to round-off on these small dense QPs, ~0.1 ms), Clarabel with tight
+    tolerances (:func:`resolve_clarabel`, ~5 ms) where DAQP does not report a solution."""
+    import daqp
+
+    H, g, _, _ = _qp_data(plan, theta)
+    n, m = H.shape[0], plan.C.shape[0]
+    bu = np.concatenate([np.where(plan.ub < _BIG, plan.ub, _INF), np.zeros(m)])
+    bl = np.concatenate([np.where(plan.lb > -_BIG, plan.lb, -_INF), np.full(m, -_INF)])
+    C = np.array(plan.C, float).reshape(m, n)  # a copy: DAQP takes writable buffers
+    x, _, flag, _ = daqp.solve(H, g, C, bu, bl, primal_tol=1e-10)
+    x = np.asarray(x, float)
+    if flag in (1, 2) and np.all(np.isfinite(x)):
+        return x
+    return resolve_clarabel(plan, theta)
+
+
+def resolve_clarabel(plan: KKTPlan, theta: np.ndarray) -> np.ndarray:
+    """The QP's solution for weights ``theta`` by Clarabel (interior point, tight
+    tolerances): the fallback of :func:`resolve`, and its independent check in the tests."""
     import clarabel
     import scipy.sparse as sp
 

@@ -183,3 +183,22 @@ def test_fit_stats_resets_what_an_earlier_fit_left(data):
     est.fit_stats(stats)
     assert not hasattr(est, "method_") and est.residuals_ is None and est.residual_ is None
     np.testing.assert_allclose(est.theta_, InverseKKT().fit_stats(stats).theta_)
+
+
+def test_resolve_by_daqp_agrees_with_clarabel_and_the_cvxpy_oracle(data):
+    """The re-solve behind r2_ and predict (DAQP) against the interior-point fallback
+    (Clarabel) and the independent cvxpy formulation: the same forces to 1e-6 of their
+    scale on plans with active friction and normal-force limits."""
+    from invopt.inverse.kkt_refine import resolve, resolve_clarabel
+
+    plans, forces = data
+    theta = np.append(MIT_WEIGHTS, ALPHA)
+    scale = max(np.abs(np.concatenate(forces)).max(), 1.0)
+    for plan, oracle in zip(plans, forces, strict=True):
+        u = resolve(plan, theta)
+        np.testing.assert_allclose(u, oracle, atol=1e-6 * scale)
+        np.testing.assert_allclose(u, resolve_clarabel(plan, theta), atol=1e-6 * scale)
+    # some plans have an active bound or pyramid face: the check is not of free QPs only
+    tight = [np.any(np.abs(p.C @ u) < 1e-6 * scale) or np.any(u[2::3] < 1e-6 * scale)
+             for p, u in zip(plans, forces, strict=True)]
+    assert sum(tight) >= 5
