@@ -109,6 +109,17 @@ def _to_svg(fig: Any, label: str, salt: str) -> str:
     return text.replace("<svg", f'<svg role="img" aria-label="{label}"', 1)
 
 
+def _log_x(ax: Any) -> None:
+    """A log-scale x axis whose decade labels are plain text ("0.001", "1", "1e+06"), not
+    mathtext: parsing a mathtext label per tick took a third of a weights figure's time,
+    and plain labels are searchable text in the SVG."""
+    from matplotlib.ticker import FuncFormatter, NullFormatter
+
+    ax.set_xscale("log")
+    ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+    ax.xaxis.set_minor_formatter(NullFormatter())
+
+
 def weights_svg(weights: Sequence[Weight], salt: str = "weights") -> str:
     """Horizontal bar chart of normalised weights with interval whiskers, log scale.
 
@@ -142,7 +153,7 @@ def weights_svg(weights: Sequence[Weight], salt: str = "weights") -> str:
                 ax.plot([low], [yi], marker="|", color="#222222", markersize=8)
                 marker = "|" if math.isfinite(w.high) else ">"
                 ax.plot([high], [yi], marker=marker, color="#222222", markersize=8)
-        ax.set_xscale("log")
+        _log_x(ax)
         ax.set_xlim(lo_axis, hi_axis)
         ax.set_yticks(y, [_plain(w.term) for w in weights])
         ax.set_xlabel("normalised weight (log scale); whiskers: identifiability interval")
@@ -178,7 +189,7 @@ def configured_svg(rows: Sequence[Any], salt: str = "configured") -> str:
             if r.configured < lo_axis:
                 ax.annotate("0" if r.configured == 0 else "< axis", (lo_axis, yi),
                             xytext=(3, -3), textcoords="offset points")
-        ax.set_xscale("log")
+        _log_x(ax)
         ax.set_xlim(lo_axis, hi_axis)
         ax.set_yticks(y, [_plain(r.term) for r in rows])
         ax.set_xlabel("normalised weight (log scale); whiskers: 95 % interval")
