@@ -3,8 +3,8 @@
 Adding a controller is one entry in :data:`CONTROLLERS`::
 
     "mpc": ControllerEntry("convex MPC locomotion (MIT)",
-        "controllers.stack:LocomotionController", "controllers.stack:LocomotionConfig",
-        command="controllers.stack:apply_command", initial="stand"),
+        "controllers.stack:LocomotionController", "controllers.stack_config:LocomotionConfig",
+        command="controllers.stack_config:apply_command", initial="stand"),
 
 Targets are ``"module:attribute"`` strings imported on first use, so importing
 this module (``invopt config list``) imports neither MuJoCo nor Pinocchio.
@@ -89,12 +89,13 @@ CONTROLLERS: dict[str, ControllerEntry] = {
         "controllers.leg:ImpedanceStandController", "controllers.leg:ImpedanceConfig"),
     "mpc": ControllerEntry(
         "convex MPC locomotion (MIT): gait table, Raibert footholds, smoothstep swing, SRB MPC",
-        "controllers.stack:LocomotionController", "controllers.stack:LocomotionConfig",
-        command="controllers.stack:apply_command", initial="stand"),
+        "controllers.stack:LocomotionController", "controllers.stack_config:LocomotionConfig",
+        command="controllers.stack_config:apply_command", initial="stand"),
     "leg-utility": ControllerEntry(
         "gait-free stepping by kinematic leg utility, driven by the same convex MPC",
-        "controllers.stack:LocomotionController", "controllers.stack:LegUtilityLocomotionConfig",
-        command="controllers.stack:apply_command", initial="stand"),
+        "controllers.stack:LocomotionController",
+        "controllers.stack_config:LegUtilityLocomotionConfig",
+        command="controllers.stack_config:apply_command", initial="stand"),
 }
 
 
