@@ -279,7 +279,10 @@ class Forked:
 
         self._call = (fn, args, kwargs)
         self._pid: int | None = None
-        if not (fork_safe() and spare_cores() > 0):
+        self._cancelled = self._forked_done = False
+        #: Whether ``fn`` runs in a child process (else in this one, at :meth:`result`).
+        self.forked = fork_safe() and spare_cores() > 0
+        if not self.forked:
             return
         read, write = os.pipe()
         pid = os.fork()
@@ -292,15 +295,47 @@ class Forked:
         os.close(write)
         self._pid, self._read = pid, read
 
+    def done(self) -> bool:
+        """Whether the child has sent its result (False for work that :meth:`result` will
+        compute in this process)."""
+        import select
+
+        if self._pid is None:
+            return self._cancelled
+        return bool(select.select([self._read], [], [], 0)[0])
+
+    def cancel(self) -> None:
+        """Stop the child (SIGTERM) for a caller that will not use the result (it failed);
+        :meth:`result` then raises :class:`~invopt.errors.ExecutorError`."""
+        import os
+        import signal
+
+        self._cancelled = True
+        if self._pid is None:
+            return
+        pid, self._pid = self._pid, None
+        try:
+            os.kill(pid, signal.SIGTERM)
+        except ProcessLookupError:  # it had ended
+            pass
+        os.waitpid(pid, 0)
+        os.close(self._read)
+
     def result(self) -> Any:
         """``fn``'s value (its exception is raised here)."""
         import os
         import pickle
 
+        if self._cancelled:
+            raise ExecutorError(f"{self._call[0].__name__} was cancelled")
+        if self._forked_done:
+            raise ExecutorError(f"the result of {self._call[0].__name__} was collected "
+                                "already")
         if self._pid is None:
             fn, args, kwargs = self._call
             return fn(*args, **kwargs)
         pid, self._pid = self._pid, None
+        self._forked_done = True  # collected: a second call is an error, not a new run
         with os.fdopen(self._read, "rb") as pipe:
             payload = pipe.read()
         _, status = os.waitpid(pid, 0)

@@ -287,6 +287,7 @@ def _fit_steps(run: _Run, settings: ScoreSettings, progress: Progress) -> tuple:
     """Steps 4 and 5: protocol, fits of the classes, Q-gradient run, reproduction."""
     from controllers.experiments import score_classes as sc
     from invopt.errors import InvoptError
+    from invopt.parallel import Forked
 
     model_key = _model_of(run)
     classes = _protocol(run, settings, progress)
@@ -301,23 +302,43 @@ def _fit_steps(run: _Run, settings: ScoreSettings, progress: Progress) -> tuple:
     run.timings["fit"] = time.perf_counter() - start
     if est is not None and len(classes.logs) > 1:
         _standard_only(run, est, settings, classes, progress)
-    kkt = sc.fit_classes(run, classes, settings.plans, progress)
-    start = time.perf_counter()
     skip = _qg_skip(run, est, settings)
+    # the Q-gradient runs in a forked child beside the classes' fits where it can
+    qg_job = None if skip is not None else Forked(_qgradient_timed, run, est, settings)
+    try:
+        kkt = sc.fit_classes(run, classes, settings.plans, progress)
+    except BaseException:
+        if qg_job is not None:  # its result is not needed any more
+            qg_job.cancel()
+        raise
     qg: dict[str, Any] = {"reason": skip or ""}
-    if skip is None:
-        progress(5, "running the Q-gradient controller in closed loop ...")
-        try:
-            qg = _qgradient(run, est, settings)
-        except InvoptError as exc:  # a fit whose Q function cannot drive the robot
-            qg = {"reason": f"the Q-gradient controller could not run: {exc}"}
-    else:
+    if qg_job is None:
         progress(5, f"Q-gradient controller not run: {skip}")
-    run.timings["qgradient"] = time.perf_counter() - start
+    else:
+        progress(5, "running the Q-gradient controller in closed loop"
+                    f"{' (beside the class fits)' if qg_job.forked else ''} ...")
+        start = time.perf_counter()
+        qg, run.timings["qgradient"] = qg_job.result()
+        if qg_job.forked:
+            run.timings["qgradient_wait"] = time.perf_counter() - start
     start = time.perf_counter()
     sc.finish_classes(run, classes, est, qg, settings.evaluation.settle, progress)
     run.timings["reproduction"] = time.perf_counter() - start
     return model_key, classes, est, fit_error, kkt, qg
+
+
+def _qgradient_timed(run: _Run, est: Any, settings: ScoreSettings
+                     ) -> tuple[dict[str, Any], float]:
+    """The Q-gradient runs (:func:`~controllers.experiments.score_qgradient.qgradient`), or
+    why they could not run, and their wall time."""
+    from invopt.errors import InvoptError
+
+    start = time.perf_counter()
+    try:
+        qg = _qgradient(run, est, settings)
+    except InvoptError as exc:  # a fit whose Q function cannot drive the robot
+        qg = {"reason": f"the Q-gradient controller could not run: {exc}"}
+    return qg, time.perf_counter() - start
 
 
 def _protocol(run: _Run, settings: ScoreSettings, progress: Progress) -> Any:
@@ -376,12 +397,47 @@ def _executor(workers: int | None, dask: str | None) -> Any:
     return make_executor(workers, dask, start=_start_method())
 
 
-def _start_evaluation(run: _Run, settings: ScoreSettings, progress: Progress) -> Any:
-    """Steps 2 and 3: the evaluation's value (a dict), or a
-    :class:`~invopt.parallel.Background` computing it on a pool or cluster while this
-    process goes on (:attr:`ScoreSettings.workers`)."""
+def _evaluate(run: _Run, ev: Any, executor: Any) -> dict[str, Any]:
+    """Stability and adaptability trials on ``executor``, with their wall times
+    (``"timings"``: recorded by the caller, which may be another process)."""
     from controllers.experiments.evaluation import evaluate_adaptability, evaluate_stability
-    from invopt.parallel import Background, ProcessExecutor, SequentialExecutor
+
+    start = time.perf_counter()
+    stab = evaluate_stability(run.controller, run.robot, run.config, evaluation=ev,
+                              executor=executor)
+    middle = time.perf_counter()
+    adapt = evaluate_adaptability(run.controller, run.robot, run.config, evaluation=ev,
+                                  executor=executor)
+    return {"stability": stab, "adaptability": adapt,
+            "timings": {"stability": middle - start,
+                        "adaptability": time.perf_counter() - middle}}
+
+
+def _evaluate_in_child(run: _Run, ev: Any, spare: int) -> dict[str, Any]:
+    """:func:`_evaluate` in the forked child of the automatic default: the child is the
+    spare core's process, with a pool of its own for more spare cores."""
+    from invopt.parallel import ProcessExecutor, SequentialExecutor
+
+    if spare == 1:
+        return _evaluate(run, ev, SequentialExecutor())
+    with ProcessExecutor(spare, start="fork") as pool:  # the child runs no other thread
+        return _evaluate(run, ev, pool)
+
+
+def _start_evaluation(run: _Run, settings: ScoreSettings, progress: Progress) -> Any:
+    """Steps 2 and 3: the evaluation's value (a dict), or a job computing it beside this
+    process (:attr:`ScoreSettings.workers`): by default a forked child
+    (:class:`~invopt.parallel.Forked`: this process keeps no thread, so it can fork more
+    work beside its fits), else a pool or a cluster collected by a
+    :class:`~invopt.parallel.Background` thread."""
+    from invopt.parallel import (
+        Background,
+        Forked,
+        ProcessExecutor,
+        SequentialExecutor,
+        fork_safe,
+        spare_cores,
+    )
 
     if run.controller is None:
         progress(2, f"stability not measured: log only ({run.resim_reason})")
@@ -391,49 +447,52 @@ def _start_evaluation(run: _Run, settings: ScoreSettings, progress: Progress) ->
         progress(2, "stability skipped (evaluate = false)")
         progress(3, "adaptability skipped (evaluate = false)")
         return {"reason": "not measured: the evaluation was switched off for this run"}
-    executor = _executor(settings.workers, settings.dask)
     ev = settings.evaluation
+    spare = min(spare_cores(), 4)
+    if settings.workers is None and settings.dask is None and spare and fork_safe():
+        _evaluation_progress(progress, ev, f" on {spare} process{'es' * (spare > 1)} "
+                                           "beside the fits")
+        return Forked(_evaluate_in_child, run, ev, spare)
+    executor = _executor(settings.workers, settings.dask)
     where = ("" if isinstance(executor, SequentialExecutor) else
              f" on {executor.max_workers} process{'es' * (executor.max_workers > 1)} beside "
              "the fits" if isinstance(executor, ProcessExecutor) else " on the Dask cluster")
-    progress(2, f"evaluating stability ({ev.pushes} pushes, {len(ev.noise_levels)} noise "
-                f"levels){where} ...")
-    progress(3, f"evaluating adaptability ({', '.join(ev.terrains)}){where} ...")
-
-    def evaluate() -> dict[str, Any]:
-        start = time.perf_counter()
-        stab = evaluate_stability(run.controller, run.robot, run.config, evaluation=ev,
-                                  executor=executor)
-        run.timings["stability"] = time.perf_counter() - start
-        start = time.perf_counter()
-        adapt = evaluate_adaptability(run.controller, run.robot, run.config, evaluation=ev,
-                                      executor=executor)
-        run.timings["adaptability"] = time.perf_counter() - start
-        return {"stability": stab, "adaptability": adapt}
-
+    _evaluation_progress(progress, ev, where)
     if isinstance(executor, SequentialExecutor):
-        return evaluate()
+        return _evaluate(run, ev, executor)
     if isinstance(executor, ProcessExecutor):  # one pool for both, its workers forked here
         executor.__enter__()  # (this thread, before the background one starts)
 
         def pooled() -> dict[str, Any]:
             try:
-                return evaluate()
+                return _evaluate(run, ev, executor)
             finally:
                 executor.__exit__(None, None, None)
         return Background(pooled, cancel=executor.cancel)
-    return Background(evaluate)
+    return Background(lambda: _evaluate(run, ev, executor))
+
+
+def _evaluation_progress(progress: Progress, ev: Any, where: str) -> None:
+    progress(2, f"evaluating stability ({ev.pushes} pushes, {len(ev.noise_levels)} noise "
+                f"levels){where} ...")
+    progress(3, f"evaluating adaptability ({', '.join(ev.terrains)}){where} ...")
 
 
 def _finish_evaluation(run: _Run, evaluation: Any, progress: Progress) -> dict[str, Any]:
     """The evaluation's value, waiting for a background one (the wait is timed)."""
     if isinstance(evaluation, dict):
-        return evaluation
+        return _timed(run, evaluation)
     start = time.perf_counter()
     if not evaluation.done():
         progress(3, "waiting for the evaluation trials ...")
     value = evaluation.result()
     run.timings["evaluation_wait"] = time.perf_counter() - start
+    return _timed(run, value)
+
+
+def _timed(run: _Run, value: dict[str, Any]) -> dict[str, Any]:
+    """The evaluation's value without its wall times, which go to ``run.timings``."""
+    run.timings.update(value.pop("timings", {}))
     return value
 
 
