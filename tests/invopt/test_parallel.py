@@ -188,11 +188,27 @@ def outcome(fn, *args):
         value = f"{type(exc).__name__}: {exc}"
     return forked, value
 
+def outcome_of_result(job):
+    try:
+        return job.result()
+    except Exception as exc:
+        return f"{type(exc).__name__}: {exc}"
+
 parent = os.getpid()
 forked, (pid, value) = outcome(square, 3.0)
 print(forked, fork_safe(), pid != parent, value)
 for fn in (config_error, die, unpicklable):
     print(*outcome(fn), sep=" | ")
+import time
+slow = Forked(time.sleep, 30.0)
+was_done = slow.done()
+slow.cancel()
+print(was_done, slow.done(), outcome_of_result(slow))
+quick = Forked(square, 1.0)
+deadline = time.monotonic() + 30
+while not quick.done() and time.monotonic() < deadline:
+    time.sleep(0.01)
+print(quick.done(), quick.result()[1], outcome_of_result(quick))
 stop = threading.Event()
 other = threading.Thread(target=stop.wait)  # a second thread: forking is not safe
 other.start()
@@ -206,7 +222,9 @@ other.join()
 def test_forked_runs_in_a_child_and_sends_back_its_value_or_error():
     """In a fresh interpreter (no threads of other tests): the value comes from a child
     process; its exception is raised in the parent; a killed child or an unpicklable value
-    is an ExecutorError; with a second thread running, the function runs in this process."""
+    is an ExecutorError; cancel() stops a running child (result() then says so), done()
+    turns true when the child has sent its value, which is collected once; with a second
+    thread running, the function runs in this process."""
     import subprocess
 
     out = subprocess.run([sys.executable, "-c", FORKED_CASES], capture_output=True,
@@ -218,4 +236,6 @@ def test_forked_runs_in_a_child_and_sends_back_its_value_or_error():
     assert "killed" in out[2]
     assert out[3].startswith("True | ExecutorError: unpicklable in a child process")
     assert "not sent back" in out[3]
-    assert out[4] == "False True True"
+    assert out[4] == "False True ExecutorError: sleep was cancelled"  # cancel stops it
+    assert out[5] == "True 1.0 ExecutorError: the result of square was collected already"
+    assert out[6] == "False True True"
