@@ -10,6 +10,12 @@ For each repeat, in one process, on the same Go2 MuJoCo model (physics 1 kHz, co
 * ``mpc``: the 10 s trot at 1.0 m/s of the ``mpc`` controller (gait, footholds, swing,
   one MPC solve every 13 ticks, leg control, ~500 logged values per tick).
 
+A last MPC run times MuJoCo's own calls inside the closed loop (``mj_step1``,
+``mj_subtreeVel``, ``mj_step2``, ``mj_step``): the physics' share of a tick, and the
+real-time factor the loop could reach if the controller and the harness cost nothing
+(the trotting robot's physics costs about twice the raw stepping of a standing one: its
+data leave the caches between ticks).
+
 Prints and writes ``bench/results/sim_mpc.json``: median real-time factors (wall, and
 per process CPU second: the machine is shared, so the CPU figure is the steadier), the ratio
 mpc / raw, the median controller step, the median MPC solve time, and the wall time per
@@ -64,6 +70,40 @@ class HoldController:
         return self._cmd
 
 
+def physics_in_loop(sim, controller) -> dict[str, float]:
+    """Per control tick, the wall time of MuJoCo's calls in one closed-loop run, s."""
+    import types
+
+    import mujoco
+
+    spent: dict[str, float] = {}
+
+    def timed(name: str):
+        fn = getattr(mujoco, name)
+
+        def call(*args):
+            start = time.perf_counter()
+            fn(*args)
+            spent[name] = spent.get(name, 0.0) + time.perf_counter() - start
+        return call
+
+    names = ("mj_step1", "mj_subtreeVel", "mj_step2", "mj_step")
+    wrapped = types.SimpleNamespace(**{n: getattr(mujoco, n) for n in dir(mujoco)
+                                       if n.startswith("mj")})
+    for name in names:
+        setattr(wrapped, name, timed(name))
+    sim._mujoco = wrapped
+    try:
+        result = sim.run(controller)
+    finally:
+        sim._mujoco = mujoco
+    n = len(result.log.frame)
+    out = {name: spent.get(name, 0.0) / n for name in names}
+    out["total"] = sum(out.values())
+    out["tick"] = result.wall_time / n
+    return out
+
+
 def main(argv: list[str] | None = None) -> dict:
     """Run the benchmark; return (and write) the figures."""
     from controllers.experiments.registry import default_config, get_entry, make_controller
@@ -102,6 +142,7 @@ def main(argv: list[str] | None = None) -> dict:
                                                "ctrl.mpc.solve_time"])))
         fell |= result.fell
     med = {k: statistics.median(v) for k, v in samples.items()}
+    physics = physics_in_loop(sim, make_controller("mpc", robot, cfg))
     out = {
         "command": "OPENBLAS_NUM_THREADS=1 .venv/bin/python bench/sim_mpc.py",
         "scenario": f"mpc trot 1.0 m/s, {args.duration} s, go2, physics 1 kHz, control 500 Hz",
@@ -115,6 +156,8 @@ def main(argv: list[str] | None = None) -> dict:
         "mpc_solve_median_s": statistics.median(solve),
         "mpc_tick_wall_median_s": statistics.median(tick),
         "mpc_tick_controller_mean_median_s": statistics.median(ctrl_mean),
+        "physics_in_loop_per_tick_s": physics,
+        "rtf_ceiling_from_physics": 1.0 / (float(cfg.control_hz) * physics["total"]),
         "fell": fell,
         "target_rtf": 20.0,
         "load_average": os.getloadavg()[0],
@@ -131,6 +174,9 @@ def main(argv: list[str] | None = None) -> dict:
           f"{1e6 * out['mpc_tick_wall_median_s']:.0f} us wall, of which controller "
           f"{1e6 * out['mpc_tick_controller_mean_median_s']:.0f} us (mean); "
           f"load {out['load_average']:.1f}")
+    print(f"in the loop MuJoCo's calls take {1e6 * physics['total']:.0f} us of a "
+          f"{1e6 * physics['tick']:.0f} us tick: RTF ceiling with a free controller "
+          f"{out['rtf_ceiling_from_physics']:.1f}")
     return out
 
 
