@@ -129,12 +129,15 @@ def compile_in_background(name: str, module: str, kernels: Sequence[Any]) -> boo
     this process; return whether it was started.
 
     Nothing is started when every kernel is cached already, when one cannot be cached (no
-    writable cache directory: a background compilation would be lost), or when ``name``
-    was started before by this process. :func:`wait_for_background` ``(name)`` waits for it.
+    writable cache directory: a background compilation would be lost), on a single core
+    (it would only take turns with this process), or when ``name`` was started before by
+    this process. :func:`wait_for_background` ``(name)`` waits for it.
     The process inherits the environment (so the same cache directory); its output is
     discarded, and if it fails the kernels compile in this process as without it.
     """
-    if name in _BACKGROUND or not all(_cacheable(k) for k in kernels):
+    from invopt.parallel import spare_cores
+
+    if name in _BACKGROUND or not all(_cacheable(k) for k in kernels) or not spare_cores():
         return False
     if all(is_cached(k) for k in kernels):
         return False
