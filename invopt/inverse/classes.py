@@ -135,7 +135,8 @@ def kkt_candidate(log: Any, folds: int = FOLDS) -> tuple[Candidate, Any]:
     def refit(train: np.ndarray) -> np.ndarray:
         rows = set(inputs.ticks[train].tolist())
         idx = [i for i, t in enumerate(ticks.tolist()) if t in rows]
-        fit = InverseKKT().fit_plans([plans[i] for i in idx], [forces[i] for i in idx])
+        fit = InverseKKT(intervals=False).fit_plans([plans[i] for i in idx],
+                                                    [forces[i] for i in idx])
         return _w_of(fit.theta_)
 
     ho = heldout_first_step(inputs, refit, len(log), folds)

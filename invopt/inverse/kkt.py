@@ -99,6 +99,11 @@ class InverseKKT(Estimator):
     r2_explained : float
         After refinement, the log counts as explained by this class when the
         re-solved plans reproduce this share of the logged plans' variance.
+    intervals : bool
+        Compute the exact-plan intervals (one conic problem per weight end). False: the
+        point estimate alone, every interval ``[0, inf)`` and no weight identified, for
+        refits whose weights only predict (the held-out folds of
+        :func:`invopt.inverse.classes.kkt_candidate`).
 
     Attributes
     ----------
@@ -137,6 +142,7 @@ class InverseKKT(Estimator):
         residual_tol: float = 1e-3,
         refine: bool = True,
         r2_explained: float = 0.95,
+        intervals: bool = True,
     ) -> None:
         self.active_tol = active_tol
         self.interval_tol = interval_tol
@@ -145,6 +151,7 @@ class InverseKKT(Estimator):
         self.residual_tol = residual_tol
         self.refine = refine
         self.r2_explained = r2_explained
+        self.intervals = intervals
 
 
     # -- fitting ---------------------------------------------------------------------
@@ -254,7 +261,10 @@ class InverseKKT(Estimator):
         w, a = theta[:N_W], theta[N_W]
         scale = float(w @ stats.gram[:N_W, :N_W] @ w) + a * a * float(stats.gram[N_W, N_W])
         floor = self.residual_floor**2 * scale
-        lo_sub, hi_sub = _intervals(sub, fstar, self.interval_tol, floor, is_w)
+        if self.intervals:
+            lo_sub, hi_sub = _intervals(sub, fstar, self.interval_tol, floor, is_w)
+        else:  # a point estimate only: uninformative intervals, nothing identified
+            lo_sub, hi_sub = np.zeros(idx.size), np.full(idx.size, np.inf)
         low, high = np.zeros(N_W + 1), np.full(N_W + 1, np.inf)
         low[idx], high[idx] = lo_sub, hi_sub
         self.unexcited_ = [KKT_TERMS[j] for j in np.flatnonzero(~excited)]

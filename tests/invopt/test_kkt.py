@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 import pytest
@@ -202,3 +203,17 @@ def test_resolve_by_daqp_agrees_with_clarabel_and_the_cvxpy_oracle(data):
     tight = [np.any(np.abs(p.C @ u) < 1e-6 * scale) or np.any(u[2::3] < 1e-6 * scale)
              for p, u in zip(plans, forces, strict=True)]
     assert sum(tight) >= 5
+
+
+def test_a_point_estimate_fit_skips_the_intervals_only(data):
+    """intervals=False (the held-out refits): the same weights, residuals and verdict;
+    every interval [0, inf) and nothing identified."""
+    plans, forces = data
+    full = InverseKKT().fit_plans(plans, forces)
+    point = InverseKKT(intervals=False).fit_plans(plans, forces)
+    np.testing.assert_array_equal(point.theta_, full.theta_)
+    np.testing.assert_array_equal(point.residuals_, full.residuals_)
+    assert point.explained_ == full.explained_
+    assert all(iv == (0.0, math.inf) for iv in point.intervals_.values())
+    assert not any(point.identified_.values())
+    assert any(full.identified_.values())
