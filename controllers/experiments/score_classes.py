@@ -22,7 +22,8 @@ import numpy as np
 
 __all__ = ["LOCOMOTION", "PROTOCOL", "UNMODELLED", "ClassResults", "configured_weights",
            "finish_classes", "fit_classes", "fit_mpc_class", "hide_plans", "identified_parts",
-           "lqr_parts", "mpc_reproduction", "pooled_log", "protocol_log", "report_fields"]
+           "lqr_parts", "mpc_reproduction", "pooled_log", "protocol_log", "report_fields",
+           "reproduce_classes"]
 
 LOCOMOTION = ("mpc", "leg-utility")
 #: The protocol's settings: steady seconds, hold of each command step, steps vy, yaw rate;
@@ -243,12 +244,9 @@ def fit_classes(run: Any, classes: ClassResults, plans: bool, progress: Any) -> 
     return est.summary() if cand.key == "mpc-kkt" else None
 
 
-def finish_classes(run: Any, classes: ClassResults, est: Any, qg: dict, settle: float,
-                   progress: Any) -> None:
-    """Add the LQR class, run the MPC class's closed-loop reproduction, rank."""
+def reproduce_classes(run: Any, classes: ClassResults, settle: float, progress: Any) -> None:
+    """Run the MPC class's closed-loop reproduction (each candidate gets its closed loop)."""
     from invopt.errors import InvoptError
-    from invopt.inverse.classes import lqr_candidate
-    from invopt.inverse.select import rank
 
     cands = []
     for cand in classes.candidates:
@@ -260,6 +258,17 @@ def finish_classes(run: Any, classes: ClassResults, est: Any, qg: dict, settle: 
             cands.append(cand.with_closed_loop(mpc_reproduction(run, cand, settle, run.log)))
         except InvoptError as exc:
             cands.append(cand.with_closed_loop(None, f"the fitted MPC could not run: {exc}"))
+    classes.candidates = cands
+
+
+def finish_classes(run: Any, classes: ClassResults, est: Any, qg: dict, settle: float,
+                   progress: Any) -> None:
+    """Add the LQR class (its closed loop: the Q-gradient runs ``qg``) to the reproduced
+    MPC classes (:func:`reproduce_classes`), rank."""
+    from invopt.inverse.classes import lqr_candidate
+    from invopt.inverse.select import rank
+
+    cands = list(classes.candidates)
     if est is not None:
         lqr = lqr_candidate(est)
         from controllers.experiments.stand_oracle import STANDS, gain_oracle

@@ -5,7 +5,9 @@ For a registered controller (:func:`score_controller`) or any log (:func:`score_
 1. the standard scenario is simulated (:func:`controllers.experiments.scenario.simulate_command`),
    or the log is read;
 2. stability (seeded pushes, sensor noise) and 3. adaptability (terrains relative to
-   flat) are measured in closed loop (:mod:`controllers.experiments.evaluation`);
+   flat) are measured in closed loop (:mod:`controllers.experiments.evaluation`), by
+   default in a forked child beside steps 4 and 5
+   (:mod:`controllers.experiments.score_evaluation`);
 4. the reward is fitted: ``InverseLQR(model="srb")`` for ``mpc`` and ``leg-utility``
    (state and ground-reaction forces), ``InverseLQR(model="joint")`` for ``position``
    and ``impedance`` (joint state and torques); a log of another controller uses the SRB
@@ -21,10 +23,10 @@ For a registered controller (:func:`score_controller`) or any log (:func:`score_
    survival and tracking sit next to the original's, and the discounted returns of both
    runs under the recovered reward give the optimality gap in simulation; the analytic
    gap on the linearised model compares the regressed gain with the CARE's
-   (:func:`invopt.score.analytic_gap`);
-   (:mod:`controllers.experiments.score_qgradient`); the MPC class re-runs the controller with its
-   fitted weights; the classes are ranked (:mod:`invopt.inverse.select`) and the best
-   supported leads the verdict;
+   (:func:`invopt.score.analytic_gap`; the runs: :mod:`controllers.experiments.score_qgradient`,
+   in a forked child beside the class fits where it can); the MPC class re-runs the
+   controller with its fitted weights; the classes are ranked
+   (:mod:`invopt.inverse.select`) and the best supported leads the verdict;
 6. ``report.html``, ``recording.rrd`` and ``scorecard.json`` are written (atomically).
 
 A log is re-simulated (steps 2, 3 and 5) when its metadata names a registered
@@ -43,6 +45,11 @@ from pathlib import Path
 from typing import Any
 
 from controllers.experiments.evaluation import EvaluationConfig
+from controllers.experiments.score_evaluation import (
+    executor_for,
+    finish_evaluation,
+    start_evaluation,
+)
 from controllers.experiments.score_qgradient import qg_skip as _qg_skip
 from controllers.experiments.score_qgradient import qgradient as _qgradient
 from controllers.experiments.score_result import ScoreResult
@@ -143,7 +150,7 @@ def settings_for(trials: str = "standard", workers: int | None = 1,
     ConfigError
         On another name or ``workers < 1``.
     """
-    _executor(workers, dask)  # refuses bad workers, or --workers N with --dask, up front
+    executor_for(workers, dask)  # refuses bad workers, or --workers N with --dask, up front
     common = {"workers": workers, "dask": dask, "plans": plans, "protocol": protocol}
     if trials == "standard":
         return ScoreSettings(**common)
@@ -262,14 +269,14 @@ def _score(run: _Run, out: Path, settings: ScoreSettings, progress: Progress) ->
     from invopt.outputs import atomic_folder
 
     settings.evaluation.check()
-    evaluation = _start_evaluation(run, settings, progress)
+    evaluation = start_evaluation(run, settings, progress)
     try:
         model_key, classes, est, fit_error, kkt, qg = _fit_steps(run, settings, progress)
     except BaseException:
         if not isinstance(evaluation, dict):  # its trials are not needed any more
             evaluation.cancel()
         raise
-    ev = _finish_evaluation(run, evaluation, progress)
+    ev = finish_evaluation(run, evaluation, progress)
     progress(6, f"writing the reports to {out} ...")
     start = time.perf_counter()
     with atomic_folder(out) as tmp:  # the folder appears whole, or the old one stays
@@ -307,6 +314,9 @@ def _fit_steps(run: _Run, settings: ScoreSettings, progress: Progress) -> tuple:
     qg_job = None if skip is not None else Forked(_qgradient_timed, run, est, settings)
     try:
         kkt = sc.fit_classes(run, classes, settings.plans, progress)
+        start = time.perf_counter()
+        sc.reproduce_classes(run, classes, settings.evaluation.settle, progress)
+        run.timings["reproduction"] = time.perf_counter() - start
     except BaseException:
         if qg_job is not None:  # its result is not needed any more
             qg_job.cancel()
@@ -321,9 +331,7 @@ def _fit_steps(run: _Run, settings: ScoreSettings, progress: Progress) -> tuple:
         qg, run.timings["qgradient"] = qg_job.result()
         if qg_job.forked:
             run.timings["qgradient_wait"] = time.perf_counter() - start
-    start = time.perf_counter()
     sc.finish_classes(run, classes, est, qg, settings.evaluation.settle, progress)
-    run.timings["reproduction"] = time.perf_counter() - start
     return model_key, classes, est, fit_error, kkt, qg
 
 
@@ -372,128 +380,6 @@ def _standard_only(run: _Run, est: Any, settings: ScoreSettings, classes: Any,
     except InvoptError as exc:
         classes.lqr_parts = sc.lqr_parts(est, None, f"{type(exc).__name__}: {exc}")
     run.timings["fit_standard_only"] = time.perf_counter() - start
-
-
-def _start_method() -> str:
-    """How the evaluation's pool starts: forked (no start-up: the workers have what this
-    process imported and compiled) where that is safe (:func:`invopt.parallel.fork_safe`),
-    else spawned."""
-    from invopt.parallel import fork_safe
-
-    return "fork" if fork_safe() else "spawn"
-
-
-def _executor(workers: int | None, dask: str | None) -> Any:
-    """The executor of the evaluation trials (:attr:`ScoreSettings.workers`)."""
-    from invopt.parallel import ProcessExecutor, make_executor, spare_cores
-
-    if workers is None:  # automatic: a pool of the spare cores, even of one
-        spare = 0 if dask is not None else min(spare_cores(), 4)
-        if spare:
-            return ProcessExecutor(spare, start=_start_method())
-        workers = 1
-    elif not isinstance(workers, int) or workers < 1:
-        raise ConfigError(f"--workers: expected >= 1, found {workers!r}", key="workers")
-    return make_executor(workers, dask, start=_start_method())
-
-
-def _evaluate(run: _Run, ev: Any, executor: Any) -> dict[str, Any]:
-    """Stability and adaptability trials on ``executor``, with their wall times
-    (``"timings"``: recorded by the caller, which may be another process)."""
-    from controllers.experiments.evaluation import evaluate_adaptability, evaluate_stability
-
-    start = time.perf_counter()
-    stab = evaluate_stability(run.controller, run.robot, run.config, evaluation=ev,
-                              executor=executor)
-    middle = time.perf_counter()
-    adapt = evaluate_adaptability(run.controller, run.robot, run.config, evaluation=ev,
-                                  executor=executor)
-    return {"stability": stab, "adaptability": adapt,
-            "timings": {"stability": middle - start,
-                        "adaptability": time.perf_counter() - middle}}
-
-
-def _evaluate_in_child(run: _Run, ev: Any, spare: int) -> dict[str, Any]:
-    """:func:`_evaluate` in the forked child of the automatic default: the child is the
-    spare core's process, with a pool of its own for more spare cores."""
-    from invopt.parallel import ProcessExecutor, SequentialExecutor
-
-    if spare == 1:
-        return _evaluate(run, ev, SequentialExecutor())
-    with ProcessExecutor(spare, start="fork") as pool:  # the child runs no other thread
-        return _evaluate(run, ev, pool)
-
-
-def _start_evaluation(run: _Run, settings: ScoreSettings, progress: Progress) -> Any:
-    """Steps 2 and 3: the evaluation's value (a dict), or a job computing it beside this
-    process (:attr:`ScoreSettings.workers`): by default a forked child
-    (:class:`~invopt.parallel.Forked`: this process keeps no thread, so it can fork more
-    work beside its fits), else a pool or a cluster collected by a
-    :class:`~invopt.parallel.Background` thread."""
-    from invopt.parallel import (
-        Background,
-        Forked,
-        ProcessExecutor,
-        SequentialExecutor,
-        fork_safe,
-        spare_cores,
-    )
-
-    if run.controller is None:
-        progress(2, f"stability not measured: log only ({run.resim_reason})")
-        progress(3, "adaptability not measured: log only")
-        return {"reason": run.resim_reason, "log_only": True}
-    if not settings.evaluate:
-        progress(2, "stability skipped (evaluate = false)")
-        progress(3, "adaptability skipped (evaluate = false)")
-        return {"reason": "not measured: the evaluation was switched off for this run"}
-    ev = settings.evaluation
-    spare = min(spare_cores(), 4)
-    if settings.workers is None and settings.dask is None and spare and fork_safe():
-        _evaluation_progress(progress, ev, f" on {spare} process{'es' * (spare > 1)} "
-                                           "beside the fits")
-        return Forked(_evaluate_in_child, run, ev, spare)
-    executor = _executor(settings.workers, settings.dask)
-    where = ("" if isinstance(executor, SequentialExecutor) else
-             f" on {executor.max_workers} process{'es' * (executor.max_workers > 1)} beside "
-             "the fits" if isinstance(executor, ProcessExecutor) else " on the Dask cluster")
-    _evaluation_progress(progress, ev, where)
-    if isinstance(executor, SequentialExecutor):
-        return _evaluate(run, ev, executor)
-    if isinstance(executor, ProcessExecutor):  # one pool for both, its workers forked here
-        executor.__enter__()  # (this thread, before the background one starts)
-
-        def pooled() -> dict[str, Any]:
-            try:
-                return _evaluate(run, ev, executor)
-            finally:
-                executor.__exit__(None, None, None)
-        return Background(pooled, cancel=executor.cancel)
-    return Background(lambda: _evaluate(run, ev, executor))
-
-
-def _evaluation_progress(progress: Progress, ev: Any, where: str) -> None:
-    progress(2, f"evaluating stability ({ev.pushes} pushes, {len(ev.noise_levels)} noise "
-                f"levels){where} ...")
-    progress(3, f"evaluating adaptability ({', '.join(ev.terrains)}){where} ...")
-
-
-def _finish_evaluation(run: _Run, evaluation: Any, progress: Progress) -> dict[str, Any]:
-    """The evaluation's value, waiting for a background one (the wait is timed)."""
-    if isinstance(evaluation, dict):
-        return _timed(run, evaluation)
-    start = time.perf_counter()
-    if not evaluation.done():
-        progress(3, "waiting for the evaluation trials ...")
-    value = evaluation.result()
-    run.timings["evaluation_wait"] = time.perf_counter() - start
-    return _timed(run, value)
-
-
-def _timed(run: _Run, value: dict[str, Any]) -> dict[str, Any]:
-    """The evaluation's value without its wall times, which go to ``run.timings``."""
-    run.timings.update(value.pop("timings", {}))
-    return value
 
 
 def _fit(run: _Run, settings: ScoreSettings, logs: list | None = None) -> Any:
