@@ -103,11 +103,17 @@ def render_html(data: ReportData) -> str:
     # spare core while this process draws the others (the same SVG either way)
     forces_job = (Forked(traces_svg, data.forces, ncols=2, salt="forces",
                          zoom=data.force_zoom) if data.forces else None)
-    weights = Markup(weights_svg(data.weights)) if data.weights else ""
-    configured = Markup(configured_svg(data.configured)) if data.configured else ""
-    tracking = (
-        Markup(traces_svg(data.tracking, ncols=2, salt="tracking")) if data.tracking else ""
-    )
+    try:
+        weights = Markup(weights_svg(data.weights)) if data.weights else ""
+        configured = Markup(configured_svg(data.configured)) if data.configured else ""
+        tracking = (
+            Markup(traces_svg(data.tracking, ncols=2, salt="tracking")) if data.tracking
+            else ""
+        )
+    except BaseException:
+        if forces_job is not None:  # not needed: the page fails
+            forces_job.cancel()
+        raise
     forces = Markup(forces_job.result()) if forces_job is not None else ""
     metadata = (
         json.dumps(data.provenance.metadata, indent=2, sort_keys=True, default=str)

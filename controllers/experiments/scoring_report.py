@@ -366,7 +366,11 @@ def write_reports(run: Any, est: Any, ev: dict[str, Any], qg: dict[str, Any], ou
     # spare core while this process renders the page's figures
     recording = Forked(write_recording, paths["recording"], data, log,
                        reproduced_grf=parts["grf"])
-    write_html(paths["html"], data)
+    try:
+        write_html(paths["html"], data)
+    except BaseException:
+        recording.cancel()  # not needed: the score fails
+        raise
     recording.result()
     resim = "" if run.controller is None else (
         f"closed-loop entries re-simulate {run.controller!r} with the log's config")
