@@ -341,12 +341,26 @@ class Forked:
         _, status = os.waitpid(pid, 0)
         if not payload:
             raise ExecutorError(f"the child process computing {self._call[0].__name__} "
-                                f"ended without a result (wait status {status}); it may "
+                                f"ended without a result ({_how_it_ended(status)}); it may "
                                 "have been killed, e.g. out of memory")
         ok, value = pickle.loads(payload)
         if not ok:
             raise value
         return value
+
+
+def _how_it_ended(status: int) -> str:
+    """A child's wait status in words: "killed by SIGKILL", "exit code 3"."""
+    import os
+    import signal
+
+    if os.WIFSIGNALED(status):
+        number = os.WTERMSIG(status)
+        try:
+            return f"killed by {signal.Signals(number).name}"
+        except ValueError:
+            return f"killed by signal {number}"
+    return f"exit code {os.waitstatus_to_exitcode(status)}"
 
 
 def _send(fd: int, fn: Callable[..., Any], args: tuple, kwargs: dict) -> None:

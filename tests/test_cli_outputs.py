@@ -136,10 +136,23 @@ def test_a_killed_score_leaves_the_old_folder_whole_and_is_cleaned_next_time(tmp
     assert main(["score", "--controller", "mpc", *SCORE_FAST, "--out", str(out)]) == 0
     before = {p.name: p.read_bytes() for p in out.iterdir()}
     assert sorted(before) == ["recording.rrd", "report.html", "scorecard.json"]
-    # kill -9 once report.html of the new run is written, while the recording is written
+    # the recording's child process killed: one line, and the old folder whole
     code = ("import os, signal, sys\nimport reports.rerun as rr\n"
             "rr.write_recording = lambda *a, **k: os.kill(os.getpid(), signal.SIGKILL)\n"
             "from cli import main\nsys.exit(main(sys.argv[1:]))\n")
+    done = subprocess.run([sys.executable, "-c", code, "score", "--controller", "mpc",
+                           *SCORE_FAST, "--seed", "1", "--out", str(out)],
+                          capture_output=True, text=True, timeout=600)
+    assert done.returncode == 2 and "Traceback" not in done.stderr
+    last = done.stderr.strip().splitlines()[-1]
+    assert "ended without a result (killed by SIGKILL)" in last, last
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".score.")]
+    # kill -9 of the score once report.html of the new run is written (the recording is
+    # written beside it)
+    code = ("import os, signal, sys\nimport reports.html as rh\nwrite = rh.write_html\n"
+            "def killed(*a, **k):\n    write(*a, **k)\n    os.kill(os.getpid(), signal.SIGKILL)\n"
+            "rh.write_html = killed\nfrom cli import main\nsys.exit(main(sys.argv[1:]))\n")
     done = subprocess.run([sys.executable, "-c", code, "score", "--controller", "mpc",
                            *SCORE_FAST, "--seed", "1", "--out", str(out)],
                           capture_output=True, text=True, timeout=600)

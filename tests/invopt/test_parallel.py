@@ -233,7 +233,7 @@ def test_forked_runs_in_a_child_and_sends_back_its_value_or_error():
     assert out[1] == "True | ConfigError: bad key 'zeta' in the child"
     assert out[2].startswith("True | ExecutorError: the child process computing die ended "
                              "without a result")
-    assert "killed" in out[2]
+    assert "(killed by SIGKILL)" in out[2]
     assert out[3].startswith("True | ExecutorError: unpicklable in a child process")
     assert "not sent back" in out[3]
     assert out[4] == "False True ExecutorError: sleep was cancelled"  # cancel stops it
