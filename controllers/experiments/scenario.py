@@ -7,6 +7,7 @@ Controllers registered with a ``command`` hook (locomotion) receive
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -39,6 +40,7 @@ def simulate_command(
     vy: float | None = None,
     yaw_rate: float | None = None,
     terrain: str | None = None,
+    on_controller: Callable[[Any, Any], None] | None = None,
 ) -> SimResult:
     """Run a controller's standard scenario (the ``invopt simulate`` command).
 
@@ -59,6 +61,10 @@ def simulate_command(
         :data:`controllers.sim.terrain.TERRAINS` with its default config, a preset such as
         ``stairs12`` drawn with ``seed``, or ``NAME:key=value, ...``); the robot is placed on
         it at the origin. ``None``: the flat floor alone.
+    on_controller : callable, optional
+        Called as ``on_controller(robot, config)`` once the controller is built (its
+        kernels compiled or loaded) and before the simulation starts: ``invopt score``
+        forks its evaluation trials there.
 
     Raises
     ------
@@ -97,4 +103,7 @@ def simulate_command(
         from controllers.sim.terrain_spec import parse_terrain
 
         world = parse_terrain(terrain, seed=seed)
-    return Simulator(bot, sim, world).run(entry.make(bot, config))
+    made = entry.make(bot, config)
+    if on_controller is not None:
+        on_controller(bot, config)
+    return Simulator(bot, sim, world).run(made)

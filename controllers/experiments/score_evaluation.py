@@ -18,7 +18,7 @@ from typing import Any
 
 from invopt.errors import ConfigError
 
-__all__ = ["executor_for", "finish_evaluation", "start_evaluation"]
+__all__ = ["executor_for", "finish_evaluation", "forks", "start_evaluation"]
 
 Progress = Callable[[int, str], None]
 
@@ -73,20 +73,22 @@ def _evaluate_in_child(run: Any, ev: Any, spare: int) -> dict[str, Any]:
         return _evaluate(run, ev, pool)
 
 
+def forks(settings: Any) -> bool:
+    """Whether :func:`start_evaluation` runs the trials in a forked child (the default,
+    ``workers`` None and no ``dask``, where this process can fork and a core is spare)."""
+    from invopt.parallel import fork_safe, spare_cores
+
+    return (settings.evaluate and settings.workers is None and settings.dask is None
+            and spare_cores() > 0 and fork_safe())
+
+
 def start_evaluation(run: Any, settings: Any, progress: Progress) -> Any:
     """Steps 2 and 3: the evaluation's value (a dict), or a job computing it beside this
     process (:attr:`ScoreSettings.workers`): by default a forked child
     (:class:`~invopt.parallel.Forked`: this process keeps no thread, so it can fork more
     work beside its fits), else a pool or a cluster collected by a
     :class:`~invopt.parallel.Background` thread."""
-    from invopt.parallel import (
-        Background,
-        Forked,
-        ProcessExecutor,
-        SequentialExecutor,
-        fork_safe,
-        spare_cores,
-    )
+    from invopt.parallel import Background, Forked, ProcessExecutor, SequentialExecutor, spare_cores
 
     if run.controller is None:
         progress(2, f"stability not measured: log only ({run.resim_reason})")
@@ -97,8 +99,8 @@ def start_evaluation(run: Any, settings: Any, progress: Progress) -> Any:
         progress(3, "adaptability skipped (evaluate = false)")
         return {"reason": "not measured: the evaluation was switched off for this run"}
     ev = settings.evaluation
-    spare = min(spare_cores(), 4)
-    if settings.workers is None and settings.dask is None and spare and fork_safe():
+    if forks(settings):
+        spare = min(spare_cores(), 4)
         _evaluation_progress(progress, ev, f" on {spare} process{'es' * (spare > 1)} "
                                            "beside the fits")
         return Forked(_evaluate_in_child, run, ev, spare)

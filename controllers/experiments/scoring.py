@@ -48,6 +48,7 @@ from controllers.experiments.evaluation import EvaluationConfig
 from controllers.experiments.score_evaluation import (
     executor_for,
     finish_evaluation,
+    forks,
     start_evaluation,
 )
 from controllers.experiments.score_qgradient import qg_skip as _qg_skip
@@ -182,14 +183,34 @@ def score_controller(controller: str, out: str | Path, robot: str = "go2",
     from invopt.outputs import check_folder
 
     check_folder(out, inputs=[config_path], owned=SCORE_FILES)
+    settings = settings or ScoreSettings()
+    settings.evaluation.check()
+    early: dict[str, Any] = {}
+
+    def start_early(bot: Any, config: Any) -> None:
+        """The forked trials start once the controller is built (its kernels loaded), so
+        they run beside the first simulation too."""
+        if forks(settings):
+            early["run"] = _Run(None, robot=bot, controller=controller, config=config)
+            early["job"] = start_evaluation(early["run"], settings, progress)
+
     progress(1, f"simulating {controller} on {robot} ...")
     start = time.perf_counter()
-    result = simulate_command(controller=controller, robot=robot, duration=duration, seed=seed,
-                              config_path=config_path, gait=gait, vx=vx, vy=vy,
-                              yaw_rate=yaw_rate, terrain=terrain)
-    run = _rerun_setup(result.log)
+    try:
+        result = simulate_command(controller=controller, robot=robot, duration=duration,
+                                  seed=seed, config_path=config_path, gait=gait, vx=vx, vy=vy,
+                                  yaw_rate=yaw_rate, terrain=terrain, on_controller=start_early)
+        run = _rerun_setup(result.log)
+    except BaseException:
+        if "job" in early:
+            early["job"].cancel()
+        raise
     run.timings["simulate"] = time.perf_counter() - start
-    return _score(run, Path(out), settings or ScoreSettings(), progress)
+    job = early.get("job")
+    if job is not None and (run.controller, run.config) != (controller, early["run"].config):
+        job.cancel()  # the log's setup is not the one the trials ran (cannot happen today)
+        job = None
+    return _score(run, Path(out), settings, progress, evaluation=job)
 
 
 def score_log(path: str | Path, out: str | Path, settings: ScoreSettings | None = None,
@@ -264,12 +285,15 @@ def _model_of(run: _Run) -> str:
     return "srb" if meta.commands_grf and meta.mass and meta.inertia_body else "joint"
 
 
-def _score(run: _Run, out: Path, settings: ScoreSettings, progress: Progress) -> ScoreResult:
+def _score(run: _Run, out: Path, settings: ScoreSettings, progress: Progress,
+           evaluation: Any = None) -> ScoreResult:
+    """Steps 2 to 6 on ``run``; ``evaluation``: trials started already (forked early)."""
     from controllers.experiments import scoring_report
     from invopt.outputs import atomic_folder
 
     settings.evaluation.check()
-    evaluation = start_evaluation(run, settings, progress)
+    if evaluation is None:
+        evaluation = start_evaluation(run, settings, progress)
     try:
         model_key, classes, est, fit_error, kkt, qg = _fit_steps(run, settings, progress)
     except BaseException:
