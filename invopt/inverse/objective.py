@@ -70,7 +70,8 @@ class GainFamily:
     def value(self, theta: np.ndarray, kappa: float) -> tuple[np.ndarray, np.ndarray]:
         """``P`` and ``K`` only (no derivatives)."""
         H_X, H_F = self._map.matrices(np.asarray(theta, float))
-        P, K, _, _ = self._map._riccati(H_X, H_F, None if kappa <= 0 else 1.0 / kappa)
+        P, K, _, _ = self._map._riccati(H_X, H_F, None if kappa <= 0 else 1.0 / kappa,
+                                         np.asarray(theta, float))
         return P, K
 
     def __call__(self, theta: np.ndarray, kappa: float) -> Evaluation:

@@ -229,7 +229,8 @@ class _Seeds:
         self.last_zero = 0.0
         if s.n_params <= SDP_MAX_PARAMS:
             rows = m.m * (m.n if problem.W is None else problem.W.shape[1])
-            self.sdp = _sdp.WeightSDP(s, rows, _norm(problem))
+            cls = _sdp.NonnegativeWeights if s.nonnegative else _sdp.WeightSDP
+            self.sdp = cls(s, rows, _norm(problem))
 
     def __call__(self, kappa: float) -> list[np.ndarray]:
         s = self.p.structure

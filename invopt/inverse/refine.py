@@ -31,7 +31,7 @@ import numpy as np
 
 from invopt.errors import InfeasibleFitError, ShapeError
 from invopt.inverse.sdp import model_basis
-from invopt.lqr import care, lyap_batch, lyap_eig
+from invopt.lqr import care, lyap_batch
 from invopt.models import LinearModel, SRBModel
 from invopt.rewards import RewardStructure
 from invopt.stats import AffineStats, SRBStats
@@ -66,7 +66,7 @@ class GainMap:
         from invopt.inverse.gain_derivs import lyapunov_rows
 
         H_X, H_F = self.matrices(theta)
-        P, K, lam, V = self._riccati(H_X, H_F, tau)
+        P, K, lam, V = self._riccati(H_X, H_F, tau, theta)
         B = self.model.B
         if lam is None:
             lam, V = np.linalg.eig(self._At(tau) - B @ K)
@@ -87,42 +87,59 @@ class GainMap:
         pX = len(self.structure.state_terms)
         BdP[pX:-1] -= self.structure.force_basis @ K
         dKall = np.linalg.solve(H_F, BdP)
+        self._last = (np.array(theta, float), 0.0 if tau is None else 1.0 / tau, K,
+                      dKall[:-1], dKall[-1])
         return P, K, dKall[:-1], dKall[-1], dP[:-1], dP[-1]
 
     def _At(self, tau: float | None) -> np.ndarray:
         A = self.model.A
         return A if tau is None else A - np.eye(len(A)) / (2.0 * tau)
 
-    def _riccati(self, H_X: np.ndarray, H_F: np.ndarray, tau: float | None):
-        """The discounted CARE, by Newton-Kleinman iterations warm-started from the last
-        gain (successive calls of a fit are close: 2-4 Lyapunov solves instead of a
-        Schur decomposition); the Schur method when that start does not stabilise or
-        the iteration does not converge. Also returns the eigendecomposition of the
-        closed loop (None after the Schur method)."""
+    def _riccati(self, H_X: np.ndarray, H_F: np.ndarray, tau: float | None,
+                 theta: np.ndarray | None = None):
+        """The discounted CARE, by chord-Newton iterations
+        (:func:`invopt.inverse.warm_care.chord_newton`) from the first-order prediction of
+        the gain at ``theta`` (from the last evaluation with derivatives), else from the
+        last gain (successive calls of a fit are close: one or two eigendecompositions
+        instead of a Schur decomposition); the Schur method when neither start
+        stabilises or the iteration does not converge. The last two entries (the closed
+        loop's eigendecomposition) are None: :meth:`gain` factorises the closed loop of
+        the solution."""
+        from invopt.inverse.warm_care import chord_newton
+
         B = self.model.B
         At = self._At(tau)
-        K = getattr(self, "_warm", None)
-        if K is not None and K.shape == B.T.shape:
-            for _ in range(8):
-                Acl = At - B @ K
-                if not np.all(np.isfinite(Acl)):
-                    break
-                lam, V = np.linalg.eig(Acl)
-                if lam.real.max() >= 0:
-                    break
-                X = lyap_eig(lam, V, (H_X + K.T @ H_F @ K)[None])
-                if X is None:
-                    break
-                P = X[0]
-                K_new = np.linalg.solve(H_F, B.T @ P)
-                if np.linalg.norm(K_new - K) <= 1e-13 * max(np.linalg.norm(K_new), 1e-300):
-                    # the closed loop of K, which equals K_new to 1e-13, for the derivatives
-                    self._warm = K_new
-                    return P, K_new, lam, V
-                K = K_new
+        warm = getattr(self, "_warm", None)
+        starts = []
+        pred = self._predict(theta, tau)
+        if pred is not None:
+            starts.append(pred)
+        if warm is not None and warm.shape == B.T.shape:
+            starts.append(warm)
+        if not (np.all(np.isfinite(H_X)) and np.all(np.isfinite(H_F))):
+            starts = []  # overflowed trial weights: the Schur method names the problem
+        for K0 in starts:
+            out = chord_newton(At, B, H_X, H_F, K0)
+            if out.P is not None:
+                self._warm = out.K
+                return out.P, out.K, None, None
+            if out.started:  # it stabilised but did not converge: the other is no closer
+                break
         P, K = care(self.model.A, B, H_X, H_F, tau)
         self._warm = K
         return P, K, None, None
+
+    def _predict(self, theta: np.ndarray | None, tau: float | None) -> np.ndarray | None:
+        """:math:`K_1 + \\sum_j \\partial_j K \\Delta\\theta_j + \\partial_\\kappa K
+        \\Delta\\kappa` from the last evaluation with derivatives, while the warm gain is
+        that evaluation's; else None."""
+        last = getattr(self, "_last", None)
+        if theta is None or last is None or last[2] is not getattr(self, "_warm", None):
+            return None
+        theta1, kappa1, K1, dK, dKk = last
+        kappa = 0.0 if tau is None else 1.0 / tau
+        K = K1 + np.tensordot(theta - theta1, dK, axes=1) + (kappa - kappa1) * dKk
+        return K if np.all(np.isfinite(K)) else None
 
 
 class AffineResidual:

@@ -47,7 +47,9 @@ from invopt.lqr import lyap_batch
 from invopt.models import LinearModel
 from invopt.rewards import RewardStructure
 
-__all__ = ["WeightSDP", "family_dimension", "model_basis", "stationarity_matrix"]
+__all__ = [
+    "NonnegativeWeights", "WeightSDP", "family_dimension", "model_basis", "stationarity_matrix",
+]
 
 
 def model_basis(model: LinearModel, structure: RewardStructure) -> tuple[np.ndarray, np.ndarray]:
@@ -312,3 +314,69 @@ class WeightSDP:
         self.tr_rhs.value = self.norm_rhs - float(self._trace_full @ center)
         for par, off, full in self._flatZ:
             par.value, off.value = full @ Z, full @ center
+
+
+class NonnegativeWeights:
+    """The weight fit of a nonnegative (diagonal) structure without a conic solver.
+
+    With diagonal :math:`H_X, H_F` the cones are :math:`\\theta \\ge 0`, and the weight
+    SDP is the quadratic programme :math:`\\min \\lVert \\mathcal{L}\\theta \\rVert^2`
+    s.t. :math:`a^T\\theta = r`, :math:`\\theta \\ge 0` (:math:`a` the normalisation).
+    Its KKT conditions :math:`\\mathcal{L}^T\\mathcal{L}\\theta = \\mu a + \\nu`,
+    :math:`\\nu \\ge 0`, :math:`\\nu^T\\theta = 0` are, for :math:`v = \\theta/\\mu`, those
+    of :math:`\\min_{v \\ge 0} \\tfrac12 \\lVert \\mathcal{L} v \\rVert^2 - a^T v
+    = \\tfrac12 \\lVert \\mathcal{L} v - b \\rVert^2 + \\text{const}` with
+    :math:`b = \\mathcal{L} (\\mathcal{L}^T\\mathcal{L})^{-1} a`: one nonnegative least
+    squares (Lawson-Hanson, :func:`scipy.optimize.nnls`, exact at its solution) and
+    :math:`\\theta = v\\, r / a^T v`. Where :math:`\\mathcal{L}` is rank-deficient (an
+    exact solution may exist) or the active set fails, the conic :class:`WeightSDP`
+    solves it instead. Same interface as :class:`WeightSDP` (``solve``,
+    ``status_counts``: the nonnegative least squares count as ``optimal``)."""
+
+    def __init__(self, structure: RewardStructure, n_rows: int, norm: np.ndarray) -> None:
+        self.structure, self.n_rows = structure, n_rows
+        self.norm = np.asarray(norm, dtype=float)
+        pX = len(structure.state_terms)
+        self.a = np.concatenate([np.zeros(pX), self.norm])
+        self.rhs = float(self.norm.sum())
+        self.status_counts: dict[str, int] = {}
+        self._sdp: WeightSDP | None = None
+
+    def solve(self, L: np.ndarray) -> tuple[np.ndarray, float]:
+        """Best normalised weights and the residual :math:`\\|\\mathcal{L}\\theta\\|`."""
+        theta = self._nnls(L)
+        if theta is None:
+            if self._sdp is None:
+                self._sdp = WeightSDP(self.structure, self.n_rows, self.norm)
+            before = dict(self._sdp.status_counts)
+            theta, value = self._sdp.solve(L)
+            for k, v in self._sdp.status_counts.items():
+                self.status_counts[k] = self.status_counts.get(k, 0) + v - before.get(k, 0)
+            return theta, value
+        self.status_counts["optimal"] = self.status_counts.get("optimal", 0) + 1
+        return theta, float(np.linalg.norm(L @ theta))
+
+    def _nnls(self, L: np.ndarray) -> np.ndarray | None:
+        from scipy.optimize import nnls
+
+        d = np.linalg.norm(L, axis=0)
+        if not (len(L) >= L.shape[1] and np.all(d > 0) and np.all(np.isfinite(L))):
+            return None
+        Ls, a = L / d, self.a / d  # Jacobi-scaled columns: theta = w / d
+        M = Ls.T @ Ls
+        try:
+            c = np.linalg.cholesky(M)
+        except np.linalg.LinAlgError:
+            return None
+        if np.linalg.cond(c) ** 2 > 1e12:  # near rank-deficient: the conic solver decides
+            return None
+        y = np.linalg.solve(c.T, np.linalg.solve(c, a))
+        try:
+            w, _ = nnls(Ls, Ls @ y, maxiter=50 * L.shape[1])
+        except RuntimeError:
+            return None
+        theta = w / d
+        s = float(self.a @ theta)
+        if not (np.isfinite(s) and s > 0):
+            return None
+        return theta * (self.rhs / s)
