@@ -27,7 +27,7 @@ import scipy.sparse as sp
 
 from invopt.lqr import eig_lyap_parts
 
-__all__ = ["SparseBasis", "lyapunov_rows"]
+__all__ = ["SparseBasis", "basis_rows", "lyapunov_rows"]
 
 
 class SparseBasis:
@@ -65,3 +65,19 @@ def lyapunov_rows(lam: np.ndarray, V: np.ndarray, Ct: np.ndarray, L: np.ndarray
     W = L @ Vinv.T  # (r, n)
     X = (W[None] @ (Ct / denom)) @ Vinv
     return X.real
+
+
+def basis_rows(W: np.ndarray, G: np.ndarray, Vinv: np.ndarray, basis: SparseBasis,
+               R: np.ndarray) -> np.ndarray:
+    """Rows :math:`W [\\tilde C_j \\oslash D] V^{-1}` (k, r, n) of every term of a sparse
+    basis, :math:`\\tilde C_j = \\sum_{(a,b) \\in E_j} (E_j)_{ab} r_a^T r_b`, without
+    forming the :math:`\\tilde C_j`: an outer product divided elementwise is
+    :math:`(r_a^T r_b) \\oslash D = \\mathrm{diag}(r_a)\\, G\\, \\mathrm{diag}(r_b)`
+    with :math:`G = 1 \\oslash D`, so each nonzero costs two products of an (r, n) block
+    (``W`` (r, n) the rows in the eigenbasis, ``R`` (d, n) the transformed rows)."""
+    r, n = W.shape
+    nnz = len(basis.val)
+    Y = (W[None, :, :] * R[basis.a][:, None, :]).reshape(nnz * r, n) @ G
+    Y = Y.reshape(nnz, r, n) * R[basis.b][:, None, :]
+    Y = basis.S @ Y.reshape(nnz, r * n)
+    return (np.asarray(Y).reshape(basis.k * r, n) @ Vinv).real.reshape(basis.k, r, n)

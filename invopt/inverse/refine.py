@@ -63,26 +63,33 @@ class GainMap:
     def gain(self, theta: np.ndarray, tau: float | None):
         """P, K and the derivatives dK/dtheta (p, m, n), dK/dkappa (m, n), dP/dtheta
         (p, n, n: the rows ``p_rows``), dP/dkappa."""
-        from invopt.inverse.gain_derivs import lyapunov_rows
+        from invopt.inverse.gain_derivs import basis_rows
+        from invopt.lqr import eig_lyap_parts
 
         H_X, H_F = self.matrices(theta)
         P, K, lam, V = self._riccati(H_X, H_F, tau, theta)
         B = self.model.B
         if lam is None:
             lam, V = np.linalg.eig(self._At(tau) - B @ K)
-        Ct = np.concatenate([self._sx.transformed(self.model.T @ V),
-                             self._sf.transformed(K @ V), (V.T @ (-P) @ V)[None]])
         rows = self.p_rows
         L = np.vstack([B.T, np.eye(len(P))[rows]])
-        X = lyapunov_rows(lam, V, Ct, L)
         n, m = len(P), B.shape[1]
+        parts = eig_lyap_parts(lam, V)
+        X = None
+        if parts is not None:
+            denom, Vinv = parts
+            W, G = L @ Vinv.T, 1.0 / denom
+            X = np.concatenate([
+                basis_rows(W, G, Vinv, self._sx, self.model.T @ V),
+                basis_rows(W, G, Vinv, self._sf, K @ V),
+                ((W @ ((V.T @ (-P) @ V) * G)) @ Vinv).real[None]])
         if X is None:  # ill-conditioned eigenvectors: the dense Schur-based solves
             EX, EF = model_basis(self.model, self.structure)
             C = np.concatenate([EX, K.T @ EF @ K, -P[None]])
             Xf = lyap_batch(self._At(tau) - B @ K, C)
             X = np.concatenate([B.T @ Xf, Xf[:, rows]], axis=1)
         BdP, Prow = X[:, :m], X[:, m:]
-        dP = np.zeros((len(Ct), n, n))
+        dP = np.zeros((len(X), n, n))
         dP[:, rows] = Prow
         pX = len(self.structure.state_terms)
         BdP[pX:-1] -= self.structure.force_basis @ K
