@@ -29,8 +29,6 @@ sandwich factors of :mod:`invopt.inverse.confidence`.
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 
 from invopt.blocks import BlockedStats
@@ -44,20 +42,43 @@ __all__ = [
 ]
 
 
-@dataclasses.dataclass(frozen=True, eq=False)
 class Evaluation:
     """The gain family at one :math:`(\\theta, \\kappa)`: ``P``, ``K`` and their
-    derivatives ``dK`` (p, m, n), ``dK_kappa`` (m, n), ``dP`` (p, n, n), ``dP_kappa``."""
+    derivatives ``dK`` (p, m, n), ``dK_kappa`` (m, n), ``dP`` (p, n, n), ``dP_kappa``.
 
-    theta: np.ndarray
-    kappa: float
-    P: np.ndarray
-    K: np.ndarray
-    dK: np.ndarray
-    dK_kappa: np.ndarray
-    dP: np.ndarray
-    dP_kappa: np.ndarray
-    structure: RewardStructure | None = None
+    The derivatives are given, or computed on first access by ``derive`` (a callable
+    returning the four): a fit's rejected trial steps need the output error only."""
+
+    __slots__ = ("K", "P", "_d", "_derive", "kappa", "structure", "theta")
+
+    def __init__(self, theta: np.ndarray, kappa: float, P: np.ndarray, K: np.ndarray,
+                 dK=None, dK_kappa=None, dP=None, dP_kappa=None,
+                 structure: RewardStructure | None = None, derive=None) -> None:
+        self.theta, self.kappa, self.P, self.K = theta, kappa, P, K
+        self.structure, self._derive = structure, derive
+        self._d = None if derive is not None else (dK, dK_kappa, dP, dP_kappa)
+
+    def _derivs(self) -> tuple:
+        if self._d is None:
+            self._d = self._derive()
+            self._derive = None
+        return self._d
+
+    @property
+    def dK(self) -> np.ndarray:
+        return self._derivs()[0]
+
+    @property
+    def dK_kappa(self) -> np.ndarray:
+        return self._derivs()[1]
+
+    @property
+    def dP(self) -> np.ndarray:
+        return self._derivs()[2]
+
+    @property
+    def dP_kappa(self) -> np.ndarray:
+        return self._derivs()[3]
 
 
 class GainFamily:
@@ -74,11 +95,17 @@ class GainFamily:
                                          np.asarray(theta, float))
         return P, K
 
-    def __call__(self, theta: np.ndarray, kappa: float) -> Evaluation:
+    def __call__(self, theta: np.ndarray, kappa: float, lazy: bool = False) -> Evaluation:
+        """The evaluation at :math:`(\\theta, \\kappa)`; ``lazy``: its derivatives
+        computed when first read."""
+        theta = np.asarray(theta, float)
         tau = None if kappa <= 0 else 1.0 / kappa
-        P, K, dK, dKk, dP, dPk = self._map.gain(np.asarray(theta, float), tau)
-        return Evaluation(np.asarray(theta, float), float(kappa), P, K, dK, dKk, dP, dPk,
-                          self.structure)
+        if lazy:
+            P, K = self.value(theta, kappa)
+            return Evaluation(theta, float(kappa), P, K, structure=self.structure,
+                              derive=lambda: self._map.derivatives(theta, tau, P, K))
+        P, K, dK, dKk, dP, dPk = self._map.gain(theta, tau)
+        return Evaluation(theta, float(kappa), P, K, dK, dKk, dP, dPk, self.structure)
 
 
 def _sqrt_psd(M: np.ndarray) -> np.ndarray:
@@ -136,6 +163,10 @@ class AffineObjective:
         dKw = self._derivs(ev)
         J = (self.Lc.T @ np.swapaxes(dKw, 1, 2)).reshape(len(dKw), -1).T
         return r, J, np.zeros((len(r), 0))
+
+    def vector(self, ev: Evaluation, extra=None) -> np.ndarray:
+        """The compressed residual alone (no derivatives)."""
+        return (self.Lc.T @ (self.Wh @ ev.K - self.K_ls).T).ravel()
 
     def value(self, P, K, theta, extra=None, structure=None) -> float:
         """:math:`\\lVert r \\rVert^2` of the compressed residual at a gain."""
@@ -234,6 +265,12 @@ class SRBObjective:
         Jx = (res.Y(ext) @ (Wd @ D).T).reshape(6, -1).T
         return r, dY.reshape(len(dG), -1).T, Jx
 
+    def vector(self, ev: Evaluation, extra: np.ndarray) -> np.ndarray:
+        """The compressed residual alone (no derivatives)."""
+        D, _ = self._D(ev.theta, ev.structure)
+        m = np.concatenate([(-ev.P[6:]).ravel(order="F"), extra])
+        return (self.res.Y(m) @ (np.diag(self.w) @ D).T - self.Omega_w).ravel()
+
     def value(self, P, K, theta, extra, structure=None) -> float:
         """:math:`\\lVert r \\rVert^2` of the compressed residual."""
         D, _ = self._D(theta, structure)
@@ -300,6 +337,9 @@ class GainObjective:
         dK = np.concatenate([ev.dK, ev.dK_kappa[None]])
         J = (dK / self.s).reshape(len(dK), -1).T
         return r, J, np.zeros((len(r), 0))
+
+    def vector(self, ev: Evaluation, extra=None) -> np.ndarray:
+        return ((ev.K - self.K) / self.s).ravel()
 
     def value(self, P, K, theta, extra=None, structure=None) -> float:
         return self.ssr_of(K)

@@ -63,14 +63,21 @@ class GainMap:
     def gain(self, theta: np.ndarray, tau: float | None):
         """P, K and the derivatives dK/dtheta (p, m, n), dK/dkappa (m, n), dP/dtheta
         (p, n, n: the rows ``p_rows``), dP/dkappa."""
+        H_X, H_F = self.matrices(theta)
+        P, K, _, _ = self._riccati(H_X, H_F, tau, theta)
+        return (P, K, *self.derivatives(theta, tau, P, K, H_F))
+
+    def derivatives(self, theta: np.ndarray, tau: float | None, P: np.ndarray,
+                    K: np.ndarray, H_F: np.ndarray | None = None):
+        """dK/dtheta, dK/dkappa, dP/dtheta (the rows ``p_rows``), dP/dkappa at the CARE
+        solution ``(P, K)`` of ``theta``, from one eigendecomposition of its closed loop."""
         from invopt.inverse.gain_derivs import basis_rows
         from invopt.lqr import eig_lyap_parts
 
-        H_X, H_F = self.matrices(theta)
-        P, K, lam, V = self._riccati(H_X, H_F, tau, theta)
+        if H_F is None:
+            H_F = self.structure.H_F(theta)
         B = self.model.B
-        if lam is None:
-            lam, V = np.linalg.eig(self._At(tau) - B @ K)
+        lam, V = np.linalg.eig(self._At(tau) - B @ K)
         rows = self.p_rows
         L = np.vstack([B.T, np.eye(len(P))[rows]])
         n, m = len(P), B.shape[1]
@@ -96,7 +103,7 @@ class GainMap:
         dKall = np.linalg.solve(H_F, BdP)
         self._last = (np.array(theta, float), 0.0 if tau is None else 1.0 / tau, K,
                       dKall[:-1], dKall[-1])
-        return P, K, dKall[:-1], dKall[-1], dP[:-1], dP[-1]
+        return dKall[:-1], dKall[-1], dP[:-1], dP[-1]
 
     def _At(self, tau: float | None) -> np.ndarray:
         A = self.model.A
@@ -109,9 +116,8 @@ class GainMap:
         the gain at ``theta`` (from the last evaluation with derivatives), else from the
         last gain (successive calls of a fit are close: one or two eigendecompositions
         instead of a Schur decomposition); the Schur method when neither start
-        stabilises or the iteration does not converge. The last two entries (the closed
-        loop's eigendecomposition) are None: :meth:`gain` factorises the closed loop of
-        the solution."""
+        stabilises or the iteration does not converge. Returns ``P, K, None, None`` (the
+        closed loop of the solution is factorised by :meth:`derivatives`)."""
         from invopt.inverse.warm_care import chord_newton
 
         B = self.model.B
@@ -121,7 +127,8 @@ class GainMap:
         pred = self._predict(theta, tau)
         if pred is not None:
             starts.append(pred)
-        if warm is not None and warm.shape == B.T.shape:
+        if warm is not None and warm.shape == B.T.shape and (pred is None or warm is not
+                                                              self._last[2]):
             starts.append(warm)
         if not (np.all(np.isfinite(H_X)) and np.all(np.isfinite(H_F))):
             starts = []  # overflowed trial weights: the Schur method names the problem
@@ -138,10 +145,10 @@ class GainMap:
 
     def _predict(self, theta: np.ndarray | None, tau: float | None) -> np.ndarray | None:
         """:math:`K_1 + \\sum_j \\partial_j K \\Delta\\theta_j + \\partial_\\kappa K
-        \\Delta\\kappa` from the last evaluation with derivatives, while the warm gain is
-        that evaluation's; else None."""
+        \\Delta\\kappa` from the last evaluation with derivatives (in a fit: the point the
+        trial step starts from, whatever trial points were evaluated since); else None."""
         last = getattr(self, "_last", None)
-        if theta is None or last is None or last[2] is not getattr(self, "_warm", None):
+        if theta is None or last is None:
             return None
         theta1, kappa1, K1, dK, dKk = last
         kappa = 0.0 if tau is None else 1.0 / tau

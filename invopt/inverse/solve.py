@@ -203,16 +203,19 @@ def fit_point(
         kappa = float(x[nx]) if free_k else kappa0
         return theta, D, kappa, x[nx + int(free_k) :]
 
-    def evaluate(x):
+    def evaluate(x, derivatives: bool = True):
+        """The evaluation at ``x``, its residual and (``derivatives``) the Jacobians: the
+        solver's rejected trial points are never differentiated."""
         key = x.tobytes()
-        if key in cache:
-            return cache[key]
-        theta, D, kappa, extra = unpack(x)
-        ev = fam(theta, kappa)
-        r, J, Jx = obj.residual(ev, extra)
-        cache.clear()
-        cache[key] = (ev, r, J, Jx, D)
-        return cache[key]
+        if key not in cache:
+            theta, D, kappa, extra = unpack(x)
+            ev = fam(theta, kappa, lazy=True)
+            cache.clear()
+            cache[key] = [ev, obj.vector(ev, extra), None, None, D]
+        hit = cache[key]
+        if derivatives and hit[2] is None:
+            _, hit[2], hit[3] = obj.residual(hit[0], unpack(x)[3])
+        return hit
 
     try:
         _, r0, J0, _, D0 = evaluate(x0)
@@ -225,7 +228,7 @@ def fit_point(
 
     def fun(x):
         try:
-            _, r, _, _, _ = evaluate(x)
+            _, r, _, _, _ = evaluate(x, derivatives=False)
         except (InfeasibleFitError, np.linalg.LinAlgError, FloatingPointError, ShapeError):
             return np.full(size, big / np.sqrt(size))
         theta = par.to_theta(x[:nx])[0]
