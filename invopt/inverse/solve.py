@@ -34,6 +34,7 @@ __all__ = ["FitPoint", "Parametrisation", "fit_point"]
 
 FORCE_FLOOR = 1e-9
 SHIFT = 1e-6  # the log shift, relative to each weight's start
+LSMR_PARAMS = 400  # n = 48 full (1313): an SVD of the augmented Jacobian 2.3 s, LSMR ~0.1 s
 
 
 class Parametrisation:
@@ -256,8 +257,11 @@ def fit_point(
 
     with np.errstate(all="ignore"):
         tol = 1e-15 if tight else 1e-9
+        # above LSMR_PARAMS parameters the trust-region step is solved iteratively: the
+        # exact solver's SVD of the bound-augmented Jacobian (p + rows, p) costs seconds
         res = least_squares(fun, x0, jac=jac, bounds=(lo, hi), method="trf", x_scale="jac",
                             ftol=tol, xtol=tol, gtol=min(tol, 1e-10), max_nfev=max_nfev,
+                            tr_solver="lsmr" if len(x0) > LSMR_PARAMS else "exact",
                             callback=callback if stop_ssr is not None else None)
     x = res.x
     theta, _, kappa, extra = unpack(x)
