@@ -100,9 +100,7 @@ class GainMap:
         dP[:, rows] = Prow
         pX = len(self.structure.state_terms)
         BdP[pX:-1] -= self.structure.force_basis @ K
-        k = len(BdP)  # one solve for every term: H_F^-1 [BdP_1 ... BdP_k]
-        dKall = np.linalg.solve(H_F, BdP.transpose(1, 0, 2).reshape(m, k * n))
-        dKall = dKall.reshape(m, k, n).transpose(1, 0, 2)
+        dKall = np.linalg.inv(H_F) @ BdP  # numpy's solve with k right-hand sides: 10x slower
         self._last = (np.array(theta, float), 0.0 if tau is None else 1.0 / tau, K,
                       dKall[:-1], dKall[-1])
         return dKall[:-1], dKall[-1], dP[:-1], dP[-1]
