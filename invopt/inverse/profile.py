@@ -105,7 +105,10 @@ def find_best(obj, fam, candidates: list[tuple[float, np.ndarray]], extra0: np.n
               kappa_bounds: tuple[float, float] | None, n_polish: int = 3) -> Profile:
     """The estimate: a short fit from every candidate ``(kappa, theta)`` (at its
     discount), then full fits of the ``n_polish`` best with the discount free within
-    ``kappa_bounds`` (None: fixed). Every fit joins the returned profile."""
+    ``kappa_bounds`` (None: fixed), in order of their short fits' output error; once two
+    full fits from different starts end at one minimum (:func:`_same_minimum`) the
+    search is taken to have one basin there and the remaining starts are not polished
+    (their short fits stay in the profile). Every fit joins the returned profile."""
     scored = sorted(((_value(obj, fam, th, k, extra0), i) for i, (k, th) in
                      enumerate(candidates)), key=lambda v: v[0])
     picked = [candidates[i] for v, i in scored[:N_QUICK] if np.isfinite(v)]
@@ -119,6 +122,7 @@ def find_best(obj, fam, candidates: list[tuple[float, np.ndarray]], extra0: np.n
     bounds = kappa_bounds if kappa_bounds is not None else (0.0, 0.0)
     prof = Profile(sorted(quick, key=lambda p: p.kappa), bounds)
     seen: list[float] = []
+    polished: list[FitPoint] = []
     for fp in sorted(quick, key=lambda p: p.ssr):
         if len(seen) >= n_polish:
             break
@@ -130,6 +134,9 @@ def find_best(obj, fam, candidates: list[tuple[float, np.ndarray]], extra0: np.n
         full = _try(obj, fam, fp.theta, fp.kappa, fp.extra, kb)
         if full is not None:
             prof.add(full)
+            if any(_same_minimum(full, q) for q in polished):
+                break  # two starts ended in one minimum: the quick fits share its basin
+            polished.append(full)
     best = prof.best  # the estimate at round-off accuracy (exact data need it)
     kb = kappa_bounds if kappa_bounds is not None and kappa_bounds[1] > kappa_bounds[0] \
         else None
@@ -137,6 +144,20 @@ def find_best(obj, fam, candidates: list[tuple[float, np.ndarray]], extra0: np.n
     if tight is not None and tight.ssr <= best.ssr:
         prof.add(tight)
     return prof
+
+
+def _same_minimum(a: FitPoint, b: FitPoint) -> bool:
+    """Two converged full fits at one point: discount, weights and output error equal to
+    round-off of the fits' tolerances (1e-6 relative; a family of exact solutions has
+    distinct points of equal output error, so the weights are compared too)."""
+    if not (a.converged and b.converged):
+        return False
+    if abs(a.kappa - b.kappa) > 1e-6 * max(abs(a.kappa), abs(b.kappa), 1e-12):
+        return False
+    if abs(a.ssr - b.ssr) > 1e-9 * max(abs(a.ssr), abs(b.ssr), 1e-300):
+        return False
+    scale = max(float(np.abs(a.theta).max()), 1e-300)
+    return float(np.abs(a.theta - b.theta).max()) <= 1e-6 * scale
 
 
 def polish(obj, fam, prof: Profile, pt: FitPoint) -> FitPoint | None:
