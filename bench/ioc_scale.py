@@ -39,7 +39,7 @@ if work == "fit" and source == "log":  # the log is the input: its simulation is
     model = LinearModel(s.A, s.B, np.eye(n), tuple(f"x{i}" for i in range(n)),
                         tuple(f"u{i}" for i in range(m)))
     out["log_generation_s"] = time.perf_counter() - t0
-start = time.perf_counter()
+start, cpu = time.perf_counter(), time.process_time()
 if work == "fit":
     from invopt.inverse import InverseLQR
     if source == "gain":
@@ -55,6 +55,7 @@ if work == "fit":
            "truth_in_interval": float(np.mean((iv[:, 0] <= truth) & (truth <= iv[:, 1]))),
            "tau": est.tau_, "tau_interval": list(est.tau_interval_)}
 out["wall_s"] = time.perf_counter() - start
+out["cpu_s"] = time.process_time() - cpu
 out["peak_rss_gb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6
 print(json.dumps(out))
 """
@@ -86,8 +87,8 @@ def main(argv: list[str] | None = None) -> dict:
         out.update(target_s=target, baseline_wall_s=base["wall_s"],
                    baseline_peak_rss_gb=base["peak_rss_gb"])
         results["cases"][name] = out
-        print(f"{name}: {out['wall_s']:.1f} s (target {target:g} s), peak {out['peak_rss_gb']:.2f}"
-              f" GB, explained {out['explained']}, truth in interval "
+        print(f"{name}: {out['wall_s']:.1f} s (CPU {out['cpu_s']:.1f} s; target {target:g} s), "
+              f"peak {out['peak_rss_gb']:.2f} GB, explained {out['explained']}, truth in interval "
               f"{out['truth_in_interval']:.2f}, identified {out['identified']}/{out['weights']}",
               flush=True)
     from invopt.io import atomic_write, dumps
