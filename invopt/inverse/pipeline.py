@@ -236,7 +236,12 @@ class _Seeds:
         self.last_zero = 0.0
         if s.n_params <= SDP_MAX_PARAMS:
             rows = m.m * (m.n if problem.W is None else problem.W.shape[1])
-            cls = _sdp.NonnegativeWeights if s.nonnegative else _sdp.WeightSDP
+            # the nonnegative least squares on the full state only: on an excited subspace
+            # its (exact) seeds led a stand controller's fit, which the class does not
+            # explain, to an estimate its fits never converge at (tests/controllers/
+            # test_scoring.py, the position stand): the conic solver's seeds there
+            cls = _sdp.NonnegativeWeights if s.nonnegative and problem.W is None \
+                else _sdp.WeightSDP
             self.sdp = cls(s, rows, _norm(problem))
 
     def __call__(self, kappa: float) -> list[np.ndarray]:
