@@ -183,33 +183,40 @@ class _StationarityScan:
     :math:`-\\kappa/2` and leaves the eigenvectors)."""
 
     def __init__(self, model: LinearModel, s: RewardStructure, K: np.ndarray, W) -> None:
+        from invopt.inverse.gain_derivs import SparseBasis
+
         self.model, self.s, self.K, self.W = model, s, K, W
         EX, EF = _sdp.model_basis(model, s)
         self.C = np.concatenate([EX, K.T @ EF @ K])
         self.lam, self.V = np.linalg.eig(model.A - model.B @ K)
         try:
             self.Vinv = np.linalg.inv(self.V)
-            self.Ct = self.V.T @ self.C @ self.V
             ok = np.linalg.norm(self.V, 1) * np.linalg.norm(self.Vinv, 1) < 1e6
         except np.linalg.LinAlgError:
             ok = False
         self.ok = ok
+        if ok:  # the rows B^T X of the solutions, term by term (gain_derivs.basis_rows)
+            self.Wb = model.B.T @ self.Vinv.T
+            self.terms = [(SparseBasis(s.state_basis), model.T @ self.V),
+                          (SparseBasis(s.force_basis), K @ self.V)]
         self.FK = s.force_basis @ K
 
     def __call__(self, kappa: float) -> np.ndarray | None:
+        from invopt.inverse.gain_derivs import basis_rows
         from invopt.lqr import lyap_batch
 
         lam = self.lam - 0.5 * kappa
         if lam.real.max() >= 0:
             return None
         if self.ok:
-            X = (self.Vinv.T @ (self.Ct / -(lam[:, None] + lam[None, :])) @ self.Vinv).real
-            X = 0.5 * (X + np.swapaxes(X, -1, -2))
+            G = 1.0 / -(lam[:, None] + lam[None, :])
+            cols = -np.concatenate([basis_rows(self.Wb, G, self.Vinv, sb, R)
+                                    for sb, R in self.terms])
         else:
             X = lyap_batch(self.model.A - self.model.B @ self.K - 0.5 * kappa * np.eye(
                 self.model.n), self.C)
+            cols = -(self.model.B.T @ X)
         pX = len(self.s.state_terms)
-        cols = -(self.model.B.T @ X)
         cols[pX:] += self.FK
         if self.W is not None:
             cols = cols @ self.W
@@ -229,7 +236,13 @@ class _Seeds:
         self.last_zero = 0.0
         if s.n_params <= SDP_MAX_PARAMS:
             rows = m.m * (m.n if problem.W is None else problem.W.shape[1])
-            self.sdp = _sdp.WeightSDP(s, rows, _norm(problem))
+            # the nonnegative least squares on the full state only: on an excited subspace
+            # its (exact) seeds led a stand controller's fit, which the class does not
+            # explain, to an estimate its fits never converge at (tests/controllers/
+            # test_scoring.py, the position stand): the conic solver's seeds there
+            cls = _sdp.NonnegativeWeights if s.nonnegative and problem.W is None \
+                else _sdp.WeightSDP
+            self.sdp = cls(s, rows, _norm(problem))
 
     def __call__(self, kappa: float) -> list[np.ndarray]:
         s = self.p.structure

@@ -31,7 +31,7 @@ import numpy as np
 
 from invopt.errors import InfeasibleFitError, ShapeError
 from invopt.inverse.sdp import model_basis
-from invopt.lqr import care, lyap_batch, lyap_eig
+from invopt.lqr import care, lyap_batch
 from invopt.models import LinearModel, SRBModel
 from invopt.rewards import RewardStructure
 from invopt.stats import AffineStats, SRBStats
@@ -63,66 +63,97 @@ class GainMap:
     def gain(self, theta: np.ndarray, tau: float | None):
         """P, K and the derivatives dK/dtheta (p, m, n), dK/dkappa (m, n), dP/dtheta
         (p, n, n: the rows ``p_rows``), dP/dkappa."""
-        from invopt.inverse.gain_derivs import lyapunov_rows
-
         H_X, H_F = self.matrices(theta)
-        P, K, lam, V = self._riccati(H_X, H_F, tau)
+        P, K, _, _ = self._riccati(H_X, H_F, tau, theta)
+        return (P, K, *self.derivatives(theta, tau, P, K, H_F))
+
+    def derivatives(self, theta: np.ndarray, tau: float | None, P: np.ndarray,
+                    K: np.ndarray, H_F: np.ndarray | None = None):
+        """dK/dtheta, dK/dkappa, dP/dtheta (the rows ``p_rows``), dP/dkappa at the CARE
+        solution ``(P, K)`` of ``theta``, from one eigendecomposition of its closed loop."""
+        from invopt.inverse.gain_derivs import basis_rows
+        from invopt.lqr import eig_lyap_parts
+
+        if H_F is None:
+            H_F = self.structure.H_F(theta)
         B = self.model.B
-        if lam is None:
-            lam, V = np.linalg.eig(self._At(tau) - B @ K)
-        Ct = np.concatenate([self._sx.transformed(self.model.T @ V),
-                             self._sf.transformed(K @ V), (V.T @ (-P) @ V)[None]])
+        lam, V = np.linalg.eig(self._At(tau) - B @ K)
         rows = self.p_rows
         L = np.vstack([B.T, np.eye(len(P))[rows]])
-        X = lyapunov_rows(lam, V, Ct, L)
         n, m = len(P), B.shape[1]
+        parts = eig_lyap_parts(lam, V)
+        X = None
+        if parts is not None:
+            denom, Vinv = parts
+            W, G = L @ Vinv.T, 1.0 / denom
+            X = np.concatenate([
+                basis_rows(W, G, Vinv, self._sx, self.model.T @ V),
+                basis_rows(W, G, Vinv, self._sf, K @ V),
+                ((W @ ((V.T @ (-P) @ V) * G)) @ Vinv).real[None]])
         if X is None:  # ill-conditioned eigenvectors: the dense Schur-based solves
             EX, EF = model_basis(self.model, self.structure)
             C = np.concatenate([EX, K.T @ EF @ K, -P[None]])
             Xf = lyap_batch(self._At(tau) - B @ K, C)
             X = np.concatenate([B.T @ Xf, Xf[:, rows]], axis=1)
         BdP, Prow = X[:, :m], X[:, m:]
-        dP = np.zeros((len(Ct), n, n))
+        dP = np.zeros((len(X), n, n))
         dP[:, rows] = Prow
         pX = len(self.structure.state_terms)
         BdP[pX:-1] -= self.structure.force_basis @ K
-        dKall = np.linalg.solve(H_F, BdP)
-        return P, K, dKall[:-1], dKall[-1], dP[:-1], dP[-1]
+        dKall = np.linalg.inv(H_F) @ BdP  # numpy's solve with k right-hand sides: 10x slower
+        self._last = (np.array(theta, float), 0.0 if tau is None else 1.0 / tau, K,
+                      dKall[:-1], dKall[-1])
+        return dKall[:-1], dKall[-1], dP[:-1], dP[-1]
 
     def _At(self, tau: float | None) -> np.ndarray:
         A = self.model.A
         return A if tau is None else A - np.eye(len(A)) / (2.0 * tau)
 
-    def _riccati(self, H_X: np.ndarray, H_F: np.ndarray, tau: float | None):
-        """The discounted CARE, by Newton-Kleinman iterations warm-started from the last
-        gain (successive calls of a fit are close: 2-4 Lyapunov solves instead of a
-        Schur decomposition); the Schur method when that start does not stabilise or
-        the iteration does not converge. Also returns the eigendecomposition of the
-        closed loop (None after the Schur method)."""
+    def _riccati(self, H_X: np.ndarray, H_F: np.ndarray, tau: float | None,
+                 theta: np.ndarray | None = None):
+        """The discounted CARE, by chord-Newton iterations
+        (:func:`invopt.inverse.warm_care.chord_newton`) from the first-order prediction of
+        the gain at ``theta`` (from the last evaluation with derivatives), else from the
+        last gain (successive calls of a fit are close: one or two eigendecompositions
+        instead of a Schur decomposition); the Schur method when neither start
+        stabilises or the iteration does not converge. Returns ``P, K, None, None`` (the
+        closed loop of the solution is factorised by :meth:`derivatives`)."""
+        from invopt.inverse.warm_care import chord_newton
+
         B = self.model.B
         At = self._At(tau)
-        K = getattr(self, "_warm", None)
-        if K is not None and K.shape == B.T.shape:
-            for _ in range(8):
-                Acl = At - B @ K
-                if not np.all(np.isfinite(Acl)):
-                    break
-                lam, V = np.linalg.eig(Acl)
-                if lam.real.max() >= 0:
-                    break
-                X = lyap_eig(lam, V, (H_X + K.T @ H_F @ K)[None])
-                if X is None:
-                    break
-                P = X[0]
-                K_new = np.linalg.solve(H_F, B.T @ P)
-                if np.linalg.norm(K_new - K) <= 1e-13 * max(np.linalg.norm(K_new), 1e-300):
-                    # the closed loop of K, which equals K_new to 1e-13, for the derivatives
-                    self._warm = K_new
-                    return P, K_new, lam, V
-                K = K_new
+        warm = getattr(self, "_warm", None)
+        starts = []
+        pred = self._predict(theta, tau)
+        if pred is not None:
+            starts.append(pred)
+        if warm is not None and warm.shape == B.T.shape and (pred is None or warm is not
+                                                              self._last[2]):
+            starts.append(warm)
+        if not (np.all(np.isfinite(H_X)) and np.all(np.isfinite(H_F))):
+            starts = []  # overflowed trial weights: the Schur method names the problem
+        for K0 in starts:
+            out = chord_newton(At, B, H_X, H_F, K0)
+            if out.P is not None:
+                self._warm = out.K
+                return out.P, out.K, None, None
+            if out.started:  # it stabilised but did not converge: the other is no closer
+                break
         P, K = care(self.model.A, B, H_X, H_F, tau)
         self._warm = K
         return P, K, None, None
+
+    def _predict(self, theta: np.ndarray | None, tau: float | None) -> np.ndarray | None:
+        """:math:`K_1 + \\sum_j \\partial_j K \\Delta\\theta_j + \\partial_\\kappa K
+        \\Delta\\kappa` from the last evaluation with derivatives (in a fit: the point the
+        trial step starts from, whatever trial points were evaluated since); else None."""
+        last = getattr(self, "_last", None)
+        if theta is None or last is None:
+            return None
+        theta1, kappa1, K1, dK, dKk = last
+        kappa = 0.0 if tau is None else 1.0 / tau
+        K = K1 + np.tensordot(theta - theta1, dK, axes=1) + (kappa - kappa1) * dKk
+        return K if np.all(np.isfinite(K)) else None
 
 
 class AffineResidual:

@@ -34,6 +34,7 @@ __all__ = ["FitPoint", "Parametrisation", "fit_point"]
 
 FORCE_FLOOR = 1e-9
 SHIFT = 1e-6  # the log shift, relative to each weight's start
+LSMR_PARAMS = 400  # n = 48 full (1313): an SVD of the augmented Jacobian 2.3 s, LSMR ~0.1 s
 
 
 class Parametrisation:
@@ -203,16 +204,19 @@ def fit_point(
         kappa = float(x[nx]) if free_k else kappa0
         return theta, D, kappa, x[nx + int(free_k) :]
 
-    def evaluate(x):
+    def evaluate(x, derivatives: bool = True):
+        """The evaluation at ``x``, its residual and (``derivatives``) the Jacobians: the
+        solver's rejected trial points are never differentiated."""
         key = x.tobytes()
-        if key in cache:
-            return cache[key]
-        theta, D, kappa, extra = unpack(x)
-        ev = fam(theta, kappa)
-        r, J, Jx = obj.residual(ev, extra)
-        cache.clear()
-        cache[key] = (ev, r, J, Jx, D)
-        return cache[key]
+        if key not in cache:
+            theta, D, kappa, extra = unpack(x)
+            ev = fam(theta, kappa, lazy=True)
+            cache.clear()
+            cache[key] = [ev, obj.vector(ev, extra), None, None, D]
+        hit = cache[key]
+        if derivatives and hit[2] is None:
+            _, hit[2], hit[3] = obj.residual(hit[0], unpack(x)[3])
+        return hit
 
     try:
         _, r0, J0, _, D0 = evaluate(x0)
@@ -225,7 +229,7 @@ def fit_point(
 
     def fun(x):
         try:
-            _, r, _, _, _ = evaluate(x)
+            _, r, _, _, _ = evaluate(x, derivatives=False)
         except (InfeasibleFitError, np.linalg.LinAlgError, FloatingPointError, ShapeError):
             return np.full(size, big / np.sqrt(size))
         theta = par.to_theta(x[:nx])[0]
@@ -253,8 +257,11 @@ def fit_point(
 
     with np.errstate(all="ignore"):
         tol = 1e-15 if tight else 1e-9
+        # above LSMR_PARAMS parameters the trust-region step is solved iteratively: the
+        # exact solver's SVD of the bound-augmented Jacobian (p + rows, p) costs seconds
         res = least_squares(fun, x0, jac=jac, bounds=(lo, hi), method="trf", x_scale="jac",
                             ftol=tol, xtol=tol, gtol=min(tol, 1e-10), max_nfev=max_nfev,
+                            tr_solver="lsmr" if len(x0) > LSMR_PARAMS else "exact",
                             callback=callback if stop_ssr is not None else None)
     x = res.x
     theta, _, kappa, extra = unpack(x)
