@@ -109,6 +109,28 @@ def _to_svg(fig: Any, label: str, salt: str) -> str:
     return text.replace("<svg", f'<svg role="img" aria-label="{label}"', 1)
 
 
+_WARM: list[bool] = []  # a figure was drawn in this process
+
+
+def warm_up() -> None:
+    """Draw one small figure to SVG, once per process: matplotlib loads its fonts and fills
+    its caches on the first draw (some 0.4 s). A process that forks figure work calls it
+    before forking, so each child starts warm instead of repeating it."""
+    if _WARM:
+        return
+    import matplotlib
+
+    with matplotlib.rc_context(_RC):
+        fig = _figure(1.5, 1.0)
+        ax = fig.add_subplot()
+        ax.plot([1.0, 2.0], [0.0, 1.0], label="x")
+        ax.set_title("x")
+        ax.set_xlabel("time [s]")
+        _log_x(ax)
+        _to_svg(fig, "warm-up", "warm")
+    _WARM.append(True)
+
+
 def _log_x(ax: Any) -> None:
     """A log-scale x axis whose decade labels are plain text ("0.001", "1", "1e+06"), not
     mathtext: parsing a mathtext label per tick took a third of a weights figure's time,

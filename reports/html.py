@@ -97,10 +97,12 @@ def render_html(data: ReportData) -> str:
 
     from invopt.parallel import Forked
     from invopt.score import weight_unit
-    from reports.figures import configured_svg, traces_svg, weights_svg
+    from reports.figures import configured_svg, traces_svg, warm_up, weights_svg
 
     # the largest figure (every force component, with its zoom) in a forked child on a
-    # spare core while this process draws the others (the same SVG either way)
+    # spare core while this process draws the others (the same SVG either way); both
+    # start with matplotlib warm
+    warm_up()
     forces_job = (Forked(traces_svg, data.forces, ncols=2, salt="forces",
                          zoom=data.force_zoom) if data.forces else None)
     try:

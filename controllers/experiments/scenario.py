@@ -80,7 +80,8 @@ def simulate_command(
     if entry.config_class.__name__ == "LocomotionConfig":  # a first run: compile beside
         from controllers.convex_mpc import prefetch_kernels  # the set-up (imports, robot)
 
-        prefetch_kernels()
+        if prefetch_kernels():  # the log's frame library now, while the MPC kernel compiles
+            import pandas  # noqa: F401  (imported by the log anyway: the same work, earlier)
     bot = load_robot(robot)
     command = {"gait": gait, "vx": vx, "vy": vy, "yaw_rate": yaw_rate}
     given = [k for k, v in command.items() if v is not None]
