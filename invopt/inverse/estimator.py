@@ -175,7 +175,7 @@ class InverseLQR(Estimator):
 
         self._reset()
         self._check_params()
-        _preload_solvers()
+        _preload_solvers(self.structure)
         meta, red, blocked, limits = read_blocks(log, self.model, self.pin_model, self.system,
                                                  self.batch_size, self.saturation)
         self.reduced_ = red
@@ -483,14 +483,22 @@ def _family_dimension(model, s, theta, kappa, free_kappa: bool, W=None, rtol=1e-
     return _sdp.family_dimension(J, rtol)
 
 
-def _preload_solvers() -> None:
-    """Import the solvers' modules (cvxpy, scipy.linalg) in a background thread while
-    the log streams: about 0.8 s of imports off a CLI fit's critical path."""
+def _preload_solvers(structure: str) -> None:
+    """Import the solvers' modules (scipy.linalg, scipy.optimize, and cvxpy for the block
+    and full structures, whose weight fits are semidefinite programs) in a background
+    thread while the log streams: about 0.8 s of imports off a CLI fit's critical path.
+    The diagonal structure's seeds are a nonnegative least squares: cvxpy is imported
+    only if a fit on an excited subspace needs its conic program."""
     import sys
     import threading
 
+    names = ("scipy.linalg", "scipy.optimize") + (("cvxpy",) if structure != "diagonal"
+                                                  else ())
+    if all(name in sys.modules for name in names):
+        return  # nothing to import: no thread (a process that may fork keeps none)
+
     def load() -> None:
-        for name in ("scipy.linalg", "scipy.optimize", "cvxpy"):
+        for name in names:
             if name not in sys.modules:
                 __import__(name)
 

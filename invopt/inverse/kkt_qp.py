@@ -4,7 +4,10 @@ Given the sufficient statistic :math:`\\Sigma` (13 x 13, or its excited block), 
 weights minimise :math:`\\theta^T \\Sigma \\theta` over :math:`\\theta \\ge 0` with the
 state weights summing to one, and each weight's interval is its minimum and maximum
 over the near-optimal set. All in the scaled variable :math:`\\phi = d \\odot \\theta`
-(:math:`\\Sigma` with a unit diagonal), with cvxpy + Clarabel.
+(:math:`\\Sigma` with a unit diagonal), solved by Clarabel in its standard conic form
+(:math:`\\min \\tfrac12 x^T P x + q^T x` s.t. :math:`A x + s = b`, :math:`s \\in K`),
+stated here directly: these 13-variable problems are cheaper to state than to
+canonicalise (cvxpy took some 2 ms a solve, and its import 0.6 s).
 """
 
 from __future__ import annotations
@@ -28,7 +31,7 @@ def min_quadratic(sigma: np.ndarray, is_w: np.ndarray) -> tuple[np.ndarray, floa
 
     Solved in the scaled variable :math:`\\phi = d \\odot \\theta` (unit diagonal).
     When the smallest eigenvector of the scaled matrix is sign-definite it is the
-    exact minimiser (the noise-free case); otherwise a QP (cvxpy + Clarabel).
+    exact minimiser (the noise-free case); otherwise a QP (Clarabel).
     """
     d = scaling(sigma)
     S = sigma / np.outer(d, d)
@@ -38,19 +41,14 @@ def min_quadratic(sigma: np.ndarray, is_w: np.ndarray) -> tuple[np.ndarray, floa
     if v[is_w].sum() > 0 and v.min() >= -1e-9 * np.abs(v).max():
         th = np.maximum(v, 0.0) / np.maximum(v, 0.0)[is_w].sum()
         return th, float(th @ sigma @ th)
-    import cvxpy as cp
-
-    L = factor(S)
-    phi = cp.Variable(sigma.shape[0], nonneg=True)
-    norm = (is_w / d) @ phi == 1
-    prob = cp.Problem(cp.Minimize(cp.sum_squares(L @ phi)), [norm])
-    prob.solve(solver=cp.CLARABEL)
-    if prob.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or phi.value is None:
+    n = sigma.shape[0]
+    x, status = _clarabel(2.0 * S, np.zeros(n), is_w / d, None)
+    if x is None:
         raise InfeasibleFitError(
-            f"the inverse KKT QP ended with status {prob.status}; check the logged plans "
+            f"the inverse KKT QP ended with status {status}; check the logged plans "
             "(are there solves with stance feet and nonzero tracking error?)"
         )
-    th = np.maximum(phi.value, 0.0) / d
+    th = np.maximum(x, 0.0) / d
     th /= th[is_w].sum()
     return th, float(th @ sigma @ th)
 
@@ -67,28 +65,57 @@ def intervals(
     """Min and max of each normalised weight over the near-optimal set (2 x 13 SOCPs).
 
     The set is :math:`\\{\\theta \\ge 0 : \\sum_{j<12} \\theta_j = 1,\\;
-    \\theta^T \\Sigma \\theta \\le (1 + \\epsilon) f^\\star + f_0\\}`, built once
-    with a cvxpy parameter for the objective and re-solved, in scaled variables.
+    \\theta^T \\Sigma \\theta \\le (1 + \\epsilon) f^\\star + f_0\\}`, in scaled
+    variables: :math:`\\max \\pm \\phi_j` over :math:`\\phi \\ge 0`, the normalisation,
+    and :math:`\\lVert L \\phi \\rVert \\le r` with :math:`L^T L = S`.
     """
-    import cvxpy as cp
-
     d = scaling(sigma)
     S = sigma / np.outer(d, d)
     L = factor(S)
     bound = np.sqrt((1.0 + tol) * max(fstar, 0.0) + floor)
     n = sigma.shape[0]
-    phi = cp.Variable(n, nonneg=True)
-    c = cp.Parameter(n)
-    prob = cp.Problem(cp.Maximize(c @ phi), [(is_w / d) @ phi == 1, cp.norm(L @ phi) <= bound])
     low, high = np.empty(n), np.empty(n)
     for j in range(n):
         for sign, out in ((1.0, high), (-1.0, low)):
-            c.value = sign * np.eye(n)[j]
-            prob.solve(solver=cp.CLARABEL)
-            if phi.value is None:
+            q = np.zeros(n)
+            q[j] = -sign  # maximise sign * phi_j
+            x, status = _clarabel(None, q, is_w / d, (L, bound))
+            if x is None:
                 raise InfeasibleFitError(
-                    f"interval problem for term {j} ended with status {prob.status}"
+                    f"interval problem for term {j} ended with status {status}"
                 )
-            out[j] = phi.value[j] / d[j]
+            out[j] = x[j] / d[j]
     return np.maximum(low, 0.0), high
 
+
+def _clarabel(P: np.ndarray | None, q: np.ndarray, a: np.ndarray,
+              ball: tuple[np.ndarray, float] | None) -> tuple[np.ndarray | None, str]:
+    """:math:`\\min \\tfrac12 x^T P x + q^T x` over :math:`x \\ge 0`, :math:`a^T x = 1` and,
+    with ``ball = (L, r)``, :math:`\\lVert L x \\rVert \\le r`: Clarabel's solution (None
+    unless solved, to its tolerances or the reduced ones) and status.
+
+    Rows of :math:`A x + s = b`: the equality (zero cone), :math:`-x + s = 0` (nonnegative
+    cone), and :math:`(r, L x)` as :math:`s = (r, 0) - (0, -L) x` (second-order cone).
+    """
+    import clarabel
+    import scipy.sparse as sp
+
+    n = q.size
+    rows = [a[None, :], -np.eye(n)]
+    b = [np.ones(1), np.zeros(n)]
+    cones = [clarabel.ZeroConeT(1), clarabel.NonnegativeConeT(n)]
+    if ball is not None:
+        L, r = ball
+        rows.append(np.vstack([np.zeros((1, n)), -L]))
+        b.append(np.r_[r, np.zeros(L.shape[0])])
+        cones.append(clarabel.SecondOrderConeT(L.shape[0] + 1))
+    settings = clarabel.DefaultSettings()
+    settings.verbose = False
+    Pm = sp.csc_matrix(np.triu(P) if P is not None else (n, n))
+    solver = clarabel.DefaultSolver(Pm, q, sp.csc_matrix(np.vstack(rows)), np.concatenate(b),
+                                    cones, settings)
+    sol = solver.solve()
+    status = str(sol.status)
+    if status not in ("Solved", "AlmostSolved"):
+        return None, status
+    return np.asarray(sol.x, float), status

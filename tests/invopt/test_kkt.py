@@ -217,3 +217,61 @@ def test_a_point_estimate_fit_skips_the_intervals_only(data):
     assert all(iv == (0.0, math.inf) for iv in point.intervals_.values())
     assert not any(point.identified_.values())
     assert any(full.identified_.values())
+
+
+def _cvxpy_intervals(sigma, fstar, tol, floor, is_w):
+    """The intervals' SOCPs stated in cvxpy (the independent formulation), solved to tight
+    tolerances."""
+    import cvxpy as cp
+
+    from invopt.inverse.kkt_qp import factor, scaling
+
+    d = scaling(sigma)
+    L = factor(sigma / np.outer(d, d))
+    bound = np.sqrt((1.0 + tol) * max(fstar, 0.0) + floor)
+    n = sigma.shape[0]
+    low, high = np.empty(n), np.empty(n)
+    for j in range(n):
+        for sign, out in ((1.0, high), (-1.0, low)):
+            phi = cp.Variable(n, nonneg=True)
+            cp.Problem(cp.Maximize(sign * phi[j]),
+                       [(is_w / d) @ phi == 1, cp.norm(L @ phi) <= bound]).solve(
+                solver=cp.CLARABEL, tol_gap_abs=1e-12, tol_gap_rel=1e-12, tol_feas=1e-12)
+            out[j] = phi.value[j] / d[j]
+    return np.maximum(low, 0.0), high
+
+
+def test_interval_and_weight_problems_agree_with_their_cvxpy_statements():
+    """kkt_qp states its SOCPs and QP for Clarabel directly; the same problems in cvxpy
+    give the same intervals and minimiser (noisy statistics: the QP path, not the
+    eigenvector shortcut)."""
+    import cvxpy as cp
+
+    from invopt.inverse.kkt_qp import intervals, min_quadratic, scaling
+
+    rng = np.random.default_rng(11)
+    plans = [random_plan(rng) for _ in range(25)]
+    forces = [solve(p, MIT_WEIGHTS, ALPHA) + rng.normal(scale=0.5, size=p.columns.size)
+              for p in plans]
+    stats = KKTStatistics()
+    for p, u in zip(plans, forces, strict=True):
+        stats.add(*kkt_matrix(p, u, 1e-6))
+    sigma, is_w = stats.sigma, np.arange(13) < 12
+    th, fstar = min_quadratic(sigma, is_w)
+    d = scaling(sigma)
+    phi = cp.Variable(13, nonneg=True)
+    S = sigma / np.outer(d, d)
+    cp.Problem(cp.Minimize(cp.quad_form(phi, 0.5 * (S + S.T))),
+               [(is_w / d) @ phi == 1]).solve(solver=cp.CLARABEL)
+    ref = np.maximum(phi.value, 0) / d
+    ref /= ref[is_w].sum()
+    assert fstar == pytest.approx(float(ref @ sigma @ ref), rel=1e-6)
+    # a flat objective: the minimiser agrees to the solvers' tolerance, the value tightly
+    np.testing.assert_allclose(th, ref, atol=1e-4 * th.max())
+    low, high = intervals(sigma, fstar, 1e-3, 0.0, is_w)
+    ref_low, ref_high = _cvxpy_intervals(sigma, fstar, 1e-3, 0.0, is_w)
+    scale = high.max()
+    # to Clarabel's default tolerances (cvxpy's defaults were 5x farther from these)
+    np.testing.assert_allclose(low, ref_low, atol=2e-6 * scale)
+    np.testing.assert_allclose(high, ref_high, atol=2e-6 * scale)
+    assert np.all(low <= th + 1e-9) and np.all(th <= high + 1e-9)
