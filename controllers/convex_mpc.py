@@ -179,7 +179,10 @@ def prefetch_kernels() -> bool:
     set-up (imports, the leg and kinematics kernels); :meth:`ConvexMPC.warm_up` waits for
     it. Returns whether a compilation was started (:func:`invopt.jit.compile_in_background`:
     ``python -m controllers.mpc.warm``)."""
-    from invopt.jit import compile_in_background
+    from invopt.jit import compile_in_background, missing_on_disk
+
+    if missing_on_disk("invopt.mpc_qp_kernel", "stance_qp"):  # a first run: start it before
+        return compile_in_background(_PREFETCH, "controllers.mpc.warm", [])  # importing Numba
     from invopt.mpc_qp_kernel import stance_qp
 
     return compile_in_background(_PREFETCH, "controllers.mpc.warm", [stance_qp])

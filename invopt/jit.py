@@ -33,7 +33,7 @@ from pathlib import Path
 from typing import Any
 
 __all__ = ["cache_dir", "compile_in_background", "compiled", "is_cached",
-           "wait_for_background"]
+           "missing_on_disk", "wait_for_background"]
 
 #: Background compilations of this process: name -> (the starting process's id, process).
 _BACKGROUND: dict[str, tuple[int, subprocess.Popen]] = {}
@@ -124,6 +124,25 @@ def _cacheable(kernel: Any) -> bool:
     return type(getattr(kernel, "_cache", None)).__name__ == "FunctionCache"
 
 
+def missing_on_disk(module: str, qualname: str) -> bool:
+    """Whether invopt's cache directory (:func:`cache_dir`) certainly holds no compiled
+    version of kernel ``module.qualname``: no index file for it, in a writable cache
+    directory that Numba uses (no ``NUMBA_CACHE_DIR``). A check by file name, without
+    importing Numba; False when unsure (then :func:`is_cached` decides)."""
+    if os.environ.get("NUMBA_CACHE_DIR"):
+        return False
+    folder = cache_dir() / module
+    stem = module.rsplit(".", 1)[-1]
+    tag = f"py{sys.version_info.major}{sys.version_info.minor}"
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        if not os.access(folder, os.W_OK):
+            return False
+        return not any(folder.glob(f"{stem}.{qualname}-*.{tag}.nbi"))
+    except OSError:
+        return False
+
+
 def compile_in_background(name: str, module: str, kernels: Sequence[Any]) -> bool:
     """Start ``python -m module``, which compiles ``kernels`` into the on-disk cache, beside
     this process; return whether it was started.
@@ -131,7 +150,9 @@ def compile_in_background(name: str, module: str, kernels: Sequence[Any]) -> boo
     Nothing is started when every kernel is cached already, when one cannot be cached (no
     writable cache directory: a background compilation would be lost), on a single core
     (it would only take turns with this process), or when ``name`` was started before by
-    this process. :func:`wait_for_background` ``(name)`` waits for it.
+    this process. :func:`wait_for_background` ``(name)`` waits for it. With no
+    ``kernels`` (the caller knows from :func:`missing_on_disk` that they are not cached,
+    before importing Numba) only the last two conditions apply.
     The process inherits the environment (so the same cache directory); its output is
     discarded, and if it fails the kernels compile in this process as without it.
     """
@@ -139,7 +160,7 @@ def compile_in_background(name: str, module: str, kernels: Sequence[Any]) -> boo
 
     if name in _BACKGROUND or not all(_cacheable(k) for k in kernels) or not spare_cores():
         return False
-    if all(is_cached(k) for k in kernels):
+    if kernels and all(is_cached(k) for k in kernels):
         return False
     proc = subprocess.Popen([sys.executable, "-m", module], stdin=subprocess.DEVNULL,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)

@@ -258,3 +258,22 @@ def test_mpc_kernel_compiles_in_the_background_on_a_first_run(tmp_path):
     alone = run("other", prefetch=False)  # compiled in the process itself
     assert alone[:2] == ["False False False", "0 1 False"]
     assert first[2] == again[2] == alone[2]
+
+
+def test_missing_on_disk_is_sure_only_without_an_index(tmp_path, monkeypatch):
+    """The check before importing Numba: True only for a writable cache directory with no
+    index file of the kernel; an index file, or NUMBA_CACHE_DIR, makes it False."""
+    import sys
+
+    from invopt.jit import cache_dir, missing_on_disk
+
+    monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
+    assert missing_on_disk("invopt.mpc_qp_kernel", "stance_qp")
+    tag = f"py{sys.version_info.major}{sys.version_info.minor}"
+    index = cache_dir() / "invopt.mpc_qp_kernel" / f"mpc_qp_kernel.stance_qp-30.{tag}.nbi"
+    index.write_bytes(b"")
+    assert not missing_on_disk("invopt.mpc_qp_kernel", "stance_qp")
+    assert missing_on_disk("invopt.mpc_qp_kernel", "other_kernel")
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "numba"))
+    assert not missing_on_disk("invopt.mpc_qp_kernel", "other_kernel")
