@@ -455,6 +455,8 @@ def solve(problem: Problem, tau: str | float, tau_bounds: tuple[float, float],
                     ranges.append(prof_mod.walk(obj, fam, prof, fp, thr_w, 0.0,
                                                 restart=restart))
         islands = prof_mod.level_set(prof, thr_k)
+        if not any(pt.converged for pt in prof.points):  # no minimum found: the discount is
+            islands = [_kappa_bounds(tau_bounds)]  # not measured (its whole allowed range)
     else:
         islands = [(best.kappa, best.kappa)]
     kset = (min(a for a, _ in islands), max(b for _, b in islands))

@@ -319,6 +319,11 @@ def weight_intervals(
         ok = ~np.isnan(iv[:, 0])
         out[ok, 0] = np.minimum(out[ok, 0], iv[ok, 0])
         out[ok, 1] = np.maximum(out[ok, 1], iv[ok, 1])
+    # a weight no converged point bounds (every fit stopped at its evaluation budget) is
+    # not measured: its interval is the class's, not the estimate's zero width
+    unbounded = np.isinf(out[:, 0]) & (out[:, 0] > 0)
+    out[unbounded, 0] = np.maximum(lower[unbounded], class_bounds[unbounded, 0])
+    out[unbounded, 1] = class_bounds[unbounded, 1]
     best = prof.best.theta
     out[:, 0] = np.minimum(out[:, 0], best)  # the estimate lies in its own interval
     out[:, 1] = np.maximum(out[:, 1], best)

@@ -162,3 +162,31 @@ def test_noisy_logged_states_switch_to_instrumental_variables():
     assert np.mean(covered) >= 0.75
     plain = InverseLQR(tau=0.5).fit_arrays(x, F, _linear(s.A, s.B))  # noise-free states
     assert not plain.state_noise_test_["iv"]
+
+
+def test_fits_that_never_converge_identify_nothing(monkeypatch):
+    """Every fit stopped at its evaluation budget (no minimum found anywhere): the intervals
+    are the class's, not the estimate's zero width, the discount spans its bounds, and
+    nothing reads identified (before: zero-width intervals, all 'identified')."""
+    import dataclasses
+
+    import invopt.inverse.profile as prof
+
+    fit = prof.fit_point
+
+    def unconverged(*args, **kwargs):
+        return dataclasses.replace(fit(*args, **kwargs), converged=False)
+
+    s = random_system(4, 2, tau=0.5, seed=3)
+    x, F, _ = closed_loop(s, 4000, force_noise=0.05, seed=1)
+    model = LinearModel(s.A, s.B, np.eye(4), tuple(f"x{i}" for i in range(4)),
+                        ("u0", "u1"))
+    ref = InverseLQR().fit_arrays(x, F, model)
+    assert any(ref.identified_.values())  # the same data, with converging fits
+    monkeypatch.setattr(prof, "fit_point", unconverged)
+    est = InverseLQR().fit_arrays(x, F, model)
+    assert not any(est.identified_.values()) and not est.tau_identified_
+    state = [t for t in est.weights_ if t in est.structure_.state_terms]
+    assert state and all(est.intervals_[t] == (0.0, math.inf) for t in state)
+    lo, hi = est.tau_interval_
+    assert lo <= est.tau_ <= hi and math.isinf(hi)
