@@ -179,8 +179,13 @@ def prefetch_kernels() -> bool:
     set-up (imports, the leg and kinematics kernels); :meth:`ConvexMPC.warm_up` waits for
     it. Returns whether a compilation was started (:func:`invopt.jit.compile_in_background`:
     ``python -m controllers.mpc.warm``)."""
+    import sys
+
     from invopt.jit import compile_in_background, missing_on_disk
 
+    loaded = sys.modules.get("invopt.mpc_qp_kernel")
+    if loaded is not None and loaded.stance_qp.signatures:  # compiled in this process: no
+        return False  # look at the disk (every controller built calls this)
     if missing_on_disk("invopt.mpc_qp_kernel", "stance_qp"):  # a first run: start it before
         return compile_in_background(_PREFETCH, "controllers.mpc.warm", [])  # importing Numba
     from invopt.mpc_qp_kernel import stance_qp

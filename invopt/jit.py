@@ -147,7 +147,8 @@ def compile_in_background(name: str, module: str, kernels: Sequence[Any]) -> boo
     """Start ``python -m module``, which compiles ``kernels`` into the on-disk cache, beside
     this process; return whether it was started.
 
-    Nothing is started when every kernel is cached already, when one cannot be cached (no
+    Nothing is started when every kernel is compiled in this process or cached already
+    (the first is checked first: no cache index is read again), when one cannot be cached (no
     writable cache directory: a background compilation would be lost), on a single core
     (it would only take turns with this process), or when ``name`` was started before by
     this process. :func:`wait_for_background` ``(name)`` waits for it. With no
@@ -160,8 +161,8 @@ def compile_in_background(name: str, module: str, kernels: Sequence[Any]) -> boo
 
     if name in _BACKGROUND or not all(_cacheable(k) for k in kernels) or not spare_cores():
         return False
-    if kernels and all(is_cached(k) for k in kernels):
-        return False
+    if kernels and all(getattr(k, "signatures", None) or is_cached(k) for k in kernels):
+        return False  # compiled in this process already, or in the cache
     proc = subprocess.Popen([sys.executable, "-m", module], stdin=subprocess.DEVNULL,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     _BACKGROUND[name] = (os.getpid(), proc)
