@@ -5,7 +5,8 @@ a fresh process (its peak resident memory is its own), with the same-run baselin
 process that only builds the system and its CARE gain:
 
 * the full structure from an exact gain, n = 24 states and m = 8 inputs (target 60 s);
-* ``--big``: the full structure, n = 48, m = 16 (targets 10 min, 4 GB);
+* ``--big``: the full structure, n = 48, m = 16 (targets 10 min, 4 GB); a known gain in a
+  block or full class takes :mod:`invopt.inverse.exact_set`'s margin SDPs;
 * the diagonal structure from a 1e4-sample log, n = 48 (target 5 s; the fit is timed,
   the simulation of its log is recorded apart as ``log_generation_s``).
 

@@ -12,6 +12,12 @@ and a reward structure:
    (:mod:`invopt.inverse.confidence`);
 4. **Intervals**: the discount's confidence set and every weight's interval over it.
 
+A known gain in a block or full class takes :mod:`invopt.inverse.exact_set` instead: its
+exact rewards at each discount from one margin SDP in the stationarity null space, with
+no local fit (3.3 s instead of 45 s at n = 24, m = 8; the local fits crawl on the cone's
+boundary and stop short of the discount set's ends). Where no discount has an exact
+reward, the steps above decide.
+
 :class:`Problem` holds the inputs, :class:`Solution` the outputs.
 """
 
@@ -33,6 +39,7 @@ from invopt.rewards import RewardStructure, make_structure
 __all__ = ["Problem", "Solution", "class_bounds", "solve"]
 
 SDP_MAX_PARAMS = 400  # n = 24 full: 0.3 s a solve, 1.4 GB (n = 48 full would need far more)
+EXACT_SET_PARAMS = 0  # more weights: a known gain's exact set (exact_set); tests raise it
 SCAN_POINTS = 160
 SWEEP_POINTS = 13
 SCREEN = 100.0  # an SDP residual this many times the estimate's: no fit tried there
@@ -399,8 +406,15 @@ def solve(problem: Problem, tau: str | float, tau_bounds: tuple[float, float],
     s = problem.structure
     obj = problem.objective
     fam = GainFamily(problem.model, s, getattr(obj, "p_rows", None))
-    seeds = _Seeds(problem)
     p = s.n_params
+    if callable(problem.sigma2) and not s.nonnegative and p > EXACT_SET_PARAMS \
+            and problem.W is None:  # a known gain in a large class: its exact set directly
+        from invopt.inverse import exact_set
+
+        found = exact_set.solve_exact(problem, tau, tau_bounds, fam, obj)
+        if found is not None:
+            return exact_set.solution(problem, found, tau, tau_bounds, level, obj)
+    seeds = _Seeds(problem)
     if tau == "auto":
         kb = _kappa_bounds(tau_bounds)
         n_seed = 7 if p <= 60 else (5 if p <= 400 else 3)

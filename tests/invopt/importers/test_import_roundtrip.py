@@ -148,8 +148,10 @@ def test_direct_fit_of_the_known_reward_recovers_it(known_reward):
     _, truth, fits = known_reward
     w = np.array(list(fits["direct"].values()))
     assert list(fits["direct"]) == list(truth["names"])
+    # 7e-7 to 1.6e-6 on the smallest weights (0.06, three decades below the largest),
+    # depending on the BLAS kernels and threads of the machine: the fit's last digits
     assert np.max(np.abs(w * truth["weights"].sum() / w.sum() - truth["weights"])
-                  / truth["weights"]) <= 1e-6  # fmt: skip
+                  / truth["weights"]) <= 5e-6  # fmt: skip
     # float32 storage of the data is a loss of information, not of the importers: rounding
     # the log alone moves the weights far beyond 1e-4 (the forces' rounding, ~4e-6 N on
     # 70 N, dominates), so float32 formats are compared with the rounded log's fit; the
