@@ -16,7 +16,10 @@ steadier on a shared machine). The scan alone (``HeightScanner.scan`` and the ma
 fusion, on the stairs12 world from a standing pose) is timed separately: the best of 5
 batches of 200.
 
-Prints and writes ``bench/results/perception.json`` (medians over repeats).
+A 1 s run of each config first compiles (or loads) the kernels: no repeat includes
+compiling. Prints and writes ``bench/results/perception.json`` (medians over repeats; the
+host's speed drifts by tens of per cent between windows, so the ratios to raw MuJoCo
+stepping of the same repeat are the comparable figures).
 
 Run: ``OPENBLAS_NUM_THREADS=1 .venv/bin/python bench/perception.py [--repeats 3]``
 """
@@ -98,6 +101,9 @@ def main(argv: list[str] | None = None) -> dict:
     cpu: dict[str, list[float]] = {"blind": [], "perception": []}
     tick: dict[str, list[float]] = {"blind": [], "perception": []}
     fell = {"blind": False, "perception": False}
+    warm = Simulator(robot, SimConfig(duration=1.0, initial="stand"))
+    for config in runs.values():  # the kernels compiled (or loaded) before any timing
+        warm.run(make_controller("mpc", robot, config))
     for _ in range(args.repeats):
         rtf["raw"].append(raw_rtf(sim, args.duration))
         for name, config in runs.items():
@@ -124,6 +130,9 @@ def main(argv: list[str] | None = None) -> dict:
         "perception_cost_per_tick_s": statistics.median(cost),
         "perception_cost_samples_s": cost,
         "tick_ratio_perception_to_blind": statistics.median(ratio),
+        "rtf_ratio_to_raw_median": {
+            k: statistics.median(v / r for v, r in zip(rtf[k], rtf["raw"], strict=True))
+            for k in ("blind", "perception")},
         "target_cost_per_tick_s": 2e-4,
         "target_rtf": 20.0,
         "scan": scan_cost(robot, seeing.perception),

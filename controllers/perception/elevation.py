@@ -110,16 +110,19 @@ class ElevationMap:
         self.var_m = max(float(noise), 1e-3) ** 2
         self.drift = float(drift)
         self.scans = 0
+        self.version = 0  # changes with every fuse and reset (caches of map functions)
 
     def reset(self) -> None:
         """Forget every cell."""
         self.ki.fill(UNSEEN)
         self.kj.fill(UNSEEN)
         self.scans = 0
+        self.version += 1
 
     def fuse(self, points_b: np.ndarray, R: np.ndarray, p: np.ndarray) -> int:
         """Fuse a scan (body frame, NaN rows skipped) with the pose estimate ``(R, p)``."""
         self.scans += 1
+        self.version += 1
         return fuse_scan(points_b, R, p, self.h, self.var, self.ki, self.kj, self.stamp,
                          self.scans, self.res, self.var_m, self.drift)
 

@@ -54,7 +54,8 @@ import numpy as np
 
 from invopt.jit import compiled
 
-__all__ = ["apex_heights", "ground_plane", "select_foothold"]
+__all__ = ["SpreadCache", "apex_heights", "ground_plane", "select_foothold",
+           "select_foothold_cached"]
 
 
 @compiled
@@ -85,15 +86,24 @@ def _patch(h, ki, kj, i, j, m, buf):
 
 
 @compiled
-def select_foothold(h, ki, kj, res, x, y, px, py, radius, margin, roughness, w_prev,
-                    w_spread, foot):
-    """The foothold near the Raibert point ``(x, y)`` (module docstring): ``(x, y, z,
-    safe)``; ``(px, py)`` the previous foothold (NaN: none). ``z`` is the highest cell under
-    the foot sphere (radius ``foot``) there (NaN when no cell near the Raibert point is
-    known)."""
+def _spread(h, ki, kj, i, j, m, buf):
+    """Spread of the patch heights of world cell (i, j), NaN when one is unknown."""
+    n = _patch(h, ki, kj, i, j, m, buf)
+    if n <= 0:
+        return np.nan
+    return buf[:n].max() - buf[:n].min()
+
+
+@compiled
+def _choose(h, ki, kj, res, x, y, px, py, radius, margin, roughness, w_prev, w_spread, foot,
+            cache, ci, cj, cv, version):
+    """:func:`select_foothold`, the patch spreads read from (and written to) the cache
+    ``cache`` (the spread of world cell ``(ci, cj)`` at map version ``cv``, per slot of the
+    map) when ``version >= 0``."""
     r, m = math.ceil(radius / res), max(math.ceil(margin / res), 1)
     buf = np.empty((2 * m + 1) * (2 * m + 1))
     i0, j0 = math.floor(x / res), math.floor(y / res)
+    N = cache.shape[0]
     best, bx, by, bs = np.inf, x, y, np.inf
     for di in range(-r, r + 1):
         for dj in range(-r, r + 1):
@@ -101,10 +111,18 @@ def select_foothold(h, ki, kj, res, x, y, px, py, radius, margin, roughness, w_p
             d2 = (cx - x) ** 2 + (cy - y) ** 2
             if d2 > radius * radius:
                 continue
-            n = _patch(h, ki, kj, i0 + di, j0 + dj, m, buf)
-            if n <= 0:
+            i, j = i0 + di, j0 + dj
+            if version < 0:
+                spread = _spread(h, ki, kj, i, j, m, buf)
+            else:
+                a, b = i % N, j % N
+                if cv[a, b] == version and ci[a, b] == i and cj[a, b] == j:
+                    spread = cache[a, b]
+                else:
+                    spread = _spread(h, ki, kj, i, j, m, buf)
+                    cache[a, b], ci[a, b], cj[a, b], cv[a, b] = spread, i, j, version
+            if spread != spread:
                 continue
-            spread = buf[:n].max() - buf[:n].min()
             cost = d2 + w_spread * max(spread - roughness, 0.0) ** 2
             if px == px:
                 cost += w_prev * ((cx - px) ** 2 + (cy - py) ** 2)
@@ -113,6 +131,40 @@ def select_foothold(h, ki, kj, res, x, y, px, py, radius, margin, roughness, w_p
     if best < np.inf:
         return bx, by, _top(h, ki, kj, res, bx, by, foot), bs <= roughness
     return x, y, _cell(h, ki, kj, i0, j0), False
+
+
+@compiled
+def select_foothold(h, ki, kj, res, x, y, px, py, radius, margin, roughness, w_prev,
+                    w_spread, foot):
+    """The foothold near the Raibert point ``(x, y)`` (module docstring): ``(x, y, z,
+    safe)``; ``(px, py)`` the previous foothold (NaN: none). ``z`` is the highest cell under
+    the foot sphere (radius ``foot``) there (NaN when no cell near the Raibert point is
+    known)."""
+    none = np.zeros((1, 1), np.int64)
+    return _choose(h, ki, kj, res, x, y, px, py, radius, margin, roughness, w_prev,
+                   w_spread, foot, np.zeros((1, 1)), none, none, none, -1)
+
+
+@compiled
+def select_foothold_cached(h, ki, kj, res, x, y, px, py, radius, margin, roughness, w_prev,
+                           w_spread, foot, cache, ci, cj, cv, version):
+    """:func:`select_foothold` with the patch spreads cached per map ``version`` (the
+    arrays of :class:`SpreadCache`): a spread depends only on the map and the margin, so
+    between two scans each candidate cell's patch is read once, not on every tick."""
+    return _choose(h, ki, kj, res, x, y, px, py, radius, margin, roughness, w_prev,
+                   w_spread, foot, cache, ci, cj, cv, version)
+
+
+class SpreadCache:
+    """The patch spreads of :func:`select_foothold_cached` for one map (shape ``(N, N)``)
+    and one margin: per map slot, the spread, the world cell it belongs to and the map
+    version it was read at."""
+
+    def __init__(self, N: int) -> None:
+        self.spread = np.full((N, N), np.nan)
+        self.i = np.zeros((N, N), np.int64)
+        self.j = np.zeros((N, N), np.int64)
+        self.version = np.full((N, N), -1, np.int64)
 
 
 @compiled
@@ -140,15 +192,10 @@ def _smoothstep(x):
 
 @compiled
 def _inverse_smoothstep(d):
-    """u in [0, 1] with s(u) = d (s is increasing; bisection to 1e-9)."""
-    lo, hi = 0.0, 1.0
-    for _ in range(32):
-        mid = 0.5 * (lo + hi)
-        if _smoothstep(mid) < d:
-            lo = mid
-        else:
-            hi = mid
-    return 0.5 * (lo + hi)
+    """u in [0, 1] with s(u) = d: :math:`u = 1/2 - \sin(\arcsin(1 - 2d)/3)`, the root in
+    [0, 1] of the cubic :math:`3u^2 - 2u^3 = d` (trigonometric form)."""
+    d = min(max(d, 0.0), 1.0)
+    return 0.5 - math.sin(math.asin(1.0 - 2.0 * d) / 3.0)
 
 
 @compiled

@@ -66,6 +66,7 @@ class TerrainMap:
         self.log_values = self._blank()
         self._chosen = [(math.nan, math.nan, math.nan)] * 4  # footholds of the swings
         self._apex = np.empty(4)
+        self._spreads: Any = None  # stepping.SpreadCache, made at the first foothold
 
     def attach(self, model: Any, data: Any, base_body: int, seed: int = 0) -> None:
         """Scan in this MuJoCo world (the simulator's; ``base_body`` the robot's base)."""
@@ -122,9 +123,14 @@ class TerrainMap:
         """Move the swing legs' footholds ``pf`` (4, 3, Raibert points on the ground
         estimate) to safe cells, in place (:func:`~controllers.perception.stepping.
         select_foothold`); a leg past ``freeze_phase`` keeps the foothold it had."""
-        from controllers.perception.stepping import select_foothold
+        from controllers.perception.stepping import select_foothold_cached
 
         c, m = self.config, self.map
+        if self._spreads is None:
+            from controllers.perception.stepping import SpreadCache
+
+            self._spreads = SpreadCache(m.N)
+        sc = self._spreads
         for i in range(4):
             if not swing[i]:
                 self._chosen[i] = (math.nan, math.nan, math.nan)
@@ -133,10 +139,10 @@ class TerrainMap:
             if phase[i] >= c.freeze_phase and px == px:
                 pf[i] = (px, py, pz)
                 continue
-            x, y, z, _ = select_foothold(m.h, m.ki, m.kj, m.res, float(pf[i, 0]),
-                                         float(pf[i, 1]), px, py, c.search_radius,
-                                         c.edge_margin, c.max_roughness, c.hold_weight,
-                                         c.roughness_weight, foot_radius)
+            x, y, z, _ = select_foothold_cached(
+                m.h, m.ki, m.kj, m.res, float(pf[i, 0]), float(pf[i, 1]), px, py,
+                c.search_radius, c.edge_margin, c.max_roughness, c.hold_weight,
+                c.roughness_weight, foot_radius, sc.spread, sc.i, sc.j, sc.version, m.version)
             if z == z:
                 z += foot_radius - c.touchdown_depth
                 pf[i] = (x, y, z)
@@ -151,11 +157,14 @@ class TerrainMap:
         the leg's hip (at height ``hip_z``, world)."""
         from controllers.perception.stepping import apex_heights
 
+        rising = [s and f < 0.5 for s, f in zip(swing, phase, strict=True)]
+        if not any(rising):  # the descents keep their apex: nothing to compute
+            return
         c, m = self.config, self.map
-        need = apex_heights(m.h, m.ki, m.kj, m.res, p0, pf, np.array(swing), h_nom, lift,
+        need = apex_heights(m.h, m.ki, m.kj, m.res, p0, pf, np.array(rising), h_nom, lift,
                             foot_radius, c.clearance, c.taper, c.max_apex, 16, self._apex)
         for i in range(4):
-            if swing[i] and phase[i] < 0.5:
+            if rising[i]:
                 cap = max(hip_z[i] - c.hip_clearance - float(p0[i, 2]), h_nom)
                 out[i] = max(out[i], min(float(need[i]), cap))
 

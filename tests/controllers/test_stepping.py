@@ -10,7 +10,13 @@ import numpy as np
 import pytest
 
 from controllers.perception.elevation import ElevationMap
-from controllers.perception.stepping import apex_heights, ground_plane, select_foothold
+from controllers.perception.stepping import (
+    SpreadCache,
+    apex_heights,
+    ground_plane,
+    select_foothold,
+    select_foothold_cached,
+)
 from controllers.swing import swing_trajectory
 
 RES, RADIUS = 0.02, 0.022
@@ -54,6 +60,43 @@ def test_the_previous_foothold_wins_a_near_tie():
     free = select_foothold(*args, np.nan, np.nan, 0.10, 0.04, 0.02, 1.0, 4.0, RADIUS)
     held = select_foothold(*args, 0.35, 0.0, 0.10, 0.04, 0.02, 1.0, 4.0, RADIUS)
     assert abs(free[0] - 0.30) < RES and 0.30 < held[0] < 0.35
+
+
+def test_cached_footholds_equal_the_uncached_ones_across_map_updates():
+    """The spread cache is exact: the same choice as the reference kernel for every query,
+    on rough ground with an edge, after the map is re-fused (its version changes) and after
+    a reset, with the queries walking as a Raibert point does between two scans."""
+    rng = np.random.default_rng(4)
+    bumps = rng.normal(0.0, 0.003, 4096)
+
+    def rough(x, y, shift=0.0):
+        return np.where(x > 0.45, 0.12, 0.0) + bumps[(np.floor(x / RES) * 31 + np.floor(
+            y / RES) * 7).astype(int) % 4096] + shift
+
+    m = _map(rough)
+    cache = SpreadCache(m.N)
+    seen = 0
+    for update in range(3):
+        if update == 1:  # fused again with other heights: the cached spreads are stale
+            pts = np.stack([rng.uniform(-0.2, 1.0, 3000), rng.uniform(-0.3, 0.3, 3000),
+                            np.zeros(3000)], axis=1)
+            pts[:, 2] = rough(pts[:, 0], pts[:, 1], 0.05)
+            m.fuse(pts, np.eye(3), np.zeros(3))
+        if update == 2:
+            m.reset()
+            m.fuse(np.array([[0.3, 0.0, 0.1]]), np.eye(3), np.zeros(3))
+        prev = (np.nan, np.nan)
+        for x in np.linspace(0.25, 0.65, 60):  # a walking Raibert point, 7 mm a step
+            y = 0.05 * math.sin(7.0 * x)
+            args = (m.h, m.ki, m.kj, m.res, x, y, *prev, 0.10, 0.06, 0.02, 1.0, 4.0, RADIUS)
+            ref = select_foothold(*args)
+            got = select_foothold_cached(*args, cache.spread, cache.i, cache.j,
+                                         cache.version, m.version)
+            assert got[:2] == ref[:2] and got[3] == ref[3]
+            assert got[2] == ref[2] or (math.isnan(got[2]) and math.isnan(ref[2]))
+            seen += ref[3]
+            prev = ref[:2] if ref[3] else prev
+    assert seen > 20  # safe footholds were found (the comparison is not all misses)
 
 
 @pytest.mark.parametrize(("x0", "lift"), [(0.40, 0.0), (0.42, 0.2), (0.30, 0.0)])
