@@ -173,12 +173,20 @@ def _top(h, ki, kj, res, x, y, radius):
     of that radius resting there touches)."""
     m = math.ceil(radius / res)
     i0, j0 = math.floor(x / res), math.floor(y / res)
+    N = h.shape[0]
     top = -np.inf
     for di in range(-m, m + 1):
+        i = i0 + di
+        a = i % N  # _cell's lookup, inline
+        cx = (i + 0.5) * res - x
         for dj in range(-m, m + 1):
-            cx, cy = (i0 + di + 0.5) * res - x, (j0 + dj + 0.5) * res - y
+            j = j0 + dj
+            cy = (j + 0.5) * res - y
             if cx * cx + cy * cy <= radius * radius:
-                z = _cell(h, ki, kj, i0 + di, j0 + dj)
+                b = j % N
+                if ki[a, b] != i or kj[a, b] != j:
+                    continue
+                z = h[a, b]
                 if z == z and z > top:
                     top = z
     return top if top > -np.inf else _cell(h, ki, kj, i0, j0)
@@ -192,7 +200,7 @@ def _smoothstep(x):
 
 @compiled
 def _inverse_smoothstep(d):
-    """u in [0, 1] with s(u) = d: :math:`u = 1/2 - \sin(\arcsin(1 - 2d)/3)`, the root in
+    """u in [0, 1] with s(u) = d: :math:`u = 1/2 - \\sin(\\arcsin(1 - 2d)/3)`, the root in
     [0, 1] of the cubic :math:`3u^2 - 2u^3 = d` (trigonometric form)."""
     d = min(max(d, 0.0), 1.0)
     return 0.5 - math.sin(math.asin(1.0 - 2.0 * d) / 3.0)
@@ -215,6 +223,7 @@ def apex_heights(h, ki, kj, res, p0, pf, swing, h_nom, lift, foot_radius, cleara
     legs with no known cell on their path keep ``h_nom``. The path is sampled at least
     ``samples`` times and every half cell."""
     m = math.ceil(foot_radius / res + 0.5)
+    N = h.shape[0]
     for leg in range(4):
         out[leg] = h_nom
         if not swing[leg]:
@@ -232,15 +241,22 @@ def apex_heights(h, ki, kj, res, p0, pf, swing, h_nom, lift, foot_radius, cleara
             i0, j0 = math.floor(x / res), math.floor(y / res)
             top = -np.inf
             for di in range(-m, m + 1):  # the cells under the foot sphere's footprint
+                i = i0 + di
+                a = i % N  # _cell's lookup, inline (a call per cell cost 10x more)
+                cx = (i + 0.5) * res - x
                 for dj in range(-m, m + 1):
                     # the cells whose centres lie under the sphere's footprint (a cell
                     # straddling its rim may be missed: up to half a cell, which the
                     # clearance covers; counting every cell touched was measured worse:
                     # stairs12 12 of 20 seeds instead of 17, the higher swings land late)
-                    cx, cy = (i0 + di + 0.5) * res - x, (j0 + dj + 0.5) * res - y
+                    j = j0 + dj
+                    cy = (j + 0.5) * res - y
                     if cx * cx + cy * cy > foot_radius * foot_radius:
                         continue
-                    z = _cell(h, ki, kj, i0 + di, j0 + dj)
+                    b = j % N
+                    if ki[a, b] != i or kj[a, b] != j:
+                        continue
+                    z = h[a, b]
                     if z == z and z > top:
                         top = z
             if top == -np.inf:
@@ -273,19 +289,30 @@ def ground_plane(h, ki, kj, res, bx, by, yaw, x_lo, x_hi, y_lo, y_hi):
     rectangle ``[x_lo, x_hi] x [y_lo, y_hi]`` around ``(bx, by)``; ``n`` cells (the plane
     is NaN below 10)."""
     cy, sy = math.cos(yaw), math.sin(yaw)
-    reach = max(abs(x_lo), abs(x_hi)) + max(abs(y_lo), abs(y_hi))
-    r = math.ceil(reach / res)
+    # the world cells of the rectangle's bounding box (a cell beyond it fails the test
+    # below): its corners rotated into the world frame, one cell of margin
+    ex = max(abs(cy * x_lo), abs(cy * x_hi)) + max(abs(sy * y_lo), abs(sy * y_hi))
+    ey = max(abs(sy * x_lo), abs(sy * x_hi)) + max(abs(cy * y_lo), abs(cy * y_hi))
+    ri, rj = math.ceil(ex / res) + 1, math.ceil(ey / res) + 1
     i0, j0 = math.floor(bx / res), math.floor(by / res)
     n = 0
     sx = sy_ = sz = sxx = sxy = syy = sxz = syz = 0.0
-    for di in range(-r, r + 1):
-        for dj in range(-r, r + 1):
-            x, y = (i0 + di + 0.5) * res, (j0 + dj + 0.5) * res
+    N = h.shape[0]
+    for di in range(-ri, ri + 1):
+        i = i0 + di
+        a = i % N  # _cell's slot, by rows
+        x = (i + 0.5) * res
+        for dj in range(-rj, rj + 1):
+            j = j0 + dj
+            y = (j + 0.5) * res
             u = cy * (x - bx) + sy * (y - by)
             v = -sy * (x - bx) + cy * (y - by)
             if u < x_lo or u > x_hi or v < y_lo or v > y_hi:
                 continue
-            z = _cell(h, ki, kj, i0 + di, j0 + dj)
+            b = j % N
+            if ki[a, b] != i or kj[a, b] != j:
+                continue  # unknown
+            z = h[a, b]
             if z != z:
                 continue
             n += 1

@@ -157,6 +157,30 @@ def test_the_ground_plane_of_a_planar_map_is_that_plane():
                                    0.1)[0])
 
 
+@pytest.mark.parametrize("yaw", [0.0, 0.3, 1.2, math.pi / 2, 2.5, -2.0])
+def test_the_ground_plane_uses_exactly_the_known_cells_in_its_rectangle(yaw):
+    """Against NumPy's least squares over the cells whose centres lie in the heading-frame
+    rectangle (an independent selection of the cells): the kernel's scan of the
+    rectangle's bounding box neither misses nor adds one, at any heading."""
+    rng = np.random.default_rng(7)
+    m = _map(lambda x, y: 0.05 * x - 0.02 * y + rng.normal(0.0, 0.01, x.shape))
+    m.ki[::5, ::3] = -(10**6)  # holes: cells the map has not seen
+    bx, by = 0.21, -0.07
+    got = ground_plane(m.h, m.ki, m.kj, m.res, bx, by, yaw, -0.35, 0.45, -0.15, 0.15)
+    N = m.N
+    i, j = np.meshgrid(np.arange(-80, 80), np.arange(-80, 80), indexing="ij")
+    x, y = (i + 0.5) * RES, (j + 0.5) * RES
+    u = math.cos(yaw) * (x - bx) + math.sin(yaw) * (y - by)
+    v = -math.sin(yaw) * (x - bx) + math.cos(yaw) * (y - by)
+    a, b = i % N, j % N
+    known = (m.ki[a, b] == i) & (m.kj[a, b] == j)
+    sel = known & (u >= -0.35) & (u <= 0.45) & (v >= -0.15) & (v <= 0.15)
+    coef, *_ = np.linalg.lstsq(np.column_stack([np.ones(sel.sum()), x[sel], y[sel]]),
+                               m.h[a, b][sel], rcond=None)
+    assert got[3] == sel.sum() > 100
+    np.testing.assert_allclose(got[:3], coef, rtol=1e-9, atol=1e-12)
+
+
 @pytest.mark.slow
 def test_perception_walks_up_and_down_the_8_cm_stairs(go2):
     """Blind, the trot falls on the first steps (bench/terrain.py: 0 of 10 seeds); with
