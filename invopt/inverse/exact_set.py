@@ -147,11 +147,11 @@ class MarginSDP:
 
 def _stationarity(problem, kappa: float):
     from invopt.inverse import sdp as _sdp
-    from invopt.inverse.pipeline import _StationarityScan
+    from invopt.inverse.stationarity import StationarityScan
 
     scan = getattr(problem, "_exact_scan", None)
     if scan is None:
-        scan = _StationarityScan(problem.model, problem.structure, problem.K_seed, None)
+        scan = StationarityScan(problem.model, problem.structure, problem.K_seed, None)
         problem._exact_scan = scan
     if scan.ok:
         return scan(kappa)
@@ -184,9 +184,9 @@ def solve_exact(problem, tau, tau_bounds: tuple[float, float], fam, obj):
     """The profile of a known gain from :class:`MarginSDP` (module docstring): the points
     (every member checked by its CARE), the discount's ranges and the number of SDPs; None
     where no discount of the search has a member (the general path decides then)."""
-    from invopt.inverse.pipeline import _kappa_bounds, _norm
+    from invopt.inverse.problem import kappa_bounds, norm_of
 
-    sdp = MarginSDP(problem.structure, _norm(problem))
+    sdp = MarginSDP(problem.structure, norm_of(problem))
     if tau == "auto":
         grid = prof_mod.kappa_grid(tau_bounds, 13)
     else:
@@ -194,7 +194,7 @@ def solve_exact(problem, tau, tau_bounds: tuple[float, float], fam, obj):
     members = exact_members(problem, grid, sdp)
     if not any(_inside(m) for m in members):
         return None
-    lo_b, hi_b = _kappa_bounds(tau_bounds)
+    lo_b, hi_b = kappa_bounds(tau_bounds)
     # each change of membership between neighbours of the grid, bisected (in log kappa)
     for a, b in zip(list(members), list(members)[1:], strict=False):
         if _inside(a) == _inside(b):
@@ -256,16 +256,22 @@ def _ranges(members: list[Member], lo_b: float, hi_b: float) -> list[tuple[float
 
 
 def solution(problem, found: ExactSet, tau, tau_bounds, level: float, obj):
-    """The :class:`invopt.inverse.pipeline.Solution` of an exact set: the estimate, the
+    """The :class:`invopt.inverse.problem.Solution` of an exact set: the estimate, the
     discount's ranges, and every weight's interval over the members (a weight moved by
     an exact-solution direction gets the class's bounds)."""
     from invopt.inverse import confidence as conf
-    from invopt.inverse.pipeline import Solution, _kappa_bounds, _norm, class_bounds, lower_bounds
+    from invopt.inverse.problem import (
+        Solution,
+        class_bounds,
+        kappa_bounds,
+        lower_bounds,
+        norm_of,
+    )
 
     s = problem.structure
     p = s.n_params
     best = found.best
-    kb = _kappa_bounds(tau_bounds) if tau == "auto" else (best.kappa, best.kappa)
+    kb = kappa_bounds(tau_bounds) if tau == "auto" else (best.kappa, best.kappa)
     # the members bounding each range and the estimate carry the intervals (every member
     # is an exact solution: the others add no width the family's class bounds lack)
     ends = {round(k, 15) for r in found.ranges for k in r}
@@ -275,7 +281,7 @@ def solution(problem, found: ExactSet, tau, tau_bounds, level: float, obj):
     sigma2, dof = problem.sigma2(prof.best.ssr)
     t2 = conf.threshold(level, dof)
     thr = t2 * np.ones(p) * sigma2
-    norm = _norm(problem)
+    norm = norm_of(problem)
     iv, family = prof_mod.weight_intervals(obj, prof, thr, lower_bounds(s), norm,
                                            class_bounds(s, norm))
     islands = found.ranges if tau == "auto" else [(best.kappa, best.kappa)]

@@ -23,7 +23,6 @@ reward, the steps above decide.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 
 import numpy as np
@@ -32,9 +31,17 @@ from invopt.inverse import confidence as conf
 from invopt.inverse import profile as prof_mod
 from invopt.inverse import sdp as _sdp
 from invopt.inverse.objective import GainFamily
+from invopt.inverse.problem import (
+    Problem,
+    Solution,
+    class_bounds,
+    lower_bounds,
+)
+from invopt.inverse.problem import kappa_bounds as _kappa_bounds
+from invopt.inverse.problem import norm_of as _norm
 from invopt.inverse.solve import point_at
-from invopt.models import LinearModel
-from invopt.rewards import RewardStructure, make_structure
+from invopt.inverse.stationarity import StationarityScan as _StationarityScan
+from invopt.rewards import make_structure
 
 __all__ = ["Problem", "Solution", "class_bounds", "solve"]
 
@@ -44,118 +51,6 @@ SCAN_POINTS = 160
 SWEEP_POINTS = 13
 SCREEN = 100.0  # an SDP residual this many times the estimate's: no fit tried there
   # discounts tried from the SDP outside the ranges found (block, full)
-
-
-def _kappa_bounds(tau_bounds: tuple[float, float]) -> tuple[float, float]:
-    lo, hi = float(tau_bounds[0]), float(tau_bounds[1])
-    return (0.0 if math.isinf(hi) else 1.0 / hi, 1.0 / lo)
-
-
-@dataclasses.dataclass(eq=False)
-class Problem:
-    """Inputs of :func:`solve`.
-
-    Attributes
-    ----------
-    model : LinearModel
-    structure : RewardStructure
-    objective : object
-        An objective of :mod:`invopt.inverse.objective` (its ``norm`` attribute, if
-        set, is the normalisation over the force terms).
-    K_seed : ndarray (m, n)
-        Regressed gain (model coordinates) for the SDP seeds.
-    extra0 : ndarray
-        Initial nuisance parameters.
-    W : ndarray (n, r), optional
-        Excited subspace basis (stationarity kept along it only).
-    sigma2 : float or callable
-        Residual variance in the objective's units (1 when whitened); a callable of the
-        best output error returns ``(sigma2, dof)`` (a known gain).
-    dof : float
-        Degrees of freedom of ``sigma2`` (inf: known).
-    blocks : bool
-        Whether the objective has per-block scores (sandwich factors).
-    force_seed : ndarray, optional
-        SRB: the regression's per-axis force weights (a second seed).
-    """
-
-    model: LinearModel
-    structure: RewardStructure
-    objective: object
-    K_seed: np.ndarray
-    extra0: np.ndarray
-    W: np.ndarray | None = None
-    sigma2: object = 1.0
-    dof: float = math.inf
-    blocks: bool = True
-    force_seed: np.ndarray | None = None
-
-
-@dataclasses.dataclass(eq=False)
-class Solution:
-    """Outputs of :func:`solve` (weights in reported coordinates, normalised)."""
-
-    theta: np.ndarray
-    kappa: float
-    extra: np.ndarray
-    ssr: float
-    P: np.ndarray
-    K: np.ndarray
-    intervals: np.ndarray
-    family: np.ndarray
-    kappa_set: tuple[float, float]
-    factors: np.ndarray
-    kappa_factor: float
-    dof: float
-    threshold: float
-    profile: prof_mod.Profile
-    sdp_solves: dict[str, int]
-    islands: list[tuple[float, float]]
-
-    @property
-    def tau(self) -> float:
-        return math.inf if self.kappa == 0 else 1.0 / self.kappa
-
-    @property
-    def tau_interval(self) -> tuple[float, float]:
-        lo, hi = self.kappa_set
-        return (1.0 / hi if hi > 0 else math.inf, 1.0 / lo if lo > 0 else math.inf)
-
-
-def class_bounds(s: RewardStructure, norm: np.ndarray) -> np.ndarray:
-    """(p, 2) bounds every reward of the class obeys under the normalisation
-    :math:`\\sum_k c_k \\theta_k = \\sum_k c_k` over the force terms (``norm``: the
-    :math:`c_k`): state diagonal entries :math:`[0, \\infty)`, force diagonal entries
-    :math:`[0, \\sum c / c_k]`, off-diagonal entries of :math:`H_F` within the largest
-    diagonal bound (:math:`|H_{ab}| \\le \\sqrt{H_{aa} H_{bb}}`), of :math:`H_X` free."""
-    pX = len(s.state_terms)
-    out = np.column_stack([np.full(s.n_params, -np.inf), np.full(s.n_params, np.inf)])
-    rhs = float(norm.sum())
-    diag_hi = []
-    for k, E in enumerate(s.force_basis):
-        if np.any(np.diag(E) != 0):
-            hi = rhs / norm[k] if norm[k] > 0 else np.inf
-            out[pX + k] = [0.0, hi]
-            diag_hi.append(hi)
-    big = max(diag_hi) if diag_hi else np.inf
-    for k, E in enumerate(s.force_basis):
-        if not np.any(np.diag(E) != 0):
-            out[pX + k] = [-big, big]
-    for j, E in enumerate(s.state_basis):
-        if np.any(np.diag(E) != 0):
-            out[j, 0] = 0.0
-    return out
-
-
-def lower_bounds(s: RewardStructure) -> np.ndarray:
-    """Lower bounds of the weights in the class (diagonal structure: 0; else none)."""
-    return np.zeros(s.n_params) if s.nonnegative else np.full(s.n_params, -np.inf)
-
-
-def _norm(problem: Problem) -> np.ndarray:
-    s = problem.structure
-    norm = getattr(problem.objective, "norm", None)
-    return np.array([np.trace(E) for E in s.force_basis]) if norm is None else norm
 
 
 def _unconstrained_seed(L: np.ndarray, norm: np.ndarray, pX: int) -> np.ndarray | None:
@@ -182,52 +77,6 @@ def _unconstrained_seed(L: np.ndarray, norm: np.ndarray, pX: int) -> np.ndarray 
     if not np.all(np.isfinite(theta)) or theta[pX:].max() <= 0:
         return None
     return np.maximum(theta, 1e-6 * np.abs(theta).max())
-
-
-class _StationarityScan:
-    """:math:`\\mathcal{L}(K, \\kappa)` for many discounts from one eigendecomposition of
-    :math:`A - B K = V \\Lambda V^{-1}` (the discount shifts the eigenvalues by
-    :math:`-\\kappa/2` and leaves the eigenvectors)."""
-
-    def __init__(self, model: LinearModel, s: RewardStructure, K: np.ndarray, W) -> None:
-        from invopt.inverse.gain_derivs import SparseBasis
-
-        self.model, self.s, self.K, self.W = model, s, K, W
-        EX, EF = _sdp.model_basis(model, s)
-        self.C = np.concatenate([EX, K.T @ EF @ K])
-        self.lam, self.V = np.linalg.eig(model.A - model.B @ K)
-        try:
-            self.Vinv = np.linalg.inv(self.V)
-            ok = np.linalg.norm(self.V, 1) * np.linalg.norm(self.Vinv, 1) < 1e6
-        except np.linalg.LinAlgError:
-            ok = False
-        self.ok = ok
-        if ok:  # the rows B^T X of the solutions, term by term (gain_derivs.basis_rows)
-            self.Wb = model.B.T @ self.Vinv.T
-            self.terms = [(SparseBasis(s.state_basis), model.T @ self.V),
-                          (SparseBasis(s.force_basis), K @ self.V)]
-        self.FK = s.force_basis @ K
-
-    def __call__(self, kappa: float) -> np.ndarray | None:
-        from invopt.inverse.gain_derivs import basis_rows
-        from invopt.lqr import lyap_batch
-
-        lam = self.lam - 0.5 * kappa
-        if lam.real.max() >= 0:
-            return None
-        if self.ok:
-            G = 1.0 / -(lam[:, None] + lam[None, :])
-            cols = -np.concatenate([basis_rows(self.Wb, G, self.Vinv, sb, R)
-                                    for sb, R in self.terms])
-        else:
-            X = lyap_batch(self.model.A - self.model.B @ self.K - 0.5 * kappa * np.eye(
-                self.model.n), self.C)
-            cols = -(self.model.B.T @ X)
-        pX = len(self.s.state_terms)
-        cols[pX:] += self.FK
-        if self.W is not None:
-            cols = cols @ self.W
-        return cols.reshape(len(cols), -1).T
 
 
 class _Seeds:
