@@ -79,13 +79,20 @@ class PinocchioKinematics:
     Pinocchio data, the buffer and the cache are per thread (a robot is shared by the runs
     of a process, which a threaded executor runs side by side).
 
-    Per evaluation: the state's arrays are packed into one buffer (the cache key), from which
-    one compiled call (:func:`~controllers.robots.kinematics_kernel.pin_q_v`) gathers
-    Pinocchio's ``q`` and ``v`` with the rotations :math:`R^T \\dot p`, :math:`R^T \\omega`
-    (the values of :meth:`Robot.pin_q_v` to round-off); then one forward pass (placements
-    and velocities), the joint Jacobians at it, the four foot placements and frame
-    Jacobians, the CoM and its velocity from the same pass, and one compiled call for the
-    foot velocities and leg Jacobian blocks: about 20 Python-level calls per control tick.
+    Per evaluation: the state's arrays are packed into one buffer (the cache key). For a
+    free-flyer tree of revolute joints about x, y or z (the Unitree models) one compiled
+    call (:func:`~controllers.robots.kinematics_kernel.tree_kinematics`) does the rest from
+    the model's constants (joint placements, axes, body masses and centres, foot frames):
+    Pinocchio's ``q`` and ``v`` (:meth:`Robot.pin_q_v`'s values to round-off), the
+    placements :math:`R_k = R_{parent} R^0_k R_{axis}(q_k)`, the joint origins' velocities
+    and angular velocities, the foot positions and velocities, the translational
+    Jacobians (base columns :math:`R` and :math:`-[p - p_b]_\\times R`, joint columns
+    :math:`a_k \\times (p - p_k)`) and the CoM and its velocity; it agrees with
+    Pinocchio's algorithms to 1e-15 (tests/controllers/test_robots.py) at half the cost of
+    their Python calls (5.5 against 11.5 us). Any other model takes
+    :meth:`_evaluate_pinocchio`: :func:`~controllers.robots.kinematics_kernel.pin_q_v`,
+    one forward pass, the joint Jacobians, the four frame placements and Jacobians, the
+    CoM, and :func:`~controllers.robots.kinematics_kernel.foot_terms`.
 
     Parameters
     ----------
@@ -119,6 +126,11 @@ class PinocchioKinematics:
         # Pinocchio q = (p, quat xyz, quat w, q in Pinocchio's joint order) gathered from it
         self._q_src = np.concatenate(([0, 1, 2, 4, 5, 6, 3], 13 + q_order))
         self._v_src = np.concatenate((np.arange(7, 13), 13 + n + v_order))
+        self._tree = _tree_arrays(pin_model, self._frames, self._leg_v)
+        if self._tree is not None:
+            from controllers.robots.kinematics_kernel import tree_kinematics
+
+            self._tree_kinematics = tree_kinematics
 
     def __call__(self, state: RobotState) -> Kinematics:
         """Evaluate all quantities at ``state`` (cached when the state repeats)."""
@@ -136,6 +148,13 @@ class PinocchioKinematics:
         return ws.last
 
     def _evaluate(self, buf: np.ndarray, data: Any) -> Kinematics:
+        if self._tree is not None:
+            return Kinematics(*self._tree_kinematics(buf, self._q_src, self._v_src,
+                                                     *self._tree))
+        return self._evaluate_pinocchio(buf, data)
+
+    def _evaluate_pinocchio(self, buf: np.ndarray, data: Any) -> Kinematics:
+        """The same quantities from Pinocchio's own algorithms (any joint model)."""
         pin, model, lwa, frames = self._pin, self._model, self._lwa, self._frames
         q, v, R = self._pin_q_v(buf, self._q_src, self._v_src)
         pin.forwardKinematics(model, data, q, v)  # one pass: placements and velocities
@@ -149,3 +168,37 @@ class PinocchioKinematics:
         com = pin.centerOfMass(model, data, self._velocity_level, False)  # a new array
         vel, J_leg = self._foot_terms(J6, v, self._leg_v)
         return Kinematics(pos, vel, J_leg, J6[:, :3], com, data.vcom[0].copy(), q, v, R)
+
+
+_AXES = {"JointModelRX": 0, "JointModelRY": 1, "JointModelRZ": 2}
+
+
+def _tree_arrays(model: Any, frames: Sequence[int], leg_v: np.ndarray) -> tuple | None:
+    """The constant arrays of :func:`~controllers.robots.kinematics_kernel.tree_kinematics`
+    for a Pinocchio model whose joint 1 is a free flyer at the origin and whose other joints
+    are revolute about x, y or z (the Unitree models); None for any other model (then
+    Pinocchio's algorithms are used)."""
+    nj = model.njoints
+    if nj < 2 or model.joints[1].shortname() != "JointModelFreeFlyer" or model.parents[1] != 0:
+        return None
+    if not model.jointPlacements[1].isIdentity():
+        return None
+    topo = np.full((nj, 4), -1, np.int64)
+    geom = np.zeros((nj, 16))
+    for k in range(1, nj):
+        joint = model.joints[k]
+        if k > 1:
+            axis = _AXES.get(joint.shortname())
+            if axis is None or model.parents[k] < 1:
+                return None
+            topo[k] = (model.parents[k], axis, joint.idx_q, joint.idx_v)
+        M = model.jointPlacements[k]
+        inertia = model.inertias[k]
+        geom[k, :9] = M.rotation.ravel()
+        geom[k, 9:12] = M.translation
+        geom[k, 12:15] = inertia.lever
+        geom[k, 15] = inertia.mass
+    topo[1, 0] = 0
+    foot_joint = np.array([model.frames[f].parentJoint for f in frames], np.int64)
+    foot_p = np.array([model.frames[f].placement.translation for f in frames])
+    return topo, geom, foot_joint, foot_p, np.ascontiguousarray(leg_v, np.int64)

@@ -255,3 +255,38 @@ def test_kinematics_of_a_shared_robot_are_thread_safe(go2):
 
     with ThreadPoolExecutor(4) as pool:
         assert all(pool.map(run, range(4)))
+
+
+@pytest.mark.parametrize("name", ["go2", "go1", "a1"])
+def test_tree_kinematics_equal_pinocchios_algorithms(name):
+    """The compiled pass over the tree (controllers.robots.kinematics_kernel.tree_kinematics)
+    against Pinocchio's forwardKinematics, frame Jacobians and centerOfMass, at random
+    poses, twists, joint angles and rates: every quantity to round-off."""
+    robot = load_robot(name)
+    kin = robot._kin
+    assert kin._tree is not None
+    data = kin._model.createData()
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        quat = rng.normal(size=4)
+        buf = np.concatenate([rng.normal(size=3), quat / np.linalg.norm(quat),
+                              rng.normal(size=6), rng.uniform(-2.0, 2.0, 12),
+                              rng.normal(size=12)])
+        tree, ref = kin._evaluate(buf, data), kin._evaluate_pinocchio(buf, data)
+        for field, a, b in zip(tree._fields, tree, ref, strict=True):
+            scale = max(float(np.abs(b).max()), 1.0)
+            assert np.abs(np.asarray(a) - np.asarray(b)).max() <= 1e-13 * scale, field
+
+
+def test_a_model_with_other_joints_uses_pinocchios_algorithms():
+    """A revolute joint about a skew axis is not in the compiled pass: the kinematics fall
+    back to Pinocchio's own algorithms (no approximation)."""
+    from controllers.robots.kinematics import _tree_arrays
+
+    model = pin.Model()
+    root = model.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), "root")
+    model.addJoint(root, pin.JointModelRevoluteUnaligned(np.array([0.0, 0.6, 0.8])),
+                   pin.SE3.Identity(), "skew")
+    assert _tree_arrays(model, [], np.zeros(0, np.int64)) is None
+    go2 = load_robot("go2")
+    assert _tree_arrays(go2.pin_model, go2._kin._frames, go2.pin_v_idx) is not None
