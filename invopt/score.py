@@ -261,9 +261,13 @@ def optimality_entries(simulated: Mapping[str, float] | None, sim_how: str,
     if analytic is None:
         out.append(ScoreEntry("optimality (linearised model)", None, "", analytic_how))
     elif not analytic["stable"]:
-        out.append(ScoreEntry("optimality (linearised model)", "unbounded", "",
-                         f"the regressed gain does not stabilise the discounted linearised "
-                         f"model, so its cost is unbounded; {analytic_how}", passed=False))
+        # the linear model fails to describe the closed loop, not the controller its task:
+        # no finite cost of the controller to compare with the optimum's
+        out.append(ScoreEntry("optimality (linearised model)", None, "",
+                         f"not measured: the gain regressed from the log does not stabilise "
+                         f"the discounted linearised model, which gives it no finite cost "
+                         f"there (that model does not describe this closed loop); "
+                         f"{analytic_how}"))
     else:
         out.append(ScoreEntry("optimality (linearised model)", round(analytic["relative"], 4),
                          "relative gap", f"tr((P_K - P*) S) / tr(P* S) = {analytic['gap']:.4g} "

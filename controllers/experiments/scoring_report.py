@@ -79,9 +79,9 @@ def _qgradient_entry(qg: dict[str, Any], label: str = "", command: str = "") -> 
     ratio = qg["vel_err"] / qg["vel_err_original"] if qg["vel_err_original"] > 0 else math.nan
     fell = (f"fell at {qg['fall']['t']:.2f} s ({qg['fall']['reason']})" if qg["fell"]
             else f"survived {qg['duration']:.1f} s")
-    finite = math.isfinite(ratio)
+    finite = math.isfinite(ratio) and not qg["fell"]  # a fall is the headline, not a ratio
     value = round(ratio, 4) if finite else "fell" if qg["fell"] else None
-    passed = bool(not qg["fell"] and ratio <= 1.5) if finite else False if qg["fell"] else None
+    passed = bool(ratio <= 1.5) if finite else False if qg["fell"] else None
     return ScoreEntry(
         name, value, "x velocity error" if finite else "",
         f"the controller the fitted Q function defines (friction-cone QP per tick, same gait, "

@@ -235,11 +235,14 @@ def fit_point(
         theta = par.to_theta(x[:nx])[0]
         return np.append(r, rho * (a @ theta - rhs))
 
+    last_good = [x0]  # the last point differentiated: where the fit can end safely
+
     def jac(x):
         try:
             _, _, J, Jx, D = evaluate(x)
         except (InfeasibleFitError, np.linalg.LinAlgError, FloatingPointError, ShapeError):
             return np.zeros((size, len(x)))
+        last_good[0] = x
         cols = [J[:, : s.n_params] @ D]
         if free_k:
             cols.append(J[:, s.n_params : s.n_params + 1])
@@ -263,11 +266,21 @@ def fit_point(
                             ftol=tol, xtol=tol, gtol=min(tol, 1e-10), max_nfev=max_nfev,
                             tr_solver="lsmr" if len(x0) > LSMR_PARAMS else "exact",
                             callback=callback if stop_ssr is not None else None)
-    x = res.x
-    theta, _, kappa, extra = unpack(x)
-    c = rhs / float(a @ theta)
-    theta, extra = theta * c, np.asarray(extra, float) * c  # exactly on the normalisation
-    ev = fam(theta, kappa)
-    r = obj.residual(ev, extra)[0]
     ok = bool((res.status > 0 or stopped[0]) and res.nfev < max_nfev)
+    ends = [unpack(x) for x in (res.x, last_good[0])] + [(theta0, None, kappa0, extra0)]
+    for theta, _, kappa, extra in ends:  # the last: the start itself, which evaluated
+        c = rhs / float(a @ theta)
+        theta, extra = theta * c, np.asarray(extra, float) * c  # exactly on the normalisation
+        try:
+            ev = fam(theta, kappa)
+            break
+        except InfeasibleFitError:
+            # the end point is on the class's edge: its gain leaves a marginal mode (an
+            # unweighted integrator at tau = inf), so the derivatives there do not exist;
+            # the fit ends at the last point it differentiated (or its start: its
+            # parametrisation rounds a weight of 1e-14 to 0), not a minimum
+            ok = False
+    else:
+        raise InfeasibleFitError("the weight fit ended where the gain family is undefined")
+    r = obj.residual(ev, extra)[0]
     return FitPoint(theta, kappa, np.asarray(extra, float), float(r @ r) + obj.const, ev, ok)

@@ -59,8 +59,10 @@ def test_analytic_gap_discounted_and_unstable():
     assert not bad["stable"] and math.isnan(bad["gap"])
     entries = score.optimality_entries(None, "not run", bad, "how")
     assert entries[0].value is None and entries[0].method == "not run"
-    assert entries[1].value == "unbounded" and entries[1].passed is False
-    assert "does not stabilise" in entries[1].method
+    # a model that does not describe the closed loop measures nothing: not a fail
+    assert entries[1].value is None and entries[1].passed is None
+    assert entries[1].method.startswith("not measured: the gain regressed from the log does "
+                                        "not stabilise")
 
 
 def test_weight_rows_keep_the_fit_and_its_identified_flags():
@@ -257,3 +259,20 @@ def test_weight_units():
     assert u("joint space", "q.FR_hip_joint") == "1/rad^2"
     assert u("joint space", "tau.FR_hip_joint") == "1/(N m)^2"
     assert u("linear system", "x") == "" and u("convex MPC", "mystery") == ""
+
+
+def test_a_q_gradient_controller_that_fell_reads_fell_not_a_ratio():
+    """Leg-utility's scorecard read "1638 x velocity error" for a Q-gradient controller that
+    fell at 3 s (the original's error 0.1 mm/s at vx = 0): the fall is the headline, the
+    errors stay in the text."""
+    from controllers.experiments.scoring_report import _qgradient_entry
+
+    qg = {"vel_err": 0.215, "vel_err_original": 1.31e-4, "fell": True,
+          "fall": {"t": 3.04, "reason": "base tilt 1.002 rad above 1.0 rad"}, "duration": 10.0,
+          "height_err": 0.008, "height_err_original": 0.004}
+    e = _qgradient_entry(qg)
+    assert (e.value, e.unit, e.passed) == ("fell", "", False)
+    assert "fell at 3.04 s" in e.method and "0.215 m/s vs the original's 0.000131" in e.method
+    kept = _qgradient_entry(dict(qg, fell=False, vel_err=1.5e-4))
+    assert kept.value == pytest.approx(1.145, abs=1e-3) and kept.unit == "x velocity error"
+    assert kept.passed is True

@@ -190,3 +190,39 @@ def test_fits_that_never_converge_identify_nothing(monkeypatch):
     assert state and all(est.intervals_[t] == (0.0, math.inf) for t in state)
     lo, hi = est.tau_interval_
     assert lo <= est.tau_ <= hi and math.isinf(hi)
+
+
+def test_a_weight_fit_ending_where_the_gain_family_is_undefined_ends_at_a_valid_point():
+    """A fit whose end point lies on the class's edge (its gain leaves a marginal mode: an
+    unweighted integrator at tau = inf, where the derivatives do not exist) used to raise
+    from its last evaluation and end the whole fit (leg-utility's scorecard: "the fit
+    failed"). It now ends at the last point it differentiated, marked not converged; and
+    where every point past the start is undefined, at the start."""
+    from invopt.errors import InfeasibleFitError
+    from invopt.inverse.objective import GainFamily, GainObjective
+    from invopt.inverse.solve import fit_point
+    from invopt.rewards import make_structure
+
+    model = _linear(DOUBLE_A, DOUBLE_B)
+    s = make_structure("diagonal", model.state_names, model.force_names)
+    _, K = care(DOUBLE_A, DOUBLE_B, np.diag([1.0, 2.0]), np.eye(1), 1.0)
+    start = np.array([0.3, 3.0, 1.0])
+
+    class EdgeFamily(GainFamily):
+        """Undefined (as at a marginal mode) everywhere but at ``allowed`` for full
+        evaluations; the fit's own (lazy) evaluations are defined."""
+
+        def __call__(self, theta, kappa, lazy=False):
+            if not lazy and not np.allclose(theta, self.allowed, rtol=1e-12, atol=0):
+                raise InfeasibleFitError("the Lyapunov equation is singular")
+            return super().__call__(theta, kappa, lazy)
+
+    fam = EdgeFamily(model, s)
+    fam.allowed = start / start[2]  # the start on the normalisation (trace H_F = m = 1)
+    fp = fit_point(GainObjective(K), fam, start, 1.0, np.zeros(0))
+    assert not fp.converged
+    np.testing.assert_allclose(fp.theta, start / start[2], rtol=1e-12)
+    np.testing.assert_allclose(fp.ev.K, GainFamily(model, s)(fp.theta, 1.0).K, rtol=1e-12)
+    fam.allowed = np.full(3, np.nan)  # nowhere defined: a clear error, not a traceback
+    with pytest.raises(InfeasibleFitError, match="ended where the gain family is undefined"):
+        fit_point(GainObjective(K), fam, start, 1.0, np.zeros(0))
