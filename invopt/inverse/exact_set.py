@@ -180,11 +180,22 @@ def _inside(m: Member) -> bool:
     return m.theta is not None and m.margin > MARGIN_TOL
 
 
-def solve_exact(problem, tau, tau_bounds: tuple[float, float], fam, obj):
-    """The profile of a known gain from :class:`MarginSDP` (module docstring): the points
-    (every member checked by its CARE), the discount's ranges and the number of SDPs; None
-    where no discount of the search has a member (the general path decides then)."""
+def solve_exact(problem, tau, tau_bounds: tuple[float, float], fam, obj,
+                level: float = 0.95):
+    """The profile of a known gain from :class:`MarginSDP` (module docstring): the points,
+    the discount's ranges and the number of SDPs; None where no discount of the search has
+    a member (the general path decides then). Every member is checked by the CARE of its
+    reward: one whose gain misses ``K`` by more than the known gain's confidence threshold
+    at ``level`` (the general path's, at the gain's stated floor) is not a member."""
+    from invopt.inverse import confidence as conf
     from invopt.inverse.problem import kappa_bounds, norm_of
+
+    floor, dof = problem.sigma2(0.0)
+    reach = conf.threshold(level, dof) * floor
+
+    def checked(m: Member) -> FitPoint | None:
+        pt = point_at(obj, fam, m.theta, m.kappa, problem.extra0)
+        return pt if pt is not None and pt.ssr <= reach else None
 
     sdp = MarginSDP(problem.structure, norm_of(problem))
     if tau == "auto":
@@ -210,8 +221,10 @@ def solve_exact(problem, tau, tau_bounds: tuple[float, float], fam, obj):
     points: list[FitPoint] = []
     for m in members:
         if _inside(m):
-            pt = point_at(obj, fam, m.theta, m.kappa, problem.extra0)
-            if pt is not None:
+            pt = checked(m)
+            if pt is None:  # its reward's gain is not K (round-off of the SDP): not a member
+                m.margin = -math.inf
+            else:
                 points.append(pt)
     if not points:
         return None
@@ -219,8 +232,7 @@ def solve_exact(problem, tau, tau_bounds: tuple[float, float], fam, obj):
     # the discount of the largest margin; else the boundary member there
     top = max((m for m in members if _inside(m)), key=lambda m: m.margin)
     inner = exact_members(problem, np.array([top.kappa]), sdp, beta=1.0)[0]
-    best = point_at(obj, fam, inner.theta, inner.kappa, problem.extra0) \
-        if _inside(inner) else None
+    best = checked(inner) if _inside(inner) else None
     if best is None:
         best = min(points, key=lambda q: abs(q.kappa - top.kappa))
     else:

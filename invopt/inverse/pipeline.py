@@ -260,7 +260,7 @@ def solve(problem: Problem, tau: str | float, tau_bounds: tuple[float, float],
             and problem.W is None:  # a known gain in a large class: its exact set directly
         from invopt.inverse import exact_set
 
-        found = exact_set.solve_exact(problem, tau, tau_bounds, fam, obj)
+        found = exact_set.solve_exact(problem, tau, tau_bounds, fam, obj, level)
         if found is not None:
             return exact_set.solution(problem, found, tau, tau_bounds, level, obj)
     seeds = _Seeds(problem)

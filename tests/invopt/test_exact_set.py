@@ -131,3 +131,24 @@ def test_members_of_an_unstable_shifted_loop_have_no_solution():
     problem = pipeline.Problem(model, st, None, np.zeros((m, n)), np.zeros(0))
     (member,) = ex.exact_members(problem, np.array([0.0]), ex.MarginSDP(st, np.ones(m)))
     assert member.theta is None and member.margin == -math.inf
+
+
+def test_a_member_whose_reward_does_not_give_the_gain_is_not_a_member(monkeypatch):
+    """The CARE check: rewards off the stationarity null space by 1e-4 (as an SDP solved
+    badly would return) reproduce the gain only to ~1e-4, far outside a known gain's set;
+    with every member so spoiled no discount has one and the general path decides."""
+    n, m = 6, 2
+    s = random_system(n, m, tau=0.5, seed=3)
+    solve = ex.MarginSDP.solve
+    rng = np.random.default_rng(0)
+
+    def spoiled(self, N, beta):
+        t, theta = solve(self, N, beta)
+        if theta is not None:
+            theta = theta * (1.0 + 1e-4 * rng.standard_normal(theta.shape))
+        return t, theta
+
+    monkeypatch.setattr(ex.MarginSDP, "solve", spoiled)
+    est = InverseLQR(structure="full", tau=0.5).fit_gain(s.K, s.A, s.B)
+    assert "margin SDP (exact set)" not in est.sdp_solves_
+    assert est.explained_  # the general path's local fit reaches the exact gain
