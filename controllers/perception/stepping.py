@@ -177,7 +177,7 @@ def _top(h, ki, kj, res, x, y, radius):
     top = -np.inf
     for di in range(-m, m + 1):
         i = i0 + di
-        a = i % N  # _cell's lookup, inline
+        a = i % N  # _cell inline, its modulo once per row
         cx = (i + 0.5) * res - x
         for dj in range(-m, m + 1):
             j = j0 + dj
@@ -242,7 +242,7 @@ def apex_heights(h, ki, kj, res, p0, pf, swing, h_nom, lift, foot_radius, cleara
             top = -np.inf
             for di in range(-m, m + 1):  # the cells under the foot sphere's footprint
                 i = i0 + di
-                a = i % N  # _cell's lookup, inline (a call per cell cost 10x more)
+                a = i % N  # _cell inline, its modulo once per row (a call per cell: ~1.7x)
                 cx = (i + 0.5) * res - x
                 for dj in range(-m, m + 1):
                     # the cells whose centres lie under the sphere's footprint (a cell

@@ -1,5 +1,5 @@
-"""A known gain in a large block or full class: its exact rewards at each discount from one
-margin SDP in the stationarity null space.
+"""A known gain in a block or full class: its exact rewards at each discount from one margin
+SDP in the stationarity null space.
 
 For a gain :math:`K` of :math:`(A, B)` and a discount :math:`\\kappa`, the rewards of the
 class whose LQR gain is exactly :math:`K` form the convex set (:mod:`invopt.inverse.sdp`)
@@ -145,29 +145,17 @@ class MarginSDP:
         return float(x[0]), theta
 
 
-def _stationarity(problem, kappa: float):
-    from invopt.inverse import sdp as _sdp
-    from invopt.inverse.stationarity import StationarityScan
-
-    scan = getattr(problem, "_exact_scan", None)
+def exact_members(problem, kappas: np.ndarray, sdp: MarginSDP, beta: float = 0.0,
+                  scan=None) -> list[Member]:
+    """:class:`Member` at each discount (its closed loop unstable: no solution); ``scan``
+    the gain's :class:`~invopt.inverse.stationarity.StationarityScan` (made when None)."""
     if scan is None:
+        from invopt.inverse.stationarity import StationarityScan
+
         scan = StationarityScan(problem.model, problem.structure, problem.K_seed, None)
-        problem._exact_scan = scan
-    if scan.ok:
-        return scan(kappa)
-    lam = np.linalg.eigvals(problem.model.A - problem.model.B @ problem.K_seed)
-    if (lam.real - 0.5 * kappa).max() >= 0:
-        return None
-    return _sdp.stationarity_matrix(problem.model, problem.structure, problem.K_seed,
-                                    None if kappa <= 0 else 1.0 / kappa)
-
-
-def exact_members(problem, kappas: np.ndarray, sdp: MarginSDP, beta: float = 0.0
-                  ) -> list[Member]:
-    """:class:`Member` at each discount (its closed loop unstable: no solution)."""
     out = []
     for k in kappas:
-        L = _stationarity(problem, float(k))
+        L = scan(float(k))
         if L is None:
             out.append(Member(float(k), -math.inf, None))
             continue
@@ -197,12 +185,15 @@ def solve_exact(problem, tau, tau_bounds: tuple[float, float], fam, obj,
         pt = point_at(obj, fam, m.theta, m.kappa, problem.extra0)
         return pt if pt is not None and pt.ssr <= reach else None
 
+    from invopt.inverse.stationarity import StationarityScan
+
     sdp = MarginSDP(problem.structure, norm_of(problem))
+    scan = StationarityScan(problem.model, problem.structure, problem.K_seed, None)
     if tau == "auto":
         grid = prof_mod.kappa_grid(tau_bounds, 13)
     else:
         grid = np.array([0.0 if math.isinf(float(tau)) else 1.0 / float(tau)])
-    members = exact_members(problem, grid, sdp)
+    members = exact_members(problem, grid, sdp, scan=scan)
     if not any(_inside(m) for m in members):
         return None
     lo_b, hi_b = kappa_bounds(tau_bounds)
@@ -214,7 +205,7 @@ def solve_exact(problem, tau, tau_bounds: tuple[float, float], fam, obj,
         for _ in range(BISECT):
             k1, k2 = inn.kappa, out.kappa
             km = math.sqrt(k1 * k2) if k1 > 0 and k2 > 0 else 0.5 * (k1 + k2)
-            mid = exact_members(problem, np.array([km]), sdp)[0]
+            mid = exact_members(problem, np.array([km]), sdp, scan=scan)[0]
             members.append(mid)
             inn, out = (mid, out) if _inside(mid) else (inn, mid)
     members.sort(key=lambda m: m.kappa)
@@ -231,7 +222,7 @@ def solve_exact(problem, tau, tau_bounds: tuple[float, float], fam, obj,
     # the estimate: the most interior reward (H_X > 0 too, where the class allows it) at
     # the discount of the largest margin; else the boundary member there
     top = max((m for m in members if _inside(m)), key=lambda m: m.margin)
-    inner = exact_members(problem, np.array([top.kappa]), sdp, beta=1.0)[0]
+    inner = exact_members(problem, np.array([top.kappa]), sdp, beta=1.0, scan=scan)[0]
     best = checked(inner) if _inside(inner) else None
     if best is None:
         best = min(points, key=lambda q: abs(q.kappa - top.kappa))
@@ -284,12 +275,14 @@ def solution(problem, found: ExactSet, tau, tau_bounds, level: float, obj):
     p = s.n_params
     best = found.best
     kb = kappa_bounds(tau_bounds) if tau == "auto" else (best.kappa, best.kappa)
-    # the members bounding each range and the estimate carry the intervals (every member
-    # is an exact solution: the others add no width the family's class bounds lack)
-    ends = {round(k, 15) for r in found.ranges for k in r}
-    keep = [q for q in found.points if round(q.kappa, 15) in ends]
-    prof = prof_mod.Profile(sorted([best, *[q for q in keep if q is not best]],
-                                   key=lambda q: q.kappa), kb)
+    # the first and last member of each range and the estimate carry the intervals (every
+    # member is an exact solution: the others add no width the family's class bounds lack)
+    keep = [best]
+    for lo, hi in found.ranges:
+        run = [q for q in found.points if lo <= q.kappa <= hi]
+        keep += [q for q in (min(run, key=lambda q: q.kappa), max(run, key=lambda q: q.kappa))
+                 if all(q is not k for k in keep)] if run else []
+    prof = prof_mod.Profile(sorted(keep, key=lambda q: q.kappa), kb)
     sigma2, dof = problem.sigma2(prof.best.ssr)
     t2 = conf.threshold(level, dof)
     thr = t2 * np.ones(p) * sigma2

@@ -14,7 +14,7 @@ and a reward structure:
 
 A known gain in a block or full class takes :mod:`invopt.inverse.exact_set` instead: its
 exact rewards at each discount from one margin SDP in the stationarity null space, with
-no local fit (3.3 s instead of 45 s at n = 24, m = 8; the local fits crawl on the cone's
+no local fit (about 4 s instead of 45 s at n = 24, m = 8; the local fits crawl on the cone's
 boundary and stop short of the discount set's ends). Where no discount has an exact
 reward, the steps above decide.
 
